@@ -1,0 +1,1 @@
+"""Host-side access to the C firmware core (build, load, generated config)."""
