@@ -20,8 +20,7 @@ __all__ = ["app", "main"]
 
 app = typer.Typer(
     name="st3m",
-    help="Smooth Transition Trajectory Tracking for a tri-rotor tilt VTOL: "
-    "simulate, train, export, fly.",
+    help="Smooth Transition Trajectory Tracking for a tri-rotor tilt VTOL: simulate, train, export, fly.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
