@@ -1,0 +1,104 @@
+/* st3m_failsafe: the vehicle state machine of the portable core.
+ *
+ *   DISARMED --ARM (link fresh, throttles idle, IMU ok)--> ARMED
+ *   ARMED --no valid COMMAND for link_timeout_us--> FAILSAFE_HOLD
+ *   FAILSAFE_HOLD --hold_us--> FAILSAFE_DESCEND
+ *   FAILSAFE_DESCEND --touchdown or descend_max_us--> DISARMED
+ *   FAILSAFE_* --valid COMMANDs spanning recovery_us--> ARMED
+ *   any --DISARM--> DISARMED (immediately)
+ *
+ * Time is an argument (microseconds of a free-running u32 clock; differences
+ * are taken modulo 2^32, so the Teensy's micros() wrap after 71 min is
+ * harmless). Nothing here reads a clock or a pin.
+ */
+#ifndef ST3M_FAILSAFE_H
+#define ST3M_FAILSAFE_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* Values are the protocol's TELEMETRY state field. */
+typedef enum {
+    ST3M_STATE_DISARMED = 0,
+    ST3M_STATE_ARMED = 1,
+    ST3M_STATE_FAILSAFE_HOLD = 2,
+    ST3M_STATE_FAILSAFE_DESCEND = 3
+} st3m_state_t;
+
+typedef struct {
+    uint32_t link_timeout_us;      /* no valid COMMAND this long -> FAILSAFE_HOLD (100 ms) */
+    uint32_t hold_us;              /* FAILSAFE_HOLD -> FAILSAFE_DESCEND after this long (1 s) */
+    uint32_t descend_max_us;       /* FAILSAFE_DESCEND -> DISARMED after this long at the latest */
+    uint32_t recovery_us;          /* valid commands must span this long to leave failsafe (200 ms) */
+    uint32_t recovery_max_gap_us;  /* a larger gap between valid commands restarts that span */
+} st3m_failsafe_config_t;
+
+/* Touchdown detector: an impact (low-passed |f| above g by impact_m_s2)
+ * seen since the failsafe began, then the airframe still (low-passed |f|
+ * within accel_tol of g and |gyro| below gyro_max) for still_us. */
+typedef struct {
+    float impact_m_s2;    /* 0 disables the impact requirement */
+    float accel_tol_m_s2;
+    float gyro_max_rad_s;
+    uint32_t still_us;
+    float lpf_tau_s;      /* time constant of the |f| low-pass */
+} st3m_touchdown_config_t;
+
+typedef struct {
+    st3m_touchdown_config_t cfg;
+    float f_lpf;          /* low-passed |specific force|, m/s^2 */
+    bool have_sample;
+    uint32_t last_us;
+    bool impact_seen;
+    bool still;
+    uint32_t still_since_us;
+} st3m_touchdown_t;
+
+typedef struct {
+    st3m_failsafe_config_t cfg;
+    st3m_state_t state;
+    uint32_t state_since_us;      /* when the current state was entered */
+    bool have_cmd;                /* a valid COMMAND has ever been received */
+    uint32_t last_cmd_us;         /* time of the last valid COMMAND */
+    bool streak;                  /* a run of valid commands is under way */
+    uint32_t streak_start_us;     /* first valid command of that run */
+} st3m_failsafe_t;
+
+void st3m_failsafe_init(st3m_failsafe_t *fs, const st3m_failsafe_config_t *cfg, uint32_t now_us);
+
+/* The link is fresh: a valid COMMAND arrived less than link_timeout_us ago. */
+bool st3m_failsafe_link_fresh(const st3m_failsafe_t *fs, uint32_t now_us);
+
+/* A valid COMMAND arrived at now_us. */
+void st3m_failsafe_on_valid_command(st3m_failsafe_t *fs, uint32_t now_us);
+
+/* A COMMAND was rejected at now_us: the recovery run restarts. */
+void st3m_failsafe_on_rejected_command(st3m_failsafe_t *fs);
+
+/* ARM frame. arm = false disarms at once from any state (returns true).
+ * arm = true is accepted only from DISARMED, with the link fresh and
+ * `may_arm` (the caller's checks: commanded throttles idle, IMU healthy);
+ * from ARMED it is a no-op that returns true; in failsafe it returns false
+ * (recovery is by commands, not by ARM). */
+bool st3m_failsafe_on_arm(st3m_failsafe_t *fs, bool arm, bool may_arm, uint32_t now_us);
+
+/* Advance timers at now_us. `touchdown` is the detector's verdict. Returns
+ * the state after the update. */
+st3m_state_t st3m_failsafe_update(st3m_failsafe_t *fs, uint32_t now_us, bool touchdown);
+
+void st3m_touchdown_init(st3m_touchdown_t *td, const st3m_touchdown_config_t *cfg);
+/* Forget the impact and stillness (called when a failsafe begins). */
+void st3m_touchdown_rearm(st3m_touchdown_t *td);
+/* Feed one IMU sample (finite values only). */
+void st3m_touchdown_feed(st3m_touchdown_t *td, const float accel[3], const float gyro[3], uint32_t now_us);
+bool st3m_touchdown_detected(const st3m_touchdown_t *td, uint32_t now_us);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* ST3M_FAILSAFE_H */
