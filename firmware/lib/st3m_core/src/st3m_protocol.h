@@ -1,0 +1,190 @@
+/*
+ * st3m_protocol.h - st3m wire protocol v1: messages, encoder, byte-fed parser.
+ *
+ * The contract is protocol/SPEC.md; protocol/vectors.json (compiled into the
+ * host test as test/host/protocol_vectors.inc) holds the frames this codec
+ * and the Python codec (st3m.protocol) must agree on.
+ *
+ * Frame body: version u8 (=1) | type u8 | flags u8 (=0) | seq u16 | payload |
+ * CRC-32 u32 over the bytes before it; all little-endian, floats binary32.
+ * On the wire the body is COBS-encoded and followed by one 0x00.
+ *
+ * Plain C99, no globals, no heap: the parser state is caller-owned and its
+ * buffer is sized by ST3M_PROTO_MAX_ENCODED. Floats are reported as sent
+ * (NaN, infinities, out-of-range values): judging them is the firmware's job.
+ */
+#ifndef ST3M_PROTOCOL_H
+#define ST3M_PROTOCOL_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* ------------------------------------------------------------------ sizes */
+
+#define ST3M_PROTO_VERSION 1u
+
+#define ST3M_PROTO_HEADER_SIZE 5u /* version, type, flags, seq */
+#define ST3M_PROTO_CRC_SIZE 4u
+
+#define ST3M_PAYLOAD_COMMAND 20u
+#define ST3M_PAYLOAD_ARM 1u
+#define ST3M_PAYLOAD_TELEMETRY 48u
+#define ST3M_PAYLOAD_STATUS 24u
+
+/* Body = header + payload + CRC; encoded = body + 1 (COBS, bodies < 254). */
+#define ST3M_PROTO_MAX_BODY (ST3M_PROTO_HEADER_SIZE + ST3M_PAYLOAD_TELEMETRY + ST3M_PROTO_CRC_SIZE)
+#define ST3M_PROTO_MAX_ENCODED (ST3M_PROTO_MAX_BODY + 1u) /* 58: longest valid run */
+#define ST3M_PROTO_MAX_FRAME (ST3M_PROTO_MAX_ENCODED + 1u) /* 59: with the 0x00 */
+
+/* Whole frames on the wire, delimiter included. */
+#define ST3M_FRAME_SIZE_COMMAND 31u
+#define ST3M_FRAME_SIZE_ARM 12u
+#define ST3M_FRAME_SIZE_TELEMETRY 59u
+#define ST3M_FRAME_SIZE_STATUS 35u
+
+#define ST3M_FLAG_AUTH_TAG 0x01u /* flags bit 0: reserved in v1, must be 0 */
+
+/* TELEMETRY.state and TELEMETRY.flags values. */
+enum {
+    ST3M_STATE_DISARMED = 0,
+    ST3M_STATE_ARMED = 1,
+    ST3M_STATE_FAILSAFE_HOLD = 2,
+    ST3M_STATE_FAILSAFE_DESCEND = 3
+};
+#define ST3M_TLM_FLAG_CMD_REJECTED 0x01u
+#define ST3M_TLM_FLAG_IMU_FAULT 0x02u
+
+/* --------------------------------------------------------------- messages */
+
+enum { ST3M_MSG_COMMAND = 0x01, ST3M_MSG_ARM = 0x02, ST3M_MSG_TELEMETRY = 0x81, ST3M_MSG_STATUS = 0x82 };
+
+typedef struct {
+    float throttle[3]; /* rotors 1..3, fraction of full throttle, nominally 0..1 */
+    float tilt[2];     /* rotors 1..2, tilt mu from vertical, rad */
+} st3m_command_t;
+
+typedef struct {
+    uint8_t arm; /* 1 arm, 0 disarm (others decoded as sent) */
+} st3m_arm_t;
+
+typedef struct {
+    uint32_t time_us;      /* vehicle clock, us */
+    float accel[3];        /* specific force, body FRD, m/s^2 */
+    float gyro[3];         /* angular rate, body, rad/s */
+    float quat[4];         /* attitude w, x, y, z, body to NED */
+    uint16_t last_cmd_seq; /* seq of the last COMMAND applied */
+    uint8_t state;         /* ST3M_STATE_* */
+    uint8_t flags;         /* ST3M_TLM_FLAG_* */
+} st3m_telemetry_t;
+
+typedef struct {
+    uint32_t time_us, frames_ok, crc_errors, framing_errors, rejected_commands;
+    uint16_t loop_overruns, battery_mv; /* count; mV */
+} st3m_status_t;
+
+typedef struct {
+    uint8_t type; /* ST3M_MSG_* */
+    uint16_t seq; /* sender's sequence number, wraps */
+    union {
+        st3m_command_t command;
+        st3m_arm_t arm;
+        st3m_telemetry_t telemetry;
+        st3m_status_t status;
+    } u;
+} st3m_msg_t;
+
+/* ----------------------------------------------------------------- parser */
+
+typedef enum {
+    ST3M_PARSE_INCOMPLETE = 0, /* byte consumed, nothing to report */
+    ST3M_PARSE_MESSAGE = 1,    /* *out holds a message */
+    ST3M_PARSE_ERR_CRC,        /* CRC mismatch */
+    ST3M_PARSE_ERR_LENGTH,     /* body shorter than 9 bytes or not the size of its type */
+    ST3M_PARSE_ERR_TYPE,       /* unknown message type */
+    ST3M_PARSE_ERR_VERSION,    /* version != 1 */
+    ST3M_PARSE_ERR_FLAGS,      /* a flag bit set */
+    ST3M_PARSE_ERR_COBS,       /* invalid COBS encoding */
+    ST3M_PARSE_ERR_OVERSIZE    /* run longer than ST3M_PROTO_MAX_ENCODED: discarded to the next 0x00 */
+} st3m_parse_result_t;
+
+/* One counter per result other than INCOMPLETE; all wrap modulo 2^32. */
+typedef struct {
+    uint32_t frames_ok, crc_errors, length_errors, type_errors, version_errors, flag_errors,
+        cobs_errors, oversize_errors;
+} st3m_parser_counters_t;
+
+typedef struct {
+    st3m_parser_counters_t counters;
+    uint8_t buf[ST3M_PROTO_MAX_ENCODED]; /* encoded bytes of the current run */
+    uint8_t len;                         /* bytes in buf */
+    uint8_t discarding;                  /* 1 while skipping an oversize run */
+} st3m_parser_t;
+
+/* Zero the counters and forget any partial frame. */
+void st3m_parser_init(st3m_parser_t *p);
+
+/*
+ * Feed one received byte. Returns ST3M_PARSE_MESSAGE with *out filled when the
+ * byte is the 0x00 that completes a good frame; an ST3M_PARSE_ERR_* when it
+ * completes a bad one (or, for OVERSIZE, is the first byte past the longest
+ * valid run); else ST3M_PARSE_INCOMPLETE. *out is written only for MESSAGE
+ * (out may be NULL to only count). Empty runs (0x00 0x00) are ignored.
+ * A good frame never depends on earlier bytes beyond its preceding 0x00.
+ */
+st3m_parse_result_t st3m_parser_feed(st3m_parser_t *p, uint8_t byte, st3m_msg_t *out);
+
+/*
+ * STATUS.framing_errors: frames dropped for any reason other than CRC, i.e.
+ * length + type + version + flag + cobs + oversize errors (mod 2^32).
+ */
+uint32_t st3m_parser_framing_errors(const st3m_parser_t *p);
+
+/* ---------------------------------------------------------------- encoder */
+
+/*
+ * Write msg as one frame (COBS body + 0x00) into buf. Returns its length
+ * (st3m_frame_size(msg->type)), or 0 if buf is NULL, buf_size is too small or
+ * msg->type is unknown; buf is left untouched then.
+ */
+size_t st3m_encode(const st3m_msg_t *msg, uint8_t *buf, size_t buf_size);
+
+/* Payload bytes of a message type, 0 if unknown. */
+size_t st3m_payload_size(uint8_t type);
+
+/* Frame bytes on the wire (delimiter included) of a message type, 0 if unknown. */
+size_t st3m_frame_size(uint8_t type);
+
+/* ------------------------------------------------- whole buffers (host use) */
+
+/* One non-INCOMPLETE result of st3m_parse_buffer. */
+typedef struct {
+    size_t offset; /* index in data of the byte that produced the result */
+    uint8_t result; /* st3m_parse_result_t */
+    st3m_msg_t msg; /* valid when result == ST3M_PARSE_MESSAGE */
+} st3m_parse_event_t;
+
+/*
+ * Feed len bytes to the parser in order. Each non-INCOMPLETE result is an
+ * event. If events is not NULL, stores events and stops right after the byte
+ * that produced the max_events-th one; if events is NULL, feeds every byte
+ * and only counts. Returns the number of events; *consumed (if not NULL) is
+ * the number of bytes fed. For tests, benchmarks and the host tools: the
+ * firmware feeds bytes one at a time.
+ */
+size_t st3m_parse_buffer(st3m_parser_t *p, const uint8_t *data, size_t len,
+                         st3m_parse_event_t *events, size_t max_events, size_t *consumed);
+
+/* sizeof of the public structs, so ctypes mirrors can check their layout. */
+size_t st3m_sizeof_msg(void);
+size_t st3m_sizeof_parser(void);
+size_t st3m_sizeof_parse_event(void);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* ST3M_PROTOCOL_H */

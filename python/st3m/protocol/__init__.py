@@ -1,0 +1,76 @@
+"""st3m wire protocol v1: messages, framing and the streaming decoder.
+
+The contract is ``protocol/SPEC.md``; ``protocol/vectors.json`` holds the
+frames that this codec and the C codec in the firmware core must agree on.
+
+>>> from st3m.protocol import Command, Decoder, encode
+>>> frame = encode(Command((0.5, 0.5, 0.5), (0.0, 0.0)), seq=7)
+>>> len(frame)
+31
+>>> [d.seq for d in Decoder().feed(frame)]
+[7]
+"""
+
+from __future__ import annotations
+
+from st3m.protocol.codec import (
+    CRC_LEN,
+    HEADER_LEN,
+    MAX_BODY_LEN,
+    MAX_ENCODED_LEN,
+    MAX_FRAME_LEN,
+    PAYLOAD_LEN,
+    PROTOCOL_VERSION,
+    DecodeCounters,
+    Decoded,
+    Decoder,
+    ErrorKind,
+    decode_frame,
+    encode,
+    encode_body,
+    f32_bits,
+    f32_from_bits,
+    frame_body,
+    frame_len,
+)
+from st3m.protocol.messages import (
+    TELEMETRY_FLAG_CMD_REJECTED,
+    TELEMETRY_FLAG_IMU_FAULT,
+    Arm,
+    Command,
+    Message,
+    MessageType,
+    Status,
+    Telemetry,
+    VehicleState,
+)
+
+__all__ = [
+    "PROTOCOL_VERSION",
+    "HEADER_LEN",
+    "CRC_LEN",
+    "PAYLOAD_LEN",
+    "MAX_BODY_LEN",
+    "MAX_ENCODED_LEN",
+    "MAX_FRAME_LEN",
+    "MessageType",
+    "Message",
+    "Command",
+    "Arm",
+    "Telemetry",
+    "Status",
+    "VehicleState",
+    "TELEMETRY_FLAG_CMD_REJECTED",
+    "TELEMETRY_FLAG_IMU_FAULT",
+    "encode",
+    "encode_body",
+    "frame_body",
+    "frame_len",
+    "decode_frame",
+    "Decoded",
+    "Decoder",
+    "DecodeCounters",
+    "ErrorKind",
+    "f32_bits",
+    "f32_from_bits",
+]

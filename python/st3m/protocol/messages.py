@@ -1,0 +1,141 @@
+"""The four st3m v1 messages, one frozen dataclass each (``protocol/SPEC.md``).
+
+Fields mirror the C structs in ``firmware/lib/st3m_core/src/st3m_protocol.h``.
+Floats are IEEE-754 binary32 on the wire; here they are Python floats holding
+the exact binary32 value that was sent (NaN payloads included: compare NaN
+fields by bit pattern, e.g. with :func:`st3m.protocol.codec.f32_bits`, since
+``nan != nan`` makes dataclass equality false for them).
+
+The codec only frames messages. It does not judge values: a throttle of 7.0,
+a NaN tilt or ``Arm(arm=9)`` are encoded and decoded faithfully, and the
+firmware's command validation decides what to do with them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import ClassVar
+
+__all__ = [
+    "MessageType",
+    "Command",
+    "Arm",
+    "Telemetry",
+    "Status",
+    "Message",
+    "VehicleState",
+    "TELEMETRY_FLAG_CMD_REJECTED",
+    "TELEMETRY_FLAG_IMU_FAULT",
+]
+
+
+class MessageType(IntEnum):
+    """Message type byte (offset 1 of the frame body)."""
+
+    COMMAND = 0x01
+    ARM = 0x02
+    TELEMETRY = 0x81
+    STATUS = 0x82
+
+
+class VehicleState(IntEnum):
+    """Values of :attr:`Telemetry.state`."""
+
+    DISARMED = 0
+    ARMED = 1
+    FAILSAFE_HOLD = 2
+    FAILSAFE_DESCEND = 3
+
+
+TELEMETRY_FLAG_CMD_REJECTED = 0x01
+""":attr:`Telemetry.flags` bit 0: the last COMMAND received was rejected."""
+TELEMETRY_FLAG_IMU_FAULT = 0x02
+""":attr:`Telemetry.flags` bit 1: the IMU reports a fault."""
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    """COMMAND (0x01), ground -> vehicle at 100 Hz; 20-byte payload.
+
+    Attributes:
+        throttle: throttle of rotors 1, 2, 3 as a fraction of full throttle
+            (nominally 0..1; dimensionless), 3 x f32.
+        tilt: tilt angle mu of rotors 1 and 2 from vertical (rad), 2 x f32.
+    """
+
+    TYPE: ClassVar[MessageType] = MessageType.COMMAND
+    throttle: tuple[float, float, float]
+    tilt: tuple[float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class Arm:
+    """ARM (0x02), ground -> vehicle on demand; 1-byte payload.
+
+    Attributes:
+        arm: u8, 1 = arm, 0 = disarm (other values are decoded as sent and
+            rejected by the firmware).
+    """
+
+    TYPE: ClassVar[MessageType] = MessageType.ARM
+    arm: int
+
+
+@dataclass(frozen=True, slots=True)
+class Telemetry:
+    """TELEMETRY (0x81), vehicle -> ground at 100 Hz; 48-byte payload.
+
+    Attributes:
+        time_us: vehicle clock (us), u32, wraps after about 71.6 minutes.
+        accel: specific force in body FRD axes (m/s^2), 3 x f32.
+        gyro: angular rate in body axes (rad/s), 3 x f32.
+        quat: attitude quaternion w, x, y, z, body to NED, on-board estimate
+            (dimensionless), 4 x f32.
+        last_cmd_seq: sequence number of the last COMMAND applied, u16.
+        state: u8, a :class:`VehicleState` value (0 disarmed, 1 armed,
+            2 failsafe-hold, 3 failsafe-descend).
+        flags: u8, bit 0 last command rejected, bit 1 IMU fault.
+    """
+
+    TYPE: ClassVar[MessageType] = MessageType.TELEMETRY
+    time_us: int
+    accel: tuple[float, float, float]
+    gyro: tuple[float, float, float]
+    quat: tuple[float, float, float, float]
+    last_cmd_seq: int
+    state: int
+    flags: int
+
+
+@dataclass(frozen=True, slots=True)
+class Status:
+    """STATUS (0x82), vehicle -> ground at 1 Hz; 24-byte payload.
+
+    All counters are u32 (u16 where noted) and wrap.
+
+    Attributes:
+        time_us: vehicle clock (us), u32.
+        frames_ok: frames the vehicle's parser accepted (count).
+        crc_errors: frames dropped for a CRC mismatch (count).
+        framing_errors: frames dropped for any other reason: COBS, oversize,
+            length, type, version, flags (count; ``st3m_parser_framing_errors``).
+        rejected_commands: well-formed COMMAND/ARM frames the firmware
+            rejected (count).
+        loop_overruns: control loop iterations that missed their deadline
+            (count), u16.
+        battery_mv: battery voltage (mV), u16.
+    """
+
+    TYPE: ClassVar[MessageType] = MessageType.STATUS
+    time_us: int
+    frames_ok: int
+    crc_errors: int
+    framing_errors: int
+    rejected_commands: int
+    loop_overruns: int
+    battery_mv: int
+
+
+Message = Command | Arm | Telemetry | Status
+"""Any st3m v1 message."""
