@@ -17,17 +17,14 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+#include "st3m_protocol.h" /* ST3M_STATE_*: the TELEMETRY state field */
+
 #ifdef __cplusplus
 extern "C" {
 #endif
 
-/* Values are the protocol's TELEMETRY state field. */
-typedef enum {
-    ST3M_STATE_DISARMED = 0,
-    ST3M_STATE_ARMED = 1,
-    ST3M_STATE_FAILSAFE_HOLD = 2,
-    ST3M_STATE_FAILSAFE_DESCEND = 3
-} st3m_state_t;
+/* One of the protocol's ST3M_STATE_* values (TELEMETRY state field). */
+typedef uint8_t st3m_state_t;
 
 typedef struct {
     uint32_t link_timeout_us;      /* no valid COMMAND this long -> FAILSAFE_HOLD (100 ms) */

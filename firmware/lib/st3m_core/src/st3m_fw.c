@@ -1,0 +1,518 @@
+#include "st3m_fw.h"
+
+#include <math.h>
+#include <string.h>
+
+#include "st3m_vehicle_config.h"
+
+#if defined(ST3M_WITH_POLICY)
+#ifndef ST3M_POLICY_HEADER
+#define ST3M_POLICY_HEADER "policy.h"
+#endif
+#include ST3M_POLICY_HEADER
+static void st3m_fw_policy_adapter_(const float *obs, float *act);
+static void st3m_fw_policy_adapter_(const float *obs, float *act) { (void)st3m_policy_forward(obs, act); }
+#endif
+
+
+static bool st3m_fw_finite_(float x);
+static bool st3m_fw_imu_ok_(const st3m_fw_t *fw, uint32_t now_us);
+static bool st3m_fw_due_(uint32_t now_us, uint32_t *last_us, uint32_t period_us);
+static void st3m_fw_queue_(st3m_fw_t *fw, const st3m_msg_t *msg);
+static void st3m_fw_handle_(st3m_fw_t *fw, const st3m_msg_t *msg, uint32_t now_us);
+static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, float throttle[3], float tilt[2]);
+static void st3m_fw_send_telemetry_(st3m_fw_t *fw, uint32_t now_us);
+static void st3m_fw_send_status_(st3m_fw_t *fw, uint32_t now_us);
+
+static bool st3m_fw_finite_(float x) { return isfinite(x) != 0; }
+
+size_t st3m_fw_sizeof(int which)
+{
+    switch (which) {
+    case ST3M_FW_SIZEOF_DEVICE:
+        return sizeof(st3m_fw_t);
+    case ST3M_FW_SIZEOF_CONFIG:
+        return sizeof(st3m_fw_config_t);
+    case ST3M_FW_SIZEOF_OUTPUTS:
+        return sizeof(st3m_fw_outputs_t);
+    case ST3M_FW_SIZEOF_COUNTERS:
+        return sizeof(st3m_fw_counters_t);
+    default:
+        return 0;
+    }
+}
+
+void st3m_fw_default_config(st3m_fw_config_t *c)
+{
+    memset(c, 0, sizeof *c);
+    c->esc_min_us = ST3M_VC_ESC_MIN_US;
+    c->esc_max_us = ST3M_VC_ESC_MAX_US;
+    c->esc_protocol = (uint32_t)ST3M_ESC_PWM400;
+    c->servo_center_us[0] = ST3M_VC_SERVO_CENTER_US_1;
+    c->servo_center_us[1] = ST3M_VC_SERVO_CENTER_US_2;
+    c->servo_us_per_rad[0] = ST3M_VC_SERVO_US_PER_RAD_1;
+    c->servo_us_per_rad[1] = ST3M_VC_SERVO_US_PER_RAD_2;
+    c->servo_min_us[0] = c->servo_min_us[1] = ST3M_VC_SERVO_MIN_US;
+    c->servo_max_us[0] = c->servo_max_us[1] = ST3M_VC_SERVO_MAX_US;
+    c->tilt_min_rad = ST3M_VC_TILT_MIN_RAD;
+    c->tilt_max_rad = ST3M_VC_TILT_MAX_RAD;
+    c->hover_tilt_rad = ST3M_VC_HOVER_TILT_RAD;
+    c->hover_throttle = ST3M_VC_HOVER_THROTTLE;
+    c->descent_throttle = ST3M_VC_DESCENT_THROTTLE;
+    c->arm_max_throttle = ST3M_FW_DEFAULT_ARM_MAX_THROTTLE;
+    c->arm_requires_imu = 1u;
+    c->link_timeout_us = ST3M_FW_DEFAULT_LINK_TIMEOUT_US;
+    c->hold_us = ST3M_FW_DEFAULT_HOLD_US;
+    c->descend_max_us = ST3M_VC_DESCEND_MAX_US;
+    c->recovery_us = ST3M_FW_DEFAULT_RECOVERY_US;
+    c->recovery_max_gap_us = ST3M_FW_DEFAULT_RECOVERY_MAX_GAP_US;
+    c->imu_timeout_us = ST3M_FW_DEFAULT_IMU_TIMEOUT_US;
+    c->telemetry_period_us = ST3M_FW_DEFAULT_TELEMETRY_PERIOD_US;
+    c->status_period_us = ST3M_FW_DEFAULT_STATUS_PERIOD_US;
+    c->td_impact_m_s2 = ST3M_FW_DEFAULT_TD_IMPACT_M_S2;
+    c->td_accel_tol_m_s2 = ST3M_FW_DEFAULT_TD_ACCEL_TOL_M_S2;
+    c->td_gyro_max_rad_s = ST3M_FW_DEFAULT_TD_GYRO_MAX_RAD_S;
+    c->td_still_us = ST3M_FW_DEFAULT_TD_STILL_US;
+    c->td_lpf_tau_s = ST3M_FW_DEFAULT_TD_LPF_TAU_S;
+    c->level_kp_roll = ST3M_VC_LEVEL_KP_ROLL;
+    c->level_kd_roll = ST3M_VC_LEVEL_KD_ROLL;
+    c->level_kp_pitch = ST3M_VC_LEVEL_KP_PITCH;
+    c->level_kd_pitch = ST3M_VC_LEVEL_KD_PITCH;
+    c->level_max_correction = ST3M_VC_LEVEL_MAX_CORRECTION;
+    c->ahrs_kp = ST3M_FW_DEFAULT_AHRS_KP;
+    c->ahrs_ki = ST3M_FW_DEFAULT_AHRS_KI;
+    c->policy_fallback = 0u;
+}
+
+int st3m_fw_config_check(const st3m_fw_config_t *c)
+{
+    int k;
+    if (!(st3m_fw_finite_(c->esc_min_us) && c->esc_min_us >= 500.0f && c->esc_min_us < c->esc_max_us)) return 1;
+    if (!(st3m_fw_finite_(c->esc_max_us) && c->esc_max_us <= 2500.0f)) return 2;
+    if (c->esc_protocol > (uint32_t)ST3M_ESC_ONESHOT125) return 3;
+    for (k = 0; k < 2; ++k) {
+        if (!(st3m_fw_finite_(c->servo_min_us[k]) && c->servo_min_us[k] >= 500.0f &&
+              c->servo_min_us[k] < c->servo_max_us[k])) return 6;
+        if (!(st3m_fw_finite_(c->servo_max_us[k]) && c->servo_max_us[k] <= 2500.0f)) return 7;
+        if (!(st3m_fw_finite_(c->servo_center_us[k]) && c->servo_center_us[k] >= c->servo_min_us[k] &&
+              c->servo_center_us[k] <= c->servo_max_us[k])) return 4;
+        if (!(st3m_fw_finite_(c->servo_us_per_rad[k]) && c->servo_us_per_rad[k] != 0.0f)) return 5;
+    }
+    if (!(st3m_fw_finite_(c->tilt_min_rad) && c->tilt_min_rad < c->tilt_max_rad && c->tilt_min_rad >= -3.5f)) return 8;
+    if (!(st3m_fw_finite_(c->tilt_max_rad) && c->tilt_max_rad <= 3.5f)) return 9;
+    if (!(st3m_fw_finite_(c->hover_tilt_rad) && c->hover_tilt_rad >= c->tilt_min_rad &&
+          c->hover_tilt_rad <= c->tilt_max_rad)) return 10;
+    if (!(st3m_fw_finite_(c->hover_throttle) && c->hover_throttle > 0.0f && c->hover_throttle < 1.0f)) return 11;
+    if (!(st3m_fw_finite_(c->descent_throttle) && c->descent_throttle >= 0.0f && c->descent_throttle < 1.0f)) return 12;
+    if (!(st3m_fw_finite_(c->arm_max_throttle) && c->arm_max_throttle >= 0.0f && c->arm_max_throttle < 1.0f)) return 13;
+    if (c->arm_requires_imu > 1u) return 14;
+    if (c->link_timeout_us == 0u) return 15;
+    if (c->hold_us == 0u) return 16;
+    if (c->descend_max_us == 0u) return 17;
+    if (c->recovery_us == 0u) return 18;
+    if (c->recovery_max_gap_us == 0u || c->recovery_max_gap_us > c->link_timeout_us) return 19;
+    if (c->imu_timeout_us == 0u) return 20;
+    if (c->telemetry_period_us == 0u) return 21;
+    if (c->status_period_us == 0u) return 22;
+    if (!(st3m_fw_finite_(c->td_impact_m_s2) && c->td_impact_m_s2 >= 0.0f)) return 23;
+    if (!(st3m_fw_finite_(c->td_accel_tol_m_s2) && c->td_accel_tol_m_s2 > 0.0f)) return 24;
+    if (!(st3m_fw_finite_(c->td_gyro_max_rad_s) && c->td_gyro_max_rad_s > 0.0f)) return 25;
+    /* 26 td_still_us: any value */
+    if (!(st3m_fw_finite_(c->td_lpf_tau_s) && c->td_lpf_tau_s >= 0.0f && c->td_lpf_tau_s <= 10.0f)) return 27;
+    if (!(st3m_fw_finite_(c->level_kp_roll) && c->level_kp_roll >= 0.0f)) return 28;
+    if (!(st3m_fw_finite_(c->level_kd_roll) && c->level_kd_roll >= 0.0f)) return 29;
+    if (!(st3m_fw_finite_(c->level_kp_pitch) && c->level_kp_pitch >= 0.0f)) return 30;
+    if (!(st3m_fw_finite_(c->level_kd_pitch) && c->level_kd_pitch >= 0.0f)) return 31;
+    if (!(st3m_fw_finite_(c->level_max_correction) && c->level_max_correction >= 0.0f &&
+          c->level_max_correction <= 0.5f)) return 32;
+    if (!(st3m_fw_finite_(c->ahrs_kp) && c->ahrs_kp >= 0.0f)) return 33;
+    if (!(st3m_fw_finite_(c->ahrs_ki) && c->ahrs_ki >= 0.0f)) return 34;
+    if (c->policy_fallback > 1u) return 35;
+    return 0;
+}
+
+bool st3m_fw_init(st3m_fw_t *fw, const st3m_fw_config_t *cfg, uint32_t now_us)
+{
+    st3m_failsafe_config_t fsc;
+    st3m_touchdown_config_t tdc;
+    bool ok = true;
+    int k;
+
+    memset(fw, 0, sizeof *fw);
+    if (cfg != NULL && st3m_fw_config_check(cfg) == 0) {
+        fw->cfg = *cfg;
+    } else {
+        st3m_fw_default_config(&fw->cfg);
+        ok = (cfg == NULL);
+    }
+    st3m_parser_init(&fw->parser);
+
+    fsc.link_timeout_us = fw->cfg.link_timeout_us;
+    fsc.hold_us = fw->cfg.hold_us;
+    fsc.descend_max_us = fw->cfg.descend_max_us;
+    fsc.recovery_us = fw->cfg.recovery_us;
+    fsc.recovery_max_gap_us = fw->cfg.recovery_max_gap_us;
+    st3m_failsafe_init(&fw->fs, &fsc, now_us);
+
+    tdc.impact_m_s2 = fw->cfg.td_impact_m_s2;
+    tdc.accel_tol_m_s2 = fw->cfg.td_accel_tol_m_s2;
+    tdc.gyro_max_rad_s = fw->cfg.td_gyro_max_rad_s;
+    tdc.still_us = fw->cfg.td_still_us;
+    tdc.lpf_tau_s = fw->cfg.td_lpf_tau_s;
+    st3m_touchdown_init(&fw->td, &tdc);
+
+    st3m_ahrs_init(&fw->ahrs, fw->cfg.ahrs_kp, fw->cfg.ahrs_ki);
+
+    fw->esc.min_us = fw->cfg.esc_min_us;
+    fw->esc.max_us = fw->cfg.esc_max_us;
+    fw->esc.protocol = (uint8_t)fw->cfg.esc_protocol;
+    for (k = 0; k < 2; ++k) {
+        fw->servo[k].center_us = fw->cfg.servo_center_us[k];
+        fw->servo[k].us_per_rad = fw->cfg.servo_us_per_rad[k];
+        fw->servo[k].min_us = fw->cfg.servo_min_us[k];
+        fw->servo[k].max_us = fw->cfg.servo_max_us[k];
+        fw->servo[k].tilt_min = fw->cfg.tilt_min_rad;
+        fw->servo[k].tilt_max = fw->cfg.tilt_max_rad;
+        fw->cmd.tilt[k] = fw->cfg.hover_tilt_rad;
+    }
+    fw->gains.kp_roll = fw->cfg.level_kp_roll;
+    fw->gains.kd_roll = fw->cfg.level_kd_roll;
+    fw->gains.kp_pitch = fw->cfg.level_kp_pitch;
+    fw->gains.kd_pitch = fw->cfg.level_kd_pitch;
+    fw->gains.max_correction = fw->cfg.level_max_correction;
+
+    fw->flags = ST3M_TLM_FLAG_IMU_FAULT;
+    fw->prev_state = ST3M_STATE_DISARMED;
+    fw->last_telem_us = now_us - fw->cfg.telemetry_period_us;
+    fw->last_status_us = now_us - fw->cfg.status_period_us;
+#if defined(ST3M_WITH_POLICY)
+    fw->policy_fn = st3m_fw_policy_adapter_;
+#endif
+    return ok;
+}
+
+bool st3m_fw_command_valid(const st3m_fw_config_t *cfg, const st3m_command_t *c)
+{
+    int k;
+    for (k = 0; k < 3; ++k) {
+        float t = c->throttle[k];
+        if (!st3m_fw_finite_(t) || t < 0.0f || t > 1.0f) {
+            return false;
+        }
+    }
+    for (k = 0; k < 2; ++k) {
+        float mu = c->tilt[k];
+        if (!st3m_fw_finite_(mu) || mu < cfg->tilt_min_rad || mu > cfg->tilt_max_rad) {
+            return false;
+        }
+    }
+    return true;
+}
+
+static bool st3m_fw_imu_ok_(const st3m_fw_t *fw, uint32_t now_us)
+{
+    return fw->have_imu && fw->ahrs.initialised &&
+           (uint32_t)(now_us - fw->imu_us) <= fw->cfg.imu_timeout_us;
+}
+
+static void st3m_fw_handle_(st3m_fw_t *fw, const st3m_msg_t *msg, uint32_t now_us)
+{
+    int k;
+    if (msg->type == ST3M_MSG_COMMAND) {
+        if (st3m_fw_command_valid(&fw->cfg, &msg->u.command)) {
+            fw->cmd = msg->u.command;
+            fw->last_cmd_seq = msg->seq;
+            fw->flags = (uint8_t)(fw->flags & ~ST3M_TLM_FLAG_CMD_REJECTED);
+            fw->counters.commands_ok++;
+            st3m_failsafe_on_valid_command(&fw->fs, now_us);
+        } else {
+            fw->flags = (uint8_t)(fw->flags | ST3M_TLM_FLAG_CMD_REJECTED);
+            fw->counters.rejected_commands++;
+            st3m_failsafe_on_rejected_command(&fw->fs);
+        }
+    } else if (msg->type == ST3M_MSG_ARM) {
+        bool may_arm = true;
+        if (msg->u.arm.arm > 1u) {
+            fw->flags = (uint8_t)(fw->flags | ST3M_TLM_FLAG_CMD_REJECTED);
+            fw->counters.rejected_commands++;
+            return;
+        }
+        for (k = 0; k < 3; ++k) {
+            if (!(fw->cmd.throttle[k] <= fw->cfg.arm_max_throttle)) {
+                may_arm = false;
+            }
+        }
+        if (fw->cfg.arm_requires_imu && !st3m_fw_imu_ok_(fw, now_us)) {
+            may_arm = false;
+        }
+        if (!st3m_failsafe_on_arm(&fw->fs, msg->u.arm.arm != 0u, may_arm, now_us)) {
+            fw->counters.arms_refused++;
+        }
+    }
+    /* TELEMETRY / STATUS travel the other way: a vehicle ignores them. */
+}
+
+void st3m_fw_rx_byte(st3m_fw_t *fw, uint8_t byte, uint32_t now_us)
+{
+    st3m_msg_t msg;
+    if (st3m_parser_feed(&fw->parser, byte, &msg) == ST3M_PARSE_MESSAGE) {
+        st3m_fw_handle_(fw, &msg, now_us);
+    }
+}
+
+void st3m_fw_rx(st3m_fw_t *fw, const uint8_t *data, size_t len, uint32_t now_us)
+{
+    size_t i;
+    for (i = 0; i < len; ++i) {
+        st3m_fw_rx_byte(fw, data[i], now_us);
+    }
+}
+
+void st3m_fw_imu_sample(st3m_fw_t *fw, const float accel[3], const float gyro[3], uint32_t now_us)
+{
+    float dt;
+    int k;
+    for (k = 0; k < 3; ++k) {
+        if (!st3m_fw_finite_(accel[k]) || !st3m_fw_finite_(gyro[k])) {
+            fw->counters.imu_rejected++;
+            return;
+        }
+    }
+    dt = fw->have_imu ? (float)(uint32_t)(now_us - fw->imu_us) * 1e-6f : 0.0f;
+    (void)st3m_ahrs_update(&fw->ahrs, accel, gyro, dt);
+    st3m_touchdown_feed(&fw->td, accel, gyro, now_us);
+    for (k = 0; k < 3; ++k) {
+        fw->accel[k] = accel[k];
+        fw->gyro[k] = gyro[k];
+    }
+    fw->imu_us = now_us;
+    fw->have_imu = true;
+}
+
+void st3m_fw_set_health(st3m_fw_t *fw, uint32_t loop_overruns, uint16_t battery_mv)
+{
+    fw->counters.loop_overruns = loop_overruns;
+    fw->battery_mv = battery_mv;
+}
+
+static bool st3m_fw_due_(uint32_t now_us, uint32_t *last_us, uint32_t period_us)
+{
+    uint32_t elapsed = (uint32_t)(now_us - *last_us);
+    if (elapsed < period_us) {
+        return false;
+    }
+    /* keep the phase while on time; resynchronise after a stall or clock step */
+    *last_us = (elapsed < 2u * period_us) ? *last_us + period_us : now_us;
+    return true;
+}
+
+static void st3m_fw_queue_(st3m_fw_t *fw, const st3m_msg_t *msg)
+{
+    uint8_t frame[ST3M_PROTO_MAX_FRAME];
+    size_t n = st3m_encode(msg, frame, sizeof frame);
+    size_t i;
+    if (n == 0u || n > ST3M_FW_TX_BUFFER - fw->tx_len) {
+        fw->counters.tx_dropped++;
+        return;
+    }
+    for (i = 0; i < n; ++i) {
+        fw->tx[(fw->tx_head + fw->tx_len + i) % ST3M_FW_TX_BUFFER] = frame[i];
+    }
+    fw->tx_len += n;
+}
+
+static void st3m_fw_send_telemetry_(st3m_fw_t *fw, uint32_t now_us)
+{
+    st3m_msg_t m;
+    int k;
+    memset(&m, 0, sizeof m);
+    m.type = ST3M_MSG_TELEMETRY;
+    m.seq = fw->tx_seq++;
+    m.u.telemetry.time_us = now_us;
+    for (k = 0; k < 3; ++k) {
+        m.u.telemetry.accel[k] = fw->accel[k];
+        m.u.telemetry.gyro[k] = fw->gyro[k];
+    }
+    for (k = 0; k < 4; ++k) {
+        m.u.telemetry.quat[k] = fw->ahrs.q[k];
+    }
+    m.u.telemetry.last_cmd_seq = fw->last_cmd_seq;
+    m.u.telemetry.state = (uint8_t)fw->fs.state;
+    m.u.telemetry.flags = fw->flags;
+    st3m_fw_queue_(fw, &m);
+    fw->counters.telemetry_sent++;
+}
+
+static void st3m_fw_send_status_(st3m_fw_t *fw, uint32_t now_us)
+{
+    st3m_msg_t m;
+    memset(&m, 0, sizeof m);
+    m.type = ST3M_MSG_STATUS;
+    m.seq = fw->tx_seq++;
+    m.u.status.time_us = now_us;
+    m.u.status.frames_ok = fw->parser.counters.frames_ok;
+    m.u.status.crc_errors = fw->parser.counters.crc_errors;
+    m.u.status.framing_errors = st3m_parser_framing_errors(&fw->parser);
+    m.u.status.rejected_commands = fw->counters.rejected_commands;
+    m.u.status.loop_overruns =
+        (uint16_t)(fw->counters.loop_overruns > 0xFFFFu ? 0xFFFFu : fw->counters.loop_overruns);
+    m.u.status.battery_mv = fw->battery_mv;
+    st3m_fw_queue_(fw, &m);
+    fw->counters.status_sent++;
+}
+
+static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, float throttle[3], float tilt[2])
+{
+    st3m_fw_obs_input_t in;
+    float obs[ST3M_FW_MAX_OBS];
+    float act[5];
+    st3m_command_t c;
+    size_t n;
+    int k;
+
+    if (!fw->cfg.policy_fallback || fw->obs_fn == NULL || fw->policy_fn == NULL) {
+        return false;
+    }
+    in.now_us = now_us;
+    in.since_link_loss_us = (uint32_t)(now_us - fw->link_lost_us);
+    for (k = 0; k < 4; ++k) {
+        in.quat[k] = fw->ahrs.q[k];
+    }
+    for (k = 0; k < 3; ++k) {
+        in.gyro[k] = fw->gyro[k];
+        in.accel[k] = fw->accel[k];
+        in.last_command[k] = fw->cmd.throttle[k];
+    }
+    in.last_command[3] = fw->cmd.tilt[0];
+    in.last_command[4] = fw->cmd.tilt[1];
+    in.hover_throttle = fw->cfg.hover_throttle;
+    in.hover_tilt_rad = fw->cfg.hover_tilt_rad;
+    n = fw->obs_fn(&in, obs, ST3M_FW_MAX_OBS, fw->obs_ctx);
+#if defined(ST3M_POLICY_OBS_DIM)
+    if (n != (size_t)(ST3M_POLICY_OBS_DIM)) {
+        n = 0u;
+    }
+#endif
+    if (n == 0u || n > ST3M_FW_MAX_OBS) {
+        fw->counters.policy_rejected++;
+        return false;
+    }
+    for (k = 0; k < 5; ++k) {
+        act[k] = NAN;
+    }
+    fw->policy_fn(obs, act);
+    for (k = 0; k < 3; ++k) {
+        c.throttle[k] = act[k];
+    }
+    c.tilt[0] = act[3];
+    c.tilt[1] = act[4];
+    if (!st3m_fw_command_valid(&fw->cfg, &c)) {
+        fw->counters.policy_rejected++;
+        return false;
+    }
+    for (k = 0; k < 3; ++k) {
+        throttle[k] = c.throttle[k];
+    }
+    tilt[0] = c.tilt[0];
+    tilt[1] = c.tilt[1];
+    return true;
+}
+
+uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
+{
+    float throttle[3];
+    float tilt[2];
+    float roll, pitch, yaw;
+    bool imu_ok = st3m_fw_imu_ok_(fw, now_us);
+    st3m_state_t s;
+    int k;
+
+    fw->flags = (uint8_t)(imu_ok ? (fw->flags & ~ST3M_TLM_FLAG_IMU_FAULT) : (fw->flags | ST3M_TLM_FLAG_IMU_FAULT));
+    s = st3m_failsafe_update(&fw->fs, now_us, imu_ok && st3m_touchdown_detected(&fw->td, now_us));
+    if (s == ST3M_STATE_FAILSAFE_HOLD && fw->prev_state != ST3M_STATE_FAILSAFE_HOLD) {
+        fw->link_lost_us = now_us;
+        st3m_touchdown_rearm(&fw->td);
+    }
+    fw->prev_state = s;
+
+    tilt[0] = tilt[1] = fw->cfg.hover_tilt_rad;
+    st3m_ahrs_euler(&fw->ahrs, &roll, &pitch, &yaw);
+    switch (s) {
+    case ST3M_STATE_ARMED:
+        for (k = 0; k < 3; ++k) {
+            throttle[k] = fw->cmd.throttle[k];
+        }
+        tilt[0] = fw->cmd.tilt[0];
+        tilt[1] = fw->cmd.tilt[1];
+        break;
+    case ST3M_STATE_FAILSAFE_HOLD:
+        if (!st3m_fw_policy_(fw, now_us, throttle, tilt)) {
+            tilt[0] = tilt[1] = fw->cfg.hover_tilt_rad;
+            st3m_level_mix(&fw->gains, fw->cfg.hover_throttle, roll, pitch, fw->gyro, imu_ok, throttle);
+        }
+        break;
+    case ST3M_STATE_FAILSAFE_DESCEND:
+        st3m_level_mix(&fw->gains, fw->cfg.descent_throttle, roll, pitch, fw->gyro, imu_ok, throttle);
+        break;
+    case ST3M_STATE_DISARMED:
+    default:
+        throttle[0] = throttle[1] = throttle[2] = 0.0f;
+        break;
+    }
+
+    for (k = 0; k < 3; ++k) {
+        out->throttle[k] = st3m_clampf(throttle[k], 0.0f, 1.0f);
+        out->esc_us[k] = st3m_esc_pulse_us(&fw->esc, out->throttle[k]);
+    }
+    for (k = 0; k < 2; ++k) {
+        out->tilt[k] = st3m_clampf(tilt[k], fw->cfg.tilt_min_rad, fw->cfg.tilt_max_rad);
+        out->servo_us[k] = st3m_servo_pulse_us(&fw->servo[k], out->tilt[k], fw->cfg.hover_tilt_rad);
+    }
+    out->state = (uint8_t)s;
+    out->flags = fw->flags;
+    out->reserved = 0u;
+
+    if (st3m_fw_due_(now_us, &fw->last_telem_us, fw->cfg.telemetry_period_us)) {
+        st3m_fw_send_telemetry_(fw, now_us);
+    }
+    if (st3m_fw_due_(now_us, &fw->last_status_us, fw->cfg.status_period_us)) {
+        st3m_fw_send_status_(fw, now_us);
+    }
+    return (uint8_t)s;
+}
+
+size_t st3m_fw_tx(st3m_fw_t *fw, uint8_t *buf, size_t cap)
+{
+    size_t n = fw->tx_len < cap ? fw->tx_len : cap;
+    size_t i;
+    for (i = 0; i < n; ++i) {
+        buf[i] = fw->tx[fw->tx_head];
+        fw->tx_head = (fw->tx_head + 1u) % ST3M_FW_TX_BUFFER;
+    }
+    fw->tx_len -= n;
+    return n;
+}
+
+size_t st3m_fw_tx_pending(const st3m_fw_t *fw) { return fw->tx_len; }
+
+void st3m_fw_get_counters(const st3m_fw_t *fw, st3m_fw_counters_t *out)
+{
+    *out = fw->counters;
+    out->parser = fw->parser.counters;
+    out->framing_errors = st3m_parser_framing_errors(&fw->parser);
+}
+
+void st3m_fw_get_quat(const st3m_fw_t *fw, float q[4])
+{
+    int k;
+    for (k = 0; k < 4; ++k) {
+        q[k] = fw->ahrs.q[k];
+    }
+}
+
+void st3m_fw_set_policy(st3m_fw_t *fw, st3m_obs_fn obs, st3m_policy_fn policy, void *obs_ctx)
+{
+    fw->obs_fn = obs;
+    fw->policy_fn = policy;
+    fw->obs_ctx = obs_ctx;
+}

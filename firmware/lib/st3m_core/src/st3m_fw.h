@@ -1,0 +1,238 @@
+/* st3m_fw: the whole flight-controller device of the portable core.
+ *
+ * Bytes in (COMMAND / ARM frames of protocol v1), IMU samples in, actuator
+ * pulses out, TELEMETRY (100 Hz) and STATUS (1 Hz) frames out. Time is an
+ * argument everywhere (u32 microseconds of any free-running clock: the
+ * Teensy's micros(), or simulation time in the host build); there are no
+ * globals, no heap and no hidden clock, so one process may run many devices.
+ *
+ * Typical loop (the Teensy glue and the sim-device both do this):
+ *     while (byte available) st3m_fw_rx_byte(&fw, byte, now);
+ *     if (IMU sample ready)  st3m_fw_imu_sample(&fw, accel, gyro, now);
+ *     st3m_fw_update(&fw, now, &out);        -> write out.esc_us / servo_us
+ *     n = st3m_fw_tx(&fw, buf, sizeof buf);  -> send n bytes
+ *
+ * Compile-time options (define before building the core):
+ *     ST3M_WITH_POLICY     link the exported policy header: the default
+ *                          config's policy hook is st3m_policy_forward().
+ *     ST3M_POLICY_HEADER   that header's name (default "policy.h"); it must
+ *                          define ST3M_POLICY_OBS_DIM.
+ *     ST3M_FW_TX_BUFFER    bytes of the transmit queue (default 512).
+ */
+#ifndef ST3M_FW_H
+#define ST3M_FW_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "st3m_ahrs.h"
+#include "st3m_failsafe.h"
+#include "st3m_level.h"
+#include "st3m_outputs.h"
+#include "st3m_protocol.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#ifndef ST3M_FW_TX_BUFFER
+#define ST3M_FW_TX_BUFFER 512
+#endif
+#define ST3M_FW_MAX_OBS 128
+
+/* Defaults that are protocol/safety constants, not vehicle constants. */
+#define ST3M_FW_DEFAULT_LINK_TIMEOUT_US 100000u     /* 10 missed COMMANDs at 100 Hz */
+#define ST3M_FW_DEFAULT_HOLD_US 1000000u
+#define ST3M_FW_DEFAULT_RECOVERY_US 200000u
+#define ST3M_FW_DEFAULT_RECOVERY_MAX_GAP_US 50000u
+#define ST3M_FW_DEFAULT_IMU_TIMEOUT_US 20000u
+#define ST3M_FW_DEFAULT_TELEMETRY_PERIOD_US 10000u  /* 100 Hz */
+#define ST3M_FW_DEFAULT_STATUS_PERIOD_US 1000000u   /* 1 Hz */
+#define ST3M_FW_DEFAULT_ARM_MAX_THROTTLE 0.05f
+#define ST3M_FW_DEFAULT_AHRS_KP 1.0f
+#define ST3M_FW_DEFAULT_AHRS_KI 0.02f
+#define ST3M_FW_DEFAULT_TD_IMPACT_M_S2 4.0f
+#define ST3M_FW_DEFAULT_TD_ACCEL_TOL_M_S2 1.0f
+#define ST3M_FW_DEFAULT_TD_GYRO_MAX_RAD_S 0.5f
+#define ST3M_FW_DEFAULT_TD_STILL_US 250000u
+#define ST3M_FW_DEFAULT_TD_LPF_TAU_S 0.02f
+
+/* Configuration: plain data (the host binding mirrors it with ctypes). */
+typedef struct {
+    /* ESCs: throttle 0..1 -> pulse */
+    float esc_min_us;
+    float esc_max_us;
+    uint32_t esc_protocol;          /* st3m_esc_protocol_t */
+    /* tilt servos: index 0 = right (tilt_1), 1 = left (tilt_2) */
+    float servo_center_us[2];
+    float servo_us_per_rad[2];
+    float servo_min_us[2];
+    float servo_max_us[2];
+    float tilt_min_rad;             /* command range and servo travel */
+    float tilt_max_rad;
+    /* failsafe set points */
+    float hover_tilt_rad;
+    float hover_throttle;
+    float descent_throttle;
+    float arm_max_throttle;         /* ARM only if every commanded throttle <= this */
+    uint32_t arm_requires_imu;      /* 1: ARM refused while the IMU is faulty */
+    /* timing, us */
+    uint32_t link_timeout_us;
+    uint32_t hold_us;
+    uint32_t descend_max_us;
+    uint32_t recovery_us;
+    uint32_t recovery_max_gap_us;
+    uint32_t imu_timeout_us;
+    uint32_t telemetry_period_us;
+    uint32_t status_period_us;
+    /* touchdown detection */
+    float td_impact_m_s2;
+    float td_accel_tol_m_s2;
+    float td_gyro_max_rad_s;
+    uint32_t td_still_us;
+    float td_lpf_tau_s;
+    /* failsafe attitude loop and estimator */
+    float level_kp_roll;
+    float level_kd_roll;
+    float level_kp_pitch;
+    float level_kd_pitch;
+    float level_max_correction;
+    float ahrs_kp;
+    float ahrs_ki;
+    /* on-board policy as the link-loss fallback of FAILSAFE_HOLD (0 = off) */
+    uint32_t policy_fallback;
+} st3m_fw_config_t;
+
+/* What the policy's observation builder is given (the C mirror of the env's
+ * observation function plugs in here). */
+typedef struct {
+    uint32_t now_us;
+    uint32_t since_link_loss_us;
+    float quat[4];              /* body -> NED, w x y z */
+    float gyro[3];              /* rad/s, FRD */
+    float accel[3];             /* m/s^2 specific force, FRD */
+    float last_command[5];      /* throttle_1..3, tilt_1..2 last applied */
+    float hover_throttle;
+    float hover_tilt_rad;
+} st3m_fw_obs_input_t;
+
+/* Builds the observation into obs[0..cap); returns its length (0 = cannot). */
+typedef size_t (*st3m_obs_fn)(const st3m_fw_obs_input_t *in, float *obs, size_t cap, void *ctx);
+/* The exported network: obs -> 5 actuator commands (throttle 0..1 x3, tilt rad x2). */
+typedef void (*st3m_policy_fn)(const float *obs, float *act);
+
+typedef struct {
+    float esc_us[3];      /* pulse on each ESC pin, us (OneShot125: 125..250) */
+    float servo_us[2];    /* pulse on each servo pin, us */
+    float throttle[3];    /* what was applied, fraction */
+    float tilt[2];        /* what was applied, rad */
+    uint8_t state;        /* st3m_state_t */
+    uint8_t flags;        /* ST3M_TLM_FLAG_* */
+    uint16_t reserved;
+} st3m_fw_outputs_t;
+
+typedef struct {
+    st3m_parser_counters_t parser;
+    uint32_t framing_errors;     /* as reported in STATUS */
+    uint32_t rejected_commands;
+    uint32_t commands_ok;
+    uint32_t arms_refused;
+    uint32_t telemetry_sent;
+    uint32_t status_sent;
+    uint32_t tx_dropped;         /* frames that did not fit the transmit queue */
+    uint32_t imu_rejected;       /* non-finite IMU samples */
+    uint32_t policy_rejected;    /* policy outputs that failed validation */
+    uint32_t loop_overruns;
+} st3m_fw_counters_t;
+
+typedef struct {
+    st3m_fw_config_t cfg;
+    st3m_parser_t parser;
+    st3m_failsafe_t fs;
+    st3m_touchdown_t td;
+    st3m_ahrs_t ahrs;
+    st3m_esc_cal_t esc;
+    st3m_servo_cal_t servo[2];
+    st3m_level_gains_t gains;
+    st3m_command_t cmd;          /* last valid command */
+    uint16_t last_cmd_seq;
+    uint8_t flags;
+    bool have_imu;
+    uint32_t imu_us;
+    float accel[3];
+    float gyro[3];
+    uint32_t link_lost_us;
+    st3m_state_t prev_state;
+    uint16_t tx_seq;
+    uint32_t last_telem_us;
+    uint32_t last_status_us;
+    uint16_t battery_mv;
+    st3m_fw_counters_t counters;
+    st3m_obs_fn obs_fn;
+    st3m_policy_fn policy_fn;
+    void *obs_ctx;
+    uint8_t tx[ST3M_FW_TX_BUFFER];
+    size_t tx_head;              /* next byte to send */
+    size_t tx_len;               /* bytes queued */
+} st3m_fw_t;
+
+/* Which sizeof st3m_fw_sizeof() reports (for the host binding's layout check). */
+enum {
+    ST3M_FW_SIZEOF_DEVICE = 0,
+    ST3M_FW_SIZEOF_CONFIG = 1,
+    ST3M_FW_SIZEOF_OUTPUTS = 2,
+    ST3M_FW_SIZEOF_COUNTERS = 3
+};
+size_t st3m_fw_sizeof(int which);
+
+/* The defaults: vehicle constants from st3m_vehicle_config.h, the rest from
+ * the ST3M_FW_DEFAULT_* constants above. */
+void st3m_fw_default_config(st3m_fw_config_t *cfg);
+
+/* 0 if the config is usable, otherwise a positive number naming the first
+ * bad field (1-based order of st3m_fw_config_t; see the host binding). */
+int st3m_fw_config_check(const st3m_fw_config_t *cfg);
+
+/* Initialise (power-on / reset: DISARMED). Returns false and keeps the
+ * defaults if cfg fails st3m_fw_config_check (NULL cfg = defaults). */
+bool st3m_fw_init(st3m_fw_t *fw, const st3m_fw_config_t *cfg, uint32_t now_us);
+
+/* Link bytes from the ground station. */
+void st3m_fw_rx_byte(st3m_fw_t *fw, uint8_t byte, uint32_t now_us);
+void st3m_fw_rx(st3m_fw_t *fw, const uint8_t *data, size_t len, uint32_t now_us);
+
+/* One IMU sample, body FRD: specific force m/s^2, angular rate rad/s.
+ * Non-finite samples are dropped (counted; IMU fault after imu_timeout_us). */
+void st3m_fw_imu_sample(st3m_fw_t *fw, const float accel[3], const float gyro[3], uint32_t now_us);
+
+/* Glue-side health for STATUS (loop overruns counted by the main loop). */
+void st3m_fw_set_health(st3m_fw_t *fw, uint32_t loop_overruns, uint16_t battery_mv);
+
+/* Advance the state machine to now_us, compute the outputs, queue due
+ * TELEMETRY / STATUS frames. Call at the control rate (>= 500 Hz on the
+ * Teensy). Returns the state. */
+uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out);
+
+/* Move up to cap queued transmit bytes into buf; returns how many. */
+size_t st3m_fw_tx(st3m_fw_t *fw, uint8_t *buf, size_t cap);
+size_t st3m_fw_tx_pending(const st3m_fw_t *fw);
+
+void st3m_fw_get_counters(const st3m_fw_t *fw, st3m_fw_counters_t *out);
+/* Current attitude estimate (w, x, y, z). */
+void st3m_fw_get_quat(const st3m_fw_t *fw, float q[4]);
+
+/* Policy fallback hooks (NULL to clear). With ST3M_WITH_POLICY, init sets
+ * policy = st3m_policy_forward; the observation builder is always the
+ * caller's. Used only when cfg.policy_fallback is set and both are present. */
+void st3m_fw_set_policy(st3m_fw_t *fw, st3m_obs_fn obs, st3m_policy_fn policy, void *obs_ctx);
+
+/* Command validation used for COMMAND frames and policy outputs: every value
+ * finite, throttles in 0..1, tilts in [tilt_min_rad, tilt_max_rad]. */
+bool st3m_fw_command_valid(const st3m_fw_config_t *cfg, const st3m_command_t *c);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* ST3M_FW_H */
