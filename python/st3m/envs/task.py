@@ -1,0 +1,223 @@
+"""HRM (Algorithm 1) over N vehicles at once: the one implementation behind both envs.
+
+:class:`HoverTask` holds arrays of shape ``(N, ...)`` and steps all vehicles
+in one call of the batched dynamics. :class:`st3m.envs.vec.HoverVecEnv` (a
+stable-baselines3 ``VecEnv``) and :class:`st3m.envs.hover.HoverEnv` (a
+gymnasium ``Env``, N = 1) are thin adapters over it.
+
+Episode: the vehicle starts within ``start_pos_m`` (2 m) and ``start_tilt_rad``
+(20 deg) of a hover target 10 m up, with actuators at the hover trim. The
+target starts fixed; each time the vehicle completes a *cycle* - it stayed
+within 1 m of the target for ``hold_steps`` (1 s), or ``cycle_steps`` (8 s)
+passed - the target moves by ``Rand(-k, k)`` on each axis (a random walk;
+the paper writes ``Rand(0, k) 1_{3x1}``, which read literally would only move
+along the diagonal). Terminated on a crash (below 0.3 m, inverted, or
+further than ``max_distance_m`` from the target); truncated after
+``max_steps`` (the paper's T).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from st3m.envs.observation import OBS_DIM, build_observation
+from st3m.envs.randomization import Randomization, apply_physics_randomization
+from st3m.envs.reward import CRASH_PENALTY, REACH_RADIUS, hover_reward
+from st3m.sim import dynamics as D
+from st3m.sim.actions import ActionMap
+from st3m.sim.frames import quat_from_euler, quat_mul, quat_normalize, rotmat
+from st3m.sim.params import VehicleParams
+from st3m.sim.ptable import SimOptions, build_ptable
+from st3m.sim.trim import hover_trim
+
+__all__ = ["HoverTask", "TaskConfig"]
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    dt: float = 0.01  # s, control period (100 Hz)
+    n_sub: int = 4  # physics substeps per control step (400 Hz)
+    max_steps: int = 1000  # T, steps per episode (10 s)
+    k: float = 0.0  # m, target random-walk range (curriculum variable)
+    start_pos_m: float = 2.0
+    start_tilt_rad: float = np.radians(20.0)
+    start_speed_m_s: float = 1.0
+    start_rate_rad_s: float = 0.5
+    start_altitude_m: float = 10.0
+    min_target_alt_m: float = 3.0
+    max_target_alt_m: float = 40.0
+    hold_steps: int = 100  # 1 s within REACH_RADIUS completes a cycle
+    cycle_steps: int = 800  # or 8 s
+    crash_altitude_m: float = 0.3
+    max_distance_m: float = 25.0
+    heading_weight: float = 0.1  # see reward.py
+    randomize: bool = False
+
+
+class HoverTask:
+    """N vehicles doing HRM. All public arrays have a leading axis N."""
+
+    def __init__(
+        self,
+        vehicle: VehicleParams,
+        n: int,
+        config: TaskConfig | None = None,
+        options: SimOptions | None = None,
+        randomization: Randomization | None = None,
+        seed: int | None = None,
+    ) -> None:
+        self.vehicle = vehicle
+        self.n = int(n)
+        self.cfg = config or TaskConfig()
+        self.options = options or SimOptions()
+        self.rnd = randomization or Randomization()
+        self.randomize = self.cfg.randomize
+        self.k = float(self.cfg.k)
+        self.amap = ActionMap.from_vehicle(vehicle)
+        self.trim = hover_trim(vehicle, self.options)
+        self.trim_action = self.amap.to_action(self.trim.command)
+        self.rng = np.random.default_rng(seed)
+        n = self.n
+        self.base_ptable = build_ptable(vehicle, self.options, n)
+        self.ptable = self.base_ptable.copy()
+        self.state = D.hover_state(n)
+        self.sf = np.zeros((n, 3))
+        self.target = np.zeros((n, 3))
+        self.prev_action = np.zeros((n, 5))
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.hold = np.zeros(n, dtype=np.int64)
+        self.cycle = np.zeros(n, dtype=np.int64)
+        self.cycles_done = np.zeros(n, dtype=np.int64)
+        self.wind = np.zeros((n, 3))
+        self.wind_mean = np.zeros((n, 3))
+        self.latency = np.zeros(n, dtype=np.int64)
+        lmax = self.rnd.max_latency_steps + 1
+        self.cmd_buf = np.zeros((n, lmax, 5))
+        self.rate_bias = np.zeros((n, 3))
+        self.vel_bias = np.zeros((n, 3))
+        self.obs = np.zeros((n, OBS_DIM), dtype=np.float32)
+        self._all = np.arange(n)
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, idx: np.ndarray | None = None) -> np.ndarray:
+        """Reset vehicles ``idx`` (all when None); returns the observations of all."""
+        idx = self._all if idx is None else np.asarray(idx)
+        m = len(idx)
+        if m:
+            rng, cfg = self.rng, self.cfg
+            self.target[idx] = [0.0, 0.0, -cfg.start_altitude_m]
+            off = rng.normal(size=(m, 3))
+            off *= (cfg.start_pos_m * rng.uniform(0, 1, (m, 1)) ** (1 / 3)) / np.linalg.norm(
+                off, axis=1, keepdims=True
+            )
+            x = D.hover_state(m)
+            x[:, 0:3] = self.target[idx] + off
+            # random tilt axis and angle up to start_tilt, small yaw
+            tilt = cfg.start_tilt_rad * np.sqrt(rng.uniform(0, 1, m))
+            ax = rng.uniform(-np.pi, np.pi, m)
+            q_tilt = quat_from_euler(tilt * np.cos(ax), tilt * np.sin(ax), rng.uniform(-0.2, 0.2, m))
+            x[:, 6:10] = q_tilt
+            x[:, 3:6] = rng.uniform(-1, 1, (m, 3)) * cfg.start_speed_m_s / np.sqrt(3)
+            x[:, 10:13] = rng.uniform(-1, 1, (m, 3)) * cfg.start_rate_rad_s / np.sqrt(3)
+            x[:, 13:16] = np.array(self.trim.omega)
+            x[:, 16:18] = np.array(self.trim.mu)
+            self.state[idx] = x
+            self.prev_action[idx] = self.trim_action
+            self.cmd_buf[idx] = self.trim.command
+            self.steps[idx] = 0
+            self.hold[idx] = 0
+            self.cycle[idx] = 0
+            self.cycles_done[idx] = 0
+            self.sf[idx] = 0.0
+            if self.randomize:
+                r = self.rnd
+                apply_physics_randomization(self.ptable, self.base_ptable, idx, r, rng)
+                self.latency[idx] = rng.integers(0, r.max_latency_steps + 1, m)
+                ang = rng.uniform(-np.pi, np.pi, m)
+                spd = r.wind_max_m_s * np.sqrt(rng.uniform(0, 1, m))
+                self.wind_mean[idx] = np.stack([spd * np.cos(ang), spd * np.sin(ang), np.zeros(m)], 1)
+                self.wind[idx] = self.wind_mean[idx] + rng.normal(size=(m, 3)) * r.gust_sigma_m_s
+                self.rate_bias[idx] = rng.normal(size=(m, 3)) * r.rate_bias_rad_s
+                self.vel_bias[idx] = rng.normal(size=(m, 3)) * r.velocity_bias_m_s
+            else:
+                self.ptable[idx] = self.base_ptable[idx]
+                self.latency[idx] = 0
+                self.wind[idx] = 0.0
+                self.wind_mean[idx] = 0.0
+                self.rate_bias[idx] = 0.0
+                self.vel_bias[idx] = 0.0
+        self._observe()
+        return self.obs
+
+    # ------------------------------------------------------------------ step
+    def step(self, action: np.ndarray):
+        """Apply (N, 5) actions; returns obs, reward, terminated, truncated, info arrays.
+
+        Finished vehicles are *not* reset here (the adapters decide); their
+        final observation is in the returned ``obs``.
+        """
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(self.n, 5), -1.0, 1.0)
+        cmd = self.amap.to_command(a)
+        # command latency: a ring of past commands, read `latency` steps back
+        self.cmd_buf[:, 1:] = self.cmd_buf[:, :-1]
+        self.cmd_buf[:, 0] = cmd
+        applied = self.cmd_buf[self._all, self.latency]
+        if self.randomize:
+            r = self.rnd
+            a_g = np.exp(-self.cfg.dt / r.gust_tau_s)
+            noise = self.rng.normal(size=(self.n, 3)) * r.gust_sigma_m_s * np.sqrt(1 - a_g * a_g)
+            self.wind = self.wind_mean + a_g * (self.wind - self.wind_mean) + noise
+        D.step_inplace(self.state, applied, self.ptable, self.cfg.dt, self.cfg.n_sub, self.wind, self.sf)
+        self.prev_action = a
+        self.steps += 1
+
+        x = self.state
+        dp = self.target - x[:, 0:3]
+        dist = np.linalg.norm(dp, axis=1)
+        R = rotmat(x[:, 6:10])
+        up = R[:, 2, 2]
+        rew = hover_reward(up, x[:, 3:6], x[:, 10:13], dp)
+        heading_err = 1.0 - R[:, 0, 0] / np.maximum(np.hypot(R[:, 0, 0], R[:, 1, 0]), 1e-9)
+        rew -= self.cfg.heading_weight * (dist <= REACH_RADIUS) * heading_err
+
+        crashed = (-x[:, 2] < self.cfg.crash_altitude_m) | (up < 0.0) | (dist > self.cfg.max_distance_m)
+        crashed |= ~np.isfinite(x).all(axis=1)
+        rew = np.where(crashed, rew + CRASH_PENALTY, rew)
+        truncated = (self.steps >= self.cfg.max_steps) & ~crashed
+
+        # HRM cycle: hold within reach, or time out, then move the target
+        inside = dist <= REACH_RADIUS
+        self.hold = np.where(inside, self.hold + 1, 0)
+        self.cycle += 1
+        done_cycle = (self.hold >= self.cfg.hold_steps) | (self.cycle >= self.cfg.cycle_steps)
+        if self.k > 0 and done_cycle.any():
+            j = np.flatnonzero(done_cycle)
+            move = self.rng.uniform(-self.k, self.k, (len(j), 3))
+            t = self.target[j] + move
+            t[:, 2] = np.clip(t[:, 2], -self.cfg.max_target_alt_m, -self.cfg.min_target_alt_m)
+            self.target[j] = t
+        self.cycles_done += done_cycle
+        self.hold[done_cycle] = 0
+        self.cycle[done_cycle] = 0
+
+        self._observe()
+        info = {"distance": dist, "crashed": crashed, "cycles": self.cycles_done.copy()}
+        return self.obs, rew.astype(np.float32), crashed, truncated, info
+
+    # ------------------------------------------------------------------ observe
+    def _observe(self) -> None:
+        x = self.state
+        q = x[:, 6:10]
+        v = x[:, 3:6]
+        w = x[:, 10:13]
+        dp = self.target - x[:, 0:3]
+        if self.randomize:
+            r, rng, n = self.rnd, self.rng, self.n
+            dq = np.concatenate([np.ones((n, 1)), 0.5 * rng.normal(size=(n, 3)) * r.attitude_noise_rad], 1)
+            q = quat_mul(q, quat_normalize(dq))
+            v = v + self.vel_bias + rng.normal(size=(n, 3)) * r.velocity_noise_m_s
+            w = w + self.rate_bias + rng.normal(size=(n, 3)) * r.rate_noise_rad_s
+            dp = dp + rng.normal(size=(n, 3)) * r.position_noise_m
+        build_observation(rotmat(q), v, w, dp, self.prev_action, out=self.obs)
