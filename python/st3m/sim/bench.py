@@ -1,0 +1,64 @@
+"""Simulator speed figures (printed by ``st3m bench sim``; never asserted in tests)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from st3m.sim import dynamics as D
+from st3m.sim.params import VehicleParams, load_vehicle
+from st3m.sim.ptable import SimOptions, build_ptable
+
+__all__ = ["bench_sim"]
+
+
+def _rate(fn, n_items: int, min_time: float) -> float:
+    fn()  # warm-up (JIT compile)
+    reps, t = 0, 0.0
+    t0 = time.perf_counter()
+    while t < min_time:
+        fn()
+        reps += 1
+        t = time.perf_counter() - t0
+    return reps * n_items / t
+
+
+def bench_sim(vehicle: VehicleParams | None = None, n: int = 4096, min_time: float = 2.0) -> dict:
+    """Env-steps/s (100 Hz control, 4 RK4 substeps = 400 Hz physics) on one core."""
+    from st3m.envs.hover import HoverEnv
+    from st3m.envs.task import HoverTask
+
+    v = vehicle or load_vehicle()
+    out: dict = {"n": n, "control_hz": 100, "physics_hz": 400}
+    for name, opts in (("full", SimOptions()), ("paper", SimOptions.paper())):
+        P = build_ptable(v, opts, n)
+        X = D.hover_state(n, (0.0, 0.0, -10.0))
+        X[:, 13:16] = 1300.0
+        cmd = np.tile([0.5, 0.5, 0.5, 0.0, 0.0], (n, 1))
+        sf = np.empty((n, 3))
+        wind = np.zeros((n, 3))
+        out[f"physics_{name}_steps_per_s"] = _rate(
+            lambda P=P, X=X, cmd=cmd: D.step_inplace(X, cmd, P, 0.01, 4, wind, sf), n, min_time
+        )
+    task = HoverTask(v, n, seed=0)
+    task.reset()
+    act = np.zeros((n, 5))
+
+    def vec_step():
+        task.step(act)
+        task.reset(np.flatnonzero(task.steps >= 1000))
+
+    out["batched_task_steps_per_s"] = _rate(vec_step, n, min_time)
+    env = HoverEnv(v)
+    env.reset(seed=0)
+    a = np.zeros(5, dtype=np.float32)
+
+    def single():
+        for _ in range(100):
+            _, _, te, tr, _ = env.step(a)
+            if te or tr:
+                env.reset()
+
+    out["single_env_steps_per_s"] = _rate(single, 100, min_time)
+    return out
