@@ -33,14 +33,17 @@ def bench_sim(vehicle: VehicleParams | None = None, n: int = 4096, min_time: flo
     out: dict = {"n": n, "control_hz": 100, "physics_hz": 400}
     for name, opts in (("full", SimOptions()), ("paper", SimOptions.paper())):
         P = build_ptable(v, opts, n)
-        X = D.hover_state(n, (0.0, 0.0, -10.0))
+        X = D.hover_state(n, (0.0, 0.0, -1000.0))
+        X[:, 3] = 5.0  # moving at 5 m/s, so the wing model is exercised
         X[:, 13:16] = 1300.0
         cmd = np.tile([0.5, 0.5, 0.5, 0.0, 0.0], (n, 1))
         sf = np.empty((n, 3))
         wind = np.zeros((n, 3))
-        out[f"physics_{name}_steps_per_s"] = _rate(
-            lambda P=P, X=X, cmd=cmd: D.step_inplace(X, cmd, P, 0.01, 4, wind, sf), n, min_time
-        )
+
+        def phys(P=P, X=X, cmd=cmd, sf=sf, wind=wind):
+            D.step_inplace(X, cmd, P, 0.01, 4, wind, sf)
+
+        out[f"physics_{name}_steps_per_s"] = _rate(phys, n, min_time)
     task = HoverTask(v, n, seed=0)
     task.reset()
     act = np.zeros((n, 5))

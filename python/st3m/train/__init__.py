@@ -1,0 +1,1 @@
+"""Stage I training (PPO + the progressive curriculum). Needs the [train] extra."""
