@@ -237,9 +237,7 @@ def encode_body(msg: Message, seq: int) -> bytes:
     """The frame body of ``msg`` (header, payload, CRC), before COBS."""
     lay = _BY_CLASS.get(type(msg))
     if lay is None:
-        raise St3mError(
-            f"cannot encode {type(msg).__name__}: expected Command, Arm, Telemetry or Status"
-        )
+        raise St3mError(f"cannot encode {type(msg).__name__}: expected Command, Arm, Telemetry or Status")
     if not 0 <= seq <= 0xFFFF:
         raise St3mError(f"sequence number must be 0..65535 (wrap it with & 0xFFFF), got {seq}")
     fields = lay.flatten(msg)
@@ -253,8 +251,7 @@ def encode_body(msg: Message, seq: int) -> bytes:
             payload = lay.payload.pack(*fields)
     except (struct.error, OverflowError, TypeError) as exc:
         raise St3mError(
-            f"cannot encode {msg!r}: {exc} (integers must fit their field, floats the "
-            "binary32 range)"
+            f"cannot encode {msg!r}: {exc} (integers must fit their field, floats the binary32 range)"
         ) from None
     head = _HEADER.pack(PROTOCOL_VERSION, lay.type, 0, seq) + payload
     return head + _CRC.pack(zlib.crc32(head))

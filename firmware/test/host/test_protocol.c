@@ -1,0 +1,574 @@
+/*
+ * test_protocol.c - the C codec against protocol/vectors.json (compiled in as
+ * protocol_vectors.inc), plus known answers for CRC-32 and COBS, buffer-size
+ * checks of the encoders and bad-input sweeps (every bit flip, every
+ * truncation, a delimiter at every position). Exit 0 = pass.
+ */
+#include <stdint.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "proto_test.h"
+#include "st3m_cobs.h"
+#include "st3m_crc32.h"
+#include "st3m_protocol.h"
+
+#include "protocol_vectors.inc"
+
+#define N_ELEMS(a) (sizeof(a) / sizeof((a)[0]))
+
+static size_t msg_words(const st3m_msg_t *m, uint32_t *w);
+static void msg_from_vector(const st3m_vec_good_t *g, st3m_msg_t *m);
+static st3m_parse_result_t feed_all(st3m_parser_t *p, const uint8_t *data, size_t len, st3m_msg_t *out,
+                                    size_t *n_messages);
+static void counters_array(const st3m_parser_counters_t *c, uint32_t out[8]);
+
+static uint32_t f32_bits(float f)
+{
+    uint32_t u;
+    memcpy(&u, &f, sizeof u);
+    return u;
+}
+
+static float f32_of(uint32_t u)
+{
+    float f;
+    memcpy(&f, &u, sizeof f);
+    return f;
+}
+
+/* Fields of a message as u32 words in wire order (as in the .inc). */
+static size_t msg_words(const st3m_msg_t *m, uint32_t *w)
+{
+    size_t n = 0, i;
+    switch (m->type) {
+    case ST3M_MSG_COMMAND:
+        for (i = 0; i < 3u; i++) w[n++] = f32_bits(m->u.command.throttle[i]);
+        for (i = 0; i < 2u; i++) w[n++] = f32_bits(m->u.command.tilt[i]);
+        break;
+    case ST3M_MSG_ARM:
+        w[n++] = m->u.arm.arm;
+        break;
+    case ST3M_MSG_TELEMETRY:
+        w[n++] = m->u.telemetry.time_us;
+        for (i = 0; i < 3u; i++) w[n++] = f32_bits(m->u.telemetry.accel[i]);
+        for (i = 0; i < 3u; i++) w[n++] = f32_bits(m->u.telemetry.gyro[i]);
+        for (i = 0; i < 4u; i++) w[n++] = f32_bits(m->u.telemetry.quat[i]);
+        w[n++] = m->u.telemetry.last_cmd_seq;
+        w[n++] = m->u.telemetry.state;
+        w[n++] = m->u.telemetry.flags;
+        break;
+    case ST3M_MSG_STATUS:
+        w[n++] = m->u.status.time_us;
+        w[n++] = m->u.status.frames_ok;
+        w[n++] = m->u.status.crc_errors;
+        w[n++] = m->u.status.framing_errors;
+        w[n++] = m->u.status.rejected_commands;
+        w[n++] = m->u.status.loop_overruns;
+        w[n++] = m->u.status.battery_mv;
+        break;
+    default:
+        break;
+    }
+    return n;
+}
+
+/* The inverse of msg_words, from a vector. */
+static void msg_from_vector(const st3m_vec_good_t *g, st3m_msg_t *m)
+{
+    const uint32_t *w = g->words;
+    size_t i;
+    memset(m, 0, sizeof *m);
+    m->type = g->type;
+    m->seq = g->seq;
+    switch (g->type) {
+    case ST3M_MSG_COMMAND:
+        for (i = 0; i < 3u; i++) m->u.command.throttle[i] = f32_of(w[i]);
+        for (i = 0; i < 2u; i++) m->u.command.tilt[i] = f32_of(w[3u + i]);
+        break;
+    case ST3M_MSG_ARM:
+        m->u.arm.arm = (uint8_t)w[0];
+        break;
+    case ST3M_MSG_TELEMETRY:
+        m->u.telemetry.time_us = w[0];
+        for (i = 0; i < 3u; i++) m->u.telemetry.accel[i] = f32_of(w[1u + i]);
+        for (i = 0; i < 3u; i++) m->u.telemetry.gyro[i] = f32_of(w[4u + i]);
+        for (i = 0; i < 4u; i++) m->u.telemetry.quat[i] = f32_of(w[7u + i]);
+        m->u.telemetry.last_cmd_seq = (uint16_t)w[11];
+        m->u.telemetry.state = (uint8_t)w[12];
+        m->u.telemetry.flags = (uint8_t)w[13];
+        break;
+    default:
+        m->u.status.time_us = w[0];
+        m->u.status.frames_ok = w[1];
+        m->u.status.crc_errors = w[2];
+        m->u.status.framing_errors = w[3];
+        m->u.status.rejected_commands = w[4];
+        m->u.status.loop_overruns = (uint16_t)w[5];
+        m->u.status.battery_mv = (uint16_t)w[6];
+        break;
+    }
+}
+
+/* Feeds bytes; returns the last non-INCOMPLETE result (INCOMPLETE if none). */
+static st3m_parse_result_t feed_all(st3m_parser_t *p, const uint8_t *data, size_t len, st3m_msg_t *out,
+                                    size_t *n_messages)
+{
+    st3m_parse_result_t last = ST3M_PARSE_INCOMPLETE;
+    size_t i;
+    for (i = 0; i < len; i++) {
+        const st3m_parse_result_t r = st3m_parser_feed(p, data[i], out);
+        if (r != ST3M_PARSE_INCOMPLETE) {
+            last = r;
+        }
+        if (r == ST3M_PARSE_MESSAGE && n_messages != NULL) {
+            (*n_messages)++;
+        }
+    }
+    return last;
+}
+
+static void counters_array(const st3m_parser_counters_t *c, uint32_t out[8])
+{
+    out[0] = c->frames_ok;
+    out[1] = c->crc_errors;
+    out[2] = c->length_errors;
+    out[3] = c->type_errors;
+    out[4] = c->version_errors;
+    out[5] = c->flag_errors;
+    out[6] = c->cobs_errors;
+    out[7] = c->oversize_errors;
+}
+
+static uint32_t errors_total(const st3m_parser_t *p)
+{
+    return p->counters.crc_errors + st3m_parser_framing_errors(p);
+}
+
+/* ------------------------------------------------------------------ CRC-32 */
+
+static void test_crc32(void)
+{
+    const uint8_t check[] = "123456789";
+    const uint8_t zeros[4] = {0, 0, 0, 0};
+    PT_CHECK_EQ("crc", st3m_crc32(check, 9u), 0xCBF43926u);
+    PT_CHECK_EQ("crc", st3m_crc32(NULL, 0u), 0u);
+    PT_CHECK_EQ("crc", st3m_crc32(zeros, 4u), 0x2144DF1Cu);
+    PT_CHECK_EQ("crc", st3m_crc32_update(st3m_crc32(check, 4u), check + 4, 5u), 0xCBF43926u);
+}
+
+/* -------------------------------------------------------------------- COBS */
+
+typedef struct {
+    const uint8_t *raw;
+    size_t raw_len;
+    const uint8_t *enc;
+    size_t enc_len;
+} cobs_case_t;
+
+static void cobs_roundtrip(const char *ctx, const uint8_t *raw, size_t raw_len, const uint8_t *enc,
+                           size_t enc_len)
+{
+    uint8_t out[600], back[600];
+    size_t n, m = 12345u, cap;
+    n = st3m_cobs_encode(raw, raw_len, out, sizeof out);
+    PT_CHECK_EQ(ctx, n, enc_len);
+    PT_CHECK(n == enc_len && memcmp(out, enc, enc_len) == 0);
+    PT_CHECK(n <= ST3M_COBS_MAX_ENCODED(raw_len));
+    PT_CHECK(memchr(out, 0, n) == NULL);
+    PT_CHECK(st3m_cobs_decode(enc, enc_len, back, sizeof back, &m));
+    PT_CHECK_EQ(ctx, m, raw_len);
+    PT_CHECK(m == raw_len && memcmp(back, raw, raw_len) == 0);
+    /* every destination too small by at least one byte fails, exact fits */
+    for (cap = 0; cap < enc_len; cap++) {
+        PT_CHECK_EQ(ctx, st3m_cobs_encode(raw, raw_len, out, cap), 0u);
+    }
+    PT_CHECK_EQ(ctx, st3m_cobs_encode(raw, raw_len, out, enc_len), enc_len);
+    if (raw_len > 0u) {
+        PT_CHECK(!st3m_cobs_decode(enc, enc_len, back, raw_len - 1u, &m));
+    }
+    /* in place */
+    memcpy(back, enc, enc_len);
+    PT_CHECK(st3m_cobs_decode(back, enc_len, back, sizeof back, &m));
+    PT_CHECK(m == raw_len && memcmp(back, raw, raw_len) == 0);
+}
+
+static void test_cobs(void)
+{
+    static const uint8_t r1[] = {0x00}, e1[] = {0x01, 0x01};
+    static const uint8_t r2[] = {0x00, 0x00}, e2[] = {0x01, 0x01, 0x01};
+    static const uint8_t r3[] = {0x11, 0x22, 0x00, 0x33}, e3[] = {0x03, 0x11, 0x22, 0x02, 0x33};
+    static const uint8_t r4[] = {0x11, 0x22, 0x33, 0x44}, e4[] = {0x05, 0x11, 0x22, 0x33, 0x44};
+    static const uint8_t r5[] = {0x11, 0x00, 0x00, 0x00}, e5[] = {0x02, 0x11, 0x01, 0x01, 0x01};
+    static const uint8_t r0[1] = {0x00}, e0[] = {0x01};
+    uint8_t raw[300], enc[310];
+    size_t i, m;
+
+    cobs_roundtrip("cobs empty", r0, 0u, e0, sizeof e0);
+    cobs_roundtrip("cobs 00", r1, sizeof r1, e1, sizeof e1);
+    cobs_roundtrip("cobs 00 00", r2, sizeof r2, e2, sizeof e2);
+    cobs_roundtrip("cobs 11 22 00 33", r3, sizeof r3, e3, sizeof e3);
+    cobs_roundtrip("cobs 11 22 33 44", r4, sizeof r4, e4, sizeof e4);
+    cobs_roundtrip("cobs 11 00 00 00", r5, sizeof r5, e5, sizeof e5);
+
+    /* 254 non-zero bytes: FF + data, no trailing group (canonical) */
+    for (i = 0; i < 254u; i++) raw[i] = (uint8_t)(i + 1u);
+    enc[0] = 0xFF;
+    memcpy(enc + 1, raw, 254u);
+    cobs_roundtrip("cobs 254", raw, 254u, enc, 255u);
+    /* 255 bytes 01..FF: FF 01..FE 02 FF */
+    for (i = 0; i < 255u; i++) raw[i] = (uint8_t)(i + 1u);
+    enc[255] = 0x02;
+    enc[256] = 0xFF;
+    cobs_roundtrip("cobs 255", raw, 255u, enc, 257u);
+    /* 254 non-zero bytes then 00: FF data 01 01 */
+    for (i = 0; i < 254u; i++) raw[i] = (uint8_t)(i + 1u);
+    raw[254] = 0x00;
+    enc[255] = 0x01;
+    enc[256] = 0x01;
+    cobs_roundtrip("cobs 254+00", raw, 255u, enc, 257u);
+
+    /* invalid encodings */
+    {
+        static const uint8_t bad1[] = {0x05, 0x11, 0x22};       /* code past end */
+        static const uint8_t bad2[] = {0x03, 0x11, 0x00, 0x01}; /* 0x00 inside */
+        static const uint8_t bad3[] = {0x00};                   /* code 0 */
+        static const uint8_t bad4[] = {0x02, 0x11, 0x03, 0x22}; /* last code past end */
+        PT_CHECK(!st3m_cobs_decode(bad1, sizeof bad1, raw, sizeof raw, &m));
+        PT_CHECK(!st3m_cobs_decode(bad2, sizeof bad2, raw, sizeof raw, &m));
+        PT_CHECK(!st3m_cobs_decode(bad3, sizeof bad3, raw, sizeof raw, &m));
+        PT_CHECK(!st3m_cobs_decode(bad4, sizeof bad4, raw, sizeof raw, &m));
+    }
+}
+
+/* ------------------------------------------------------------ good vectors */
+
+static void test_sizes(void)
+{
+    PT_CHECK_EQ("sizes", ST3M_PROTO_MAX_BODY, 57u);
+    PT_CHECK_EQ("sizes", ST3M_PROTO_MAX_ENCODED, 58u);
+    PT_CHECK_EQ("sizes", ST3M_PROTO_MAX_FRAME, 59u);
+    PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_COMMAND), ST3M_FRAME_SIZE_COMMAND);
+    PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_ARM), ST3M_FRAME_SIZE_ARM);
+    PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_TELEMETRY), ST3M_FRAME_SIZE_TELEMETRY);
+    PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_STATUS), ST3M_FRAME_SIZE_STATUS);
+    PT_CHECK_EQ("sizes", st3m_frame_size(0x03u), 0u);
+    PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_COMMAND), 20u);
+    PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_ARM), 1u);
+    PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_TELEMETRY), 48u);
+    PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_STATUS), 24u);
+    PT_CHECK_EQ("sizes", st3m_payload_size(0x00u), 0u);
+    PT_CHECK_EQ("sizes", st3m_payload_size(0xFFu), 0u);
+}
+
+static void test_good_vectors(void)
+{
+    size_t v, i;
+    for (v = 0; v < ST3M_VEC_N_GOOD; v++) {
+        const st3m_vec_good_t *g = &st3m_vec_good[v];
+        st3m_parser_t p;
+        st3m_msg_t m, want;
+        uint32_t w[ST3M_VEC_MAX_WORDS];
+        uint8_t buf[ST3M_PROTO_MAX_FRAME + 8];
+        size_t n, cap;
+
+        /* decode, byte by byte: only the delimiter completes the frame */
+        st3m_parser_init(&p);
+        memset(&m, 0xA5, sizeof m);
+        for (i = 0; i < g->frame_len; i++) {
+            const st3m_parse_result_t r = st3m_parser_feed(&p, g->frame[i], &m);
+            PT_CHECK_EQ(g->name, r, i + 1u == g->frame_len ? ST3M_PARSE_MESSAGE : ST3M_PARSE_INCOMPLETE);
+        }
+        PT_CHECK_EQ(g->name, m.type, g->type);
+        PT_CHECK_EQ(g->name, m.seq, g->seq);
+        n = msg_words(&m, w);
+        PT_CHECK_EQ(g->name, n, g->n_words);
+        for (i = 0; i < n && i < g->n_words; i++) {
+            PT_CHECK_EQ(g->name, w[i], g->words[i]);
+        }
+        PT_CHECK_EQ(g->name, p.counters.frames_ok, 1u);
+        PT_CHECK_EQ(g->name, errors_total(&p), 0u);
+        PT_CHECK_EQ(g->name, g->frame_len, st3m_frame_size(g->type));
+
+        /* encode reproduces the frame exactly, and never writes past it */
+        msg_from_vector(g, &want);
+        memset(buf, 0xEE, sizeof buf);
+        n = st3m_encode(&want, buf, sizeof buf);
+        PT_CHECK_EQ(g->name, n, g->frame_len);
+        PT_CHECK(memcmp(buf, g->frame, g->frame_len) == 0);
+        for (i = g->frame_len; i < sizeof buf; i++) {
+            PT_CHECK_EQ(g->name, buf[i], 0xEEu);
+        }
+        PT_CHECK_EQ(g->name, st3m_encode(&want, buf, g->frame_len), g->frame_len);
+        /* every buffer one byte or more too small: 0, untouched */
+        for (cap = 0; cap < g->frame_len; cap++) {
+            memset(buf, 0xEE, sizeof buf);
+            PT_CHECK_EQ(g->name, st3m_encode(&want, buf, cap), 0u);
+            for (i = 0; i < sizeof buf; i++) {
+                if (buf[i] != 0xEEu) break;
+            }
+            PT_CHECK_EQ(g->name, i, sizeof buf);
+        }
+        /* NULL output: still counted */
+        st3m_parser_init(&p);
+        PT_CHECK_EQ(g->name, feed_all(&p, g->frame, g->frame_len, NULL, NULL), ST3M_PARSE_MESSAGE);
+        PT_CHECK_EQ(g->name, p.counters.frames_ok, 1u);
+    }
+}
+
+static void test_encode_bad_args(void)
+{
+    st3m_msg_t m;
+    uint8_t buf[64];
+    memset(&m, 0, sizeof m);
+    m.type = ST3M_MSG_COMMAND;
+    PT_CHECK_EQ("encode", st3m_encode(&m, NULL, 64u), 0u);
+    PT_CHECK_EQ("encode", st3m_encode(NULL, buf, sizeof buf), 0u);
+    m.type = 0x03u;
+    PT_CHECK_EQ("encode", st3m_encode(&m, buf, sizeof buf), 0u);
+    m.type = 0x00u;
+    PT_CHECK_EQ("encode", st3m_encode(&m, buf, sizeof buf), 0u);
+    m.type = 0x80u;
+    PT_CHECK_EQ("encode", st3m_encode(&m, buf, sizeof buf), 0u);
+}
+
+/* ----------------------------------------------------------------- streams */
+
+static void check_stream_events(const st3m_vec_stream_t *s, const st3m_parse_event_t *ev, size_t n)
+{
+    size_t i, k;
+    PT_CHECK_EQ(s->name, n, s->n_events);
+    for (i = 0; i < n && i < s->n_events; i++) {
+        const st3m_vec_event_t *e = &s->events[i];
+        PT_CHECK_EQ(s->name, ev[i].offset, e->at);
+        PT_CHECK_EQ(s->name, ev[i].result, e->result);
+        if (e->good >= 0 && ev[i].result == ST3M_PARSE_MESSAGE) {
+            const st3m_vec_good_t *g = &st3m_vec_good[e->good];
+            uint32_t w[ST3M_VEC_MAX_WORDS];
+            const size_t nw = msg_words(&ev[i].msg, w);
+            PT_CHECK_EQ(s->name, ev[i].msg.type, g->type);
+            PT_CHECK_EQ(s->name, ev[i].msg.seq, g->seq);
+            PT_CHECK_EQ(s->name, nw, g->n_words);
+            for (k = 0; k < nw && k < g->n_words; k++) {
+                PT_CHECK_EQ(s->name, w[k], g->words[k]);
+            }
+        }
+    }
+}
+
+static void test_streams(void)
+{
+    static st3m_parse_event_t ev[64];
+    size_t v, i;
+    for (v = 0; v < ST3M_VEC_N_STREAMS; v++) {
+        const st3m_vec_stream_t *s = &st3m_vec_streams[v];
+        st3m_parser_t p;
+        uint32_t c[8];
+        size_t n = 0, consumed = 0, total = 0;
+
+        /* byte by byte through st3m_parser_feed */
+        st3m_parser_init(&p);
+        for (i = 0; i < s->len && n < N_ELEMS(ev); i++) {
+            const st3m_parse_result_t r = st3m_parser_feed(&p, s->data[i], &ev[n].msg);
+            if (r != ST3M_PARSE_INCOMPLETE) {
+                ev[n].offset = i;
+                ev[n].result = (uint8_t)r;
+                n++;
+            }
+        }
+        check_stream_events(s, ev, n);
+        counters_array(&p.counters, c);
+        for (i = 0; i < 8u; i++) {
+            PT_CHECK_EQ(s->name, c[i], s->counters[i]);
+        }
+
+        /* st3m_parse_buffer, all at once */
+        st3m_parser_init(&p);
+        n = st3m_parse_buffer(&p, s->data, s->len, ev, N_ELEMS(ev), &consumed);
+        PT_CHECK_EQ(s->name, consumed, s->len);
+        check_stream_events(s, ev, n);
+
+        /* st3m_parse_buffer one event at a time, resuming where it stopped */
+        st3m_parser_init(&p);
+        while (total < s->len && n > 0u) {
+            st3m_parse_event_t one;
+            size_t got = st3m_parse_buffer(&p, s->data + total, s->len - total, &one, 1u, &consumed);
+            if (got == 1u) {
+                PT_CHECK(n > 0u);
+                one.offset += total;
+                check_stream_events(&(st3m_vec_stream_t){s->name, NULL, 0u, s->events + (s->n_events - n),
+                                                         1u, {0}},
+                                    &one, 1u);
+                n--;
+            }
+            total += consumed;
+            if (got == 0u) break;
+        }
+        PT_CHECK_EQ(s->name, n, 0u);
+
+        /* counting only */
+        st3m_parser_init(&p);
+        PT_CHECK_EQ(s->name, st3m_parse_buffer(&p, s->data, s->len, NULL, 0u, &consumed), s->n_events);
+        PT_CHECK_EQ(s->name, consumed, s->len);
+        counters_array(&p.counters, c);
+        for (i = 0; i < 8u; i++) {
+            PT_CHECK_EQ(s->name, c[i], s->counters[i]);
+        }
+        PT_CHECK_EQ(s->name, st3m_parser_framing_errors(&p),
+                    c[2] + c[3] + c[4] + c[5] + c[6] + c[7]);
+    }
+}
+
+/* -------------------------------------------------------------- bad inputs */
+
+/* After whatever garbage came before (and a 0x00), a good frame decodes. */
+static void check_recovers(st3m_parser_t *p, const st3m_vec_good_t *g)
+{
+    static const uint8_t delim = 0x00;
+    st3m_msg_t m;
+    (void)feed_all(p, &delim, 1u, &m, NULL);
+    PT_CHECK_EQ(g->name, feed_all(p, g->frame, g->frame_len, &m, NULL), ST3M_PARSE_MESSAGE);
+    PT_CHECK_EQ(g->name, m.seq, g->seq);
+}
+
+static void test_bit_flips(void)
+{
+    size_t v, a, b;
+    for (v = 0; v < ST3M_VEC_N_GOOD; v++) {
+        const st3m_vec_good_t *g = &st3m_vec_good[v];
+        const size_t bits = g->frame_len * 8u;
+        /* exhaustive double flips for the first vector of each type */
+        const int doubles = v == 0u || st3m_vec_good[v - 1u].type != g->type;
+        for (a = 0; a < bits; a++) {
+            for (b = a; b < (doubles ? bits : a + 1u); b++) {
+                uint8_t f[ST3M_PROTO_MAX_FRAME];
+                st3m_parser_t p;
+                size_t msgs = 0;
+                memcpy(f, g->frame, g->frame_len);
+                f[a / 8u] ^= (uint8_t)(1u << (a % 8u));
+                if (b != a) f[b / 8u] ^= (uint8_t)(1u << (b % 8u));
+                st3m_parser_init(&p);
+                (void)feed_all(&p, f, g->frame_len, NULL, &msgs);
+                PT_CHECK_EQ(g->name, msgs, 0u);
+                if (b == a) {
+                    check_recovers(&p, g);
+                }
+            }
+        }
+    }
+}
+
+static void test_truncations_and_delimiters(void)
+{
+    static const uint8_t delim = 0x00;
+    size_t v, k;
+    for (v = 0; v < ST3M_VEC_N_GOOD; v++) {
+        const st3m_vec_good_t *g = &st3m_vec_good[v];
+        for (k = 1; k + 1u < g->frame_len; k++) {
+            st3m_parser_t p;
+            uint8_t f[ST3M_PROTO_MAX_FRAME];
+            size_t msgs = 0;
+            st3m_msg_t m;
+
+            /* the first k bytes, then a delimiter: exactly one error */
+            st3m_parser_init(&p);
+            PT_CHECK_EQ(g->name, feed_all(&p, g->frame, k, &m, &msgs), ST3M_PARSE_INCOMPLETE);
+            PT_CHECK(feed_all(&p, &delim, 1u, &m, &msgs) > ST3M_PARSE_MESSAGE);
+            PT_CHECK_EQ(g->name, msgs, 0u);
+            PT_CHECK_EQ(g->name, errors_total(&p), 1u);
+            check_recovers(&p, g);
+
+            /* byte k replaced by a delimiter: two bad runs, no message */
+            memcpy(f, g->frame, g->frame_len);
+            f[k] = 0x00;
+            st3m_parser_init(&p);
+            (void)feed_all(&p, f, g->frame_len, &m, &msgs);
+            PT_CHECK_EQ(g->name, msgs, 0u);
+            PT_CHECK(errors_total(&p) >= 1u);
+            check_recovers(&p, g);
+
+            /* byte k dropped */
+            memcpy(f, g->frame, k);
+            memcpy(f + k, g->frame + k + 1u, g->frame_len - k - 1u);
+            st3m_parser_init(&p);
+            (void)feed_all(&p, f, g->frame_len - 1u, &m, &msgs);
+            PT_CHECK_EQ(g->name, msgs, 0u);
+            PT_CHECK_EQ(g->name, errors_total(&p), 1u);
+        }
+    }
+}
+
+/* Every frame-length run of one repeated non-zero byte, and longer. */
+static void test_oversize_boundary(void)
+{
+    st3m_parser_t p;
+    size_t i;
+    st3m_parser_init(&p);
+    for (i = 0; i < ST3M_PROTO_MAX_ENCODED; i++) {
+        PT_CHECK_EQ("oversize", st3m_parser_feed(&p, 0x01u, NULL), ST3M_PARSE_INCOMPLETE);
+    }
+    PT_CHECK_EQ("oversize", st3m_parser_feed(&p, 0x01u, NULL), ST3M_PARSE_ERR_OVERSIZE);
+    for (i = 0; i < 10000u; i++) {
+        PT_CHECK_EQ("oversize", st3m_parser_feed(&p, (uint8_t)(1u + i % 255u), NULL), ST3M_PARSE_INCOMPLETE);
+    }
+    PT_CHECK_EQ("oversize", st3m_parser_feed(&p, 0x00u, NULL), ST3M_PARSE_INCOMPLETE);
+    PT_CHECK_EQ("oversize", p.counters.oversize_errors, 1u);
+    PT_CHECK_EQ("oversize", st3m_parser_framing_errors(&p), 1u);
+    check_recovers(&p, &st3m_vec_good[0]);
+    /* init forgets a partial frame */
+    (void)feed_all(&p, st3m_vec_good[0].frame, 10u, NULL, NULL);
+    st3m_parser_init(&p);
+    PT_CHECK_EQ("init", feed_all(&p, st3m_vec_good[0].frame, st3m_vec_good[0].frame_len, NULL, NULL),
+                ST3M_PARSE_MESSAGE);
+}
+
+/* Random messages of every type with random bits: encode, parse, same words. */
+static void test_random_roundtrip(void)
+{
+    static const uint8_t types[4] = {ST3M_MSG_COMMAND, ST3M_MSG_ARM, ST3M_MSG_TELEMETRY, ST3M_MSG_STATUS};
+    uint32_t x = 0x12345678u;
+    size_t it, i;
+    st3m_parser_t p;
+    st3m_parser_init(&p);
+    for (it = 0; it < 20000u; it++) {
+        st3m_msg_t m, out;
+        uint8_t raw[sizeof m.u];
+        uint8_t buf[ST3M_PROTO_MAX_FRAME];
+        uint32_t w1[ST3M_VEC_MAX_WORDS], w2[ST3M_VEC_MAX_WORDS];
+        size_t n, n1, n2;
+        for (i = 0; i < sizeof raw; i++) {
+            x = x * 1664525u + 1013904223u;
+            raw[i] = (uint8_t)(x >> 24);
+        }
+        memset(&m, 0, sizeof m);
+        memcpy(&m.u, raw, sizeof raw);
+        m.type = types[it % 4u];
+        m.seq = (uint16_t)(x >> 8);
+        n = st3m_encode(&m, buf, sizeof buf);
+        PT_CHECK_EQ("random", n, st3m_frame_size(m.type));
+        PT_CHECK(memchr(buf, 0, n - 1u) == NULL && buf[n - 1u] == 0u);
+        PT_CHECK_EQ("random", feed_all(&p, buf, n, &out, NULL), ST3M_PARSE_MESSAGE);
+        PT_CHECK_EQ("random", out.type, m.type);
+        PT_CHECK_EQ("random", out.seq, m.seq);
+        n1 = msg_words(&m, w1);
+        n2 = msg_words(&out, w2);
+        PT_CHECK(n1 == n2 && memcmp(w1, w2, n1 * sizeof w1[0]) == 0);
+    }
+    PT_CHECK_EQ("random", p.counters.frames_ok, 20000u);
+    PT_CHECK_EQ("random", errors_total(&p), 0u);
+}
+
+int main(void)
+{
+    test_crc32();
+    test_cobs();
+    test_sizes();
+    test_good_vectors();
+    test_encode_bad_args();
+    test_streams();
+    test_bit_flips();
+    test_truncations_and_delimiters();
+    test_oversize_boundary();
+    test_random_roundtrip();
+    return proto_test_result("test_protocol");
+}
