@@ -17,7 +17,7 @@
  *                          config's policy hook is st3m_policy_forward().
  *     ST3M_POLICY_HEADER   that header's name (default "policy.h"); it must
  *                          define ST3M_POLICY_OBS_DIM.
- *     ST3M_FW_TX_BUFFER    bytes of the transmit queue (default 512).
+ *     ST3M_FW_TX_BUFFER    bytes of the transmit queue (default 1024).
  */
 #ifndef ST3M_FW_H
 #define ST3M_FW_H
@@ -37,7 +37,7 @@ extern "C" {
 #endif
 
 #ifndef ST3M_FW_TX_BUFFER
-#define ST3M_FW_TX_BUFFER 512
+#define ST3M_FW_TX_BUFFER 1024
 #endif
 #define ST3M_FW_MAX_OBS 128
 

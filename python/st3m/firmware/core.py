@@ -1,0 +1,383 @@
+"""The firmware core as a Python object: the device the Teensy runs, on the host.
+
+:class:`FirmwareCore` wraps ``st3m_fw_t`` (``firmware/lib/st3m_core/src/st3m_fw.h``)
+from the host build loaded by :func:`st3m.firmware.hostlib.load_core`. The
+caller owns the clock: every call takes ``now_us`` (u32 microseconds; larger
+values wrap modulo 2**32 exactly as the Teensy's ``micros()`` does), so the
+sim-device drives it with simulation time and tests step it by hand::
+
+    core = FirmwareCore()                       # defaults = st3m_vehicle_config.h
+    core.feed(frames, now_us)                   # link bytes from the ground station
+    core.imu(accel, gyro, now_us)               # body FRD, m/s^2 and rad/s
+    out = core.update(now_us)                   # -> Outputs (pulses, state, flags)
+    link_bytes = core.read_tx()                 # TELEMETRY / STATUS frames
+
+The ctypes mirrors of the C structs live here and only here; their sizes are
+checked against ``st3m_fw_sizeof()`` when the library is first bound.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
+
+from st3m.errors import St3mError
+from st3m.firmware.config_header import config_values
+from st3m.firmware.hostlib import load_core
+from st3m.sim.params import VehicleParams
+
+__all__ = [
+    "ESC_PWM400",
+    "ESC_ONESHOT125",
+    "STATE_DISARMED",
+    "STATE_ARMED",
+    "STATE_FAILSAFE_HOLD",
+    "STATE_FAILSAFE_DESCEND",
+    "FLAG_CMD_REJECTED",
+    "FLAG_IMU_FAULT",
+    "FwConfig",
+    "Outputs",
+    "Counters",
+    "FirmwareCore",
+    "default_config",
+    "config_from_vehicle",
+]
+
+ESC_PWM400 = 0
+ESC_ONESHOT125 = 1
+STATE_DISARMED = 0
+STATE_ARMED = 1
+STATE_FAILSAFE_HOLD = 2
+STATE_FAILSAFE_DESCEND = 3
+FLAG_CMD_REJECTED = 0x01
+FLAG_IMU_FAULT = 0x02
+
+_U32 = 0xFFFFFFFF
+_f = ctypes.c_float
+_u32 = ctypes.c_uint32
+
+
+class FwConfig(ctypes.Structure):
+    """Mirror of ``st3m_fw_config_t`` (units in the names; see st3m_fw.h)."""
+
+    _fields_ = [
+        ("esc_min_us", _f),
+        ("esc_max_us", _f),
+        ("esc_protocol", _u32),
+        ("servo_center_us", _f * 2),
+        ("servo_us_per_rad", _f * 2),
+        ("servo_min_us", _f * 2),
+        ("servo_max_us", _f * 2),
+        ("tilt_min_rad", _f),
+        ("tilt_max_rad", _f),
+        ("hover_tilt_rad", _f),
+        ("hover_throttle", _f),
+        ("descent_throttle", _f),
+        ("arm_max_throttle", _f),
+        ("arm_requires_imu", _u32),
+        ("link_timeout_us", _u32),
+        ("hold_us", _u32),
+        ("descend_max_us", _u32),
+        ("recovery_us", _u32),
+        ("recovery_max_gap_us", _u32),
+        ("imu_timeout_us", _u32),
+        ("telemetry_period_us", _u32),
+        ("status_period_us", _u32),
+        ("td_impact_m_s2", _f),
+        ("td_accel_tol_m_s2", _f),
+        ("td_gyro_max_rad_s", _f),
+        ("td_still_us", _u32),
+        ("td_lpf_tau_s", _f),
+        ("level_kp_roll", _f),
+        ("level_kd_roll", _f),
+        ("level_kp_pitch", _f),
+        ("level_kd_pitch", _f),
+        ("level_max_correction", _f),
+        ("ahrs_kp", _f),
+        ("ahrs_ki", _f),
+        ("policy_fallback", _u32),
+    ]
+
+
+class _FwOutputs(ctypes.Structure):
+    _fields_ = [
+        ("esc_us", _f * 3),
+        ("servo_us", _f * 2),
+        ("throttle", _f * 3),
+        ("tilt", _f * 2),
+        ("state", ctypes.c_uint8),
+        ("flags", ctypes.c_uint8),
+        ("reserved", ctypes.c_uint16),
+    ]
+
+
+_PARSER_FIELDS = (
+    "frames_ok",
+    "crc_errors",
+    "length_errors",
+    "type_errors",
+    "version_errors",
+    "flag_errors",
+    "cobs_errors",
+    "oversize_errors",
+)
+_FW_COUNTER_FIELDS = (
+    "framing_errors",
+    "rejected_commands",
+    "commands_ok",
+    "arms_refused",
+    "telemetry_sent",
+    "status_sent",
+    "tx_dropped",
+    "imu_rejected",
+    "policy_rejected",
+    "loop_overruns",
+)
+
+
+class _ParserCounters(ctypes.Structure):
+    _fields_ = [(n, _u32) for n in _PARSER_FIELDS]
+
+
+class _FwCounters(ctypes.Structure):
+    _fields_ = [("parser", _ParserCounters)] + [(n, _u32) for n in _FW_COUNTER_FIELDS]
+
+
+@dataclass(frozen=True, slots=True)
+class Outputs:
+    """One control tick's actuator outputs.
+
+    Attributes:
+        esc_us: pulse on ESC pins 1..3, us (PWM400: esc_min..esc_max;
+            OneShot125: one eighth of that).
+        servo_us: pulse on the right / left tilt servo pins, us.
+        throttle: throttle applied to rotors 1..3, fraction 0..1.
+        tilt: tilt applied to rotors 1..2 (right, left), rad.
+        state: STATE_* (the TELEMETRY state field).
+        flags: FLAG_* bits (the TELEMETRY flags field).
+    """
+
+    esc_us: tuple[float, float, float]
+    servo_us: tuple[float, float]
+    throttle: tuple[float, float, float]
+    tilt: tuple[float, float]
+    state: int
+    flags: int
+
+
+@dataclass(frozen=True, slots=True)
+class Counters:
+    """Device counters (all u32, wrapping). Parser counters first, then the device's."""
+
+    frames_ok: int
+    crc_errors: int
+    length_errors: int
+    type_errors: int
+    version_errors: int
+    flag_errors: int
+    cobs_errors: int
+    oversize_errors: int
+    framing_errors: int
+    rejected_commands: int
+    commands_ok: int
+    arms_refused: int
+    telemetry_sent: int
+    status_sent: int
+    tx_dropped: int
+    imu_rejected: int
+    policy_rejected: int
+    loop_overruns: int
+
+
+_bound: ctypes.CDLL | None = None
+_DEVICE_SIZE = 0
+
+
+def _lib() -> ctypes.CDLL:
+    """The host core with argument types declared and struct layouts checked."""
+    global _bound, _DEVICE_SIZE
+    if _bound is not None:
+        return _bound
+    lib = load_core()
+    lib.st3m_fw_sizeof.argtypes = [ctypes.c_int]
+    lib.st3m_fw_sizeof.restype = ctypes.c_size_t
+    for which, cls in ((1, FwConfig), (2, _FwOutputs), (3, _FwCounters)):
+        c_size = lib.st3m_fw_sizeof(which)
+        if c_size != ctypes.sizeof(cls):
+            raise St3mError(
+                f"firmware core layout mismatch: C sizeof = {c_size}, ctypes {cls.__name__} = "
+                f"{ctypes.sizeof(cls)}; update python/st3m/firmware/core.py to match st3m_fw.h"
+            )
+    size = lib.st3m_fw_sizeof(0)
+    vp, u32 = ctypes.c_void_p, ctypes.c_uint32
+    sigs = {
+        "st3m_fw_default_config": ([ctypes.POINTER(FwConfig)], None),
+        "st3m_fw_config_check": ([ctypes.POINTER(FwConfig)], ctypes.c_int),
+        "st3m_fw_init": ([vp, ctypes.POINTER(FwConfig), u32], ctypes.c_bool),
+        "st3m_fw_rx": ([vp, ctypes.c_char_p, ctypes.c_size_t, u32], None),
+        "st3m_fw_imu_sample": ([vp, ctypes.POINTER(_f), ctypes.POINTER(_f), u32], None),
+        "st3m_fw_set_health": ([vp, u32, ctypes.c_uint16], None),
+        "st3m_fw_update": ([vp, u32, ctypes.POINTER(_FwOutputs)], ctypes.c_uint8),
+        "st3m_fw_tx": ([vp, ctypes.c_char_p, ctypes.c_size_t], ctypes.c_size_t),
+        "st3m_fw_tx_pending": ([vp], ctypes.c_size_t),
+        "st3m_fw_get_counters": ([vp, ctypes.POINTER(_FwCounters)], None),
+        "st3m_fw_get_quat": ([vp, ctypes.POINTER(_f)], None),
+    }
+    for name, (args, res) in sigs.items():
+        fn = getattr(lib, name)
+        fn.argtypes = args
+        fn.restype = res
+    _DEVICE_SIZE = int(size)
+    _bound = lib
+    return lib
+
+
+def default_config() -> FwConfig:
+    """The C defaults: ``st3m_vehicle_config.h`` plus the protocol/safety constants."""
+    cfg = FwConfig()
+    _lib().st3m_fw_default_config(ctypes.byref(cfg))
+    return cfg
+
+
+def config_from_vehicle(vehicle: VehicleParams, hover_throttle: float, hover_tilt: float) -> FwConfig:
+    """Defaults with the vehicle-derived fields taken from ``vehicle`` at run time.
+
+    Uses the same values as the generated header
+    (:func:`st3m.firmware.config_header.config_values`), so the simulated device
+    flies a vehicle file exactly as a Teensy built from its regenerated header.
+    """
+    v = config_values(vehicle, hover_throttle, hover_tilt)
+    cfg = default_config()
+    for name in (
+        "esc_min_us",
+        "esc_max_us",
+        "tilt_min_rad",
+        "tilt_max_rad",
+        "hover_tilt_rad",
+        "hover_throttle",
+        "descent_throttle",
+        "descend_max_us",
+        "level_kp_roll",
+        "level_kd_roll",
+        "level_kp_pitch",
+        "level_kd_pitch",
+        "level_max_correction",
+    ):
+        setattr(cfg, name, v[name])
+    for k in (0, 1):
+        cfg.servo_center_us[k] = v[f"servo_center_us_{k + 1}"]
+        cfg.servo_us_per_rad[k] = v[f"servo_us_per_rad_{k + 1}"]
+        cfg.servo_min_us[k] = v["servo_min_us"]
+        cfg.servo_max_us[k] = v["servo_max_us"]
+    return cfg
+
+
+def _check_config(cfg: FwConfig) -> None:
+    bad = _lib().st3m_fw_config_check(ctypes.byref(cfg))
+    if bad:
+        name = FwConfig._fields_[bad - 1][0]
+        value = getattr(cfg, name)
+        if isinstance(value, ctypes.Array):
+            value = list(value)
+        raise St3mError(
+            f"firmware config field {name} = {value!r} is invalid "
+            f"(see st3m_fw_config_check in firmware/lib/st3m_core/src/st3m_fw.c for its range)"
+        )
+
+
+def _vec3(v: Sequence[float], what: str) -> ctypes.Array:
+    if len(v) != 3:
+        raise St3mError(f"{what} must have 3 components (body FRD), got {len(v)}")
+    return (_f * 3)(*(float(x) for x in v))
+
+
+class FirmwareCore:
+    """One firmware device (``st3m_fw_t``) in this process, powered on at ``now_us``.
+
+    Args:
+        config: a :class:`FwConfig` (default: :func:`default_config`). An
+            invalid config raises :class:`St3mError` naming the field.
+        now_us: the clock at power-on, us.
+    """
+
+    def __init__(self, config: FwConfig | None = None, now_us: int = 0) -> None:
+        lib = _lib()
+        self._lib = lib
+        cfg = default_config() if config is None else config
+        _check_config(cfg)
+        self._config = FwConfig.from_buffer_copy(cfg)
+        # u64 words: 8-byte alignment for the C struct
+        self._mem = (ctypes.c_uint64 * ((_DEVICE_SIZE + 7) // 8))()
+        self._dev = ctypes.cast(self._mem, ctypes.c_void_p)
+        self._out = _FwOutputs()
+        self._counters = _FwCounters()
+        self._txbuf = ctypes.create_string_buffer(4096)
+        if not lib.st3m_fw_init(self._dev, ctypes.byref(self._config), now_us & _U32):
+            raise St3mError("st3m_fw_init rejected the configuration")
+
+    @property
+    def config(self) -> FwConfig:
+        """A copy of the configuration in use."""
+        return FwConfig.from_buffer_copy(self._config)
+
+    def feed(self, data: bytes | bytearray | memoryview, now_us: int) -> None:
+        """Bytes received on the link at ``now_us``."""
+        b = bytes(data)
+        if b:
+            self._lib.st3m_fw_rx(self._dev, b, len(b), now_us & _U32)
+
+    def imu(self, accel: Sequence[float], gyro: Sequence[float], now_us: int) -> None:
+        """One IMU sample: specific force (m/s^2) and angular rate (rad/s), body FRD."""
+        self._lib.st3m_fw_imu_sample(
+            self._dev, _vec3(accel, "accel"), _vec3(gyro, "gyro"), now_us & _U32
+        )
+
+    def update(self, now_us: int) -> Outputs:
+        """Advance to ``now_us``, queue due telemetry/status, return the outputs."""
+        o = self._out
+        self._lib.st3m_fw_update(self._dev, now_us & _U32, ctypes.byref(o))
+        return Outputs(
+            esc_us=(o.esc_us[0], o.esc_us[1], o.esc_us[2]),
+            servo_us=(o.servo_us[0], o.servo_us[1]),
+            throttle=(o.throttle[0], o.throttle[1], o.throttle[2]),
+            tilt=(o.tilt[0], o.tilt[1]),
+            state=int(o.state),
+            flags=int(o.flags),
+        )
+
+    def read_tx(self) -> bytes:
+        """All queued transmit bytes (whole TELEMETRY / STATUS frames)."""
+        chunks = []
+        cap = len(self._txbuf)
+        while True:
+            n = self._lib.st3m_fw_tx(self._dev, self._txbuf, cap)
+            if n == 0:
+                break
+            chunks.append(self._txbuf.raw[:n])
+        return b"".join(chunks)
+
+    @property
+    def tx_pending(self) -> int:
+        return int(self._lib.st3m_fw_tx_pending(self._dev))
+
+    def set_health(self, loop_overruns: int, battery_mv: int) -> None:
+        """Values the STATUS frame reports (the Teensy glue's loop overruns, battery)."""
+        self._lib.st3m_fw_set_health(self._dev, loop_overruns & _U32, battery_mv & 0xFFFF)
+
+    def counters(self) -> Counters:
+        c = self._counters
+        self._lib.st3m_fw_get_counters(self._dev, ctypes.byref(c))
+        vals = [getattr(c.parser, n) for n in _PARSER_FIELDS] + [
+            getattr(c, n) for n in _FW_COUNTER_FIELDS
+        ]
+        return Counters(*(int(v) for v in vals))
+
+    def quat(self) -> tuple[float, float, float, float]:
+        """Attitude estimate (w, x, y, z), body to NED."""
+        q = (_f * 4)()
+        self._lib.st3m_fw_get_quat(self._dev, q)
+        return (q[0], q[1], q[2], q[3])
+
+
+assert [f.name for f in fields(Counters)] == list(_PARSER_FIELDS + _FW_COUNTER_FIELDS)
