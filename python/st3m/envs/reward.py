@@ -21,6 +21,9 @@ bounded in [-0.3, 2]; a crash adds ``CRASH_PENALTY`` once.
 
 from __future__ import annotations
 
+import math
+
+import numba as nb
 import numpy as np
 
 __all__ = ["hover_reward", "W_V", "W_OMEGA", "REACH_RADIUS", "CRASH_PENALTY", "MAX_STEP_REWARD"]
@@ -32,10 +35,20 @@ CRASH_PENALTY = -10.0
 MAX_STEP_REWARD = 2.0
 
 
+@nb.njit(cache=True)
 def hover_reward(up: np.ndarray, v_body: np.ndarray, omega: np.ndarray, delta_p: np.ndarray) -> np.ndarray:
-    """(N,), (N, 3), (N, 3), (N, 3) -> (N,) step rewards."""
-    d = np.sqrt(np.sum(delta_p * delta_p, axis=-1))
-    r_v = np.sum(np.tanh(v_body / 5.0) ** 2, axis=-1) / 3.0
-    r_w = np.sum(np.tanh(omega / 2.0) ** 2, axis=-1) / 3.0
-    hover = up - W_V * r_v - W_OMEGA * r_w
-    return np.exp(-d / REACH_RADIUS) + (d <= REACH_RADIUS) * hover
+    """(N,), (N, 3), (N, 3), (N, 3) -> (N,) step rewards (compiled; same maths as the docstring)."""
+    n = up.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        d = math.sqrt(delta_p[i, 0] ** 2 + delta_p[i, 1] ** 2 + delta_p[i, 2] ** 2)
+        r_v = 0.0
+        r_w = 0.0
+        for j in range(3):
+            r_v += math.tanh(v_body[i, j] / 5.0) ** 2
+            r_w += math.tanh(omega[i, j] / 2.0) ** 2
+        r = math.exp(-d / REACH_RADIUS)
+        if d <= REACH_RADIUS:
+            r += up[i] - W_V * r_v / 3.0 - W_OMEGA * r_w / 3.0
+        out[i] = r
+    return out

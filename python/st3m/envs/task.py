@@ -18,8 +18,10 @@ further than ``max_distance_m`` from the target); truncated after
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from st3m.envs.observation import OBS_DIM, build_observation
@@ -54,6 +56,41 @@ class TaskConfig:
     max_distance_m: float = 25.0
     heading_weight: float = 0.1  # see reward.py
     randomize: bool = False
+
+
+@nb.njit(cache=True)
+def _score(x, target, R, steps, hold, cycle, max_steps, crash_alt, max_dist, heading_w, hold_steps,
+           cycle_steps, dist, rew, crashed, truncated, done_cycle):  # fmt: skip
+    """Reward, termination and the HRM cycle bookkeeping for all N vehicles (in place)."""
+    n = x.shape[0]
+    dp = target - x[:, 0:3]
+    up = np.empty(n)
+    for i in range(n):
+        up[i] = R[i, 2, 2]
+    r = hover_reward(up, x[:, 3:6], x[:, 10:13], dp)
+    for i in range(n):
+        d = math.sqrt(dp[i, 0] ** 2 + dp[i, 1] ** 2 + dp[i, 2] ** 2)
+        dist[i] = d
+        hx, hy = R[i, 0, 0], R[i, 1, 0]
+        hn = math.sqrt(hx * hx + hy * hy)
+        heading_err = 1.0 - hx / hn if hn > 1e-9 else 2.0
+        if d <= REACH_RADIUS:
+            r[i] -= heading_w * heading_err
+        bad = False
+        for j in range(x.shape[1]):
+            if not math.isfinite(x[i, j]):
+                bad = True
+        c = bad or (-x[i, 2] < crash_alt) or (up[i] < 0.0) or (d > max_dist)
+        crashed[i] = c
+        rew[i] = r[i] + CRASH_PENALTY if c else r[i]
+        truncated[i] = (steps[i] >= max_steps) and not c
+        hold[i] = hold[i] + 1 if d <= REACH_RADIUS else 0
+        cycle[i] += 1
+        dc = hold[i] >= hold_steps or cycle[i] >= cycle_steps
+        done_cycle[i] = dc
+        if dc:
+            hold[i] = 0
+            cycle[i] = 0
 
 
 class HoverTask:
@@ -174,24 +211,17 @@ class HoverTask:
         self.steps += 1
 
         x = self.state
-        dp = self.target - x[:, 0:3]
-        dist = np.linalg.norm(dp, axis=1)
         R = rotmat(x[:, 6:10])
-        up = R[:, 2, 2]
-        rew = hover_reward(up, x[:, 3:6], x[:, 10:13], dp)
-        heading_err = 1.0 - R[:, 0, 0] / np.maximum(np.hypot(R[:, 0, 0], R[:, 1, 0]), 1e-9)
-        rew -= self.cfg.heading_weight * (dist <= REACH_RADIUS) * heading_err
-
-        crashed = (-x[:, 2] < self.cfg.crash_altitude_m) | (up < 0.0) | (dist > self.cfg.max_distance_m)
-        crashed |= ~np.isfinite(x).all(axis=1)
-        rew = np.where(crashed, rew + CRASH_PENALTY, rew)
-        truncated = (self.steps >= self.cfg.max_steps) & ~crashed
-
-        # HRM cycle: hold within reach, or time out, then move the target
-        inside = dist <= REACH_RADIUS
-        self.hold = np.where(inside, self.hold + 1, 0)
-        self.cycle += 1
-        done_cycle = (self.hold >= self.cfg.hold_steps) | (self.cycle >= self.cfg.cycle_steps)
+        c = self.cfg
+        n = self.n
+        dist = np.empty(n)
+        rew = np.empty(n)
+        crashed = np.empty(n, dtype=np.bool_)
+        truncated = np.empty(n, dtype=np.bool_)
+        done_cycle = np.empty(n, dtype=np.bool_)
+        _score(x, self.target, R, self.steps, self.hold, self.cycle, c.max_steps, c.crash_altitude_m,
+               c.max_distance_m, c.heading_weight, c.hold_steps, c.cycle_steps,
+               dist, rew, crashed, truncated, done_cycle)  # fmt: skip
         if self.k > 0 and done_cycle.any():
             j = np.flatnonzero(done_cycle)
             move = self.rng.uniform(-self.k, self.k, (len(j), 3))
@@ -199,15 +229,13 @@ class HoverTask:
             t[:, 2] = np.clip(t[:, 2], -self.cfg.max_target_alt_m, -self.cfg.min_target_alt_m)
             self.target[j] = t
         self.cycles_done += done_cycle
-        self.hold[done_cycle] = 0
-        self.cycle[done_cycle] = 0
 
-        self._observe()
+        self._observe(R)
         info = {"distance": dist, "crashed": crashed, "cycles": self.cycles_done.copy()}
         return self.obs, rew.astype(np.float32), crashed, truncated, info
 
     # ------------------------------------------------------------------ observe
-    def _observe(self) -> None:
+    def _observe(self, R: np.ndarray | None = None) -> None:
         x = self.state
         q = x[:, 6:10]
         v = x[:, 3:6]
@@ -220,4 +248,5 @@ class HoverTask:
             v = v + self.vel_bias + rng.normal(size=(n, 3)) * r.velocity_noise_m_s
             w = w + self.rate_bias + rng.normal(size=(n, 3)) * r.rate_noise_rad_s
             dp = dp + rng.normal(size=(n, 3)) * r.position_noise_m
-        build_observation(rotmat(q), v, w, dp, self.prev_action, out=self.obs)
+            R = None
+        build_observation(rotmat(q) if R is None else R, v, w, dp, self.prev_action, out=self.obs)

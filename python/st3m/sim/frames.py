@@ -7,6 +7,7 @@ in radians. All functions are batched over a leading axis.
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 
 __all__ = ["quat_from_euler", "euler_from_quat", "rotmat", "quat_mul", "quat_normalize"]
@@ -38,21 +39,28 @@ def euler_from_quat(q: np.ndarray) -> np.ndarray:
     return np.stack([roll, pitch, yaw], axis=-1)
 
 
+@nb.njit(cache=True)
+def _rotmat_rows(q: np.ndarray, r: np.ndarray) -> None:
+    for i in range(q.shape[0]):
+        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
+        r[i, 0, 0] = 1 - 2 * (y * y + z * z)
+        r[i, 0, 1] = 2 * (x * y - w * z)
+        r[i, 0, 2] = 2 * (x * z + w * y)
+        r[i, 1, 0] = 2 * (x * y + w * z)
+        r[i, 1, 1] = 1 - 2 * (x * x + z * z)
+        r[i, 1, 2] = 2 * (y * z - w * x)
+        r[i, 2, 0] = 2 * (x * z - w * y)
+        r[i, 2, 1] = 2 * (y * z + w * x)
+        r[i, 2, 2] = 1 - 2 * (x * x + y * y)
+
+
 def rotmat(q: np.ndarray) -> np.ndarray:
-    """(…, 4) quaternion -> (…, 3, 3) rotation matrix R with v_ned = R v_body."""
+    """(…, 4) unit quaternion -> (…, 3, 3) rotation matrix R with v_ned = R v_body."""
     q = np.asarray(q, dtype=np.float64)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    r = np.empty(q.shape[:-1] + (3, 3))
-    r[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    r[..., 0, 1] = 2 * (x * y - w * z)
-    r[..., 0, 2] = 2 * (x * z + w * y)
-    r[..., 1, 0] = 2 * (x * y + w * z)
-    r[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    r[..., 1, 2] = 2 * (y * z - w * x)
-    r[..., 2, 0] = 2 * (x * z - w * y)
-    r[..., 2, 1] = 2 * (y * z + w * x)
-    r[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return r
+    flat = np.ascontiguousarray(q.reshape(-1, 4))
+    r = np.empty((flat.shape[0], 3, 3))
+    _rotmat_rows(flat, r)
+    return r.reshape(q.shape[:-1] + (3, 3))
 
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -1,0 +1,107 @@
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import st3m.envs  # noqa: F401  (registers st3m/Hover-v0)
+from st3m.envs.observation import OBS_DIM, OBS_HIGH, OBS_LOW, build_observation
+from st3m.envs.reward import hover_reward
+from st3m.envs.task import HoverTask, TaskConfig
+from st3m.sim.actions import ActionMap
+
+
+def test_check_env_passes_without_warnings():
+    env = gym.make("st3m/Hover-v0")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped)
+
+
+def test_action_mapping_known_points(vehicle):
+    am = ActionMap.from_vehicle(vehicle)
+    c = am.to_command(np.array([[-1, 0, 1, -1, 1], [5, -5, 0, 0, 0]]))
+    assert np.allclose(c[0], [0, 0.5, 1, vehicle.servo.mu_min, vehicle.servo.mu_max])
+    assert np.allclose(c[1], [1, 0, 0.5, 0, 0])  # clipped; mid-travel is 0 deg for the default
+    a = np.random.default_rng(0).uniform(-1, 1, (100, 5))
+    assert np.allclose(am.to_action(am.to_command(a)), a)
+
+
+def test_reward_known_values():
+    z = np.zeros((1, 3))
+    assert hover_reward(np.array([1.0]), z, z, z)[0] == pytest.approx(2.0)
+    far = np.array([[0.0, 0.0, 3.0]])
+    assert hover_reward(np.array([1.0]), z, z, far)[0] == pytest.approx(np.exp(-3.0))
+    fast = np.array([[100.0, 100.0, 100.0]])
+    assert hover_reward(np.array([1.0]), fast, z, z)[0] == pytest.approx(2.0 - 0.2)
+
+
+def test_observation_layout_and_bounds():
+    n = 500
+    rng = np.random.default_rng(0)
+    R = np.tile(np.eye(3), (n, 1, 1))
+    obs = build_observation(R, rng.normal(size=(n, 3)) * 100, rng.normal(size=(n, 3)) * 100,
+                            rng.normal(size=(n, 3)) * 100, rng.uniform(-1, 1, (n, 5)))  # fmt: skip
+    assert obs.shape == (n, OBS_DIM) and obs.dtype == np.float32
+    assert np.all(obs >= OBS_LOW) and np.all(obs <= OBS_HIGH)
+    small = build_observation(R[:1], np.array([[1.0, 0, 0]]), np.zeros((1, 3)), np.array([[0, 0, -2.0]]),
+                              np.zeros((1, 5)))  # fmt: skip
+    assert small[0, 6] == pytest.approx(0.25, rel=1e-3)  # 0.25 sigma(V) ~ V / 4 near zero
+    assert small[0, 14] == pytest.approx(0.25 * 10 * np.tanh(-0.2), rel=1e-6)  # soft clip at 10 m
+
+
+def test_curriculum_target_moves_only_when_k_positive(vehicle):
+    cfg = TaskConfig(hold_steps=5, cycle_steps=10)
+    task = HoverTask(vehicle, 8, cfg, seed=0)
+    task.reset()
+    t0 = task.target.copy()
+    for _ in range(30):
+        task.step(np.tile(task.trim_action, (8, 1)))
+    assert np.array_equal(task.target, t0)
+    task.k = 3.0
+    for _ in range(30):
+        task.step(np.tile(task.trim_action, (8, 1)))
+    moved = np.abs(task.target - t0)
+    assert np.all(moved.max(axis=1) > 0)
+    assert np.all(moved <= 3.0 * 3 + 1e-9)  # at most 3 cycles of <= k per axis
+
+
+def test_randomized_task_is_reproducible(vehicle):
+    a = HoverTask(vehicle, 16, TaskConfig(randomize=True), seed=3)
+    b = HoverTask(vehicle, 16, TaskConfig(randomize=True), seed=3)
+    oa, ob = a.reset(), b.reset()
+    assert np.array_equal(oa, ob)
+    act = np.random.default_rng(0).uniform(-0.2, 0.2, (16, 5))
+    for _ in range(20):
+        ra = a.step(act)
+        rb = b.step(act)
+    assert np.array_equal(ra[0], rb[0]) and np.array_equal(ra[1], rb[1])
+    assert not np.allclose(a.ptable[:, 0], a.ptable[0, 0])  # masses differ
+
+
+def test_crash_terminates(vehicle):
+    task = HoverTask(vehicle, 2, seed=0)
+    task.reset()
+    off = np.full((2, 5), -1.0)  # motors off: it falls
+    for _ in range(300):
+        _, rew, term, _, _ = task.step(off)
+        if term.all():
+            break
+    assert term.all()
+    assert np.all(rew < 0)
+
+
+def test_vec_env_resets_finished_vehicles_and_reports_episodes(vehicle):
+    pytest.importorskip("stable_baselines3")
+    from st3m.envs.vec import HoverVecEnv
+
+    env = HoverVecEnv(vehicle, 4, TaskConfig(max_steps=5), seed=0)
+    env.reset()
+    for _ in range(4):
+        _, _, done, infos = env.step(np.zeros((4, 5), dtype=np.float32))
+        assert not done.any()
+    obs, _, done, infos = env.step(np.zeros((4, 5), dtype=np.float32))
+    assert done.all()
+    assert all(i["episode"]["l"] == 5 and "terminal_observation" in i for i in infos)
+    assert np.all(env.task.steps == 0)
