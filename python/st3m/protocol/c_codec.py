@@ -1,0 +1,253 @@
+"""The C protocol codec of the firmware core, through :mod:`ctypes` (host build).
+
+Used by the differential test (C and Python decoders must agree) and by the
+benchmark. The ctypes structures mirror ``st3m_protocol.h``; float fields are
+declared as ``c_uint32`` so that their bits reach Python untouched (reading a
+``c_float`` would convert through the FPU and quiet a signalling NaN), and
+:func:`load` checks every mirrored ``sizeof`` against the C library.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from ctypes import POINTER, Structure, Union, byref, c_size_t, c_uint8, c_uint16, c_uint32
+
+from st3m.errors import St3mError
+from st3m.protocol.codec import Decoded, ErrorKind, f32_from_bits
+from st3m.protocol.messages import Arm, Command, Message, MessageType, Status, Telemetry
+
+__all__ = ["CParser", "c_encode", "load", "RESULT_KIND", "RESULT_MESSAGE"]
+
+RESULT_MESSAGE = 1
+RESULT_KIND: dict[int, ErrorKind] = {
+    2: ErrorKind.CRC,
+    3: ErrorKind.LENGTH,
+    4: ErrorKind.TYPE,
+    5: ErrorKind.VERSION,
+    6: ErrorKind.FLAGS,
+    7: ErrorKind.COBS,
+    8: ErrorKind.OVERSIZE,
+}
+"""``st3m_parse_result_t`` error codes and their :class:`ErrorKind`."""
+
+
+class _Command(Structure):
+    _fields_ = [("throttle", c_uint32 * 3), ("tilt", c_uint32 * 2)]
+
+
+class _Arm(Structure):
+    _fields_ = [("arm", c_uint8)]
+
+
+class _Telemetry(Structure):
+    _fields_ = [
+        ("time_us", c_uint32),
+        ("accel", c_uint32 * 3),
+        ("gyro", c_uint32 * 3),
+        ("quat", c_uint32 * 4),
+        ("last_cmd_seq", c_uint16),
+        ("state", c_uint8),
+        ("flags", c_uint8),
+    ]
+
+
+class _Status(Structure):
+    _fields_ = [
+        ("time_us", c_uint32),
+        ("frames_ok", c_uint32),
+        ("crc_errors", c_uint32),
+        ("framing_errors", c_uint32),
+        ("rejected_commands", c_uint32),
+        ("loop_overruns", c_uint16),
+        ("battery_mv", c_uint16),
+    ]
+
+
+class _U(Union):
+    _fields_ = [("command", _Command), ("arm", _Arm), ("telemetry", _Telemetry), ("status", _Status)]
+
+
+class _Msg(Structure):
+    _fields_ = [("type", c_uint8), ("seq", c_uint16), ("u", _U)]
+
+
+class _Counters(Structure):
+    _fields_ = [
+        (name, c_uint32)
+        for name in (
+            "frames_ok",
+            "crc_errors",
+            "length_errors",
+            "type_errors",
+            "version_errors",
+            "flag_errors",
+            "cobs_errors",
+            "oversize_errors",
+        )
+    ]
+
+
+class _Parser(Structure):
+    _fields_ = [
+        ("counters", _Counters),
+        ("buf", c_uint8 * 58),
+        ("len", c_uint8),
+        ("discarding", c_uint8),
+    ]
+
+
+class _Event(Structure):
+    _fields_ = [("offset", c_size_t), ("result", c_uint8), ("msg", _Msg)]
+
+
+_lib: ctypes.CDLL | None = None
+
+
+def load() -> ctypes.CDLL:
+    """The host core with the protocol signatures declared and layouts checked."""
+    global _lib
+    if _lib is not None:
+        return _lib
+    from st3m.firmware.hostlib import load_core
+
+    lib = load_core()
+    lib.st3m_parser_init.argtypes = [POINTER(_Parser)]
+    lib.st3m_parser_init.restype = None
+    lib.st3m_parser_feed.argtypes = [POINTER(_Parser), c_uint8, POINTER(_Msg)]
+    lib.st3m_parser_feed.restype = ctypes.c_int
+    lib.st3m_parser_framing_errors.argtypes = [POINTER(_Parser)]
+    lib.st3m_parser_framing_errors.restype = c_uint32
+    lib.st3m_encode.argtypes = [POINTER(_Msg), ctypes.c_char_p, c_size_t]
+    lib.st3m_encode.restype = c_size_t
+    lib.st3m_parse_buffer.argtypes = [
+        POINTER(_Parser),
+        ctypes.c_char_p,
+        c_size_t,
+        POINTER(_Event),
+        c_size_t,
+        POINTER(c_size_t),
+    ]
+    lib.st3m_parse_buffer.restype = c_size_t
+    for fn in ("st3m_sizeof_msg", "st3m_sizeof_parser", "st3m_sizeof_parse_event"):
+        getattr(lib, fn).argtypes = []
+        getattr(lib, fn).restype = c_size_t
+    sizes = {
+        "st3m_msg_t": (lib.st3m_sizeof_msg(), ctypes.sizeof(_Msg)),
+        "st3m_parser_t": (lib.st3m_sizeof_parser(), ctypes.sizeof(_Parser)),
+        "st3m_parse_event_t": (lib.st3m_sizeof_parse_event(), ctypes.sizeof(_Event)),
+    }
+    bad = {k: v for k, v in sizes.items() if v[0] != v[1]}
+    if bad:
+        raise St3mError(
+            f"ctypes mirror of st3m_protocol.h is out of date (C size, ctypes size): {bad}; "
+            "update st3m/protocol/c_codec.py"
+        )
+    _lib = lib
+    return lib
+
+
+def _floats(arr) -> tuple[float, ...]:
+    return tuple(f32_from_bits(b) for b in arr)
+
+
+def _message(m: _Msg) -> Message:
+    u = m.u
+    if m.type == MessageType.COMMAND:
+        return Command(_floats(u.command.throttle), _floats(u.command.tilt))  # type: ignore[arg-type]
+    if m.type == MessageType.ARM:
+        return Arm(u.arm.arm)
+    if m.type == MessageType.TELEMETRY:
+        t = u.telemetry
+        return Telemetry(
+            t.time_us,
+            _floats(t.accel),  # type: ignore[arg-type]
+            _floats(t.gyro),  # type: ignore[arg-type]
+            _floats(t.quat),  # type: ignore[arg-type]
+            t.last_cmd_seq,
+            t.state,
+            t.flags,
+        )
+    if m.type == MessageType.STATUS:
+        s = u.status
+        return Status(
+            s.time_us,
+            s.frames_ok,
+            s.crc_errors,
+            s.framing_errors,
+            s.rejected_commands,
+            s.loop_overruns,
+            s.battery_mv,
+        )
+    raise St3mError(f"C parser returned a message of unknown type {m.type:#04x}")
+
+
+class CParser:
+    """A caller-owned ``st3m_parser_t`` driven from Python."""
+
+    def __init__(self) -> None:
+        self._lib = load()
+        self._p = _Parser()
+        self._lib.st3m_parser_init(byref(self._p))
+
+    def feed_events(self, data: bytes, max_events: int = 4096) -> list[tuple[int, Decoded | ErrorKind]]:
+        """Feed ``data``; returns ``(offset, Decoded or ErrorKind)`` for every event."""
+        out: list[tuple[int, Decoded | ErrorKind]] = []
+        events = (_Event * max_events)()
+        consumed = c_size_t(0)
+        pos = 0
+        while pos < len(data):
+            chunk = data[pos:]
+            n = self._lib.st3m_parse_buffer(
+                byref(self._p), chunk, len(chunk), events, max_events, byref(consumed)
+            )
+            for ev in events[:n]:
+                item = (
+                    Decoded(ev.msg.seq, _message(ev.msg))
+                    if ev.result == RESULT_MESSAGE
+                    else RESULT_KIND[ev.result]
+                )
+                out.append((pos + ev.offset, item))
+            pos += consumed.value
+        return out
+
+    def count(self, data: bytes) -> int:
+        """Feed ``data`` without storing events (one C call); returns the number of events."""
+        return self._lib.st3m_parse_buffer(byref(self._p), data, len(data), None, 0, None)
+
+    @property
+    def counters(self) -> dict[str, int]:
+        c = self._p.counters
+        return {name: getattr(c, name) for name, _ in _Counters._fields_}
+
+    @property
+    def framing_errors(self) -> int:
+        return self._lib.st3m_parser_framing_errors(byref(self._p))
+
+
+def c_encode(msg: Message, seq: int, buf_size: int = 64) -> bytes:
+    """Encode with the C encoder (``st3m_encode``); ``b""`` when it returns 0."""
+    from st3m.protocol.codec import f32_bits
+
+    lib = load()
+    m = _Msg()
+    m.type = int(msg.TYPE)
+    m.seq = seq
+    if isinstance(msg, Command):
+        m.u.command.throttle[:] = [f32_bits(x) for x in msg.throttle]
+        m.u.command.tilt[:] = [f32_bits(x) for x in msg.tilt]
+    elif isinstance(msg, Arm):
+        m.u.arm.arm = msg.arm
+    elif isinstance(msg, Telemetry):
+        t = m.u.telemetry
+        t.time_us = msg.time_us
+        t.accel[:] = [f32_bits(x) for x in msg.accel]
+        t.gyro[:] = [f32_bits(x) for x in msg.gyro]
+        t.quat[:] = [f32_bits(x) for x in msg.quat]
+        t.last_cmd_seq, t.state, t.flags = msg.last_cmd_seq, msg.state, msg.flags
+    else:
+        s = m.u.status
+        for name in (f[0] for f in _Status._fields_):
+            setattr(s, name, getattr(msg, name))
+    buf = ctypes.create_string_buffer(max(buf_size, 1))
+    n = lib.st3m_encode(byref(m), buf, buf_size)
+    return buf.raw[:n]
