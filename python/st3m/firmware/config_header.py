@@ -78,9 +78,7 @@ _FIELDS: tuple[tuple[str, str], ...] = (
 _INT_FIELDS = frozenset({"descend_max_us"})
 
 
-def config_values(
-    vehicle: VehicleParams, hover_throttle: float, hover_tilt: float
-) -> dict[str, float | int]:
+def config_values(vehicle: VehicleParams, hover_throttle: float, hover_tilt: float) -> dict[str, float | int]:
     """The firmware's vehicle-derived defaults, by field name (see ``_FIELDS``).
 
     ``hover_throttle`` is a fraction in (0, 1); ``hover_tilt`` in rad within the
@@ -151,8 +149,7 @@ def generate(vehicle: VehicleParams, hover_throttle: float, hover_tilt: float) -
         " * Do not edit; regenerate with",
         " *   python -m st3m.firmware.config_header --hover-throttle H --hover-tilt MU",
         f" * vehicle: {name}",
-        f" * generate(vehicle, hover_throttle={float(hover_throttle)!r}, "
-        f"hover_tilt={float(hover_tilt)!r})",
+        f" * generate(vehicle, hover_throttle={float(hover_throttle)!r}, hover_tilt={float(hover_tilt)!r})",
         " */",
         "#ifndef ST3M_VEHICLE_CONFIG_H",
         "#define ST3M_VEHICLE_CONFIG_H",

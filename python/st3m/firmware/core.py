@@ -329,9 +329,7 @@ class FirmwareCore:
 
     def imu(self, accel: Sequence[float], gyro: Sequence[float], now_us: int) -> None:
         """One IMU sample: specific force (m/s^2) and angular rate (rad/s), body FRD."""
-        self._lib.st3m_fw_imu_sample(
-            self._dev, _vec3(accel, "accel"), _vec3(gyro, "gyro"), now_us & _U32
-        )
+        self._lib.st3m_fw_imu_sample(self._dev, _vec3(accel, "accel"), _vec3(gyro, "gyro"), now_us & _U32)
 
     def update(self, now_us: int) -> Outputs:
         """Advance to ``now_us``, queue due telemetry/status, return the outputs."""
@@ -368,9 +366,7 @@ class FirmwareCore:
     def counters(self) -> Counters:
         c = self._counters
         self._lib.st3m_fw_get_counters(self._dev, ctypes.byref(c))
-        vals = [getattr(c.parser, n) for n in _PARSER_FIELDS] + [
-            getattr(c, n) for n in _FW_COUNTER_FIELDS
-        ]
+        vals = [getattr(c.parser, n) for n in _PARSER_FIELDS] + [getattr(c, n) for n in _FW_COUNTER_FIELDS]
         return Counters(*(int(v) for v in vals))
 
     def quat(self) -> tuple[float, float, float, float]:
