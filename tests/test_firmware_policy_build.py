@@ -1,0 +1,92 @@
+"""ST3M_WITH_POLICY: the core builds against an exported policy header and uses it."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+
+import pytest
+
+from st3m.paths import FIRMWARE_DIR
+
+SRC = FIRMWARE_DIR / "lib" / "st3m_core" / "src"
+WARN = (
+    "-std=c99 -Wall -Wextra -Werror -pedantic -Wshadow -Wstrict-prototypes -Wconversion -Wno-sign-conversion"
+).split()
+
+POLICY_H = """
+#ifndef POLICY_H
+#define POLICY_H
+#define ST3M_POLICY_OBS_DIM 3
+static inline void st3m_policy_forward(const float *obs, float *act)
+{
+    act[0] = 0.55f; act[1] = 0.56f; act[2] = obs[0]; act[3] = 0.1f; act[4] = -0.1f;
+}
+#endif
+"""
+
+MAIN_C = r"""
+#include <stdio.h>
+#include <string.h>
+#include "st3m_fw.h"
+static size_t obs3(const st3m_fw_obs_input_t *in, float *obs, size_t cap, void *ctx)
+{
+    (void)ctx; (void)cap;
+    obs[0] = in->hover_throttle; obs[1] = 0.0f; obs[2] = 0.0f;
+    return 3u;
+}
+int main(void)
+{
+    st3m_fw_t fw; st3m_fw_config_t c; st3m_fw_outputs_t o; st3m_msg_t m;
+    uint8_t fr[64]; size_t n; uint32_t t = 0; int i;
+    float f[3] = {0.0f, 0.0f, -9.80665f}, w[3] = {0.0f, 0.0f, 0.0f};
+    st3m_fw_default_config(&c);
+    c.policy_fallback = 1u;
+    if (!st3m_fw_init(&fw, &c, t)) return 2;
+    if (fw.policy_fn == NULL) return 3;          /* set by ST3M_WITH_POLICY */
+    st3m_fw_set_policy(&fw, obs3, fw.policy_fn, NULL);
+    memset(&m, 0, sizeof m);
+    m.type = ST3M_MSG_COMMAND;
+    for (i = 0; i < 30; ++i) {
+        t += 1000u; st3m_fw_imu_sample(&fw, f, w, t);
+        n = st3m_encode(&m, fr, sizeof fr); st3m_fw_rx(&fw, fr, n, t);
+        st3m_fw_update(&fw, t, &o);
+    }
+    m.type = ST3M_MSG_ARM; m.u.arm.arm = 1u;
+    n = st3m_encode(&m, fr, sizeof fr); st3m_fw_rx(&fw, fr, n, t);
+    for (i = 0; i < 150; ++i) {
+        t += 1000u; st3m_fw_imu_sample(&fw, f, w, t); st3m_fw_update(&fw, t, &o);
+    }
+    printf("%d %.4f %.4f %.4f %.4f\n", o.state, o.throttle[0], o.throttle[1], o.throttle[2], o.tilt[0]);
+    return 0;
+}
+"""
+
+
+@pytest.mark.skipif(shutil.which("cc") is None, reason="needs a C compiler")
+def test_core_builds_and_flies_with_policy_header(tmp_path):
+    (tmp_path / "policy.h").write_text(POLICY_H)
+    (tmp_path / "main.c").write_text(MAIN_C)
+    exe = tmp_path / "withpolicy"
+    srcs = sorted(str(p) for p in SRC.glob("*.c"))
+    cmd = ["cc", *WARN, "-O1", "-DST3M_WITH_POLICY", f"-I{tmp_path}", f"-I{SRC}", "-o", str(exe),
+           str(tmp_path / "main.c"), *srcs, "-lm"]  # fmt: skip
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    run = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert run.returncode == 0, run.stdout + run.stderr
+    state, t1, t2, t3, mu = run.stdout.split()
+    assert int(state) == 2  # FAILSAFE_HOLD, flown by the policy
+    assert (float(t1), float(t2), float(mu)) == (0.55, 0.56, 0.1)
+    assert float(t3) == pytest.approx(0.5)  # obs[0] = hover throttle of the default vehicle
+
+
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None, reason="needs arm-none-eabi-gcc")
+def test_core_cross_compiles_with_policy_header(tmp_path):
+    (tmp_path / "policy.h").write_text(POLICY_H)
+    src = SRC / "st3m_fw.c"
+    cmd = ["arm-none-eabi-gcc", *WARN, "-mcpu=cortex-m7", "-mfpu=fpv5-d16", "-mfloat-abi=hard",
+           "-mthumb", "-O2", "-DST3M_WITH_POLICY", f"-I{tmp_path}", f"-I{SRC}", "-c",
+           "-o", str(tmp_path / "fw.o"), str(src)]  # fmt: skip
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
