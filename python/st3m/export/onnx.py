@@ -147,16 +147,22 @@ def export_onnx(
     filename: str = ONNX_FILE,
     opset: int = MIN_OPSET,
     verify: bool = True,
+    weights: PolicyWeights | None = None,
 ) -> dict[str, Any]:
     """Write ``out_dir/policy.onnx`` from a run folder, a ``.zip`` or a PPO model.
 
     Returns ``{"path", "max_abs_diff", "macs", "metadata"}``. Raises
     :class:`St3mError` for an unsupported or missing model, and (``verify``)
     when onnxruntime disagrees with PyTorch by more than :data:`PARITY_TOL`.
+    ``weights`` (from :func:`load_policy`) skips loading; ``model_or_path`` is
+    then the SB3 model they came from, used for the verification.
     """
     import onnx
 
-    pw, model = load_policy(model_or_path, vehicle=vehicle, run_id=run_id)
+    if weights is not None:
+        pw, model = weights, model_or_path
+    else:
+        pw, model = load_policy(model_or_path, vehicle=vehicle, run_id=run_id)
     proto = build_onnx_model(pw, opset=opset)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

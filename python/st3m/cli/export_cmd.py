@@ -1,0 +1,81 @@
+"""``st3m export --onnx [--c] [--model RUN_OR_ZIP] [--out export/]``: ship the trained policy."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from st3m.cli.common import JsonOpt, VehicleOpt, console, print_json
+from st3m.errors import St3mError
+from st3m.paths import EXPORT_DIR, REPO_ROOT
+
+RUNS_DIR = REPO_ROOT / "runs"
+
+
+def latest_run(runs_dir: Path = RUNS_DIR) -> Path:
+    """The run folder whose final_model.zip is newest."""
+    done = sorted(runs_dir.glob("*/final_model.zip"), key=lambda p: p.stat().st_mtime)
+    if not done:
+        raise St3mError(f"no trained run under {runs_dir}; train one with `st3m train` or pass --model")
+    return done[-1].parent
+
+
+def export(
+    onnx: Annotated[bool, typer.Option("--onnx", help="Write policy.onnx (ground station).")] = False,
+    c: Annotated[bool, typer.Option("--c", help="Write st3m_policy.h (firmware).")] = False,
+    model: Annotated[
+        Path | None,
+        typer.Option("--model", help="Run folder runs/NAME or a model .zip (default: the newest run)."),
+    ] = None,
+    out: Annotated[Path, typer.Option("--out", help="Output folder.")] = EXPORT_DIR,
+    vehicle: VehicleOpt = None,
+    run_id: Annotated[
+        str | None, typer.Option("--run-id", help="Override the run id in the metadata.")
+    ] = None,
+    json: JsonOpt = False,
+) -> None:
+    """Export the trained policy, clip and action mapping included, and check it against PyTorch."""
+    if not (onnx or c):
+        raise St3mError("nothing to do: give --onnx and/or --c")
+    from st3m.export.weights import load_policy
+
+    src = model if model is not None else latest_run()
+    pw, sb3 = load_policy(src, vehicle=vehicle, run_id=run_id)
+    res: dict = {"model": str(src), "run_id": pw.metadata["st3m.run_id"], "macs": pw.macs}
+    if onnx:
+        from st3m.export.onnx import export_onnx
+
+        res["onnx"] = export_onnx(sb3, out, weights=pw)
+        res["onnx"].pop("metadata", None)
+    if c:
+        from st3m.export.c_header import export_c
+
+        res["c"] = export_c(None, out, weights=pw)
+    if json:
+        print_json(res)
+        return
+    con = console()
+    con.print(
+        f"policy {res['run_id']} from {src}: {pw.obs_dim} -> {' -> '.join(map(str, pw.hidden))} -> "
+        f"{pw.act_dim}, {pw.macs} MACs, {pw.n_tanh} tanh"
+    )
+    if onnx:
+        o = res["onnx"]
+        con.print(f"wrote {o['path']}  (onnxruntime vs PyTorch: max |diff| {o['max_abs_diff']:.2e})")
+    if c:
+        h = res["c"]
+        con.print(f"wrote {h['path']}  (compiles with: {', '.join(h['compiled_with'])})")
+        if h["missing"]:
+            con.print(f"  not checked with (not installed): {', '.join(h['missing'])}")
+        if "flash_bytes" in h:
+            con.print(
+                f"  Cortex-M7 (arm-none-eabi-gcc -O2): flash {h['flash_bytes']} bytes "
+                f"(text {h['text']}, data {h['data']}, bss {h['bss']}), stack {h['stack_bytes']} bytes "
+                "(+ tanhf's own frame)"
+            )
+
+
+def register(app: typer.Typer) -> None:
+    app.command("export")(export)
