@@ -65,7 +65,7 @@ int main(void)
 
 @pytest.mark.skipif(shutil.which("cc") is None, reason="needs a C compiler")
 def test_core_builds_and_flies_with_policy_header(tmp_path):
-    (tmp_path / "policy.h").write_text(POLICY_H)
+    (tmp_path / "st3m_policy.h").write_text(POLICY_H)
     (tmp_path / "main.c").write_text(MAIN_C)
     exe = tmp_path / "withpolicy"
     srcs = sorted(str(p) for p in SRC.glob("*.c"))
@@ -83,7 +83,7 @@ def test_core_builds_and_flies_with_policy_header(tmp_path):
 
 @pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None, reason="needs arm-none-eabi-gcc")
 def test_core_cross_compiles_with_policy_header(tmp_path):
-    (tmp_path / "policy.h").write_text(POLICY_H)
+    (tmp_path / "st3m_policy.h").write_text(POLICY_H)
     src = SRC / "st3m_fw.c"
     cmd = ["arm-none-eabi-gcc", *WARN, "-mcpu=cortex-m7", "-mfpu=fpv5-d16", "-mfloat-abi=hard",
            "-mthumb", "-O2", "-DST3M_WITH_POLICY", f"-I{tmp_path}", f"-I{SRC}", "-c",

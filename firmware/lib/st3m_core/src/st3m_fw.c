@@ -7,7 +7,7 @@
 
 #if defined(ST3M_WITH_POLICY)
 #ifndef ST3M_POLICY_HEADER
-#define ST3M_POLICY_HEADER "policy.h"
+#define ST3M_POLICY_HEADER "st3m_policy.h"
 #endif
 #include ST3M_POLICY_HEADER
 static void st3m_fw_policy_adapter_(const float *obs, float *act);

@@ -15,7 +15,8 @@
  * Compile-time options (define before building the core):
  *     ST3M_WITH_POLICY     link the exported policy header: the default
  *                          config's policy hook is st3m_policy_forward().
- *     ST3M_POLICY_HEADER   that header's name (default "policy.h"); it must
+ *     ST3M_POLICY_HEADER   that header's name (default "st3m_policy.h", written by
+ *                          `st3m export --c`); it must
  *                          define ST3M_POLICY_OBS_DIM.
  *     ST3M_FW_TX_BUFFER    bytes of the transmit queue (default 1024).
  */
