@@ -334,12 +334,14 @@ static void test_encode_bad_args(void)
 
 /* ----------------------------------------------------------------- streams */
 
-static void check_stream_events(const st3m_vec_stream_t *s, const st3m_parse_event_t *ev, size_t n)
+/* Compares ev[0..n) with the stream's expected events first, first + 1, ... */
+static void check_events_from(const st3m_vec_stream_t *s, size_t first, const st3m_parse_event_t *ev,
+                              size_t n)
 {
     size_t i, k;
-    PT_CHECK_EQ(s->name, n, s->n_events);
-    for (i = 0; i < n && i < s->n_events; i++) {
-        const st3m_vec_event_t *e = &s->events[i];
+    PT_CHECK(first + n <= s->n_events);
+    for (i = 0; i < n && first + i < s->n_events; i++) {
+        const st3m_vec_event_t *e = &s->events[first + i];
         PT_CHECK_EQ(s->name, ev[i].offset, e->at);
         PT_CHECK_EQ(s->name, ev[i].result, e->result);
         if (e->good >= 0 && ev[i].result == ST3M_PARSE_MESSAGE) {
@@ -354,6 +356,12 @@ static void check_stream_events(const st3m_vec_stream_t *s, const st3m_parse_eve
             }
         }
     }
+}
+
+static void check_stream_events(const st3m_vec_stream_t *s, const st3m_parse_event_t *ev, size_t n)
+{
+    PT_CHECK_EQ(s->name, n, s->n_events);
+    check_events_from(s, 0u, ev, n < s->n_events ? n : s->n_events);
 }
 
 static void test_streams(void)
@@ -390,21 +398,21 @@ static void test_streams(void)
 
         /* st3m_parse_buffer one event at a time, resuming where it stopped */
         st3m_parser_init(&p);
-        while (total < s->len && n > 0u) {
+        n = 0;
+        while (total < s->len) {
             st3m_parse_event_t one;
-            size_t got = st3m_parse_buffer(&p, s->data + total, s->len - total, &one, 1u, &consumed);
+            const size_t got = st3m_parse_buffer(&p, s->data + total, s->len - total, &one, 1u, &consumed);
+            PT_CHECK(consumed > 0u && got <= 1u);
             if (got == 1u) {
-                PT_CHECK(n > 0u);
                 one.offset += total;
-                check_stream_events(&(st3m_vec_stream_t){s->name, NULL, 0u, s->events + (s->n_events - n),
-                                                         1u, {0}},
-                                    &one, 1u);
-                n--;
+                check_events_from(s, n, &one, 1u);
+                n++;
             }
             total += consumed;
-            if (got == 0u) break;
+            if (got == 0u || consumed == 0u) break;
         }
-        PT_CHECK_EQ(s->name, n, 0u);
+        PT_CHECK_EQ(s->name, n, s->n_events);
+        PT_CHECK_EQ(s->name, total, s->len);
 
         /* counting only */
         st3m_parser_init(&p);
