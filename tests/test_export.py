@@ -78,11 +78,15 @@ def model():
 
 
 @pytest.fixture(scope="module")
-def exported(model, tmp_path_factory):
+def run_dir(model, tmp_path_factory):
+    return write_run(model, tmp_path_factory.mktemp("runs") / "r7")
+
+
+@pytest.fixture(scope="module")
+def exported(run_dir, tmp_path_factory):
     """The CLI's path: a run folder exported with --onnx --c."""
-    run = write_run(model, tmp_path_factory.mktemp("runs") / "r7")
     out = tmp_path_factory.mktemp("export")
-    assert main(["export", "--onnx", "--c", "--model", str(run), "--out", str(out)]) == 0
+    assert main(["export", "--onnx", "--c", "--model", str(run_dir), "--out", str(out)]) == 0
     return out
 
 
@@ -286,3 +290,17 @@ def test_export_c_reports_costs(model, tmp_path, capsys):
     r = export_c(model, tmp_path)
     assert r["macs"] == 20 * 64 + 64 * 64 + 64 * 5
     assert r["flash_bytes"] >= 4 * r["n_params"]  # every weight is in flash
+
+
+# --------------------------------------------------------------------------- bench (figures, not timed)
+def test_bench_policy_json(run_dir, capsys):
+    for cc in ("cc", ARM, "arm-none-eabi-objdump"):
+        need(cc)
+    assert main(["bench", "policy", "--json", "--model", str(run_dir)]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["macs"] == 5696 and res["n_tanh"] == 128
+    assert res["onnxruntime_us"] > 0 and res["c_host_us"] > 0
+    # every MAC costs at least its vfma; every tanh at least the tanhf bound
+    assert res["m7_mac_cycles"] >= res["macs"]
+    assert res["m7_tanh_cycles"] >= res["n_tanh"] * res["m7_tanhf_cycles_bound"]
+    assert res["m7_us_at_600mhz"] == pytest.approx(res["m7_cycles"] / 600.0)

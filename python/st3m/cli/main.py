@@ -32,6 +32,7 @@ _COMMAND_MODULES = [
     "st3m.cli.trim_cmd",
     "st3m.cli.bench_cmd",
     "st3m.cli.export_cmd",
+    "st3m.cli.bench_policy_cmd",
     "st3m.cli.bench_protocol_cmd",
 ]
 
