@@ -8,15 +8,20 @@ Paper: ``R_step = proj_{z_e}(z_b) R_proj - W_V R_V - W_omega R_omega``, given
 * ``R_V = |tanh(V / 5 m/s)|^2 / 3`` and ``R_omega = |tanh(omega / 2 rad/s)|^2 / 3``:
   bounded in [0, 1], so the weights W_V = 0.2 and W_omega = 0.1 keep the
   meaning they have in the paper (relative importance) whatever the speed.
-* The line ``if t Delta P <= 1`` is read as: the hover-quality terms count
-  only within 1 m of the target. Away from it, a dense reaching term
-  ``exp(-|Delta P| / 1 m)`` pulls the vehicle towards the target without
-  penalising the speed it needs to get there (penalising speed everywhere
-  would make the policy crawl between far targets). The paper implies this
-  term (the policy must reach targets) but does not write it.
+* The line ``if t Delta P <= 1`` is read as a gate on the velocity term only:
+  within 1 m of the target the vehicle is asked to be still; away from it,
+  it must move, and penalising its speed would make it crawl between far
+  targets. Uprightness and the angular-rate term count everywhere (without
+  them the policy learnt pitch oscillations on the way to the target).
+* Reaching: ``exp(-|Delta P| / 1 m)`` (sharp, for precision) plus
+  ``0.5 (1 - min(|Delta P|, 20 m) / 20 m)`` (a gentle slope that still pulls
+  from 10 m away). The paper implies a target term (the policy must reach
+  targets) but does not write it.
 
-So ``r = exp(-d) + [d <= 1 m] (up - 0.2 R_V - 0.1 R_omega)`` with d = |Delta P|,
-bounded in [-0.3, 2]; a crash adds ``CRASH_PENALTY`` once.
+So ``r = exp(-d) + 0.5 (1 - min(d, 20) / 20) + up - 0.1 R_omega - [d <= 1 m] 0.2 R_V``
+with d = |Delta P| in metres, bounded by ``MAX_STEP_REWARD`` = 2.5; the task
+adds a small heading term within 1 m and ``CRASH_PENALTY`` once on a crash.
+A 1000-step episode spent on the target scores about 2,450.
 """
 
 from __future__ import annotations
@@ -31,13 +36,15 @@ __all__ = ["hover_reward", "W_V", "W_OMEGA", "REACH_RADIUS", "CRASH_PENALTY", "M
 W_V = 0.2
 W_OMEGA = 0.1
 REACH_RADIUS = 1.0  # m, the paper's "Delta P <= 1"
+APPROACH_WEIGHT = 0.5
+APPROACH_RANGE = 20.0  # m
 CRASH_PENALTY = -10.0
-MAX_STEP_REWARD = 2.0
+MAX_STEP_REWARD = 2.0 + APPROACH_WEIGHT
 
 
 @nb.njit(cache=True)
 def hover_reward(up: np.ndarray, v_body: np.ndarray, omega: np.ndarray, delta_p: np.ndarray) -> np.ndarray:
-    """(N,), (N, 3), (N, 3), (N, 3) -> (N,) step rewards (compiled; same maths as the docstring)."""
+    """(N,), (N, 3), (N, 3), (N, 3) -> (N,) step rewards (compiled; the module docstring's formula)."""
     n = up.shape[0]
     out = np.empty(n)
     for i in range(n):
@@ -47,8 +54,9 @@ def hover_reward(up: np.ndarray, v_body: np.ndarray, omega: np.ndarray, delta_p:
         for j in range(3):
             r_v += math.tanh(v_body[i, j] / 5.0) ** 2
             r_w += math.tanh(omega[i, j] / 2.0) ** 2
-        r = math.exp(-d / REACH_RADIUS)
+        r = math.exp(-d / REACH_RADIUS) + APPROACH_WEIGHT * (1.0 - min(d, APPROACH_RANGE) / APPROACH_RANGE)
+        r += up[i] - W_OMEGA * r_w / 3.0
         if d <= REACH_RADIUS:
-            r += up[i] - W_V * r_v / 3.0 - W_OMEGA * r_w / 3.0
+            r -= W_V * r_v / 3.0
         out[i] = r
     return out

@@ -21,6 +21,6 @@ def policy_kwargs() -> dict:
     return {
         "net_arch": {"pi": list(HIDDEN), "vf": list(HIDDEN)},
         "activation_fn": torch.nn.Tanh,
-        "log_std_init": -1.0,
+        "log_std_init": -2.0,
         "ortho_init": True,
     }
