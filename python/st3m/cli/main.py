@@ -31,6 +31,8 @@ _COMMAND_MODULES = [
     "st3m.cli.vehicle_cmd",
     "st3m.cli.trim_cmd",
     "st3m.cli.bench_cmd",
+    "st3m.cli.tune_pid_cmd",
+    "st3m.cli.eval_cmd",
     "st3m.cli.export_cmd",
     "st3m.cli.bench_policy_cmd",
     "st3m.cli.bench_protocol_cmd",

@@ -207,11 +207,11 @@ def balance_path(traj: Trajectory, config: BalanceConfig | None = None, **overri
     a = np.zeros(3)
     m = n_max
     for j in range(n_max - 1):
-        r1 = R[j + 1]
-        v_ref = np.clip((R[j + 2] - R[j + 1]) / dt, -vmax, vmax)
-        a_ref = np.clip((R[j + 2] - 2 * R[j + 1] + R[j]) / (dt * dt), -amax, amax)
+        jm = max(j - 1, 0)
+        v_ref = np.clip((R[j + 1] - R[j]) / dt, -vmax, vmax)
+        a_ref = np.clip((R[j + 1] - 2 * R[j] + R[jm]) / (dt * dt), -amax, amax)
         # cascaded braking laws (time-optimal shape, linear near zero): position -> velocity -> acceleration
-        e = r1 - p
+        e = R[j] - p  # P[j] against R[j]; the velocity feed-forward carries it to R[j + 1]
         v_des = v_ref + np.sign(e) * np.minimum(wn * np.abs(e), np.sqrt(2.0 * 0.5 * amax * np.abs(e)))
         ev = v_des - v
         jb = 0.5 * jmin / dt

@@ -1,0 +1,72 @@
+"""``st3m tune-pid``: reproducible automated gain search for the dual-loop PID baseline."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from st3m.cli.common import JsonOpt, VehicleOpt, console, print_json
+
+
+def tune_pid(
+    budget: Annotated[
+        int, typer.Option("--budget", help="Gain sets to evaluate (population x generations).")
+    ] = 384,
+    seed: Annotated[
+        int, typer.Option("--seed", help="Seed of the search and of the randomised flights.")
+    ] = 0,
+    population: Annotated[int, typer.Option("--population", help="Gain sets flown at once.")] = 32,
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", help="Gains file to write (default: the committed pid_gains.toml)."),
+    ] = None,
+    no_randomize: Annotated[
+        bool, typer.Option("--no-randomize", help="Tune without domain randomisation.")
+    ] = False,
+    vehicle: VehicleOpt = None,
+    json: JsonOpt = False,
+) -> None:
+    """Search PID gains on the tuning trajectories (not the evaluation ones); write them with provenance."""
+    from st3m.control.pid import DEFAULT_GAINS_FILE, save_gains
+    from st3m.control.pid_tune import tune_pid as run
+    from st3m.errors import St3mError
+    from st3m.sim.params import load_vehicle
+
+    if budget < population or population < 4:
+        raise St3mError("need --population >= 4 and --budget >= --population")
+    v = load_vehicle(vehicle)
+    c = console()
+
+    def progress(g: int, n: int, best: float, med: float) -> None:
+        if not json:
+            c.print(f"generation {g}/{n}: best cost {best:.3f}, median {med:.3f}")
+
+    gains, rep = run(v, budget=budget, seed=seed, population=population, randomize=not no_randomize,
+                     progress=progress)  # fmt: skip
+    dest = out or DEFAULT_GAINS_FILE
+    argv = " ".join(shlex.quote(a) for a in sys.argv[1:]) or "tune-pid"
+    prov = {
+        "command": f"st3m {argv}",
+        "vehicle": v.name,
+        "vehicle_sha256": v.sha256,
+        "cost": rep["cost"],
+        "budget": rep["budget"],
+        "seed": seed,
+        "population": population,
+        "randomize": rep["randomize"],
+        "tuning_trajectories": rep["tuning_trajectories"],
+        "wall_time_s": round(rep["wall_time_s"], 1),
+    }
+    save_gains(dest, gains, prov)
+    if json:
+        print_json({"gains": gains.to_dict(), "report": rep, "out": str(dest)})
+        return
+    c.print(f"wrote {dest} (cost {rep['cost']:.3f}, {rep['budget']} gain sets, {rep['wall_time_s']:.0f} s)")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("tune-pid")(tune_pid)

@@ -1,0 +1,139 @@
+"""Automated, reproducible gain search for the dual-loop PID (``st3m tune-pid``).
+
+A small evolution strategy (CMA-ES without the covariance: a diagonal
+(mu, lambda)-ES with weighted recombination and step-size adaptation from
+the selected spread) over the box :data:`st3m.control.pid.GAIN_BOUNDS`,
+normalised to [0, 1] (gains spanning decades in log scale). Generation 0
+holds the starting gains as its first member, so the result is never worse
+than the start on the tuning cost.
+
+Each generation is **one batched simulation per tuning trajectory**: the
+population flies at once as N vehicles, every vehicle with its own gains and
+the same randomised airframe, wind and latency (common random numbers,
+redrawn each generation from the seed). The tuning trajectories
+(:data:`st3m.planning.trajectories.TUNING`) are not the evaluation ones.
+
+Cost of a gain set, averaged over the tuning trajectories::
+
+    pos_err_mean + 0.3 pos_err_max + 2 rate_rms + 0.05 (time to finish - duration)
+    + 100 if crashed (+ 30 s of finishing time if never finished)
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import fields
+
+import numpy as np
+
+from st3m.control.pid import GAIN_BOUNDS, DualLoopPID, PIDGains
+from st3m.sim.params import VehicleParams
+
+__all__ = ["tune_pid", "gains_cost", "LOG_SCALE"]
+
+_NAMES = [f.name for f in fields(PIDGains)]
+# gains searched in log scale (strictly positive lower bound, wide range)
+LOG_SCALE = {k for k, (lo, hi) in GAIN_BOUNDS.items() if lo > 0 and hi / lo >= 20}
+
+
+def _to_unit(g: PIDGains) -> np.ndarray:
+    u = []
+    for k in _NAMES:
+        lo, hi = GAIN_BOUNDS[k]
+        v = getattr(g, k)
+        u.append(math.log(v / lo) / math.log(hi / lo) if k in LOG_SCALE else (v - lo) / (hi - lo))
+    return np.array(u)
+
+
+def _from_unit(u: np.ndarray) -> PIDGains:
+    vals = {}
+    for k, x in zip(_NAMES, np.clip(u, 0.0, 1.0), strict=True):
+        lo, hi = GAIN_BOUNDS[k]
+        vals[k] = float(lo * (hi / lo) ** x if k in LOG_SCALE else lo + x * (hi - lo))
+    if vals["v_trans_hi_m_s"] <= vals["v_trans_lo_m_s"] + 0.5:
+        vals["v_trans_hi_m_s"] = min(GAIN_BOUNDS["v_trans_hi_m_s"][1], vals["v_trans_lo_m_s"] + 0.5)
+    return PIDGains(**vals)
+
+
+def gains_cost(metrics_per_traj: list[list[dict]], durations: list[float]) -> np.ndarray:
+    """(P,) costs from per-trajectory, per-vehicle metric dicts (see the module docstring)."""
+    p = len(metrics_per_traj[0])
+    cost = np.zeros(p)
+    for mets, dur in zip(metrics_per_traj, durations, strict=True):
+        for i, m in enumerate(mets):
+            c = m["pos_err_mean_m"] + 0.3 * m["pos_err_max_m"] + 2.0 * m["rate_rms_rad_s"]
+            tf = m["time_to_finish_s"]
+            c += 0.05 * ((tf - dur) if tf is not None else 30.0)
+            if m["crashed"] or not math.isfinite(c):
+                c = 100.0 + (c if math.isfinite(c) else 100.0)
+            cost[i] += c / len(durations)
+    return cost
+
+
+def tune_pid(
+    vehicle: VehicleParams,
+    budget: int = 384,
+    seed: int = 0,
+    population: int = 32,
+    start: PIDGains | None = None,
+    randomize: bool = True,
+    progress: Callable[[int, int, float, float], None] | None = None,
+) -> tuple[PIDGains, dict]:
+    """Search gains; ``budget`` = gain sets evaluated. Returns the best gains and a report dict."""
+    from st3m.eval.metrics import flight_metrics
+    from st3m.eval.sim import fly
+    from st3m.planning.trajectories import TUNING
+
+    rng = np.random.default_rng(seed)
+    trajs = [f() for f in TUNING.values()]
+    durations = [t.duration for t in trajs]
+    dim = len(_NAMES)
+    mean = _to_unit(start or PIDGains())
+    sigma = np.full(dim, 0.12)
+    n_gen = max(1, budget // population)
+    mu = population // 4
+    w = np.log(mu + 0.5) - np.log(np.arange(1, mu + 1))
+    w /= w.sum()
+    best_u, best_c = mean.copy(), math.inf
+    history = []
+    t0 = time.perf_counter()
+    for gen in range(n_gen):
+        U = np.clip(mean + sigma * rng.standard_normal((population, dim)), 0.0, 1.0)
+        U[0] = best_u if gen else mean  # keep the incumbent: re-evaluated on this generation's draw
+        gains = [_from_unit(u) for u in U]
+        U = np.array([_to_unit(g) for g in gains])
+        draw = int(rng.integers(0, 2**31 - 1))
+        mets = []
+        for tr in trajs:
+            pid = DualLoopPID(vehicle, gains)
+            log = fly(pid, tr, vehicle, n=population, randomize=randomize, seed=draw, tail_s=8.0,
+                      common_draw=True)  # fmt: skip
+            mets.append(flight_metrics(log))
+        cost = gains_cost(mets, durations)
+        order = np.argsort(cost)
+        if cost[order[0]] < best_c or gen == 0 or order[0] == 0:
+            best_u, best_c = U[order[0]].copy(), float(cost[order[0]])
+        sel = U[order[:mu]]
+        new_mean = w @ sel
+        spread = np.sqrt(w @ (sel - mean) ** 2)
+        sigma = np.clip(0.7 * sigma + 0.3 * spread, 0.01, 0.3)
+        mean = new_mean
+        history.append(
+            {"generation": gen, "best_cost": float(cost[order[0]]), "median_cost": float(np.median(cost))}
+        )
+        if progress:
+            progress(gen + 1, n_gen, float(cost[order[0]]), float(np.median(cost)))
+    report = {
+        "budget": n_gen * population,
+        "population": population,
+        "generations": n_gen,
+        "seed": seed,
+        "randomize": randomize,
+        "tuning_trajectories": list(TUNING),
+        "cost": best_c,
+        "wall_time_s": time.perf_counter() - t0,
+        "history": history,
+    }
+    return _from_unit(best_u), report

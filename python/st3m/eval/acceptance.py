@@ -1,0 +1,85 @@
+"""Hover acceptance (issue 3): reach and hold a fixed target from random starts, randomisation on.
+
+``episodes`` vehicles start as HRM training episodes do (drawn by
+:meth:`st3m.envs.task.HoverTask.reset`: up to 2 m and 20 deg from a target
+10 m up, small velocities and rates, actuators at the hover trim, and with
+randomisation the training distribution of airframe, latency, wind and
+sensor noise). An episode succeeds when the vehicle stays within
+``radius_m`` (0.2 m) of the target for ``hold_s`` (10 s) without a crash
+within ``duration_s`` (25 s). The policy passes with at least
+``pass_count`` (95) of 100 successes.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from st3m.envs.task import HoverTask, TaskConfig
+from st3m.eval.controllers import Controller
+from st3m.eval.sim import DT, World, _crash_check
+from st3m.sim.params import VehicleParams
+
+__all__ = ["hover_acceptance"]
+
+
+def hover_acceptance(
+    controller: Controller,
+    vehicle: VehicleParams,
+    episodes: int = 100,
+    seed: int = 0,
+    randomize: bool = True,
+    radius_m: float = 0.2,
+    hold_s: float = 10.0,
+    duration_s: float = 25.0,
+    pass_count: int = 95,
+) -> dict[str, Any]:
+    """Run the acceptance; returns counts, per-episode results and ``passed``."""
+    task = HoverTask(vehicle, episodes, TaskConfig(randomize=randomize), seed=seed)
+    task.reset()
+    world = World(vehicle, episodes, randomize=False, seed=seed + 1)
+    world.randomize = randomize
+    world.state = task.state.copy()
+    world.ptable = task.ptable.copy()
+    world.latency = task.latency.copy()
+    world.wind_mean, world.wind = task.wind_mean.copy(), task.wind.copy()
+    world.rate_bias, world.vel_bias = task.rate_bias.copy(), task.vel_bias.copy()
+    world.cmd_buf[:] = task.trim.command
+    target = task.target.copy()
+    controller.reset(episodes)
+    hold_steps = int(round(hold_s / DT))
+    run = np.zeros(episodes, dtype=np.int64)
+    best = np.zeros(episodes, dtype=np.int64)
+    reached_at = np.full(episodes, np.nan)
+    alive = np.ones(episodes, dtype=bool)
+    with np.errstate(invalid="ignore", over="ignore"):
+        for k in range(int(round(duration_s / DT))):
+            cmd = controller.command(world.estimate(), target)
+            world.step(cmd)
+            crashed, _ = _crash_check(world.state, vehicle.geometry.gear_height_m)
+            crashed |= -world.state[:, 2] < 0.3  # the training env's crash altitude
+            alive &= ~crashed
+            d = np.linalg.norm(world.state[:, 0:3] - target, axis=1)
+            inside = (d <= radius_m) & alive
+            run = np.where(inside, run + 1, 0)
+            best = np.maximum(best, run)
+            first = inside & np.isnan(reached_at)
+            reached_at[first] = (k + 1) * DT
+    success = (best >= hold_steps) & alive
+    n_ok = int(success.sum())
+    return {
+        "episodes": episodes,
+        "successes": n_ok,
+        "success_rate": n_ok / episodes,
+        "passed": n_ok >= pass_count * episodes / 100,
+        "crashed": int((~alive).sum()),
+        "randomize": randomize,
+        "mean_reach_time_s": float(np.nanmean(reached_at)) if np.isfinite(reached_at).any() else None,
+        "criteria": {
+            "radius_m": radius_m,
+            "hold_s": hold_s,
+            "duration_s": duration_s,
+            "pass_percent": pass_count,
+        },
+    }

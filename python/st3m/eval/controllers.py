@@ -1,0 +1,113 @@
+"""The controller interface of the evaluation, and the ST3M policy wrapper.
+
+A controller is anything with
+
+* ``name: str``,
+* ``reset(n: int) -> None`` - start a flight of ``n`` vehicles,
+* ``command(state: FlightState, targets: np.ndarray) -> np.ndarray`` -
+  ``targets`` (N, 3) m NED hover targets -> (N, 5) commands in the
+  ActionMap's command units (throttle 0..1 x3, tilt rad x2).
+
+:class:`st3m.control.pid.DualLoopPID` implements it, and so does
+:class:`ST3MController`, which builds the observation with
+:func:`st3m.envs.observation.build_observation` (the one builder) and keeps
+its own previous action ``S_prev`` via :meth:`ActionMap.to_action`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from st3m.envs.observation import build_observation
+from st3m.sim.actions import ActionMap
+from st3m.sim.frames import rotmat
+from st3m.sim.params import VehicleParams
+from st3m.sim.ptable import SimOptions
+from st3m.sim.trim import hover_trim
+
+__all__ = ["FlightState", "Controller", "ST3MController"]
+
+
+@dataclass(frozen=True)
+class FlightState:
+    """What a controller sees, true or estimated; arrays (N, ...)."""
+
+    pos: np.ndarray  # (N, 3) m NED
+    vel_body: np.ndarray  # (N, 3) m/s, body FRD
+    quat: np.ndarray  # (N, 4) (w, x, y, z), body -> NED
+    omega: np.ndarray  # (N, 3) rad/s, body rates
+
+    @classmethod
+    def from_state(cls, x: np.ndarray) -> FlightState:
+        """From simulator states (N, 18) (see :mod:`st3m.sim.dynamics`)."""
+        return cls(x[:, 0:3], x[:, 3:6], x[:, 6:10], x[:, 10:13])
+
+
+class Controller(Protocol):
+    name: str
+
+    def reset(self, n: int) -> None: ...
+
+    def command(self, state: FlightState, targets: np.ndarray) -> np.ndarray: ...
+
+
+class ST3MController:
+    """The learned hover policy chasing the targets (paper Alg. 2, lines 10-14).
+
+    ``policy`` maps (N, 20) float32 observations to (N, 5) *commands* (like
+    :class:`st3m.control.onnx_policy.OnnxPolicy.command`). Use
+    :meth:`from_onnx` for an exported model and :meth:`from_sb3` for a
+    stable-baselines3 model during training (its actions are mapped to
+    commands by the vehicle's ActionMap).
+    """
+
+    name = "st3m"
+
+    def __init__(
+        self,
+        vehicle: VehicleParams,
+        policy: Callable[[np.ndarray], np.ndarray],
+        options: SimOptions | None = None,
+    ) -> None:
+        self.amap = ActionMap.from_vehicle(vehicle)
+        self.policy = policy
+        self.trim_action = self.amap.to_action(hover_trim(vehicle, options).command)
+        self.prev_action = np.zeros((0, 5))
+
+    @classmethod
+    def from_onnx(cls, vehicle: VehicleParams, path: str | Path, options: SimOptions | None = None):
+        from st3m.control.onnx_policy import OnnxPolicy
+
+        pol = OnnxPolicy(path)
+        return cls(vehicle, pol.command, options)
+
+    @classmethod
+    def from_sb3(cls, vehicle: VehicleParams, model, options: SimOptions | None = None):
+        amap = ActionMap.from_vehicle(vehicle)
+
+        def policy(obs: np.ndarray) -> np.ndarray:
+            act, _ = model.predict(obs, deterministic=True)
+            return amap.to_command(np.asarray(act, dtype=np.float64))
+
+        return cls(vehicle, policy, options)
+
+    def reset(self, n: int) -> None:
+        # the training episodes start with S_prev = the hover trim action
+        self.prev_action = np.tile(self.trim_action, (n, 1))
+
+    def command(self, state: FlightState, targets: np.ndarray) -> np.ndarray:
+        n = state.pos.shape[0]
+        if self.prev_action.shape[0] != n:
+            self.reset(n)
+        obs = build_observation(
+            rotmat(state.quat), state.vel_body, state.omega, np.asarray(targets) - state.pos, self.prev_action
+        )
+        cmd = np.asarray(self.policy(obs), dtype=np.float64).reshape(n, 5)
+        cmd = np.clip(cmd, self.amap.command_low, self.amap.command_high)
+        self.prev_action = self.amap.to_action(cmd)
+        return cmd

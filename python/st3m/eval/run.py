@@ -1,0 +1,78 @@
+"""``st3m eval`` as a library call: build the controllers, fly them, compute the metrics."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from st3m.errors import St3mError
+from st3m.eval.controllers import Controller, ST3MController
+from st3m.eval.metrics import flight_metrics, summarize
+from st3m.eval.sim import FlightLog, fly
+from st3m.paths import EXPORT_DIR
+from st3m.planning.balancepath import BalanceConfig
+from st3m.planning.trajectories import Trajectory
+from st3m.sim.params import VehicleParams
+
+__all__ = ["make_controller", "evaluate", "DEFAULT_POLICY"]
+
+DEFAULT_POLICY = EXPORT_DIR / "policy.onnx"
+
+
+def make_controller(
+    name: str, vehicle: VehicleParams, policy: str | Path | None = None, gains: str | Path | None = None
+) -> Controller:
+    """``"pid"`` (gains from the committed file or ``gains``) or ``"st3m"`` (ONNX ``policy``)."""
+    if name == "pid":
+        from st3m.control.pid import DualLoopPID, load_gains
+
+        g, _ = load_gains(gains)
+        return DualLoopPID(vehicle, g)
+    if name == "st3m":
+        p = Path(policy) if policy is not None else DEFAULT_POLICY
+        if not p.is_file():
+            raise St3mError(
+                f"no ST3M policy at {p}: train one (`st3m train`) and export it (`st3m export`), "
+                "pass --policy FILE, or evaluate the baseline alone with --controller pid"
+            )
+        return ST3MController.from_onnx(vehicle, p)
+    raise St3mError(f"unknown controller {name!r}; use st3m, pid or both")
+
+
+def evaluate(
+    controllers: list[Controller],
+    trajectory: Trajectory,
+    vehicle: VehicleParams,
+    seeds: int = 5,
+    randomize: bool = False,
+    seed: int = 0,
+    K_m: float | None = None,
+    lead_s: float | None = None,
+) -> tuple[dict[str, Any], list[FlightLog]]:
+    """Fly each controller with ``seeds`` vehicles; returns ``({name: summary + per_seed}, logs)``.
+
+    BalancePath uses its defaults, ``K_m`` when given, and ``lead_s`` when
+    given, else the controller's own ``planner_lead_s`` (the PID: 0), else
+    the BalancePath default.
+    """
+    if seeds < 1:
+        raise St3mError("--seeds must be >= 1")
+    results: dict[str, Any] = {}
+    logs = []
+    for c in controllers:
+        cfg = BalanceConfig()
+        if K_m is not None:
+            cfg = replace(cfg, K_m=float(K_m))
+        lead = lead_s if lead_s is not None else getattr(c, "planner_lead_s", None)
+        if lead is not None:
+            cfg = replace(cfg, lead_s=float(lead))
+        log = fly(c, trajectory, vehicle, n=seeds, randomize=randomize, seed=seed, balance=cfg)
+        per = flight_metrics(log)
+        res = summarize(per)
+        res["per_seed"] = per
+        res["balancepath"] = {"K_m": cfg.K_m, "lead_s": cfg.lead_s, "eps1_m_s": cfg.eps1_m_s,
+                              "eps2_rad_s": cfg.eps2_rad_s}  # fmt: skip
+        results[c.name] = res
+        logs.append(log)
+    return results, logs

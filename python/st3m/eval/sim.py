@@ -1,0 +1,240 @@
+"""Batched evaluation flights: N vehicles (one per seed) fly one trajectory at once.
+
+The world is :func:`st3m.sim.dynamics.step_inplace` with the realistic
+:class:`~st3m.sim.ptable.SimOptions` (ground contact on) at 100 Hz control /
+400 Hz physics. With ``randomize`` each vehicle gets the training
+distribution of :mod:`st3m.envs.randomization` - physical parameters, a
+command latency of 0-30 ms, a steady wind plus an Ornstein-Uhlenbeck gust,
+estimate noise and biases (the controller sees the noisy estimate, the
+metrics the truth). ``transition`` (and any trajectory marked
+``start_on_ground``) starts on the ground at rest with the motors stopped;
+the others start in hover at the first reference point.
+
+Each tick: the planner gives the hover targets from the (estimated)
+positions, the controller the commands, the latency ring delays them, the
+physics advances. :class:`FlightLog` records everything the metrics need.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from st3m.envs.randomization import Randomization, apply_physics_randomization
+from st3m.eval.controllers import Controller, FlightState
+from st3m.planning.balancepath import BalanceConfig, BalancePlanner
+from st3m.planning.trajectories import Trajectory
+from st3m.sim import dynamics as D
+from st3m.sim.frames import euler_from_quat, quat_mul, quat_normalize, rotmat
+from st3m.sim.params import VehicleParams
+from st3m.sim.ptable import SimOptions, build_ptable
+from st3m.sim.trim import hover_trim
+
+__all__ = ["FlightLog", "World", "fly", "CRASH_IMPACT_M_S", "DT", "N_SUB"]
+
+DT = 0.01  # s, control period (100 Hz)
+N_SUB = 4  # physics substeps (400 Hz)
+CRASH_IMPACT_M_S = 2.0  # ground impact faster than this is a crash
+
+
+@dataclass
+class FlightLog:
+    """Recorded flights. T samples (after each step), N vehicles."""
+
+    controller: str
+    trajectory: str
+    t: np.ndarray  # (T,) s
+    pos: np.ndarray  # (T, N, 3) m NED, true
+    vel: np.ndarray  # (T, N, 3) m/s NED, true
+    euler: np.ndarray  # (T, N, 3) rad (roll, pitch, yaw), true
+    omega: np.ndarray  # (T, N, 3) rad/s, true body rates
+    target: np.ndarray  # (T, N, 3) m NED, the hover targets the controller chased
+    ref: np.ndarray  # (T, 3) m NED, the reference trajectory at t
+    command: np.ndarray  # (T, N, 5)
+    planner_done: np.ndarray  # (T, N) bool
+    crash_step: np.ndarray  # (N,) first crashed sample index, -1 if none
+    crash_reason: list[str] = field(default_factory=list)
+    ref_duration: float = 0.0  # s, the reference's duration (the metrics window)
+    ref_end: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+class World:
+    """N simulated vehicles with optional domain randomisation (the eval's plant)."""
+
+    def __init__(
+        self,
+        vehicle: VehicleParams,
+        n: int,
+        randomize: bool = False,
+        seed: int = 0,
+        options: SimOptions | None = None,
+        randomization: Randomization | None = None,
+        common_draw: bool = False,
+    ) -> None:
+        self.vehicle = vehicle
+        self.n = n
+        self.options = options or SimOptions()
+        self.rnd = randomization or Randomization()
+        self.randomize = randomize
+        self.rng = np.random.default_rng(seed)
+        self.trim = hover_trim(vehicle, self.options)
+        self.base = build_ptable(vehicle, self.options, n)
+        self.ptable = self.base.copy()
+        self.state = D.hover_state(n)
+        self.sf = np.zeros((n, 3))
+        self.latency = np.zeros(n, dtype=np.int64)
+        self.cmd_buf = np.zeros((n, self.rnd.max_latency_steps + 1, 5))
+        self.wind = np.zeros((n, 3))
+        self.wind_mean = np.zeros((n, 3))
+        self.rate_bias = np.zeros((n, 3))
+        self.vel_bias = np.zeros((n, 3))
+        if randomize:
+            r, rng = self.rnd, self.rng
+            apply_physics_randomization(self.ptable, self.base, np.arange(n), r, rng)
+            self.latency = rng.integers(0, r.max_latency_steps + 1, n)
+            ang = rng.uniform(-np.pi, np.pi, n)
+            spd = r.wind_max_m_s * np.sqrt(rng.uniform(0, 1, n))
+            self.wind_mean = np.stack([spd * np.cos(ang), spd * np.sin(ang), np.zeros(n)], 1)
+            self.wind = self.wind_mean + rng.normal(size=(n, 3)) * r.gust_sigma_m_s
+            self.rate_bias = rng.normal(size=(n, 3)) * r.rate_bias_rad_s
+            self.vel_bias = rng.normal(size=(n, 3)) * r.velocity_bias_m_s
+            if common_draw:  # every vehicle gets vehicle 0's draw (the tuner compares gains on equal terms)
+                for a in (
+                    self.ptable,
+                    self.latency,
+                    self.wind_mean,
+                    self.wind,
+                    self.rate_bias,
+                    self.vel_bias,
+                ):
+                    a[:] = a[0]
+
+    def place(self, position: np.ndarray, on_ground: bool) -> None:
+        """At rest at ``position`` (3,): on the ground with motors off, or in hover at the trim."""
+        x = D.hover_state(self.n, position)
+        if on_ground:
+            x[:, 2] = -self.vehicle.geometry.gear_height_m
+            self.cmd_buf[:] = 0.0
+        else:
+            x[:, 13:16] = self.trim.omega
+            x[:, 16:18] = self.trim.mu
+            self.cmd_buf[:] = self.trim.command
+        self.state = x
+
+    def estimate(self) -> FlightState:
+        """What the controller sees: the truth, or with randomisation noise and biases."""
+        x = self.state
+        if not self.randomize:
+            return FlightState.from_state(x.copy())
+        r, rng, n = self.rnd, self.rng, self.n
+        dq = np.concatenate([np.ones((n, 1)), 0.5 * rng.normal(size=(n, 3)) * r.attitude_noise_rad], 1)
+        return FlightState(
+            pos=x[:, 0:3] + rng.normal(size=(n, 3)) * r.position_noise_m,
+            vel_body=x[:, 3:6] + self.vel_bias + rng.normal(size=(n, 3)) * r.velocity_noise_m_s,
+            quat=quat_mul(x[:, 6:10], quat_normalize(dq)),
+            omega=x[:, 10:13] + self.rate_bias + rng.normal(size=(n, 3)) * r.rate_noise_rad_s,
+        )
+
+    def step(self, command: np.ndarray) -> None:
+        self.cmd_buf[:, 1:] = self.cmd_buf[:, :-1]
+        self.cmd_buf[:, 0] = command
+        applied = self.cmd_buf[np.arange(self.n), self.latency]
+        applied = np.where(np.isfinite(applied), applied, 0.0)
+        if self.randomize:
+            r = self.rnd
+            a_g = np.exp(-DT / r.gust_tau_s)
+            noise = self.rng.normal(size=(self.n, 3)) * r.gust_sigma_m_s * np.sqrt(1 - a_g * a_g)
+            self.wind = self.wind_mean + a_g * (self.wind - self.wind_mean) + noise
+        D.step_inplace(self.state, applied, self.ptable, DT, N_SUB, self.wind, self.sf)
+
+
+def _crash_check(x: np.ndarray, gear_h: float) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) crashed now, (N,) reason code: 1 non-finite, 2 inverted, 3 hard ground impact."""
+    finite = np.isfinite(x).all(axis=1)
+    xs = np.where(finite[:, None], x, 0.0)
+    R = rotmat(xs[:, 6:10])
+    inverted = R[:, 2, 2] < 0.0
+    v_down = np.einsum("nj,nj->n", R[:, 2, :], xs[:, 3:6])
+    impact = (-xs[:, 2] < gear_h + 0.05) & (v_down > CRASH_IMPACT_M_S)
+    reason = np.where(~finite, 1, np.where(inverted, 2, np.where(impact, 3, 0)))
+    return reason > 0, reason
+
+
+_REASONS = {0: "", 1: "non-finite state", 2: "inverted", 3: f"ground impact > {CRASH_IMPACT_M_S} m/s"}
+
+
+def fly(
+    controller: Controller,
+    trajectory: Trajectory,
+    vehicle: VehicleParams,
+    n: int = 1,
+    randomize: bool = False,
+    seed: int = 0,
+    balance: BalanceConfig | None = None,
+    tail_s: float = 15.0,
+    options: SimOptions | None = None,
+    common_draw: bool = False,
+) -> FlightLog:
+    """Fly ``controller`` through ``trajectory`` with ``n`` vehicles (seeds); returns the log.
+
+    ``balance=None`` uses the default BalancePath, with the controller's
+    ``planner_lead_s`` when it has one (the PID: 0). The flight lasts the planned path's
+    duration plus ``tail_s`` (time to
+    finish is detected within it). Vehicles that crash are frozen.
+    """
+    world = World(vehicle, n, randomize, seed, options, common_draw=common_draw)
+    world.place(trajectory.start, trajectory.start_on_ground)
+    if balance is None:
+        lead = getattr(controller, "planner_lead_s", None)
+        balance = BalanceConfig() if lead is None else BalanceConfig(lead_s=float(lead))
+    planner = BalancePlanner.plan(trajectory, balance)
+    controller.reset(n)
+    steps = int(np.ceil((planner.L.duration + tail_s) / DT))
+    T = steps
+    log = FlightLog(
+        controller=getattr(controller, "name", type(controller).__name__),
+        trajectory=trajectory.name,
+        t=np.arange(1, T + 1) * DT,
+        pos=np.zeros((T, n, 3)),
+        vel=np.zeros((T, n, 3)),
+        euler=np.zeros((T, n, 3)),
+        omega=np.zeros((T, n, 3)),
+        target=np.zeros((T, n, 3)),
+        ref=trajectory.at(np.arange(1, T + 1) * DT),
+        command=np.zeros((T, n, 5)),
+        planner_done=np.zeros((T, n), dtype=bool),
+        crash_step=-np.ones(n, dtype=np.int64),
+        crash_reason=[""] * n,
+        ref_duration=trajectory.duration,
+        ref_end=trajectory.end,
+    )
+    gear_h = vehicle.geometry.gear_height_m
+    alive = np.ones(n, dtype=bool)
+    frozen = world.state.copy()
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        for k in range(T):
+            est = world.estimate()
+            tgt, done = planner.target(k * DT, est.pos)
+            cmd = controller.command(est, tgt)
+            world.step(cmd)
+            x = world.state
+            crashed, reason = _crash_check(x, gear_h)
+            new = crashed & alive
+            for i in np.flatnonzero(new):
+                log.crash_step[i] = k
+                log.crash_reason[i] = _REASONS[int(reason[i])]
+            alive &= ~crashed
+            frozen[alive] = x[alive]
+            x[~alive] = frozen[~alive]  # crashed vehicles stay where they crashed
+            x[~alive, 3:6] = 0.0
+            x[~alive, 10:13] = 0.0
+            R = rotmat(x[:, 6:10])
+            log.pos[k] = x[:, 0:3]
+            log.vel[k] = np.einsum("nij,nj->ni", R, x[:, 3:6])
+            log.euler[k] = euler_from_quat(x[:, 6:10])
+            log.omega[k] = x[:, 10:13]
+            log.target[k] = tgt
+            log.command[k] = cmd
+            log.planner_done[k] = done
+    return log
