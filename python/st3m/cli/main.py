@@ -36,6 +36,7 @@ _COMMAND_MODULES = [
     "st3m.cli.export_cmd",
     "st3m.cli.bench_policy_cmd",
     "st3m.cli.bench_protocol_cmd",
+    "st3m.cli.simdevice_cmd",
 ]
 
 

@@ -1,0 +1,156 @@
+"""``st3m sim-device``: the firmware core behind a pty / TCP port, flying in the simulator."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from st3m.cli.common import VehicleOpt
+from st3m.errors import St3mError
+
+__all__ = ["register", "parse_speed", "READY_PREFIX"]
+
+READY_PREFIX = "READY "
+
+
+def parse_speed(s: str) -> float:
+    """``"5"`` -> 5.0, ``"max"`` / ``"inf"`` -> inf."""
+    if s.strip().lower() in ("max", "inf", "fast"):
+        return math.inf
+    try:
+        v = float(s)
+    except ValueError:
+        raise St3mError(f"--speed takes a number (1 = real time) or 'max', got {s!r}") from None
+    if not v > 0:
+        raise St3mError(f"--speed must be > 0, got {s!r}")
+    return v
+
+
+def sim_device(
+    vehicle: VehicleOpt = None,
+    speed: Annotated[
+        str,
+        typer.Option(help="Simulation time per wall time (1 = real time), or 'max' (implies --lockstep)."),
+    ] = "1",
+    pty_link: Annotated[
+        Path | None, typer.Option("--pty-link", help="Stable symlink to the pty (kept across cuts).")
+    ] = None,
+    tcp: Annotated[
+        int | None, typer.Option("--tcp", help="Also listen on 127.0.0.1:PORT (0 = a free port).")
+    ] = None,
+    side_channel: Annotated[
+        str | None,
+        typer.Option(
+            "--side-channel", help="Publish true position/velocity (NED, 100 Hz) to udp://127.0.0.1:PORT."
+        ),
+    ] = None,
+    latency_ms: Annotated[
+        float, typer.Option("--latency-ms", help="One-way latency, ms of simulation time.")
+    ] = 0.0,
+    drop: Annotated[
+        float, typer.Option("--drop", help="Probability that a frame is lost (each direction).")
+    ] = 0.0,
+    corrupt: Annotated[
+        float, typer.Option("--corrupt", help="Probability that a byte is corrupted (each direction).")
+    ] = 0.0,
+    cut_at: Annotated[
+        float | None, typer.Option("--cut-at", help="Cut the link (close the ports) at T s.")
+    ] = None,
+    cut_for: Annotated[
+        float | None, typer.Option("--cut-for", help="Length of the cut, s (default: forever).")
+    ] = None,
+    seed: Annotated[int, typer.Option("--seed", help="Seeds the IMU noise and the impairments.")] = 0,
+    lockstep: Annotated[
+        bool | None,
+        typer.Option(
+            "--lockstep/--no-lockstep",
+            help="Wait for the ground station's answer to each TELEMETRY (default: on unless --speed 1).",
+        ),
+    ] = None,
+    trajectory: Annotated[
+        str, typer.Option("--trajectory", help="Start where this trajectory starts (as st3m eval does).")
+    ] = "transition",
+    duration: Annotated[
+        float | None, typer.Option("--duration", help="Stop after this much sim time, s.")
+    ] = None,
+    truth_log: Annotated[
+        Path | None, typer.Option("--truth-log", help="JSON lines: true state, applied outputs, events.")
+    ] = None,
+    ideal_imu: Annotated[bool, typer.Option("--ideal-imu", help="No IMU bias or noise.")] = False,
+) -> None:
+    """Run the firmware core (the Teensy's C code, host build) behind a serial port, its world the simulator.
+
+    Prints the pty path (and the TCP URL), then a line 'READY {json}' with every
+    address, then runs until Ctrl-C or --duration.
+    """
+    from st3m.planning.trajectories import load_trajectory
+    from st3m.sim.params import load_vehicle
+    from st3m.simdevice import DeviceConfig, Impairments, PtyPort, SideChannel, SimDevice, TcpPort
+
+    spd = parse_speed(speed)
+    ls = (spd != 1.0) if lockstep is None else lockstep
+    if math.isinf(spd):
+        ls = True
+    veh = load_vehicle(vehicle) if vehicle else load_vehicle()
+    traj = load_trajectory(trajectory)
+    imp = Impairments(
+        latency_us=int(round(latency_ms * 1000)),
+        drop=drop,
+        corrupt=corrupt,
+        cut_at_us=None if cut_at is None else int(round(cut_at * 1e6)),
+        cut_for_us=None if cut_for is None else int(round(cut_for * 1e6)),
+    )
+    cfg = DeviceConfig(speed=spd, lockstep=ls, impairments=imp, seed=seed, duration_s=duration,
+                       imu_noise=not ideal_imu)  # fmt: skip
+    ports = [PtyPort(pty_link)]
+    if tcp is not None:
+        ports.append(TcpPort(tcp))
+    side = SideChannel(side_channel) if side_channel else None
+
+    def say(msg: str) -> None:
+        print(f"sim-device: {msg}", flush=True)
+
+    dev = SimDevice(veh, cfg, ports, side, truth_log, start=tuple(traj.start), on_ground=traj.start_on_ground,
+                    announce=say)  # fmt: skip
+    ready = {"pty": ports[0].path, "pty_link": str(pty_link) if pty_link else None,
+             "tcp": ports[1].url if tcp is not None else None, "side_channel": side_channel,
+             "speed": "max" if math.isinf(spd) else spd, "lockstep": ls}  # fmt: skip
+    say(f"pty {ports[0].path}" + (f" (link {pty_link})" if pty_link else ""))
+    if tcp is not None:
+        say(f"tcp {ports[1].url}")
+    if side_channel:
+        say(f"side channel {side_channel} (position/velocity NED, 100 Hz, docs/position-source.md)")
+    say(f"vehicle {veh.name}, speed {ready['speed']}{', lockstep' if ls else ''}; Ctrl-C to stop")
+    print(READY_PREFIX + json.dumps(ready), flush=True)
+    stop = threading.Event()
+
+    def on_signal(signum, frame) -> None:
+        stop.set()
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        summary = dev.run(stop)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+    fw, up, down = summary["firmware"], summary["uplink"], summary["downlink"]
+    say(
+        f"stopped at t = {summary['t_us'] / 1e6:.3f} s in {summary['state']}; "
+        f"firmware: {fw['frames_ok']} frames ok, "
+        f"{fw['crc_errors']} CRC / {fw['framing_errors']} framing errors, "
+        f"{fw['rejected_commands']} rejected; "
+        f"impairments: {up['frames_dropped']}+{down['frames_dropped']} frames dropped, "
+        f"{up['bytes_corrupted']}+{down['bytes_corrupted']} bytes corrupted (up+down)"
+    )
+    sys.stdout.flush()
+
+
+def register(app: typer.Typer) -> None:
+    app.command("sim-device")(sim_device)

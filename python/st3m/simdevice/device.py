@@ -1,0 +1,346 @@
+"""The sim-device: the firmware core behind a serial port, flying in the simulator.
+
+One loop, in simulation time, one firmware tick (1 ms, as the Teensy's loop)
+after another. At tick ``t`` (us):
+
+1. a cut starts or ends (the ports close, or come back: a new pty, the same
+   symlink and TCP port);
+2. bytes from the ports enter the uplink channel (impairments, latency) and
+   the bytes due are fed to the firmware (``FirmwareCore.feed``);
+3. the IMU sample at ``t`` (:meth:`SimWorld.imu_sample`) goes to ``FirmwareCore.imu``;
+4. ``FirmwareCore.update(t)`` gives the outputs; its TELEMETRY/STATUS bytes go
+   through the downlink channel to the ports, preceded by the side channel's
+   position sample when a TELEMETRY frame is among them;
+5. the physics advances to ``t + 1 ms`` holding the new outputs (throttle, tilt).
+
+The world's 400 Hz substeps start 1 ms after the firmware's clock, so the
+TELEMETRY instants (every 10 ms from power-on) fall 1 ms before a substep
+boundary: a COMMAND answering a TELEMETRY is fed at the next tick and holds
+over exactly four substeps, as in ``st3m eval`` with a 1 ms latency.
+
+Pacing: simulation time runs ``speed`` times faster than the wall clock
+(``speed = inf``: no pacing). With ``lockstep`` the device, after each
+TELEMETRY frame that left intact enough to be seen (not dropped, its
+delimiter not corrupted, the link not cut), waits (wall clock, up to
+``lockstep_timeout_s``) until the ground station's next frame has arrived,
+so an accelerated flight is as deterministic as the ground station and does
+not depend on how fast the machine is. A wait that times out disengages the
+lockstep until the ground station sends again; while disengaged an unpaced
+device runs at real time.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import select
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from st3m.errors import St3mError
+from st3m.firmware.core import STATE_DISARMED, FirmwareCore, config_from_vehicle
+from st3m.protocol import Decoder, Telemetry, frame_len
+from st3m.protocol.messages import MessageType
+from st3m.sim.params import VehicleParams
+from st3m.sim.trim import hover_trim
+from st3m.simdevice.impair import Channel, Impairments
+from st3m.simdevice.sidechannel import SideChannel
+from st3m.simdevice.transport import Port
+from st3m.simdevice.world import SimWorld
+
+__all__ = ["DeviceConfig", "SimDevice", "STATE_NAMES"]
+
+STATE_NAMES = {0: "DISARMED", 1: "ARMED", 2: "FAILSAFE_HOLD", 3: "FAILSAFE_DESCEND"}
+_TEL_LEN = frame_len(MessageType.TELEMETRY)  # 59 bytes on the wire
+_PHASE_US = 1000  # physics clock offset after the firmware's (see the module docstring)
+_SLIP_S = 0.05  # pacing: a wall-clock backlog larger than this is dropped, not caught up
+
+
+@dataclass(frozen=True)
+class DeviceConfig:
+    """How the sim-device runs (times in the names' units)."""
+
+    speed: float = 1.0  # simulation seconds per wall second; math.inf = unpaced
+    lockstep: bool = False
+    lockstep_timeout_s: float = 0.5
+    tick_us: int = 1000  # firmware loop period (the Teensy's 1 kHz)
+    duration_s: float | None = None  # stop after this much simulation time
+    impairments: Impairments = field(default_factory=Impairments)
+    seed: int = 0
+    imu_noise: bool = True
+    truth_log_period_us: int = 10_000
+
+    def __post_init__(self) -> None:
+        if not (self.speed > 0):
+            raise St3mError(f"--speed must be > 0 (or 'max'), got {self.speed}")
+        if self.lockstep_timeout_s <= 0:
+            raise St3mError("the lockstep timeout must be > 0 s")
+
+
+class SimDevice:
+    """The firmware core, its world and its ports. :meth:`run` until stopped."""
+
+    def __init__(
+        self,
+        vehicle: VehicleParams,
+        config: DeviceConfig,
+        ports: list[Port],
+        side_channel: SideChannel | None = None,
+        truth_log: str | Path | None = None,
+        start: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        on_ground: bool = True,
+        announce: Callable[[str], None] | None = None,
+    ) -> None:
+        self.vehicle = vehicle
+        self.cfg = config
+        self.ports = ports
+        self.side = side_channel
+        self.announce = announce or (lambda msg: None)
+        trim = hover_trim(vehicle)
+        fw_cfg = config_from_vehicle(vehicle, float(np.mean(trim.throttle)), float(np.mean(trim.mu)))
+        self.core = FirmwareCore(fw_cfg, 0)
+        self.world = SimWorld(vehicle, start, on_ground, seed=config.seed, imu_noise=config.imu_noise)
+        self.world.t_us = self.world._t_prev = _PHASE_US
+        rng = np.random.default_rng(config.seed + 1)
+        self.up = Channel(config.impairments, rng)
+        self.down = Channel(config.impairments, rng)
+        self.t_us = 0
+        self.state = STATE_DISARMED
+        self.outputs = (0.0, 0.0, 0.0, fw_cfg.hover_tilt_rad, fw_cfg.hover_tilt_rad)
+        self.cut = False
+        self.engaged = config.lockstep
+        self.lockstep_waits = 0
+        self.lockstep_timeouts = 0
+        self._await: deque[int] = deque()
+        self._own = Decoder()  # reads the device's own TELEMETRY (before impairment) for the truth log
+        self._last_tel: Telemetry | None = None
+        self._log: TextIO | None = None
+        self._log_path = Path(truth_log) if truth_log else None
+        self._last_flush = time.monotonic()
+        self.events: list[dict[str, Any]] = []
+        if self._log_path is not None:
+            self._log_path.parent.mkdir(parents=True, exist_ok=True)
+            self._log = self._log_path.open("w", buffering=1 << 16)
+
+    # ------------------------------------------------------------------ log
+    def _write(self, rec: dict[str, Any]) -> None:
+        if self._log is not None:
+            self._log.write(json.dumps(rec, separators=(",", ":")) + "\n")
+            now = time.monotonic()
+            if now - self._last_flush >= 0.5:
+                self._log.flush()
+                self._last_flush = now
+
+    def _event(self, what: str, **kw: Any) -> None:
+        rec = {"k": "event", "t_us": self.t_us, "what": what, **kw}
+        self.events.append(rec)
+        self._write(rec)
+        if self._log is not None:
+            self._log.flush()
+
+    # ------------------------------------------------------------------ ports
+    def _fds(self) -> list[int]:
+        return [fd for p in self.ports for fd in p.filenos()]
+
+    def _read_ports(self, t_us: int) -> bool:
+        """Read every port into the uplink; True if a frame delimiter arrived."""
+        got_delim = False
+        for p in self.ports:
+            data = p.read()
+            if data:
+                if 0 in data:
+                    got_delim = True
+                self.up.push(data, t_us)
+        if got_delim and not self.engaged and self.cfg.lockstep:
+            self.engaged = True
+        return got_delim
+
+    def _write_ports(self, data: bytes) -> None:
+        if data:
+            for p in self.ports:
+                p.write(data)
+
+    # ------------------------------------------------------------------ one tick
+    def tick(self, t_us: int) -> bool:
+        """Run firmware tick ``t_us``; True if a TELEMETRY frame reached the ports intact enough to answer."""
+        self.t_us = t_us
+        imp = self.cfg.impairments
+        cut = imp.cut(t_us)
+        if cut != self.cut:
+            self.cut = cut
+            if cut:
+                for p in self.ports:
+                    p.close()
+                self.up.clear()
+                self.down.clear()
+                self._await.clear()
+                self._event("cut_start")
+                self.announce(f"link cut at t = {t_us / 1e6:.3f} s (ports closed)")
+            else:
+                for p in self.ports:
+                    p.reopen()
+                self._event("cut_end", ports={p.kind: p.url for p in self.ports})
+                where = ", ".join(f"{p.kind} {p.url}" for p in self.ports)
+                self.announce(f"link back at t = {t_us / 1e6:.3f} s: {where}")
+        if not cut:
+            self._read_ports(t_us)
+        core = self.core
+        rx = self.up.pop_due(t_us)
+        if rx:
+            core.feed(rx, t_us)
+        acc, gyr = self.world.imu_sample(t_us)
+        core.imu(acc, gyr, t_us)
+        out = core.update(t_us)
+        self.outputs = (*out.throttle, *out.tilt)
+        if out.state != self.state:
+            self._event("state", state=STATE_NAMES.get(out.state, str(out.state)),
+                        previous=STATE_NAMES.get(self.state, str(self.state)))  # fmt: skip
+            self.state = out.state
+        answer = False
+        tx = core.read_tx()
+        if tx:
+            has_tel = False
+            for d in self._own.feed(tx):
+                if isinstance(d.message, Telemetry):
+                    self._last_tel = d.message
+                    has_tel = True
+            if has_tel:
+                if self.side is not None and not cut:
+                    p, v = self.world.position_velocity()
+                    self.side.publish(self.world.t_us, p, v)
+                self._truth(out)
+            if not cut:
+                for fate in self.down.push(tx, t_us):
+                    if fate.length == _TEL_LEN and not fate.dropped and fate.delimiter_intact:
+                        self._await.append(t_us + imp.latency_us)
+        if not cut:
+            self._write_ports(self.down.pop_due(t_us))
+            while self._await and self._await[0] <= t_us:
+                self._await.popleft()
+                answer = True
+        self.world.advance(t_us + self.cfg.tick_us, self.outputs)
+        return answer
+
+    def _truth(self, out) -> None:
+        tel = self._last_tel
+        rec = {
+            "k": "tel",
+            "t_us": self.t_us,
+            "t_phys_us": self.world.t_us,
+            "state": out.state,
+            "flags": out.flags,
+            "last_cmd_seq": tel.last_cmd_seq if tel is not None else None,
+            "applied": [float(x) for x in self.outputs],
+            **self.world.truth(),
+        }
+        self._write(rec)
+
+    # ------------------------------------------------------------------ lockstep
+    def _lockstep_wait(self) -> None:
+        """Wait (wall clock) until the ground station's next frame has arrived, or time out."""
+        self.lockstep_waits += 1
+        deadline = time.perf_counter() + self.cfg.lockstep_timeout_s
+        fds = self._fds()
+        while True:
+            if self._read_ports(self.t_us):
+                return
+            left = deadline - time.perf_counter()
+            if left <= 0:
+                self.lockstep_timeouts += 1
+                self.engaged = False
+                return
+            if fds:
+                select.select(fds, [], [], left)
+            else:
+                time.sleep(min(left, 0.01))
+
+    def _idle(self, seconds: float) -> None:
+        """Sleep ``seconds`` of wall time, reading the ports as bytes arrive."""
+        end = time.perf_counter() + seconds
+        fds = self._fds()
+        while True:
+            left = end - time.perf_counter()
+            if left <= 0:
+                return
+            if not fds or self.cut:
+                time.sleep(left)
+                return
+            r, _, _ = select.select(fds, [], [], left)
+            if r:
+                self._read_ports(self.t_us)
+
+    # ------------------------------------------------------------------ run
+    def run(self, stop: threading.Event | None = None) -> dict[str, Any]:
+        """Run until ``stop`` is set or ``duration_s`` of simulation time has passed; returns the summary."""
+        cfg = self.cfg
+        tick = cfg.tick_us
+        end_us = None if cfg.duration_s is None else int(round(cfg.duration_s * 1e6))
+        t = self.t_us
+        w0 = time.perf_counter()
+        t_base = t
+        self._event("start", speed=cfg.speed if math.isfinite(cfg.speed) else "max", lockstep=cfg.lockstep)
+        try:
+            while stop is None or not stop.is_set():
+                t += tick
+                if end_us is not None and t > end_us:
+                    break
+                answer = self.tick(t)
+                if answer and cfg.lockstep and self.engaged:
+                    self._lockstep_wait()
+                speed = cfg.speed
+                if not math.isfinite(speed) and cfg.lockstep and not self.engaged:
+                    speed = 1.0  # nobody answering: an unpaced lockstep device idles at real time
+                if not math.isfinite(speed):
+                    w0, t_base = time.perf_counter(), t
+                    continue
+                target = w0 + (t - t_base) * 1e-6 / speed
+                now = time.perf_counter()
+                if target > now:
+                    self._idle(target - now)
+                elif now - target > _SLIP_S:
+                    w0, t_base = now, t
+        finally:
+            summary = self.summary()
+            self._write({"k": "summary", **summary})
+            self.close()
+        return summary
+
+    def summary(self) -> dict[str, Any]:
+        c = self.core.counters()
+        return {
+            "t_us": self.t_us,
+            "state": STATE_NAMES.get(self.state, str(self.state)),
+            "firmware": {
+                "frames_ok": c.frames_ok,
+                "crc_errors": c.crc_errors,
+                "framing_errors": c.framing_errors,
+                "rejected_commands": c.rejected_commands,
+                "commands_ok": c.commands_ok,
+                "arms_refused": c.arms_refused,
+                "telemetry_sent": c.telemetry_sent,
+                "tx_dropped": c.tx_dropped,
+            },
+            "uplink": self.up.counters(),
+            "downlink": self.down.counters(),
+            "port_dropped_bytes": sum(p.dropped_bytes for p in self.ports),
+            "side_channel_sent": self.side.sent if self.side is not None else 0,
+            "lockstep_waits": self.lockstep_waits,
+            "lockstep_timeouts": self.lockstep_timeouts,
+        }
+
+    def close(self) -> None:
+        for p in self.ports:
+            p.close()
+        if self.side is not None:
+            self.side.close()
+        if self._log is not None:
+            self._log.flush()
+            self._log.close()
+            self._log = None

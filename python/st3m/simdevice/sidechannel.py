@@ -1,0 +1,73 @@
+"""The side channel: true position and velocity over UDP, standing in for motion capture or GPS.
+
+The sim-device sends one UDP datagram per sample (100 Hz of simulation time,
+just before the TELEMETRY frame of the same instant) to the address given as
+``--side-channel udp://127.0.0.1:PORT``. The datagram is one UTF-8 JSON
+object, the *st3m position sample v1* (``docs/position-source.md``), the same
+format a motion-capture or GPS bridge sends to ``st3m link --position-source``::
+
+    {"v": 1, "seq": 812, "t_us": 8120000, "clock": "vehicle",
+     "pos_ned": [0.01, -0.002, -9.98], "vel_ned": [0.12, 0.0, -0.05]}
+
+``t_us`` is the sample time on the vehicle's clock (the one TELEMETRY
+``time_us`` reports), so the ground station can align the sample with the
+telemetry frame; ``clock`` says so.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+from urllib.parse import urlparse
+
+from st3m.errors import St3mError
+
+__all__ = ["SideChannel", "parse_udp_url", "encode_sample"]
+
+
+def parse_udp_url(spec: str) -> tuple[str, int]:
+    """``udp://HOST:PORT`` -> (host, port)."""
+    u = urlparse(spec)
+    if u.scheme != "udp" or not u.hostname or u.port is None:
+        raise St3mError(f"expected udp://HOST:PORT (e.g. udp://127.0.0.1:14560), got {spec!r}")
+    return u.hostname, int(u.port)
+
+
+def encode_sample(seq: int, t_us: int, pos, vel) -> bytes:
+    """One position sample v1 datagram."""
+    return json.dumps(
+        {
+            "v": 1,
+            "seq": seq,
+            "t_us": int(t_us) & 0xFFFFFFFF,
+            "clock": "vehicle",
+            "pos_ned": [round(float(x), 6) for x in pos],
+            "vel_ned": [round(float(x), 6) for x in vel],
+        },
+        separators=(",", ":"),
+    ).encode()
+
+
+class SideChannel:
+    """Sends position samples to ``udp://HOST:PORT`` (nobody listening is fine)."""
+
+    def __init__(self, spec: str) -> None:
+        self.spec = spec
+        self.addr = parse_udp_url(spec)
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.setblocking(False)
+        self.seq = 0
+        self.sent = 0
+        self.errors = 0
+
+    def publish(self, t_us: int, pos, vel) -> None:
+        data = encode_sample(self.seq, t_us, pos, vel)
+        self.seq += 1
+        try:
+            self._sock.sendto(data, self.addr)
+            self.sent += 1
+        except OSError:  # ECONNREFUSED from an earlier datagram, buffer full: a lost sample
+            self.errors += 1
+
+    def close(self) -> None:
+        self._sock.close()
