@@ -58,7 +58,7 @@ def test_observation_layout_and_bounds():
 
 
 def test_curriculum_target_moves_only_when_k_positive(vehicle):
-    cfg = TaskConfig(hold_steps=5, cycle_steps=10)
+    cfg = TaskConfig(cycle_steps=10)
     task = HoverTask(vehicle, 8, cfg, seed=0)
     task.reset()
     t0 = task.target.copy()

@@ -7,9 +7,9 @@ gymnasium ``Env``, N = 1) are thin adapters over it.
 
 Episode: the vehicle starts within ``start_pos_m`` (2 m) and ``start_tilt_rad``
 (20 deg) of a hover target 10 m up, with actuators at the hover trim. The
-target starts fixed; each time the vehicle completes a *cycle* - it stayed
-within 1 m of the target for ``hold_steps`` (1 s), or ``cycle_steps`` (8 s)
-passed - the target moves by ``Rand(-k, k)`` on each axis (a random walk;
+target starts fixed; each time the vehicle completes a *cycle* of
+``cycle_steps`` (4 s; Algorithm 1's inner loop) the target moves by
+``Rand(-k, k)`` on each axis (a random walk;
 the paper writes ``Rand(0, k) 1_{3x1}``, which read literally would only move
 along the diagonal). Terminated on a crash (below 0.3 m, inverted, or
 further than ``max_distance_m`` from the target); truncated after
@@ -50,8 +50,7 @@ class TaskConfig:
     start_altitude_m: float = 10.0
     min_target_alt_m: float = 3.0
     max_target_alt_m: float = 40.0
-    hold_steps: int = 100  # 1 s within REACH_RADIUS completes a cycle
-    cycle_steps: int = 800  # or 8 s
+    cycle_steps: int = 400  # 4 s per HRM cycle, then the target moves
     crash_altitude_m: float = 0.3
     max_distance_m: float = 25.0
     heading_weight: float = 0.1  # see reward.py
@@ -59,8 +58,8 @@ class TaskConfig:
 
 
 @nb.njit(cache=True)
-def _score(x, target, R, steps, hold, cycle, max_steps, crash_alt, max_dist, heading_w, hold_steps,
-           cycle_steps, dist, rew, crashed, truncated, done_cycle):  # fmt: skip
+def _score(x, target, R, steps, cycle, max_steps, crash_alt, max_dist, heading_w, cycle_steps,
+           dist, rew, crashed, truncated, done_cycle):  # fmt: skip
     """Reward, termination and the HRM cycle bookkeeping for all N vehicles (in place)."""
     n = x.shape[0]
     dp = target - x[:, 0:3]
@@ -84,12 +83,10 @@ def _score(x, target, R, steps, hold, cycle, max_steps, crash_alt, max_dist, hea
         crashed[i] = c
         rew[i] = r[i] + CRASH_PENALTY if c else r[i]
         truncated[i] = (steps[i] >= max_steps) and not c
-        hold[i] = hold[i] + 1 if d <= REACH_RADIUS else 0
         cycle[i] += 1
-        dc = hold[i] >= hold_steps or cycle[i] >= cycle_steps
+        dc = cycle[i] >= cycle_steps
         done_cycle[i] = dc
         if dc:
-            hold[i] = 0
             cycle[i] = 0
 
 
@@ -124,7 +121,6 @@ class HoverTask:
         self.target = np.zeros((n, 3))
         self.prev_action = np.zeros((n, 5))
         self.steps = np.zeros(n, dtype=np.int64)
-        self.hold = np.zeros(n, dtype=np.int64)
         self.cycle = np.zeros(n, dtype=np.int64)
         self.cycles_done = np.zeros(n, dtype=np.int64)
         self.wind = np.zeros((n, 3))
@@ -164,7 +160,6 @@ class HoverTask:
             self.prev_action[idx] = self.trim_action
             self.cmd_buf[idx] = self.trim.command
             self.steps[idx] = 0
-            self.hold[idx] = 0
             self.cycle[idx] = 0
             self.cycles_done[idx] = 0
             self.sf[idx] = 0.0
@@ -219,9 +214,9 @@ class HoverTask:
         crashed = np.empty(n, dtype=np.bool_)
         truncated = np.empty(n, dtype=np.bool_)
         done_cycle = np.empty(n, dtype=np.bool_)
-        _score(x, self.target, R, self.steps, self.hold, self.cycle, c.max_steps, c.crash_altitude_m,
-               c.max_distance_m, c.heading_weight, c.hold_steps, c.cycle_steps,
-               dist, rew, crashed, truncated, done_cycle)  # fmt: skip
+        _score(x, self.target, R, self.steps, self.cycle, c.max_steps, c.crash_altitude_m,
+               c.max_distance_m, c.heading_weight, c.cycle_steps, dist, rew, crashed, truncated,
+               done_cycle)  # fmt: skip
         if self.k > 0 and done_cycle.any():
             j = np.flatnonzero(done_cycle)
             move = self.rng.uniform(-self.k, self.k, (len(j), 3))

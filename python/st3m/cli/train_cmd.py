@@ -1,0 +1,47 @@
+"""``st3m train``: Stage I, PPO with the progressive curriculum (see st3m.train.run)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from st3m.cli.common import VehicleOpt, console
+from st3m.sim.params import DEFAULT_VEHICLE
+
+
+def train_command(
+    vehicle: VehicleOpt = None,
+    k_max: Annotated[int, typer.Option("--k-max", help="K: final target random-walk range, m.")] = 10,
+    direct: Annotated[
+        bool, typer.Option("--direct", help="Train at k = K from the start (no curriculum).")
+    ] = False,
+    timesteps: Annotated[int, typer.Option("--timesteps", help="Environment steps in total.")] = 12_000_000,
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+    out: Annotated[Path, typer.Option("--out", help="Run folder.")] = Path("runs/st3m"),
+    n_envs: Annotated[int, typer.Option("--n-envs", help="Vehicles simulated in parallel.")] = 128,
+    no_randomize: Annotated[
+        bool, typer.Option("--no-randomize", help="Turn domain randomisation off.")
+    ] = False,
+    resume: Annotated[Path | None, typer.Option("--resume", help="Checkpoint zip to continue from.")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+) -> None:
+    """Train the hover policy with HRM and the progressive curriculum k = 0 -> K."""
+    from st3m.train.run import quick_config, train
+
+    cfg = quick_config(
+        vehicle=str(vehicle or DEFAULT_VEHICLE),
+        k_max=k_max,
+        direct=direct,
+        timesteps=timesteps,
+        seed=seed,
+        n_envs=n_envs,
+        randomize=not no_randomize,
+    )
+    final = train(cfg, out, resume=resume, show_progress=not quiet)
+    console().print(f"saved {final}  (export it: st3m export --onnx --c --model {out})")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("train")(train_command)

@@ -1,0 +1,219 @@
+"""``st3m train``: PPO (stable-baselines3) on the batched HRM env with the progressive curriculum.
+
+A run folder ``runs/NAME/`` holds:
+
+* ``config.json`` - the :class:`TrainConfig`, run id, vehicle name/hash, st3m version
+* ``vehicle.toml`` - the exact vehicle file used
+* ``tb/`` - TensorBoard logs (return, episode length, k, tracking distance, crash rate)
+* ``checkpoints/k_XX.zip`` + ``k_XX.json`` - the model the moment level k = XX was passed
+  (and the curriculum state), to resume from
+* ``progress.csv`` - timesteps, wall time, k, mean return, mean distance per rollout (Fig. 6)
+* ``final_model.zip`` - the trained policy (export it with ``st3m export``)
+
+There is no ``VecNormalize``: the observation is already scaled (so there are
+no normalisation statistics to ship). Same seed, same result on the same
+machine (single-threaded torch, seeded env and PPO).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import time
+import uuid
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from st3m import __version__
+from st3m.envs.task import TaskConfig
+from st3m.errors import St3mError
+from st3m.sim.params import DEFAULT_VEHICLE, load_vehicle
+from st3m.train.curriculum import Curriculum, default_threshold
+
+__all__ = ["TrainConfig", "train"]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    vehicle: str = str(DEFAULT_VEHICLE)
+    k_max: int = 10  # K, metres
+    direct: bool = False  # train at k = K from the start (paper Fig. 6 comparison)
+    timesteps: int = 12_000_000
+    seed: int = 0
+    n_envs: int = 128
+    n_steps: int = 64  # per env per rollout -> 8192 samples per update
+    batch_size: int = 2048
+    n_epochs: int = 10
+    learning_rate: float = 5e-4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    max_steps: int = 1000  # T
+    threshold_fraction: float = 0.65
+    window: int = 100
+    randomize: bool = True
+    torch_threads: int = 1
+
+    @property
+    def threshold(self) -> float:
+        return default_threshold(self.max_steps, self.threshold_fraction)
+
+
+def _make_callback(cfg: TrainConfig, run_dir: Path, curriculum: Curriculum, show_progress: bool):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class CurriculumCallback(BaseCallback):
+        """Raises k on the env, checkpoints, logs, draws the progress bar."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.t0 = time.time()
+            self.dist: list[float] = []
+            self.crash: list[bool] = []
+            self.rets: list[float] = []
+            self.progress = None
+            self.task_id = None
+            self.csv = open(run_dir / "progress.csv", "a", newline="")  # noqa: SIM115
+            self.writer = csv.writer(self.csv)
+            if self.csv.tell() == 0:
+                self.writer.writerow(
+                    ["timesteps", "wall_s", "k", "mean_return", "mean_distance", "crash_rate"]
+                )
+
+        def _on_training_start(self) -> None:
+            self.training_env.k = float(curriculum.k)
+            if show_progress:
+                from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+                self.progress = Progress(
+                    TextColumn("[bold]train"),
+                    BarColumn(),
+                    TextColumn("{task.completed:,.0f}/{task.total:,.0f}"),
+                    TextColumn("k={task.fields[k]}/{task.fields[kmax]}"),
+                    TextColumn("return {task.fields[ret]}"),
+                    TimeElapsedColumn(),
+                )
+                self.progress.start()
+                self.task_id = self.progress.add_task(
+                    "train", total=cfg.timesteps, completed=self.num_timesteps,
+                    k=curriculum.k, kmax=cfg.k_max, ret="-",
+                )  # fmt: skip
+
+        def _on_step(self) -> bool:
+            for info in self.locals["infos"]:
+                ep = info.get("episode")
+                if ep is not None:
+                    curriculum.add_episode(ep["r"])
+                    self.rets.append(ep["r"])
+                    self.dist.append(info["mean_distance"])
+                    self.crash.append(info["crashed"])
+            return True
+
+        def _on_rollout_end(self) -> None:
+            mean_ret = float(np.mean(self.rets[-cfg.window :])) if self.rets else float("nan")
+            mean_d = float(np.mean(self.dist[-cfg.window :])) if self.dist else float("nan")
+            crash = float(np.mean(self.crash[-cfg.window :])) if self.crash else float("nan")
+            self.logger.record("curriculum/k", curriculum.k)
+            self.logger.record("curriculum/threshold", curriculum.threshold)
+            self.logger.record("track/mean_distance_m", mean_d)
+            self.logger.record("track/crash_rate", crash)
+            self.writer.writerow([self.num_timesteps, round(time.time() - self.t0, 3), curriculum.k,
+                                  mean_ret, mean_d, crash])  # fmt: skip
+            self.csv.flush()
+            passed = curriculum.k
+            if curriculum.maybe_advance(self.num_timesteps):
+                ck = run_dir / "checkpoints"
+                ck.mkdir(exist_ok=True)
+                self.model.save(ck / f"k_{passed:02d}.zip")
+                (ck / f"k_{passed:02d}.json").write_text(
+                    json.dumps(
+                        {"curriculum": curriculum.state_dict(), "timesteps": self.num_timesteps}, indent=2
+                    )
+                )
+                self.training_env.k = float(curriculum.k)
+            if self.progress is not None:
+                self.progress.update(self.task_id, completed=self.num_timesteps, k=curriculum.k,
+                                     ret=f"{mean_ret:,.0f}")  # fmt: skip
+
+        def _on_training_end(self) -> None:
+            if self.progress is not None:
+                self.progress.stop()
+            self.csv.close()
+
+    return CurriculumCallback()
+
+
+def train(
+    cfg: TrainConfig,
+    out: str | Path,
+    resume: str | Path | None = None,
+    show_progress: bool = True,
+) -> Path:
+    """Train a policy into run folder ``out``; returns the path of ``final_model.zip``."""
+    try:
+        import torch
+        from stable_baselines3 import PPO
+    except ImportError as exc:  # pragma: no cover
+        raise St3mError("training needs the [train] extra: pip install -e '.[train]'") from exc
+
+    from st3m.envs.vec import HoverVecEnv
+    from st3m.train.policy import policy_kwargs
+
+    vehicle = load_vehicle(cfg.vehicle)
+    run_dir = Path(out)
+    if run_dir.exists() and (run_dir / "final_model.zip").exists() and resume is None:
+        raise St3mError(f"{run_dir} already holds a trained model; choose another --out or pass --resume")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(cfg.torch_threads)
+
+    curriculum = Curriculum(k_max=cfg.k_max, threshold=cfg.threshold, window=cfg.window,
+                            k=cfg.k_max if cfg.direct else 0)  # fmt: skip
+    run_id = uuid.uuid4().hex[:12]
+    meta = {"run_id": run_id, "st3m_version": __version__, "vehicle_name": vehicle.name,
+            "vehicle_file": str(Path(cfg.vehicle).resolve()), "vehicle_sha256": vehicle.sha256,
+            "config": asdict(cfg), "threshold": cfg.threshold}  # fmt: skip
+    env = HoverVecEnv(vehicle, cfg.n_envs, TaskConfig(max_steps=cfg.max_steps, randomize=cfg.randomize),
+                      seed=cfg.seed)  # fmt: skip
+    env.seed(cfg.seed)
+    if resume is not None:
+        resume = Path(resume)
+        if not resume.is_file():
+            raise St3mError(f"checkpoint {resume} not found (look in runs/NAME/checkpoints/)")
+        side = resume.with_suffix(".json")
+        if side.is_file():
+            curriculum = Curriculum.from_state_dict(json.loads(side.read_text())["curriculum"])
+        model = PPO.load(resume, env=env, device="cpu", tensorboard_log=str(run_dir / "tb"))
+        old = run_dir / "config.json"
+        if old.is_file():
+            meta["run_id"] = json.loads(old.read_text()).get("run_id", run_id)
+        meta["resumed_from"] = str(resume)
+        reset = False
+    else:
+        model = PPO(
+            "MlpPolicy", env, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
+            learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
+            clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, policy_kwargs=policy_kwargs(),
+            seed=cfg.seed, device="cpu", verbose=0, tensorboard_log=str(run_dir / "tb"),
+        )  # fmt: skip
+        reset = True
+    (run_dir / "config.json").write_text(json.dumps(meta, indent=2))
+    shutil.copyfile(cfg.vehicle, run_dir / "vehicle.toml")
+    cb = _make_callback(cfg, run_dir, curriculum, show_progress)
+    t0 = time.time()
+    model.learn(cfg.timesteps, callback=cb, reset_num_timesteps=reset, tb_log_name="ppo")
+    wall = time.time() - t0
+    final = run_dir / "final_model.zip"
+    model.save(final)
+    meta.update({"wall_s": wall, "timesteps_done": int(model.num_timesteps),
+                 "steps_per_s": cfg.timesteps / wall, "curriculum": curriculum.state_dict()})  # fmt: skip
+    (run_dir / "config.json").write_text(json.dumps(meta, indent=2))
+    return final
+
+
+def quick_config(**kw) -> TrainConfig:
+    """A TrainConfig with overrides (used by the CLI and tests)."""
+    return replace(TrainConfig(), **kw)

@@ -1,0 +1,79 @@
+import json
+
+import pytest
+
+from st3m.cli.main import main
+from st3m.train.curriculum import Curriculum, default_threshold
+
+pytest.importorskip("stable_baselines3")
+
+
+def test_threshold_is_a_fraction_of_the_perfect_episode():
+    assert default_threshold(1000) == pytest.approx(0.65 * 1000 * 2.5)
+
+
+def test_curriculum_raises_k_exactly_when_the_threshold_is_crossed():
+    c = Curriculum(k_max=3, threshold=100.0, window=4)
+    for r in (200, 200, 200):  # window not full yet
+        c.add_episode(r)
+        assert not c.maybe_advance(0)
+    c.add_episode(99.0)  # mean 149.75 >= 100 -> advance
+    assert c.maybe_advance(10) and c.k == 1
+    for _ in range(4):
+        c.add_episode(99.9)  # mean just below the threshold
+    assert not c.maybe_advance(20) and c.k == 1
+    c.add_episode(100.4)  # window slides: mean = (99.9 * 3 + 100.4) / 4 = 100.025
+    assert c.maybe_advance(30) and c.k == 2
+    # returns of the previous level are not counted for the next one
+    assert not c.maybe_advance(31)
+    for _ in range(4):
+        c.add_episode(1e6)
+    assert c.maybe_advance(40) and c.k == 3 and c.done
+    c.add_episode(1e6)
+    assert not c.maybe_advance(50) and c.k == 3  # never beyond K
+    assert c.history == [(10, 1), (30, 2), (40, 3)]
+    assert Curriculum.from_state_dict(c.state_dict()).history == c.history
+
+
+def test_training_smoke_run_through_the_cli(tmp_path):
+    out = tmp_path / "run"
+    args = ["train", "--timesteps", "4096", "--n-envs", "16", "--out", str(out), "--quiet", "--seed", "3"]
+    assert main(args) == 0
+    for f in ("final_model.zip", "config.json", "vehicle.toml", "progress.csv"):
+        assert (out / f).is_file(), f
+    meta = json.loads((out / "config.json").read_text())
+    assert meta["vehicle_name"] == "st3m-paper-trirotor"
+    assert meta["timesteps_done"] >= 4096
+    assert len((out / "progress.csv").read_text().splitlines()) >= 2
+    assert list((out / "tb").iterdir())  # TensorBoard event files
+    # a second run into the same folder is refused, not overwritten
+    assert main(args) == 2
+
+
+def test_same_seed_same_result(tmp_path):
+    from stable_baselines3 import PPO
+
+    for name in ("a", "b"):
+        assert main(["train", "--timesteps", "2048", "--n-envs", "8", "--out", str(tmp_path / name),
+                     "--quiet", "--seed", "5"]) == 0  # fmt: skip
+    pa = PPO.load(tmp_path / "a" / "final_model.zip", device="cpu").policy.state_dict()
+    pb = PPO.load(tmp_path / "b" / "final_model.zip", device="cpu").policy.state_dict()
+    for key in pa:
+        assert (pa[key] == pb[key]).all(), key
+
+
+def test_resume_from_a_checkpoint(tmp_path):
+    out = tmp_path / "run"
+    assert main(["train", "--timesteps", "2048", "--n-envs", "8", "--out", str(out), "--quiet"]) == 0
+    out2 = tmp_path / "resumed"
+    assert main(["train", "--timesteps", "2048", "--n-envs", "8", "--out", str(out2), "--quiet",
+                 "--resume", str(out / "final_model.zip")]) == 0  # fmt: skip
+    meta = json.loads((out2 / "config.json").read_text())
+    assert meta["resumed_from"].endswith("final_model.zip")
+    assert meta["timesteps_done"] >= 4096
+
+
+def test_resume_from_missing_checkpoint_is_a_clear_error(tmp_path, capsys):
+    assert main(["train", "--timesteps", "64", "--out", str(tmp_path / "r"), "--quiet",
+                 "--resume", str(tmp_path / "nope.zip")]) == 2  # fmt: skip
+    assert "not found" in capsys.readouterr().err
