@@ -38,6 +38,7 @@ _COMMAND_MODULES = [
     "st3m.cli.bench_policy_cmd",
     "st3m.cli.bench_protocol_cmd",
     "st3m.cli.simdevice_cmd",
+    "st3m.cli.link_cmd",
 ]
 
 

@@ -1,0 +1,94 @@
+"""``st3m link``: the ground station (any pyserial port, policy or PID, flight log)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from st3m.cli.common import VehicleOpt
+
+__all__ = ["register", "print_metrics"]
+
+
+def print_metrics(results: dict[str, dict | None]) -> None:
+    """Table II side by side: {controller name: flight_metrics dict or None}."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from st3m.eval.metrics import METRIC_KEYS
+
+    tab = Table(title="Table II metrics (through the link)")
+    tab.add_column("metric")
+    for name in results:
+        tab.add_column({"st3m": "ST3M", "pid": "PID"}.get(name, name), justify="right")
+    for k in METRIC_KEYS:
+        row = []
+        for m in results.values():
+            v = None if m is None else m.get(k)
+            row.append("-" if v is None else (("yes" if v else "no") if isinstance(v, bool) else f"{v:.3f}"))
+        tab.add_row(k, *row)
+    Console().print(tab)
+
+
+def link(
+    port: Annotated[
+        str, typer.Option("--port", help="pyserial port: /dev/ttyACM0, a pty path, socket://HOST:PORT.")
+    ],
+    policy: Annotated[
+        Path | None, typer.Option("--policy", help="ONNX policy (default export/policy.onnx).")
+    ] = None,
+    controller: Annotated[str, typer.Option("--controller", help="st3m (the ONNX policy) or pid.")] = "st3m",
+    trajectory: Annotated[
+        str,
+        typer.Option("--trajectory", help="Built-in name (transition, steps, climb-turn) or a CSV t,x,y,z."),
+    ] = "transition",
+    position_source: Annotated[
+        str, typer.Option("--position-source", help="udp://HOST:PORT (docs/position-source.md).")
+    ] = "udp://127.0.0.1:14560",
+    log: Annotated[Path | None, typer.Option("--log", help="Flight log, JSON lines.")] = None,
+    yes: Annotated[bool, typer.Option("--yes", help="Arm without asking (scripts).")] = False,
+    vehicle: VehicleOpt = None,
+    baud: Annotated[int, typer.Option("--baud", help="Baud rate of a real UART.")] = 115200,
+    tail: Annotated[float, typer.Option("--tail", help="Flight time allowed after the plan ends, s.")] = 15.0,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No status line.")] = False,
+) -> None:
+    """Fly a trajectory through the real protocol: telemetry, estimate, BalancePath, policy, COMMAND."""
+    from st3m.errors import St3mError
+    from st3m.eval.run import make_controller
+    from st3m.link import GroundStation, LinkConfig
+    from st3m.planning.trajectories import load_trajectory
+    from st3m.sim.params import load_vehicle
+
+    if controller not in ("st3m", "pid"):
+        raise St3mError(f"--controller is st3m or pid, got {controller!r}")
+    veh = load_vehicle(vehicle) if vehicle else load_vehicle()
+    ctrl = make_controller(controller, veh, policy)  # refuses a policy of another observation layout
+    traj = load_trajectory(trajectory)
+    cfg = LinkConfig(port=port, position_source=position_source, log=log, yes=yes, baudrate=baud, tail_s=tail,
+                     status=not quiet)  # fmt: skip
+
+    def ask() -> bool:
+        return typer.confirm(
+            f"Arm the vehicle on {port} and fly {traj.name} with {controller}?", default=False
+        )
+
+    gs = GroundStation(cfg, veh, ctrl, traj, confirm=None if yes else ask)
+    res = gs.run()
+    if json_out:
+        print(json.dumps({"reason": res.reason, "metrics": res.metrics, "counters": res.counters}, indent=2))
+    else:
+        typer.echo(f"flight ended: {res.reason}" + (f"; log {log}" if log else ""))
+        if res.metrics is not None:
+            print_metrics({controller: res.metrics})
+    if res.reason == "interrupted":
+        raise typer.Exit(130)
+    if not res.ok:
+        raise typer.Exit(3)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("link")(link)

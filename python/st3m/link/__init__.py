@@ -1,0 +1,28 @@
+"""The ground station ``st3m link``: telemetry in, estimate, BalancePath, policy, COMMAND out."""
+
+from st3m.link.estimator import Estimate, estimate, u32_diff_us
+from st3m.link.log import LogWriter, read_log, to_flight_log
+from st3m.link.loop import GroundStation, LinkConfig, LinkResult
+from st3m.link.port import LinkPort, PortLost
+from st3m.link.position import PositionSample, UdpPositionSource, open_position_source, parse_sample
+from st3m.link.status import LoopStats, StatusLine
+
+__all__ = [
+    "GroundStation",
+    "LinkConfig",
+    "LinkResult",
+    "LinkPort",
+    "PortLost",
+    "Estimate",
+    "estimate",
+    "u32_diff_us",
+    "PositionSample",
+    "UdpPositionSource",
+    "open_position_source",
+    "parse_sample",
+    "LogWriter",
+    "read_log",
+    "to_flight_log",
+    "LoopStats",
+    "StatusLine",
+]

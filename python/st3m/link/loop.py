@@ -1,0 +1,642 @@
+"""``st3m link``: the ground station's control loop, driven by TELEMETRY arrival.
+
+Phases: **connect** (open the port, retrying) -> **wait** (healthy
+telemetry: IMU fault clear, attitude finite, vehicle disarmed, a fresh
+position sample, for ``healthy_frames`` frames in a row) -> **confirm** (the
+user says yes; ``--yes`` skips it) -> **arm** (ARM(1) until the vehicle
+reports ARMED) -> **fly** -> **disarm** (ARM(0) until DISARMED) -> done.
+
+Every TELEMETRY frame gets exactly one answer: an idle COMMAND (zero
+throttle, hover tilt) before the flight, so the vehicle's link is fresh when
+ARM arrives (the firmware arms only then), and in flight::
+
+    TELEMETRY -> estimate (attitude, rates from telemetry; position, velocity
+    from the position source) -> BalancePath target -> controller
+    (ST3M: build_observation -> OnnxPolicy; or the PID) -> COMMAND
+
+A frame that arrives corrupted (CRC or framing error) is answered by
+repeating the last command, at most ``max_resends`` times in a row, so a
+noisy downlink does not starve the vehicle; a silent one does, and the
+vehicle fails safe on its own after 100 ms. A non-finite or out-of-range
+command is never sent (the last good one is repeated, the controller reset;
+after 0.5 s of bad output the ground station stops commanding).
+
+Safety: Ctrl-C (or :meth:`GroundStation.request_stop`) sends ARM(0) frames,
+waits for DISARMED (0.5 s at most), then closes. A port that vanishes is
+reported and reopened every ``reconnect_period_s`` until it is back (the
+vehicle meanwhile fails safe by itself); a vehicle found disarmed after
+that ends the flight.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from st3m.errors import St3mError
+from st3m.eval.controllers import Controller
+from st3m.eval.metrics import flight_metrics
+from st3m.link.estimator import ATTITUDE_SOURCES, AidedAttitude, estimate, u32_diff_us
+from st3m.link.log import LOG_VERSION, LogWriter, to_flight_log
+from st3m.link.port import LinkPort, PortLost
+from st3m.link.position import UdpPositionSource
+from st3m.link.status import LoopStats, StatusLine
+from st3m.planning.balancepath import BalanceConfig, BalancePlanner
+from st3m.planning.trajectories import Trajectory
+from st3m.protocol import Arm, Command, Decoder, ErrorKind, Status, Telemetry, encode
+from st3m.sim.actions import ActionMap
+from st3m.sim.params import VehicleParams
+from st3m.sim.trim import hover_trim
+
+__all__ = ["LinkConfig", "LinkResult", "GroundStation", "STATE_NAMES"]
+
+STATE_NAMES = {0: "DISARMED", 1: "ARMED", 2: "FAILSAFE_HOLD", 3: "FAILSAFE_DESCEND"}
+_FLAG_IMU_FAULT = 0x02
+FINISH_RADIUS_M = 0.5
+FINISH_SPEED_M_S = 0.5
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """Options of the ground station (times in the names' units; ``_s`` wall unless said)."""
+
+    port: str
+    position_source: str = "udp://127.0.0.1:14560"
+    log: Path | None = None
+    yes: bool = False
+    baudrate: int = 115200
+    healthy_frames: int = 20
+    connect_timeout_s: float = 10.0  # first open; after a loss it retries until stopped
+    reconnect_period_s: float = 0.25
+    telemetry_timeout_s: float = 0.5  # silence reported after this
+    position_stale_s: float = 0.5  # wall age of the newest sample
+    position_stale_vehicle_us: int = 200_000  # or its lag behind telemetry on the vehicle clock
+    arm_timeout_frames: int = 300  # give up arming after 3 s of telemetry
+    tail_s: float = 15.0  # flight time after the planned path's end (as st3m eval)
+    finish_hold_s: float = 1.0  # keep flying this long after the finish condition
+    max_resends: int = 3
+    status: bool = True
+    balance: BalanceConfig | None = None  # default: BalancePath defaults with the controller's lead
+    attitude: str = "aided"  # or "onboard" (TELEMETRY quat); see st3m.link.estimator
+
+
+@dataclass
+class LinkResult:
+    reason: str  # finished, interrupted, vehicle_disarmed, aborted, timeout, ...
+    metrics: dict[str, Any] | None
+    counters: dict[str, int]
+    stats: dict[str, Any]
+    log: Path | None
+    events: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return self.reason == "finished"
+
+
+class _Stop(Exception):
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+class GroundStation:
+    """One flight of ``controller`` through ``trajectory`` over the port in ``config``."""
+
+    def __init__(
+        self,
+        config: LinkConfig,
+        vehicle: VehicleParams,
+        controller: Controller,
+        trajectory: Trajectory,
+        confirm: Callable[[], bool] | None = None,
+        status: StatusLine | None = None,
+    ) -> None:
+        self.cfg = config
+        self.vehicle = vehicle
+        self.controller = controller
+        self.traj = trajectory
+        self.confirm = confirm
+        self.status = status or StatusLine(enabled=config.status)
+        self.amap = ActionMap.from_vehicle(vehicle)
+        trim = hover_trim(vehicle)
+        mu = float(np.mean(trim.mu))
+        self.idle = Command((0.0, 0.0, 0.0), (mu, mu))
+        bal = config.balance or BalanceConfig()
+        lead = getattr(controller, "planner_lead_s", None)
+        if config.balance is None and lead is not None:
+            bal = replace(bal, lead_s=float(lead))
+        self.planner = BalancePlanner.plan(trajectory, bal)
+        self.port = LinkPort(config.port, config.baudrate)
+        self.decoder = Decoder()
+        self.stats = LoopStats()
+        self._stop = threading.Event()
+        self._t0 = time.monotonic()
+        self.log = LogWriter(config.log, self._t0)
+        self.seq = 0
+        self.phase = "connect"
+        self.vstate: int | None = None
+        self.healthy = 0
+        self.last_status: Status | None = None
+        self.last_tel_wall = 0.0
+        self.silent = False
+        self.t0_us: int | None = None
+        self.last_cmd: Command | None = None
+        self.resends = 0
+        self.bad_ticks = 0
+        self.arm_frames = 0
+        self.finished_at: float | None = None
+        self.flight_t = 0.0
+        self.pos_err = math.nan
+        self.ticks: list[dict[str, Any]] = []
+        self.events: list[str] = []
+        self.counters = {
+            "telemetry": 0,
+            "status": 0,
+            "rx_crc_errors": 0,
+            "rx_framing_errors": 0,
+            "commands_sent": 0,
+            "resends": 0,
+            "bad_commands": 0,
+            "stale_position": 0,
+            "link_losses": 0,
+            "reopens": 0,
+        }
+        self._confirm_result: bool | None = None
+        self._failsafe_reported = False
+        self.pos_src: UdpPositionSource | None = None
+        if config.attitude not in ATTITUDE_SOURCES:
+            raise St3mError(f"attitude source must be one of {ATTITUDE_SOURCES}, got {config.attitude!r}")
+        self.aided = AidedAttitude() if config.attitude == "aided" else None
+
+    # ------------------------------------------------------------------ public
+    def request_stop(self) -> None:
+        """The programmatic Ctrl-C: disarm and close at the next loop iteration."""
+        self._stop.set()
+
+    def run(self) -> LinkResult:
+        from st3m.link.position import open_position_source
+
+        self.pos_src = open_position_source(self.cfg.position_source)
+        meta = {
+            "version": LOG_VERSION,
+            "controller": getattr(self.controller, "name", type(self.controller).__name__),
+            "trajectory": self.traj.name,
+            "port": self.cfg.port,
+            "position_source": self.cfg.position_source,
+            "vehicle": self.vehicle.name,
+            "gear_height_m": self.vehicle.geometry.gear_height_m,
+            "ref_duration": self.traj.duration,
+            "ref_end": [float(x) for x in self.traj.end],
+            "planner_duration": self.planner.L.duration,
+            "lead_s": self.planner.L.config.lead_s,
+            "attitude": self.cfg.attitude,
+        }
+        pol = getattr(self.controller, "policy", None)
+        owner = getattr(pol, "__self__", None)
+        if owner is not None and hasattr(owner, "run_id"):
+            meta["policy"] = {"path": str(owner.path), "run_id": owner.run_id}
+        self.log.write("meta", **meta)
+        reason = "aborted"
+        try:
+            self._connect_first()
+            reason = self._loop()
+        except _Stop as s:
+            reason = s.reason
+        except KeyboardInterrupt:
+            reason = "interrupted"
+        finally:
+            if reason in ("interrupted", "aborted", "controller_failed") or self.phase in ("arm", "fly"):
+                if self.vstate not in (None, 0) or self.phase in ("arm", "fly"):
+                    self._disarm(reason)
+            self.port.close()
+            if self.pos_src is not None:
+                self.pos_src.close()
+        metrics = None
+        if self.ticks:
+            fl = to_flight_log([{"k": "meta", **meta}] + self.ticks)
+            metrics = flight_metrics(fl)[0]
+        self.log.write(
+            "end", reason=reason, metrics=metrics, counters=self.counters, stats=self.stats.summary()
+        )
+        self.log.close()
+        self.status.close()
+        return LinkResult(
+            reason, metrics, dict(self.counters), self.stats.summary(), self.cfg.log, self.events
+        )
+
+    # ------------------------------------------------------------------ helpers
+    def _event(self, what: str, msg: str) -> None:
+        self.events.append(what)
+        self.log.write("event", what=what, msg=msg)
+        self.log.flush()
+        self.status.event(msg)
+
+    def _send(self, msg, why: str | None = None) -> int:
+        seq = self.seq
+        self.seq = (self.seq + 1) & 0xFFFF
+        self.port.write(encode(msg, seq))
+        if isinstance(msg, Command):
+            self.counters["commands_sent"] += 1
+        if why is not None:
+            vals = [*msg.throttle, *msg.tilt] if isinstance(msg, Command) else [msg.arm]
+            self.log.write(
+                "cmd", seq=seq, type="command" if isinstance(msg, Command) else "arm", values=vals, why=why
+            )
+        return seq
+
+    def _connect_first(self) -> None:
+        self.status.event(f"opening {self.cfg.port}")
+        deadline = time.monotonic() + self.cfg.connect_timeout_s
+        while not self.port.try_open():
+            if self._stop.is_set():
+                raise _Stop("interrupted")
+            if time.monotonic() > deadline:
+                raise St3mError(
+                    f"cannot open {self.cfg.port}: {self.port.last_error}. Is the vehicle "
+                    "(or `st3m sim-device`) running? Check the path or URL "
+                    "(a pty, /dev/ttyACM0, /dev/rfcomm0, socket://HOST:PORT)"
+                )
+            time.sleep(self.cfg.reconnect_period_s)
+        self.phase = "wait"
+        self.last_tel_wall = time.monotonic()
+        self._event("opened", f"{self.cfg.port} open; waiting for healthy telemetry")
+
+    def _reconnect(self, err: str) -> None:
+        self.counters["link_losses"] += 1
+        self._event(
+            "link_lost",
+            f"LINK LOST ({err}); the vehicle fails safe on its own. "
+            f"Reopening {self.cfg.port} every {self.cfg.reconnect_period_s:g} s ...",
+        )
+        tries = 0
+        while not self.port.try_open():
+            if self._stop.is_set():
+                raise _Stop("interrupted")
+            tries += 1
+            if self.status.due():
+                self.status.show(
+                    f"LINK LOST: reopening {self.cfg.port} (attempt {tries}: {self.port.last_error})"
+                )
+            time.sleep(self.cfg.reconnect_period_s)
+        self.counters["reopens"] += 1
+        self.decoder.reset()
+        self.last_tel_wall = time.monotonic()
+        self._event("reopened", f"{self.cfg.port} reopened after {tries} attempts; waiting for telemetry")
+
+    # ------------------------------------------------------------------ loop
+    def _loop(self) -> str:
+        port = self.port
+        while True:
+            if self._stop.is_set():
+                raise _Stop("interrupted")
+            try:
+                if not port.wait_readable(0.05):
+                    self._idle_checks()
+                    continue
+                data = port.read()
+                if not data:
+                    continue
+                t_rx = time.perf_counter()
+                t_a = time.perf_counter_ns()
+                events = self.decoder.feed_events(data)
+                decode_us = (time.perf_counter_ns() - t_a) / 1000 / max(1, len(events))
+                for ev in events:
+                    done = self._on_event(ev, t_rx, decode_us)
+                    if done is not None:
+                        return done
+            except PortLost as exc:
+                self._reconnect(str(exc))
+
+    def _idle_checks(self) -> None:
+        now = time.monotonic()
+        if not self.silent and now - self.last_tel_wall > self.cfg.telemetry_timeout_s:
+            self.silent = True
+            self._event("silent", f"no telemetry for {self.cfg.telemetry_timeout_s:g} s on {self.cfg.port}")
+        if self.status.due():
+            self._show()
+
+    def _on_event(self, ev, t_rx: float, decode_us: float) -> str | None:
+        if isinstance(ev, ErrorKind):
+            if ev is ErrorKind.CRC:
+                self.counters["rx_crc_errors"] += 1
+            else:
+                self.counters["rx_framing_errors"] += 1
+            if self.phase == "fly" and self.last_cmd is not None and self.resends < self.cfg.max_resends:
+                self.resends += 1
+                self.counters["resends"] += 1
+                self._send(self.last_cmd, "resend")
+            return None
+        msg = ev.message
+        if isinstance(msg, Status):
+            self.last_status = msg
+            self.counters["status"] += 1
+            self.log.write(
+                "status",
+                seq=ev.seq,
+                t_us=msg.time_us,
+                frames_ok=msg.frames_ok,
+                crc_errors=msg.crc_errors,
+                framing_errors=msg.framing_errors,
+                rejected_commands=msg.rejected_commands,
+                loop_overruns=msg.loop_overruns,
+                battery_mv=msg.battery_mv,
+            )
+            return None
+        if isinstance(msg, Telemetry):
+            return self._on_telemetry(ev.seq, msg, t_rx, decode_us)
+        return None  # an uplink message type echoed back: ignore
+
+    def _on_telemetry(self, seq: int, tel: Telemetry, t_rx: float, decode_us: float) -> str | None:
+        self.counters["telemetry"] += 1
+        self.last_tel_wall = time.monotonic()
+        if self.silent:
+            self.silent = False
+            self._event("telemetry_back", "telemetry is back")
+        self.stats.arrival(t_rx, tel.time_us)
+        self.log.write(
+            "tel",
+            seq=seq,
+            t_us=tel.time_us,
+            acc=list(tel.accel),
+            gyro=list(tel.gyro),
+            quat=list(tel.quat),
+            lcs=tel.last_cmd_seq,
+            state=tel.state,
+            flags=tel.flags,
+        )
+        prev_state, self.vstate = self.vstate, tel.state
+        if prev_state is not None and prev_state != tel.state:
+            self.log.write("event", what="vehicle_state", msg=STATE_NAMES.get(tel.state, str(tel.state)))
+        self.resends = 0
+        if self._stop.is_set():
+            raise _Stop("interrupted")
+        phase = self.phase
+        out = None
+        if phase == "fly":
+            out = self._fly(seq, tel, t_rx, decode_us)
+        elif phase in ("wait", "confirm", "arm"):
+            self._pre_flight(tel)
+            if self.phase == "fly":  # the first ARMED frame is flight time 0, as in st3m eval
+                out = self._fly(seq, tel, t_rx, decode_us)
+            else:
+                self._send(self.idle)
+        elif phase == "disarm":
+            self._send(Arm(0), "disarm")
+            if tel.state == 0:
+                self._event("disarmed", "vehicle DISARMED")
+                out = "finished"
+        elif phase == "coast":
+            # an air-ending trajectory: no more commands; the vehicle's failsafe lands and disarms it
+            if tel.state == 0:
+                self._event("landed", "vehicle landed and DISARMED itself (failsafe descent)")
+                out = "finished"
+        if self.status.due():
+            self._show()
+        return out
+
+    def _position(self, tel: Telemetry):
+        src = self.pos_src
+        s = src.poll() if src is not None else None
+        if s is None:
+            return None
+        if src.age_s() > self.cfg.position_stale_s:
+            return None
+        if s.vehicle_clock and s.t_us is not None:
+            if abs(u32_diff_us(tel.time_us, s.t_us)) > self.cfg.position_stale_vehicle_us:
+                return None
+        return s
+
+    def _pre_flight(self, tel: Telemetry) -> None:
+        q = np.array(tel.quat)
+        ok = (tel.flags & _FLAG_IMU_FAULT) == 0 and np.isfinite(q).all() and abs(float(q @ q) - 1.0) < 0.05
+        pos_ok = self._position(tel) is not None
+        if self.phase == "wait":
+            if tel.state != 0:
+                self.healthy = 0
+                if self.status.due():
+                    self.status.show(
+                        f"vehicle is {STATE_NAMES.get(tel.state)}; waiting for it to be DISARMED"
+                    )
+                return
+            self.healthy = self.healthy + 1 if (ok and pos_ok) else 0
+            if self.healthy >= self.cfg.healthy_frames:
+                self._event("healthy", f"telemetry healthy ({self.healthy} frames), position source fresh")
+                self.phase = "confirm"
+                if self.cfg.yes or self.confirm is None:
+                    self._confirm_result = True
+                else:
+                    threading.Thread(target=self._ask, daemon=True).start()
+            elif self.status.due():
+                why = (
+                    "IMU fault or bad attitude"
+                    if not ok
+                    else (f"no fresh position sample from {self.cfg.position_source}" if not pos_ok else "")
+                )
+                self.status.show(f"WAIT healthy telemetry {self.healthy}/{self.cfg.healthy_frames} {why}")
+        if self.phase == "confirm":
+            if self._confirm_result is None:
+                return
+            if not self._confirm_result:
+                raise _Stop("declined")
+            if not (ok and pos_ok and tel.state == 0):
+                self.phase, self.healthy, self._confirm_result = "wait", 0, None
+                self._event(
+                    "unhealthy", "telemetry or position became unhealthy before arming; waiting again"
+                )
+                return
+            self.phase = "arm"
+            self.arm_frames = 0
+            self._event("arming", "arming")
+        if self.phase == "arm":
+            if tel.state == 1:
+                self.phase = "fly"
+                self.t0_us = tel.time_us
+                self.controller.reset(1)
+                self.planner.reset()
+                if self.aided is not None:
+                    self.aided.reset()
+                self._event(
+                    "armed", f"ARMED; flying {self.traj.name} with {getattr(self.controller, 'name', '')}"
+                )
+                return
+            if self.arm_frames % 10 == 0:
+                self._send(Arm(1), "arm")
+            self.arm_frames += 1
+            if self.arm_frames > self.cfg.arm_timeout_frames:
+                raise St3mError(
+                    "the vehicle refused to arm for 3 s (it arms only with a healthy IMU, "
+                    "a fresh idle COMMAND and from DISARMED; "
+                    "see firmware/README.md, 'States and transitions')"
+                )
+
+    def _ask(self) -> None:
+        try:
+            self._confirm_result = bool(self.confirm())
+        except Exception:
+            self._confirm_result = False
+
+    # ------------------------------------------------------------------ flight
+    def _fly(self, seq: int, tel: Telemetry, t_rx: float, decode_us: float) -> str | None:
+        t_a = time.perf_counter_ns()
+        if tel.state == 0:
+            self._event(
+                "vehicle_disarmed",
+                "the vehicle is DISARMED (failsafe descent ended, or disarmed on board); flight over",
+            )
+            self.phase = "done"
+            return "vehicle_disarmed"
+        if tel.state in (2, 3):
+            if not self._failsafe_reported:
+                self._failsafe_reported = True
+                self._event(
+                    "failsafe",
+                    f"vehicle in {STATE_NAMES[tel.state]}; commanding on (it recovers after "
+                    "200 ms of fresh commands)",
+                )
+        else:
+            self._failsafe_reported = False
+        t = u32_diff_us(tel.time_us, self.t0_us) * 1e-6
+        self.flight_t = t
+        sample = self._position(tel)
+        est = estimate(tel, sample, self.aided) if sample is not None else None
+        t_b = time.perf_counter_ns()
+        if est is None:
+            self.counters["stale_position"] += 1
+            if self.counters["stale_position"] % 50 == 1:
+                self._event("stale_position", "no fresh position sample (or bad attitude): not commanding")
+            return None
+        tgt, done = self.planner.target(t, est.state.pos[0])
+        cmd = np.asarray(self.controller.command(est.state, tgt[None, :]), dtype=np.float64).reshape(-1)
+        t_c = time.perf_counter_ns()
+        good = cmd.size == 5 and np.isfinite(cmd).all()
+        if good:
+            lo, hi = self.amap.command_low, self.amap.command_high
+            if ((cmd < lo - 1e-6) | (cmd > hi + 1e-6)).any():
+                good = False
+        if good:
+            cmd = np.clip(cmd, self.amap.command_low, self.amap.command_high)
+            msg = Command((float(cmd[0]), float(cmd[1]), float(cmd[2])), (float(cmd[3]), float(cmd[4])))
+            self.bad_ticks = 0
+        else:
+            self.counters["bad_commands"] += 1
+            self.bad_ticks += 1
+            if self.bad_ticks == 1:
+                self._event(
+                    "bad_command",
+                    f"controller output {cmd.tolist()} is not a valid command: "
+                    "repeating the last good one, resetting the controller",
+                )
+            self.controller.reset(1)
+            if self.bad_ticks > 50:
+                raise _Stop("controller_failed")
+            msg = self.last_cmd or self.idle
+        cmd_seq = self._send(msg)
+        self.last_cmd = msg
+        t_d = time.perf_counter_ns()
+        self.stats.tick(decode_us, (t_b - t_a) / 1000, (t_c - t_b) / 1000, (t_d - t_c) / 1000)
+        p = est.state.pos[0]
+        ref = self.traj.at(t)
+        self.pos_err = float(np.linalg.norm(p - ref))
+        rec = {
+            "k": "tick",
+            "t": t,
+            "tel_seq": seq,
+            "t_us": tel.time_us,
+            "pos": p.tolist(),
+            "vel": est.vel_ned.tolist(),
+            "vel_body": est.state.vel_body[0].tolist(),
+            "quat": est.state.quat[0].tolist(),
+            "omega": est.state.omega[0].tolist(),
+            "target": tgt.tolist(),
+            "ref": ref.tolist(),
+            "done": bool(done),
+            "cmd_seq": cmd_seq,
+            "cmd": [*msg.throttle, *msg.tilt],
+            "state": tel.state,
+            "us": [
+                round(decode_us, 1),
+                round((t_b - t_a) / 1000, 1),
+                round((t_c - t_b) / 1000, 1),
+                round((t_d - t_c) / 1000, 1),
+            ],
+        }
+        self.ticks.append(rec)
+        self.log.write("tick", **{k: v for k, v in rec.items() if k != "k"})
+        # end of the flight
+        end = self.traj.end
+        if done and self.finished_at is None:
+            if np.linalg.norm(p - end) <= FINISH_RADIUS_M and np.linalg.norm(est.vel_ned) <= FINISH_SPEED_M_S:
+                self.finished_at = t
+                self._event("finished", f"trajectory finished at t = {t:.2f} s")
+        over = self.finished_at is not None and t >= self.finished_at + self.cfg.finish_hold_s
+        timeout = t >= self.planner.L.duration + self.cfg.tail_s
+        if over or timeout:
+            if timeout and self.finished_at is None:
+                self._event(
+                    "timeout", f"the vehicle did not finish within {self.cfg.tail_s:g} s after the plan"
+                )
+            on_ground = -float(end[2]) < 0.5
+            if on_ground:
+                self.phase = "disarm"
+                self._send(Arm(0), "disarm")
+                self._event("disarming", "on the ground at the end: disarming")
+            else:
+                self.phase = "coast"
+                self._event(
+                    "coast",
+                    "trajectory ends in the air: no more commands; the vehicle's failsafe "
+                    "holds, descends and disarms at touchdown",
+                )
+        return None
+
+    def _disarm(self, reason: str) -> None:
+        """Send ARM(0) frames and wait (0.5 s at most) for DISARMED."""
+        if not self.port.is_open:
+            self._event(
+                "disarm_failed", "cannot send DISARM: the port is gone (the vehicle fails safe on its own)"
+            )
+            return
+        try:
+            for _ in range(3):
+                self._send(Arm(0), "disarm")
+            deadline = time.monotonic() + 0.5
+            while time.monotonic() < deadline:
+                if not self.port.wait_readable(0.02):
+                    continue
+                for ev in self.decoder.feed(self.port.read()):
+                    if isinstance(ev.message, Telemetry):
+                        self.vstate = ev.message.state
+                        if ev.message.state == 0:
+                            self._event("disarmed", f"{reason}: DISARM sent, vehicle DISARMED")
+                            return
+                        self._send(Arm(0), "disarm")
+            self._event("disarm_unconfirmed", f"{reason}: DISARM sent, no DISARMED telemetry within 0.5 s")
+        except PortLost as exc:
+            self._event("disarm_failed", f"port lost while disarming: {exc}")
+
+    # ------------------------------------------------------------------ status
+    def _show(self) -> None:
+        st = self.last_status
+        dev = (
+            f"vehicle {st.frames_ok} ok {st.crc_errors} crc {st.framing_errors} frm "
+            f"{st.rejected_commands} rej"
+            if st
+            else "vehicle: no STATUS yet"
+        )
+        c = self.counters
+        vs = STATE_NAMES.get(self.vstate, "?") if self.vstate is not None else "?"
+        txt = (
+            f"{self.phase.upper()} t={self.flight_t:6.2f}s {vs} | loop {self.stats.rate_hz:6.1f} Hz "
+            f"jitter p99 {self.stats.recent_jitter_p99_ms():.2f} ms | rx {c['telemetry']} tel "
+            f"{c['rx_crc_errors']} crc {c['rx_framing_errors']} frm | {dev} | pos err "
+            f"{self.pos_err:.2f} m | {getattr(self.controller, 'name', '')}"
+        )
+        self.status.show(txt)
