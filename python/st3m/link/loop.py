@@ -43,6 +43,7 @@ import numpy as np
 from st3m.errors import St3mError
 from st3m.eval.controllers import Controller
 from st3m.eval.metrics import flight_metrics
+from st3m.eval.sim import CRASH_IMPACT_M_S
 from st3m.link.estimator import ATTITUDE_SOURCES, AidedAttitude, estimate, u32_diff_us
 from st3m.link.log import LOG_VERSION, LogWriter, to_flight_log
 from st3m.link.port import LinkPort, PortLost
@@ -153,6 +154,7 @@ class GroundStation:
         self.bad_ticks = 0
         self.arm_frames = 0
         self.finished_at: float | None = None
+        self.end_reason = "finished"
         self.flight_t = 0.0
         self.pos_err = math.nan
         self.ticks: list[dict[str, Any]] = []
@@ -392,12 +394,12 @@ class GroundStation:
             self._send(Arm(0), "disarm")
             if tel.state == 0:
                 self._event("disarmed", "vehicle DISARMED")
-                out = "finished"
+                out = self.end_reason
         elif phase == "coast":
             # an air-ending trajectory: no more commands; the vehicle's failsafe lands and disarms it
             if tel.state == 0:
                 self._event("landed", "vehicle landed and DISARMED itself (failsafe descent)")
-                out = "finished"
+                out = self.end_reason
         if self.status.due():
             self._show()
         return out
@@ -570,6 +572,14 @@ class GroundStation:
         }
         self.ticks.append(rec)
         self.log.write("tick", **{k: v for k, v in rec.items() if k != "k"})
+        # a crash as st3m eval judges one: inverted, or hitting the ground faster than 2 m/s
+        gear = self.vehicle.geometry.gear_height_m
+        if est.rotmat[2, 2] < 0.0 or (-p[2] < gear + 0.05 and est.vel_ned[2] > CRASH_IMPACT_M_S):
+            self.end_reason = "crashed"
+            self.phase = "disarm"
+            self._send(Arm(0), "disarm")
+            self._event("crashed", f"CRASH at t = {t:.2f} s (inverted or hard ground impact): disarming")
+            return None
         # end of the flight
         end = self.traj.end
         if done and self.finished_at is None:
@@ -580,6 +590,7 @@ class GroundStation:
         timeout = t >= self.planner.L.duration + self.cfg.tail_s
         if over or timeout:
             if timeout and self.finished_at is None:
+                self.end_reason = "timeout"
                 self._event(
                     "timeout", f"the vehicle did not finish within {self.cfg.tail_s:g} s after the plan"
                 )
