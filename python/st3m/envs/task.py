@@ -25,13 +25,14 @@ import numba as nb
 import numpy as np
 
 from st3m.envs.observation import OBS_DIM, build_observation
-from st3m.envs.randomization import Randomization, apply_physics_randomization
 from st3m.envs.reward import CRASH_PENALTY, REACH_RADIUS, hover_reward
 from st3m.sim import dynamics as D
 from st3m.sim.actions import ActionMap
-from st3m.sim.frames import quat_from_euler, quat_mul, quat_normalize, rotmat
+from st3m.sim.frames import quat_from_euler, rotmat
 from st3m.sim.params import VehicleParams
-from st3m.sim.ptable import SimOptions, build_ptable
+from st3m.sim.plant import Plant
+from st3m.sim.ptable import SimOptions
+from st3m.sim.randomization import Randomization
 from st3m.sim.trim import hover_trim
 
 __all__ = ["HoverTask", "TaskConfig"]
@@ -107,31 +108,45 @@ class HoverTask:
         self.cfg = config or TaskConfig()
         self.options = options or SimOptions()
         self.rnd = randomization or Randomization()
-        self.randomize = self.cfg.randomize
         self.k = float(self.cfg.k)
         self.amap = ActionMap.from_vehicle(vehicle)
         self.trim = hover_trim(vehicle, self.options)
         self.trim_action = self.amap.to_action(self.trim.command)
-        self.rng = np.random.default_rng(seed)
-        n = self.n
-        self.base_ptable = build_ptable(vehicle, self.options, n)
-        self.ptable = self.base_ptable.copy()
-        self.state = D.hover_state(n)
-        self.sf = np.zeros((n, 3))
+        n, c = self.n, self.cfg
+        rng = np.random.default_rng(seed)
+        self.plant = Plant(vehicle, n, self.options, c.randomize, self.rnd, rng, c.dt, c.n_sub)
         self.target = np.zeros((n, 3))
         self.prev_action = np.zeros((n, 5))
         self.steps = np.zeros(n, dtype=np.int64)
         self.cycle = np.zeros(n, dtype=np.int64)
         self.cycles_done = np.zeros(n, dtype=np.int64)
-        self.wind = np.zeros((n, 3))
-        self.wind_mean = np.zeros((n, 3))
-        self.latency = np.zeros(n, dtype=np.int64)
-        lmax = self.rnd.max_latency_steps + 1
-        self.cmd_buf = np.zeros((n, lmax, 5))
-        self.rate_bias = np.zeros((n, 3))
-        self.vel_bias = np.zeros((n, 3))
         self.obs = np.zeros((n, OBS_DIM), dtype=np.float32)
         self._all = np.arange(n)
+
+    # The plant's arrays, for callers that inspect the vehicles.
+    @property
+    def rng(self) -> np.random.Generator:
+        return self.plant.rng
+
+    @rng.setter
+    def rng(self, value: np.random.Generator) -> None:
+        self.plant.rng = value
+
+    @property
+    def randomize(self) -> bool:
+        return self.plant.randomize
+
+    @property
+    def state(self) -> np.ndarray:
+        return self.plant.state
+
+    @property
+    def ptable(self) -> np.ndarray:
+        return self.plant.ptable
+
+    @property
+    def sf(self) -> np.ndarray:
+        return self.plant.sf
 
     # ------------------------------------------------------------------ reset
     def reset(self, idx: np.ndarray | None = None) -> np.ndarray:
@@ -156,30 +171,14 @@ class HoverTask:
             x[:, 10:13] = rng.uniform(-1, 1, (m, 3)) * cfg.start_rate_rad_s / np.sqrt(3)
             x[:, 13:16] = np.array(self.trim.omega)
             x[:, 16:18] = np.array(self.trim.mu)
-            self.state[idx] = x
+            self.plant.state[idx] = x
+            self.plant.sf[idx] = 0.0
+            self.plant.hold_command(idx, self.trim.command)
+            self.plant.redraw(idx)
             self.prev_action[idx] = self.trim_action
-            self.cmd_buf[idx] = self.trim.command
             self.steps[idx] = 0
             self.cycle[idx] = 0
             self.cycles_done[idx] = 0
-            self.sf[idx] = 0.0
-            if self.randomize:
-                r = self.rnd
-                apply_physics_randomization(self.ptable, self.base_ptable, idx, r, rng)
-                self.latency[idx] = rng.integers(0, r.max_latency_steps + 1, m)
-                ang = rng.uniform(-np.pi, np.pi, m)
-                spd = r.wind_max_m_s * np.sqrt(rng.uniform(0, 1, m))
-                self.wind_mean[idx] = np.stack([spd * np.cos(ang), spd * np.sin(ang), np.zeros(m)], 1)
-                self.wind[idx] = self.wind_mean[idx] + rng.normal(size=(m, 3)) * r.gust_sigma_m_s
-                self.rate_bias[idx] = rng.normal(size=(m, 3)) * r.rate_bias_rad_s
-                self.vel_bias[idx] = rng.normal(size=(m, 3)) * r.velocity_bias_m_s
-            else:
-                self.ptable[idx] = self.base_ptable[idx]
-                self.latency[idx] = 0
-                self.wind[idx] = 0.0
-                self.wind_mean[idx] = 0.0
-                self.rate_bias[idx] = 0.0
-                self.vel_bias[idx] = 0.0
         self._observe()
         return self.obs
 
@@ -191,17 +190,7 @@ class HoverTask:
         final observation is in the returned ``obs``.
         """
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(self.n, 5), -1.0, 1.0)
-        cmd = self.amap.to_command(a)
-        # command latency: a ring of past commands, read `latency` steps back
-        self.cmd_buf[:, 1:] = self.cmd_buf[:, :-1]
-        self.cmd_buf[:, 0] = cmd
-        applied = self.cmd_buf[self._all, self.latency]
-        if self.randomize:
-            r = self.rnd
-            a_g = np.exp(-self.cfg.dt / r.gust_tau_s)
-            noise = self.rng.normal(size=(self.n, 3)) * r.gust_sigma_m_s * np.sqrt(1 - a_g * a_g)
-            self.wind = self.wind_mean + a_g * (self.wind - self.wind_mean) + noise
-        D.step_inplace(self.state, applied, self.ptable, self.cfg.dt, self.cfg.n_sub, self.wind, self.sf)
+        self.plant.step(self.amap.to_command(a))
         self.prev_action = a
         self.steps += 1
 
@@ -231,17 +220,14 @@ class HoverTask:
 
     # ------------------------------------------------------------------ observe
     def _observe(self, R: np.ndarray | None = None) -> None:
-        x = self.state
-        q = x[:, 6:10]
-        v = x[:, 3:6]
-        w = x[:, 10:13]
-        dp = self.target - x[:, 0:3]
+        """Observations from the plant's estimate (truth, or noisy when randomising)."""
         if self.randomize:
-            r, rng, n = self.rnd, self.rng, self.n
-            dq = np.concatenate([np.ones((n, 1)), 0.5 * rng.normal(size=(n, 3)) * r.attitude_noise_rad], 1)
-            q = quat_mul(q, quat_normalize(dq))
-            v = v + self.vel_bias + rng.normal(size=(n, 3)) * r.velocity_noise_m_s
-            w = w + self.rate_bias + rng.normal(size=(n, 3)) * r.rate_noise_rad_s
-            dp = dp + rng.normal(size=(n, 3)) * r.position_noise_m
-            R = None
-        build_observation(rotmat(q) if R is None else R, v, w, dp, self.prev_action, out=self.obs)
+            est = self.plant.estimate()
+            R = rotmat(est.quat)
+            v, w, dp = est.vel_body, est.omega, self.target - est.pos
+        else:
+            x = self.plant.state
+            if R is None:
+                R = rotmat(x[:, 6:10])
+            v, w, dp = x[:, 3:6], x[:, 10:13], self.target - x[:, 0:3]
+        build_observation(R, v, w, dp, self.prev_action, out=self.obs)

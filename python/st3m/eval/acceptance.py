@@ -18,7 +18,7 @@ import numpy as np
 
 from st3m.envs.task import HoverTask, TaskConfig
 from st3m.eval.controllers import Controller
-from st3m.eval.sim import DT, World, _crash_check
+from st3m.eval.sim import DT, _crash_check
 from st3m.sim.params import VehicleParams
 
 __all__ = ["hover_acceptance"]
@@ -38,14 +38,7 @@ def hover_acceptance(
     """Run the acceptance; returns counts, per-episode results and ``passed``."""
     task = HoverTask(vehicle, episodes, TaskConfig(randomize=randomize), seed=seed)
     task.reset()
-    world = World(vehicle, episodes, randomize=False, seed=seed + 1)
-    world.randomize = randomize
-    world.state = task.state.copy()
-    world.ptable = task.ptable.copy()
-    world.latency = task.latency.copy()
-    world.wind_mean, world.wind = task.wind_mean.copy(), task.wind.copy()
-    world.rate_bias, world.vel_bias = task.rate_bias.copy(), task.vel_bias.copy()
-    world.cmd_buf[:] = task.trim.command
+    world = task.plant  # the training episode's start, airframe, latency, wind and noise
     target = task.target.copy()
     controller.reset(episodes)
     hold_steps = int(round(hold_s / DT))

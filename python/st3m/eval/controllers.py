@@ -17,7 +17,6 @@ its own previous action ``S_prev`` via :meth:`ActionMap.to_action`.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
@@ -27,25 +26,11 @@ from st3m.envs.observation import build_observation
 from st3m.sim.actions import ActionMap
 from st3m.sim.frames import rotmat
 from st3m.sim.params import VehicleParams
+from st3m.sim.plant import FlightState
 from st3m.sim.ptable import SimOptions
 from st3m.sim.trim import hover_trim
 
 __all__ = ["FlightState", "Controller", "ST3MController"]
-
-
-@dataclass(frozen=True)
-class FlightState:
-    """What a controller sees, true or estimated; arrays (N, ...)."""
-
-    pos: np.ndarray  # (N, 3) m NED
-    vel_body: np.ndarray  # (N, 3) m/s, body FRD
-    quat: np.ndarray  # (N, 4) (w, x, y, z), body -> NED
-    omega: np.ndarray  # (N, 3) rad/s, body rates
-
-    @classmethod
-    def from_state(cls, x: np.ndarray) -> FlightState:
-        """From simulator states (N, 18) (see :mod:`st3m.sim.dynamics`)."""
-        return cls(x[:, 0:3], x[:, 3:6], x[:, 6:10], x[:, 10:13])
 
 
 class Controller(Protocol):

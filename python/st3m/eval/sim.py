@@ -3,7 +3,7 @@
 The world is :func:`st3m.sim.dynamics.step_inplace` with the realistic
 :class:`~st3m.sim.ptable.SimOptions` (ground contact on) at 100 Hz control /
 400 Hz physics. With ``randomize`` each vehicle gets the training
-distribution of :mod:`st3m.envs.randomization` - physical parameters, a
+distribution of :mod:`st3m.sim.randomization` - physical parameters, a
 command latency of 0-30 ms, a steady wind plus an Ornstein-Uhlenbeck gust,
 estimate noise and biases (the controller sees the noisy estimate, the
 metrics the truth). ``transition`` (and any trajectory marked
@@ -21,14 +21,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from st3m.envs.randomization import Randomization, apply_physics_randomization
-from st3m.eval.controllers import Controller, FlightState
+from st3m.eval.controllers import Controller
 from st3m.planning.balancepath import BalanceConfig, BalancePlanner
 from st3m.planning.trajectories import Trajectory
 from st3m.sim import dynamics as D
-from st3m.sim.frames import euler_from_quat, quat_mul, quat_normalize, rotmat
+from st3m.sim.frames import euler_from_quat, rotmat
 from st3m.sim.params import VehicleParams
-from st3m.sim.ptable import SimOptions, build_ptable
+from st3m.sim.plant import Plant
+from st3m.sim.ptable import SimOptions
+from st3m.sim.randomization import Randomization
 from st3m.sim.trim import hover_trim
 
 __all__ = ["FlightLog", "World", "fly", "CRASH_IMPACT_M_S", "DT", "N_SUB"]
@@ -59,8 +60,9 @@ class FlightLog:
     ref_end: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
-class World:
-    """N simulated vehicles with optional domain randomisation (the eval's plant)."""
+class World(Plant):
+    """N simulated vehicles for an evaluation flight: the shared :class:`~st3m.sim.plant.Plant`
+    plus the hover trim and :meth:`place`."""
 
     def __init__(
         self,
@@ -72,43 +74,14 @@ class World:
         randomization: Randomization | None = None,
         common_draw: bool = False,
     ) -> None:
-        self.vehicle = vehicle
-        self.n = n
-        self.options = options or SimOptions()
-        self.rnd = randomization or Randomization()
-        self.randomize = randomize
-        self.rng = np.random.default_rng(seed)
+        super().__init__(
+            vehicle, n, options, randomize, randomization, np.random.default_rng(seed), DT, N_SUB
+        )
         self.trim = hover_trim(vehicle, self.options)
-        self.base = build_ptable(vehicle, self.options, n)
-        self.ptable = self.base.copy()
-        self.state = D.hover_state(n)
-        self.sf = np.zeros((n, 3))
-        self.latency = np.zeros(n, dtype=np.int64)
-        self.cmd_buf = np.zeros((n, self.rnd.max_latency_steps + 1, 5))
-        self.wind = np.zeros((n, 3))
-        self.wind_mean = np.zeros((n, 3))
-        self.rate_bias = np.zeros((n, 3))
-        self.vel_bias = np.zeros((n, 3))
-        if randomize:
-            r, rng = self.rnd, self.rng
-            apply_physics_randomization(self.ptable, self.base, np.arange(n), r, rng)
-            self.latency = rng.integers(0, r.max_latency_steps + 1, n)
-            ang = rng.uniform(-np.pi, np.pi, n)
-            spd = r.wind_max_m_s * np.sqrt(rng.uniform(0, 1, n))
-            self.wind_mean = np.stack([spd * np.cos(ang), spd * np.sin(ang), np.zeros(n)], 1)
-            self.wind = self.wind_mean + rng.normal(size=(n, 3)) * r.gust_sigma_m_s
-            self.rate_bias = rng.normal(size=(n, 3)) * r.rate_bias_rad_s
-            self.vel_bias = rng.normal(size=(n, 3)) * r.velocity_bias_m_s
-            if common_draw:  # every vehicle gets vehicle 0's draw (the tuner compares gains on equal terms)
-                for a in (
-                    self.ptable,
-                    self.latency,
-                    self.wind_mean,
-                    self.wind,
-                    self.rate_bias,
-                    self.vel_bias,
-                ):
-                    a[:] = a[0]
+        self.redraw()
+        if randomize and common_draw:  # every vehicle gets vehicle 0's draw (the tuner compares gains fairly)
+            for a in (self.ptable, self.latency, self.wind_mean, self.wind, self.rate_bias, self.vel_bias):
+                a[:] = a[0]
 
     def place(self, position: np.ndarray, on_ground: bool) -> None:
         """At rest at ``position`` (3,): on the ground with motors off, or in hover at the trim."""
@@ -121,32 +94,6 @@ class World:
             x[:, 16:18] = self.trim.mu
             self.cmd_buf[:] = self.trim.command
         self.state = x
-
-    def estimate(self) -> FlightState:
-        """What the controller sees: the truth, or with randomisation noise and biases."""
-        x = self.state
-        if not self.randomize:
-            return FlightState.from_state(x.copy())
-        r, rng, n = self.rnd, self.rng, self.n
-        dq = np.concatenate([np.ones((n, 1)), 0.5 * rng.normal(size=(n, 3)) * r.attitude_noise_rad], 1)
-        return FlightState(
-            pos=x[:, 0:3] + rng.normal(size=(n, 3)) * r.position_noise_m,
-            vel_body=x[:, 3:6] + self.vel_bias + rng.normal(size=(n, 3)) * r.velocity_noise_m_s,
-            quat=quat_mul(x[:, 6:10], quat_normalize(dq)),
-            omega=x[:, 10:13] + self.rate_bias + rng.normal(size=(n, 3)) * r.rate_noise_rad_s,
-        )
-
-    def step(self, command: np.ndarray) -> None:
-        self.cmd_buf[:, 1:] = self.cmd_buf[:, :-1]
-        self.cmd_buf[:, 0] = command
-        applied = self.cmd_buf[np.arange(self.n), self.latency]
-        applied = np.where(np.isfinite(applied), applied, 0.0)
-        if self.randomize:
-            r = self.rnd
-            a_g = np.exp(-DT / r.gust_tau_s)
-            noise = self.rng.normal(size=(self.n, 3)) * r.gust_sigma_m_s * np.sqrt(1 - a_g * a_g)
-            self.wind = self.wind_mean + a_g * (self.wind - self.wind_mean) + noise
-        D.step_inplace(self.state, applied, self.ptable, DT, N_SUB, self.wind, self.sf)
 
 
 def _crash_check(x: np.ndarray, gear_h: float) -> tuple[np.ndarray, np.ndarray]:

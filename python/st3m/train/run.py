@@ -194,7 +194,8 @@ def train(
         reset = False
     else:
         model = PPO(
-            "MlpPolicy", env, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
+            "MlpPolicy", env, n_steps=cfg.n_steps, n_epochs=cfg.n_epochs,
+            batch_size=min(cfg.batch_size, cfg.n_steps * cfg.n_envs),  # small runs: one minibatch
             learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
             clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, policy_kwargs=policy_kwargs(),
             seed=cfg.seed, device="cpu", verbose=0, tensorboard_log=str(run_dir / "tb"),
