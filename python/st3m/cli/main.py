@@ -39,6 +39,8 @@ _COMMAND_MODULES = [
     "st3m.cli.bench_protocol_cmd",
     "st3m.cli.simdevice_cmd",
     "st3m.cli.link_cmd",
+    "st3m.cli.demo_cmd",
+    "st3m.cli.plot_cmd",
 ]
 
 

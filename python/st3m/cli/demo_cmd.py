@@ -1,0 +1,79 @@
+"""``st3m demo``: sim-device + ground station, ST3M and PID through the real protocol, Table II and a plot."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from st3m.cli.common import VehicleOpt
+
+__all__ = ["register"]
+
+
+def demo(
+    policy: Annotated[
+        Path | None, typer.Option("--policy", help="ONNX policy (default export/policy.onnx).")
+    ] = None,
+    trajectory: Annotated[str, typer.Option("--trajectory", help="Trajectory to fly.")] = "transition",
+    speed: Annotated[
+        str, typer.Option("--speed", help="sim-device speed: 'max' (lockstep) or a factor.")
+    ] = "max",
+    out: Annotated[Path, typer.Option("--out", help="Folder for the plot and the flight logs.")] = Path(
+        "out"
+    ),
+    vehicle: VehicleOpt = None,
+    seed: Annotated[int, typer.Option("--seed", help="sim-device seed (IMU noise).")] = 0,
+) -> None:
+    """Fly ST3M and the PID through sim-device + link (the real protocol); print Table II, save the plot."""
+    from st3m.cli.link_cmd import print_metrics
+    from st3m.cli.simdevice_cmd import parse_speed
+    from st3m.eval.plot import plot_fig7
+    from st3m.eval.run import DEFAULT_POLICY, make_controller
+    from st3m.link.log import read_log, to_flight_log
+    from st3m.link.loop import LinkConfig
+    from st3m.link.session import fly_sim
+    from st3m.planning.trajectories import load_trajectory
+    from st3m.sim.params import load_vehicle
+
+    veh = load_vehicle(vehicle) if vehicle else load_vehicle()
+    traj = load_trajectory(trajectory)
+    pol = policy or DEFAULT_POLICY
+    names = ["st3m", "pid"]
+    if not Path(pol).is_file():
+        typer.secho(
+            f"no policy at {pol}: flying the PID alone "
+            "(train with `st3m train`, export with `st3m export --onnx`)",
+            fg=typer.colors.YELLOW,
+            err=True,
+        )
+        names = ["pid"]
+    spd = parse_speed(speed)
+    results, logs = {}, []
+    for name in names:
+        ctrl = make_controller(name, veh, pol)
+        typer.echo(f"demo: flying {traj.name} with {name} through sim-device + link (speed {speed}) ...")
+        t0 = time.monotonic()
+        res, dev = fly_sim(ctrl, traj, veh, out, speed=spd, seed=seed,
+                           link=LinkConfig(port="", status=False, log=out / f"demo-{name}.jsonl"),
+                           tag=f"demo-{name}")  # fmt: skip
+        wall = time.monotonic() - t0
+        fw = (dev or {}).get("firmware", {})
+        typer.echo(
+            f"demo: {name}: {res.reason} in {wall:.1f} s wall; {res.counters['telemetry']} telemetry, "
+            f"{res.counters['commands_sent']} commands; device {fw.get('frames_ok', '?')} frames ok, "
+            f"{fw.get('crc_errors', '?')} CRC errors"
+        )
+        results[name] = res.metrics
+        if res.log is not None:
+            logs.append(to_flight_log(read_log(res.log)))
+    print_metrics(results)
+    if logs:
+        png = plot_fig7(logs, out / "demo.png")
+        typer.echo(f"demo: plot {png}; flight logs {', '.join(str(out / f'demo-{n}.jsonl') for n in names)}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("demo")(demo)

@@ -1,0 +1,63 @@
+"""One flight through the real protocol: a sim-device child process and the ground station in this one.
+
+Used by ``st3m demo`` and ``st3m bench link``; the tests use the same path.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from st3m.eval.controllers import Controller
+from st3m.link.loop import GroundStation, LinkConfig, LinkResult
+from st3m.planning.trajectories import Trajectory
+from st3m.sim.params import VehicleParams
+from st3m.simdevice.launch import SimDeviceProcess, free_udp_port
+
+__all__ = ["fly_sim", "device_summary"]
+
+
+def device_summary(truth_log: Path) -> dict[str, Any] | None:
+    """The sim-device's final summary record from its truth log (None if it has none)."""
+    if not truth_log.is_file():
+        return None
+    last = None
+    with truth_log.open() as f:
+        for line in f:
+            if line.startswith('{"k":"summary"'):
+                last = json.loads(line)
+    return last
+
+
+def fly_sim(
+    controller: Controller,
+    trajectory: Trajectory,
+    vehicle: VehicleParams,
+    workdir: Path,
+    speed: float = math.inf,
+    seed: int = 0,
+    device_args: list[str] | None = None,
+    link: LinkConfig | None = None,
+    tag: str | None = None,
+) -> tuple[LinkResult, dict[str, Any] | None]:
+    """Fly ``controller`` through ``trajectory`` against a fresh sim-device -> (result, device summary)."""
+    workdir.mkdir(parents=True, exist_ok=True)
+    name = tag or getattr(controller, "name", "flight")
+    udp = f"udp://127.0.0.1:{free_udp_port()}"
+    truth = workdir / f"{name}.truth.jsonl"
+    args = ["--speed", "max" if math.isinf(speed) else str(speed), "--side-channel", udp, "--seed", str(seed),
+            "--trajectory", trajectory.name if trajectory.name else "transition", "--truth-log", str(truth),
+            *(device_args or [])]  # fmt: skip
+    if vehicle.source and Path(vehicle.source).is_file():
+        args += ["--vehicle", str(vehicle.source)]
+    with SimDeviceProcess(args) as dev:
+        cfg = link or LinkConfig(port=dev.pty)
+        cfg = replace(cfg, port=dev.pty, position_source=udp, yes=True,
+                      log=cfg.log if cfg.log is not None else workdir / f"{name}.jsonl")  # fmt: skip
+        gs = GroundStation(cfg, vehicle, controller, trajectory)
+        res = gs.run()
+        dev.stop()
+    return res, device_summary(truth)
