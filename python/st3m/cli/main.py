@@ -41,6 +41,7 @@ _COMMAND_MODULES = [
     "st3m.cli.link_cmd",
     "st3m.cli.demo_cmd",
     "st3m.cli.plot_cmd",
+    "st3m.cli.bench_link_cmd",
 ]
 
 

@@ -25,7 +25,6 @@ import numpy as np
 from st3m.eval.controllers import FlightState
 from st3m.link.position import PositionSample
 from st3m.protocol import Telemetry
-from st3m.sim.frames import rotmat
 
 __all__ = ["Estimate", "estimate", "u32_diff_us", "AidedAttitude", "ATTITUDE_SOURCES"]
 
@@ -48,15 +47,13 @@ class Estimate:
     sample_lag_us: int  # telemetry time - position sample time (0 if unknown)
 
 
-def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    ])  # fmt: skip
+def _rot(q0: float, q1: float, q2: float, q3: float) -> tuple[float, ...]:
+    """Row-major R(q), body -> NED (as st3m.sim.frames.rotmat), in plain floats (this runs every tick)."""
+    return (
+        1 - 2 * (q2 * q2 + q3 * q3), 2 * (q1 * q2 - q0 * q3), 2 * (q1 * q3 + q0 * q2),
+        2 * (q1 * q2 + q0 * q3), 1 - 2 * (q1 * q1 + q3 * q3), 2 * (q2 * q3 - q0 * q1),
+        2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), 1 - 2 * (q1 * q1 + q2 * q2),
+    )  # fmt: skip
 
 
 class AidedAttitude:
@@ -64,73 +61,87 @@ class AidedAttitude:
 
     Gains: ``kp`` (rad/s per unit direction error) pulls the tilt to the aided
     reference, ``ki`` (rad/s^2) learns the gyro bias. The accelerometer is
-    trusted only while the reference specific force is at least 2 m/s^2.
+    trusted only while both specific forces are at least 2 m/s^2. Plain floats:
+    it runs in the 100 Hz loop.
     """
 
     def __init__(self, kp: float = 2.0, ki: float = 0.1, g: float = 9.80665) -> None:
         self.kp, self.ki, self.g = kp, ki, g
-        self.q: np.ndarray | None = None
-        self.bias = np.zeros(3)
+        self.q: tuple[float, float, float, float] | None = None
+        self.bias = [0.0, 0.0, 0.0]
         self._t_us: int | None = None
-        self._v: np.ndarray | None = None
+        self._v: tuple[float, float, float] | None = None
         self._v_t_us: int | None = None
-        self._a = np.zeros(3)
+        self._a = (0.0, 0.0, 0.0)
 
     def reset(self) -> None:
         self.q = None
         self._t_us = None
         self._v = None
 
-    def update(self, tel: Telemetry, sample: PositionSample, q_onboard: np.ndarray) -> np.ndarray:
+    def update(self, tel: Telemetry, sample: PositionSample, q_onboard) -> tuple[float, float, float, float]:
+        vel = (float(sample.vel[0]), float(sample.vel[1]), float(sample.vel[2]))
         if self.q is None or self._t_us is None:
-            self.q = q_onboard.copy()
+            self.q = (float(q_onboard[0]), float(q_onboard[1]), float(q_onboard[2]), float(q_onboard[3]))
             self._t_us = tel.time_us
-            self._v, self._v_t_us = sample.vel.copy(), sample.t_us
+            self._v, self._v_t_us = vel, sample.t_us
             return self.q
         dt = u32_diff_us(tel.time_us, self._t_us) * 1e-6
         self._t_us = tel.time_us
         if not 0.0 < dt <= 0.1:
             return self.q
-        # acceleration from the position source's velocity (its own clock when it has one)
-        if self._v is not None and sample.t_us is not None and self._v_t_us is not None:
-            dv_t = u32_diff_us(sample.t_us, self._v_t_us) * 1e-6
+        # acceleration from the position source's velocity (on its own clock when it has one)
+        if self._v is not None:
+            if sample.t_us is not None and self._v_t_us is not None:
+                dv_t = u32_diff_us(sample.t_us, self._v_t_us) * 1e-6
+            else:
+                dv_t = dt
             if dv_t > 0:
-                self._a = (sample.vel - self._v) / dv_t
-                self._v, self._v_t_us = sample.vel.copy(), sample.t_us
-        elif self._v is not None:
-            self._a = (sample.vel - self._v) / dt
-            self._v = sample.vel.copy()
-        f_n = self._a - np.array([0.0, 0.0, self.g])
-        f_b = np.array(tel.accel, dtype=np.float64)
-        w = np.array(tel.gyro, dtype=np.float64)
-        q = self.q
-        nf, nb = float(np.linalg.norm(f_n)), float(np.linalg.norm(f_b))
-        corr = np.zeros(3)
-        if nf > 2.0 and nb > 2.0 and math.isfinite(nb):
-            R = rotmat(q[None, :])[0]
-            p_b = R.T @ (f_n / nf)  # where the estimate expects the specific force, body
-            e = np.cross(f_b / nb, p_b)
-            self.bias += self.ki * e * dt
-            corr = self.kp * e + self.bias
-        wc = w + corr
-        q = _qmul(q, np.array([1.0, 0.5 * wc[0] * dt, 0.5 * wc[1] * dt, 0.5 * wc[2] * dt]))
-        self.q = q / np.linalg.norm(q)
+                v0 = self._v
+                self._a = ((vel[0] - v0[0]) / dv_t, (vel[1] - v0[1]) / dv_t, (vel[2] - v0[2]) / dv_t)
+                self._v, self._v_t_us = vel, sample.t_us
+        fx, fy, fz = self._a[0], self._a[1], self._a[2] - self.g
+        bx, by, bz = tel.accel
+        wx, wy, wz = tel.gyro
+        q0, q1, q2, q3 = self.q
+        nf = math.sqrt(fx * fx + fy * fy + fz * fz)
+        nb = math.sqrt(bx * bx + by * by + bz * bz)
+        if nf > 2.0 and 2.0 < nb < 1e4:
+            r = _rot(q0, q1, q2, q3)
+            # where the estimate expects the specific force, body frame: R^T f / |f|
+            px = (r[0] * fx + r[3] * fy + r[6] * fz) / nf
+            py = (r[1] * fx + r[4] * fy + r[7] * fz) / nf
+            pz = (r[2] * fx + r[5] * fy + r[8] * fz) / nf
+            mx, my, mz = bx / nb, by / nb, bz / nb
+            ex, ey, ez = my * pz - mz * py, mz * px - mx * pz, mx * py - my * px  # measured x expected
+            b = self.bias
+            b[0] += self.ki * ex * dt
+            b[1] += self.ki * ey * dt
+            b[2] += self.ki * ez * dt
+            wx += self.kp * ex + b[0]
+            wy += self.kp * ey + b[1]
+            wz += self.kp * ez + b[2]
+        hx, hy, hz = 0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt
+        n0 = q0 - q1 * hx - q2 * hy - q3 * hz
+        n1 = q1 + q0 * hx + q2 * hz - q3 * hy
+        n2 = q2 + q0 * hy - q1 * hz + q3 * hx
+        n3 = q3 + q0 * hz + q1 * hy - q2 * hx
+        n = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2 + n3 * n3)
+        self.q = (n0 / n, n1 / n, n2 / n, n3 / n)
         return self.q
 
 
 def estimate(tel: Telemetry, sample: PositionSample, aided: AidedAttitude | None = None) -> Estimate | None:
-    """None when the telemetry attitude is unusable (non-finite or zero quaternion)."""
-    q = np.array(tel.quat, dtype=np.float64)
-    n = float(np.sqrt(q @ q))
-    if not math.isfinite(n) or n < 0.5:
+    """None when the telemetry attitude or rates are unusable (non-finite, zero quaternion)."""
+    q0, q1, q2, q3 = tel.quat
+    n = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    if not math.isfinite(n) or n < 0.5 or not all(map(math.isfinite, tel.gyro)):
         return None
-    q /= n
+    q = (q0 / n, q1 / n, q2 / n, q3 / n)
     if aided is not None:
         q = aided.update(tel, sample, q)
-    gyro = np.array(tel.gyro, dtype=np.float64)
-    if not np.isfinite(gyro).all():
-        return None
-    R = rotmat(q[None, :])[0]
+    r = _rot(*q)
+    R = np.array(r).reshape(3, 3)
     lag = 0
     pos = sample.pos
     if sample.vehicle_clock and sample.t_us is not None:
@@ -138,5 +149,6 @@ def estimate(tel: Telemetry, sample: PositionSample, aided: AidedAttitude | None
         if abs(lag) <= _MAX_EXTRAPOLATE_US:
             pos = pos + sample.vel * (lag * 1e-6)
     v_body = R.T @ sample.vel
-    st = FlightState(pos=pos[None, :], vel_body=v_body[None, :], quat=q[None, :], omega=gyro[None, :])
+    st = FlightState(pos=pos[None, :], vel_body=v_body[None, :], quat=np.array([q]),
+                     omega=np.array([tel.gyro], dtype=np.float64))  # fmt: skip
     return Estimate(st, sample.vel.copy(), R, lag)

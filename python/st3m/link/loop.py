@@ -85,6 +85,7 @@ class LinkConfig:
     max_resends: int = 3
     status: bool = True
     balance: BalanceConfig | None = None  # default: BalancePath defaults with the controller's lead
+    max_flight_s: float | None = None  # end (disarm) after this much flight time (benchmarks)
     attitude: str = "aided"  # or "onboard" (TELEMETRY quat); see st3m.link.estimator
 
 
@@ -96,6 +97,7 @@ class LinkResult:
     stats: dict[str, Any]
     log: Path | None
     events: list[str] = field(default_factory=list)
+    stats_obj: LoopStats | None = None
 
     @property
     def ok(self) -> bool:
@@ -231,7 +233,7 @@ class GroundStation:
         self.log.close()
         self.status.close()
         return LinkResult(
-            reason, metrics, dict(self.counters), self.stats.summary(), self.cfg.log, self.events
+            reason, metrics, dict(self.counters), self.stats.summary(), self.cfg.log, self.events, self.stats
         )
 
     # ------------------------------------------------------------------ helpers
@@ -587,6 +589,12 @@ class GroundStation:
                 self.finished_at = t
                 self._event("finished", f"trajectory finished at t = {t:.2f} s")
         over = self.finished_at is not None and t >= self.finished_at + self.cfg.finish_hold_s
+        if self.cfg.max_flight_s is not None and t >= self.cfg.max_flight_s:
+            self.end_reason = "time_limit"
+            self.phase = "disarm"
+            self._send(Arm(0), "disarm")
+            self._event("time_limit", f"flight time limit {self.cfg.max_flight_s:g} s reached: disarming")
+            return None
         timeout = t >= self.planner.L.duration + self.cfg.tail_s
         if over or timeout:
             if timeout and self.finished_at is None:

@@ -10,6 +10,7 @@ link) raises :class:`PortLost`, and :meth:`LinkPort.try_open` reopens it.
 from __future__ import annotations
 
 import contextlib
+import os
 import select
 
 from st3m.errors import St3mError
@@ -29,6 +30,7 @@ class LinkPort:
         self.baudrate = baudrate
         self._ser = None
         self._fd: int | None = None
+        self._raw_fd: int | None = None
         self.last_error = ""
         self.bytes_in = 0
         self.bytes_out = 0
@@ -54,6 +56,10 @@ class LinkPort:
             self._fd = ser.fileno()
         except Exception:  # a URL handler without a file descriptor: poll instead of select
             self._fd = None
+        # a tty (real UART, pty) is written straight to its descriptor: pyserial's write
+        # selects for writability first, which costs more than the frame
+        self._raw_fd = self._fd if (self._fd is not None and type(ser).__name__ == "Serial"
+                                    and hasattr(ser, "fd")) else None  # fmt: skip
         self.last_error = ""
         return True
 
@@ -95,6 +101,18 @@ class LinkPort:
 
         if self._ser is None:
             raise PortLost(f"{self.url} is not open")
+        if self._raw_fd is not None:
+            try:
+                n = os.write(self._raw_fd, data)
+            except BlockingIOError:
+                return  # the output buffer is full: the frame is lost, the next one follows
+            except OSError as exc:
+                self._lost(exc)
+            if n < len(data):  # partial: finish through pyserial (rare)
+                data = data[n:]
+            else:
+                self.bytes_out += n
+                return
         try:
             self._ser.write(data)
         except serial.SerialTimeoutException:
@@ -114,3 +132,4 @@ class LinkPort:
                 self._ser.close()
         self._ser = None
         self._fd = None
+        self._raw_fd = None
