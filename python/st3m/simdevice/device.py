@@ -115,6 +115,7 @@ class SimDevice:
         self.state = STATE_DISARMED
         self.outputs = (0.0, 0.0, 0.0, fw_cfg.hover_tilt_rad, fw_cfg.hover_tilt_rad)
         self.cut = False
+        self.last_rx_us: int | None = None  # last tick that fed link bytes to the firmware
         self.engaged = config.lockstep
         self.lockstep_waits = 0
         self.lockstep_timeouts = 0
@@ -195,13 +196,15 @@ class SimDevice:
         rx = self.up.pop_due(t_us)
         if rx:
             core.feed(rx, t_us)
+            self.last_rx_us = t_us
         acc, gyr = self.world.imu_sample(t_us)
         core.imu(acc, gyr, t_us)
         out = core.update(t_us)
         self.outputs = (*out.throttle, *out.tilt)
         if out.state != self.state:
-            self._event("state", state=STATE_NAMES.get(out.state, str(out.state)),
-                        previous=STATE_NAMES.get(self.state, str(self.state)))  # fmt: skip
+            new = STATE_NAMES.get(out.state, str(out.state))
+            old = STATE_NAMES.get(self.state, str(self.state))
+            self._event("state", state=new, previous=old, last_rx_us=self.last_rx_us)
             self.state = out.state
         answer = False
         tx = core.read_tx()
