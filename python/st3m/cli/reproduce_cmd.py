@@ -1,0 +1,46 @@
+"""``st3m reproduce``: regenerate docs/reproduction.md (Table II, Fig. 6, Fig. 8) from measurements."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from st3m.cli.common import VehicleOpt, console
+
+
+def reproduce(
+    policy: Annotated[Path, typer.Option("--policy", help="ONNX policy to evaluate.")] = Path(
+        "export/policy.onnx"
+    ),
+    progressive: Annotated[
+        Path, typer.Option("--progressive", help="Run folder of the progressive training (Fig. 6).")
+    ] = Path("runs/st3m"),
+    direct: Annotated[
+        Path | None, typer.Option("--direct", help="Run folder of the direct k = K training (Fig. 6).")
+    ] = Path("runs/direct"),
+    seeds: Annotated[int, typer.Option("--seeds")] = 5,
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+    out: Annotated[Path, typer.Option("--out", help="Folder for reproduction.md and figures/.")] = Path(
+        "docs"
+    ),
+    vehicle: VehicleOpt = None,
+) -> None:
+    """Measure Table II, Fig. 6 and Fig. 8 and write them to docs/reproduction.md."""
+    from st3m.eval.reproduce import ReproConfig, write_report
+    from st3m.sim.params import load_vehicle
+
+    if direct is not None and not (direct / "progress.csv").is_file():
+        console().print(f"[yellow]{direct}/progress.csv not found: Fig. 6 shows the progressive run only[/]")
+        direct = None
+    cfg = ReproConfig(policy=policy, progressive_run=progressive, direct_run=direct, seeds=seeds, seed=seed)
+    cmd = f"st3m reproduce --policy {policy} --progressive {progressive}" + (
+        f" --direct {direct}" if direct else ""
+    )
+    path = write_report(load_vehicle(vehicle), cfg, out, cmd)
+    console().print(f"wrote {path}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("reproduce")(reproduce)

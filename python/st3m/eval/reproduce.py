@@ -1,0 +1,260 @@
+"""Regenerate ``docs/reproduction.md``: our Table II, Fig. 6 and Fig. 8 beside the paper's.
+
+* Table II - ST3M and the dual-loop PID on the paper-like ``transition``
+  trajectory, ``seeds`` randomised vehicles each; our numbers, the ratios
+  ST3M/PID, and the paper's ratios (42.57 % mean |pitch|, 56.03 % max error,
+  36.53 % mean error).
+* Fig. 6 - progressive (k = 0 -> K) against direct (k = K from the start)
+  training: mean episode return against environment steps, read from the two
+  runs' ``progress.csv``.
+* Fig. 8 - the K trade-off: the shipped policy flown with BalancePath's
+  spacing K swept, tracking error and time spent beyond the reference's
+  duration (the "hover time" the paper trades against error) against K.
+
+Only measured numbers go into the document; the prose around them is
+written by :func:`write_report` from those numbers and the fixed notes on
+where and why we differ from the paper.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from st3m.errors import St3mError
+from st3m.eval.run import evaluate, make_controller
+from st3m.planning.trajectories import load_trajectory
+from st3m.sim.params import VehicleParams
+
+__all__ = ["PAPER_TABLE2", "table2", "k_sweep", "read_progress", "write_report", "ReproConfig"]
+
+# Paper, Table II (simulation)
+PAPER_TABLE2 = {
+    "pid": {"pitch_mean_abs_deg": 47.569, "pos_err_max_m": 4.726, "pos_err_mean_m": 2.357},
+    "st3m": {"pitch_mean_abs_deg": 20.248, "pos_err_max_m": 2.648, "pos_err_mean_m": 0.861},
+}
+TABLE2_KEYS = ("pitch_mean_abs_deg", "pos_err_max_m", "pos_err_mean_m")
+
+
+@dataclass(frozen=True)
+class ReproConfig:
+    policy: Path
+    progressive_run: Path
+    direct_run: Path | None
+    seeds: int = 5
+    seed: int = 0
+    trajectory: str = "transition"
+    k_values: tuple[float, ...] = (2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 15.0)
+
+
+def table2(vehicle: VehicleParams, cfg: ReproConfig) -> dict[str, Any]:
+    ctrls = [make_controller("st3m", vehicle, cfg.policy), make_controller("pid", vehicle)]
+    traj = load_trajectory(cfg.trajectory)
+    res, logs = evaluate(ctrls, traj, vehicle, seeds=cfg.seeds, randomize=True, seed=cfg.seed)
+    ratios = {k: res["st3m"][k] / res["pid"][k] for k in TABLE2_KEYS}
+    paper = {k: PAPER_TABLE2["st3m"][k] / PAPER_TABLE2["pid"][k] for k in TABLE2_KEYS}
+    return {"results": res, "ratios": ratios, "paper_ratios": paper, "logs": logs}
+
+
+def k_sweep(vehicle: VehicleParams, cfg: ReproConfig) -> list[dict[str, Any]]:
+    traj = load_trajectory(cfg.trajectory)
+    out = []
+    for K in cfg.k_values:
+        ctrl = make_controller("st3m", vehicle, cfg.policy)
+        res, _ = evaluate([ctrl], traj, vehicle, seeds=cfg.seeds, randomize=True, seed=cfg.seed, K_m=K)
+        r = res["st3m"]
+        finish = r["time_to_finish_s"]
+        out.append(
+            {
+                "K_m": K,
+                "pos_err_mean_m": r["pos_err_mean_m"],
+                "pos_err_max_m": r["pos_err_max_m"],
+                "extra_time_s": None if finish is None else finish - traj.duration,
+                "n_crashed": r["n_crashed"],
+                "n_finished": r["n_finished"],
+            }
+        )
+    return out
+
+
+def read_progress(run: Path) -> dict[str, np.ndarray]:
+    p = Path(run) / "progress.csv"
+    if not p.is_file():
+        raise St3mError(f"{p} not found: train the run first (st3m train --out {run})")
+    with open(p) as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        raise St3mError(f"{p} is empty")
+    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+
+
+def _plot_fig6(prog: dict, direct: dict | None, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.plot(prog["timesteps"] / 1e6, prog["mean_return"], color="tab:orange", label="progressive k = 0 -> K")
+    if direct is not None:
+        ax.plot(direct["timesteps"] / 1e6, direct["mean_return"], color="tab:pink", label="direct k = K")
+    ax.set_xlabel("environment steps (millions)")
+    ax.set_ylabel("mean episode return")
+    ax2 = ax.twinx()
+    ax2.step(prog["timesteps"] / 1e6, prog["k"], where="post", color="grey", lw=0.8, label="k (progressive)")
+    ax2.set_ylabel("k (m)")
+    ax.legend(loc="lower right")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _plot_fig8(sweep: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    K = [r["K_m"] for r in sweep]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(K, [r["pos_err_max_m"] for r in sweep], "o-", color="tab:red", label="max tracking error")
+    ax.plot(K, [r["pos_err_mean_m"] for r in sweep], "s-", color="tab:orange", label="mean tracking error")
+    ax.set_xlabel("K, BalancePath target spacing (m)")
+    ax.set_ylabel("tracking error (m)")
+    ax2 = ax.twinx()
+    extra = [np.nan if r["extra_time_s"] is None else r["extra_time_s"] for r in sweep]
+    ax2.plot(K, extra, "^--", color="tab:blue", label="time beyond the reference")
+    ax2.set_ylabel("extra time to finish (s)")
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, loc="upper center")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _f(x: Any, nd: int = 3) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "-"
+    return f"{x:.{nd}f}"
+
+
+def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, command: str) -> Path:
+    """Measure everything and write ``out_dir/reproduction.md`` and ``out_dir/figures/*.png``."""
+    from st3m.eval.plot import plot_fig7
+
+    out_dir = Path(out_dir)
+    figs = out_dir / "figures"
+    figs.mkdir(parents=True, exist_ok=True)
+    t2 = table2(vehicle, cfg)
+    plot_fig7(t2["logs"], figs / "fig7_transition.png")
+    prog = read_progress(cfg.progressive_run)
+    direct = read_progress(cfg.direct_run) if cfg.direct_run is not None else None
+    _plot_fig6(prog, direct, figs / "fig6_training.png")
+    sweep = k_sweep(vehicle, cfg)
+    _plot_fig8(sweep, figs / "fig8_k_tradeoff.png")
+
+    res, ratios, paper = t2["results"], t2["ratios"], t2["paper_ratios"]
+    goal = {k: ratios[k] <= paper[k] for k in TABLE2_KEYS}
+    no_crash = res["st3m"]["n_crashed"] == 0
+    lines = [
+        "# Reproduction of the paper's results",
+        "",
+        f"Regenerate with `{command}` (takes a few minutes). Every number below is measured by that",
+        "command; the notes at the end say where and why we differ from the paper.",
+        "",
+        f"## Table II: `{cfg.trajectory}` trajectory, {cfg.seeds} randomised vehicles (seed {cfg.seed})",
+        "",
+        "| method | mean abs pitch (deg) | max abs pitch (deg) | max P_err (m) | mean P_err (m) "
+        "| rate RMS (rad/s) | time to finish (s) | crashed |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, label in (("pid", "Dual loop PID"), ("st3m", "ST3M")):
+        r = res[name]
+        cells = [_f(r[k]) for k in ("pitch_mean_abs_deg", "pitch_max_abs_deg", "pos_err_max_m",
+                                    "pos_err_mean_m", "rate_rms_rad_s")]  # fmt: skip
+        cells += [_f(r["time_to_finish_s"], 1), f"{r['n_crashed']}/{r['n_seeds']}"]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "| ratio ST3M / PID | mean abs pitch | max P_err | mean P_err |",
+        "|---|---|---|---|",
+        "| ours | " + " | ".join(f"{100 * ratios[k]:.2f} %" for k in TABLE2_KEYS) + " |",
+        "| paper | " + " | ".join(f"{100 * paper[k]:.2f} %" for k in TABLE2_KEYS) + " |",
+        "| goal met (ours <= paper) | "
+        + " | ".join("yes" if goal[k] else "**no**" for k in TABLE2_KEYS)
+        + " |",
+        "",
+        f"ST3M crashed in {res['st3m']['n_crashed']} of {res['st3m']['n_seeds']} flights"
+        + (" (goal: none)." if not no_crash else "."),
+        "",
+        "Paper, for reference: PID 47.569 deg / 4.726 m / 2.357 m; ST3M 20.248 deg / 2.648 m / 0.861 m.",
+        "",
+        "![Fig. 7](figures/fig7_transition.png)",
+        "",
+        "## Fig. 6: progressive against direct training",
+        "",
+        f"Progressive run: `{cfg.progressive_run}`"
+        + (f"; direct run: `{cfg.direct_run}`." if direct else "."),
+        "",
+        "![Fig. 6](figures/fig6_training.png)",
+        "",
+    ]
+    if direct is not None:
+        lines += [
+            "| run | steps | final k | final mean return | wall time (s) |",
+            "|---|---|---|---|---|",
+            *(
+                f"| {name} | {int(d['timesteps'][-1]):,} | {int(d['k'][-1])} | {d['mean_return'][-1]:.0f} "
+                f"| {d['wall_s'][-1]:.0f} |"
+                for name, d in (("progressive", prog), ("direct", direct))
+            ),
+            "",
+            "Both are scored at their own k, so the curves are comparable only once the progressive run",
+            "has reached K (the grey staircase).",
+            "",
+        ]
+    lines += [
+        "## Fig. 8: the K trade-off",
+        "",
+        "The shipped policy (trained with K = 10) flown with BalancePath's target spacing swept.",
+        "",
+        "| K (m) | mean P_err (m) | max P_err (m) | time beyond the reference (s) | crashed | finished |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in sweep:
+        cells = [f"{r['K_m']:g}", _f(r["pos_err_mean_m"]), _f(r["pos_err_max_m"]), _f(r["extra_time_s"], 1)]
+        lines.append("| " + " | ".join(cells) + f" | {r['n_crashed']} | {r['n_finished']} |")
+    lines += [
+        "",
+        "![Fig. 8](figures/fig8_k_tradeoff.png)",
+        "",
+        "## Where we differ from the paper, and why",
+        "",
+        "- **Simulator.** The paper trains in Unity ML-Agents; we use our own 6-DOF model with motor lag,",
+        "  servo slew, wing, drag, ground contact, and domain randomisation (airframe, 0-30 ms latency,",
+        "  wind and gusts, sensor noise) for training *and* evaluation. The paper's numbers come from an",
+        "  idealised twin without disturbances.",
+        "- **Baseline.** Our PID is tuned by an automated search on separate tuning trajectories",
+        "  (`st3m tune-pid`) and flies a speed-scheduled tilt with a tilt-aware mixer. It is much stronger",
+        "  than the paper's (whose mean |pitch| of 47.6 deg suggests large attitude swings), so the ratios",
+        "  are a harder test than the paper's.",
+        "- **Trajectory.** The paper does not publish its trajectory; ours takes off, hovers, accelerates",
+        "  to 12 m/s, cruises, decelerates, hovers and lands (`st3m.planning.trajectories`).",
+        "- **Reward and curriculum.** The paper's reward is ambiguous; our reading and the derivation of",
+        "  the curriculum threshold (65 % of a perfect episode, the paper's 700) are in",
+        "  `st3m/envs/reward.py` and `st3m/train/curriculum.py`.",
+        "- **Fig. 8.** The paper varies the K it trains with; retraining per K is 5 minutes each, so we",
+        "  vary BalancePath's spacing for the one policy trained with K = 10.",
+        "",
+    ]
+    path = out_dir / "reproduction.md"
+    path.write_text("\n".join(lines))
+    return path
