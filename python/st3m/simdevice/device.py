@@ -20,8 +20,8 @@ over exactly four substeps, as in ``st3m eval`` with a 1 ms latency.
 
 Pacing: simulation time runs ``speed`` times faster than the wall clock
 (``speed = inf``: no pacing). With ``lockstep`` the device, after each
-TELEMETRY frame that left intact enough to be seen (not dropped, its
-delimiter not corrupted, the link not cut), waits (wall clock, up to
+TELEMETRY frame that left intact (not dropped, no byte corrupted, the link
+not cut: the ground station will answer it), waits (wall clock, up to
 ``lockstep_timeout_s``) until the ground station's next frame has arrived,
 so an accelerated flight is as deterministic as the ground station and does
 not depend on how fast the machine is. A wait that times out disengages the
@@ -221,7 +221,7 @@ class SimDevice:
                 self._truth(out)
             if not cut:
                 for fate in self.down.push(tx, t_us):
-                    if fate.length == _TEL_LEN and not fate.dropped and fate.delimiter_intact:
+                    if fate.length == _TEL_LEN and not fate.dropped and fate.corrupted == 0:
                         self._await.append(t_us + imp.latency_us)
         if not cut:
             self._write_ports(self.down.pop_due(t_us))

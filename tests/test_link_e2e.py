@@ -1,0 +1,192 @@
+"""End to end: the ground station and the sim-device over a pty, through the real protocol (accelerated).
+
+Each flight is a sim-device child process (``st3m sim-device``) and the
+ground station (``GroundStation``, in this process or as ``st3m link``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import struct
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from st3m.eval.run import DEFAULT_POLICY, evaluate, make_controller
+from st3m.link.log import read_log
+from st3m.link.loop import LinkConfig
+from st3m.link.session import fly_sim
+from st3m.planning.trajectories import load_trajectory
+from st3m.sim.params import load_vehicle
+from st3m.simdevice.launch import SimDeviceProcess, free_udp_port
+
+TOL = 0.10  # the issue's bound: tracking metrics within 10 % of st3m eval
+COMPARED = ("pos_err_mean_m", "pos_err_max_m", "pitch_mean_abs_deg", "pitch_max_abs_deg", "rate_rms_rad_s",
+            "time_to_finish_s")  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def vehicle():
+    return load_vehicle()
+
+
+@pytest.fixture(scope="module")
+def transition():
+    return load_trajectory("transition")
+
+
+def _truth(path: Path) -> list[dict]:
+    return [json.loads(line) for line in path.open()]
+
+
+def _agree(eval_m: dict, link_m: dict) -> dict[str, float]:
+    rel = {}
+    for k in COMPARED:
+        a, b = eval_m[k], link_m[k]
+        assert a is not None and b is not None, (k, a, b)
+        rel[k] = abs(b - a) / abs(a)
+    return rel
+
+
+@pytest.mark.parametrize("name", ["pid", "st3m"])
+def test_transition_through_link_matches_eval(name, vehicle, transition, tmp_path):
+    if name == "st3m" and not DEFAULT_POLICY.is_file():
+        pytest.skip(f"no shipped policy at {DEFAULT_POLICY} yet")
+    ref, _ = evaluate([make_controller(name, vehicle)], transition, vehicle, seeds=1)
+    e = ref[name]["per_seed"][0]
+    assert not e["crashed"]
+    res, dev = fly_sim(make_controller(name, vehicle), transition, vehicle, tmp_path, seed=0)
+    assert res.reason == "finished", res.events
+    assert dev is not None and dev["state"] == "DISARMED"
+    assert not res.metrics["crashed"]
+    rel = _agree(e, res.metrics)
+    assert max(rel.values()) <= TOL, {k: (e[k], res.metrics[k], round(v, 3)) for k, v in rel.items()}
+    # every telemetry frame answered by one command, none rejected, nothing lost on a clean link
+    assert dev["firmware"]["crc_errors"] == 0 and dev["firmware"]["rejected_commands"] == 0
+    assert res.counters["rx_crc_errors"] == 0 and res.counters["bad_commands"] == 0
+
+
+def test_link_cut_failsafe_then_reconnect(vehicle, transition, tmp_path):
+    # cut at 12 s (accelerating north at 10 m) for 25 s: hold, descend, disarm; then the port comes back
+    res, dev = fly_sim(make_controller("pid", vehicle), transition, vehicle, tmp_path, speed=25.0,
+                       device_args=["--cut-at", "12", "--cut-for", "25"], tag="cut")  # fmt: skip
+    truth = _truth(tmp_path / "cut.truth.jsonl")
+    ev = [r for r in truth if r["k"] == "event"]
+    cut = next(r for r in ev if r["what"] == "cut_start")
+    states = [r for r in ev if r["what"] == "state"]
+    hold = next(r for r in states if r["state"] == "FAILSAFE_HOLD")
+    assert hold["t_us"] >= cut["t_us"]
+    assert hold["last_rx_us"] <= cut["t_us"]
+    assert hold["t_us"] - hold["last_rx_us"] <= 110_000, hold
+    after = [r["state"] for r in states if r["t_us"] >= hold["t_us"]]
+    assert after[:3] == ["FAILSAFE_HOLD", "FAILSAFE_DESCEND", "DISARMED"], after
+    landed = next(r for r in truth if r["k"] == "tel" and r["t_us"] >= states[-1]["t_us"])
+    assert -landed["pos"][2] < 0.2  # disarmed on the ground (touchdown), not in the air
+    # the ground station said so, reopened the port when it came back, and ended the flight
+    assert "link_lost" in res.events and "reopened" in res.events
+    assert res.events.index("link_lost") < res.events.index("reopened")
+    assert res.reason == "vehicle_disarmed"
+    assert res.counters["link_losses"] >= 1 and res.counters["reopens"] >= 1
+
+
+def test_corrupted_bytes_both_directions(vehicle, transition, tmp_path):
+    res, dev = fly_sim(make_controller("pid", vehicle), transition, vehicle, tmp_path,
+                       device_args=["--corrupt", "0.01", "--seed", "4"], tag="corrupt")  # fmt: skip
+    assert res.reason == "finished", res.events
+    assert not res.metrics["crashed"]
+    assert res.metrics["pos_err_max_m"] < 5.0  # measured 2.9 m (seed 4): degraded, not lost
+    # errors counted on both sides
+    assert dev["downlink"]["bytes_corrupted"] > 0 and dev["uplink"]["bytes_corrupted"] > 0
+    assert dev["firmware"]["crc_errors"] + dev["firmware"]["framing_errors"] > 0
+    assert res.counters["rx_crc_errors"] + res.counters["rx_framing_errors"] > 0
+    # no corrupted command applied: each command the vehicle applied is one the ground station sent
+    sent = {}
+    for r in read_log(res.log):
+        if r["k"] == "tick":
+            sent[r["cmd_seq"]] = r["cmd"]
+        elif r["k"] == "cmd" and r["type"] == "command":
+            sent[r["seq"]] = r["values"]
+    f32 = lambda xs: [struct.unpack("<f", struct.pack("<f", x))[0] for x in xs]  # noqa: E731
+    applied = [r for r in _truth(tmp_path / "corrupt.truth.jsonl") if r["k"] == "tel" and r["state"] == 1]
+    assert len(applied) > 1000
+    for r in applied:
+        assert r["last_cmd_seq"] in sent, r
+        assert f32(sent[r["last_cmd_seq"]]) == f32(r["applied"]), r
+
+
+def test_ctrl_c_mid_flight_disarms(vehicle, tmp_path):
+    udp = f"udp://127.0.0.1:{free_udp_port()}"
+    truth = tmp_path / "sigint.truth.jsonl"
+    log = tmp_path / "sigint.jsonl"
+    with SimDeviceProcess(["--speed", "4", "--side-channel", udp, "--truth-log", str(truth)]) as dev:
+        cmd = [sys.executable, "-m", "st3m.cli.main", "link", "--port", dev.pty, "--controller", "pid",
+               "--position-source", udp, "--yes", "--quiet", "--log", str(log)]  # fmt: skip
+        gs = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        deadline = time.monotonic() + 60
+        flying = False
+        while time.monotonic() < deadline and not flying and gs.poll() is None:
+            time.sleep(0.2)
+            if log.is_file():
+                ticks = [json.loads(x) for x in log.read_text().splitlines() if x.startswith('{"k":"tick"')]
+                flying = bool(ticks) and ticks[-1]["t"] > 8.0 and -ticks[-1]["pos"][2] > 5.0
+        assert flying, gs.communicate(timeout=5)[0] if gs.poll() is not None else "not flying within 60 s"
+        gs.send_signal(signal.SIGINT)
+        out, _ = gs.communicate(timeout=20)
+        assert gs.returncode == 130, out
+        time.sleep(0.3)
+        dev.stop()
+    rec = _truth(truth)
+    assert rec[-1]["k"] == "summary" and rec[-1]["state"] == "DISARMED"
+    states = [r for r in rec if r["k"] == "event" and r["what"] == "state"]
+    # disarmed by the ground station's DISARM (ARMED -> DISARMED), not by a failsafe descent
+    assert states[-1]["state"] == "DISARMED" and states[-1]["previous"] == "ARMED", states
+    assert "DISARMED" in out or "disarm" in out.lower()
+
+
+def test_policy_with_another_observation_layout_is_refused(tmp_path):
+    onnx = pytest.importorskip("onnx")
+    src = DEFAULT_POLICY if DEFAULT_POLICY.is_file() else None
+    if src is None:
+        pytest.importorskip("stable_baselines3")
+        import gymnasium as gym
+        import numpy as np
+        from stable_baselines3 import PPO
+
+        from st3m.envs.observation import OBS_HIGH, OBS_LOW
+        from st3m.export.onnx import export_onnx
+        from st3m.train.policy import policy_kwargs
+
+        class Spaces(gym.Env):
+            observation_space = gym.spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
+            action_space = gym.spaces.Box(-1.0, 1.0, (5,), dtype=np.float32)
+
+        m = PPO("MlpPolicy", Spaces(), policy_kwargs=policy_kwargs(), seed=0, device="cpu", n_steps=64)
+        src = Path(export_onnx(m, tmp_path / "ok", vehicle=load_vehicle(), run_id="layout-test")["path"])
+    model = onnx.load(str(src))
+    for p in model.metadata_props:
+        if p.key == "st3m.obs_layout":
+            p.value = "st3m-obs-v0:quat(4),v_world(3),omega(3),dp(3),prev(5)"
+    bad = tmp_path / "bad.onnx"
+    onnx.save(model, str(bad))
+    port = tmp_path / "no-such-port"  # never opened: the policy is refused first
+    cmd = [sys.executable, "-m", "st3m.cli.main", "link", "--port", str(port), "--policy", str(bad), "--yes"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "observation layout" in r.stderr and "cannot open" not in r.stderr
+
+
+def test_vanished_port_at_start_is_a_clear_error(tmp_path, vehicle, transition):
+    from st3m.errors import St3mError
+    from st3m.link.loop import GroundStation
+
+    cfg = LinkConfig(port=str(tmp_path / "nothing"), position_source=f"udp://127.0.0.1:{free_udp_port()}",
+                     yes=True, connect_timeout_s=0.3, status=False)  # fmt: skip
+    gs = GroundStation(cfg, vehicle, make_controller("pid", vehicle), transition)
+    with pytest.raises(St3mError, match="cannot open"):
+        gs.run()
+    assert math.isfinite(cfg.connect_timeout_s)
