@@ -28,7 +28,13 @@ from st3m.control.onnx_policy import OnnxPolicy  # noqa: E402
 from st3m.envs.observation import OBS_DIM, OBS_HIGH, OBS_LAYOUT, OBS_LOW  # noqa: E402
 from st3m.envs.task import HoverTask, TaskConfig  # noqa: E402
 from st3m.envs.vec import HoverVecEnv  # noqa: E402
-from st3m.export.c_header import HOST_FLAGS, check_header, compile_host_library, export_c  # noqa: E402
+from st3m.export.c_header import (  # noqa: E402
+    HOST_FLAGS,
+    blocked_weights,
+    check_header,
+    compile_host_library,
+    export_c,
+)
 from st3m.export.onnx import PARITY_TOL, export_onnx  # noqa: E402
 from st3m.export.weights import load_policy  # noqa: E402
 from st3m.paths import FIRMWARE_DIR  # noqa: E402
@@ -224,7 +230,7 @@ def test_header_weights_round_trip_exactly(model, exported):
     pw, _ = load_policy(model)
     text = (exported / "st3m_policy.h").read_text()
     for k, (w, b) in enumerate(zip(pw.weights, pw.biases, strict=True)):
-        for name, want in ((f"st3m_policy_w{k}_", w.T), (f"st3m_policy_b{k}_", b)):
+        for name, want in ((f"st3m_policy_w{k}_", blocked_weights(w)), (f"st3m_policy_b{k}_", b)):
             body = re.search(rf"static const float {name}\[(\d+)\] = \{{(.*?)\}};", text, re.S)
             assert body is not None, name
             vals = [v.strip() for v in body.group(2).split(",")]
@@ -300,7 +306,18 @@ def test_bench_policy_json(run_dir, capsys):
     res = json.loads(capsys.readouterr().out)
     assert res["macs"] == 5696 and res["n_tanh"] == 128
     assert res["onnxruntime_us"] > 0 and res["c_host_us"] > 0
-    # every MAC costs at least its vfma; every tanh at least the tanhf bound
-    assert res["m7_mac_cycles"] >= res["macs"]
-    assert res["m7_tanh_cycles"] >= res["n_tanh"] * res["m7_tanhf_cycles_bound"]
+    # every MAC costs at least its weight load and its vfma; the tanh loops are charged per element
+    assert res["m7_mac_cycles"] >= 2 * res["macs"]
+    assert res["m7_tanh_cycles"] == res["n_tanh"] * res["m7_tanh_cycles_per_call"]
+    assert res["m7_tanh_cycles_per_call"] >= 15  # table lookup, 4 fma, sign: not free
     assert res["m7_us_at_600mhz"] == pytest.approx(res["m7_cycles"] / 600.0)
+
+
+def test_blocked_weights_layout_known_answer():
+    """Per output block, input-major: W (3x4) in one block of 3 -> columns of W one after another."""
+    w = np.arange(12, dtype=np.float32).reshape(3, 4)
+    np.testing.assert_array_equal(blocked_weights(w), [0, 4, 8, 1, 5, 9, 2, 6, 10, 3, 7, 11])
+    big = np.arange(20 * 2, dtype=np.float32).reshape(20, 2)  # a block of 16, then one of 4
+    got = blocked_weights(big)
+    np.testing.assert_array_equal(got[:32], big[:16].T.ravel())
+    np.testing.assert_array_equal(got[32:], big[16:].T.ravel())

@@ -75,7 +75,7 @@ def policy(
     c.print(
         f"  M7 cycles {res['m7_cycles']}: MAC loops {res['m7_mac_cycles']} "
         f"({res['m7_cycles_per_mac']:.2f}/MAC), tanh {res['m7_tanh_cycles']} "
-        f"(<= {res['m7_tanhf_cycles_bound']}/call), other {res['m7_other_cycles']}"
+        f"(<= {res['m7_tanh_cycles_per_call']}/call), other {res['m7_other_cycles']}"
     )
     c.print(f"  model: {res['m7_model']}")
 

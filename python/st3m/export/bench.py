@@ -8,15 +8,16 @@
   calls (``clock_gettime``), feeding each output back into the next input so
   no call can be optimised away.
 * Cortex-M7 at 600 MHz (Teensy 4): an instruction count of the cross-compiled
-  function (``arm-none-eabi-gcc -O2``, disassembled): each innermost loop
-  containing ``vfma`` is matched to its layer and charged ``n_in`` iterations
-  per output block, each enclosing loop its per-block overhead, at one cycle
-  per instruction (no dual-issue credit, zero-wait-state memory: code in
-  ITCM, weights in the data cache). ``tanhf`` is charged the *static*
-  instruction count of newlib's ``tanhf`` + ``expm1f`` + ``fabsf`` from the
-  toolchain's own ``libm.a`` (every instruction of all of them, i.e. more
-  than any one path executes) plus 13 extra cycles per ``vdiv.f32`` (14-cycle
-  divide), so the tanh share is an upper bound.
+  function (``arm-none-eabi-gcc -O2``, disassembled; the header calls nothing,
+  so the whole pass is in it): each innermost loop containing ``vfma`` is
+  matched to its layer's output block and charged its trip count
+  (``n_in / UNROLL``) per block, each enclosing loop its per-block overhead;
+  each tanh loop (one per hidden layer) is charged every instruction it
+  contains per element (the table path plus the saturation path, more than
+  any one input executes); the output clip loop ``act_dim`` times; the rest
+  once. One cycle per instruction (no dual-issue credit, zero-wait-state
+  memory: code in ITCM, weights in DTCM or the data cache), plus 13 extra
+  cycles per ``vdiv.f32`` (none in the current header).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from st3m.errors import St3mError
-from st3m.export.c_header import ARM_CC, ARM_FLAGS, FUNCTION, HEADER_FILE
+from st3m.export.c_header import ARM_CC, ARM_FLAGS, BLOCK, FUNCTION, HEADER_FILE, UNROLL
 from st3m.export.weights import PolicyWeights
 
 __all__ = ["bench_onnx", "bench_c_host", "cortex_m7_estimate", "M7_HZ"]
@@ -154,63 +155,101 @@ def cortex_m7_estimate(pw: PolicyWeights, header: str | Path) -> dict[str, Any]:
         res = subprocess.run(cmd, capture_output=True, text=True)
         if res.returncode != 0:
             raise St3mError(f"cross-compiling the policy failed:\n{res.stderr}")
-        fwd = _disassemble(objdump, obj, FUNCTION)[FUNCTION]
-        libm = subprocess.run([ARM_CC, *ARM_FLAGS[-5:], "-print-file-name=libm.a"], capture_output=True,
-                              text=True, check=True).stdout.strip()  # fmt: skip
-        lib = _disassemble(objdump, Path(libm)) if Path(libm).is_file() else {}
+        funcs = _disassemble(objdump, obj)
+    if FUNCTION not in funcs:
+        raise St3mError(f"{FUNCTION} not found in the cross-compiled object; the estimate needs updating")
+    if len(funcs) != 1 or any(mn == "bl" for _, mn, _ in funcs[FUNCTION]):
+        raise St3mError(
+            f"the cross-compiled forward calls other functions ({sorted(funcs)}); the estimate counts "
+            "only inlined code and needs updating for this compiler"
+        )
+    fwd = funcs[FUNCTION]
     loops = _loops(fwd)
-    inner = [lp for lp in loops if _count(fwd, *lp, r"vfma|vmla") and
-             not any(o != lp and lp[0] <= o[0] and o[1] <= lp[1] for o in loops)]  # fmt: skip
-    inner.sort()
-    # layer k: its blocked loop (4 MAC per iteration) and, when n_out % 4, its remainder loop (1 MAC)
+
+    def inside(a: tuple[int, int], b: tuple[int, int]) -> bool:
+        return a != b and b[0] <= a[0] and a[1] <= b[1]
+
+    def cost(lp: tuple[int, int]) -> int:  # one pass over [lo, hi]: 1/instruction, vdiv +13
+        return _count(fwd, *lp) + VDIV_EXTRA_CYCLES * _count(fwd, *lp, r"vdiv")
+
+    innermost = sorted(lp for lp in loops if not any(inside(o, lp) for o in loops))
+    mac = [lp for lp in innermost if _count(fwd, *lp, r"vfma|vmla") and not _count(fwd, *lp, r"vabs")]
+    # layer by layer: (MACs per iteration, iterations, times run) of each block group
     plan = []
     for w in pw.weights:
         n_out, n_in = (int(s) for s in w.shape)
-        if n_out // 4:
-            plan.append((4, n_in, n_out // 4))
-        if n_out % 4:
-            plan.append((1, n_in, n_out % 4))
-    macs_per_iter = [_count(fwd, *lp, r"vfma|vmla") for lp in inner]
-    if [p[0] for p in plan] != macs_per_iter:
+        if n_in // UNROLL == 0:
+            continue
+        groups: dict[int, int] = {}
+        for o in range(0, n_out, BLOCK):
+            wb = min(BLOCK, n_out - o)
+            groups[wb] = groups.get(wb, 0) + 1
+        plan += [(wb * UNROLL, n_in // UNROLL, times) for wb, times in groups.items()]
+    got = [_count(fwd, *lp, r"vfma|vmla") for lp in mac]
+    if [p[0] for p in plan] != got:
         raise St3mError(
-            f"could not match the cross-compiled loops ({macs_per_iter} MACs per iteration) to the layers "
+            f"could not match the cross-compiled loops ({got} MACs per iteration) to the layers "
             f"({[p[0] for p in plan]}); the estimate needs updating for this compiler"
         )
+    charged: set[int] = set()
+
+    def charge(lo: int, hi: int) -> None:
+        charged.update(a for a, _, _ in fwd if lo <= a <= hi)
+
     cyc_mac = 0
-    charged = set()
-    for (_, n_in, blocks), lp in zip(plan, inner, strict=True):
-        body = _count(fwd, *lp)
-        outer = [o for o in loops if o[0] <= lp[0] and lp[1] <= o[1] and o != lp]
-        over = min((_count(fwd, *o) - body for o in outer), default=0)
-        cyc_mac += blocks * (n_in * body + over)
-        charged.update(a for a, _, _ in fwd if lp[0] <= a <= lp[1] or any(o[0] <= a <= o[1] for o in outer))
-    tanh_loops = [lp for lp in loops if any(lp[0] <= a <= lp[1] and mn == "bl" and "tanhf" in ops
-                                            for a, mn, ops in fwd)]  # fmt: skip
-    tanh_body = min((_count(fwd, *lp) for lp in tanh_loops), default=5)
+    for (_, iters, times), lp in zip(plan, mac, strict=True):
+        outer = [o for o in loops if inside(lp, o)]
+        over = min((cost(o) - cost(lp) for o in outer), default=0)  # per-block work around the loop
+        cyc_mac += times * (iters * cost(lp) + over)
+        charge(*lp)
+        for o in outer:
+            charge(*o)
+    # the tanh loops: one per hidden layer, every instruction inside charged on every pass
+    # (table path and the saturation path: more than any one input executes)
+    # overlapping loops (a compiler's loop split into paths) merged into regions
+    regions: list[list[int]] = []
+    for lo, hi in sorted(lp for lp in loops if not any(inside(m, lp) or m == lp for m in mac)):
+        if regions and lo <= regions[-1][1]:
+            regions[-1][1] = max(regions[-1][1], hi)
+        else:
+            regions.append([lo, hi])
+    spans = [(lo, hi) for lo, hi in regions]
+    tanh_loops = [lp for lp in spans if _count(fwd, *lp, r"vabs")]
+    hidden = [int(w.shape[0]) for w in pw.weights[:-1]]
+    if len(tanh_loops) != len(hidden):
+        raise St3mError(
+            f"found {len(tanh_loops)} tanh loops for {len(hidden)} hidden layers in the cross-compiled "
+            "forward; the estimate needs updating for this compiler"
+        )
+    tanh_per_call = max(cost(lp) for lp in tanh_loops)
+    cyc_tanh = sum(n * cost(lp) for n, lp in zip(hidden, tanh_loops, strict=True))
     for lp in tanh_loops:
-        charged.update(a for a, _, _ in fwd if lp[0] <= a <= lp[1])
-    straight = sum(1 for a, _, _ in fwd if a not in charged)  # prologue, clip, epilogue: once
-    tanh_fns = {f: lib.get(f, []) for f in ("tanhf", "expm1f", "fabsf")}
-    if not tanh_fns["tanhf"]:
-        raise St3mError(f"tanhf not found in {libm}; cannot estimate its cost")
-    tanh_cyc = sum(len(v) for v in tanh_fns.values()) + VDIV_EXTRA_CYCLES * sum(
-        1 for v in tanh_fns.values() for _, mn, _ in v if mn.startswith("vdiv")
-    )
-    cyc_tanh = pw.n_tanh * (tanh_body + tanh_cyc)
-    total = cyc_mac + cyc_tanh + straight
+        charge(*lp)
+    # any other loop is the output clip/scale: charged act_dim passes
+    rest = [lp for lp in spans if lp not in tanh_loops]
+    cyc_out = 0
+    for lp in rest:
+        cyc_out += pw.act_dim * cost(lp)
+        charge(*lp)
+    straight = sum(1 + (VDIV_EXTRA_CYCLES if mn.startswith("vdiv") else 0) for a, mn, _ in fwd
+                   if a not in charged)  # fmt: skip
+    other = cyc_out + straight
+    total = cyc_mac + cyc_tanh + other
     return {
         "m7_cycles": int(total),
         "m7_us_at_600mhz": total / M7_HZ * 1e6,
         "m7_mac_cycles": int(cyc_mac),
         "m7_cycles_per_mac": cyc_mac / pw.macs,
         "m7_tanh_cycles": int(cyc_tanh),
-        "m7_tanhf_cycles_bound": int(tanh_cyc),
-        "m7_other_cycles": int(straight),
+        "m7_tanh_cycles_per_call": int(tanh_per_call),
+        "m7_other_cycles": int(other),
         "m7_forward_instructions": len(fwd),
         "m7_model": (
-            "1 cycle/instruction of the -O2 cross-compiled forward (innermost vfma loops x trip counts + "
-            "block overhead); tanhf = static instruction count of newlib tanhf+expm1f+fabsf "
-            f"+{VDIV_EXTRA_CYCLES} cycles per vdiv (upper bound); no dual-issue credit; zero-wait memory"
+            "1 cycle/instruction of the -O2 cross-compiled forward (everything inlined, no calls): "
+            "innermost vfma loops x trip counts + per-block overhead; tanh loops charged every "
+            "instruction they contain per element (upper bound of the table path); output loop x "
+            f"act_dim; straight code once; +{VDIV_EXTRA_CYCLES} per vdiv; no dual-issue credit; "
+            "zero-wait memory (code in ITCM, weights in DTCM/cache)"
         ),
     }
 

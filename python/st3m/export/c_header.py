@@ -8,7 +8,10 @@ round-trips every float32 exactly) and one function::
 ``act`` is the actuator command (throttle 0..1 x3, tilt rad x2), the same as
 the ONNX model's ``command`` output: clip to [-1, 1] and the vehicle's
 ActionMap are inside. No heap, no mutable globals, nothing beyond
-``<math.h>`` (``tanhf``, and ``fmaf`` where the target has a hardware FMA).
+``<math.h>`` (``fabsf``, and ``fmaf`` where the target has a hardware FMA). The
+hidden-layer tanh is the header's own (:mod:`st3m.export.tanh_approx`: a piecewise
+quartic table, max abs error 8.5e-8, odd, monotone, exactly +-1 from |x| >= 9), not
+libm's ``tanhf``, which cost more than all the multiply-accumulates on the Cortex-M7.
 
 The firmware core includes it as ``ST3M_POLICY_HEADER`` when built with
 ``ST3M_WITH_POLICY`` (``firmware/lib/st3m_core/src/st3m_fw.c``); it defines
@@ -18,10 +21,12 @@ duplicate symbols; define ``ST3M_POLICY_API`` as empty before including it in
 exactly one ``.c`` to get an ordinary external function instead (the flash
 and stack measurements and the host test library do this).
 
-Inner loop: four outputs at a time with the weights stored input-major
-(``W^T``), so each input is loaded once per four multiply-accumulates into
-four independent accumulators (the FPU pipeline stays full without
-reassociating any sum, so no ``-ffast-math`` is needed).
+Each layer is its own function: sixteen outputs at a time (the rest in one
+narrower block), the weights stored per block input-major
+(:func:`blocked_weights`), four inputs per loop iteration with constant
+offsets. Each input is loaded once per sixteen multiply-accumulates into
+sixteen independent accumulators, each adding its inputs in order, so the
+sums are the same as before and no ``-ffast-math`` is needed.
 
 :func:`check_header` compiles it with the host gcc and clang
 (``-std=c99 -Wall -Wextra -Werror -pedantic`` plus the firmware's own
@@ -41,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from st3m.errors import St3mError
+from st3m.export.tanh_approx import render_tanh_c
 from st3m.export.weights import PolicyWeights, load_policy
 from st3m.sim.params import VehicleParams
 
@@ -49,6 +55,7 @@ __all__ = [
     "HOST_FLAGS",
     "ARM_FLAGS",
     "c_float",
+    "blocked_weights",
     "render_header",
     "export_c",
     "check_header",
@@ -74,7 +81,73 @@ HOST_FLAGS = (
 ARM_FLAGS = HOST_FLAGS + ("-mcpu=cortex-m7", "-mfpu=fpv5-d16", "-mfloat-abi=hard", "-mthumb", "-O2")
 ARM_CC = "arm-none-eabi-gcc"
 ARM_SIZE = "arm-none-eabi-size"
-BLOCK = 4  # outputs per inner-loop pass (independent accumulators)
+BLOCK = 16  # outputs per pass over the inputs (independent accumulators)
+UNROLL = 4  # inputs per inner-loop iteration
+
+
+def _blocks(n_out: int) -> list[tuple[int, int]]:
+    """(first output, width) of each output block: full blocks of BLOCK, then the rest."""
+    return [(o, min(BLOCK, n_out - o)) for o in range(0, n_out, BLOCK)]
+
+
+def blocked_weights(w: np.ndarray) -> np.ndarray:
+    """W (n_out, n_in) in the header's order: for each output block, for each input, the block's row.
+
+    Returns a flat float32 array; ``st3m_policy_w{k}_[base + i * width + j] = W[o + j, i]``
+    for the block ``(o, width)`` starting at ``base``.
+    """
+    w = np.asarray(w, np.float32)
+    return np.concatenate([w[o : o + wb, :].T.ravel() for o, wb in _blocks(w.shape[0])])
+
+
+def _render_layer(k: int, n_in: int, n_out: int) -> str:
+    """C for ``y = b + W x`` of layer k: BLOCK accumulators per pass, UNROLL inputs per iteration.
+
+    Each accumulator still adds its inputs in order 0..n_in-1 (the same sums as W x), so
+    no reassociation and no -ffast-math; the blocking only saves loads and loop overhead.
+    """
+    mac = "ST3M_POLICY_MAC_"
+    n_main = n_in - n_in % UNROLL
+
+    def block(o: str, wb: int, ind: str) -> str:
+        acc = [f"a{j}" for j in range(wb)]
+        out = [f"{ind}float {', '.join(f'{a} = b[{o} + {j}]' for j, a in enumerate(acc))};\n"]
+        if n_main:
+            out.append(f"{ind}for (i = 0; i < {n_main}; i += {UNROLL}, w += {UNROLL * wb}) {{\n")
+            for u in range(UNROLL):
+                out.append(f"{ind}    xi = x[i + {u}];\n")
+                out += [f"{ind}    {a} = {mac}({a}, w[{u * wb + j}], xi);\n" for j, a in enumerate(acc)]
+            out.append(f"{ind}}}\n")
+        for r in range(n_main, n_in):
+            out.append(f"{ind}xi = x[{r}];\n")
+            out += [f"{ind}{a} = {mac}({a}, w[{(r - n_main) * wb + j}], xi);\n" for j, a in enumerate(acc)]
+        if n_in > n_main:
+            out.append(f"{ind}w += {(n_in - n_main) * wb};\n")
+        out += [f"{ind}y[{o} + {j}] = {a};\n" for j, a in enumerate(acc)]
+        return "".join(out)
+
+    blocks = _blocks(n_out)
+    n_full = sum(1 for _, wb in blocks if wb == BLOCK)
+    body = [
+        f"/* layer {k}: y[0..{n_out}) = b + W x[0..{n_in}) */\n",
+        f"static inline void st3m_policy_layer{k}_(const float *x, float *y);\n",
+        f"static inline void st3m_policy_layer{k}_(const float *x, float *y)\n{{\n",
+        f"    const float *w = st3m_policy_w{k}_;\n",
+        f"    const float *b = st3m_policy_b{k}_;\n",
+        "    float xi;\n",
+        "    int i;\n" if n_main else "",
+    ]
+    if n_full:
+        body.append("    int o;\n")
+        body.append(f"    for (o = 0; o < {n_full * BLOCK}; o += {BLOCK}) {{\n")
+        body.append(block("o", BLOCK, "        "))
+        body.append("    }\n")
+    for o, wb in blocks[n_full:]:
+        body.append("    {\n")
+        body.append(block(str(o), wb, "        "))
+        body.append("    }\n")
+    body.append("    (void)w;\n}\n\n")
+    return "".join(body)
 
 
 def c_float(x: float) -> str:
@@ -118,7 +191,8 @@ def render_header(pw: PolicyWeights, guard: str = "ST3M_POLICY_H") -> str:
         f" * Observation layout: {m.get('st3m.obs_layout', '')}\n"
         f" * Vehicle: {m.get('st3m.vehicle_name', '')}, sha256 {m.get('st3m.vehicle_sha256', '')}\n"
         f" * Run: {m.get('st3m.run_id', '')}; st3m {m.get('st3m.st3m_version', '')}\n"
-        f" * {pw.macs} multiply-accumulates, {pw.n_tanh} tanhf per call; no heap, no mutable state.\n"
+        f" * {pw.macs} multiply-accumulates, {pw.n_tanh} tanh (its own, below) per call; no heap,\n"
+        " * no mutable state.\n"
         " *\n"
         " * Default: static inline (include it anywhere). Define ST3M_POLICY_API as empty\n"
         " * before including it in one .c file for an external st3m_policy_forward().\n"
@@ -152,56 +226,33 @@ def render_header(pw: PolicyWeights, guard: str = "ST3M_POLICY_H") -> str:
     )
     w(f"ST3M_POLICY_API void {FUNCTION}(const float *obs, float *act);\n\n")
     for k, (wk, bk) in enumerate(zip(pw.weights, pw.biases, strict=True)):
-        w(f"/* layer {k}: {wk.shape[1]} -> {wk.shape[0]}, weights input-major (W^T) */\n")
-        w(_c_array(f"st3m_policy_w{k}_", wk.T))
+        w(
+            f"/* layer {k}: {wk.shape[1]} -> {wk.shape[0]}, weights in output blocks of {BLOCK}, "
+            "input-major */\n"
+        )
+        w(_c_array(f"st3m_policy_w{k}_", blocked_weights(wk)))
         w(_c_array(f"st3m_policy_b{k}_", bk))
     w("/* clip(a, -1, 1) -> command: offset + scale * a (ActionMap of the vehicle) */\n")
     w(_c_array("st3m_policy_scale_", pw.scale))
     w(_c_array("st3m_policy_offset_", pw.offset))
-    w(
-        "\n/* y[0..n_out) = b + W x, with w input-major: w[i * n_out + o]. */\n"
-        "static inline void st3m_policy_dense_(const float *w, const float *b, const float *x,\n"
-        "                                      float *y, int n_in, int n_out);\n"
-        "static inline void st3m_policy_dense_(const float *w, const float *b, const float *x,\n"
-        "                                      float *y, int n_in, int n_out)\n"
-        "{\n"
-        f"    const int n_blk = n_out - n_out % {BLOCK};\n"
-        "    int i, o;\n"
-        f"    for (o = 0; o < n_blk; o += {BLOCK}) {{\n"
-        "        const float *wp = w + o;\n"
-        "        float a0 = b[o], a1 = b[o + 1], a2 = b[o + 2], a3 = b[o + 3];\n"
-        "        for (i = 0; i < n_in; ++i, wp += n_out) {\n"
-        "            const float xi = x[i];\n"
-        "            a0 = ST3M_POLICY_MAC_(a0, wp[0], xi);\n"
-        "            a1 = ST3M_POLICY_MAC_(a1, wp[1], xi);\n"
-        "            a2 = ST3M_POLICY_MAC_(a2, wp[2], xi);\n"
-        "            a3 = ST3M_POLICY_MAC_(a3, wp[3], xi);\n"
-        "        }\n"
-        "        y[o] = a0;\n"
-        "        y[o + 1] = a1;\n"
-        "        y[o + 2] = a2;\n"
-        "        y[o + 3] = a3;\n"
-        "    }\n"
-        "    for (o = n_blk; o < n_out; ++o) {\n"
-        "        float a = b[o];\n"
-        "        for (i = 0; i < n_in; ++i) {\n"
-        "            a = ST3M_POLICY_MAC_(a, w[i * n_out + o], x[i]);\n"
-        "        }\n"
-        "        y[o] = a;\n"
-        "    }\n"
-        "}\n\n"
-    )
+    w("\n")
+    w(render_tanh_c("st3m_policy_", "ST3M_POLICY_MAC_"))
+    for k, wk in enumerate(pw.weights):
+        w(_render_layer(k, int(wk.shape[1]), int(wk.shape[0])))
     # the forward pass, unrolled over layers (sizes are compile-time constants)
     w(f"ST3M_POLICY_API void {FUNCTION}(const float *obs, float *act)\n{{\n")
     w(f"    float h0[{width}];\n    float h1[{width}];\n    int k;\n")
     src = "obs"
     n_layers = len(pw.weights)
     for k, wk in enumerate(pw.weights):
-        n_out, n_in = (int(s) for s in wk.shape)
+        n_out = int(wk.shape[0])
         dst = f"h{k % 2}"
-        w(f"    st3m_policy_dense_(st3m_policy_w{k}_, st3m_policy_b{k}_, {src}, {dst}, {n_in}, {n_out});\n")
+        w(f"    st3m_policy_layer{k}_({src}, {dst});\n")
         if k < n_layers - 1:
-            w(f"    for (k = 0; k < {n_out}; ++k) {{\n        {dst}[k] = tanhf({dst}[k]);\n    }}\n")
+            w(
+                f"    for (k = 0; k < {n_out}; ++k) {{\n"
+                f"        {dst}[k] = st3m_policy_tanh_({dst}[k]);\n    }}\n"
+            )
         src = dst
     w(
         f"    for (k = 0; k < {pw.act_dim}; ++k) {{\n"
