@@ -85,9 +85,12 @@ def link(
         if res.metrics is not None:
             print_metrics({controller: res.metrics})
     if res.reason == "interrupted":
-        raise typer.Exit(130)
+        raise typer.Abort()  # exit code 130 (main() maps Abort; it drops typer.Exit codes)
     if not res.ok:
-        raise typer.Exit(3)
+        raise St3mError(
+            f"the flight did not finish: {res.reason} (see the events above"
+            + (f" and {log})" if log else ")")
+        )
 
 
 def register(app: typer.Typer) -> None:

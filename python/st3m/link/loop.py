@@ -391,7 +391,7 @@ class GroundStation:
             if self.phase == "fly":  # the first ARMED frame is flight time 0, as in st3m eval
                 out = self._fly(seq, tel, t_rx, decode_us)
             else:
-                self._send(self.idle)
+                self._send(self.idle, "idle")
         elif phase == "disarm":
             self._send(Arm(0), "disarm")
             if tel.state == 0:
