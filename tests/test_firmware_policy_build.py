@@ -90,3 +90,43 @@ def test_core_cross_compiles_with_policy_header(tmp_path):
            "-o", str(tmp_path / "fw.o"), str(src)]  # fmt: skip
     res = subprocess.run(cmd, capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
+
+
+POLICY20_H = """
+#ifndef POLICY_H
+#define POLICY_H
+#define ST3M_POLICY_OBS_DIM 20
+static inline void st3m_policy_forward(const float *obs, float *act)
+{
+    act[0] = 0.5f + 0.1f * obs[5];  /* R[2][2]: 1 when level */
+    act[1] = 0.5f + 0.1f * obs[9];  /* roll rate (0) */
+    act[2] = 0.5f + 0.1f * obs[15]; /* S_prev[0]: the previous throttle_1, as an action */
+    act[3] = 0.1f; act[4] = -0.1f;
+}
+#endif
+"""
+
+
+@pytest.mark.skipif(shutil.which("cc") is None, reason="needs a C compiler")
+def test_default_observation_builder_is_st3m_obs(tmp_path):
+    """A 20-input policy gets st3m_obs_fw_fn by default: attitude from the AHRS, S_prev = its own output."""
+    (tmp_path / "st3m_policy.h").write_text(POLICY20_H)
+    main = MAIN_C.replace(
+        "st3m_fw_set_policy(&fw, obs3, fw.policy_fn, NULL);", "if (fw.obs_fn == NULL) return 4;"
+    )
+    main = main[: main.index("static size_t obs3")] + main[main.index("int main(void)") :]
+    (tmp_path / "main.c").write_text(main)
+    exe = tmp_path / "withpolicy20"
+    srcs = sorted(str(p) for p in SRC.glob("*.c"))
+    cmd = ["cc", *WARN, "-O1", "-DST3M_WITH_POLICY", f"-I{tmp_path}", f"-I{SRC}", "-o", str(exe),
+           str(tmp_path / "main.c"), *srcs, "-lm"]  # fmt: skip
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    run = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert run.returncode == 0, run.stdout + run.stderr
+    state, t1, t2, t3, mu = (float(v) for v in run.stdout.split())
+    assert state == 2  # FAILSAFE_HOLD, flown by the policy
+    assert t1 == pytest.approx(0.6, abs=1e-4)  # level: R[2][2] = 1
+    assert t2 == pytest.approx(0.5, abs=1e-6) and mu == pytest.approx(0.1)
+    # fixed point of t3 = 0.5 + 0.1 * (2 * t1_prev - 1) with t1_prev = 0.6 (its own last output)
+    assert t3 == pytest.approx(0.52, abs=1e-4)

@@ -7,16 +7,27 @@
 //     link bytes -> st3m_fw_rx_byte;  MPU-6050 sample -> st3m_fw_imu_sample
 //     st3m_fw_update(micros()) -> ESC / servo pulses;  st3m_fw_tx -> link
 //     feed the watchdog; count overruns (late ticks or ticks longer than the period)
+//
+// Built with -DST3M_WITH_POLICY (and the exported st3m_policy.h on the include
+// path), FAILSAFE_HOLD is flown by the on-board policy: observation from the
+// AHRS quaternion and the gyro (st3m_obs.h), no velocity or position source on
+// board, so V = 0 and dP = 0 (hold where the link was lost; see firmware/README.md).
 #include <Arduino.h>
 #include <Wire.h>
 
 #include "board.h"
 #include "mpu6050.h"
 #include "st3m_fw.h"
+#if defined(ST3M_WITH_POLICY)
+#include "st3m_obs.h"
+#endif
 
 namespace {
 
 st3m_fw_t g_fw;                 // the device (glue-owned; the core has no globals)
+#if defined(ST3M_WITH_POLICY)
+st3m_obs_onboard_t g_onboard;   // velocity / position estimate for the policy: none (zeros)
+#endif
 uint32_t g_next_tick_us = 0;
 uint32_t g_overruns = 0;
 uint32_t g_loop_us_max = 0;     // longest tick seen, for bench readings over USB
@@ -110,6 +121,21 @@ uint16_t battery_mv()
 #endif
 }
 
+// (Re)start the device: DISARMED, with the policy fallback when built in.
+void device_init()
+{
+#if defined(ST3M_WITH_POLICY)
+    st3m_fw_config_t cfg;
+    st3m_fw_default_config(&cfg);
+    cfg.policy_fallback = 1u;
+    st3m_fw_init(&g_fw, &cfg, micros());
+    st3m_obs_onboard_init(&g_onboard);
+    st3m_fw_set_policy(&g_fw, st3m_obs_fw_fn, g_fw.policy_fn, &g_onboard);
+#else
+    st3m_fw_init(&g_fw, nullptr, micros());
+#endif
+}
+
 } // namespace
 
 void setup()
@@ -117,7 +143,7 @@ void setup()
     st3m_fw_outputs_t out;
 
     // 1. Outputs first, at their disarmed pulses.
-    st3m_fw_init(&g_fw, nullptr, micros());
+    device_init();
     g_esc_period_us = 1e6f / st3m_esc_frame_hz(static_cast<uint8_t>(g_fw.cfg.esc_protocol));
     analogWriteResolution(ST3M_PWM_BITS);
     for (uint8_t pin : kEscPins) {
@@ -139,7 +165,7 @@ void setup()
     }
 
     // 3. Start the device clean (DISARMED) and the watchdog.
-    st3m_fw_init(&g_fw, nullptr, micros());
+    device_init();
     watchdog_begin();
     g_next_tick_us = micros();
 }

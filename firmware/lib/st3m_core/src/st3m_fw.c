@@ -10,6 +10,7 @@
 #define ST3M_POLICY_HEADER "st3m_policy.h"
 #endif
 #include ST3M_POLICY_HEADER
+#include "st3m_obs.h"
 static void st3m_fw_policy_adapter_(const float *obs, float *act);
 static void st3m_fw_policy_adapter_(const float *obs, float *act) { (void)st3m_policy_forward(obs, act); }
 #endif
@@ -185,8 +186,15 @@ bool st3m_fw_init(st3m_fw_t *fw, const st3m_fw_config_t *cfg, uint32_t now_us)
     fw->prev_state = ST3M_STATE_DISARMED;
     fw->last_telem_us = now_us - fw->cfg.telemetry_period_us;
     fw->last_status_us = now_us - fw->cfg.status_period_us;
+    for (k = 0; k < 3; ++k) {
+        fw->last_applied[k] = 0.0f;
+    }
+    fw->last_applied[3] = fw->last_applied[4] = fw->cfg.hover_tilt_rad;
 #if defined(ST3M_WITH_POLICY)
     fw->policy_fn = st3m_fw_policy_adapter_;
+#if defined(ST3M_POLICY_OBS_DIM) && ST3M_POLICY_OBS_DIM == ST3M_OBS_DIM
+    fw->obs_fn = st3m_obs_fw_fn;
+#endif
 #endif
     return ok;
 }
@@ -381,12 +389,14 @@ static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, float throttle[3], f
     for (k = 0; k < 3; ++k) {
         in.gyro[k] = fw->gyro[k];
         in.accel[k] = fw->accel[k];
-        in.last_command[k] = fw->cmd.throttle[k];
     }
-    in.last_command[3] = fw->cmd.tilt[0];
-    in.last_command[4] = fw->cmd.tilt[1];
+    for (k = 0; k < 5; ++k) {
+        in.last_command[k] = fw->last_applied[k];
+    }
     in.hover_throttle = fw->cfg.hover_throttle;
     in.hover_tilt_rad = fw->cfg.hover_tilt_rad;
+    in.tilt_min_rad = fw->cfg.tilt_min_rad;
+    in.tilt_max_rad = fw->cfg.tilt_max_rad;
     n = fw->obs_fn(&in, obs, ST3M_FW_MAX_OBS, fw->obs_ctx);
 #if defined(ST3M_POLICY_OBS_DIM)
     if (n != (size_t)(ST3M_POLICY_OBS_DIM)) {
@@ -468,6 +478,11 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
         out->tilt[k] = st3m_clampf(tilt[k], fw->cfg.tilt_min_rad, fw->cfg.tilt_max_rad);
         out->servo_us[k] = st3m_servo_pulse_us(&fw->servo[k], out->tilt[k], fw->cfg.hover_tilt_rad);
     }
+    for (k = 0; k < 3; ++k) {
+        fw->last_applied[k] = out->throttle[k];
+    }
+    fw->last_applied[3] = out->tilt[0];
+    fw->last_applied[4] = out->tilt[1];
     out->state = (uint8_t)s;
     out->flags = fw->flags;
     out->reserved = 0u;

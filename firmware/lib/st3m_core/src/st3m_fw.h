@@ -13,8 +13,11 @@
  *     n = st3m_fw_tx(&fw, buf, sizeof buf);  -> send n bytes
  *
  * Compile-time options (define before building the core):
- *     ST3M_WITH_POLICY     link the exported policy header: the default
- *                          config's policy hook is st3m_policy_forward().
+ *     ST3M_WITH_POLICY     link the exported policy header: init sets the policy
+ *                          hook to st3m_policy_forward() and, when the header's
+ *                          ST3M_POLICY_OBS_DIM is ST3M_OBS_DIM, the observation
+ *                          builder to st3m_obs_fw_fn (st3m_obs.h; V = 0, dP = 0
+ *                          unless st3m_fw_set_policy() passes an estimate).
  *     ST3M_POLICY_HEADER   that header's name (default "st3m_policy.h", written by
  *                          `st3m export --c`); it must
  *                          define ST3M_POLICY_OBS_DIM.
@@ -113,9 +116,13 @@ typedef struct {
     float quat[4];              /* body -> NED, w x y z */
     float gyro[3];              /* rad/s, FRD */
     float accel[3];             /* m/s^2 specific force, FRD */
-    float last_command[5];      /* throttle_1..3, tilt_1..2 last applied */
+    float last_command[5];      /* throttle_1..3, tilt_1..2 applied on the previous
+                                 * update: the ground's last command when the link
+                                 * was lost, then the policy's own output */
     float hover_throttle;
     float hover_tilt_rad;
+    float tilt_min_rad;         /* the vehicle's action map (servo travel) */
+    float tilt_max_rad;
 } st3m_fw_obs_input_t;
 
 /* Builds the observation into obs[0..cap); returns its length (0 = cannot). */
@@ -173,6 +180,7 @@ typedef struct {
     st3m_obs_fn obs_fn;
     st3m_policy_fn policy_fn;
     void *obs_ctx;
+    float last_applied[5];       /* throttle x3, tilt x2 output by the last update */
     uint8_t tx[ST3M_FW_TX_BUFFER];
     size_t tx_head;              /* next byte to send */
     size_t tx_len;               /* bytes queued */
@@ -224,8 +232,9 @@ void st3m_fw_get_counters(const st3m_fw_t *fw, st3m_fw_counters_t *out);
 void st3m_fw_get_quat(const st3m_fw_t *fw, float q[4]);
 
 /* Policy fallback hooks (NULL to clear). With ST3M_WITH_POLICY, init sets
- * policy = st3m_policy_forward; the observation builder is always the
- * caller's. Used only when cfg.policy_fallback is set and both are present. */
+ * policy = st3m_policy_forward and obs = st3m_obs_fw_fn (ctx NULL: no velocity
+ * or position estimate); pass your own obs_ctx (a st3m_obs_onboard_t) to feed
+ * one. Used only when cfg.policy_fallback is set and both are present. */
 void st3m_fw_set_policy(st3m_fw_t *fw, st3m_obs_fn obs, st3m_policy_fn policy, void *obs_ctx);
 
 /* Command validation used for COMMAND frames and policy outputs: every value
