@@ -78,3 +78,17 @@ def test_cli_trim_json_matches_closed_form(capsys):
     assert main(["trim", "--paper", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["pitch"] == pytest.approx(d["paper_closed_form"]["theta"], rel=1e-6)
+
+
+def test_cli_exit_codes_reach_the_shell():
+    import typer
+
+    from st3m.cli.main import app
+
+    @app.command("_exit_probe", hidden=True)
+    def _probe(code: int) -> None:
+        raise typer.Exit(code)
+
+    assert main(["_exit_probe", "3"]) == 3
+    assert main(["_exit_probe", "0"]) == 0
+    assert main(["no-such-command"]) == 2  # click usage error
