@@ -18,7 +18,7 @@ import numpy as np
 
 from st3m.envs.task import HoverTask, TaskConfig
 from st3m.eval.controllers import Controller
-from st3m.eval.sim import DT, _crash_check
+from st3m.eval.sim import DT, crash_check
 from st3m.sim.params import VehicleParams
 
 __all__ = ["hover_acceptance"]
@@ -50,7 +50,7 @@ def hover_acceptance(
         for k in range(int(round(duration_s / DT))):
             cmd = controller.command(world.estimate(), target)
             world.step(cmd)
-            crashed, _ = _crash_check(world.state, vehicle.geometry.gear_height_m)
+            crashed, _ = crash_check(world.state, vehicle.geometry.gear_height_m)
             crashed |= -world.state[:, 2] < 0.3  # the training env's crash altitude
             alive &= ~crashed
             d = np.linalg.norm(world.state[:, 0:3] - target, axis=1)

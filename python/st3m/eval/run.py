@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -11,7 +10,7 @@ from st3m.eval.controllers import Controller, ST3MController
 from st3m.eval.metrics import flight_metrics, summarize
 from st3m.eval.sim import FlightLog, fly
 from st3m.paths import EXPORT_DIR
-from st3m.planning.balancepath import BalanceConfig
+from st3m.planning.balancepath import config_for
 from st3m.planning.trajectories import Trajectory
 from st3m.sim.params import VehicleParams
 
@@ -61,12 +60,7 @@ def evaluate(
     results: dict[str, Any] = {}
     logs = []
     for c in controllers:
-        cfg = BalanceConfig()
-        if K_m is not None:
-            cfg = replace(cfg, K_m=float(K_m))
-        lead = lead_s if lead_s is not None else getattr(c, "planner_lead_s", None)
-        if lead is not None:
-            cfg = replace(cfg, lead_s=float(lead))
+        cfg = config_for(c, K_m=K_m, lead_s=lead_s)
         log = fly(c, trajectory, vehicle, n=seeds, randomize=randomize, seed=seed, balance=cfg)
         per = flight_metrics(log)
         res = summarize(per)

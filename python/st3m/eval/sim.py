@@ -22,7 +22,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from st3m.eval.controllers import Controller
-from st3m.planning.balancepath import BalanceConfig, BalancePlanner
+from st3m.eval.crash import CRASH_IMPACT_M_S, CRASH_REASONS, crash_codes
+from st3m.planning.balancepath import BalanceConfig, BalancePlanner, config_for
 from st3m.planning.trajectories import Trajectory
 from st3m.sim import dynamics as D
 from st3m.sim.frames import euler_from_quat, rotmat
@@ -32,11 +33,10 @@ from st3m.sim.ptable import SimOptions
 from st3m.sim.randomization import Randomization
 from st3m.sim.trim import hover_trim
 
-__all__ = ["FlightLog", "World", "fly", "CRASH_IMPACT_M_S", "DT", "N_SUB"]
+__all__ = ["FlightLog", "World", "fly", "crash_check", "CRASH_IMPACT_M_S", "DT", "N_SUB"]
 
 DT = 0.01  # s, control period (100 Hz)
 N_SUB = 4  # physics substeps (400 Hz)
-CRASH_IMPACT_M_S = 2.0  # ground impact faster than this is a crash
 
 
 @dataclass
@@ -96,19 +96,14 @@ class World(Plant):
         self.state = x
 
 
-def _crash_check(x: np.ndarray, gear_h: float) -> tuple[np.ndarray, np.ndarray]:
-    """(N,) crashed now, (N,) reason code: 1 non-finite, 2 inverted, 3 hard ground impact."""
+def crash_check(x: np.ndarray, gear_h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Simulator states (N, 18) -> (N,) crashed now, (N,) reason code (see :mod:`st3m.eval.crash`)."""
     finite = np.isfinite(x).all(axis=1)
     xs = np.where(finite[:, None], x, 0.0)
     R = rotmat(xs[:, 6:10])
-    inverted = R[:, 2, 2] < 0.0
-    v_down = np.einsum("nj,nj->n", R[:, 2, :], xs[:, 3:6])
-    impact = (-xs[:, 2] < gear_h + 0.05) & (v_down > CRASH_IMPACT_M_S)
-    reason = np.where(~finite, 1, np.where(inverted, 2, np.where(impact, 3, 0)))
-    return reason > 0, reason
-
-
-_REASONS = {0: "", 1: "non-finite state", 2: "inverted", 3: f"ground impact > {CRASH_IMPACT_M_S} m/s"}
+    vel_ned = np.einsum("nij,nj->ni", R, xs[:, 3:6])
+    codes = np.where(finite, crash_codes(xs[:, 0:3], vel_ned, R[:, 2, 2], gear_h), 1)
+    return codes > 0, codes
 
 
 def fly(
@@ -133,8 +128,7 @@ def fly(
     world = World(vehicle, n, randomize, seed, options, common_draw=common_draw)
     world.place(trajectory.start, trajectory.start_on_ground)
     if balance is None:
-        lead = getattr(controller, "planner_lead_s", None)
-        balance = BalanceConfig() if lead is None else BalanceConfig(lead_s=float(lead))
+        balance = config_for(controller)
     planner = BalancePlanner.plan(trajectory, balance)
     controller.reset(n)
     steps = int(np.ceil((planner.L.duration + tail_s) / DT))
@@ -166,11 +160,11 @@ def fly(
             cmd = controller.command(est, tgt)
             world.step(cmd)
             x = world.state
-            crashed, reason = _crash_check(x, gear_h)
+            crashed, reason = crash_check(x, gear_h)
             new = crashed & alive
             for i in np.flatnonzero(new):
                 log.crash_step[i] = k
-                log.crash_reason[i] = _REASONS[int(reason[i])]
+                log.crash_reason[i] = CRASH_REASONS[int(reason[i])]
             alive &= ~crashed
             frozen[alive] = x[alive]
             x[~alive] = frozen[~alive]  # crashed vehicles stay where they crashed

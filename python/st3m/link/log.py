@@ -37,7 +37,8 @@ from typing import Any, TextIO
 import numpy as np
 
 from st3m.errors import St3mError
-from st3m.eval.sim import CRASH_IMPACT_M_S, FlightLog
+from st3m.eval.crash import CRASH_REASONS, crash_codes
+from st3m.eval.sim import FlightLog
 from st3m.sim.frames import euler_from_quat, rotmat
 
 __all__ = ["LogWriter", "read_log", "to_flight_log", "LOG_VERSION"]
@@ -142,19 +143,11 @@ def to_flight_log(records: list[dict[str, Any]], gear_height_m: float | None = N
     quat = _arr(ticks, "quat", 4)
     omega = _arr(ticks, "omega", 3)
     gear = float(meta.get("gear_height_m", 0.0) if gear_height_m is None else gear_height_m)
-    finite = np.isfinite(pos).all(1) & np.isfinite(quat).all(1)
+    finite = np.isfinite(quat).all(1)
     R = rotmat(np.where(finite[:, None], quat, [1.0, 0.0, 0.0, 0.0]))
-    inverted = R[:, 2, 2] < 0.0
-    impact = (-np.nan_to_num(pos[:, 2]) < gear + 0.05) & (np.nan_to_num(vel[:, 2]) > CRASH_IMPACT_M_S)
-    bad = ~finite | inverted | impact
-    crash = int(np.argmax(bad)) if bad.any() else -1
-    reason = ""
-    if crash >= 0:
-        reason = (
-            "non-finite state"
-            if not finite[crash]
-            else ("inverted" if inverted[crash] else f"ground impact > {CRASH_IMPACT_M_S} m/s")
-        )
+    codes = np.where(finite, crash_codes(pos, vel, R[:, 2, 2], gear), 1)
+    crash = int(np.argmax(codes > 0)) if (codes > 0).any() else -1
+    reason = CRASH_REASONS[int(codes[crash])] if crash >= 0 else ""
     return FlightLog(
         controller=str(meta.get("controller", "")),
         trajectory=str(meta.get("trajectory", "")),

@@ -34,7 +34,7 @@ import math
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -42,14 +42,14 @@ import numpy as np
 
 from st3m.errors import St3mError
 from st3m.eval.controllers import Controller
+from st3m.eval.crash import crash_codes
 from st3m.eval.metrics import flight_metrics
-from st3m.eval.sim import CRASH_IMPACT_M_S
 from st3m.link.estimator import ATTITUDE_SOURCES, AidedAttitude, estimate, u32_diff_us
 from st3m.link.log import LOG_VERSION, LogWriter, to_flight_log
 from st3m.link.port import LinkPort, PortLost
 from st3m.link.position import UdpPositionSource
 from st3m.link.status import LoopStats, StatusLine
-from st3m.planning.balancepath import BalanceConfig, BalancePlanner
+from st3m.planning.balancepath import BalanceConfig, BalancePlanner, config_for
 from st3m.planning.trajectories import Trajectory
 from st3m.protocol import Arm, Command, Decoder, ErrorKind, Status, Telemetry, encode
 from st3m.sim.actions import ActionMap
@@ -132,10 +132,7 @@ class GroundStation:
         trim = hover_trim(vehicle)
         mu = float(np.mean(trim.mu))
         self.idle = Command((0.0, 0.0, 0.0), (mu, mu))
-        bal = config.balance or BalanceConfig()
-        lead = getattr(controller, "planner_lead_s", None)
-        if config.balance is None and lead is not None:
-            bal = replace(bal, lead_s=float(lead))
+        bal = config.balance if config.balance is not None else config_for(controller)
         self.planner = BalancePlanner.plan(trajectory, bal)
         self.port = LinkPort(config.port, config.baudrate)
         self.decoder = Decoder()
@@ -576,7 +573,7 @@ class GroundStation:
         self.log.write("tick", **{k: v for k, v in rec.items() if k != "k"})
         # a crash as st3m eval judges one: inverted, or hitting the ground faster than 2 m/s
         gear = self.vehicle.geometry.gear_height_m
-        if est.rotmat[2, 2] < 0.0 or (-p[2] < gear + 0.05 and est.vel_ned[2] > CRASH_IMPACT_M_S):
+        if crash_codes(p, est.vel_ned, est.rotmat[2, 2], gear) > 0:
             self.end_reason = "crashed"
             self.phase = "disarm"
             self._send(Arm(0), "disarm")

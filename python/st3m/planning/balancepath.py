@@ -54,7 +54,7 @@ schedule is finished.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -62,7 +62,14 @@ from st3m.errors import St3mError
 from st3m.planning.trajectories import Trajectory
 from st3m.sim.params import G
 
-__all__ = ["BalanceConfig", "HoverTargets", "BalancePlanner", "balance_path", "eq1_quantities"]
+__all__ = [
+    "BalanceConfig",
+    "HoverTargets",
+    "BalancePlanner",
+    "balance_path",
+    "eq1_quantities",
+    "config_for",
+]
 
 _S3 = math.sqrt(3.0)
 
@@ -288,3 +295,25 @@ class BalancePlanner:
         if single:
             return tgt[0], fin[0]
         return tgt, fin
+
+
+def config_for(
+    controller: object | None = None,
+    base: BalanceConfig | None = None,
+    K_m: float | None = None,
+    lead_s: float | None = None,
+) -> BalanceConfig:
+    """The BalancePath configuration a controller flies with (evaluation and ground station alike).
+
+    ``base`` (default :class:`BalanceConfig`), with ``K_m`` when given, and the
+    lead: ``lead_s`` when given, else the controller's ``planner_lead_s``
+    attribute when it has one (the PID chases targets on the reference: 0),
+    else the base's.
+    """
+    cfg = base or BalanceConfig()
+    if K_m is not None:
+        cfg = replace(cfg, K_m=float(K_m))
+    lead = lead_s if lead_s is not None else getattr(controller, "planner_lead_s", None)
+    if lead is not None:
+        cfg = replace(cfg, lead_s=float(lead))
+    return cfg

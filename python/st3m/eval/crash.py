@@ -1,0 +1,25 @@
+"""What counts as a crash, in one place (evaluation, hover acceptance, ground station, flight logs).
+
+A vehicle has crashed when its state is not finite, when it is inverted (body
+z axis pointing up: ``R[2, 2] < 0``), or when it meets the ground (CG within
+5 cm of its gear height) sinking faster than :data:`CRASH_IMPACT_M_S`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["CRASH_IMPACT_M_S", "CRASH_REASONS", "crash_codes"]
+
+CRASH_IMPACT_M_S = 2.0  # ground impact faster than this is a crash
+CRASH_REASONS = {0: "", 1: "non-finite state", 2: "inverted", 3: f"ground impact > {CRASH_IMPACT_M_S} m/s"}
+
+
+def crash_codes(pos: np.ndarray, vel_ned: np.ndarray, r22: np.ndarray, gear_h: float) -> np.ndarray:
+    """(N, 3) NED position, (N, 3) NED velocity, (N,) R[2, 2] -> (N,) codes of :data:`CRASH_REASONS`."""
+    pos, vel_ned, r22 = np.asarray(pos), np.asarray(vel_ned), np.asarray(r22)
+    finite = np.isfinite(pos).all(-1) & np.isfinite(vel_ned).all(-1) & np.isfinite(r22)
+    with np.errstate(invalid="ignore"):
+        inverted = finite & (r22 < 0.0)
+        impact = finite & (-pos[..., 2] < gear_h + 0.05) & (vel_ned[..., 2] > CRASH_IMPACT_M_S)
+    return np.where(~finite, 1, np.where(inverted, 2, np.where(impact, 3, 0)))
