@@ -5,21 +5,67 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
 import pytest
 
+from st3m.cli.main import main
 from st3m.errors import St3mError
 from st3m.firmware import config_header as ch
 from st3m.firmware.core import config_from_vehicle, default_config
 from st3m.sim.params import load_vehicle
+from st3m.sim.ptable import SimOptions
+from st3m.sim.trim import hover_trim
 
 
-def test_committed_header_is_regenerated_exactly():
+def test_committed_header_is_fresh_for_the_vehicle_and_its_trim():
+    """Editing the vehicle file (or the trim solver) without `st3m firmware-config` fails here."""
+    why = ch.stale_reason(load_vehicle())
+    assert why is None, f"{why}; regenerate it with `st3m firmware-config`"
     text = ch.HEADER_PATH.read_text(encoding="utf-8")
-    hover_throttle, hover_tilt = ch.generated_args(text)
-    assert ch.generate(load_vehicle(), hover_throttle, hover_tilt) == text, (
-        "st3m_vehicle_config.h is stale: regenerate it with "
-        "`python -m st3m.firmware.config_header --hover-throttle H --hover-tilt MU`"
-    )
+    assert ch.generate(load_vehicle()) == text  # the default path: hover values from the trim
+
+
+def test_hover_setpoints_are_the_trim_means():
+    v = load_vehicle()
+    t = hover_trim(v, SimOptions())
+    h, mu = ch.hover_setpoints(v)
+    assert h == pytest.approx(float(np.mean(t.throttle)), abs=1e-6)
+    assert mu == pytest.approx(float(np.mean(t.mu)), abs=1e-6)
+    assert h == round(h, ch.TRIM_DECIMALS) and mu == round(mu, ch.TRIM_DECIMALS)
+    # the trim holds the vehicle; its throttles are within a percent of each other, so one
+    # hover throttle for all three loses little (the tilts are -/+: see the module docstring)
+    assert max(t.throttle) - min(t.throttle) < 0.01
+    assert 0.3 < h < 0.7
+
+
+def test_stale_when_the_vehicle_changes(tmp_path):
+    v = load_vehicle()
+    out = tmp_path / "cfg.h"
+    ch.write_header(v, path=out)
+    assert ch.stale_reason(v, out) is None
+    heavier = dataclasses.replace(v, mass=dataclasses.replace(v.mass, mass_kg=v.mass.mass_kg * 1.1))
+    assert ch.stale_reason(heavier, out) is not None  # the gains change
+    # a header made with another hover throttle than the trim's
+    ch.write_header(v, 0.45, 0.0, path=out)
+    why = ch.stale_reason(v, out)
+    assert why is not None and "trim" in why
+    # a hand edit is noticed even when the trim values still match
+    ch.write_header(v, path=out)
+    out.write_text(out.read_text().replace("0.25f ", "0.30f "))
+    assert "differs" in ch.stale_reason(v, out)
+    assert "does not exist" in ch.stale_reason(v, tmp_path / "missing.h")
+
+
+def test_cli_firmware_config_writes_and_checks(tmp_path, capsys):
+    out = tmp_path / "cfg.h"
+    assert main(["firmware-config", "--out", str(out), "--check"]) == 1  # missing
+    assert main(["firmware-config", "--out", str(out)]) == 0
+    assert ch.generated_args(out.read_text()) == ch.hover_setpoints(load_vehicle())
+    assert main(["firmware-config", "--out", str(out), "--check"]) == 0
+    out.write_text(out.read_text().replace("hover_throttle=", "hover_throttle=x"))
+    assert main(["firmware-config", "--out", str(out), "--check"]) == 1
+    assert main(["firmware-config", "--check"]) == 0  # the committed header
+    assert main(["firmware-config", "--vehicle", str(tmp_path / "nope.toml"), "--out", str(out)]) == 2
 
 
 def test_values_known_answers():
@@ -68,16 +114,21 @@ def test_hover_tilt_beyond_servo_pulse_range():
 
 
 def test_runtime_config_equals_compiled_defaults():
-    """config_from_vehicle (sim-device) == the C defaults compiled from the header."""
+    """config_from_vehicle (sim-device) == the C defaults compiled from the header, trim included."""
     text = ch.HEADER_PATH.read_text(encoding="utf-8")
     h, mu = ch.generated_args(text)
-    a, b = default_config(), config_from_vehicle(load_vehicle(), h, mu)
-    assert bytes(a) == bytes(b)
+    a = default_config()
+    assert bytes(a) == bytes(config_from_vehicle(load_vehicle(), h, mu))
+    assert bytes(a) == bytes(config_from_vehicle(load_vehicle()))  # default: from the trim
+    assert a.hover_throttle == pytest.approx(ch.hover_setpoints(load_vehicle())[0])
 
 
 def test_main_writes_header(tmp_path):
     out = tmp_path / "cfg.h"
     assert ch.main(["--hover-throttle", "0.45", "--hover-tilt", "0.01", "--out", str(out)]) == 0
     assert ch.generated_args(out.read_text()) == (0.45, 0.01)
+    assert "trim" in ch.stale_reason(load_vehicle(), out)  # an override is not the trim
+    assert ch.main(["--out", str(out)]) == 0
+    assert ch.generated_args(out.read_text()) == ch.hover_setpoints(load_vehicle())
     with pytest.raises(SystemExit):
         ch.main(["--hover-throttle", "1.5", "--hover-tilt", "0", "--out", str(out)])

@@ -7,6 +7,7 @@ import subprocess
 
 import pytest
 
+from st3m.firmware.config_header import HEADER_PATH, generated_args
 from st3m.paths import FIRMWARE_DIR
 
 SRC = FIRMWARE_DIR / "lib" / "st3m_core" / "src"
@@ -78,7 +79,8 @@ def test_core_builds_and_flies_with_policy_header(tmp_path):
     state, t1, t2, t3, mu = run.stdout.split()
     assert int(state) == 2  # FAILSAFE_HOLD, flown by the policy
     assert (float(t1), float(t2), float(mu)) == (0.55, 0.56, 0.1)
-    assert float(t3) == pytest.approx(0.5)  # obs[0] = hover throttle of the default vehicle
+    hover, _ = generated_args(HEADER_PATH.read_text(encoding="utf-8"))
+    assert float(t3) == pytest.approx(hover, abs=1e-4)  # obs[0] = hover throttle of the default vehicle
 
 
 @pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None, reason="needs arm-none-eabi-gcc")

@@ -23,7 +23,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, fields
 
 from st3m.errors import St3mError
-from st3m.firmware.config_header import config_values
+from st3m.firmware.config_header import config_values, hover_setpoints
 from st3m.firmware.hostlib import load_core
 from st3m.sim.params import VehicleParams
 
@@ -240,13 +240,21 @@ def default_config() -> FwConfig:
     return cfg
 
 
-def config_from_vehicle(vehicle: VehicleParams, hover_throttle: float, hover_tilt: float) -> FwConfig:
+def config_from_vehicle(
+    vehicle: VehicleParams, hover_throttle: float | None = None, hover_tilt: float | None = None
+) -> FwConfig:
     """Defaults with the vehicle-derived fields taken from ``vehicle`` at run time.
 
     Uses the same values as the generated header
-    (:func:`st3m.firmware.config_header.config_values`), so the simulated device
-    flies a vehicle file exactly as a Teensy built from its regenerated header.
+    (:func:`st3m.firmware.config_header.config_values`; hover throttle and tilt
+    from :func:`~st3m.firmware.config_header.hover_setpoints`, the trim, unless
+    given), so the simulated device flies a vehicle file exactly as a Teensy
+    built from its regenerated header.
     """
+    if hover_throttle is None or hover_tilt is None:
+        h, mu = hover_setpoints(vehicle)
+        hover_throttle = h if hover_throttle is None else hover_throttle
+        hover_tilt = mu if hover_tilt is None else hover_tilt
     v = config_values(vehicle, hover_throttle, hover_tilt)
     cfg = default_config()
     for name in (
