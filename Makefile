@@ -8,7 +8,9 @@ PY     := $(VENV)/bin/python
 PIP    := $(PY) -m pip
 APT_PACKAGES := clang gcc-arm-none-eabi libnewlib-arm-none-eabi libclang-rt-14-dev
 
-.PHONY: setup sysdeps demo test lint pytest firmware-check fuzz-smoke clean
+.PHONY: setup sysdeps demo test lint pytest firmware-check fuzz-smoke fuzz clean
+
+FUZZ_SECONDS ?= 60
 
 setup: $(VENV)/.installed
 
@@ -36,9 +38,12 @@ sysdeps:
 demo: setup
 	$(VENV)/bin/st3m demo
 
+# The bounded fuzz run of the protocol parser is part of the tests (about a minute);
+# a longer one is `make fuzz FUZZ_SECONDS=3600`.
 test: setup sysdeps
 	$(MAKE) lint
 	$(MAKE) firmware-check
+	$(MAKE) fuzz-smoke FUZZ_SECONDS=60
 	$(MAKE) pytest
 
 lint: setup
@@ -50,8 +55,8 @@ pytest: setup
 firmware-check: sysdeps
 	$(MAKE) -C firmware check
 
-fuzz-smoke: sysdeps
-	$(MAKE) -C firmware fuzz-smoke
+fuzz-smoke fuzz: sysdeps
+	$(MAKE) -C firmware $@ FUZZ_SECONDS=$(FUZZ_SECONDS)
 
 clean:
 	rm -rf $(VENV) firmware/build
