@@ -4,6 +4,10 @@
 
 static int st3m_finite3_(const float v[3]);
 static void st3m_quat_normalise_(float q[4]);
+static float st3m_fade_(float x, float full, float zero);
+static float st3m_clampf_(float x, float lim);
+
+#define ST3M_AHRS_DEG_ 0.0174532925f
 
 static int st3m_finite3_(const float v[3])
 {
@@ -30,6 +34,23 @@ static void st3m_quat_normalise_(float q[4])
     }
 }
 
+/* 1 for x <= full, 0 for x >= zero, linear between */
+static float st3m_fade_(float x, float full, float zero)
+{
+    if (x <= full) {
+        return 1.0f;
+    }
+    if (x >= zero) {
+        return 0.0f;
+    }
+    return (zero - x) / (zero - full);
+}
+
+static float st3m_clampf_(float x, float lim)
+{
+    return x > lim ? lim : (x < -lim ? -lim : x);
+}
+
 void st3m_ahrs_init(st3m_ahrs_t *a, float kp, float ki)
 {
     a->q[0] = 1.0f;
@@ -38,6 +59,12 @@ void st3m_ahrs_init(st3m_ahrs_t *a, float kp, float ki)
     a->kp = kp;
     a->ki = ki;
     a->initialised = false;
+    a->aligning = false;
+    a->recovering = false;
+    a->reject_s = 0.0f;
+    a->acc_weight = 0.0f;
+    a->still_s = a->moving_s = 0.0f;
+    a->f_lpf[0] = a->f_lpf[1] = a->f_lpf[2] = 0.0f;
 }
 
 void st3m_quat_from_euler(float roll, float pitch, float yaw, float q[4])
@@ -69,9 +96,12 @@ void st3m_ahrs_euler(const st3m_ahrs_t *a, float *roll, float *pitch, float *yaw
 bool st3m_ahrs_update(st3m_ahrs_t *a, const float accel[3], const float gyro[3], float dt)
 {
     float w[3];
-    float fn;
+    float fn, dev, wn, weight = 0.0f;
+    float kp = a->kp, ki = a->ki;
     float *q = a->q;
     float qw, qx, qy, qz;
+    int k;
+    bool at_rest;
 
     if (!st3m_finite3_(accel) || !st3m_finite3_(gyro) || !isfinite(dt)) {
         return false;
@@ -82,6 +112,7 @@ bool st3m_ahrs_update(st3m_ahrs_t *a, const float accel[3], const float gyro[3],
         dt = 0.05f;
     }
     fn = sqrtf(accel[0] * accel[0] + accel[1] * accel[1] + accel[2] * accel[2]);
+    dev = fabsf(fn / ST3M_GRAVITY - 1.0f);
 
     if (!a->initialised) {
         if (fn > 0.5f * ST3M_GRAVITY && fn < 1.5f * ST3M_GRAVITY) {
@@ -89,31 +120,100 @@ bool st3m_ahrs_update(st3m_ahrs_t *a, const float accel[3], const float gyro[3],
             float dx = -accel[0] / fn, dy = -accel[1] / fn, dz = -accel[2] / fn;
             st3m_quat_from_euler(atan2f(dy, dz), atan2f(-dx, sqrtf(dy * dy + dz * dz)), 0.0f, q);
             a->initialised = true;
+            a->aligning = true;
+            a->recovering = false;
+            a->reject_s = 0.0f;
+            a->still_s = a->moving_s = 0.0f;
+            for (k = 0; k < 3; ++k) {
+                a->f_lpf[k] = accel[k];
+            }
         }
         return true;
+    }
+
+    /* at rest: no rotation, |f| near g and f steady (within ST3M_AHRS_STILL_ACC_M_S2
+     * of its low-pass), for ST3M_AHRS_STILL_S; the initial alignment ends for good
+     * once the vehicle has not been at rest for ST3M_AHRS_MOVED_S in a row */
+    {
+        float c = dt / (ST3M_AHRS_STILL_LPF_S + dt), dd = 0.0f;
+        for (k = 0; k < 3; ++k) {
+            float d = accel[k] - a->f_lpf[k];
+            dd += d * d;
+            a->f_lpf[k] += c * d;
+        }
+        if (sqrtf(gyro[0] * gyro[0] + gyro[1] * gyro[1] + gyro[2] * gyro[2]) < ST3M_AHRS_STILL_GYRO_RAD_S &&
+            dev < ST3M_AHRS_STILL_NORM && dd < ST3M_AHRS_STILL_ACC_M_S2 * ST3M_AHRS_STILL_ACC_M_S2) {
+            a->still_s += dt;
+            a->moving_s = 0.0f;
+        } else {
+            a->still_s = 0.0f;
+            a->moving_s += dt;
+            if (a->moving_s >= ST3M_AHRS_MOVED_S) {
+                a->aligning = false;
+            }
+        }
+    }
+    at_rest = a->aligning && a->still_s >= ST3M_AHRS_STILL_S;
+    if (at_rest) {
+        kp = kp > 0.0f && kp < ST3M_AHRS_KP_ALIGN ? ST3M_AHRS_KP_ALIGN : kp; /* kp = 0: gyro only */
+        if (ki > 0.0f) { /* not rotating: the gyro reads its bias (the integral is -bias) */
+            float cb = dt / (ST3M_AHRS_BIAS_REST_S + dt);
+            for (k = 0; k < 3; ++k) {
+                a->bias[k] = st3m_clampf_(a->bias[k] + cb * (-gyro[k] - a->bias[k]), ST3M_AHRS_BIAS_MAX_RAD_S);
+            }
+        }
     }
 
     w[0] = gyro[0];
     w[1] = gyro[1];
     w[2] = gyro[2];
-    if (fn > 0.5f * ST3M_GRAVITY && fn < 1.5f * ST3M_GRAVITY) {
+    wn = st3m_fade_(dev, ST3M_AHRS_NORM_FULL, ST3M_AHRS_NORM_ZERO);
+    if (wn > 0.0f) { /* so |f| >= 0.8 g */
         /* d: measured down; v: estimated down = third row of R(q) */
         float dx = -accel[0] / fn, dy = -accel[1] / fn, dz = -accel[2] / fn;
         float vx = 2.0f * (q[1] * q[3] - q[0] * q[2]);
         float vy = 2.0f * (q[2] * q[3] + q[0] * q[1]);
         float vz = 1.0f - 2.0f * (q[1] * q[1] + q[2] * q[2]);
-        /* e = d x v rotates the estimate's v towards d */
+        /* e = d x v rotates the estimate's v towards d; |e| = sin(angle) */
         float ex = dy * vz - dz * vy;
         float ey = dz * vx - dx * vz;
         float ez = dx * vy - dy * vx;
-        if (a->ki > 0.0f) {
-            a->bias[0] += a->ki * ex * dt;
-            a->bias[1] += a->ki * ey * dt;
-            a->bias[2] += a->ki * ez * dt;
+        float angle = atan2f(sqrtf(ex * ex + ey * ey + ez * ez), dx * vx + dy * vy + dz * vz);
+        float wi = st3m_fade_(angle, ST3M_AHRS_INNOV_FULL_DEG * ST3M_AHRS_DEG_,
+                              ST3M_AHRS_INNOV_ZERO_DEG * ST3M_AHRS_DEG_);
+        if (at_rest) {
+            wi = 1.0f;
+            a->reject_s = 0.0f;
+        } else if (a->recovering) {
+            if (angle <= ST3M_AHRS_INNOV_FULL_DEG * ST3M_AHRS_DEG_) {
+                a->recovering = false;
+                a->reject_s = 0.0f;
+            }
+            wi = 1.0f;
+        } else if (wn >= 1.0f) { /* a trusted norm: count how long its direction is rejected */
+            if (wi < 1.0f) {
+                a->reject_s += dt;
+                if (a->reject_s >= ST3M_AHRS_RECOVERY_S) {
+                    a->recovering = true;
+                    wi = 1.0f;
+                }
+            } else {
+                a->reject_s = 0.0f;
+            }
         }
-        w[0] += a->kp * ex + a->bias[0];
-        w[1] += a->kp * ey + a->bias[1];
-        w[2] += a->kp * ez + a->bias[2];
+        weight = wn * wi;
+        if (weight >= 1.0f && ki > 0.0f && !a->recovering && !at_rest) { /* learn the bias only on full trust */
+            a->bias[0] = st3m_clampf_(a->bias[0] + ki * ex * dt, ST3M_AHRS_BIAS_MAX_RAD_S);
+            a->bias[1] = st3m_clampf_(a->bias[1] + ki * ey * dt, ST3M_AHRS_BIAS_MAX_RAD_S);
+            a->bias[2] = st3m_clampf_(a->bias[2] + ki * ez * dt, ST3M_AHRS_BIAS_MAX_RAD_S);
+        }
+        w[0] += kp * weight * ex;
+        w[1] += kp * weight * ey;
+        w[2] += kp * weight * ez;
+    }
+    a->acc_weight = weight;
+    for (k = 0; k < 3; ++k) {
+        w[k] += a->bias[k]; /* the learnt bias applies whether or not the accel is used */
     }
     /* q_dot = 0.5 q (x) (0, w) */
     qw = q[0];

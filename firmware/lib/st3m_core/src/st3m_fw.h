@@ -54,7 +54,7 @@ extern "C" {
 #define ST3M_FW_DEFAULT_TELEMETRY_PERIOD_US 10000u  /* 100 Hz */
 #define ST3M_FW_DEFAULT_STATUS_PERIOD_US 1000000u   /* 1 Hz */
 #define ST3M_FW_DEFAULT_ARM_MAX_THROTTLE 0.05f
-#define ST3M_FW_DEFAULT_AHRS_KP 1.0f
+#define ST3M_FW_DEFAULT_AHRS_KP 0.3f   /* 1/s; 5 at rest before take-off (st3m_ahrs.h) */
 #define ST3M_FW_DEFAULT_AHRS_KI 0.02f
 #define ST3M_FW_DEFAULT_TD_IMPACT_M_S2 4.0f
 #define ST3M_FW_DEFAULT_TD_ACCEL_TOL_M_S2 1.0f
