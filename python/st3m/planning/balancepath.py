@@ -305,14 +305,16 @@ def config_for(
 ) -> BalanceConfig:
     """The BalancePath configuration a controller flies with (evaluation and ground station alike).
 
-    ``base`` (default :class:`BalanceConfig`), with ``K_m`` when given, and the
-    lead: ``lead_s`` when given, else the controller's ``planner_lead_s``
-    attribute when it has one (the PID chases targets on the reference: 0),
-    else the base's.
+    ``base`` (default :class:`BalanceConfig`), with K and the lead each taken
+    from the argument when given, else from the controller's ``planner_K_m`` /
+    ``planner_lead_s`` attribute when it has one (the PID chases targets on
+    the reference: lead 0; ST3M's values are tuned on the tuning
+    trajectories), else from the base.
     """
     cfg = base or BalanceConfig()
-    if K_m is not None:
-        cfg = replace(cfg, K_m=float(K_m))
+    K = K_m if K_m is not None else getattr(controller, "planner_K_m", None)
+    if K is not None:
+        cfg = replace(cfg, K_m=float(K))
     lead = lead_s if lead_s is not None else getattr(controller, "planner_lead_s", None)
     if lead is not None:
         cfg = replace(cfg, lead_s=float(lead))
