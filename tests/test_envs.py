@@ -58,7 +58,7 @@ def test_observation_layout_and_bounds():
 
 
 def test_curriculum_target_moves_only_when_k_positive(vehicle):
-    cfg = TaskConfig(cycle_steps=10)
+    cfg = TaskConfig(cycle_steps=10, hover_fraction=0.0)
     task = HoverTask(vehicle, 8, cfg, seed=0)
     task.reset()
     t0 = task.target.copy()
@@ -71,6 +71,17 @@ def test_curriculum_target_moves_only_when_k_positive(vehicle):
     moved = np.abs(task.target - t0)
     assert np.all(moved.max(axis=1) > 0)
     assert np.all(moved <= 3.0 * 3 + 1e-9)  # at most 3 cycles of <= k per axis
+
+
+def test_fixed_target_episodes_keep_their_target(vehicle):
+    task = HoverTask(vehicle, 64, TaskConfig(cycle_steps=10, hover_fraction=0.25, k=3.0), seed=1)
+    task.reset()
+    t0 = task.target.copy()
+    for _ in range(25):
+        task.step(np.tile(task.trim_action, (64, 1)))
+    moved = np.abs(task.target - t0).max(axis=1) > 0
+    assert np.array_equal(moved, ~task.fixed_target)
+    assert 0 < task.fixed_target.sum() < 64
 
 
 def test_randomized_task_is_reproducible(vehicle):

@@ -9,7 +9,9 @@ Episode: the vehicle starts within ``start_pos_m`` (2 m) and ``start_tilt_rad``
 (20 deg) of a hover target 10 m up, with actuators at the hover trim. The
 target starts fixed; each time the vehicle completes a *cycle* of
 ``cycle_steps`` (4 s; Algorithm 1's inner loop) the target moves by
-``Rand(-k, k)`` on each axis (a random walk;
+``Rand(-k, k)`` on each axis (a random walk; in ``hover_fraction`` of the
+episodes the target stays fixed whatever k, so the final policy keeps the
+precision of the k = 0 stage;
 the paper writes ``Rand(0, k) 1_{3x1}``, which read literally would only move
 along the diagonal). Terminated on a crash (below 0.3 m, inverted, or
 further than ``max_distance_m`` from the target); truncated after
@@ -52,6 +54,7 @@ class TaskConfig:
     min_target_alt_m: float = 3.0
     max_target_alt_m: float = 40.0
     cycle_steps: int = 400  # 4 s per HRM cycle, then the target moves
+    hover_fraction: float = 0.25  # share of episodes whose target stays fixed whatever k (keeps hover precise)
     crash_altitude_m: float = 0.3
     max_distance_m: float = 25.0
     heading_weight: float = 0.1  # see reward.py
@@ -120,6 +123,7 @@ class HoverTask:
         self.steps = np.zeros(n, dtype=np.int64)
         self.cycle = np.zeros(n, dtype=np.int64)
         self.cycles_done = np.zeros(n, dtype=np.int64)
+        self.fixed_target = np.zeros(n, dtype=bool)
         self.obs = np.zeros((n, OBS_DIM), dtype=np.float32)
         self._all = np.arange(n)
 
@@ -179,6 +183,7 @@ class HoverTask:
             self.steps[idx] = 0
             self.cycle[idx] = 0
             self.cycles_done[idx] = 0
+            self.fixed_target[idx] = rng.uniform(0, 1, m) < cfg.hover_fraction
         self._observe()
         return self.obs
 
@@ -206,8 +211,8 @@ class HoverTask:
         _score(x, self.target, R, self.steps, self.cycle, c.max_steps, c.crash_altitude_m,
                c.max_distance_m, c.heading_weight, c.cycle_steps, dist, rew, crashed, truncated,
                done_cycle)  # fmt: skip
-        if self.k > 0 and done_cycle.any():
-            j = np.flatnonzero(done_cycle)
+        if self.k > 0 and (done_cycle & ~self.fixed_target).any():
+            j = np.flatnonzero(done_cycle & ~self.fixed_target)
             move = self.rng.uniform(-self.k, self.k, (len(j), 3))
             t = self.target[j] + move
             t[:, 2] = np.clip(t[:, 2], -self.cfg.max_target_alt_m, -self.cfg.min_target_alt_m)
