@@ -54,7 +54,7 @@ class TaskConfig:
     min_target_alt_m: float = 3.0
     max_target_alt_m: float = 40.0
     cycle_steps: int = 400  # 4 s per HRM cycle, then the target moves
-    hover_fraction: float = 0.25  # share of episodes whose target stays fixed whatever k (keeps hover precise)
+    hover_fraction: float = 0.25  # share of episodes whose target stays fixed at any k (hover precision)
     crash_altitude_m: float = 0.3
     max_distance_m: float = 25.0
     heading_weight: float = 0.1  # see reward.py
