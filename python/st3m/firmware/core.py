@@ -25,6 +25,7 @@ from dataclasses import dataclass, fields
 from st3m.errors import St3mError
 from st3m.firmware.config_header import config_values, hover_setpoints
 from st3m.firmware.hostlib import load_core
+from st3m.protocol.codec import COUNTER_NAMES
 from st3m.sim.params import VehicleParams
 
 __all__ = [
@@ -112,16 +113,7 @@ class _FwOutputs(ctypes.Structure):
     ]
 
 
-_PARSER_FIELDS = (
-    "frames_ok",
-    "crc_errors",
-    "length_errors",
-    "type_errors",
-    "version_errors",
-    "flag_errors",
-    "cobs_errors",
-    "oversize_errors",
-)
+_PARSER_FIELDS = COUNTER_NAMES
 _FW_COUNTER_FIELDS = (
     "framing_errors",
     "rejected_commands",

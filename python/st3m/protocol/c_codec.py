@@ -13,7 +13,7 @@ import ctypes
 from ctypes import POINTER, Structure, Union, byref, c_size_t, c_uint8, c_uint16, c_uint32
 
 from st3m.errors import St3mError
-from st3m.protocol.codec import Decoded, ErrorKind, f32_from_bits
+from st3m.protocol.codec import COUNTER_NAMES, Decoded, ErrorKind, f32_from_bits
 from st3m.protocol.messages import Arm, Command, Message, MessageType, Status, Telemetry
 
 __all__ = ["CParser", "c_encode", "load", "RESULT_KIND", "RESULT_MESSAGE"]
@@ -72,19 +72,7 @@ class _Msg(Structure):
 
 
 class _Counters(Structure):
-    _fields_ = [
-        (name, c_uint32)
-        for name in (
-            "frames_ok",
-            "crc_errors",
-            "length_errors",
-            "type_errors",
-            "version_errors",
-            "flag_errors",
-            "cobs_errors",
-            "oversize_errors",
-        )
-    ]
+    _fields_ = [(name, c_uint32) for name in COUNTER_NAMES]
 
 
 class _Parser(Structure):

@@ -20,7 +20,7 @@ from __future__ import annotations
 import struct
 import zlib
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from enum import StrEnum
 from typing import Any
 
@@ -43,6 +43,7 @@ __all__ = [
     "decode_frame",
     "Decoded",
     "DecodeCounters",
+    "COUNTER_NAMES",
     "Decoder",
     "ErrorKind",
     "f32_bits",
@@ -355,6 +356,10 @@ class DecodeCounters:
 
     def as_dict(self) -> dict[str, int]:
         return asdict(self)
+
+
+# The counter names, in the order of ``st3m_parser_counters_t`` (the C mirrors use this).
+COUNTER_NAMES = tuple(f.name for f in fields(DecodeCounters))
 
 
 class Decoder:

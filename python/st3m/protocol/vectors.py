@@ -37,6 +37,7 @@ from st3m.errors import St3mError
 from st3m.paths import FIRMWARE_DIR, PROTOCOL_DIR
 from st3m.protocol import cobs
 from st3m.protocol.codec import (
+    COUNTER_NAMES,
     MAX_BODY_LEN,
     MAX_ENCODED_LEN,
     MAX_FRAME_LEN,
@@ -80,16 +81,6 @@ _C_RESULT = {
     "cobs": "ST3M_PARSE_ERR_COBS",
     "oversize": "ST3M_PARSE_ERR_OVERSIZE",
 }
-COUNTER_NAMES = (
-    "frames_ok",
-    "crc_errors",
-    "length_errors",
-    "type_errors",
-    "version_errors",
-    "flag_errors",
-    "cobs_errors",
-    "oversize_errors",
-)
 _F = f32_from_bits
 
 
