@@ -30,13 +30,13 @@ def test_action_mapping_known_points(vehicle):
 
 def test_reward_known_values():
     z = np.zeros((1, 3))
-    assert hover_reward(np.array([1.0]), z, z, z)[0] == pytest.approx(2.5)
+    assert hover_reward(np.array([1.0]), z, z, z)[0] == pytest.approx(3.0)
     far = np.array([[0.0, 0.0, 3.0]])
     assert hover_reward(np.array([1.0]), z, z, far)[0] == pytest.approx(
         np.exp(-3.0) + 0.5 * (1 - 3 / 20) + 1.0
     )
     fast = np.array([[100.0, 100.0, 100.0]])
-    assert hover_reward(np.array([1.0]), fast, z, z)[0] == pytest.approx(2.5 - 0.2)
+    assert hover_reward(np.array([1.0]), fast, z, z)[0] == pytest.approx(3.0 - 0.2)
     spin = np.array([[100.0, 0.0, 0.0]])
     assert hover_reward(np.array([0.0]), z, spin, far)[0] == pytest.approx(
         np.exp(-3.0) + 0.5 * (1 - 3 / 20) - 0.1 / 3

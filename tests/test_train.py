@@ -9,7 +9,7 @@ pytest.importorskip("stable_baselines3")
 
 
 def test_threshold_is_a_fraction_of_the_perfect_episode():
-    assert default_threshold(1000) == pytest.approx(0.65 * 1000 * 2.5)
+    assert default_threshold(1000) == pytest.approx(0.65 * 1000 * 3.0)
 
 
 def test_curriculum_raises_k_exactly_when_the_threshold_is_crossed():

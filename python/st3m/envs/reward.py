@@ -13,15 +13,16 @@ Paper: ``R_step = proj_{z_e}(z_b) R_proj - W_V R_V - W_omega R_omega``, given
   it must move, and penalising its speed would make it crawl between far
   targets. Uprightness and the angular-rate term count everywhere (without
   them the policy learnt pitch oscillations on the way to the target).
-* Reaching: ``exp(-|Delta P| / 1 m)`` (sharp, for precision) plus
-  ``0.5 (1 - min(|Delta P|, 20 m) / 20 m)`` (a gentle slope that still pulls
-  from 10 m away). The paper implies a target term (the policy must reach
-  targets) but does not write it.
+* Reaching: ``exp(-|Delta P| / 1 m)`` plus ``0.5 (1 - min(|Delta P|, 20 m) / 20 m)``
+  (a gentle slope that still pulls from 10 m away) plus a precision term
+  ``0.5 exp(-|Delta P| / 0.2 m)`` (without it the policy settled 0.3 m off the
+  target: the 1 m term is too flat there). The paper implies a target term
+  (the policy must reach targets) but does not write it.
 
-So ``r = exp(-d) + 0.5 (1 - min(d, 20) / 20) + up - 0.1 R_omega - [d <= 1 m] 0.2 R_V``
-with d = |Delta P| in metres, bounded by ``MAX_STEP_REWARD`` = 2.5; the task
-adds a small heading term within 1 m and ``CRASH_PENALTY`` once on a crash.
-A 1000-step episode spent on the target scores about 2,450.
+So ``r = exp(-d) + 0.5 (1 - min(d, 20) / 20) + 0.5 exp(-d / 0.2) + up - 0.1 R_omega
+- [d <= 1 m] 0.2 R_V`` with d = |Delta P| in metres, bounded by ``MAX_STEP_REWARD``
+= 3.0; the task adds a small heading term within 1 m and ``CRASH_PENALTY``
+once on a crash. A 1000-step episode spent on the target scores about 2,950.
 """
 
 from __future__ import annotations
@@ -39,7 +40,9 @@ REACH_RADIUS = 1.0  # m, the paper's "Delta P <= 1"
 APPROACH_WEIGHT = 0.5
 APPROACH_RANGE = 20.0  # m
 CRASH_PENALTY = -10.0
-MAX_STEP_REWARD = 2.0 + APPROACH_WEIGHT
+PRECISION_WEIGHT = 0.5
+PRECISION_RADIUS = 0.2  # m
+MAX_STEP_REWARD = 2.0 + APPROACH_WEIGHT + PRECISION_WEIGHT
 
 
 @nb.njit(cache=True)
@@ -55,6 +58,7 @@ def hover_reward(up: np.ndarray, v_body: np.ndarray, omega: np.ndarray, delta_p:
             r_v += math.tanh(v_body[i, j] / 5.0) ** 2
             r_w += math.tanh(omega[i, j] / 2.0) ** 2
         r = math.exp(-d / REACH_RADIUS) + APPROACH_WEIGHT * (1.0 - min(d, APPROACH_RANGE) / APPROACH_RANGE)
+        r += PRECISION_WEIGHT * math.exp(-d / PRECISION_RADIUS)
         r += up[i] - W_OMEGA * r_w / 3.0
         if d <= REACH_RADIUS:
             r -= W_V * r_v / 3.0

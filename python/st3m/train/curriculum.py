@@ -9,15 +9,17 @@ The threshold, on our reward scale
 The paper raises k "when the cumulative reward reaches 700", on its own,
 unpublished reward scale. We express it as a fraction of what a perfect
 episode scores: a vehicle that sits exactly on the target, level and still,
-earns ``r* = exp(0) + 0.5 + 1 = 2.5`` per step minus nothing, so an episode of
-T steps scores ``T r*`` (2,500 at T = 1000). Reading the paper's 700 as 70 % of
+earns ``r* = exp(0) + 0.5 + 0.5 + 1 = 3.0`` per step (see
+:mod:`st3m.envs.reward`), so an episode of T steps scores ``T r*`` (3,000 at
+T = 1000). Reading the paper's 700 as 70 % of
 a 1,000-point maximum, 70 % is the natural start; we use 65 %
-(``0.65 T r*`` = 1,625 at T = 1000): with a moving target part of every cycle
+(``0.65 T r*`` = 1,950 at T = 1000): with a moving target part of every cycle
 is spent flying to the next one, where the reward is lower by construction.
-Measured (``st3m train --timesteps 5000000``, seed 0, threshold 70 %): the
-policy passed k = 0..8 within 2.8 M steps, then sat at k = 9 with a mean
-return of 1,650-1,700 (66-68 %) for 2 M more steps - 70 % stalls the last
-level without making the policy better; 65 % lets it reach K.
+Measured (``st3m train --timesteps 5000000``, seed 0, threshold 70 %, before
+the precision term was added to the reward): the policy passed k = 0..8
+within 2.8 M steps, then sat at k = 9 with a mean return of 66-68 % for 2 M
+more steps - 70 % stalls the last level without making the policy better;
+65 % lets it reach K (the shipped run reaches k = 10 after about 4 M steps).
 """
 
 from __future__ import annotations
