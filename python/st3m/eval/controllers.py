@@ -51,6 +51,19 @@ class ST3MController:
     commands by the vehicle's ActionMap).
     """
 
+    # BalancePath for the policy, tuned like the PID's gains on the tuning trajectory
+    # (not the evaluation ones): the sweep
+    #   for K in 10 15 20 25; for lead in 0.6 1 2:
+    #     st3m eval --controller st3m --trajectory tune-transition --seeds 5 --randomize --seed 100 \
+    #               --K $K --lead $lead
+    # gave the lowest errors at K = 20-25 m, lead 1 s (3.9 m max / 1.6 m mean, against 18.8 / 6.0
+    # at the paper's K = 10 and our default lead). Targets further than the 10 m the policy
+    # trained on look like 10 m ones to it (the observation soft-clips Delta P), so a larger K
+    # lets it keep flying at speed instead of braking for a target it is about to reach.
+    planner_K_m = 20.0
+    planner_lead_s = 1.0
+
+
     name = "st3m"
 
     def __init__(
