@@ -72,8 +72,7 @@ def export(
         if "flash_bytes" in h:
             con.print(
                 f"  Cortex-M7 (arm-none-eabi-gcc -O2): flash {h['flash_bytes']} bytes "
-                f"(text {h['text']}, data {h['data']}, bss {h['bss']}), stack {h['stack_bytes']} bytes "
-                "(+ tanhf's own frame)"
+                f"(text {h['text']}, data {h['data']}, bss {h['bss']}), stack {h['stack_bytes']} bytes"
             )
 
 
