@@ -342,7 +342,7 @@ def _arm_costs(obj: Path, su: Path) -> dict[str, Any]:
         m = re.match(r".*:(\w+)\s+(\d+)\s+(\w+)", line)
         if m:
             stack[m.group(1)] = int(m.group(2))
-    # forward's frame plus the deepest callee it calls (dense is a leaf unless inlined; the tanh is our own, inline)
+    # forward's frame plus its deepest callee (dense is a leaf unless inlined; the tanh is inline)
     out["stack_bytes"] = stack.get(FUNCTION, 0) + stack.get("st3m_policy_dense_", 0)
     out["stack_frames"] = stack
     return out
