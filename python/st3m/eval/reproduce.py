@@ -251,8 +251,13 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
         "- **Reward and curriculum.** The paper's reward is ambiguous; our reading and the derivation of",
         "  the curriculum threshold (65 % of a perfect episode, the paper's 700) are in",
         "  `st3m/envs/reward.py` and `st3m/train/curriculum.py`.",
-        "- **Fig. 8.** The paper varies the K it trains with; retraining per K is 5 minutes each, so we",
-        "  vary BalancePath's spacing for the one policy trained with K = 10.",
+        "- **Fig. 8 and the planner's K.** The paper varies the K it trains with; retraining per K is",
+        "  minutes each, so we vary BalancePath's spacing for the one policy trained with K = 10. The",
+        "  Table II run uses ST3M's BalancePath settings chosen on the tuning trajectory (K = 20 m,",
+        "  lead 1 s; see `st3m.eval.controllers.ST3MController`): targets beyond the trained 10 m look",
+        "  like 10 m ones to the policy (the observation soft-clips Delta P), so it keeps its speed.",
+        "- **Speed.** Our hover-chasing policy tops out well below the trajectory's 12 m/s cruise, so it",
+        "  falls behind the reference during cruise; this, not attitude, dominates its position error.",
         "",
     ]
     path = out_dir / "reproduction.md"
