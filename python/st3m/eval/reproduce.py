@@ -224,15 +224,16 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
         p_end, d_end = float(prog["mean_return"][-1]), float(direct["mean_return"][-1])
         if d_end >= 0.95 * p_end:
             lines += [
-                f"Here direct training ends at a similar return ({d_end:.0f} against {p_end:.0f}): the paper's",
-                "gap (few effective strategies learnt at k = K) does not reproduce in our setting, most likely",
-                "because our reward's dense approach term makes far targets learnable from the first step.",
-                "The curriculum still reaches a good hover (k = 0) sooner, which the acceptance uses.",
+                f"Here direct training ends at a similar return ({d_end:.0f} against {p_end:.0f}): the",
+                "paper's gap (few effective strategies learnt at k = K) does not reproduce in our setting,",
+                "most likely because our reward's dense approach term makes far targets learnable from the",
+                "first step.",
                 "",
             ]
         else:
             lines += [
-                f"Progressive training ends higher ({p_end:.0f} against {d_end:.0f} for direct), as in the paper.",
+                f"Progressive training ends higher ({p_end:.0f} against {d_end:.0f} for direct), as in the",
+                "paper.",
                 "",
             ]
     lines += [
