@@ -122,3 +122,25 @@ def test_vec_env_resets_finished_vehicles_and_reports_episodes(vehicle):
     assert done.all()
     assert all(i["episode"]["l"] == 5 and "terminal_observation" in i for i in infos)
     assert np.all(env.task.steps == 0)
+
+
+def test_cruise_episodes_chase_a_hover_point_moving_north(vehicle):
+    cfg = TaskConfig(hover_fraction=0.0, cruise_fraction=1.0, cruise_speed_m_s=(6.0, 6.0),
+                     cruise_accel_m_s2=2.0, cruise_start_s=1.0)  # fmt: skip
+    task = HoverTask(vehicle, 4, cfg, seed=0)
+    task.reset()
+    act = np.tile(task.trim_action, (4, 1))
+    t0 = task.target.copy()
+    for _ in range(100):
+        task.step(act)
+    assert np.array_equal(task.target, t0)  # not enabled before the curriculum reaches K
+    task.cruise_enabled = True
+    task.reset()
+    t0 = task.target.copy()
+    for _ in range(600):  # 6 s: waits 1 s, accelerates for 3 s, cruises 2 s at 6 m/s
+        task.step(act)
+    moved = task.target - t0
+    assert np.allclose(moved[:, 1:], 0.0)
+    expect = 0.5 * 2.0 * 3.0**2 + 6.0 * 2.0  # 9 m accelerating + 12 m cruising
+    assert np.allclose(moved[:, 0], expect, atol=0.1)
+    assert np.allclose(task.target_speed, 6.0)

@@ -11,8 +11,9 @@ target starts fixed; each time the vehicle completes a *cycle* of
 ``cycle_steps`` (4 s; Algorithm 1's inner loop) the target moves by
 ``Rand(-k, k)`` on each axis (a random walk; in ``hover_fraction`` of the
 episodes the target stays fixed whatever k, so the final policy keeps the
-precision of the k = 0 stage;
-the paper writes ``Rand(0, k) 1_{3x1}``, which read literally would only move
+precision of the k = 0 stage; and once k = K, in ``cruise_fraction`` of them
+the hover point moves north at a steady speed of 4-16 m/s, as BalancePath's
+target does in cruise - "cruise as a special case of hover"; the paper writes ``Rand(0, k) 1_{3x1}``, which read literally would only move
 along the diagonal). Terminated on a crash (below 0.3 m, inverted, or
 further than ``max_distance_m`` from the target); truncated after
 ``max_steps`` (the paper's T).
@@ -55,6 +56,12 @@ class TaskConfig:
     max_target_alt_m: float = 40.0
     cycle_steps: int = 400  # 4 s per HRM cycle, then the target moves
     hover_fraction: float = 0.25  # share of episodes whose target stays fixed at any k (hover precision)
+    # Once k = K (``HoverTask.cruise_enabled``): a share of the episodes chase a hover point that
+    # moves north at a steady speed, like BalancePath's moving target during cruise.
+    cruise_fraction: float = 0.4
+    cruise_speed_m_s: tuple[float, float] = (4.0, 16.0)  # drawn uniformly per episode
+    cruise_accel_m_s2: float = 2.0  # the moving target's acceleration up to its speed
+    cruise_start_s: float = 1.0  # the target waits this long before it sets off
     crash_altitude_m: float = 0.3
     max_distance_m: float = 25.0
     heading_weight: float = 0.1  # see reward.py
@@ -124,6 +131,10 @@ class HoverTask:
         self.cycle = np.zeros(n, dtype=np.int64)
         self.cycles_done = np.zeros(n, dtype=np.int64)
         self.fixed_target = np.zeros(n, dtype=bool)
+        self.cruise_enabled = False
+        self.cruising = np.zeros(n, dtype=bool)
+        self.cruise_speed = np.zeros(n)
+        self.target_speed = np.zeros(n)
         self.obs = np.zeros((n, OBS_DIM), dtype=np.float32)
         self._all = np.arange(n)
 
@@ -184,6 +195,10 @@ class HoverTask:
             self.cycle[idx] = 0
             self.cycles_done[idx] = 0
             self.fixed_target[idx] = rng.uniform(0, 1, m) < cfg.hover_fraction
+            self.cruising[idx] = self.cruise_enabled & (rng.uniform(0, 1, m) < cfg.cruise_fraction)
+            self.cruising[idx] &= ~self.fixed_target[idx]
+            self.cruise_speed[idx] = rng.uniform(*cfg.cruise_speed_m_s, m)
+            self.target_speed[idx] = 0.0
         self._observe()
         return self.obs
 
@@ -211,8 +226,14 @@ class HoverTask:
         _score(x, self.target, R, self.steps, self.cycle, c.max_steps, c.crash_altitude_m,
                c.max_distance_m, c.heading_weight, c.cycle_steps, dist, rew, crashed, truncated,
                done_cycle)  # fmt: skip
-        if self.k > 0 and (done_cycle & ~self.fixed_target).any():
-            j = np.flatnonzero(done_cycle & ~self.fixed_target)
+        if self.cruising.any():  # moving hover points: accelerate to their speed, then hold it
+            go = self.cruising & (self.steps * self.cfg.dt > self.cfg.cruise_start_s)
+            dv = self.cfg.cruise_accel_m_s2 * self.cfg.dt
+            self.target_speed = np.where(go, np.minimum(self.target_speed + dv, self.cruise_speed), 0.0)
+            self.target[:, 0] += self.target_speed * self.cfg.dt
+        walk = done_cycle & ~self.fixed_target & ~self.cruising
+        if self.k > 0 and walk.any():
+            j = np.flatnonzero(walk)
             move = self.rng.uniform(-self.k, self.k, (len(j), 3))
             t = self.target[j] + move
             t[:, 2] = np.clip(t[:, 2], -self.cfg.max_target_alt_m, -self.cfg.min_target_alt_m)

@@ -56,6 +56,14 @@ class HoverVecEnv(VecEnv):  # type: ignore[misc]
     def k(self, value: float) -> None:
         self.task.k = float(value)
 
+    @property
+    def cruise_enabled(self) -> bool:
+        return self.task.cruise_enabled
+
+    @cruise_enabled.setter
+    def cruise_enabled(self, value: bool) -> None:
+        self.task.cruise_enabled = bool(value)
+
     # --- VecEnv API
     def reset(self) -> np.ndarray:
         if self._seeds and self._seeds[0] is not None:

@@ -51,17 +51,15 @@ class ST3MController:
     commands by the vehicle's ActionMap).
     """
 
-    # BalancePath for the policy, tuned like the PID's gains on the tuning trajectory
-    # (not the evaluation ones): the sweep
-    #   for K in 10 15 20 25; for lead in 0.6 1 2:
+    # BalancePath for the policy, chosen like the PID's gains on the tuning trajectory (not the
+    # evaluation ones) by the sweep
+    #   for K in 8 10 15; for lead in 0.3 0.6 1:
     #     st3m eval --controller st3m --trajectory tune-transition --seeds 5 --randomize --seed 100 \
     #               --K $K --lead $lead
-    # gave the lowest errors at K = 20-25 m, lead 1 s (3.9 m max / 1.6 m mean, against 18.8 / 6.0
-    # at the paper's K = 10 and our default lead). Targets further than the 10 m the policy
-    # trained on look like 10 m ones to it (the observation soft-clips Delta P), so a larger K
-    # lets it keep flying at speed instead of braking for a target it is about to reach.
-    planner_K_m = 20.0
-    planner_lead_s = 1.0
+    # which put the shipped policy's lowest errors at K = 10-15 m, lead 0.6 s (3.8 m max / 1.6 m
+    # mean at K = 10): the paper's K and BalancePath's default lead.
+    planner_K_m = 10.0
+    planner_lead_s = 0.6
 
 
     name = "st3m"

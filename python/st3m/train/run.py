@@ -86,6 +86,7 @@ def _make_callback(cfg: TrainConfig, run_dir: Path, curriculum: Curriculum, show
 
         def _on_training_start(self) -> None:
             self.training_env.k = float(curriculum.k)
+            self.training_env.cruise_enabled = curriculum.done
             if show_progress:
                 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -135,6 +136,7 @@ def _make_callback(cfg: TrainConfig, run_dir: Path, curriculum: Curriculum, show
                     )
                 )
                 self.training_env.k = float(curriculum.k)
+                self.training_env.cruise_enabled = curriculum.done
             if self.progress is not None:
                 self.progress.update(self.task_id, completed=self.num_timesteps, k=curriculum.k,
                                      ret=f"{mean_ret:,.0f}")  # fmt: skip
