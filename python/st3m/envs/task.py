@@ -13,8 +13,9 @@ target starts fixed; each time the vehicle completes a *cycle* of
 episodes the target stays fixed whatever k, so the final policy keeps the
 precision of the k = 0 stage; and once k = K, in ``cruise_fraction`` of them
 the hover point moves north at a steady speed of 4-16 m/s, as BalancePath's
-target does in cruise - "cruise as a special case of hover"; the paper writes ``Rand(0, k) 1_{3x1}``, which read literally would only move
-along the diagonal). Terminated on a crash (below 0.3 m, inverted, or
+target does in cruise - "cruise as a special case of hover"; the paper
+writes ``Rand(0, k) 1_{3x1}``, which read literally would only move along
+the diagonal). Terminated on a crash (below 0.3 m, inverted, or
 further than ``max_distance_m`` from the target); truncated after
 ``max_steps`` (the paper's T).
 """
