@@ -191,7 +191,8 @@ def _fm(x, P, wind, R, out_fm, tr):
             mx += k * b * b * P[T.C_CL_P] * p
             my += k * c * c * P[T.C_CM_Q] * q
             mz += k * b * b * P[T.C_CN_R] * r
-    if P[T.C_F_GROUND] > 0.5:
+    # no contact point can reach the ground when the CG is higher than the airframe is large
+    if P[T.C_F_GROUND] > 0.5 and x[2] + l1 + l2 + l3 + P[T.C_GEAR_H] > 0.0:
         h = P[T.C_GEAR_H]
         kg = P[T.C_K_GROUND]
         cg = P[T.C_C_GROUND]
