@@ -56,9 +56,9 @@ class ST3MController:
     #   for K in 8 10 15; for lead in 0.3 0.6 1:
     #     st3m eval --controller st3m --trajectory tune-transition --seeds 5 --randomize --seed 100 \
     #               --K $K --lead $lead
-    # which put the shipped policy's lowest errors at K = 10-15 m, lead 0.6 s (3.8 m max / 1.6 m
-    # mean at K = 10): the paper's K and BalancePath's default lead.
-    planner_K_m = 10.0
+    # whose lowest errors for the shipped policy were at K = 8 m, lead 0.6 s (3.3 m max / 1.4 m
+    # mean; 4.2 / 1.6 at the paper's K = 10).
+    planner_K_m = 8.0
     planner_lead_s = 0.6
 
 

@@ -47,7 +47,8 @@ class TrainConfig:
     n_steps: int = 64  # per env per rollout -> 8192 samples per update
     batch_size: int = 2048
     n_epochs: int = 10
-    learning_rate: float = 5e-4
+    learning_rate: float = 5e-4  # at the start, decaying linearly to learning_rate_final
+    learning_rate_final: float = 5e-5  # a small final step lets the policy settle on the target
     gamma: float = 0.99
     gae_lambda: float = 0.95
     clip_range: float = 0.2
@@ -61,6 +62,15 @@ class TrainConfig:
     @property
     def threshold(self) -> float:
         return default_threshold(self.max_steps, self.threshold_fraction)
+
+
+def _linear_schedule(start: float, end: float):
+    """SB3 schedule: ``start`` at the beginning of ``learn``, ``end`` at its last update."""
+
+    def rate(progress_remaining: float) -> float:
+        return end + (start - end) * progress_remaining
+
+    return rate
 
 
 def _make_callback(cfg: TrainConfig, run_dir: Path, curriculum: Curriculum, show_progress: bool):
@@ -198,7 +208,8 @@ def train(
         model = PPO(
             "MlpPolicy", env, n_steps=cfg.n_steps, n_epochs=cfg.n_epochs,
             batch_size=min(cfg.batch_size, cfg.n_steps * cfg.n_envs),  # small runs: one minibatch
-            learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
+            learning_rate=_linear_schedule(cfg.learning_rate, cfg.learning_rate_final),
+            gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
             clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, policy_kwargs=policy_kwargs(),
             seed=cfg.seed, device="cpu", verbose=0, tensorboard_log=str(run_dir / "tb"),
         )  # fmt: skip
