@@ -60,7 +60,11 @@ def test_transition_through_link_matches_eval(name, vehicle, transition, tmp_pat
     ref, _ = evaluate([make_controller(name, vehicle)], transition, vehicle, seeds=1)
     e = ref[name]["per_seed"][0]
     assert not e["crashed"]
-    res, dev = fly_sim(make_controller(name, vehicle), transition, vehicle, tmp_path, seed=0)
+    # The pure simulator's state is exact, so the device's IMU is too (--ideal-imu): this compares
+    # the protocol, firmware and ground-station path, not sensor noise (which the randomised
+    # evaluation and the impairment tests below cover).
+    res, dev = fly_sim(make_controller(name, vehicle), transition, vehicle, tmp_path, seed=0,
+                       device_args=["--ideal-imu"])  # fmt: skip
     assert res.reason == "finished", res.events
     assert dev is not None and dev["state"] == "DISARMED"
     assert not res.metrics["crashed"]
