@@ -273,8 +273,8 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
         "  Table II run uses ST3M's BalancePath settings chosen on the tuning trajectory (K = 20 m,",
         "  lead 1 s; see `st3m.eval.controllers.ST3MController`): targets beyond the trained 10 m look",
         "  like 10 m ones to the policy (the observation soft-clips Delta P), so it keeps its speed.",
-        "- **Speed.** Our hover-chasing policy tops out well below the trajectory's 12 m/s cruise, so it",
-        "  falls behind the reference during cruise; this, not attitude, dominates its position error.",
+        "- **Cruise.** The shipped policy keeps pace along the track during the 12 m/s cruise, but sags",
+        "  3-4 m in altitude and oscillates in pitch there (Fig. 7); that dominates its position error.",
         "",
     ]
     path = out_dir / "reproduction.md"
