@@ -62,7 +62,6 @@ class ST3MController:
     planner_K_m = 10.0
     planner_lead_s = 0.6
 
-
     name = "st3m"
 
     def __init__(
