@@ -64,10 +64,10 @@ int main(void)
 """
 
 
-@pytest.mark.skipif(shutil.which("cc") is None, reason="needs a C compiler")
-def test_core_builds_and_flies_with_policy_header(tmp_path):
-    (tmp_path / "st3m_policy.h").write_text(POLICY_H)
-    (tmp_path / "main.c").write_text(MAIN_C)
+def _build_and_run(tmp_path, policy_h: str, main_c: str) -> list[str]:
+    """Build the core with ST3M_WITH_POLICY, the given policy header and main; run it; its printed fields."""
+    (tmp_path / "st3m_policy.h").write_text(policy_h)
+    (tmp_path / "main.c").write_text(main_c)
     exe = tmp_path / "withpolicy"
     srcs = sorted(str(p) for p in SRC.glob("*.c"))
     cmd = ["cc", *WARN, "-O1", "-DST3M_WITH_POLICY", f"-I{tmp_path}", f"-I{SRC}", "-o", str(exe),
@@ -76,7 +76,12 @@ def test_core_builds_and_flies_with_policy_header(tmp_path):
     assert res.returncode == 0, res.stderr
     run = subprocess.run([str(exe)], capture_output=True, text=True)
     assert run.returncode == 0, run.stdout + run.stderr
-    state, t1, t2, t3, mu = run.stdout.split()
+    return run.stdout.split()
+
+
+@pytest.mark.skipif(shutil.which("cc") is None, reason="needs a C compiler")
+def test_core_builds_and_flies_with_policy_header(tmp_path):
+    state, t1, t2, t3, mu = _build_and_run(tmp_path, POLICY_H, MAIN_C)
     assert int(state) == 2  # FAILSAFE_HOLD, flown by the policy
     assert (float(t1), float(t2), float(mu)) == (0.55, 0.56, 0.1)
     hover, _ = generated_args(HEADER_PATH.read_text(encoding="utf-8"))
@@ -112,21 +117,11 @@ static inline void st3m_policy_forward(const float *obs, float *act)
 @pytest.mark.skipif(shutil.which("cc") is None, reason="needs a C compiler")
 def test_default_observation_builder_is_st3m_obs(tmp_path):
     """A 20-input policy gets st3m_obs_fw_fn by default: attitude from the AHRS, S_prev = its own output."""
-    (tmp_path / "st3m_policy.h").write_text(POLICY20_H)
     main = MAIN_C.replace(
         "st3m_fw_set_policy(&fw, obs3, fw.policy_fn, NULL);", "if (fw.obs_fn == NULL) return 4;"
     )
     main = main[: main.index("static size_t obs3")] + main[main.index("int main(void)") :]
-    (tmp_path / "main.c").write_text(main)
-    exe = tmp_path / "withpolicy20"
-    srcs = sorted(str(p) for p in SRC.glob("*.c"))
-    cmd = ["cc", *WARN, "-O1", "-DST3M_WITH_POLICY", f"-I{tmp_path}", f"-I{SRC}", "-o", str(exe),
-           str(tmp_path / "main.c"), *srcs, "-lm"]  # fmt: skip
-    res = subprocess.run(cmd, capture_output=True, text=True)
-    assert res.returncode == 0, res.stderr
-    run = subprocess.run([str(exe)], capture_output=True, text=True)
-    assert run.returncode == 0, run.stdout + run.stderr
-    state, t1, t2, t3, mu = (float(v) for v in run.stdout.split())
+    state, t1, t2, t3, mu = (float(v) for v in _build_and_run(tmp_path, POLICY20_H, main))
     assert state == 2  # FAILSAFE_HOLD, flown by the policy
     assert t1 == pytest.approx(0.6, abs=1e-4)  # level: R[2][2] = 1
     assert t2 == pytest.approx(0.5, abs=1e-6) and mu == pytest.approx(0.1)

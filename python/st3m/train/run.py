@@ -217,13 +217,20 @@ def train(
     (run_dir / "config.json").write_text(json.dumps(meta, indent=2))
     shutil.copyfile(cfg.vehicle, run_dir / "vehicle.toml")
     cb = _make_callback(cfg, run_dir, curriculum, show_progress)
+    start = int(model.num_timesteps)  # > 0 when resuming
     t0 = time.time()
     model.learn(cfg.timesteps, callback=cb, reset_num_timesteps=reset, tb_log_name="ppo")
     wall = time.time() - t0
     final = run_dir / "final_model.zip"
     model.save(final)
-    meta.update({"wall_s": wall, "timesteps_done": int(model.num_timesteps),
-                 "steps_per_s": cfg.timesteps / wall, "curriculum": curriculum.state_dict()})  # fmt: skip
+    meta.update(
+        {
+            "wall_s": wall,
+            "timesteps_done": int(model.num_timesteps),
+            "steps_per_s": (model.num_timesteps - start) / wall,
+            "curriculum": curriculum.state_dict(),
+        }
+    )
     (run_dir / "config.json").write_text(json.dumps(meta, indent=2))
     return final
 
