@@ -34,6 +34,10 @@ def eval_(
     acceptance: Annotated[
         bool, typer.Option("--acceptance", help="Run the 100-episode hover acceptance instead.")
     ] = False,
+    no_integral: Annotated[
+        bool,
+        typer.Option("--no-integral", help="Fly the bare ST3M policy, without the target integrator."),
+    ] = False,
     vehicle: VehicleOpt = None,
     json: JsonOpt = False,
 ) -> None:
@@ -50,7 +54,10 @@ def eval_(
         if not have and not json:
             c.print(f"[yellow]no policy at {policy or DEFAULT_POLICY}: evaluating the PID only[/]")
     names = ["st3m", "pid"] if controller == "both" else [controller]
-    ctrls = [make_controller(n, v, policy, gains) for n in names]
+    from st3m.control.target_integral import DEFAULT_INTEGRAL
+
+    integral = None if no_integral else DEFAULT_INTEGRAL
+    ctrls = [make_controller(n, v, policy, gains, integral) for n in names]
     if acceptance:
         from st3m.eval.acceptance import hover_acceptance
 

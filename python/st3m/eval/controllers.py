@@ -10,8 +10,10 @@ A controller is anything with
 
 :class:`st3m.control.pid.DualLoopPID` implements it, and so does
 :class:`ST3MController`, which builds the observation with
-:func:`st3m.envs.observation.build_observation` (the one builder) and keeps
-its own previous action ``S_prev`` via :meth:`ActionMap.to_action`.
+:func:`st3m.envs.observation.build_observation` (the one builder), keeps
+its own previous action ``S_prev`` via :meth:`ActionMap.to_action`, and by
+default adds integral action on the target
+(:mod:`st3m.control.target_integral`).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from typing import Protocol
 
 import numpy as np
 
+from st3m.control.target_integral import DEFAULT_INTEGRAL, TargetIntegral, TargetIntegrator
 from st3m.envs.observation import build_observation
 from st3m.sim.actions import ActionMap
 from st3m.sim.frames import rotmat
@@ -49,6 +52,12 @@ class ST3MController:
     :meth:`from_onnx` for an exported model and :meth:`from_sb3` for a
     stable-baselines3 model during training (its actions are mapped to
     commands by the vehicle's ActionMap).
+
+    ``integral`` (default :class:`TargetIntegral`) shifts the target the
+    policy sees until the vehicle sits on it, removing the steady offset a
+    memoryless policy leaves under an unknown steady disturbance; ``None``
+    flies the bare policy. ``dt`` is the control period the controller is
+    called at (s).
     """
 
     # BalancePath for the policy: the paper's K = 10 m and BalancePath's default lead 0.6 s.
@@ -69,39 +78,50 @@ class ST3MController:
         vehicle: VehicleParams,
         policy: Callable[[np.ndarray], np.ndarray],
         options: SimOptions | None = None,
+        integral: TargetIntegral | None = DEFAULT_INTEGRAL,
+        dt: float = 0.01,
     ) -> None:
         self.amap = ActionMap.from_vehicle(vehicle)
         self.policy = policy
         self.trim_action = self.amap.to_action(hover_trim(vehicle, options).command)
         self.prev_action = np.zeros((0, 5))
+        self.integral = integral
+        self.integrator = TargetIntegrator(integral, dt) if integral is not None else None
 
     @classmethod
-    def from_onnx(cls, vehicle: VehicleParams, path: str | Path, options: SimOptions | None = None):
+    def from_onnx(cls, vehicle: VehicleParams, path: str | Path, options: SimOptions | None = None,
+                  integral: TargetIntegral | None = DEFAULT_INTEGRAL):  # fmt: skip
         from st3m.control.onnx_policy import OnnxPolicy
 
         pol = OnnxPolicy(path)
-        return cls(vehicle, pol.command, options)
+        return cls(vehicle, pol.command, options, integral)
 
     @classmethod
-    def from_sb3(cls, vehicle: VehicleParams, model, options: SimOptions | None = None):
+    def from_sb3(cls, vehicle: VehicleParams, model, options: SimOptions | None = None,
+                 integral: TargetIntegral | None = DEFAULT_INTEGRAL):  # fmt: skip
         amap = ActionMap.from_vehicle(vehicle)
 
         def policy(obs: np.ndarray) -> np.ndarray:
             act, _ = model.predict(obs, deterministic=True)
             return amap.to_command(np.asarray(act, dtype=np.float64))
 
-        return cls(vehicle, policy, options)
+        return cls(vehicle, policy, options, integral)
 
     def reset(self, n: int) -> None:
         # the training episodes start with S_prev = the hover trim action
         self.prev_action = np.tile(self.trim_action, (n, 1))
+        if self.integrator is not None:
+            self.integrator.reset(n)
 
     def command(self, state: FlightState, targets: np.ndarray) -> np.ndarray:
         n = state.pos.shape[0]
         if self.prev_action.shape[0] != n:
             self.reset(n)
+        tgt = np.asarray(targets, dtype=np.float64)
+        if self.integrator is not None:
+            tgt = self.integrator(tgt, state.pos)
         obs = build_observation(
-            rotmat(state.quat), state.vel_body, state.omega, np.asarray(targets) - state.pos, self.prev_action
+            rotmat(state.quat), state.vel_body, state.omega, tgt - state.pos, self.prev_action
         )
         cmd = np.asarray(self.policy(obs), dtype=np.float64).reshape(n, 5)
         cmd = np.clip(cmd, self.amap.command_low, self.amap.command_high)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from st3m.control.target_integral import DEFAULT_INTEGRAL, TargetIntegral
 from st3m.errors import St3mError
 from st3m.eval.controllers import Controller, ST3MController
 from st3m.eval.metrics import flight_metrics, summarize
@@ -20,9 +21,14 @@ DEFAULT_POLICY = EXPORT_DIR / "policy.onnx"
 
 
 def make_controller(
-    name: str, vehicle: VehicleParams, policy: str | Path | None = None, gains: str | Path | None = None
+    name: str,
+    vehicle: VehicleParams,
+    policy: str | Path | None = None,
+    gains: str | Path | None = None,
+    integral: TargetIntegral | None = DEFAULT_INTEGRAL,
 ) -> Controller:
-    """``"pid"`` (gains from the committed file or ``gains``) or ``"st3m"`` (ONNX ``policy``)."""
+    """``"pid"`` (gains from the committed file or ``gains``) or ``"st3m"`` (ONNX ``policy``, with
+    the target integrator ``integral``, None for the bare policy)."""
     if name == "pid":
         from st3m.control.pid import DualLoopPID, load_gains
 
@@ -35,7 +41,7 @@ def make_controller(
                 f"no ST3M policy at {p}: train one (`st3m train`) and export it (`st3m export`), "
                 "pass --policy FILE, or evaluate the baseline alone with --controller pid"
             )
-        return ST3MController.from_onnx(vehicle, p)
+        return ST3MController.from_onnx(vehicle, p, integral=integral)
     raise St3mError(f"unknown controller {name!r}; use st3m, pid or both")
 
 
