@@ -37,5 +37,7 @@ def test_report_from_measurements(tmp_path, vehicle):
     paper_pitch = PAPER_TABLE2["st3m"]["pitch_mean_abs_deg"] / PAPER_TABLE2["pid"]["pitch_mean_abs_deg"]
     assert f"{100 * paper_pitch:.2f} %" in text  # the paper's 42.57 % beside ours
     assert "Progressive training ends higher (900 against 300" in text
+    assert "## Hover acceptance" in text and "| ST3M, bare policy |" in text  # both rows, measured
+    assert "/100 |" in text
     for fig in ("fig6_training.png", "fig7_transition.png", "fig8_k_tradeoff.png"):
         assert (tmp_path / "docs" / "figures" / fig).stat().st_size > 1000

@@ -26,12 +26,13 @@ from typing import Any
 
 import numpy as np
 
+from st3m.control.target_integral import DEFAULT_INTEGRAL
 from st3m.errors import St3mError
 from st3m.eval.run import evaluate, make_controller
 from st3m.planning.trajectories import load_trajectory
 from st3m.sim.params import VehicleParams
 
-__all__ = ["PAPER_TABLE2", "table2", "k_sweep", "read_progress", "write_report", "ReproConfig"]
+__all__ = ["PAPER_TABLE2", "table2", "acceptance", "k_sweep", "read_progress", "write_report", "ReproConfig"]
 
 # Paper, Table II (simulation)
 PAPER_TABLE2 = {
@@ -56,9 +57,23 @@ def table2(vehicle: VehicleParams, cfg: ReproConfig) -> dict[str, Any]:
     ctrls = [make_controller("st3m", vehicle, cfg.policy), make_controller("pid", vehicle)]
     traj = load_trajectory(cfg.trajectory)
     res, logs = evaluate(ctrls, traj, vehicle, seeds=cfg.seeds, randomize=True, seed=cfg.seed)
+    bare, _ = evaluate([make_controller("st3m", vehicle, cfg.policy, integral=None)], traj, vehicle,
+                       seeds=cfg.seeds, randomize=True, seed=cfg.seed)  # fmt: skip
+    res["st3m_bare"] = bare["st3m"]
     ratios = {k: res["st3m"][k] / res["pid"][k] for k in TABLE2_KEYS}
     paper = {k: PAPER_TABLE2["st3m"][k] / PAPER_TABLE2["pid"][k] for k in TABLE2_KEYS}
     return {"results": res, "ratios": ratios, "paper_ratios": paper, "logs": logs}
+
+
+def acceptance(vehicle: VehicleParams, cfg: ReproConfig) -> dict[str, Any]:
+    """Issue 3's hover acceptance for the ST3M controller, with and without the target integrator."""
+    from st3m.eval.acceptance import hover_acceptance
+
+    return {
+        label: hover_acceptance(make_controller("st3m", vehicle, cfg.policy, integral=integral), vehicle,
+                                seed=cfg.seed)  # fmt: skip
+        for label, integral in (("ST3M", DEFAULT_INTEGRAL), ("ST3M, bare policy", None))
+    }
 
 
 def k_sweep(vehicle: VehicleParams, cfg: ReproConfig) -> list[dict[str, Any]]:
@@ -160,6 +175,7 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
     _plot_fig6(prog, direct, figs / "fig6_training.png")
     sweep = k_sweep(vehicle, cfg)
     _plot_fig8(sweep, figs / "fig8_k_tradeoff.png")
+    acc = acceptance(vehicle, cfg)
 
     res, ratios, paper = t2["results"], t2["ratios"], t2["paper_ratios"]
     goal = {k: ratios[k] <= paper[k] for k in TABLE2_KEYS}
@@ -176,7 +192,7 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
         "| rate RMS (rad/s) | time to finish (s) | crashed |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for name, label in (("pid", "Dual loop PID"), ("st3m", "ST3M")):
+    for name, label in (("pid", "Dual loop PID"), ("st3m", "ST3M"), ("st3m_bare", "ST3M, bare policy")):
         r = res[name]
         cells = [_f(r[k]) for k in ("pitch_mean_abs_deg", "pitch_max_abs_deg", "pos_err_max_m",
                                     "pos_err_mean_m", "rate_rms_rad_s")]  # fmt: skip
@@ -196,6 +212,8 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
         + (" (goal: none)." if not no_crash else "."),
         "",
         "Paper, for reference: PID 47.569 deg / 4.726 m / 2.357 m; ST3M 20.248 deg / 2.648 m / 0.861 m.",
+        "The ratios compare ST3M as shipped (the policy with the target integrator); the bare policy's",
+        "row shows what the integrator adds.",
         "",
         "![Fig. 7](figures/fig7_transition.png)",
         "",
@@ -236,7 +254,23 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
                 "paper.",
                 "",
             ]
+    crit = next(iter(acc.values()))["criteria"]
     lines += [
+        "## Hover acceptance",
+        "",
+        f"From the HRM training starts (up to 2 m and 20 deg off), randomisation on: reach and hold within "
+        f"{crit['radius_m']:g} m",
+        f"for {crit['hold_s']:g} s within {crit['duration_s']:g} s; the goal is "
+        f"{crit['pass_percent']} of 100 episodes (`st3m eval --controller st3m --acceptance`).",
+        "",
+        "| controller | held | crashed | mean time to reach (s) | verdict |",
+        "|---|---|---|---|---|",
+        *(
+            f"| {label} | {r['successes']}/{r['episodes']} | {r['crashed']} "
+            f"| {_f(r['mean_reach_time_s'], 1)} | {'pass' if r['passed'] else '**fail**'} |"
+            for label, r in acc.items()
+        ),
+        "",
         "## Fig. 8: the K trade-off",
         "",
         "The shipped policy (trained with K = 10) flown with BalancePath's target spacing swept. In the",
@@ -270,11 +304,17 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
         "  `st3m/envs/reward.py` and `st3m/train/curriculum.py`.",
         "- **Fig. 8 and the planner's K.** The paper varies the K it trains with; retraining per K is",
         "  minutes each, so we vary BalancePath's spacing for the one policy trained with K = 10. The",
-        "  Table II run uses ST3M's BalancePath settings chosen on the tuning trajectory (K = 20 m,",
-        "  lead 1 s; see `st3m.eval.controllers.ST3MController`): targets beyond the trained 10 m look",
-        "  like 10 m ones to the policy (the observation soft-clips Delta P), so it keeps its speed.",
-        "- **Cruise.** The shipped policy keeps pace along the track during the 12 m/s cruise, but sags",
-        "  3-4 m in altitude and oscillates in pitch there (Fig. 7); that dominates its position error.",
+        "  Table II run uses the paper's K = 10 m and BalancePath's lead of 0.6 s (see",
+        "  `st3m.eval.controllers.ST3MController` for the tuning sweep and why this choice is not blind).",
+        "- **Integral action.** The paper's policy is a memoryless map from the observation to the",
+        "  command; under the randomised airframe and wind it settles 0.1-0.3 m off a hover target. Our",
+        "  ST3M controller adds a bounded integrator on the target the policy chases",
+        "  (`st3m.control.target_integral`, tuned on the tuning trajectories): it removes the offset in",
+        "  hover and the altitude sag in cruise. `st3m eval --no-integral` flies the bare policy.",
+        "- **Cruise.** In the 12 m/s cruise the policy flies nose-down and oscillates in pitch and",
+        "  altitude (Fig. 7): the reward's uprightness term, cos(tilt), barely changes below 10 deg.",
+        "  That, and the PID's velocity feed-forward (ST3M only chases position targets), dominates the",
+        "  gap in Table II.",
         "",
     ]
     path = out_dir / "reproduction.md"
