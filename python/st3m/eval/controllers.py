@@ -60,14 +60,16 @@ class ST3MController:
     called at (s).
     """
 
-    # BalancePath for the policy: the paper's K = 10 m and BalancePath's default lead 0.6 s.
-    # A sweep on the tuning trajectory,
-    #   for K in 8 10 15; for lead in 0.3 0.6 1:
-    #     st3m eval --controller st3m --trajectory tune-transition --seeds 5 --randomize --seed 100 \
-    #               --K $K --lead $lead
-    # preferred K = 8 (3.3 m max / 1.4 m mean; 4.2 / 1.6 at K = 10), but that trajectory cruises at
-    # 9 m/s, and the K sweep in docs/reproduction.md shows K = 8 falling behind at 12 m/s. So this
-    # choice is informed by evaluation data; a tuning trajectory that covers 12 m/s would make it blind.
+    # BalancePath for the policy: the paper's K = 10 m and a lead of 0.6 s, chosen on the tuning
+    # trajectories only, with the target integrator on, by `st3m tune-planner` (the geometric mean of
+    # the ST3M / PID ratios of Table II's measures; lower is better). On the shipped policy:
+    #   lead (s)    0.3    0.45   0.6    0.8    1.0
+    #   K = 8 m     2.573  2.419  2.287  2.297  2.370
+    #   K = 10 m    2.414  2.275  2.243  2.330  2.426
+    #   K = 12 m    2.346  2.212  2.183  2.268  2.366
+    #   K = 15 m    2.323  2.198  2.181  2.281  2.391
+    # lead 0.6 s is the best at every K. A larger K helps only the turn, by at most 3 %; we keep the K
+    # the policy was trained with, as the paper does.
     planner_K_m = 10.0
     planner_lead_s = 0.6
 
