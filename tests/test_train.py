@@ -77,3 +77,22 @@ def test_resume_from_missing_checkpoint_is_a_clear_error(tmp_path, capsys):
     assert main(["train", "--timesteps", "64", "--out", str(tmp_path / "r"), "--quiet",
                  "--resume", str(tmp_path / "nope.zip")]) == 2  # fmt: skip
     assert "not found" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("k_max, direct, cruise", [(0, False, False), (2, True, True), (2, False, False)])
+def test_cruise_episodes_join_only_at_k_equals_K(tmp_path, monkeypatch, k_max, direct, cruise):
+    """A hover-only run (K = 0) never gets moving targets; a run at k = K does; k < K does not."""
+    import st3m.envs.vec as vec
+    from st3m.train.run import quick_config, train
+
+    made = []
+
+    class Spy(vec.HoverVecEnv):
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            made.append(self)
+
+    monkeypatch.setattr(vec, "HoverVecEnv", Spy)
+    cfg = quick_config(k_max=k_max, direct=direct, timesteps=512, n_envs=8, seed=1)
+    train(cfg, tmp_path / "run", show_progress=False)
+    assert made and made[0].cruise_enabled is cruise

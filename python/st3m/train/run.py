@@ -94,9 +94,14 @@ def _make_callback(cfg: TrainConfig, run_dir: Path, curriculum: Curriculum, show
                     ["timesteps", "wall_s", "k", "mean_return", "mean_distance", "crash_rate"]
                 )
 
+        @staticmethod
+        def _cruise_on() -> bool:
+            # the moving-target (cruise) episodes join at k = K; a hover-only run (K = 0) has none
+            return curriculum.done and curriculum.k_max > 0
+
         def _on_training_start(self) -> None:
             self.training_env.k = float(curriculum.k)
-            self.training_env.cruise_enabled = curriculum.done
+            self.training_env.cruise_enabled = self._cruise_on()
             if show_progress:
                 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -146,7 +151,7 @@ def _make_callback(cfg: TrainConfig, run_dir: Path, curriculum: Curriculum, show
                     )
                 )
                 self.training_env.k = float(curriculum.k)
-                self.training_env.cruise_enabled = curriculum.done
+                self.training_env.cruise_enabled = self._cruise_on()
             if self.progress is not None:
                 self.progress.update(self.task_id, completed=self.num_timesteps, k=curriculum.k,
                                      ret=f"{mean_ret:,.0f}")  # fmt: skip
