@@ -29,6 +29,12 @@ The values are tuned on the tuning trajectories and a hover acceptance run
 with seed 1000 (the acceptance itself uses seed 0):
 
     python -m st3m.control.target_integral      # prints the sweep
+
+On the shipped policy (acceptance held / tune-transition max and mean error, m):
+no integrator 27/100, 4.21/1.57; k_i 0.2: 100, 3.58/1.57; **0.3: 100, 3.41/1.54**; 0.4: 100,
+3.29/1.48; 0.5: 99, 3.19/1.43 (with pitch growing from 4.4 to 5.1 deg on it). The still-axis gate
+matters: integrating every axis always (still speed 1e9) gives 5.05/2.06 and 6.22 m mean error on
+the turn against 5.53. Error clip 0.5-2 m and still speed 0.2-1 m/s change little.
 """
 
 from __future__ import annotations
