@@ -127,16 +127,25 @@ def test_ctrl_c_mid_flight_disarms(vehicle, tmp_path):
     udp = f"udp://127.0.0.1:{free_udp_port()}"
     truth = tmp_path / "sigint.truth.jsonl"
     log = tmp_path / "sigint.jsonl"
-    with SimDeviceProcess(["--speed", "4", "--side-channel", udp, "--truth-log", str(truth)]) as dev:
+    # at twice real time the 44 s flight lasts 22 s of wall time: ample margin on a loaded machine
+    # between "flying" (8 s of flight) and the end of the flight, which would beat the SIGINT
+    with SimDeviceProcess(["--speed", "2", "--side-channel", udp, "--truth-log", str(truth)]) as dev:
         cmd = [sys.executable, "-m", "st3m.cli.main", "link", "--port", dev.pty, "--controller", "pid",
                "--position-source", udp, "--yes", "--quiet", "--log", str(log)]  # fmt: skip
         gs = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         deadline = time.monotonic() + 60
         flying = False
+        seen = 0  # bytes of the log already read: read only what is new
         while time.monotonic() < deadline and not flying and gs.poll() is None:
             time.sleep(0.2)
             if log.is_file():
-                ticks = [json.loads(x) for x in log.read_text().splitlines() if x.startswith('{"k":"tick"')]
+                with open(log, "rb") as f:
+                    f.seek(seen)
+                    chunk = f.read()
+                done = chunk.rfind(b"\n") + 1  # whole lines only
+                seen += done
+                lines = chunk[:done].decode().splitlines()
+                ticks = [json.loads(x) for x in lines if x.startswith('{"k":"tick"')]
                 flying = bool(ticks) and ticks[-1]["t"] > 8.0 and -ticks[-1]["pos"][2] > 5.0
         assert flying, gs.communicate(timeout=5)[0] if gs.poll() is not None else "not flying within 60 s"
         gs.send_signal(signal.SIGINT)
