@@ -95,3 +95,17 @@ def test_shipped_controller_passes_the_hover_acceptance():
     assert res["successes"] >= 95, res
     bare = hover_acceptance(make_controller("st3m", vehicle, integral=None), vehicle, seed=0)
     assert bare["successes"] < res["successes"]  # the integrator is what closes the gap
+
+
+@pytest.mark.skipif(not DEFAULT_POLICY.is_file(), reason="no shipped policy")
+def test_eval_json_says_whether_the_integrator_flew(capsys):
+    import json
+
+    from st3m.cli.main import main
+
+    for flag, expect in (([], TargetIntegral().gain_per_s), (["--no-integral"], None)):
+        args = ["eval", "--controller", "st3m", "--trajectory", "steps", "--seeds", "1", "--json", *flag]
+        assert main(args) == 0
+        r = json.loads(capsys.readouterr().out)["results"]["st3m"]
+        got = r["target_integral"]
+        assert (got if got is None else got["gain_per_s"]) == expect

@@ -72,7 +72,7 @@ def acceptance(vehicle: VehicleParams, cfg: ReproConfig) -> dict[str, Any]:
     return {
         label: hover_acceptance(
             make_controller("st3m", vehicle, cfg.policy, integral=integral), vehicle, seed=cfg.seed
-        )  # fmt: skip
+        )
         for label, integral in (("ST3M", DEFAULT_INTEGRAL), ("ST3M, bare policy", None))
     }
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -73,6 +74,8 @@ def evaluate(
         res["per_seed"] = per
         res["balancepath"] = {"K_m": cfg.K_m, "lead_s": cfg.lead_s, "eps1_m_s": cfg.eps1_m_s,
                               "eps2_rad_s": cfg.eps2_rad_s}  # fmt: skip
+        if hasattr(c, "integral"):  # the ST3M controller: its target integrator's parameters, or None
+            res["target_integral"] = asdict(c.integral) if c.integral is not None else None
         results[c.name] = res
         logs.append(log)
     return results, logs
