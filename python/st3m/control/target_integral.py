@@ -13,9 +13,8 @@ one around it, on the target:
     the policy chases target + b
 
 In steady state ``p = target``: the offset is gone whatever the policy's
-gain. ``k_i`` sets how fast (the shipped values give a time constant of
-about 3 s, well below the policy's closed-loop bandwidth, so the loop stays
-stable); the error clip bounds the integration rate after a target jump,
+gain. ``k_i`` sets how fast (0.3/s: a time constant of about 3 s, much
+slower than the policy's own position loop, so the two do not fight); the error clip bounds the integration rate after a target jump,
 ``b_max`` bounds windup.
 
 An axis integrates only while the target holds still along it (its speed
