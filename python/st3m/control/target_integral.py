@@ -14,8 +14,9 @@ one around it, on the target:
 
 In steady state ``p = target``: the offset is gone whatever the policy's
 gain. ``k_i`` sets how fast (0.3/s: a time constant of about 3 s, much
-slower than the policy's own position loop, so the two do not fight); the error clip bounds the integration rate after a target jump,
-``b_max`` bounds windup.
+slower than the policy's own position loop, so the two do not fight); the
+error clip bounds the integration rate after a target jump, ``b_max``
+bounds windup.
 
 An axis integrates only while the target holds still along it (its speed
 along the axis below ``still_speed_m_s``). While a target moves, the
