@@ -36,7 +36,11 @@ def eval_(
     ] = False,
     no_integral: Annotated[
         bool,
-        typer.Option("--no-integral", help="Fly the bare ST3M policy, without the target integrator."),
+        typer.Option("--no-integral", help="Fly the ST3M policy without the target integrator."),
+    ] = False,
+    no_heading: Annotated[
+        bool,
+        typer.Option("--no-heading", help="Keep the ST3M policy's frame north (no heading follow)."),
     ] = False,
     vehicle: VehicleOpt = None,
     json: JsonOpt = False,
@@ -54,10 +58,12 @@ def eval_(
         if not have and not json:
             c.print(f"[yellow]no policy at {policy or DEFAULT_POLICY}: evaluating the PID only[/]")
     names = ["st3m", "pid"] if controller == "both" else [controller]
+    from st3m.control.heading import DEFAULT_HEADING
     from st3m.control.target_integral import DEFAULT_INTEGRAL
 
     integral = None if no_integral else DEFAULT_INTEGRAL
-    ctrls = [make_controller(n, v, policy, gains, integral) for n in names]
+    heading = None if no_heading else DEFAULT_HEADING
+    ctrls = [make_controller(n, v, policy, gains, integral, heading) for n in names]
     if acceptance:
         from st3m.eval.acceptance import hover_acceptance
 

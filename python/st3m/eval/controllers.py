@@ -13,7 +13,8 @@ A controller is anything with
 :func:`st3m.envs.observation.build_observation` (the one builder), keeps
 its own previous action ``S_prev`` via :meth:`ActionMap.to_action`, and by
 default adds integral action on the target
-(:mod:`st3m.control.target_integral`).
+(:mod:`st3m.control.target_integral`) and shows the policy the world turned
+to face the way the targets move (:mod:`st3m.control.heading`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from typing import Protocol
 
 import numpy as np
 
+from st3m.control.heading import DEFAULT_HEADING, HeadingFollow, HeadingReference, yaw_frame
 from st3m.control.target_integral import DEFAULT_INTEGRAL, TargetIntegral, TargetIntegrator
 from st3m.envs.observation import build_observation
 from st3m.sim.actions import ActionMap
@@ -56,8 +58,10 @@ class ST3MController:
     ``integral`` (default :class:`TargetIntegral`) shifts the target the
     policy sees until the vehicle sits on it, removing the steady offset a
     memoryless policy leaves under an unknown steady disturbance; ``None``
-    flies the bare policy. ``dt`` is the control period the controller is
-    called at (s).
+    flies the bare policy. ``heading`` (default :class:`HeadingFollow`)
+    turns the frame the policy sees towards the targets' direction of motion;
+    ``None`` keeps it north, as in training. ``dt`` is the control period the
+    controller is called at (s).
     """
 
     # BalancePath for the policy: the paper's K = 10 m and a lead of 0.6 s, chosen on the tuning
@@ -81,6 +85,7 @@ class ST3MController:
         policy: Callable[[np.ndarray], np.ndarray],
         options: SimOptions | None = None,
         integral: TargetIntegral | None = DEFAULT_INTEGRAL,
+        heading: HeadingFollow | None = DEFAULT_HEADING,
         dt: float = 0.01,
     ) -> None:
         self.amap = ActionMap.from_vehicle(vehicle)
@@ -89,42 +94,48 @@ class ST3MController:
         self.prev_action = np.zeros((0, 5))
         self.integral = integral
         self.integrator = TargetIntegrator(integral, dt) if integral is not None else None
+        self.heading = heading
+        self.heading_ref = HeadingReference(heading, dt) if heading is not None else None
 
     @classmethod
     def from_onnx(cls, vehicle: VehicleParams, path: str | Path, options: SimOptions | None = None,
-                  integral: TargetIntegral | None = DEFAULT_INTEGRAL):  # fmt: skip
+                  integral: TargetIntegral | None = DEFAULT_INTEGRAL,
+                  heading: HeadingFollow | None = DEFAULT_HEADING):  # fmt: skip
         from st3m.control.onnx_policy import OnnxPolicy
 
         pol = OnnxPolicy(path)
-        return cls(vehicle, pol.command, options, integral)
+        return cls(vehicle, pol.command, options, integral, heading)
 
     @classmethod
     def from_sb3(cls, vehicle: VehicleParams, model, options: SimOptions | None = None,
-                 integral: TargetIntegral | None = DEFAULT_INTEGRAL):  # fmt: skip
+                 integral: TargetIntegral | None = DEFAULT_INTEGRAL,
+                 heading: HeadingFollow | None = DEFAULT_HEADING):  # fmt: skip
         amap = ActionMap.from_vehicle(vehicle)
 
         def policy(obs: np.ndarray) -> np.ndarray:
             act, _ = model.predict(obs, deterministic=True)
             return amap.to_command(np.asarray(act, dtype=np.float64))
 
-        return cls(vehicle, policy, options, integral)
+        return cls(vehicle, policy, options, integral, heading)
 
     def reset(self, n: int) -> None:
         # the training episodes start with S_prev = the hover trim action
         self.prev_action = np.tile(self.trim_action, (n, 1))
         if self.integrator is not None:
             self.integrator.reset(n)
+        if self.heading_ref is not None:
+            self.heading_ref.reset(n)
 
     def command(self, state: FlightState, targets: np.ndarray) -> np.ndarray:
         n = state.pos.shape[0]
         if self.prev_action.shape[0] != n:
             self.reset(n)
-        tgt = np.asarray(targets, dtype=np.float64)
-        if self.integrator is not None:
-            tgt = self.integrator(tgt, state.pos)
-        obs = build_observation(
-            rotmat(state.quat), state.vel_body, state.omega, tgt - state.pos, self.prev_action
-        )
+        raw = np.broadcast_to(np.asarray(targets, dtype=np.float64), (n, 3))
+        tgt = self.integrator(raw, state.pos) if self.integrator is not None else raw
+        R, dp = rotmat(state.quat), tgt - state.pos
+        if self.heading_ref is not None:
+            R, dp = yaw_frame(self.heading_ref(raw), R, dp)
+        obs = build_observation(R, state.vel_body, state.omega, dp, self.prev_action)
         cmd = np.asarray(self.policy(obs), dtype=np.float64).reshape(n, 5)
         cmd = np.clip(cmd, self.amap.command_low, self.amap.command_high)
         self.prev_action = self.amap.to_action(cmd)

@@ -26,7 +26,6 @@ from typing import Any
 
 import numpy as np
 
-from st3m.control.target_integral import DEFAULT_INTEGRAL
 from st3m.errors import St3mError
 from st3m.eval.run import evaluate, make_controller
 from st3m.planning.trajectories import load_trajectory
@@ -57,8 +56,8 @@ def table2(vehicle: VehicleParams, cfg: ReproConfig) -> dict[str, Any]:
     ctrls = [make_controller("st3m", vehicle, cfg.policy), make_controller("pid", vehicle)]
     traj = load_trajectory(cfg.trajectory)
     res, logs = evaluate(ctrls, traj, vehicle, seeds=cfg.seeds, randomize=True, seed=cfg.seed)
-    bare, _ = evaluate([make_controller("st3m", vehicle, cfg.policy, integral=None)], traj, vehicle,
-                       seeds=cfg.seeds, randomize=True, seed=cfg.seed)  # fmt: skip
+    bare_ctrl = make_controller("st3m", vehicle, cfg.policy, integral=None, heading=None)
+    bare, _ = evaluate([bare_ctrl], traj, vehicle, seeds=cfg.seeds, randomize=True, seed=cfg.seed)
     res["st3m_bare"] = bare["st3m"]
     ratios = {k: res["st3m"][k] / res["pid"][k] for k in TABLE2_KEYS}
     paper = {k: PAPER_TABLE2["st3m"][k] / PAPER_TABLE2["pid"][k] for k in TABLE2_KEYS}
@@ -66,14 +65,14 @@ def table2(vehicle: VehicleParams, cfg: ReproConfig) -> dict[str, Any]:
 
 
 def acceptance(vehicle: VehicleParams, cfg: ReproConfig) -> dict[str, Any]:
-    """Issue 3's hover acceptance for the ST3M controller, with and without the target integrator."""
+    """Issue 3's hover acceptance for the ST3M controller as shipped and for the bare policy."""
     from st3m.eval.acceptance import hover_acceptance
 
     return {
-        label: hover_acceptance(
-            make_controller("st3m", vehicle, cfg.policy, integral=integral), vehicle, seed=cfg.seed
-        )
-        for label, integral in (("ST3M", DEFAULT_INTEGRAL), ("ST3M, bare policy", None))
+        "ST3M": hover_acceptance(make_controller("st3m", vehicle, cfg.policy), vehicle, seed=cfg.seed),
+        "ST3M, bare policy": hover_acceptance(
+            make_controller("st3m", vehicle, cfg.policy, integral=None, heading=None), vehicle, seed=cfg.seed
+        ),
     }
 
 
@@ -213,8 +212,8 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
         + (" (goal: none)." if not no_crash else "."),
         "",
         "Paper, for reference: PID 47.569 deg / 4.726 m / 2.357 m; ST3M 20.248 deg / 2.648 m / 0.861 m.",
-        "The ratios compare ST3M as shipped (the policy with the target integrator); the bare policy's",
-        "row shows what the integrator adds.",
+        "The ratios compare ST3M as shipped (the policy with the target integrator and the heading",
+        "follow); the bare policy's row shows what they add.",
         "",
         "![Fig. 7](figures/fig7_transition.png)",
         "",

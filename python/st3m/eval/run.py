@@ -6,6 +6,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from st3m.control.heading import DEFAULT_HEADING, HeadingFollow
 from st3m.control.target_integral import DEFAULT_INTEGRAL, TargetIntegral
 from st3m.errors import St3mError
 from st3m.eval.controllers import Controller, ST3MController
@@ -27,9 +28,10 @@ def make_controller(
     policy: str | Path | None = None,
     gains: str | Path | None = None,
     integral: TargetIntegral | None = DEFAULT_INTEGRAL,
+    heading: HeadingFollow | None = DEFAULT_HEADING,
 ) -> Controller:
     """``"pid"`` (gains from the committed file or ``gains``) or ``"st3m"`` (ONNX ``policy``, with
-    the target integrator ``integral``, None for the bare policy)."""
+    the target integrator ``integral`` and the heading follow ``heading``; None turns either off)."""
     if name == "pid":
         from st3m.control.pid import DualLoopPID, load_gains
 
@@ -42,7 +44,7 @@ def make_controller(
                 f"no ST3M policy at {p}: train one (`st3m train`) and export it (`st3m export`), "
                 "pass --policy FILE, or evaluate the baseline alone with --controller pid"
             )
-        return ST3MController.from_onnx(vehicle, p, integral=integral)
+        return ST3MController.from_onnx(vehicle, p, integral=integral, heading=heading)
     raise St3mError(f"unknown controller {name!r}; use st3m, pid or both")
 
 
@@ -74,8 +76,9 @@ def evaluate(
         res["per_seed"] = per
         res["balancepath"] = {"K_m": cfg.K_m, "lead_s": cfg.lead_s, "eps1_m_s": cfg.eps1_m_s,
                               "eps2_rad_s": cfg.eps2_rad_s}  # fmt: skip
-        if hasattr(c, "integral"):  # the ST3M controller: its target integrator's parameters, or None
+        if isinstance(c, ST3MController):  # what wraps the policy: parameters, or None when off
             res["target_integral"] = asdict(c.integral) if c.integral is not None else None
+            res["heading_follow"] = asdict(c.heading) if c.heading is not None else None
         results[c.name] = res
         logs.append(log)
     return results, logs

@@ -1,0 +1,103 @@
+"""Heading follow: let the north-trained hover policy face the way the targets move.
+
+HRM trains the policy to hold its nose north (the reward's heading term) and
+its cruise episodes move north, so a bare policy flies any other direction
+sideways or backwards: on a turn the vehicle rolls instead of using its
+tilting rotors, and lags far behind. The dynamics are invariant under a
+rotation about the vertical (gravity is along z), so the ST3M controller
+shows the policy the world in a frame turned by a heading reference psi:
+
+    R' = Rz(psi)^T R,    Delta P' = Rz(psi)^T Delta P    (body-frame V, omega unchanged)
+
+In that frame "north" is psi, and the policy turns its nose there. psi
+follows the direction of the targets' horizontal motion while they move
+faster than ``speed_on_m_s``, turning at most ``yaw_rate_rad_s`` the short
+way round, and holds when they are slower (hover, step moves between hover
+points, vertical climbs). It starts at 0, the heading HRM trains.
+
+Chosen on the tuning trajectories (5 randomised seeds from seed 100; mean
+|pitch| deg, max / mean error m):
+
+    speed_on yaw_rate   tune-turn             tune-steps           tune-transition
+    off                 4.50  13.15 / 5.53    2.01  3.74 / 1.55    4.59  3.41 / 1.54
+    2 m/s    0.5 rad/s  8.05   5.12 / 2.47    2.68  3.85 / 1.58    (unchanged: north)
+    2 m/s    1 rad/s    8.04   5.10 / 2.46    3.40  3.93 / 1.61
+    3 m/s    1 rad/s    8.04   5.10 / 2.46    2.01  3.74 / 1.55
+    2 m/s    2 rad/s    8.04   5.09 / 2.45    4.63  3.99 / 1.63
+
+Below 3 m/s BalancePath's targets between step moves would swing the nose
+for nothing; at 3 m/s the turn gains all of it and the steps lose nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from st3m.errors import St3mError
+
+__all__ = ["HeadingFollow", "HeadingReference", "DEFAULT_HEADING", "yaw_frame"]
+
+
+@dataclass(frozen=True)
+class HeadingFollow:
+    """Parameters of the heading reference (see the module docstring)."""
+
+    speed_on_m_s: float = 3.0  # m/s, horizontal target speed above which psi follows the motion
+    yaw_rate_rad_s: float = 1.0  # rad/s, the fastest psi turns
+
+    def __post_init__(self) -> None:
+        for name in ("speed_on_m_s", "yaw_rate_rad_s"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise St3mError(f"HeadingFollow.{name} must be a finite number >= 0, got {v!r}")
+
+
+DEFAULT_HEADING = HeadingFollow()
+
+
+class HeadingReference:
+    """psi (rad, from north, NED) for N vehicles, updated once per control tick from their targets."""
+
+    def __init__(self, config: HeadingFollow, dt: float) -> None:
+        if not dt > 0:
+            raise St3mError(f"the control period must be > 0 s, got {dt!r}")
+        self.cfg = config
+        self.dt = float(dt)
+        self.psi = np.zeros(0)
+        self.prev_target: np.ndarray | None = None
+
+    def reset(self, n: int) -> None:
+        self.psi = np.zeros(n)
+        self.prev_target = None
+
+    def __call__(self, targets: np.ndarray) -> np.ndarray:
+        """(N, 3) hover targets (m, NED) -> (N,) psi."""
+        t = np.asarray(targets, dtype=np.float64)
+        n = t.shape[0]
+        if self.psi.shape[0] != n:
+            self.reset(n)
+        if self.prev_target is not None:
+            v = (t[:, 0:2] - self.prev_target[:, 0:2]) / self.dt
+            speed = np.hypot(v[:, 0], v[:, 1])
+            want = np.arctan2(v[:, 1], v[:, 0])
+            turn = np.angle(np.exp(1j * (want - self.psi)))  # the short way round, in (-pi, pi]
+            lim = self.cfg.yaw_rate_rad_s * self.dt
+            follow = np.isfinite(speed) & (speed > self.cfg.speed_on_m_s)
+            turned = np.angle(np.exp(1j * (self.psi + np.clip(turn, -lim, lim))))
+            self.psi = np.where(follow, turned, self.psi)
+        self.prev_target = t.copy()
+        return self.psi
+
+
+def yaw_frame(psi: np.ndarray, R: np.ndarray, delta_p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N,), (N, 3, 3) body -> NED, (N, 3) NED -> the same seen from the frame turned by psi about z."""
+    c, s = np.cos(psi), np.sin(psi)
+    rt = np.zeros((psi.shape[0], 3, 3))  # Rz(psi)^T
+    rt[:, 0, 0] = c
+    rt[:, 0, 1] = s
+    rt[:, 1, 0] = -s
+    rt[:, 1, 1] = c
+    rt[:, 2, 2] = 1.0
+    return np.einsum("nij,njk->nik", rt, R), np.einsum("nij,nj->ni", rt, delta_p)
