@@ -26,7 +26,10 @@ def tune_planner(
     policy: Annotated[
         Path | None, typer.Option("--policy", help="ONNX policy (default export/policy.onnx).")
     ] = None,
-    K: Annotated[str, typer.Option("--K", help="K values to try, m, comma-separated.")] = "8,10,12,15",
+    K: Annotated[
+        str,
+        typer.Option("--K", help="K values to try, m, comma-separated (default: the policy's training K)."),
+    ] = "10",
     lead: Annotated[
         str, typer.Option("--lead", help="Lead values to try, s, comma-separated.")
     ] = "0.3,0.45,0.6,0.8,1",

@@ -64,18 +64,20 @@ class ST3MController:
     controller is called at (s).
     """
 
-    # BalancePath for the policy: the paper's K = 10 m and a lead of 0.6 s, chosen on the tuning
-    # trajectories only, with the target integrator on, by `st3m tune-planner` (the geometric mean of
-    # the ST3M / PID ratios of Table II's measures; lower is better). On the shipped policy:
+    # BalancePath for the policy. K is the K the policy was trained with (the paper's 10 m; the
+    # planner's spacing is the policy's training range). The lead is chosen blind, on the tuning
+    # trajectories only, with the integrator and the heading follow on, by `st3m tune-planner` (the
+    # geometric mean of the ST3M / PID ratios of Table II's measures; lower is better):
     #   lead (s)    0.3    0.45   0.6    0.8    1.0
-    #   K = 8 m     2.573  2.419  2.287  2.297  2.370
-    #   K = 10 m    2.414  2.275  2.243  2.330  2.426
-    #   K = 12 m    2.346  2.212  2.183  2.268  2.366
-    #   K = 15 m    2.323  2.198  2.181  2.281  2.391
-    # lead 0.6 s is the best at every K. A larger K helps only the turn, by at most 3 %; we keep the K
-    # the policy was trained with, as the paper does.
+    #   K = 8 m     2.057  1.940  1.875  1.966  2.124
+    #   K = 10 m    2.014  1.942  1.968  2.139  2.331
+    #   K = 12 m    2.013  1.942  1.973  2.145  2.337
+    #   K = 15 m    2.013  1.942  1.973  2.145  2.337
+    # At K = 10 m the best lead is 0.45 s. The rule came first: as in the paper, the planner's K is the
+    # policy's training K, and only the lead is tuned. The grid's overall best (K = 8 m, lead 0.6 s,
+    # 1.875) is therefore not taken.
     planner_K_m = 10.0
-    planner_lead_s = 0.6
+    planner_lead_s = 0.45
 
     name = "st3m"
 

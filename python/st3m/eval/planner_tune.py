@@ -8,6 +8,10 @@ trajectories and Table II's three measures (mean |pitch|, max and mean
 position error), of the ratio ST3M / PID: the quantity Table II judges, and
 scale-free, so no trajectory or measure dominates by its units. A crash on
 any tuning trajectory disqualifies the pair.
+
+By default only K = 10 m, the policy's training K, is flown: as in the
+paper, the planner's spacing is the policy's training range, and only the
+lead is tuned. ``--K 8,10,12,15`` shows what other spacings would give.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ TABLE2_KEYS = ("pitch_mean_abs_deg", "pos_err_max_m", "pos_err_mean_m")
 def tune_planner(
     vehicle: VehicleParams,
     policy: str | Path | None = None,
-    K_values: Sequence[float] = (8.0, 10.0, 12.0, 15.0),
+    K_values: Sequence[float] = (10.0,),
     lead_values: Sequence[float] = (0.3, 0.45, 0.6, 0.8, 1.0),
     seeds: int = 5,
     seed: int = 100,

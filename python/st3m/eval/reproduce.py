@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from st3m.errors import St3mError
+from st3m.eval.controllers import ST3MController
 from st3m.eval.run import evaluate, make_controller
 from st3m.planning.trajectories import load_trajectory
 from st3m.sim.params import VehicleParams
@@ -304,8 +305,10 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
         "  `st3m/envs/reward.py` and `st3m/train/curriculum.py`.",
         "- **Fig. 8 and the planner's K.** The paper varies the K it trains with; retraining per K is",
         "  minutes each, so we vary BalancePath's spacing for the one policy trained with K = 10. The",
-        "  Table II run uses the paper's K = 10 m and a lead of 0.6 s, chosen blind by `st3m tune-planner`",
-        "  on the tuning trajectories (the grid is in `st3m.eval.controllers.ST3MController`).",
+        f"  Table II run uses the training K = {ST3MController.planner_K_m:g} m and a lead of "
+        f"{ST3MController.planner_lead_s:g} s, chosen blind",
+        "  by `st3m tune-planner` on the tuning trajectories (the grid is in",
+        "  `st3m.eval.controllers.ST3MController`).",
         "- **Integral action.** The paper's policy is a memoryless map from the observation to the",
         "  command; under the randomised airframe and wind it settles 0.1-0.3 m off a hover target. Our",
         "  ST3M controller adds a bounded integrator on the target the policy chases",
