@@ -127,12 +127,15 @@ def test_ctrl_c_mid_flight_disarms(vehicle, tmp_path):
     udp = f"udp://127.0.0.1:{free_udp_port()}"
     truth = tmp_path / "sigint.truth.jsonl"
     log = tmp_path / "sigint.jsonl"
-    # at twice real time the 44 s flight lasts 22 s of wall time: ample margin on a loaded machine
-    # between "flying" (8 s of flight) and the end of the flight, which would beat the SIGINT
+    # at twice real time the 44 s flight lasts 22 s of wall time: margin on a loaded machine between
+    # "flying" (8 s of flight) and the end of the flight
     with SimDeviceProcess(["--speed", "2", "--side-channel", udp, "--truth-log", str(truth)]) as dev:
         cmd = [sys.executable, "-m", "st3m.cli.main", "link", "--port", dev.pty, "--controller", "pid",
                "--position-source", udp, "--yes", "--quiet", "--log", str(log)]  # fmt: skip
-        gs = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        # a terminal's Ctrl-C: SIGINT at its default disposition in the child, even when this test
+        # runs in a background job (whose children inherit SIGINT ignored, so Python installs no handler)
+        gs = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                              preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
         deadline = time.monotonic() + 60
         flying = False
         seen = 0  # bytes of the log already read: read only what is new
