@@ -15,8 +15,9 @@ faster than ``speed_on_m_s``, turning at most ``yaw_rate_rad_s`` the short
 way round, and holds when they are slower (hover, step moves between hover
 points, vertical climbs). It starts at 0, the heading HRM trains.
 
-Chosen on the tuning trajectories (5 randomised seeds from seed 100; mean
-|pitch| deg, max / mean error m):
+Chosen on the tuning trajectories (5 randomised seeds from seed 100, with
+the integrator on and BalancePath's lead at 0.6 s; mean |pitch| deg, max /
+mean error m):
 
     speed_on yaw_rate   tune-turn             tune-steps           tune-transition
     off                 4.50  13.15 / 5.53    2.01  3.74 / 1.55    4.59  3.41 / 1.54
