@@ -73,6 +73,11 @@ def test_transition_through_link_matches_eval(name, vehicle, transition, tmp_pat
     # every telemetry frame answered by one command, none rejected, nothing lost on a clean link
     assert dev["firmware"]["crc_errors"] == 0 and dev["firmware"]["rejected_commands"] == 0
     assert res.counters["rx_crc_errors"] == 0 and res.counters["bad_commands"] == 0
+    meta = next(r for r in read_log(res.log) if r["k"] == "meta")  # the flight records what flew
+    if name == "st3m":
+        assert meta["target_integral"]["gain_per_s"] > 0 and meta["heading_follow"]["speed_on_m_s"] > 0
+    else:
+        assert "target_integral" not in meta
 
 
 def test_link_cut_failsafe_then_reconnect(vehicle, transition, tmp_path):

@@ -34,14 +34,14 @@ import math
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from st3m.errors import St3mError
-from st3m.eval.controllers import Controller
+from st3m.eval.controllers import Controller, ST3MController
 from st3m.eval.crash import crash_codes
 from st3m.eval.metrics import flight_metrics
 from st3m.link.estimator import ATTITUDE_SOURCES, AidedAttitude, estimate, u32_diff_us
@@ -200,6 +200,10 @@ class GroundStation:
             "lead_s": self.planner.L.config.lead_s,
             "attitude": self.cfg.attitude,
         }
+        if isinstance(self.controller, ST3MController):  # what wraps the policy, for the flight's record
+            c = self.controller
+            meta["target_integral"] = asdict(c.integral) if c.integral is not None else None
+            meta["heading_follow"] = asdict(c.heading) if c.heading is not None else None
         pol = getattr(self.controller, "policy", None)
         owner = getattr(pol, "__self__", None)
         if owner is not None and hasattr(owner, "run_id"):
