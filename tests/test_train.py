@@ -96,3 +96,30 @@ def test_cruise_episodes_join_only_at_k_equals_K(tmp_path, monkeypatch, k_max, d
     cfg = quick_config(k_max=k_max, direct=direct, timesteps=512, n_envs=8, seed=1)
     train(cfg, tmp_path / "run", show_progress=False)
     assert made and made[0].cruise_enabled is cruise
+
+
+def test_a_check_that_passes_stops_training_early(tmp_path):
+    from st3m.train.run import quick_config, train
+
+    seen = []
+
+    def check(model, steps):
+        seen.append(steps)
+        return len(seen) == 2  # "passes" at the second check
+
+    cfg = quick_config(timesteps=64 * 8 * 10, n_envs=8, n_steps=64, seed=2)
+    train(cfg, tmp_path / "run", show_progress=False, check=check, check_every=1024)
+    meta = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert seen == [1024, 2048]  # after the first rollout past each multiple of check_every
+    # stopped at the next environment step after the passing check, far short of the 5,120 budget
+    assert 2048 <= meta["timesteps_done"] <= 2048 + cfg.n_envs
+
+
+def test_bench_train_reports_its_checks():
+    from st3m.train.bench import bench_train
+
+    r = bench_train(timesteps=2048, n_envs=8, check_every=1024)
+    assert [c["timesteps"] for c in r["checks"]] == [1024, 2048]
+    assert all(0 <= c["successes"] <= 100 and c["train_wall_s"] > 0 for c in r["checks"])
+    assert r["steps_per_s"] > 0 and r["timesteps"] == 2048
+    assert (r["passed_at_timesteps"] is None) == (not any(c["passed"] for c in r["checks"]))

@@ -28,23 +28,33 @@ def sim(json: JsonOpt = False, n: int = typer.Option(4096, help="Batch size.")) 
 @bench_app.command("train")
 def train(
     json: JsonOpt = False,
-    timesteps: int = typer.Option(2_000_000, help="Hover (k = 0) training steps."),
+    timesteps: int = typer.Option(3_000_000, help="Most hover (k = 0) training steps."),
+    check_every: int = typer.Option(250_000, help="Run the hover acceptance every this many steps."),
     seed: int = typer.Option(0),
 ) -> None:
-    """Wall time and steps/s of a hover training run, then its hover acceptance."""
+    """Hover training until the policy first passes the hover acceptance: wall time, steps, steps/s."""
+    from st3m.errors import St3mError
     from st3m.train.bench import bench_train
 
-    r = bench_train(timesteps=timesteps, seed=seed)
+    if timesteps < 1 or check_every < 1:
+        raise St3mError("--timesteps and --check-every must be >= 1")
+    r = bench_train(timesteps=timesteps, seed=seed, check_every=check_every)
     if json:
         print_json(r)
         return
     c = console()
+    for ch in r["checks"]:
+        c.print(f"  {ch['timesteps']:>10,} steps  {ch['train_wall_s']:6.1f} s  acceptance "
+                f"{ch['successes']:3d}/100  crashed {ch['crashed']}")  # fmt: skip
     c.print(
         f"hover training: {r['timesteps']:,} steps in {r['wall_s']:.1f} s = {r['steps_per_s']:,.0f} steps/s "
-        f"({r['n_envs']} vehicles, PPO, 1 torch thread)"
+        f"({r['n_envs']} vehicles, PPO, 1 torch thread; acceptance runs not counted)"
     )
-    verdict = "PASS" if r["acceptance_passed"] else "FAIL"
-    c.print(f"hover acceptance: {r['acceptance_successes']}/{r['acceptance_episodes']} -> {verdict}")
+    if r["passed_at_wall_s"] is None:
+        c.print("hover acceptance: not passed within the budget")
+    else:
+        c.print(f"hover acceptance first passed at {r['passed_at_timesteps']:,} steps, "
+                f"{r['passed_at_wall_s']:.1f} s of training")  # fmt: skip
 
 
 def register(app: typer.Typer) -> None:

@@ -1,9 +1,12 @@
 """Training speed figures (``st3m bench train``; printed, never asserted in tests).
 
-Trains hover only (k = K = 0) for ``timesteps`` steps in a temporary run
-folder, then runs the hover acceptance (100 randomised episodes from up to
-2 m / 20 deg away, hold within 0.2 m for 10 s) on the result, and reports
-the wall time, the steps per second and the acceptance.
+Trains hover only (k = K = 0) for up to ``timesteps`` steps in a temporary
+run folder. Every ``check_every`` steps it pauses and runs the hover
+acceptance (100 randomised episodes from up to 2 m / 20 deg away, hold
+within 0.2 m for 10 s; the ST3M controller as shipped, with its target
+integrator) on the policy so far, and stops at the first pass. It reports
+the training wall time and steps at that pass (the acceptance runs are not
+counted), every check, and the steps per second.
 """
 
 from __future__ import annotations
@@ -16,29 +19,40 @@ from pathlib import Path
 __all__ = ["bench_train"]
 
 
-def bench_train(timesteps: int = 2_000_000, seed: int = 0, n_envs: int = 128) -> dict:
-    from stable_baselines3 import PPO
-
+def bench_train(timesteps: int = 3_000_000, seed: int = 0, n_envs: int = 128,
+                check_every: int = 250_000) -> dict:  # fmt: skip
     from st3m.eval.acceptance import hover_acceptance
     from st3m.eval.controllers import ST3MController
     from st3m.sim.params import load_vehicle
     from st3m.train.run import quick_config, train
 
+    vehicle = load_vehicle()
     cfg = quick_config(k_max=0, timesteps=timesteps, seed=seed, n_envs=n_envs)
-    with tempfile.TemporaryDirectory() as d:
-        t0 = time.perf_counter()
-        final = train(cfg, Path(d) / "run", show_progress=False)
-        wall = time.perf_counter() - t0
-        meta = json.loads((Path(d) / "run" / "config.json").read_text())
-        model = PPO.load(final, device="cpu")
-        vehicle = load_vehicle()
+    checks: list[dict] = []
+    paused = 0.0  # s spent in the acceptance checks
+    t0 = time.perf_counter()
+
+    def check(model, steps: int) -> bool:
+        nonlocal paused
+        t = time.perf_counter()
+        trained_s = t - t0 - paused  # since the call (setup included), without earlier checks
         acc = hover_acceptance(ST3MController.from_sb3(vehicle, model), vehicle, seed=seed + 1)
+        paused += time.perf_counter() - t
+        checks.append({"timesteps": int(steps), "train_wall_s": trained_s, "successes": acc["successes"],
+                       "crashed": acc["crashed"], "passed": bool(acc["passed"])})  # fmt: skip
+        return bool(acc["passed"])
+
+    with tempfile.TemporaryDirectory() as d:
+        train(cfg, Path(d) / "run", show_progress=False, check=check, check_every=check_every)
+        meta = json.loads((Path(d) / "run" / "config.json").read_text())
+    wall = meta["wall_s"] - paused  # PPO's learn() alone
+    first = next((c for c in checks if c["passed"]), None)
     return {
         "timesteps": int(meta["timesteps_done"]),
         "wall_s": wall,
         "steps_per_s": meta["timesteps_done"] / wall,
         "n_envs": n_envs,
-        "acceptance_successes": acc["successes"],
-        "acceptance_episodes": acc["episodes"],
-        "acceptance_passed": acc["passed"],
+        "checks": checks,
+        "passed_at_timesteps": None if first is None else first["timesteps"],
+        "passed_at_wall_s": None if first is None else first["train_wall_s"],
     }

@@ -22,8 +22,10 @@ import json
 import shutil
 import time
 import uuid
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -73,7 +75,8 @@ def _linear_schedule(start: float, end: float):
     return rate
 
 
-def _make_callback(cfg: TrainConfig, run_dir: Path, curriculum: Curriculum, show_progress: bool):
+def _make_callback(cfg: TrainConfig, run_dir: Path, curriculum: Curriculum, show_progress: bool,
+                   check: Callable[[Any, int], bool] | None = None, check_every: int = 0):  # fmt: skip
     from stable_baselines3.common.callbacks import BaseCallback
 
     class CurriculumCallback(BaseCallback):
@@ -86,6 +89,8 @@ def _make_callback(cfg: TrainConfig, run_dir: Path, curriculum: Curriculum, show
             self.crash: list[bool] = []
             self.rets: list[float] = []
             self.progress = None
+            self.next_check = check_every
+            self.stop = False
             self.task_id = None
             self.csv = open(run_dir / "progress.csv", "a", newline="")  # noqa: SIM115
             self.writer = csv.writer(self.csv)
@@ -127,7 +132,7 @@ def _make_callback(cfg: TrainConfig, run_dir: Path, curriculum: Curriculum, show
                     self.rets.append(ep["r"])
                     self.dist.append(info["mean_distance"])
                     self.crash.append(info["crashed"])
-            return True
+            return not self.stop
 
         def _on_rollout_end(self) -> None:
             mean_ret = float(np.mean(self.rets[-cfg.window :])) if self.rets else float("nan")
@@ -155,6 +160,9 @@ def _make_callback(cfg: TrainConfig, run_dir: Path, curriculum: Curriculum, show
             if self.progress is not None:
                 self.progress.update(self.task_id, completed=self.num_timesteps, k=curriculum.k,
                                      ret=f"{mean_ret:,.0f}")  # fmt: skip
+            if check is not None and check_every > 0 and self.num_timesteps >= self.next_check:
+                self.next_check += check_every
+                self.stop = bool(check(self.model, self.num_timesteps))
 
         def _on_training_end(self) -> None:
             if self.progress is not None:
@@ -169,8 +177,15 @@ def train(
     out: str | Path,
     resume: str | Path | None = None,
     show_progress: bool = True,
+    check: Callable[[Any, int], bool] | None = None,
+    check_every: int = 0,
 ) -> Path:
-    """Train a policy into run folder ``out``; returns the path of ``final_model.zip``."""
+    """Train a policy into run folder ``out``; returns the path of ``final_model.zip``.
+
+    ``check(model, timesteps)``, when given, is called after the first rollout past every
+    ``check_every`` steps; training stops early when it returns True (``st3m bench train`` uses it to
+    find when a hover policy first passes the acceptance). It must not touch the training env.
+    """
     try:
         import torch
         from stable_baselines3 import PPO
@@ -221,7 +236,7 @@ def train(
         reset = True
     (run_dir / "config.json").write_text(json.dumps(meta, indent=2))
     shutil.copyfile(cfg.vehicle, run_dir / "vehicle.toml")
-    cb = _make_callback(cfg, run_dir, curriculum, show_progress)
+    cb = _make_callback(cfg, run_dir, curriculum, show_progress, check, check_every)
     start = int(model.num_timesteps)  # > 0 when resuming
     t0 = time.time()
     model.learn(cfg.timesteps, callback=cb, reset_num_timesteps=reset, tb_log_name="ppo")
