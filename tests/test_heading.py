@@ -20,11 +20,10 @@ DT = 0.01
 
 
 def _run(ref: HeadingReference, velocity, seconds):
-    """Move the target at ``velocity`` for ``seconds``, carrying on from where it last was."""
-    p = ref.prev_target.copy() if ref.prev_target is not None else np.array([[0.0, 0.0, -10.0]])
+    """Targets moving at ``velocity`` (m/s, NED) for ``seconds``: psi at the end."""
+    v = np.array([velocity], dtype=float)
     for _ in range(int(round(seconds / DT))):
-        p = p + np.asarray(velocity, dtype=float) * DT
-        ref(p)
+        ref(v)
     return ref.psi[0]
 
 

@@ -13,6 +13,7 @@ from st3m.eval.run import DEFAULT_POLICY, make_controller
 from st3m.sim.params import load_vehicle
 
 DT = 0.01
+STILL = np.zeros((1, 3))  # a target that holds still
 
 
 def _regulate(integ: TargetIntegrator | None, target, disturbance, gain=2.0, seconds=40.0, p0=None):
@@ -21,7 +22,7 @@ def _regulate(integ: TargetIntegrator | None, target, disturbance, gain=2.0, sec
     target = np.atleast_2d(np.asarray(target, dtype=float))
     p = np.zeros_like(target) if p0 is None else np.array(p0, dtype=float)
     for _ in range(int(seconds / DT)):
-        chased = target if integ is None else integ(target, p)
+        chased = target if integ is None else integ(target, p, STILL)
         p = p + DT * (gain * (chased - p) + disturbance)
     return p
 
@@ -41,10 +42,10 @@ def test_bias_is_bounded_and_the_integration_rate_clipped():
     cfg = TargetIntegral(gain_per_s=0.5, error_clip_m=1.0, bias_max_m=0.7)
     integ = TargetIntegrator(cfg, DT)
     integ.reset(1)
-    out = integ(np.array([[100.0, 0.0, 0.0]]), np.zeros((1, 3)))  # a 100 m error integrates as 1 m
+    out = integ(np.array([[100.0, 0.0, 0.0]]), np.zeros((1, 3)), STILL)  # a 100 m error integrates as 1 m
     assert out[0, 0] == pytest.approx(100.0 + 0.5 * DT * 1.0)
     for _ in range(1000):
-        out = integ(np.array([[100.0, 0.0, 0.0]]), np.zeros((1, 3)))
+        out = integ(np.array([[100.0, 0.0, 0.0]]), np.zeros((1, 3)), STILL)
     assert integ.bias[0, 0] == pytest.approx(0.7)  # windup stops at bias_max_m
     assert out[0, 0] == pytest.approx(100.7)
 
@@ -55,7 +56,8 @@ def test_an_axis_holds_its_bias_while_the_target_moves_along_it():
     p = np.zeros((1, 3))
     for k in range(200):  # target 5 m ahead in x, moving 12 m/s north; 1 m off in z, still
         tgt = np.array([[5.0 + 12.0 * k * DT, 0.0, -1.0]])
-        integ(tgt, p)
+        vel = STILL if k == 0 else np.array([[12.0, 0.0, 0.0]])  # the controller knows no speed at first
+        integ(tgt, p, vel)
     assert integ.bias[0, 0] == pytest.approx(0.3 * DT * 1.0)  # only the first (unknown speed) call
     assert integ.bias[0, 2] == pytest.approx(-0.3 * DT * 1.0 * 200)  # z integrated all along
 
@@ -64,16 +66,16 @@ def test_a_bad_estimate_does_not_poison_the_bias():
     integ = TargetIntegrator(TargetIntegral(), DT)
     integ.reset(2)
     pos = np.array([[np.nan, 0.0, 0.0], [0.0, 0.0, 0.0]])
-    integ(np.zeros((2, 3)) + 1.0, pos)
+    integ(np.zeros((2, 3)) + 1.0, pos, np.zeros((2, 3)))
     assert np.isfinite(integ.bias).all()
     assert integ.bias[0, 0] == 0.0 and integ.bias[1, 0] > 0.0
 
 
 def test_reset_and_batch_size_change_clear_the_state():
     integ = TargetIntegrator(TargetIntegral(), DT)
-    integ(np.ones((3, 3)), np.zeros((3, 3)))
+    integ(np.ones((3, 3)), np.zeros((3, 3)), np.zeros((3, 3)))
     assert integ.bias.shape == (3, 3) and (integ.bias > 0).all()
-    integ(np.ones((2, 3)), np.ones((2, 3)))
+    integ(np.ones((2, 3)), np.ones((2, 3)), np.zeros((2, 3)))
     assert integ.bias.shape == (2, 3) and (integ.bias == 0).all()
 
 

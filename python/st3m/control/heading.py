@@ -59,7 +59,8 @@ DEFAULT_HEADING = HeadingFollow()
 
 
 class HeadingReference:
-    """psi (rad, from north, NED) for N vehicles, updated once per control tick from their targets."""
+    """psi (rad, from north, NED) for N vehicles, updated once per control tick from their targets'
+    velocities."""
 
     def __init__(self, config: HeadingFollow, dt: float) -> None:
         if not dt > 0:
@@ -67,28 +68,22 @@ class HeadingReference:
         self.cfg = config
         self.dt = float(dt)
         self.psi = np.zeros(0)
-        self.prev_target: np.ndarray | None = None
 
     def reset(self, n: int) -> None:
         self.psi = np.zeros(n)
-        self.prev_target = None
 
-    def __call__(self, targets: np.ndarray) -> np.ndarray:
-        """(N, 3) hover targets (m, NED) -> (N,) psi."""
-        t = np.asarray(targets, dtype=np.float64)
-        n = t.shape[0]
-        if self.psi.shape[0] != n:
-            self.reset(n)
-        if self.prev_target is not None:
-            v = (t[:, 0:2] - self.prev_target[:, 0:2]) / self.dt
-            speed = np.hypot(v[:, 0], v[:, 1])
-            want = np.arctan2(v[:, 1], v[:, 0])
-            turn = np.angle(np.exp(1j * (want - self.psi)))  # the short way round, in (-pi, pi]
-            lim = self.cfg.yaw_rate_rad_s * self.dt
-            follow = np.isfinite(speed) & (speed > self.cfg.speed_on_m_s)
-            turned = np.angle(np.exp(1j * (self.psi + np.clip(turn, -lim, lim))))
-            self.psi = np.where(follow, turned, self.psi)
-        self.prev_target = t.copy()
+    def __call__(self, target_vel: np.ndarray) -> np.ndarray:
+        """(N, 3) the hover targets' velocities (m/s, NED) -> (N,) psi."""
+        v = np.asarray(target_vel, dtype=np.float64)
+        if self.psi.shape[0] != v.shape[0]:
+            self.reset(v.shape[0])
+        speed = np.hypot(v[:, 0], v[:, 1])
+        want = np.arctan2(v[:, 1], v[:, 0])
+        turn = np.angle(np.exp(1j * (want - self.psi)))  # the short way round, in (-pi, pi]
+        lim = self.cfg.yaw_rate_rad_s * self.dt
+        follow = np.isfinite(speed) & (speed > self.cfg.speed_on_m_s)
+        turned = np.angle(np.exp(1j * (self.psi + np.clip(turn, -lim, lim))))
+        self.psi = np.where(follow, turned, self.psi)
         return self.psi
 
 

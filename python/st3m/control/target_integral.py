@@ -76,26 +76,20 @@ class TargetIntegrator:
         self.cfg = config
         self.dt = float(dt)
         self.bias = np.zeros((0, 3))
-        self.prev_target: np.ndarray | None = None
 
     def reset(self, n: int) -> None:
         self.bias = np.zeros((n, 3))
-        self.prev_target = None
 
-    def __call__(self, targets: np.ndarray, pos: np.ndarray) -> np.ndarray:
-        """(N, 3) targets and (N, 3) positions (m, NED) -> (N, 3) the targets to give the policy."""
-        t = np.asarray(targets, dtype=np.float64)
+    def __call__(self, targets: np.ndarray, pos: np.ndarray, target_vel: np.ndarray) -> np.ndarray:
+        """(N, 3) targets, positions (m, NED) and the targets' velocities (m/s, NED) -> (N, 3) the
+        targets to give the policy."""
         p = np.asarray(pos, dtype=np.float64)
         n = p.shape[0]
-        t = np.broadcast_to(t, (n, 3))
+        t = np.broadcast_to(np.asarray(targets, dtype=np.float64), (n, 3))
         if self.bias.shape[0] != n:
             self.reset(n)
         c = self.cfg
-        if self.prev_target is None:
-            moving = np.zeros((n, 3), dtype=bool)
-        else:
-            moving = np.abs(t - self.prev_target) > c.still_speed_m_s * self.dt
-        self.prev_target = t.copy()
+        moving = np.abs(np.asarray(target_vel, dtype=np.float64)) > c.still_speed_m_s
         e = t - p
         ok = np.isfinite(e) & ~moving  # a bad estimate never poisons the bias
         step = c.gain_per_s * self.dt * np.clip(np.where(ok, e, 0.0), -c.error_clip_m, c.error_clip_m)

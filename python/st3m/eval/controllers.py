@@ -98,6 +98,8 @@ class ST3MController:
         self.integrator = TargetIntegrator(integral, dt) if integral is not None else None
         self.heading = heading
         self.heading_ref = HeadingReference(heading, dt) if heading is not None else None
+        self.dt = float(dt)
+        self.prev_target: np.ndarray | None = None  # the targets' motion feeds both wrappers
 
     @classmethod
     def from_onnx(cls, vehicle: VehicleParams, path: str | Path, options: SimOptions | None = None,
@@ -127,16 +129,20 @@ class ST3MController:
             self.integrator.reset(n)
         if self.heading_ref is not None:
             self.heading_ref.reset(n)
+        self.prev_target = None
 
     def command(self, state: FlightState, targets: np.ndarray) -> np.ndarray:
         n = state.pos.shape[0]
         if self.prev_action.shape[0] != n:
             self.reset(n)
         raw = np.broadcast_to(np.asarray(targets, dtype=np.float64), (n, 3))
-        tgt = self.integrator(raw, state.pos) if self.integrator is not None else raw
+        # the targets' velocity from the last tick (none known on the first)
+        vel = np.zeros((n, 3)) if self.prev_target is None else (raw - self.prev_target) / self.dt
+        self.prev_target = raw.copy()
+        tgt = self.integrator(raw, state.pos, vel) if self.integrator is not None else raw
         R, dp = rotmat(state.quat), tgt - state.pos
         if self.heading_ref is not None:
-            R, dp = yaw_frame(self.heading_ref(raw), R, dp)
+            R, dp = yaw_frame(self.heading_ref(vel), R, dp)
         obs = build_observation(R, state.vel_body, state.omega, dp, self.prev_action)
         cmd = np.asarray(self.policy(obs), dtype=np.float64).reshape(n, 5)
         cmd = np.clip(cmd, self.amap.command_low, self.amap.command_high)
