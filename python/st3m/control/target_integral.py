@@ -56,12 +56,38 @@ class TargetIntegral:
     error_clip_m: float = 1.0  # m, the error is clipped to this per axis before integrating
     bias_max_m: float = 3.0  # m, per axis
     still_speed_m_s: float = 0.5  # m/s, an axis integrates only while the target moves slower along it
+    # Speed schedule: one bias per node of the targets' horizontal speed, nodes every
+    # ``schedule_step_m_s`` from 0 to ``schedule_max_m_s``, linearly interpolated; 0 = one bias.
+    schedule_step_m_s: float = 0.0  # m/s
+    schedule_max_m_s: float = 16.0  # m/s
 
     def __post_init__(self) -> None:
-        for name in ("gain_per_s", "error_clip_m", "bias_max_m", "still_speed_m_s"):
+        for name in ("gain_per_s", "error_clip_m", "bias_max_m", "still_speed_m_s", "schedule_step_m_s",
+                     "schedule_max_m_s"):  # fmt: skip
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise St3mError(f"TargetIntegral.{name} must be a finite number >= 0, got {v!r}")
+        if self.schedule_step_m_s > 0 and self.schedule_max_m_s < self.schedule_step_m_s:
+            raise St3mError(
+                f"TargetIntegral.schedule_max_m_s ({self.schedule_max_m_s}) must be at least "
+                f"schedule_step_m_s ({self.schedule_step_m_s}), or set schedule_step_m_s = 0 for one bias"
+            )
+
+    @property
+    def speed_nodes(self) -> np.ndarray:
+        """(J,) m/s, the horizontal target speeds that each hold a bias ([0] without a schedule)."""
+        if self.schedule_step_m_s == 0:
+            return np.zeros(1)
+        j = int(np.floor(self.schedule_max_m_s / self.schedule_step_m_s + 1e-9))
+        return self.schedule_step_m_s * np.arange(j + 1)
+
+    def weights(self, speed: np.ndarray) -> np.ndarray:
+        """(N,) horizontal speeds, m/s -> (N, J) interpolation weights over the nodes (rows sum to 1)."""
+        nodes = self.speed_nodes
+        if nodes.size == 1:
+            return np.ones((np.shape(speed)[0], 1))
+        s = np.clip(np.nan_to_num(np.asarray(speed, dtype=np.float64), nan=0.0), 0.0, nodes[-1])
+        return np.maximum(0.0, 1.0 - np.abs(s[:, None] - nodes[None, :]) / self.schedule_step_m_s)
 
 
 DEFAULT_INTEGRAL = TargetIntegral()  # what the ST3M controller flies with unless told otherwise
@@ -75,10 +101,11 @@ class TargetIntegrator:
             raise St3mError(f"the control period must be > 0 s, got {dt!r}")
         self.cfg = config
         self.dt = float(dt)
-        self.bias = np.zeros((0, 3))
+        self.reset(0)
 
     def reset(self, n: int) -> None:
-        self.bias = np.zeros((n, 3))
+        self.table = np.zeros((n, self.cfg.speed_nodes.size, 3))  # the bias at each speed node
+        self.bias = np.zeros((n, 3))  # the bias applied at the last call
 
     def __call__(self, targets: np.ndarray, pos: np.ndarray, target_vel: np.ndarray) -> np.ndarray:
         """(N, 3) targets, positions (m, NED) and the targets' velocities (m/s, NED) -> (N, 3) the
@@ -89,11 +116,14 @@ class TargetIntegrator:
         if self.bias.shape[0] != n:
             self.reset(n)
         c = self.cfg
-        moving = np.abs(np.asarray(target_vel, dtype=np.float64)) > c.still_speed_m_s
+        v = np.asarray(target_vel, dtype=np.float64)
+        moving = np.abs(v) > c.still_speed_m_s
         e = t - p
         ok = np.isfinite(e) & ~moving  # a bad estimate never poisons the bias
         step = c.gain_per_s * self.dt * np.clip(np.where(ok, e, 0.0), -c.error_clip_m, c.error_clip_m)
-        self.bias = np.clip(self.bias + step, -c.bias_max_m, c.bias_max_m)
+        w = c.weights(np.hypot(v[:, 0], v[:, 1]))  # (N, J)
+        self.table = np.clip(self.table + w[:, :, None] * step[:, None, :], -c.bias_max_m, c.bias_max_m)
+        self.bias = np.einsum("nj,nja->na", w, self.table)
         return t + self.bias
 
 

@@ -34,6 +34,7 @@ class HoverVecEnv(VecEnv):  # type: ignore[misc]
         config: TaskConfig | None = None,
         options: SimOptions | None = None,
         seed: int | None = None,
+        reward_scale: float = 1.0,
     ) -> None:
         if VecEnv is object:
             raise ImportError("HoverVecEnv needs stable-baselines3: pip install 'st3m[train]'")
@@ -46,6 +47,7 @@ class HoverVecEnv(VecEnv):  # type: ignore[misc]
         self._ret = np.zeros(num_envs)
         self._len = np.zeros(num_envs, dtype=np.int64)
         self._dist_sum = np.zeros(num_envs)
+        self.reward_scale = float(reward_scale)
 
     # --- curriculum hook
     @property
@@ -99,7 +101,7 @@ class HoverVecEnv(VecEnv):  # type: ignore[misc]
             self._len[idx] = 0
             self._dist_sum[idx] = 0
             obs = self.task.reset(idx)
-        return obs.copy(), rew, done, infos
+        return obs.copy(), rew * self.reward_scale, done, infos
 
     def close(self) -> None:
         pass

@@ -19,15 +19,15 @@ from pathlib import Path
 __all__ = ["bench_train"]
 
 
-def bench_train(timesteps: int = 3_000_000, seed: int = 0, n_envs: int = 128,
-                check_every: int = 250_000) -> dict:  # fmt: skip
+def bench_train(timesteps: int = 3_000_000, seed: int = 0, check_every: int = 250_000, **overrides) -> dict:
+    """``overrides``: :class:`st3m.train.run.TrainConfig` fields (``n_epochs=5``, ...); else as shipped."""
     from st3m.eval.acceptance import hover_acceptance
     from st3m.eval.controllers import ST3MController
     from st3m.sim.params import load_vehicle
     from st3m.train.run import quick_config, train
 
     vehicle = load_vehicle()
-    cfg = quick_config(k_max=0, timesteps=timesteps, seed=seed, n_envs=n_envs)
+    cfg = quick_config(**{**overrides, "k_max": 0, "timesteps": timesteps, "seed": seed})
     checks: list[dict] = []
     paused = 0.0  # s spent in the acceptance checks
     t0 = time.perf_counter()
@@ -51,7 +51,9 @@ def bench_train(timesteps: int = 3_000_000, seed: int = 0, n_envs: int = 128,
         "timesteps": int(meta["timesteps_done"]),
         "wall_s": wall,
         "steps_per_s": meta["timesteps_done"] / wall,
-        "n_envs": n_envs,
+        "n_envs": cfg.n_envs,
+        "torch_threads": cfg.torch_threads,
+        "config": {k: v for k, v in meta["config"].items() if k != "vehicle"},
         "checks": checks,
         "passed_at_timesteps": None if first is None else first["timesteps"],
         "passed_at_wall_s": None if first is None else first["train_wall_s"],

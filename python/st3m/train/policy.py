@@ -1,4 +1,4 @@
-"""The policy network shape shared by training and export.
+"""The policy network shape shared by training and export (imports torch).
 
 stable-baselines3 ``MlpPolicy`` with separate 64-64 tanh MLPs for actor and
 critic, a state-independent Gaussian log-std, no output squashing and no
@@ -6,21 +6,49 @@ critic, a state-independent Gaussian log-std, no output squashing and no
 :func:`st3m.envs.observation.build_observation`). The deterministic action is
 ``action_net(policy_net(obs))``, clipped to [-1, 1] and mapped to actuator
 commands by :class:`st3m.sim.actions.ActionMap`; the exporter bakes in both.
+
+The hidden activation is :class:`SigmoidTanh`: tanh evaluated as
+``2 sigmoid(2x) - 1`` (the same function, within 2e-7 in float32), because
+this torch build's CPU ``tanh`` kernel costs about three times its
+``sigmoid`` and the activations were a quarter of PPO's update time
+(``st3m bench train`` prints the steps per second). It subclasses
+``torch.nn.Tanh``, so the exporter, which writes a plain Tanh, treats it
+as one; models saved with ``torch.nn.Tanh`` load and export unchanged.
 """
 
 from __future__ import annotations
 
-__all__ = ["policy_kwargs", "HIDDEN"]
+import torch
+
+__all__ = ["policy_kwargs", "HIDDEN", "SigmoidTanh"]
 
 HIDDEN = (64, 64)
 
 
-def policy_kwargs() -> dict:
-    import torch
+class _SigmoidTanhFn(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, x):
+        y = torch.sigmoid(2.0 * x).mul_(2.0).sub_(1.0)
+        ctx.save_for_backward(y)
+        return y
 
+    @staticmethod
+    def backward(ctx, grad):
+        (y,) = ctx.saved_tensors
+        return grad * (1.0 - y * y)  # d tanh / dx = 1 - tanh^2
+
+
+class SigmoidTanh(torch.nn.Tanh):
+    """``torch.nn.Tanh`` evaluated as ``2 sigmoid(2x) - 1`` (see the module docstring)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return _SigmoidTanhFn.apply(x)
+
+
+def policy_kwargs() -> dict:
     return {
         "net_arch": {"pi": list(HIDDEN), "vf": list(HIDDEN)},
-        "activation_fn": torch.nn.Tanh,
+        "activation_fn": SigmoidTanh,
         "log_std_init": -2.0,
         "ortho_init": True,
     }

@@ -60,6 +60,10 @@ class TrainConfig:
     window: int = 100
     randomize: bool = True
     torch_threads: int = 1
+    # PPO learns from reward * reward_scale (the logged returns and the curriculum stay unscaled): the
+    # critic's targets shrink from ~300 to ~30, and hover is learnt in 1.0-1.2 M steps, not 2.5-3 M
+    # (`st3m bench train`; reward_scale 0.02: 1.5 M, 0.2: 1.0 M).
+    reward_scale: float = 0.1
 
     @property
     def threshold(self) -> float:
@@ -195,6 +199,8 @@ def train(
     from st3m.envs.vec import HoverVecEnv
     from st3m.train.policy import policy_kwargs
 
+    if not (np.isfinite(cfg.reward_scale) and cfg.reward_scale > 0):
+        raise St3mError(f"reward_scale must be a finite number > 0, got {cfg.reward_scale!r}")
     vehicle = load_vehicle(cfg.vehicle)
     run_dir = Path(out)
     if run_dir.exists() and (run_dir / "final_model.zip").exists() and resume is None:
@@ -209,7 +215,7 @@ def train(
             "vehicle_file": str(Path(cfg.vehicle).resolve()), "vehicle_sha256": vehicle.sha256,
             "config": asdict(cfg), "threshold": cfg.threshold}  # fmt: skip
     env = HoverVecEnv(vehicle, cfg.n_envs, TaskConfig(max_steps=cfg.max_steps, randomize=cfg.randomize),
-                      seed=cfg.seed)  # fmt: skip
+                      seed=cfg.seed, reward_scale=cfg.reward_scale)  # fmt: skip
     env.seed(cfg.seed)
     if resume is not None:
         resume = Path(resume)
