@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from st3m.cli.main import main
-from st3m.control.heading import HeadingFollow, HeadingReference, yaw_frame
+from st3m.control.heading import DEFAULT_HEADING, HEADING_FOLLOW, HeadingFollow, HeadingReference, yaw_frame
 from st3m.errors import St3mError
 from st3m.eval.controllers import FlightState, ST3MController
 from st3m.eval.run import DEFAULT_POLICY
@@ -94,13 +94,37 @@ def test_bad_parameters_are_refused(field):
 
 
 @pytest.mark.skipif(not DEFAULT_POLICY.is_file(), reason="no shipped policy")
-def test_heading_follow_flies_the_turn_nose_first(capsys):
-    """On the tuning turn the nose-first flight tracks far better than the north-facing one."""
+def test_heading_follow_flies_the_turn_nose_first():
+    """Through the tuning turn (180 deg, north to south) the vehicle's nose follows the motion with the
+    heading follow on, and stays north with it off, as trained."""
+    from st3m.eval.run import evaluate, make_controller
+    from st3m.planning.trajectories import builtin
+    from st3m.sim.params import load_vehicle
+
+    vehicle = load_vehicle(None)
+    traj = builtin("tune-turn")
+    yaw_end = {}
+    for on in (True, False):
+        ctl = make_controller("st3m", vehicle, heading=HEADING_FOLLOW if on else None)
+        _, (log,) = evaluate([ctl], traj, vehicle, seeds=2, randomize=True, seed=100)
+        assert (log.crash_step < 0).all()
+        yaw_end[on] = log.euler[-1, :, 2]  # rad
+    south = np.abs(np.angle(np.exp(1j * (yaw_end[True] - math.pi))))
+    assert (south < math.radians(30.0)).all(), np.degrees(yaw_end[True])
+    assert (np.abs(yaw_end[False]) < math.radians(15.0)).all(), np.degrees(yaw_end[False])
+
+
+def test_eval_json_records_the_heading_follow(capsys):
+    assert DEFAULT_HEADING == HEADING_FOLLOW  # on as shipped (the sweep in st3m.control.heading)
     out = {}
-    for flag in ([], ["--no-heading"]):
-        args = ["eval", "--controller", "st3m", "--trajectory", "tune-turn", "--seeds", "2", "--randomize",
-                "--seed", "100", "--json", *flag]  # fmt: skip
+    for flag in (["--no-heading"], []):
+        args = ["eval", "--controller", "st3m", "--trajectory", "steps", "--seeds", "1", "--json", *flag]
+        if not DEFAULT_POLICY.is_file():
+            pytest.skip("no shipped policy")
         assert main(args) == 0
-        out[bool(flag)] = json.loads(capsys.readouterr().out)["results"]["st3m"]
-    assert out[False]["heading_follow"] is not None and out[True]["heading_follow"] is None
-    assert out[False]["pos_err_mean_m"] < 0.6 * out[True]["pos_err_mean_m"]
+        out[not flag] = json.loads(capsys.readouterr().out)["results"]["st3m"]["heading_follow"]
+    assert out[False] is None
+    assert out[True] == {
+        "speed_on_m_s": HEADING_FOLLOW.speed_on_m_s,
+        "yaw_rate_rad_s": HEADING_FOLLOW.yaw_rate_rad_s,
+    }

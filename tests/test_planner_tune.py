@@ -10,7 +10,7 @@ import pytest
 from st3m.cli.main import main
 from st3m.eval.planner_tune import TABLE2_KEYS
 from st3m.eval.run import DEFAULT_POLICY
-from st3m.planning.trajectories import TUNING
+from st3m.planning.trajectories import ST3M_TUNING
 
 
 @pytest.mark.skipif(not DEFAULT_POLICY.is_file(), reason="no shipped policy")
@@ -18,10 +18,11 @@ def test_score_is_the_geometric_mean_of_the_ratios(capsys):
     rc = main(["tune-planner", "--K", "10", "--lead", "0,0.6", "--seeds", "1", "--json"])
     assert rc == 0
     rep = json.loads(capsys.readouterr().out)
-    assert rep["trajectories"] == list(TUNING)  # the tuning set, never the evaluation trajectories
+    assert rep["trajectories"] == list(ST3M_TUNING)  # the tuning set, never the evaluation trajectories
     assert len(rep["grid"]) == 2
     for row in rep["grid"]:
-        logs = [math.log(row["per_trajectory"][n][k] / rep["pid"][n][k]) for n in TUNING for k in TABLE2_KEYS]
+        logs = [math.log(row["per_trajectory"][n][k] / rep["pid"][n][k])
+                for n in ST3M_TUNING for k in TABLE2_KEYS]  # fmt: skip
         assert row["score"] == pytest.approx(math.exp(sum(logs) / len(logs)), rel=1e-12)
     best = min(rep["grid"], key=lambda r: r["score"])
     assert rep["best"]["lead_s"] == best["lead_s"] and rep["best"]["score"] == best["score"]

@@ -51,7 +51,7 @@ def test_bias_is_bounded_and_the_integration_rate_clipped():
 
 
 def test_an_axis_holds_its_bias_while_the_target_moves_along_it():
-    integ = TargetIntegrator(TargetIntegral(still_speed_m_s=0.5), DT)
+    integ = TargetIntegrator(TargetIntegral(gain_per_s=0.3, error_clip_m=1.0, still_speed_m_s=0.5), DT)
     integ.reset(1)
     p = np.zeros((1, 3))
     for k in range(200):  # target 5 m ahead in x, moving 12 m/s north; 1 m off in z, still
@@ -79,59 +79,12 @@ def test_reset_and_batch_size_change_clear_the_state():
     assert integ.bias.shape == (2, 3) and (integ.bias == 0).all()
 
 
-@pytest.mark.parametrize(
-    "field",
-    ["gain_per_s", "error_clip_m", "bias_max_m", "still_speed_m_s", "schedule_step_m_s", "schedule_max_m_s"],
-)
+@pytest.mark.parametrize("field", ["gain_per_s", "error_clip_m", "bias_max_m", "still_speed_m_s"])
 def test_bad_parameters_are_refused(field):
     with pytest.raises(St3mError, match=field):
         TargetIntegral(**{field: -1.0})
     with pytest.raises(St3mError, match=field):
         TargetIntegral(**{field: float("nan")})
-
-
-def test_a_schedule_shorter_than_its_step_is_refused():
-    with pytest.raises(St3mError, match="schedule_max_m_s"):
-        TargetIntegral(schedule_step_m_s=4.0, schedule_max_m_s=2.0)
-
-
-def test_schedule_weights_interpolate_linearly_between_speed_nodes():
-    cfg = TargetIntegral(schedule_step_m_s=4.0, schedule_max_m_s=16.0)
-    assert cfg.speed_nodes.tolist() == [0.0, 4.0, 8.0, 12.0, 16.0]
-    w = cfg.weights(np.array([0.0, 5.0, 12.0, 30.0, np.nan]))
-    assert np.allclose(w.sum(axis=1), 1.0)
-    assert np.allclose(w[1], [0.0, 0.75, 0.25, 0.0, 0.0])  # 5 m/s: a quarter of the way from 4 to 8
-    assert w[2, 3] == 1.0 and w[3, 4] == 1.0 and w[4, 0] == 1.0  # on a node, beyond the last, unknown
-    assert TargetIntegral().speed_nodes.tolist() == [0.0]  # no schedule: one bias for every speed
-
-
-def _fly_at(integ, speed, d, seconds=40.0, gain=2.0):
-    """Hold altitude under a vertical push ``d`` while the target moves north at ``speed``; returns
-    the final vertical offset from the target."""
-    p = np.array([[0.0, 0.0, -10.0]])
-    vel = np.array([[speed, 0.0, 0.0]])
-    for k in range(int(seconds / DT)):
-        target = np.array([[speed * k * DT, 0.0, -10.0]])
-        chased = integ(target, p, vel)
-        p = p + DT * (gain * (chased - p) + np.array([[0.0, 0.0, d]]))
-        p[0, 0] = target[0, 0]  # the along-track chase is not what this test is about
-    return float(p[0, 2] + 10.0)
-
-
-def test_a_scheduled_bias_is_kept_per_speed():
-    """A cruise that sinks (a push down only at speed) builds its own bias; back in hover the
-    hover bias is the one from before the cruise, not the cruise's."""
-    one = TargetIntegrator(TargetIntegral(), DT)
-    sched = TargetIntegrator(TargetIntegral(schedule_step_m_s=4.0), DT)
-    for integ in (one, sched):
-        integ.reset(1)
-        _fly_at(integ, 0.0, 0.2)  # hover: a small push down
-        assert abs(_fly_at(integ, 12.0, 1.5)) < 1e-3  # cruise: a larger one, removed either way
-    assert sched.table[0, 3, 2] == pytest.approx(-1.5 / 2.0, abs=1e-3)  # the 12 m/s node holds it
-    assert sched.table[0, 0, 2] == pytest.approx(-0.2 / 2.0, abs=1e-3)  # the hover node kept its own
-    # back to hover: the one-bias integrator starts 0.65 m off, the scheduled one where it was
-    assert _fly_at(one, 0.0, 0.2, seconds=0.5) < -0.4
-    assert abs(_fly_at(sched, 0.0, 0.2, seconds=0.5)) < 0.02
 
 
 @pytest.mark.skipif(not DEFAULT_POLICY.is_file(), reason="no shipped policy")

@@ -123,3 +123,65 @@ def test_bench_train_reports_its_checks():
     assert all(0 <= c["successes"] <= 100 and c["train_wall_s"] > 0 for c in r["checks"])
     assert r["steps_per_s"] > 0 and r["timesteps"] == 2048
     assert (r["passed_at_timesteps"] is None) == (not any(c["passed"] for c in r["checks"]))
+
+
+def test_ppo_sees_the_scaled_reward_and_the_logs_the_raw_one():
+    import numpy as np
+
+    from st3m.envs.task import TaskConfig
+    from st3m.envs.vec import HoverVecEnv
+    from st3m.sim.params import load_vehicle
+
+    vehicle = load_vehicle(None)
+    out = {}
+    for scale in (1.0, 0.1):
+        env = HoverVecEnv(vehicle, 4, TaskConfig(max_steps=20), seed=7, reward_scale=scale)
+        env.seed(7)
+        env.reset()
+        rews, eps = [], []
+        for _ in range(20):
+            env.step_async(np.zeros((4, 5), dtype=np.float32))
+            _, r, _, infos = env.step_wait()
+            rews.append(r)
+            eps += [i["episode"]["r"] for i in infos if "episode" in i]
+        out[scale] = (np.array(rews), eps)
+    assert np.allclose(out[0.1][0], 0.1 * out[1.0][0])
+    assert len(out[1.0][1]) == 4 and out[0.1][1] == out[1.0][1]  # episode returns: unscaled
+    assert out[1.0][1][0] == pytest.approx(out[1.0][0][:, 0].sum())
+
+
+@pytest.mark.parametrize("scale", [0.0, -1.0, float("nan")])
+def test_a_bad_reward_scale_is_refused(tmp_path, scale):
+    from st3m.errors import St3mError
+    from st3m.train.run import quick_config, train
+
+    with pytest.raises(St3mError, match="reward_scale"):
+        train(quick_config(timesteps=64, n_envs=8, reward_scale=scale), tmp_path / "run", show_progress=False)
+    assert not (tmp_path / "run").exists()  # refused before anything is written
+
+
+def test_the_hidden_activation_is_tanh_value_and_gradient():
+    import torch
+
+    from st3m.train.policy import SigmoidTanh
+
+    x = torch.linspace(-12.0, 12.0, 20001, requires_grad=True)
+    y = SigmoidTanh()(x)
+    y.sum().backward()
+    assert torch.allclose(y, torch.tanh(x), atol=3e-7)
+    assert torch.allclose(x.grad, 1.0 - torch.tanh(x.detach()) ** 2, atol=1e-6)
+    assert isinstance(SigmoidTanh(), torch.nn.Tanh)  # what the exporter recognises
+
+
+def test_tanh_kernel_choice(tmp_path):
+    import torch
+
+    from st3m.errors import St3mError
+    from st3m.train.policy import SigmoidTanh, policy_kwargs
+    from st3m.train.run import quick_config, train
+
+    assert policy_kwargs()["activation_fn"] is SigmoidTanh
+    assert policy_kwargs("torch")["activation_fn"] is torch.nn.Tanh  # how the shipped run was trained
+    with pytest.raises(St3mError, match="tanh kernel"):
+        train(quick_config(timesteps=64, n_envs=8, tanh_kernel="relu"), tmp_path / "run", show_progress=False)
+    assert not (tmp_path / "run").exists()

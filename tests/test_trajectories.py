@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from st3m.errors import St3mError
-from st3m.planning.trajectories import BUILTIN, TUNING, Trajectory, builtin, load_trajectory
+from st3m.planning.trajectories import BUILTIN, ST3M_TUNING, TUNING, Trajectory, builtin, load_trajectory
 
 
-@pytest.mark.parametrize("name", [*BUILTIN, *TUNING])
+@pytest.mark.parametrize("name", [*BUILTIN, *ST3M_TUNING])
 def test_builtin_shapes_and_monotonic_time(name):
     tr = builtin(name)
     assert tr.pos.shape == (tr.t.size, 3)
@@ -36,8 +36,8 @@ def test_steps_are_true_steps():
 
 
 def test_tuning_differs_from_evaluation():
-    assert not set(TUNING) & set(BUILTIN)
-    for a in TUNING.values():
+    assert not set(ST3M_TUNING) & set(BUILTIN) and set(TUNING) < set(ST3M_TUNING)
+    for a in ST3M_TUNING.values():
         for b in BUILTIN.values():
             ta, tb = a(), b()
             assert ta.t.size != tb.t.size or not np.allclose(ta.pos, tb.pos)

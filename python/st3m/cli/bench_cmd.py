@@ -29,8 +29,11 @@ def sim(json: JsonOpt = False, n: int = typer.Option(4096, help="Batch size.")) 
 def train(
     json: JsonOpt = False,
     timesteps: int = typer.Option(3_000_000, help="Most hover (k = 0) training steps."),
-    check_every: int = typer.Option(250_000, help="Run the hover acceptance every this many steps."),
+    check_every: int = typer.Option(100_000, help="Run the hover acceptance every this many steps."),
     seed: int = typer.Option(0),
+    reward_scale: float = typer.Option(
+        None, help="PPO's reward scale (default: st3m train's); 1.0 measures training on the raw reward."
+    ),
 ) -> None:
     """Hover training until the policy first passes the hover acceptance: wall time, steps, steps/s."""
     from st3m.errors import St3mError
@@ -38,7 +41,8 @@ def train(
 
     if timesteps < 1 or check_every < 1:
         raise St3mError("--timesteps and --check-every must be >= 1")
-    r = bench_train(timesteps=timesteps, seed=seed, check_every=check_every)
+    extra = {} if reward_scale is None else {"reward_scale": reward_scale}
+    r = bench_train(timesteps=timesteps, seed=seed, check_every=check_every, **extra)
     if json:
         print_json(r)
         return
@@ -48,7 +52,8 @@ def train(
                 f"{ch['successes']:3d}/100  crashed {ch['crashed']}")  # fmt: skip
     c.print(
         f"hover training: {r['timesteps']:,} steps in {r['wall_s']:.1f} s = {r['steps_per_s']:,.0f} steps/s "
-        f"({r['n_envs']} vehicles, PPO, 1 torch thread; acceptance runs not counted)"
+        f"({r['n_envs']} vehicles, PPO, {r['torch_threads']} torch thread(s), reward scale "
+        f"{r['config']['reward_scale']}; acceptance runs not counted)"
     )
     if r["passed_at_wall_s"] is None:
         c.print("hover acceptance: not passed within the budget")

@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from st3m.cli.common import JsonOpt, VehicleOpt, console, print_json
+from st3m.control.heading import DEFAULT_HEADING, HEADING_FOLLOW
 
 
 def eval_(
@@ -38,10 +39,13 @@ def eval_(
         bool,
         typer.Option("--no-integral", help="Fly the ST3M policy without the target integrator."),
     ] = False,
-    no_heading: Annotated[
+    heading: Annotated[
         bool,
-        typer.Option("--no-heading", help="Keep the ST3M policy's frame north (no heading follow)."),
-    ] = False,
+        typer.Option(
+            "--heading/--no-heading",
+            help="Turn the ST3M policy's frame towards the targets' motion (heading follow).",
+        ),
+    ] = DEFAULT_HEADING is not None,
     vehicle: VehicleOpt = None,
     json: JsonOpt = False,
 ) -> None:
@@ -58,12 +62,11 @@ def eval_(
         if not have and not json:
             c.print(f"[yellow]no policy at {policy or DEFAULT_POLICY}: evaluating the PID only[/]")
     names = ["st3m", "pid"] if controller == "both" else [controller]
-    from st3m.control.heading import DEFAULT_HEADING
     from st3m.control.target_integral import DEFAULT_INTEGRAL
 
     integral = None if no_integral else DEFAULT_INTEGRAL
-    heading = None if no_heading else DEFAULT_HEADING
-    ctrls = [make_controller(n, v, policy, gains, integral, heading) for n in names]
+    follow = (DEFAULT_HEADING or HEADING_FOLLOW) if heading else None
+    ctrls = [make_controller(n, v, policy, gains, integral, follow) for n in names]
     if acceptance:
         from st3m.eval.acceptance import hover_acceptance
 

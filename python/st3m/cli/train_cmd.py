@@ -25,6 +25,16 @@ def train_command(
         bool, typer.Option("--no-randomize", help="Turn domain randomisation off.")
     ] = False,
     resume: Annotated[Path | None, typer.Option("--resume", help="Checkpoint zip to continue from.")] = None,
+    reward_scale: Annotated[
+        float | None,
+        typer.Option(
+            "--reward-scale", help="Scale of the reward PPO learns from (default 0.1, see TrainConfig)."
+        ),
+    ] = None,
+    tanh_kernel: Annotated[
+        str,
+        typer.Option("--tanh-kernel", help="How the hidden tanh is computed: sigmoid (fast) or torch."),
+    ] = "sigmoid",
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
 ) -> None:
     """Train the hover policy with HRM and the progressive curriculum k = 0 -> K."""
@@ -38,6 +48,8 @@ def train_command(
         seed=seed,
         n_envs=n_envs,
         randomize=not no_randomize,
+        tanh_kernel=tanh_kernel,
+        **({} if reward_scale is None else {"reward_scale": reward_scale}),
     )
     final = train(cfg, out, resume=resume, show_progress=not quiet)
     console().print(f"saved {final}  (export it: st3m export --onnx --c --model {out})")

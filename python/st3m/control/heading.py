@@ -16,8 +16,9 @@ way round, and holds when they are slower (hover, step moves between hover
 points, vertical climbs). It starts at 0, the heading HRM trains.
 
 Chosen on the tuning trajectories (5 randomised seeds from seed 100, with
-the integrator on and BalancePath's lead at 0.6 s; mean |pitch| deg, max /
-mean error m):
+the integrator on; mean |pitch| deg, max / mean error m;
+``python -m st3m.control.heading`` prints the sweep). For the shipped
+policy (BalancePath lead 0.6 s at the time):
 
     speed_on yaw_rate   tune-turn             tune-steps           tune-transition
     off                 4.50  13.15 / 5.53    2.01  3.74 / 1.55    4.59  3.41 / 1.54
@@ -28,6 +29,12 @@ mean error m):
 
 Below 3 m/s BalancePath's targets between step moves would swing the nose
 for nothing; at 3 m/s the turn gains all of it and the steps lose nothing.
+
+Whether it helps depends on the policy: it needs one that yaws briskly. A
+policy trained with the reward scaled by 0.1 (seed 0, not shipped) flew
+the turn sideways better and yawed more slowly, and lost a little with it
+(lead 0.45 s): off 3.90 8.81 / 3.43, on (3 m/s, 1 rad/s) 5.41 9.52 / 3.60.
+Re-run the sweep after retraining; ``st3m eval --no-heading`` turns it off.
 """
 
 from __future__ import annotations
@@ -38,7 +45,7 @@ import numpy as np
 
 from st3m.errors import St3mError
 
-__all__ = ["HeadingFollow", "HeadingReference", "DEFAULT_HEADING", "yaw_frame"]
+__all__ = ["HeadingFollow", "HeadingReference", "DEFAULT_HEADING", "HEADING_FOLLOW", "yaw_frame"]
 
 
 @dataclass(frozen=True)
@@ -55,7 +62,8 @@ class HeadingFollow:
                 raise St3mError(f"HeadingFollow.{name} must be a finite number >= 0, got {v!r}")
 
 
-DEFAULT_HEADING = HeadingFollow()
+HEADING_FOLLOW = HeadingFollow()  # the tuned parameters
+DEFAULT_HEADING: HeadingFollow | None = HEADING_FOLLOW  # what the ST3M controller flies unless told
 
 
 class HeadingReference:
@@ -97,3 +105,28 @@ def yaw_frame(psi: np.ndarray, R: np.ndarray, delta_p: np.ndarray) -> tuple[np.n
     rt[:, 1, 1] = c
     rt[:, 2, 2] = 1.0
     return np.einsum("nij,njk->nik", rt, R), np.einsum("nij,nj->ni", rt, delta_p)
+
+
+def _sweep() -> None:  # pragma: no cover - a tuning aid, run by hand
+    from st3m.eval.run import evaluate, make_controller
+    from st3m.planning.trajectories import ST3M_TUNING, builtin
+    from st3m.sim.params import load_vehicle
+
+    vehicle = load_vehicle(None)
+    grid = [None] + [HeadingFollow(s, r) for s, r in ((2.0, 0.5), (2.0, 1.0), (3.0, 0.5), (3.0, 1.0),
+                                                      (3.0, 2.0), (2.0, 2.0))]  # fmt: skip
+    print("speed_on yaw_rate | per tuning trajectory: mean |pitch| deg, max / mean error m")
+    for cfg in grid:
+        ctl = make_controller("st3m", vehicle, heading=cfg)  # cfg None: off
+        row = ["off" if cfg is None else f"{cfg.speed_on_m_s:g} m/s {cfg.yaw_rate_rad_s:g} rad/s"]
+        for name in ST3M_TUNING:
+            res, _ = evaluate([ctl], builtin(name), vehicle, seeds=5, randomize=True, seed=100)
+            r = res[ctl.name]
+            row.append(
+                f"{name} {r['pitch_mean_abs_deg']:.2f} {r['pos_err_max_m']:.2f}/{r['pos_err_mean_m']:.2f}"
+            )
+        print(" | ".join(row), flush=True)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    _sweep()

@@ -25,16 +25,34 @@ target ahead on purpose), not an offset to remove, so the bias on that axis
 is held. In cruise the along-track axis holds and the vertical one keeps
 correcting the altitude.
 
-The values are tuned on the tuning trajectories and a hover acceptance run
-with seed 1000 (the acceptance itself uses seed 0):
+The values are tuned on the ST3M tuning trajectories (``ST3M_TUNING``, 5
+randomised seeds from seed 100, BalancePath lead 0.6 s) and a hover
+acceptance run with seed 1000 (the acceptance itself uses seed 0):
 
     python -m st3m.control.target_integral      # prints the sweep
 
-On the shipped policy (acceptance held / tune-transition max and mean error, m):
-no integrator 27/100, 4.21/1.57; k_i 0.2: 100, 3.58/1.57; **0.3: 100, 3.41/1.54**; 0.4: 100,
-3.29/1.48; 0.5: 99, 3.19/1.43 (with pitch growing from 4.4 to 5.1 deg on it). The still-axis gate
-matters: integrating every axis always (still speed 1e9) gives 5.05/2.06 and 6.22 m mean error on
-the turn against 5.53. Error clip 0.5-2 m and still speed 0.2-1 m/s change little.
+The choice is the lowest ``st3m tune-planner`` score (geometric mean of the
+ST3M / PID ratios of Table II's measures over the four trajectories) among
+settings that pass that acceptance. On the shipped policy (score;
+acceptance held; max / mean error m on tune-transition and tune-cruise):
+
+    k_i 1/s  clip m   score  held  tune-transition  tune-cruise
+    off               -      25    4.21 / 1.57      18.20 / 4.72
+    0.2      1        -      100   3.58 / 1.57       5.66 / 2.45
+    0.3      1        2.554  100   3.41 / 1.54       4.87 / 1.98
+    0.4      1        2.510  100   3.29 / 1.48       4.60 / 1.71
+    0.5      1        2.471  99    3.19 / 1.43       4.51 / 1.49
+    0.3      2        2.471  100   3.22 / 1.44       4.38 / 1.55
+    0.4      2        2.442  100   3.16 / 1.39       4.18 / 1.37   <- shipped
+    0.4      3        2.446  100   3.14 / 1.39       4.10 / 1.35
+    0.5      2        2.459  99    3.17 / 1.41       4.00 / 1.35
+
+(0.3 / 1 m was the choice before ``tune-cruise`` joined the set.) Higher
+gains trade pitch for error: tune-transition's mean |pitch| goes from 4.6
+deg at 0.3 / 1 m to 5.4 deg at 0.4 / 2 m. The still-axis gate matters:
+integrating every axis always (still speed 1e9, at 0.3 / 1 m) gives 5.05 /
+2.06 on tune-transition and 7.17 / 2.82 on tune-cruise; still speeds of 0.2
+and 1 m/s change little.
 """
 
 from __future__ import annotations
@@ -52,42 +70,16 @@ __all__ = ["TargetIntegral", "TargetIntegrator", "DEFAULT_INTEGRAL"]
 class TargetIntegral:
     """Parameters of the target integrator (see the module docstring)."""
 
-    gain_per_s: float = 0.3  # 1/s, bias rate per metre of (clipped) error
-    error_clip_m: float = 1.0  # m, the error is clipped to this per axis before integrating
+    gain_per_s: float = 0.4  # 1/s, bias rate per metre of (clipped) error
+    error_clip_m: float = 2.0  # m, the error is clipped to this per axis before integrating
     bias_max_m: float = 3.0  # m, per axis
     still_speed_m_s: float = 0.5  # m/s, an axis integrates only while the target moves slower along it
-    # Speed schedule: one bias per node of the targets' horizontal speed, nodes every
-    # ``schedule_step_m_s`` from 0 to ``schedule_max_m_s``, linearly interpolated; 0 = one bias.
-    schedule_step_m_s: float = 0.0  # m/s
-    schedule_max_m_s: float = 16.0  # m/s
 
     def __post_init__(self) -> None:
-        for name in ("gain_per_s", "error_clip_m", "bias_max_m", "still_speed_m_s", "schedule_step_m_s",
-                     "schedule_max_m_s"):  # fmt: skip
+        for name in ("gain_per_s", "error_clip_m", "bias_max_m", "still_speed_m_s"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise St3mError(f"TargetIntegral.{name} must be a finite number >= 0, got {v!r}")
-        if self.schedule_step_m_s > 0 and self.schedule_max_m_s < self.schedule_step_m_s:
-            raise St3mError(
-                f"TargetIntegral.schedule_max_m_s ({self.schedule_max_m_s}) must be at least "
-                f"schedule_step_m_s ({self.schedule_step_m_s}), or set schedule_step_m_s = 0 for one bias"
-            )
-
-    @property
-    def speed_nodes(self) -> np.ndarray:
-        """(J,) m/s, the horizontal target speeds that each hold a bias ([0] without a schedule)."""
-        if self.schedule_step_m_s == 0:
-            return np.zeros(1)
-        j = int(np.floor(self.schedule_max_m_s / self.schedule_step_m_s + 1e-9))
-        return self.schedule_step_m_s * np.arange(j + 1)
-
-    def weights(self, speed: np.ndarray) -> np.ndarray:
-        """(N,) horizontal speeds, m/s -> (N, J) interpolation weights over the nodes (rows sum to 1)."""
-        nodes = self.speed_nodes
-        if nodes.size == 1:
-            return np.ones((np.shape(speed)[0], 1))
-        s = np.clip(np.nan_to_num(np.asarray(speed, dtype=np.float64), nan=0.0), 0.0, nodes[-1])
-        return np.maximum(0.0, 1.0 - np.abs(s[:, None] - nodes[None, :]) / self.schedule_step_m_s)
 
 
 DEFAULT_INTEGRAL = TargetIntegral()  # what the ST3M controller flies with unless told otherwise
@@ -101,11 +93,10 @@ class TargetIntegrator:
             raise St3mError(f"the control period must be > 0 s, got {dt!r}")
         self.cfg = config
         self.dt = float(dt)
-        self.reset(0)
+        self.bias = np.zeros((0, 3))
 
     def reset(self, n: int) -> None:
-        self.table = np.zeros((n, self.cfg.speed_nodes.size, 3))  # the bias at each speed node
-        self.bias = np.zeros((n, 3))  # the bias applied at the last call
+        self.bias = np.zeros((n, 3))
 
     def __call__(self, targets: np.ndarray, pos: np.ndarray, target_vel: np.ndarray) -> np.ndarray:
         """(N, 3) targets, positions (m, NED) and the targets' velocities (m/s, NED) -> (N, 3) the
@@ -116,14 +107,11 @@ class TargetIntegrator:
         if self.bias.shape[0] != n:
             self.reset(n)
         c = self.cfg
-        v = np.asarray(target_vel, dtype=np.float64)
-        moving = np.abs(v) > c.still_speed_m_s
+        moving = np.abs(np.asarray(target_vel, dtype=np.float64)) > c.still_speed_m_s
         e = t - p
         ok = np.isfinite(e) & ~moving  # a bad estimate never poisons the bias
         step = c.gain_per_s * self.dt * np.clip(np.where(ok, e, 0.0), -c.error_clip_m, c.error_clip_m)
-        w = c.weights(np.hypot(v[:, 0], v[:, 1]))  # (N, J)
-        self.table = np.clip(self.table + w[:, :, None] * step[:, None, :], -c.bias_max_m, c.bias_max_m)
-        self.bias = np.einsum("nj,nja->na", w, self.table)
+        self.bias = np.clip(self.bias + step, -c.bias_max_m, c.bias_max_m)
         return t + self.bias
 
 
@@ -132,20 +120,20 @@ def _sweep() -> None:  # pragma: no cover - a tuning aid, run by hand
 
     from st3m.eval.acceptance import hover_acceptance
     from st3m.eval.run import evaluate, make_controller
-    from st3m.planning.trajectories import TUNING, builtin
+    from st3m.planning.trajectories import ST3M_TUNING, builtin
     from st3m.sim.params import load_vehicle
 
     vehicle = load_vehicle(None)
     base = TargetIntegral()
-    grid = [None] + [replace(base, gain_per_s=g) for g in (0.2, 0.3, 0.4, 0.5)]
-    grid += [replace(base, error_clip_m=e) for e in (0.5, 2.0)]
+    grid = [None, base] + [replace(base, gain_per_s=g) for g in (0.2, 0.3, 0.5)]
+    grid += [replace(base, error_clip_m=e) for e in (1.0, 3.0)]
     grid += [replace(base, still_speed_m_s=s) for s in (0.2, 1.0, 1e9)]
     print("config | acceptance (seed 1000) | per tuning trajectory: mean |pitch| deg, max / mean error m")
     for cfg in grid:
         ctl = make_controller("st3m", vehicle, integral=cfg)
         acc = hover_acceptance(ctl, vehicle, seed=1000)
         row = [str(cfg), f"{acc['successes']}/100"]
-        for name in TUNING:
+        for name in ST3M_TUNING:
             res, _ = evaluate([ctl], builtin(name), vehicle, seeds=5, randomize=True, seed=100)
             r = res[ctl.name]
             row.append(

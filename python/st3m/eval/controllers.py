@@ -66,18 +66,19 @@ class ST3MController:
 
     # BalancePath for the policy. K is the K the policy was trained with (the paper's 10 m; the
     # planner's spacing is the policy's training range). The lead is chosen blind, on the tuning
-    # trajectories only, with the integrator and the heading follow on, by `st3m tune-planner` (the
-    # geometric mean of the ST3M / PID ratios of Table II's measures; lower is better):
+    # trajectories only (ST3M_TUNING, with the 12 m/s tune-cruise), with the integrator and the heading
+    # follow on, by `st3m tune-planner` (the geometric mean of the ST3M / PID ratios of Table II's
+    # measures; lower is better):
     #   lead (s)    0.3    0.45   0.6    0.8    1.0
-    #   K = 8 m     2.057  1.940  1.875  1.966  2.124
-    #   K = 10 m    2.014  1.942  1.968  2.139  2.331
-    #   K = 12 m    2.013  1.942  1.973  2.145  2.337
-    #   K = 15 m    2.013  1.942  1.973  2.145  2.337
-    # At K = 10 m the best lead is 0.45 s. The rule came first: as in the paper, the planner's K is the
-    # policy's training K, and only the lead is tuned. The grid's overall best (K = 8 m, lead 0.6 s,
-    # 1.875) is therefore not taken.
+    #   K = 8 m     3.108  2.907  2.767  3.144  3.414
+    #   K = 10 m    2.791  2.605  2.554  2.766  3.383
+    #   K = 12 m    2.636  2.510  2.590  2.905  3.254
+    # At K = 10 m the best lead is 0.6 s. The rule came first: as in the paper, the planner's K is the
+    # policy's training K, and only the lead is tuned. The grid's overall best (K = 12 m, lead 0.45 s,
+    # 2.510) is therefore not taken. (Without tune-cruise the best lead was 0.45 s; the 9 m/s tuning
+    # cruise alone hid how far the policy falls behind at 12 m/s.)
     planner_K_m = 10.0
-    planner_lead_s = 0.45
+    planner_lead_s = 0.6
 
     name = "st3m"
 

@@ -1,7 +1,7 @@
 """Choosing ST3M's BalancePath settings blind (``st3m tune-planner``): a grid over K and the lead.
 
 Each (K, lead) pair is flown by the ST3M controller on every tuning
-trajectory (:data:`st3m.planning.trajectories.TUNING`, never the evaluation
+trajectory (:data:`st3m.planning.trajectories.ST3M_TUNING`, never the evaluation
 ones) with ``seeds`` randomised vehicles; the PID baseline flies the same
 trajectories once. The score of a pair is the geometric mean, over the
 trajectories and Table II's three measures (mean |pitch|, max and mean
@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from st3m.eval.run import evaluate, make_controller
-from st3m.planning.trajectories import TUNING, builtin
+from st3m.planning.trajectories import ST3M_TUNING, builtin
 from st3m.sim.params import VehicleParams
 
 __all__ = ["tune_planner", "TABLE2_KEYS"]
@@ -40,7 +40,7 @@ def tune_planner(
     progress: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
     """Score every (K, lead); returns ``{"pid": ..., "grid": [...], "best": {...}}`` (lower is better)."""
-    trajs = {name: builtin(name) for name in TUNING}
+    trajs = {name: builtin(name) for name in ST3M_TUNING}
     pid = make_controller("pid", vehicle)
     ref = {n: evaluate([pid], t, vehicle, seeds=seeds, randomize=True, seed=seed)[0]["pid"]
            for n, t in trajs.items()}  # fmt: skip

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from st3m.control.heading import DEFAULT_HEADING
 from st3m.errors import St3mError
 from st3m.eval.controllers import ST3MController
 from st3m.eval.run import evaluate, make_controller
@@ -213,8 +214,9 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
         + (" (goal: none)." if not no_crash else "."),
         "",
         "Paper, for reference: PID 47.569 deg / 4.726 m / 2.357 m; ST3M 20.248 deg / 2.648 m / 0.861 m.",
-        "The ratios compare ST3M as shipped (the policy with the target integrator and the heading",
-        "follow); the bare policy's row shows what they add.",
+        "The ratios compare ST3M as shipped (the policy with the target integrator"
+        + ("" if DEFAULT_HEADING is None else " and the heading follow")
+        + "); the bare policy's row shows what that adds.",
         "",
         "![Fig. 7](figures/fig7_transition.png)",
         "",
@@ -302,7 +304,11 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
         "  to 12 m/s, cruises, decelerates, hovers and lands (`st3m.planning.trajectories`).",
         "- **Reward and curriculum.** The paper's reward is ambiguous; our reading and the derivation of",
         "  the curriculum threshold (65 % of a perfect episode, the paper's 700) are in",
-        "  `st3m/envs/reward.py` and `st3m/train/curriculum.py`.",
+        "  `st3m/envs/reward.py` and `st3m/train/curriculum.py`. By default PPO learns from that reward",
+        "  times 0.1 (`TrainConfig.reward_scale`; returns, the curriculum and Fig. 6 use the raw reward):",
+        "  with the critic's targets ten times smaller, hover is learnt in about 1.1 M steps instead of",
+        "  2.5-3 M (`st3m bench train`, against `--reward-scale 1`). The shipped run was trained at 1",
+        "  (`export/README.md`), because it holds the 12 m/s cruise and no run at 0.1 has yet.",
         "- **Fig. 8 and the planner's K.** The paper varies the K it trains with; retraining per K is",
         "  minutes each, so we vary BalancePath's spacing for the one policy trained with K = 10. The",
         f"  Table II run uses the training K = {ST3MController.planner_K_m:g} m and a lead of "
@@ -326,6 +332,13 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
         "  gap in Table II. Retraining with a pitch penalty in the reward cut the mean pitch by two thirds",
         "  on the tuning trajectories but capped the cruise speed near 7.7 m/s and doubled the tracking",
         "  error there, so the shipped policy keeps the reward as documented.",
+        "- **Holding 12 m/s is fragile.** HRM's cruise episodes (targets moving north at 4-16 m/s, 2",
+        "  m/s^2 from a standing start, 10 s episodes) hold the top speeds for a few seconds only. Of the",
+        "  ten trainings flown on `tune-cruise` besides the shipped one (seeds, reward scales, flying",
+        "  starts, faster target acceleration, any-heading starts), none held 12 m/s: they surge or fall",
+        "  behind, 32-101 m of error against the shipped run's 4.9 m. A change to a numerically equal",
+        "  tanh was enough to lose it. `tune-cruise` now belongs to the ST3M tuning set, so a retrained",
+        "  policy that cannot cruise shows in `st3m tune-planner` before it reaches this table.",
         "",
     ]
     path = out_dir / "reproduction.md"

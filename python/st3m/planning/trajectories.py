@@ -36,6 +36,13 @@ Tuning trajectories (:data:`TUNING`, for ``st3m tune-pid``; never evaluated)
 ``tune-transition`` (15 m altitude, 9 m/s cruise, shorter phases),
 ``tune-steps`` (3 m steps at 6 m altitude, a different pattern),
 ``tune-turn`` (a 180 deg left turn at 6 m/s, radius 15 m, descending).
+
+The ST3M controller's choices (the planner's lead, the target integrator,
+the heading follow, which trained policy ships) are made on
+:data:`ST3M_TUNING`: these three plus ``tune-cruise`` (8 m altitude, 12 m/s
+cruise for 12 s, shorter phases), because whether a policy holds the
+product's cruise speed for long is what a 9 m/s, 5 s cruise does not show.
+The PID keeps its own set (``st3m tune-pid``), tuned before it existed.
 """
 
 from __future__ import annotations
@@ -54,6 +61,7 @@ __all__ = [
     "Trajectory",
     "BUILTIN",
     "TUNING",
+    "ST3M_TUNING",
     "CRUISE_SPEED_M_S",
     "load_trajectory",
     "builtin",
@@ -300,11 +308,26 @@ TUNING: dict[str, Callable[[], Trajectory]] = {
 }
 
 
+ST3M_TUNING: dict[str, Callable[[], Trajectory]] = {
+    **TUNING,
+    "tune-cruise": lambda: _transition(
+        "tune-cruise",
+        alt=8.0,
+        v=CRUISE_SPEED_M_S,
+        t_acc=5.0,
+        t_cruise=12.0,
+        t_up=4.0,
+        t_down=6.0,
+        t_hover=2.0,
+    ),  # fmt: skip
+}
+
+
 def builtin(name: str) -> Trajectory:
     """A built-in evaluation or tuning trajectory by name."""
-    f = BUILTIN.get(name) or TUNING.get(name)
+    f = BUILTIN.get(name) or ST3M_TUNING.get(name)
     if f is None:
-        raise St3mError(f"unknown trajectory {name!r}; built-ins: {', '.join([*BUILTIN, *TUNING])}, "
+        raise St3mError(f"unknown trajectory {name!r}; built-ins: {', '.join([*BUILTIN, *ST3M_TUNING])}, "
                         "or give a CSV file with columns t,x,y,z")  # fmt: skip
     return f()
 
@@ -312,7 +335,7 @@ def builtin(name: str) -> Trajectory:
 def load_trajectory(spec: str | Path) -> Trajectory:
     """A built-in name, or a path to a CSV file (anything ending in .csv or an existing file)."""
     s = str(spec)
-    if s in BUILTIN or s in TUNING:
+    if s in BUILTIN or s in ST3M_TUNING:
         return builtin(s)
     if s.lower().endswith(".csv") or Path(s).exists():
         return Trajectory.from_csv(s)

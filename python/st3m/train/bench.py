@@ -19,7 +19,7 @@ from pathlib import Path
 __all__ = ["bench_train"]
 
 
-def bench_train(timesteps: int = 3_000_000, seed: int = 0, check_every: int = 250_000, **overrides) -> dict:
+def bench_train(timesteps: int = 3_000_000, seed: int = 0, check_every: int = 100_000, **overrides) -> dict:
     """``overrides``: :class:`st3m.train.run.TrainConfig` fields (``n_epochs=5``, ...); else as shipped."""
     from st3m.eval.acceptance import hover_acceptance
     from st3m.eval.controllers import ST3MController

@@ -62,8 +62,10 @@ class TrainConfig:
     torch_threads: int = 1
     # PPO learns from reward * reward_scale (the logged returns and the curriculum stay unscaled): the
     # critic's targets shrink from ~300 to ~30, and hover is learnt in 1.0-1.2 M steps, not 2.5-3 M
-    # (`st3m bench train`; reward_scale 0.02: 1.5 M, 0.2: 1.0 M).
+    # (`st3m bench train`; reward_scale 0.02: 1.5 M, 0.2: 1.0 M). The shipped policy was trained at 1.0
+    # (export/README.md): no run at 0.1 has yet held the 12 m/s cruise of tune-cruise; nor do most at 1.0.
     reward_scale: float = 0.1
+    tanh_kernel: str = "sigmoid"  # how the hidden tanh is computed (st3m.train.policy); "torch" for nn.Tanh
 
     @property
     def threshold(self) -> float:
@@ -201,6 +203,7 @@ def train(
 
     if not (np.isfinite(cfg.reward_scale) and cfg.reward_scale > 0):
         raise St3mError(f"reward_scale must be a finite number > 0, got {cfg.reward_scale!r}")
+    policy_kwargs(cfg.tanh_kernel)  # refuses an unknown kernel before anything is written
     vehicle = load_vehicle(cfg.vehicle)
     run_dir = Path(out)
     if run_dir.exists() and (run_dir / "final_model.zip").exists() and resume is None:
@@ -236,7 +239,7 @@ def train(
             batch_size=min(cfg.batch_size, cfg.n_steps * cfg.n_envs),  # small runs: one minibatch
             learning_rate=_linear_schedule(cfg.learning_rate, cfg.learning_rate_final),
             gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
-            clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, policy_kwargs=policy_kwargs(),
+            clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, policy_kwargs=policy_kwargs(cfg.tanh_kernel),
             seed=cfg.seed, device="cpu", verbose=0, tensorboard_log=str(run_dir / "tb"),
         )  # fmt: skip
         reset = True
