@@ -53,7 +53,7 @@ def train(
     c.print(
         f"hover training: {r['timesteps']:,} steps in {r['wall_s']:.1f} s = {r['steps_per_s']:,.0f} steps/s "
         f"({r['n_envs']} vehicles, PPO, {r['torch_threads']} torch thread(s), reward scale "
-        f"{r['config']['reward_scale']}; acceptance runs not counted)"
+        f"{r['config']['reward_scale']}, {r['config']['tanh_kernel']} tanh; acceptance runs not counted)"
     )
     if r["passed_at_wall_s"] is None:
         c.print("hover acceptance: not passed within the budget")

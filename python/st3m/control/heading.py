@@ -29,6 +29,8 @@ policy (BalancePath lead 0.6 s at the time):
 
 Below 3 m/s BalancePath's targets between step moves would swing the nose
 for nothing; at 3 m/s the turn gains all of it and the steps lose nothing.
+tune-cruise heads north, where no setting changes anything (5.60 4.87 /
+1.98 with the integrator then at 0.3/s, 1 m).
 
 Whether it helps depends on the policy: it needs one that yaws briskly. A
 policy trained with the reward scaled by 0.1 (seed 0, not shipped) flew
@@ -108,8 +110,8 @@ def yaw_frame(psi: np.ndarray, R: np.ndarray, delta_p: np.ndarray) -> tuple[np.n
 
 
 def _sweep() -> None:  # pragma: no cover - a tuning aid, run by hand
-    from st3m.eval.run import evaluate, make_controller
-    from st3m.planning.trajectories import ST3M_TUNING, builtin
+    from st3m.eval.planner_tune import tuning_cells
+    from st3m.eval.run import make_controller
     from st3m.sim.params import load_vehicle
 
     vehicle = load_vehicle(None)
@@ -119,13 +121,7 @@ def _sweep() -> None:  # pragma: no cover - a tuning aid, run by hand
     for cfg in grid:
         ctl = make_controller("st3m", vehicle, heading=cfg)  # cfg None: off
         row = ["off" if cfg is None else f"{cfg.speed_on_m_s:g} m/s {cfg.yaw_rate_rad_s:g} rad/s"]
-        for name in ST3M_TUNING:
-            res, _ = evaluate([ctl], builtin(name), vehicle, seeds=5, randomize=True, seed=100)
-            r = res[ctl.name]
-            row.append(
-                f"{name} {r['pitch_mean_abs_deg']:.2f} {r['pos_err_max_m']:.2f}/{r['pos_err_mean_m']:.2f}"
-            )
-        print(" | ".join(row), flush=True)
+        print(" | ".join(row + tuning_cells(ctl, vehicle)), flush=True)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -119,8 +119,8 @@ def _sweep() -> None:  # pragma: no cover - a tuning aid, run by hand
     from dataclasses import replace
 
     from st3m.eval.acceptance import hover_acceptance
-    from st3m.eval.run import evaluate, make_controller
-    from st3m.planning.trajectories import ST3M_TUNING, builtin
+    from st3m.eval.planner_tune import tuning_cells
+    from st3m.eval.run import make_controller
     from st3m.sim.params import load_vehicle
 
     vehicle = load_vehicle(None)
@@ -133,13 +133,7 @@ def _sweep() -> None:  # pragma: no cover - a tuning aid, run by hand
         ctl = make_controller("st3m", vehicle, integral=cfg)
         acc = hover_acceptance(ctl, vehicle, seed=1000)
         row = [str(cfg), f"{acc['successes']}/100"]
-        for name in ST3M_TUNING:
-            res, _ = evaluate([ctl], builtin(name), vehicle, seeds=5, randomize=True, seed=100)
-            r = res[ctl.name]
-            row.append(
-                f"{name} {r['pitch_mean_abs_deg']:.2f} {r['pos_err_max_m']:.2f}/{r['pos_err_mean_m']:.2f}"
-            )
-        print(" | ".join(row), flush=True)
+        print(" | ".join(row + tuning_cells(ctl, vehicle)), flush=True)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -25,9 +25,22 @@ from st3m.eval.run import evaluate, make_controller
 from st3m.planning.trajectories import ST3M_TUNING, builtin
 from st3m.sim.params import VehicleParams
 
-__all__ = ["tune_planner", "TABLE2_KEYS"]
+__all__ = ["tune_planner", "tuning_cells", "TABLE2_KEYS"]
 
 TABLE2_KEYS = ("pitch_mean_abs_deg", "pos_err_max_m", "pos_err_mean_m")
+
+
+def tuning_cells(controller, vehicle: VehicleParams, seeds: int = 5, seed: int = 100) -> list[str]:
+    """One cell per ST3M tuning trajectory, ``"name pitch max/mean"`` (deg, m), for the sweeps that
+    choose the ST3M controller's parameters (``python -m st3m.control.target_integral``, ...)."""
+    cells = []
+    for name in ST3M_TUNING:
+        res, _ = evaluate([controller], builtin(name), vehicle, seeds=seeds, randomize=True, seed=seed)
+        r = res[controller.name]
+        cells.append(
+            f"{name} {r['pitch_mean_abs_deg']:.2f} {r['pos_err_max_m']:.2f}/{r['pos_err_mean_m']:.2f}"
+        )
+    return cells
 
 
 def tune_planner(

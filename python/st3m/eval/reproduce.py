@@ -336,7 +336,7 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
         "  m/s^2 from a standing start, 10 s episodes) hold the top speeds for a few seconds only. Of the",
         "  ten trainings flown on `tune-cruise` besides the shipped one (seeds, reward scales, flying",
         "  starts, faster target acceleration, any-heading starts), none held 12 m/s: they surge or fall",
-        "  behind, 32-101 m of error against the shipped run's 4.9 m. A change to a numerically equal",
+        "  behind, 32-101 m of max error against the shipped run's 4.2 m. A change to a numerically equal",
         "  tanh was enough to lose it. `tune-cruise` now belongs to the ST3M tuning set, so a retrained",
         "  policy that cannot cruise shows in `st3m tune-planner` before it reaches this table.",
         "",
