@@ -144,3 +144,42 @@ def test_cruise_episodes_chase_a_hover_point_moving_north(vehicle):
     expect = 0.5 * 2.0 * 3.0**2 + 6.0 * 2.0  # 9 m accelerating + 12 m cruising
     assert np.allclose(moved[:, 0], expect, atol=0.1)
     assert np.allclose(task.target_speed, 6.0)
+
+
+def test_flying_start_cruise_episodes_begin_at_the_cruise_speed(vehicle):
+    from st3m.sim.frames import rotmat
+
+    cfg = TaskConfig(hover_fraction=0.0, cruise_fraction=1.0, cruise_flying_fraction=1.0,
+                     cruise_speed_m_s=(10.0, 10.0), start_speed_m_s=0.0)  # fmt: skip
+    task = HoverTask(vehicle, 4, cfg, seed=0)
+    task.cruise_enabled = True
+    task.reset()
+    v_ned = np.einsum("nij,nj->ni", rotmat(task.state[:, 6:10]), task.state[:, 3:6])
+    assert np.allclose(v_ned, [10.0, 0.0, 0.0], atol=1e-9)  # moving north at speed, whatever the tilt
+    t0 = task.target.copy()
+    task.step(np.tile(task.trim_action, (4, 1)))
+    assert np.allclose(task.target[:, 0] - t0[:, 0], 10.0 * cfg.dt)  # the target does not wait
+    plain = HoverTask(vehicle, 4, TaskConfig(hover_fraction=0.0, cruise_fraction=1.0), seed=0)
+    plain.cruise_enabled = True
+    plain.reset()
+    assert not plain.flying.any() and (plain.target_speed == 0).all()  # off by default: a standing start
+
+
+def test_cruise_episodes_can_last_longer_than_hover_ones(vehicle):
+    cfg = TaskConfig(max_steps=20, cruise_max_steps=50, hover_fraction=0.0, cruise_fraction=0.5)
+    task = HoverTask(vehicle, 64, cfg, seed=2)
+    task.cruise_enabled = True
+    task.reset()
+    cruising = task.cruising.copy()
+    assert cruising.any() and not cruising.all()
+    act = np.tile(task.trim_action, (64, 1))
+    for k in range(1, 51):
+        _, _, term, trunc, _ = task.step(act)
+        ok = ~term
+        if k == 20:
+            assert (trunc[ok] == ~cruising[ok]).all()  # the hover-point episodes end at max_steps
+        elif k == 50:
+            assert trunc[ok & cruising].all()  # the cruise ones at cruise_max_steps
+        elif k < 20:
+            assert not trunc.any()
+    assert (HoverTask(vehicle, 2, TaskConfig(max_steps=30), seed=0).limit == 30).all()  # default: T

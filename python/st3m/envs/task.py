@@ -63,6 +63,9 @@ class TaskConfig:
     cruise_speed_m_s: tuple[float, float] = (4.0, 16.0)  # drawn uniformly per episode
     cruise_accel_m_s2: float = 2.0  # the moving target's acceleration up to its speed
     cruise_start_s: float = 1.0  # the target waits this long before it sets off
+    cruise_max_steps: int | None = None  # steps per cruise episode (None: max_steps)
+    # a share of the cruise episodes start at the cruise speed (vehicle and target moving north)
+    cruise_flying_fraction: float = 0.0
     crash_altitude_m: float = 0.3
     max_distance_m: float = 25.0
     heading_weight: float = 0.1  # see reward.py
@@ -94,7 +97,7 @@ def _score(x, target, R, steps, cycle, max_steps, crash_alt, max_dist, heading_w
         c = bad or (-x[i, 2] < crash_alt) or (up[i] < 0.0) or (d > max_dist)
         crashed[i] = c
         rew[i] = r[i] + CRASH_PENALTY if c else r[i]
-        truncated[i] = (steps[i] >= max_steps) and not c
+        truncated[i] = (steps[i] >= max_steps[i]) and not c
         cycle[i] += 1
         dc = cycle[i] >= cycle_steps
         done_cycle[i] = dc
@@ -135,6 +138,8 @@ class HoverTask:
         self.cruise_enabled = False
         self.cruising = np.zeros(n, dtype=bool)
         self.cruise_speed = np.zeros(n)
+        self.flying = np.zeros(n, dtype=bool)
+        self.limit = np.full(n, self.cfg.max_steps, dtype=np.int64)  # steps before truncation
         self.target_speed = np.zeros(n)
         self.obs = np.zeros((n, OBS_DIM), dtype=np.float32)
         self._all = np.arange(n)
@@ -200,6 +205,15 @@ class HoverTask:
             self.cruising[idx] &= ~self.fixed_target[idx]
             self.cruise_speed[idx] = rng.uniform(*cfg.cruise_speed_m_s, m)
             self.target_speed[idx] = 0.0
+            cruise_steps = cfg.max_steps if cfg.cruise_max_steps is None else cfg.cruise_max_steps
+            self.limit[idx] = np.where(self.cruising[idx], cruise_steps, cfg.max_steps)
+            if cfg.cruise_flying_fraction > 0:  # (no draw otherwise: default runs keep their random stream)
+                self.flying[idx] = self.cruising[idx] & (rng.uniform(0, 1, m) < cfg.cruise_flying_fraction)
+                self.target_speed[idx] = np.where(self.flying[idx], self.cruise_speed[idx], 0.0)
+                fly = idx[self.flying[idx]]
+                if fly.size:  # already moving north at the cruise speed (body-frame velocity)
+                    Rf = rotmat(self.plant.state[fly, 6:10])
+                    self.plant.state[fly, 3:6] += self.cruise_speed[fly, None] * Rf[:, 0, :]
         self._observe()
         return self.obs
 
@@ -224,11 +238,11 @@ class HoverTask:
         crashed = np.empty(n, dtype=np.bool_)
         truncated = np.empty(n, dtype=np.bool_)
         done_cycle = np.empty(n, dtype=np.bool_)
-        _score(x, self.target, R, self.steps, self.cycle, c.max_steps, c.crash_altitude_m,
+        _score(x, self.target, R, self.steps, self.cycle, self.limit, c.crash_altitude_m,
                c.max_distance_m, c.heading_weight, c.cycle_steps, dist, rew, crashed, truncated,
                done_cycle)  # fmt: skip
         if self.cruising.any():  # moving hover points: accelerate to their speed, then hold it
-            go = self.cruising & (self.steps * self.cfg.dt > self.cfg.cruise_start_s)
+            go = self.cruising & (self.flying | (self.steps * self.cfg.dt > self.cfg.cruise_start_s))
             dv = self.cfg.cruise_accel_m_s2 * self.cfg.dt
             self.target_speed = np.where(go, np.minimum(self.target_speed + dv, self.cruise_speed), 0.0)
             self.target[:, 0] += self.target_speed * self.cfg.dt
