@@ -185,3 +185,22 @@ def test_tanh_kernel_choice(tmp_path):
     with pytest.raises(St3mError, match="tanh kernel"):
         train(quick_config(timesteps=64, n_envs=8, tanh_kernel="relu"), tmp_path / "run", show_progress=False)
     assert not (tmp_path / "run").exists()
+
+
+def test_cruise_episode_length_reaches_the_env(tmp_path, monkeypatch):
+    import st3m.envs.vec as vec
+    from st3m.errors import St3mError
+    from st3m.train.run import TrainConfig, quick_config, train
+
+    made = []
+
+    class Spy(vec.HoverVecEnv):
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            made.append(self)
+
+    monkeypatch.setattr(vec, "HoverVecEnv", Spy)
+    train(quick_config(timesteps=512, n_envs=8, cruise_max_steps=1500), tmp_path / "a", show_progress=False)
+    assert made[0].task.cfg.cruise_max_steps == 1500 and made[0].task.cfg.max_steps == TrainConfig().max_steps
+    with pytest.raises(St3mError, match="cruise_max_steps"):
+        train(quick_config(timesteps=64, n_envs=8, cruise_max_steps=0), tmp_path / "b", show_progress=False)

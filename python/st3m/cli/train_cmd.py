@@ -32,9 +32,17 @@ def train_command(
         ),
     ] = None,
     tanh_kernel: Annotated[
-        str,
-        typer.Option("--tanh-kernel", help="How the hidden tanh is computed: sigmoid (fast) or torch."),
-    ] = "sigmoid",
+        str | None,
+        typer.Option(
+            "--tanh-kernel", help="How the hidden tanh is computed: sigmoid (default, fast) or torch."
+        ),
+    ] = None,
+    cruise_max_steps: Annotated[
+        int | None,
+        typer.Option(
+            "--cruise-max-steps", help="Steps of a cruise episode at k = K (default 2000, 10 ms each)."
+        ),
+    ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
 ) -> None:
     """Train the hover policy with HRM and the progressive curriculum k = 0 -> K."""
@@ -48,8 +56,15 @@ def train_command(
         seed=seed,
         n_envs=n_envs,
         randomize=not no_randomize,
-        tanh_kernel=tanh_kernel,
-        **({} if reward_scale is None else {"reward_scale": reward_scale}),
+        **{
+            k: v
+            for k, v in (
+                ("reward_scale", reward_scale),
+                ("tanh_kernel", tanh_kernel),
+                ("cruise_max_steps", cruise_max_steps),
+            )
+            if v is not None
+        },  # else TrainConfig's
     )
     final = train(cfg, out, resume=resume, show_progress=not quiet)
     console().print(f"saved {final}  (export it: st3m export --onnx --c --model {out})")

@@ -56,6 +56,9 @@ class TrainConfig:
     clip_range: float = 0.2
     ent_coef: float = 0.0
     max_steps: int = 1000  # T
+    # steps of a cruise episode (k = K): 20 s, so the moving target holds its 4-16 m/s for 10-17 s; at T
+    # (10 s) it does so for a few seconds at most, and no policy trained so (at reward scale 0.1) held 12 m/s
+    cruise_max_steps: int = 2000
     threshold_fraction: float = 0.65
     window: int = 100
     randomize: bool = True
@@ -63,7 +66,7 @@ class TrainConfig:
     # PPO learns from reward * reward_scale (the logged returns and the curriculum stay unscaled): the
     # critic's targets shrink from ~300 to ~30, and hover is learnt in 1.0-1.2 M steps, not 2.5-3 M
     # (`st3m bench train`; reward_scale 0.02: 1.5 M, 0.2: 1.0 M). The shipped policy was trained at 1.0
-    # (export/README.md): no run at 0.1 has yet held the 12 m/s cruise of tune-cruise; nor do most at 1.0.
+    # with torch's tanh and 10 s cruise episodes (export/README.md).
     reward_scale: float = 0.1
     tanh_kernel: str = "sigmoid"  # how the hidden tanh is computed (st3m.train.policy); "torch" for nn.Tanh
 
@@ -204,6 +207,9 @@ def train(
     if not (np.isfinite(cfg.reward_scale) and cfg.reward_scale > 0):
         raise St3mError(f"reward_scale must be a finite number > 0, got {cfg.reward_scale!r}")
     policy_kwargs(cfg.tanh_kernel)  # refuses an unknown kernel before anything is written
+    if cfg.cruise_max_steps < 1 or cfg.max_steps < 1:
+        raise St3mError(f"episode lengths must be >= 1 step, got max_steps={cfg.max_steps}, "
+                        f"cruise_max_steps={cfg.cruise_max_steps}")  # fmt: skip
     vehicle = load_vehicle(cfg.vehicle)
     run_dir = Path(out)
     if run_dir.exists() and (run_dir / "final_model.zip").exists() and resume is None:
@@ -217,8 +223,8 @@ def train(
     meta = {"run_id": run_id, "st3m_version": __version__, "vehicle_name": vehicle.name,
             "vehicle_file": str(Path(cfg.vehicle).resolve()), "vehicle_sha256": vehicle.sha256,
             "config": asdict(cfg), "threshold": cfg.threshold}  # fmt: skip
-    env = HoverVecEnv(vehicle, cfg.n_envs, TaskConfig(max_steps=cfg.max_steps, randomize=cfg.randomize),
-                      seed=cfg.seed, reward_scale=cfg.reward_scale)  # fmt: skip
+    task = TaskConfig(max_steps=cfg.max_steps, cruise_max_steps=cfg.cruise_max_steps, randomize=cfg.randomize)
+    env = HoverVecEnv(vehicle, cfg.n_envs, task, seed=cfg.seed, reward_scale=cfg.reward_scale)
     env.seed(cfg.seed)
     if resume is not None:
         resume = Path(resume)
