@@ -338,7 +338,7 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
         "  faster target acceleration, any-heading starts, the direct runs), none held 12 m/s: they surge",
         "  or fall behind, 32-101 m of max error against the shipped run's 4.2 m; a numerically equal",
         "  tanh was enough to lose it. With 20 s cruise episodes (`--cruise-max-steps`, now the default)",
-        "  one run held it (4.9 m) and one with flying starts did not (21 m); the one that held it scored",
+        "  two runs of three held it (4.9 and 5.8 m; 30 m for the third) but pitched more and scored",
         "  worse on the tuning set overall, so the shipped policy stays. `tune-cruise` now belongs to the",
         "  ST3M tuning set, so a retrained policy that cannot cruise shows in `st3m tune-planner` before",
         "  it reaches this table.",

@@ -57,7 +57,8 @@ class TrainConfig:
     ent_coef: float = 0.0
     max_steps: int = 1000  # T
     # steps of a cruise episode (k = K): 20 s, so the moving target holds its 4-16 m/s for 10-17 s; at T
-    # (10 s) it does so for a few seconds at most, and no policy trained so (at reward scale 0.1) held 12 m/s
+    # (10 s) it does so for a few seconds at most. Runs holding tune-cruise's 12 m/s: 2 of 3 (seeds 0-2)
+    # at 20 s, none of 8 at 10 s with reward scale 0.1 (export/README.md)
     cruise_max_steps: int = 2000
     threshold_fraction: float = 0.65
     window: int = 100
