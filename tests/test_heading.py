@@ -114,13 +114,12 @@ def test_heading_follow_flies_the_turn_nose_first():
     assert (np.abs(yaw_end[False]) < math.radians(15.0)).all(), np.degrees(yaw_end[False])
 
 
+@pytest.mark.skipif(not DEFAULT_POLICY.is_file(), reason="no shipped policy")
 def test_eval_json_records_the_heading_follow(capsys):
     assert DEFAULT_HEADING == HEADING_FOLLOW  # on as shipped (the sweep in st3m.control.heading)
     out = {}
     for flag in (["--no-heading"], []):
         args = ["eval", "--controller", "st3m", "--trajectory", "steps", "--seeds", "1", "--json", *flag]
-        if not DEFAULT_POLICY.is_file():
-            pytest.skip("no shipped policy")
         assert main(args) == 0
         out[not flag] = json.loads(capsys.readouterr().out)["results"]["st3m"]["heading_follow"]
     assert out[False] is None

@@ -8,6 +8,22 @@ from st3m.train.curriculum import Curriculum, default_threshold
 pytest.importorskip("stable_baselines3")
 
 
+@pytest.fixture
+def made_envs(monkeypatch):
+    """The training envs train() builds, in order (HoverVecEnv wrapped to record each)."""
+    import st3m.envs.vec as vec
+
+    made = []
+
+    class Spy(vec.HoverVecEnv):
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            made.append(self)
+
+    monkeypatch.setattr(vec, "HoverVecEnv", Spy)
+    return made
+
+
 def test_threshold_is_a_fraction_of_the_perfect_episode():
     assert default_threshold(1000) == pytest.approx(0.65 * 1000 * 3.0)
 
@@ -80,22 +96,13 @@ def test_resume_from_missing_checkpoint_is_a_clear_error(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("k_max, direct, cruise", [(0, False, False), (2, True, True), (2, False, False)])
-def test_cruise_episodes_join_only_at_k_equals_K(tmp_path, monkeypatch, k_max, direct, cruise):
+def test_cruise_episodes_join_only_at_k_equals_K(tmp_path, made_envs, k_max, direct, cruise):
     """A hover-only run (K = 0) never gets moving targets; a run at k = K does; k < K does not."""
-    import st3m.envs.vec as vec
     from st3m.train.run import quick_config, train
 
-    made = []
-
-    class Spy(vec.HoverVecEnv):
-        def __init__(self, *a, **kw):
-            super().__init__(*a, **kw)
-            made.append(self)
-
-    monkeypatch.setattr(vec, "HoverVecEnv", Spy)
     cfg = quick_config(k_max=k_max, direct=direct, timesteps=512, n_envs=8, seed=1)
     train(cfg, tmp_path / "run", show_progress=False)
-    assert made and made[0].cruise_enabled is cruise
+    assert made_envs and made_envs[0].cruise_enabled is cruise
 
 
 def test_a_check_that_passes_stops_training_early(tmp_path):
@@ -187,20 +194,14 @@ def test_tanh_kernel_choice(tmp_path):
     assert not (tmp_path / "run").exists()
 
 
-def test_cruise_episode_length_reaches_the_env(tmp_path, monkeypatch):
-    import st3m.envs.vec as vec
+def test_cruise_episode_length_reaches_the_env(tmp_path, made_envs):
     from st3m.errors import St3mError
     from st3m.train.run import TrainConfig, quick_config, train
 
-    made = []
-
-    class Spy(vec.HoverVecEnv):
-        def __init__(self, *a, **kw):
-            super().__init__(*a, **kw)
-            made.append(self)
-
-    monkeypatch.setattr(vec, "HoverVecEnv", Spy)
     train(quick_config(timesteps=512, n_envs=8, cruise_max_steps=1500), tmp_path / "a", show_progress=False)
-    assert made[0].task.cfg.cruise_max_steps == 1500 and made[0].task.cfg.max_steps == TrainConfig().max_steps
+    assert (
+        made_envs[0].task.cfg.cruise_max_steps == 1500
+        and made_envs[0].task.cfg.max_steps == TrainConfig().max_steps
+    )
     with pytest.raises(St3mError, match="cruise_max_steps"):
         train(quick_config(timesteps=64, n_envs=8, cruise_max_steps=0), tmp_path / "b", show_progress=False)

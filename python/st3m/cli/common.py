@@ -9,11 +9,15 @@ from typing import Annotated, Any
 
 import typer
 
-__all__ = ["VehicleOpt", "JsonOpt", "print_json", "console"]
+__all__ = ["VehicleOpt", "PolicyOpt", "JsonOpt", "print_json", "console"]
 
 VehicleOpt = Annotated[
     Path | None,
     typer.Option("--vehicle", help="Vehicle TOML file (default: the paper's airframe).", show_default=False),
+]
+PolicyOpt = Annotated[
+    Path | None,
+    typer.Option("--policy", help="ONNX policy (default export/policy.onnx).", show_default=False),
 ]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print machine-readable JSON instead of a table.")]
 

@@ -8,15 +8,13 @@ from typing import Annotated
 
 import typer
 
-from st3m.cli.common import VehicleOpt
+from st3m.cli.common import PolicyOpt, VehicleOpt
 
 __all__ = ["register"]
 
 
 def demo(
-    policy: Annotated[
-        Path | None, typer.Option("--policy", help="ONNX policy (default export/policy.onnx).")
-    ] = None,
+    policy: PolicyOpt = None,
     trajectory: Annotated[str, typer.Option("--trajectory", help="Trajectory to fly.")] = "transition",
     speed: Annotated[
         str, typer.Option("--speed", help="sim-device speed: 'max' (lockstep) or a factor.")

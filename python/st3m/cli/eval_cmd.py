@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from st3m.cli.common import JsonOpt, VehicleOpt, console, print_json
+from st3m.cli.common import JsonOpt, PolicyOpt, VehicleOpt, console, print_json
 from st3m.control.heading import DEFAULT_HEADING, HEADING_FOLLOW
 
 
@@ -15,9 +15,7 @@ def eval_(
     controller: Annotated[
         str | None, typer.Option("--controller", help="st3m, pid or both (default: both if a policy exists).")
     ] = None,
-    policy: Annotated[
-        Path | None, typer.Option("--policy", help="ONNX policy (default export/policy.onnx).")
-    ] = None,
+    policy: PolicyOpt = None,
     trajectory: Annotated[
         str, typer.Option("--trajectory", help="transition, steps, climb-turn or a CSV file t,x,y,z.")
     ] = "transition",

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from st3m.cli.common import VehicleOpt
+from st3m.cli.common import PolicyOpt, VehicleOpt
 
 __all__ = ["register", "print_metrics"]
 
@@ -37,9 +37,7 @@ def link(
     port: Annotated[
         str, typer.Option("--port", help="pyserial port: /dev/ttyACM0, a pty path, socket://HOST:PORT.")
     ],
-    policy: Annotated[
-        Path | None, typer.Option("--policy", help="ONNX policy (default export/policy.onnx).")
-    ] = None,
+    policy: PolicyOpt = None,
     controller: Annotated[str, typer.Option("--controller", help="st3m (the ONNX policy) or pid.")] = "st3m",
     trajectory: Annotated[
         str,

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from st3m.cli.common import JsonOpt, VehicleOpt, console, print_json
+from st3m.cli.common import JsonOpt, PolicyOpt, VehicleOpt, console, print_json
 
 
 def _floats(text: str, what: str) -> list[float]:
@@ -23,9 +23,7 @@ def _floats(text: str, what: str) -> list[float]:
 
 
 def tune_planner(
-    policy: Annotated[
-        Path | None, typer.Option("--policy", help="ONNX policy (default export/policy.onnx).")
-    ] = None,
+    policy: PolicyOpt = None,
     K: Annotated[
         str,
         typer.Option("--K", help="K values to try, m, comma-separated (default: the policy's training K)."),

@@ -110,18 +110,19 @@ def yaw_frame(psi: np.ndarray, R: np.ndarray, delta_p: np.ndarray) -> tuple[np.n
 
 
 def _sweep() -> None:  # pragma: no cover - a tuning aid, run by hand
-    from st3m.eval.planner_tune import tuning_cells
+    from st3m.eval.planner_tune import pid_reference, score_on_tuning, tuning_cells
     from st3m.eval.run import make_controller
     from st3m.sim.params import load_vehicle
 
     vehicle = load_vehicle(None)
+    ref = pid_reference(vehicle)
     grid = [None] + [HeadingFollow(s, r) for s, r in ((2.0, 0.5), (2.0, 1.0), (3.0, 0.5), (3.0, 1.0),
                                                       (3.0, 2.0), (2.0, 2.0))]  # fmt: skip
-    print("speed_on yaw_rate | per tuning trajectory: mean |pitch| deg, max / mean error m")
+    print("speed_on yaw_rate | score | per tuning trajectory: mean |pitch| deg, max / mean error m")
     for cfg in grid:
         ctl = make_controller("st3m", vehicle, heading=cfg)  # cfg None: off
         row = ["off" if cfg is None else f"{cfg.speed_on_m_s:g} m/s {cfg.yaw_rate_rad_s:g} rad/s"]
-        print(" | ".join(row + tuning_cells(ctl, vehicle)), flush=True)
+        print(" | ".join(row + tuning_cells(score_on_tuning(ctl, vehicle, ref))), flush=True)
 
 
 if __name__ == "__main__":  # pragma: no cover

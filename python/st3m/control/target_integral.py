@@ -37,8 +37,8 @@ settings that pass that acceptance. On the shipped policy (score;
 acceptance held; max / mean error m on tune-transition and tune-cruise):
 
     k_i 1/s  clip m   score  held  tune-transition  tune-cruise
-    off               -      25    4.21 / 1.57      18.20 / 4.72
-    0.2      1        -      100   3.58 / 1.57       5.66 / 2.45
+    off               3.159  25    4.21 / 1.57      18.20 / 4.72
+    0.2      1        2.641  100   3.58 / 1.57       5.66 / 2.45
     0.3      1        2.554  100   3.41 / 1.54       4.87 / 1.98
     0.4      1        2.510  100   3.29 / 1.48       4.60 / 1.71
     0.5      1        2.471  99    3.19 / 1.43       4.51 / 1.49
@@ -49,10 +49,11 @@ acceptance held; max / mean error m on tune-transition and tune-cruise):
 
 (0.3 / 1 m was the choice before ``tune-cruise`` joined the set.) Higher
 gains trade pitch for error: tune-transition's mean |pitch| goes from 4.6
-deg at 0.3 / 1 m to 5.4 deg at 0.4 / 2 m. The still-axis gate matters:
-integrating every axis always (still speed 1e9, at 0.3 / 1 m) gives 5.05 /
-2.06 on tune-transition and 7.17 / 2.82 on tune-cruise; still speeds of 0.2
-and 1 m/s change little.
+deg at 0.3 / 1 m to 5.4 deg at 0.4 / 2 m. The still-axis gate matters: at
+0.4 / 2 m, integrating every axis always (still speed 1e9) scores 3.388
+(5.81 / 2.69 on tune-transition, 7.77 / 3.00 on tune-cruise); still speed
+1 m/s scores 2.478, and 0.2 m/s 2.436, 0.2 % below the shipped 0.5 m/s
+(seen only in a later re-run of the sweep; left for the next tuning pass).
 """
 
 from __future__ import annotations
@@ -119,21 +120,23 @@ def _sweep() -> None:  # pragma: no cover - a tuning aid, run by hand
     from dataclasses import replace
 
     from st3m.eval.acceptance import hover_acceptance
-    from st3m.eval.planner_tune import tuning_cells
+    from st3m.eval.planner_tune import pid_reference, score_on_tuning, tuning_cells
     from st3m.eval.run import make_controller
     from st3m.sim.params import load_vehicle
 
     vehicle = load_vehicle(None)
+    ref = pid_reference(vehicle)
     base = TargetIntegral()
-    grid = [None, base] + [replace(base, gain_per_s=g) for g in (0.2, 0.3, 0.5)]
-    grid += [replace(base, error_clip_m=e) for e in (1.0, 3.0)]
+    grid = [None] + [replace(base, gain_per_s=g, error_clip_m=e)
+                     for g, e in ((0.2, 1.0), (0.3, 1.0), (0.4, 1.0), (0.5, 1.0), (0.3, 2.0), (0.4, 2.0),
+                                  (0.4, 3.0), (0.5, 2.0))]  # fmt: skip
     grid += [replace(base, still_speed_m_s=s) for s in (0.2, 1.0, 1e9)]
-    print("config | acceptance (seed 1000) | per tuning trajectory: mean |pitch| deg, max / mean error m")
+    print("config | acceptance (seed 1000) | score | per tuning trajectory: mean |pitch| deg, max/mean m")
     for cfg in grid:
         ctl = make_controller("st3m", vehicle, integral=cfg)
         acc = hover_acceptance(ctl, vehicle, seed=1000)
         row = [str(cfg), f"{acc['successes']}/100"]
-        print(" | ".join(row + tuning_cells(ctl, vehicle)), flush=True)
+        print(" | ".join(row + tuning_cells(score_on_tuning(ctl, vehicle, ref))), flush=True)
 
 
 if __name__ == "__main__":  # pragma: no cover

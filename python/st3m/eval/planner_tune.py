@@ -25,18 +25,51 @@ from st3m.eval.run import evaluate, make_controller
 from st3m.planning.trajectories import ST3M_TUNING, builtin
 from st3m.sim.params import VehicleParams
 
-__all__ = ["tune_planner", "tuning_cells", "TABLE2_KEYS"]
+__all__ = ["tune_planner", "pid_reference", "score_on_tuning", "tuning_cells", "TABLE2_KEYS"]
 
 TABLE2_KEYS = ("pitch_mean_abs_deg", "pos_err_max_m", "pos_err_mean_m")
 
 
-def tuning_cells(controller, vehicle: VehicleParams, seeds: int = 5, seed: int = 100) -> list[str]:
-    """One cell per ST3M tuning trajectory, ``"name pitch max/mean"`` (deg, m), for the sweeps that
-    choose the ST3M controller's parameters (``python -m st3m.control.target_integral``, ...)."""
-    cells = []
+def pid_reference(vehicle: VehicleParams, seeds: int = 5, seed: int = 100) -> dict[str, dict[str, float]]:
+    """The PID's Table II measures on each ST3M tuning trajectory: the denominators of the score."""
+    pid = make_controller("pid", vehicle)
+    out = {}
     for name in ST3M_TUNING:
-        res, _ = evaluate([controller], builtin(name), vehicle, seeds=seeds, randomize=True, seed=seed)
+        r = evaluate([pid], builtin(name), vehicle, seeds=seeds, randomize=True, seed=seed)[0]["pid"]
+        out[name] = {k: r[k] for k in TABLE2_KEYS}
+    return out
+
+
+def score_on_tuning(
+    controller,
+    vehicle: VehicleParams,
+    ref: dict[str, dict[str, float]],
+    seeds: int = 5,
+    seed: int = 100,
+    K_m: float | None = None,
+    lead_s: float | None = None,
+) -> dict[str, Any]:
+    """Fly ``controller`` on every ST3M tuning trajectory (BalancePath at ``K_m`` / ``lead_s``, else the
+    controller's own); returns ``score`` (the geometric mean of the ratios to ``ref``, lower is
+    better), ``crashed`` and ``per_trajectory`` (its Table II measures)."""
+    logs: list[float] = []
+    per: dict[str, dict[str, float]] = {}
+    crashed = 0
+    for name in ST3M_TUNING:
+        res, _ = evaluate([controller], builtin(name), vehicle, seeds=seeds, randomize=True, seed=seed,
+                          K_m=K_m, lead_s=lead_s)  # fmt: skip
         r = res[controller.name]
+        per[name] = {k: r[k] for k in TABLE2_KEYS}
+        crashed += r["n_crashed"]
+        logs += [math.log(max(r[k], 1e-9) / max(ref[name][k], 1e-9)) for k in TABLE2_KEYS]
+    return {"score": math.exp(sum(logs) / len(logs)), "crashed": crashed, "per_trajectory": per}
+
+
+def tuning_cells(row: dict[str, Any]) -> list[str]:
+    """A :func:`score_on_tuning` result as text cells: the score, then ``"name pitch max/mean"`` (deg, m)
+    per trajectory (the sweeps that choose the ST3M controller's parameters print these)."""
+    cells = [f"score {row['score']:.3f}"]
+    for name, r in row["per_trajectory"].items():
         cells.append(
             f"{name} {r['pitch_mean_abs_deg']:.2f} {r['pos_err_max_m']:.2f}/{r['pos_err_mean_m']:.2f}"
         )
@@ -53,36 +86,23 @@ def tune_planner(
     progress: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
     """Score every (K, lead); returns ``{"pid": ..., "grid": [...], "best": {...}}`` (lower is better)."""
-    trajs = {name: builtin(name) for name in ST3M_TUNING}
-    pid = make_controller("pid", vehicle)
-    ref = {n: evaluate([pid], t, vehicle, seeds=seeds, randomize=True, seed=seed)[0]["pid"]
-           for n, t in trajs.items()}  # fmt: skip
+    ref = pid_reference(vehicle, seeds, seed)
     st3m = make_controller("st3m", vehicle, policy)
     grid = []
     for K in K_values:
         for lead in lead_values:
-            logs: list[float] = []
-            per: dict[str, dict[str, float]] = {}
-            crashed = 0
-            for n, t in trajs.items():
-                res, _ = evaluate([st3m], t, vehicle, seeds=seeds, randomize=True, seed=seed, K_m=K,
-                                  lead_s=lead)  # fmt: skip
-                r = res[st3m.name]
-                per[n] = {k: r[k] for k in TABLE2_KEYS}
-                crashed += r["n_crashed"]
-                logs += [math.log(max(r[k], 1e-9) / max(ref[n][k], 1e-9)) for k in TABLE2_KEYS]
-            row = {"K_m": K, "lead_s": lead, "score": math.exp(sum(logs) / len(logs)), "crashed": crashed,
-                   "per_trajectory": per}  # fmt: skip
+            row = {"K_m": K, "lead_s": lead,
+                   **score_on_tuning(st3m, vehicle, ref, seeds, seed, K_m=K, lead_s=lead)}  # fmt: skip
             grid.append(row)
             if progress is not None:
                 progress(row)
     ok = [r for r in grid if r["crashed"] == 0] or grid
     best = min(ok, key=lambda r: r["score"])
     return {
-        "pid": {n: {k: ref[n][k] for k in TABLE2_KEYS} for n in trajs},
+        "pid": ref,
         "grid": grid,
         "best": {"K_m": best["K_m"], "lead_s": best["lead_s"], "score": best["score"]},
         "seeds": seeds,
         "seed": seed,
-        "trajectories": list(trajs),
+        "trajectories": list(ST3M_TUNING),
     }
