@@ -89,6 +89,34 @@ def test_resume_from_a_checkpoint(tmp_path):
     assert meta["timesteps_done"] >= 4096
 
 
+def test_resume_keeps_the_runs_settings_unless_told_otherwise(tmp_path):
+    out = tmp_path / "run"
+    assert main(["train", "--timesteps", "1024", "--n-envs", "8", "--out", str(out), "--quiet",
+                 "--reward-scale", "0.5", "--tanh-kernel", "torch",
+                 "--cruise-max-steps", "1500"]) == 0  # fmt: skip
+    out2 = tmp_path / "resumed"
+    assert main(["train", "--timesteps", "1024", "--n-envs", "8", "--out", str(out2), "--quiet",
+                 "--resume", str(out / "final_model.zip"), "--cruise-max-steps", "1200"]) == 0  # fmt: skip
+    cfg = json.loads((out2 / "config.json").read_text())["config"]
+    assert (cfg["reward_scale"], cfg["tanh_kernel"], cfg["cruise_max_steps"]) == (0.5, "torch", 1200)
+
+
+def test_resume_of_a_run_older_than_the_settings_continues_it_as_it_was(tmp_path):
+    from st3m.errors import St3mError
+    from st3m.train.run import TrainConfig, resume_settings
+
+    run = tmp_path / "old"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "config.json").write_text(json.dumps({"config": {"k_max": 10}}))  # the fields did not exist
+    old = resume_settings(run / "checkpoints" / "k_03.zip")
+    assert old == {"reward_scale": 1.0, "tanh_kernel": "torch", "cruise_max_steps": 1000}
+    assert old != {k: getattr(TrainConfig(), k) for k in old}  # today's defaults differ
+    assert resume_settings(tmp_path / "loose.zip") == {}  # no run folder: nothing carried over
+    (run / "config.json").write_text("{not json")
+    with pytest.raises(St3mError, match="not an st3m run config"):
+        resume_settings(run / "final_model.zip")
+
+
 def test_resume_from_missing_checkpoint_is_a_clear_error(tmp_path, capsys):
     assert main(["train", "--timesteps", "64", "--out", str(tmp_path / "r"), "--quiet",
                  "--resume", str(tmp_path / "nope.zip")]) == 2  # fmt: skip

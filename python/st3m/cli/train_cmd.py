@@ -24,7 +24,14 @@ def train_command(
     no_randomize: Annotated[
         bool, typer.Option("--no-randomize", help="Turn domain randomisation off.")
     ] = False,
-    resume: Annotated[Path | None, typer.Option("--resume", help="Checkpoint zip to continue from.")] = None,
+    resume: Annotated[
+        Path | None,
+        typer.Option(
+            "--resume",
+            help="Checkpoint zip to continue from; the run's reward scale, tanh kernel and cruise length "
+            "carry over unless given.",
+        ),
+    ] = None,
     reward_scale: Annotated[
         float | None,
         typer.Option(
@@ -46,8 +53,14 @@ def train_command(
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
 ) -> None:
     """Train the hover policy with HRM and the progressive curriculum k = 0 -> K."""
-    from st3m.train.run import quick_config, train
+    from st3m.train.run import quick_config, resume_settings, train
 
+    given = {"reward_scale": reward_scale, "tanh_kernel": tanh_kernel, "cruise_max_steps": cruise_max_steps}
+    # a resumed run keeps its own settings unless told otherwise; a new run takes TrainConfig's
+    saved = resume_settings(resume) if resume is not None else {}
+    kept = {k: v for k, v in saved.items() if given[k] is None}
+    if kept:
+        console().print("resuming with the run's " + ", ".join(f"{k}={v}" for k, v in kept.items()))
     cfg = quick_config(
         vehicle=str(vehicle or DEFAULT_VEHICLE),
         k_max=k_max,
@@ -56,15 +69,8 @@ def train_command(
         seed=seed,
         n_envs=n_envs,
         randomize=not no_randomize,
-        **{
-            k: v
-            for k, v in (
-                ("reward_scale", reward_scale),
-                ("tanh_kernel", tanh_kernel),
-                ("cruise_max_steps", cruise_max_steps),
-            )
-            if v is not None
-        },  # else TrainConfig's
+        **kept,
+        **{k: v for k, v in given.items() if v is not None},
     )
     final = train(cfg, out, resume=resume, show_progress=not quiet)
     console().print(f"saved {final}  (export it: st3m export --onnx --c --model {out})")

@@ -35,7 +35,7 @@ from st3m.errors import St3mError
 from st3m.sim.params import DEFAULT_VEHICLE, load_vehicle
 from st3m.train.curriculum import Curriculum, default_threshold
 
-__all__ = ["TrainConfig", "train"]
+__all__ = ["TrainConfig", "train", "resume_settings", "RESUMED_FIELDS"]
 
 
 @dataclass(frozen=True)
@@ -269,6 +269,31 @@ def train(
     )
     (run_dir / "config.json").write_text(json.dumps(meta, indent=2))
     return final
+
+
+# The settings a resumed run keeps from the run it continues unless told otherwise (they change what PPO
+# learns from or how the network computes), and the values runs made before each field existed trained with.
+RESUMED_FIELDS = {"reward_scale": 1.0, "tanh_kernel": "torch", "cruise_max_steps": 1000}
+
+
+def resume_settings(checkpoint: str | Path) -> dict[str, Any]:
+    """The :data:`RESUMED_FIELDS` of the run that wrote ``checkpoint`` (its ``config.json``, found beside
+    ``final_model.zip`` or one folder above ``checkpoints/k_XX.zip``); {} when no run config is found.
+
+    A run config that predates a field gives that field's old value (runs before the reward scale
+    trained at 1.0 with torch's tanh and 10 s cruise episodes), so resuming one continues it as it was.
+    """
+    ck = Path(checkpoint)
+    for folder in (ck.parent, ck.parent.parent):
+        f = folder / "config.json"
+        if f.is_file():
+            try:
+                saved = json.loads(f.read_text())["config"]
+            except (ValueError, KeyError, TypeError) as exc:
+                raise St3mError(f"{f} is not an st3m run config ({exc}); pass the training options "
+                                "explicitly or remove it") from exc  # fmt: skip
+            return {k: saved.get(k, old) for k, old in RESUMED_FIELDS.items()}
+    return {}
 
 
 def quick_config(**kw) -> TrainConfig:
