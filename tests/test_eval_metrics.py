@@ -134,7 +134,7 @@ def test_st3m_wrapper_builds_the_observation_and_keeps_prev_action(vehicle):
         seen.append(obs.copy())
         return np.tile([0.6, 0.4, 0.5, 0.1, -0.1], (obs.shape[0], 1))
 
-    c = ST3MController(vehicle, policy, integral=None, heading=None)  # the bare policy: nothing added
+    c = ST3MController(vehicle, policy, integral=None, heading=None, damping=None)  # the bare policy
     c.reset(2)
     x = np.zeros((2, 18))
     x[:, 6] = 1.0

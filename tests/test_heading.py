@@ -69,8 +69,9 @@ def test_controller_hands_the_turned_frame_to_the_policy(vehicle):
         seen.append(obs.copy())
         return np.tile([0.5, 0.5, 0.5, 0.0, 0.0], (obs.shape[0], 1))
 
-    ctl = ST3MController(vehicle, policy, integral=None, heading=HeadingFollow(yaw_rate_rad_s=1000.0))
-    north = ST3MController(vehicle, policy, integral=None, heading=None)
+    follow = HeadingFollow(yaw_rate_rad_s=1000.0)
+    ctl = ST3MController(vehicle, policy, integral=None, heading=follow, damping=None)
+    north = ST3MController(vehicle, policy, integral=None, heading=None, damping=None)
     x = np.zeros((1, 18))
     x[0, 6:10] = quat_from_euler(np.zeros(1), np.zeros(1), np.full(1, math.pi / 2))[0]  # facing east
     st = FlightState.from_state(x)

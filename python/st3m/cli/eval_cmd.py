@@ -37,6 +37,10 @@ def eval_(
         bool,
         typer.Option("--no-integral", help="Fly the ST3M policy without the target integrator."),
     ] = False,
+    no_damping: Annotated[
+        bool,
+        typer.Option("--no-damping", help="Fly the ST3M policy without the velocity damping on the target."),
+    ] = False,
     heading: Annotated[
         bool,
         typer.Option(
@@ -60,11 +64,13 @@ def eval_(
         if not have and not json:
             c.print(f"[yellow]no policy at {policy or DEFAULT_POLICY}: evaluating the PID only[/]")
     names = ["st3m", "pid"] if controller == "both" else [controller]
+    from st3m.control.target_damping import DEFAULT_DAMPING
     from st3m.control.target_integral import DEFAULT_INTEGRAL
 
     integral = None if no_integral else DEFAULT_INTEGRAL
+    damping = None if no_damping else DEFAULT_DAMPING
     follow = (DEFAULT_HEADING or HEADING_FOLLOW) if heading else None
-    ctrls = [make_controller(n, v, policy, gains, integral, follow) for n in names]
+    ctrls = [make_controller(n, v, policy, gains, integral, follow, damping) for n in names]
     if acceptance:
         from st3m.eval.acceptance import hover_acceptance
 

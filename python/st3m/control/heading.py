@@ -16,21 +16,25 @@ way round, and holds when they are slower (hover, step moves between hover
 points, vertical climbs). It starts at 0, the heading HRM trains.
 
 Chosen on the tuning trajectories (5 randomised seeds from seed 100, with
-the integrator on; mean |pitch| deg, max / mean error m;
-``python -m st3m.control.heading`` prints the sweep). For the shipped
-policy (BalancePath lead 0.6 s at the time):
+the integrator (0.4/s, 2 m at the time) and the velocity damping on,
+BalancePath lead 0.45 s; score as in ``st3m tune-planner``, then mean
+|pitch| deg, max / mean error m; ``python -m st3m.control.heading`` prints
+the sweep). For the shipped policy:
 
-    speed_on yaw_rate   tune-turn             tune-steps           tune-transition
-    off                 4.50  13.15 / 5.53    2.01  3.74 / 1.55    4.59  3.41 / 1.54
-    2 m/s    0.5 rad/s  8.05   5.12 / 2.47    2.68  3.85 / 1.58    (unchanged: north)
-    2 m/s    1 rad/s    8.04   5.10 / 2.46    3.40  3.93 / 1.61
-    3 m/s    1 rad/s    8.04   5.10 / 2.46    2.01  3.74 / 1.55
-    2 m/s    2 rad/s    8.04   5.09 / 2.45    4.63  3.99 / 1.63
+    speed_on yaw_rate   score  tune-turn            tune-steps           tune-transition
+    off                 2.060  3.34  8.43 / 3.46    1.89  3.65 / 1.21    4.37  2.28 / 1.04
+    2 m/s    0.5 rad/s  1.857  7.03  2.46 / 1.50    2.00  3.65 / 1.23    (unchanged: north)
+    2 m/s    1 rad/s    1.873  7.02  2.45 / 1.50    2.15  3.67 / 1.27
+    3 m/s    0.5 rad/s  1.845  7.03  2.46 / 1.50    1.89  3.65 / 1.21
+    3 m/s    1 rad/s    1.844  7.02  2.45 / 1.50    1.89  3.65 / 1.21   <- shipped
+    3 m/s    2 rad/s    1.843  7.02  2.44 / 1.49    1.89  3.65 / 1.21
+    2 m/s    2 rad/s    1.931  7.02  2.44 / 1.49    2.75  3.74 / 1.41
 
 Below 3 m/s BalancePath's targets between step moves would swing the nose
 for nothing; at 3 m/s the turn gains all of it and the steps lose nothing.
-tune-cruise heads north, where no setting changes anything (5.60 4.87 /
-1.98 with the integrator then at 0.3/s, 1 m).
+tune-cruise heads north, where no setting changes anything (4.37 2.88 /
+1.11). 2 rad/s scores 0.001 lower than the shipped 1 rad/s, within the
+sweep's noise; the setting chosen before the damping stays.
 
 Whether it helps depends on the policy: it needs one that yaws briskly. A
 policy trained with the reward scaled by 0.1 (seed 0, not shipped) flew

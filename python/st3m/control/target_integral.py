@@ -26,34 +26,37 @@ is held. In cruise the along-track axis holds and the vertical one keeps
 correcting the altitude.
 
 The values are tuned on the ST3M tuning trajectories (``ST3M_TUNING``, 5
-randomised seeds from seed 100, BalancePath lead 0.6 s) and a hover
-acceptance run with seed 1000 (the acceptance itself uses seed 0):
+randomised seeds from seed 100, BalancePath lead 0.45 s, velocity damping
+1.5 s / 1.5 s, heading follow on) and a hover acceptance run with seed 1000
+(the acceptance itself uses seed 0):
 
     python -m st3m.control.target_integral      # prints the sweep
 
 The choice is the lowest ``st3m tune-planner`` score (geometric mean of the
 ST3M / PID ratios of Table II's measures over the four trajectories) among
-settings that pass that acceptance. On the shipped policy (score;
-acceptance held; max / mean error m on tune-transition and tune-cruise):
+settings that pass that acceptance (95 of 100). On the shipped policy (score;
+acceptance held; mean |pitch| deg, max / mean error m on tune-transition and
+tune-cruise):
 
-    k_i 1/s  clip m   score  held  tune-transition  tune-cruise
-    off               3.159  25    4.21 / 1.57      18.20 / 4.72
-    0.2      1        2.641  100   3.58 / 1.57       5.66 / 2.45
-    0.3      1        2.554  100   3.41 / 1.54       4.87 / 1.98
-    0.4      1        2.510  100   3.29 / 1.48       4.60 / 1.71
-    0.5      1        2.471  99    3.19 / 1.43       4.51 / 1.49
-    0.3      2        2.471  100   3.22 / 1.44       4.38 / 1.55
-    0.4      2        2.442  100   3.16 / 1.39       4.18 / 1.37   <- shipped
-    0.4      3        2.446  100   3.14 / 1.39       4.10 / 1.35
-    0.5      2        2.459  99    3.17 / 1.41       4.00 / 1.35
+    k_i 1/s  clip m  still m/s  score  held  tune-transition    tune-cruise
+    off                         2.240   16   4.30 2.88 / 1.37   4.35 6.84 / 2.53
+    0.2      1       0.5        1.987  100   4.31 2.51 / 1.32   4.37 3.08 / 1.81
+    0.3      1       0.5        1.937  100   4.32 2.46 / 1.26   4.37 2.96 / 1.49
+    0.4      1       0.5        1.886   99   4.36 2.29 / 1.14   4.37 2.89 / 1.29
+    0.5      1       0.5        1.854   99   4.39 2.34 / 1.02   4.38 2.86 / 1.15
+    0.3      2       0.5        1.877  100   4.34 2.22 / 1.16   4.36 2.95 / 1.24
+    0.4      2       0.5        1.844   99   4.37 2.28 / 1.04   4.37 2.88 / 1.11
+    0.4      3       0.5        1.844   99   4.37 2.28 / 1.04   4.37 2.88 / 1.11
+    0.5      2       0.5        1.826   98   4.39 2.32 / 0.96   4.37 2.85 / 1.03   <- shipped
+    0.4      2       0.2        1.868   99   4.37 2.33 / 1.08   4.39 2.88 / 1.13
+    0.4      2       1          1.833   99   4.35 2.20 / 1.00   4.36 2.88 / 1.09
+    0.4      2       always     2.441   99   4.31 3.86 / 1.66   4.35 4.07 / 2.09
 
-(0.3 / 1 m was the choice before ``tune-cruise`` joined the set.) Higher
-gains trade pitch for error: tune-transition's mean |pitch| goes from 4.6
-deg at 0.3 / 1 m to 5.4 deg at 0.4 / 2 m. The still-axis gate matters: at
-0.4 / 2 m, integrating every axis always (still speed 1e9) scores 3.388
-(5.81 / 2.69 on tune-transition, 7.77 / 3.00 on tune-cruise); still speed
-1 m/s scores 2.478, and 0.2 m/s 2.436, 0.2 % below the shipped 0.5 m/s
-(seen only in a later re-run of the sweep; left for the next tuning pass).
+(0.4/s, 2 m was the choice before the velocity damping, at lead 0.6 s,
+scoring 2.442 there; 0.3/s, 1 m before ``tune-cruise`` joined the set.)
+The still-axis gate matters: integrating every axis always ("always")
+loses a third of the gain. Without the integrator the policy holds only 16
+of 100 acceptance episodes within 0.2 m: its steady offset stays.
 """
 
 from __future__ import annotations
@@ -71,7 +74,7 @@ __all__ = ["TargetIntegral", "TargetIntegrator", "DEFAULT_INTEGRAL"]
 class TargetIntegral:
     """Parameters of the target integrator (see the module docstring)."""
 
-    gain_per_s: float = 0.4  # 1/s, bias rate per metre of (clipped) error
+    gain_per_s: float = 0.5  # 1/s, bias rate per metre of (clipped) error
     error_clip_m: float = 2.0  # m, the error is clipped to this per axis before integrating
     bias_max_m: float = 3.0  # m, per axis
     still_speed_m_s: float = 0.5  # m/s, an axis integrates only while the target moves slower along it
@@ -130,7 +133,7 @@ def _sweep() -> None:  # pragma: no cover - a tuning aid, run by hand
     grid = [None] + [replace(base, gain_per_s=g, error_clip_m=e)
                      for g, e in ((0.2, 1.0), (0.3, 1.0), (0.4, 1.0), (0.5, 1.0), (0.3, 2.0), (0.4, 2.0),
                                   (0.4, 3.0), (0.5, 2.0))]  # fmt: skip
-    grid += [replace(base, still_speed_m_s=s) for s in (0.2, 1.0, 1e9)]
+    grid += [replace(base, gain_per_s=0.4, error_clip_m=2.0, still_speed_m_s=s) for s in (0.2, 1.0, 1e9)]
     print("config | acceptance (seed 1000) | score | per tuning trajectory: mean |pitch| deg, max/mean m")
     for cfg in grid:
         ctl = make_controller("st3m", vehicle, integral=cfg)

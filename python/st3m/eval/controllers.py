@@ -13,7 +13,8 @@ A controller is anything with
 :func:`st3m.envs.observation.build_observation` (the one builder), keeps
 its own previous action ``S_prev`` via :meth:`ActionMap.to_action`, and by
 default adds integral action on the target
-(:mod:`st3m.control.target_integral`) and shows the policy the world turned
+(:mod:`st3m.control.target_integral`), damps it with the vehicle's velocity
+error (:mod:`st3m.control.target_damping`) and shows the policy the world turned
 to face the way the targets move (:mod:`st3m.control.heading`).
 """
 
@@ -26,6 +27,7 @@ from typing import Protocol
 import numpy as np
 
 from st3m.control.heading import DEFAULT_HEADING, HeadingFollow, HeadingReference, yaw_frame
+from st3m.control.target_damping import DEFAULT_DAMPING, TargetDamping, damped_targets
 from st3m.control.target_integral import DEFAULT_INTEGRAL, TargetIntegral, TargetIntegrator
 from st3m.envs.observation import build_observation
 from st3m.sim.actions import ActionMap
@@ -57,28 +59,33 @@ class ST3MController:
 
     ``integral`` (default :class:`TargetIntegral`) shifts the target the
     policy sees until the vehicle sits on it, removing the steady offset a
-    memoryless policy leaves under an unknown steady disturbance; ``None``
-    flies the bare policy. ``heading`` (default :class:`HeadingFollow`)
-    turns the frame the policy sees towards the targets' direction of motion;
-    ``None`` keeps it north, as in training. ``dt`` is the control period the
+    memoryless policy leaves under an unknown steady disturbance.
+    ``damping`` (default :class:`TargetDamping`) shifts it against the
+    vehicle's velocity error. ``heading`` (default :class:`HeadingFollow`)
+    turns the frame the policy sees towards the targets' direction of motion
+    (else it stays north, as in training). ``None`` turns any of the three
+    off; all three off fly the bare policy. ``dt`` is the control period the
     controller is called at (s).
     """
 
     # BalancePath for the policy. K is the K the policy was trained with (the paper's 10 m; the
     # planner's spacing is the policy's training range). The lead is chosen blind, on the tuning
-    # trajectories only (ST3M_TUNING, with the 12 m/s tune-cruise), with the integrator and the heading
-    # follow on, by `st3m tune-planner` (the geometric mean of the ST3M / PID ratios of Table II's
-    # measures; lower is better):
-    #   lead (s)    0.3    0.45   0.6    0.8    1.0
-    #   K = 8 m     3.108  2.907  2.767  3.144  3.414
-    #   K = 10 m    2.791  2.605  2.554  2.766  3.383
-    #   K = 12 m    2.636  2.510  2.590  2.905  3.254
-    # At K = 10 m the best lead is 0.6 s. The rule came first: as in the paper, the planner's K is the
-    # policy's training K, and only the lead is tuned. The grid's overall best (K = 12 m, lead 0.45 s,
-    # 2.510) is therefore not taken. (Without tune-cruise the best lead was 0.45 s; the 9 m/s tuning
-    # cruise alone hid how far the policy falls behind at 12 m/s.)
+    # trajectories only (ST3M_TUNING, with the 12 m/s tune-cruise), with the integrator, the velocity
+    # damping and the heading follow on as shipped, by
+    # `st3m tune-planner --lead 0.3,0.38,0.45,0.52,0.6,0.8 --K 8,10,12` (the geometric mean of the
+    # ST3M / PID ratios of Table II's measures; lower is better):
+    #   lead (s)    0.3    0.38   0.45   0.52   0.6    0.8
+    #   K = 8 m     2.239  2.151  2.125  2.141  2.227  2.780
+    #   K = 10 m    1.839  1.783  1.826  1.917  2.083  2.478
+    #   K = 12 m    1.824  1.776  1.825  1.923  2.089  2.483
+    # At K = 10 m the best lead is 0.38 s. The rule came first: as in the paper, the planner's K is the
+    # policy's training K, and only the lead is tuned. The grid's overall best (K = 12 m, lead 0.38 s,
+    # 1.776) is therefore not taken. History: 0.45 s with the 9 m/s tuning cruise alone; 0.6 s once
+    # tune-cruise joined (the policy falls far behind at 12 m/s); 0.45 s, then 0.38 s, after the
+    # velocity damping (st3m.control.target_damping), whose shift pushes a lagging vehicle's target
+    # ahead as the lead does. The damping, integrator and heading sweeps ran at 0.45 s.
     planner_K_m = 10.0
-    planner_lead_s = 0.6
+    planner_lead_s = 0.38
 
     name = "st3m"
 
@@ -90,6 +97,7 @@ class ST3MController:
         integral: TargetIntegral | None = DEFAULT_INTEGRAL,
         heading: HeadingFollow | None = DEFAULT_HEADING,
         dt: float = 0.01,
+        damping: TargetDamping | None = DEFAULT_DAMPING,
     ) -> None:
         self.amap = ActionMap.from_vehicle(vehicle)
         self.policy = policy
@@ -97,6 +105,7 @@ class ST3MController:
         self.prev_action = np.zeros((0, 5))
         self.integral = integral
         self.integrator = TargetIntegrator(integral, dt) if integral is not None else None
+        self.damping = damping
         self.heading = heading
         self.heading_ref = HeadingReference(heading, dt) if heading is not None else None
         self.dt = float(dt)
@@ -105,23 +114,25 @@ class ST3MController:
     @classmethod
     def from_onnx(cls, vehicle: VehicleParams, path: str | Path, options: SimOptions | None = None,
                   integral: TargetIntegral | None = DEFAULT_INTEGRAL,
-                  heading: HeadingFollow | None = DEFAULT_HEADING):  # fmt: skip
+                  heading: HeadingFollow | None = DEFAULT_HEADING,
+                  damping: TargetDamping | None = DEFAULT_DAMPING):  # fmt: skip
         from st3m.control.onnx_policy import OnnxPolicy
 
         pol = OnnxPolicy(path)
-        return cls(vehicle, pol.command, options, integral, heading)
+        return cls(vehicle, pol.command, options, integral, heading, damping=damping)
 
     @classmethod
     def from_sb3(cls, vehicle: VehicleParams, model, options: SimOptions | None = None,
                  integral: TargetIntegral | None = DEFAULT_INTEGRAL,
-                 heading: HeadingFollow | None = DEFAULT_HEADING):  # fmt: skip
+                 heading: HeadingFollow | None = DEFAULT_HEADING,
+                 damping: TargetDamping | None = DEFAULT_DAMPING):  # fmt: skip
         amap = ActionMap.from_vehicle(vehicle)
 
         def policy(obs: np.ndarray) -> np.ndarray:
             act, _ = model.predict(obs, deterministic=True)
             return amap.to_command(np.asarray(act, dtype=np.float64))
 
-        return cls(vehicle, policy, options, integral, heading)
+        return cls(vehicle, policy, options, integral, heading, damping=damping)
 
     def reset(self, n: int) -> None:
         # the training episodes start with S_prev = the hover trim action
@@ -141,7 +152,10 @@ class ST3MController:
         vel = np.zeros((n, 3)) if self.prev_target is None else (raw - self.prev_target) / self.dt
         self.prev_target = raw.copy()
         tgt = self.integrator(raw, state.pos, vel) if self.integrator is not None else raw
-        R, dp = rotmat(state.quat), tgt - state.pos
+        R = rotmat(state.quat)
+        if self.damping is not None:
+            tgt = damped_targets(self.damping, tgt, np.einsum("nij,nj->ni", R, state.vel_body), vel)
+        dp = tgt - state.pos
         if self.heading_ref is not None:
             R, dp = yaw_frame(self.heading_ref(vel), R, dp)
         obs = build_observation(R, state.vel_body, state.omega, dp, self.prev_action)

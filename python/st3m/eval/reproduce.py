@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from st3m.control.heading import DEFAULT_HEADING
+from st3m.control.target_damping import DEFAULT_DAMPING
 from st3m.errors import St3mError
 from st3m.eval.controllers import ST3MController
 from st3m.eval.run import evaluate, make_controller
@@ -58,7 +59,7 @@ def table2(vehicle: VehicleParams, cfg: ReproConfig) -> dict[str, Any]:
     ctrls = [make_controller("st3m", vehicle, cfg.policy), make_controller("pid", vehicle)]
     traj = load_trajectory(cfg.trajectory)
     res, logs = evaluate(ctrls, traj, vehicle, seeds=cfg.seeds, randomize=True, seed=cfg.seed)
-    bare_ctrl = make_controller("st3m", vehicle, cfg.policy, integral=None, heading=None)
+    bare_ctrl = make_controller("st3m", vehicle, cfg.policy, integral=None, heading=None, damping=None)
     bare, _ = evaluate([bare_ctrl], traj, vehicle, seeds=cfg.seeds, randomize=True, seed=cfg.seed)
     res["st3m_bare"] = bare["st3m"]
     ratios = {k: res["st3m"][k] / res["pid"][k] for k in TABLE2_KEYS}
@@ -73,7 +74,9 @@ def acceptance(vehicle: VehicleParams, cfg: ReproConfig) -> dict[str, Any]:
     return {
         "ST3M": hover_acceptance(make_controller("st3m", vehicle, cfg.policy), vehicle, seed=cfg.seed),
         "ST3M, bare policy": hover_acceptance(
-            make_controller("st3m", vehicle, cfg.policy, integral=None, heading=None), vehicle, seed=cfg.seed
+            make_controller("st3m", vehicle, cfg.policy, integral=None, heading=None, damping=None),
+            vehicle,
+            seed=cfg.seed,
         ),
     }
 
@@ -215,6 +218,7 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
         "",
         "Paper, for reference: PID 47.569 deg / 4.726 m / 2.357 m; ST3M 20.248 deg / 2.648 m / 0.861 m.",
         "The ratios compare ST3M as shipped (the policy with the target integrator"
+        + ("" if DEFAULT_DAMPING is None else ", the velocity damping")
         + ("" if DEFAULT_HEADING is None else " and the heading follow")
         + "); the bare policy's row shows what that adds.",
         "",
@@ -320,18 +324,26 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
         "  ST3M controller adds a bounded integrator on the target the policy chases",
         "  (`st3m.control.target_integral`, tuned on the tuning trajectories): it removes the offset in",
         "  hover and reduces the altitude sag in cruise. `st3m eval --no-integral` switches it off.",
+        "- **Velocity damping.** The policy sees where its target is, not how fast it moves, and",
+        "  swung about moving targets (in this cruise, about +-5 deg of pitch and 1-2 m of altitude).",
+        "  The ST3M controller shifts the target by 1.5 s times the velocity error, target's minus",
+        "  vehicle's (`st3m.control.target_damping`, tuned on the tuning trajectories): a derivative",
+        "  term beside the integrator's integral one, outside the network. It removed the swing and",
+        "  lowered the attitude-rate RMS below the PID's. `st3m eval --no-damping` switches it off.",
         "- **Heading.** HRM trains the policy to face north, and its cruise episodes move north, so the",
         "  bare policy flies any other direction sideways. The ST3M controller shows it the world turned",
         "  towards the targets' motion (`st3m.control.heading`; the dynamics are invariant under yaw),",
         "  so it flies turns nose first. Table II's trajectory heads north, where this changes nothing;",
         "  on `climb-turn` it cuts ST3M's errors about threefold (`st3m eval --trajectory climb-turn",
         "  --randomize`, against `--no-heading`).",
-        "- **Cruise.** In the 12 m/s cruise the policy flies nose-down and oscillates in pitch and",
-        "  altitude (Fig. 7): the reward's uprightness term, cos(tilt), barely changes below 10 deg.",
-        "  That, and the PID's velocity feed-forward (ST3M only chases position targets), dominates the",
-        "  gap in Table II. Retraining with a pitch penalty in the reward cut the mean pitch by two thirds",
-        "  on the tuning trajectories but capped the cruise speed near 7.7 m/s and doubled the tracking",
-        "  error there, so the shipped policy keeps the reward as documented.",
+        "- **Cruise.** In the 12 m/s cruise the policy flies nose-down (the PID nose-up, on the wing)",
+        "  and sags about 1 m below the reference (Fig. 7): the reward's uprightness term, cos(tilt),",
+        "  barely changes below 10 deg. That, and the PID's velocity feed-forward (ST3M only chases",
+        "  position targets), dominates the gap in Table II. Retraining with a pitch penalty in the",
+        "  reward cut the mean pitch by two thirds on the tuning trajectories but capped the cruise",
+        "  speed near 7.7 m/s and doubled the tracking error there; a level-attitude term with 20 s",
+        "  cruise episodes lost the 12 m/s cruise too (27-70 m of error on `tune-cruise`). The shipped",
+        "  policy keeps the reward as documented.",
         "- **Holding 12 m/s is fragile.** With 10 s episodes, HRM's cruise episodes (targets moving",
         "  north at 4-16 m/s, 2 m/s^2 from a standing start) hold the top speeds for a few seconds only.",
         "  Of ten other trainings with them flown on `tune-cruise` (seeds, reward scales, flying starts,",

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from st3m.control.heading import DEFAULT_HEADING, HeadingFollow
+from st3m.control.target_damping import DEFAULT_DAMPING, TargetDamping
 from st3m.control.target_integral import DEFAULT_INTEGRAL, TargetIntegral
 from st3m.errors import St3mError
 from st3m.eval.controllers import Controller, ST3MController
@@ -29,9 +30,11 @@ def make_controller(
     gains: str | Path | None = None,
     integral: TargetIntegral | None = DEFAULT_INTEGRAL,
     heading: HeadingFollow | None = DEFAULT_HEADING,
+    damping: TargetDamping | None = DEFAULT_DAMPING,
 ) -> Controller:
     """``"pid"`` (gains from the committed file or ``gains``) or ``"st3m"`` (ONNX ``policy``, with
-    the target integrator ``integral`` and the heading follow ``heading``; None turns either off)."""
+    the target integrator ``integral``, the velocity damping ``damping`` and the heading follow
+    ``heading``; None turns any of them off)."""
     if name == "pid":
         from st3m.control.pid import DualLoopPID, load_gains
 
@@ -44,7 +47,7 @@ def make_controller(
                 f"no ST3M policy at {p}: train one (`st3m train`) and export it (`st3m export`), "
                 "pass --policy FILE, or evaluate the baseline alone with --controller pid"
             )
-        return ST3MController.from_onnx(vehicle, p, integral=integral, heading=heading)
+        return ST3MController.from_onnx(vehicle, p, integral=integral, heading=heading, damping=damping)
     raise St3mError(f"unknown controller {name!r}; use st3m, pid or both")
 
 
@@ -79,6 +82,7 @@ def evaluate(
         if isinstance(c, ST3MController):  # what wraps the policy: parameters, or None when off
             res["target_integral"] = asdict(c.integral) if c.integral is not None else None
             res["heading_follow"] = asdict(c.heading) if c.heading is not None else None
+            res["target_damping"] = asdict(c.damping) if c.damping is not None else None
         results[c.name] = res
         logs.append(log)
     return results, logs

@@ -204,6 +204,7 @@ class GroundStation:
             c = self.controller
             meta["target_integral"] = asdict(c.integral) if c.integral is not None else None
             meta["heading_follow"] = asdict(c.heading) if c.heading is not None else None
+            meta["target_damping"] = asdict(c.damping) if c.damping is not None else None
         pol = getattr(self.controller, "policy", None)
         owner = getattr(pol, "__self__", None)
         if owner is not None and hasattr(owner, "run_id"):

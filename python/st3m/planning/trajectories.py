@@ -38,7 +38,7 @@ Tuning trajectories (:data:`TUNING`, for ``st3m tune-pid``; never evaluated)
 ``tune-turn`` (a 180 deg left turn at 6 m/s, radius 15 m, descending).
 
 The ST3M controller's choices (the planner's lead, the target integrator,
-the heading follow, which trained policy ships) are made on
+the velocity damping, the heading follow, which trained policy ships) are made on
 :data:`ST3M_TUNING`: these three plus ``tune-cruise`` (8 m altitude, 12 m/s
 cruise for 12 s, shorter phases), because whether a policy holds the
 product's cruise speed for long is what a 9 m/s, 5 s cruise does not show.
