@@ -99,6 +99,14 @@ def test_resume_keeps_the_runs_settings_unless_told_otherwise(tmp_path):
                  "--resume", str(out / "final_model.zip"), "--cruise-max-steps", "1200"]) == 0  # fmt: skip
     cfg = json.loads((out2 / "config.json").read_text())["config"]
     assert (cfg["reward_scale"], cfg["tanh_kernel"], cfg["cruise_max_steps"]) == (0.5, "torch", 1200)
+    # with every setting given, an unreadable run config beside the checkpoint is not needed
+    (out / "config.json").write_text("{not json")
+    out3 = tmp_path / "given"
+    assert main(["train", "--timesteps", "1024", "--n-envs", "8", "--out", str(out3), "--quiet",
+                 "--resume", str(out / "final_model.zip"), "--reward-scale", "0.2",
+                 "--tanh-kernel", "sigmoid", "--cruise-max-steps", "900"]) == 0  # fmt: skip
+    cfg = json.loads((out3 / "config.json").read_text())["config"]
+    assert (cfg["reward_scale"], cfg["tanh_kernel"], cfg["cruise_max_steps"]) == (0.2, "sigmoid", 900)
 
 
 def test_resume_of_a_run_older_than_the_settings_continues_it_as_it_was(tmp_path):
@@ -112,9 +120,10 @@ def test_resume_of_a_run_older_than_the_settings_continues_it_as_it_was(tmp_path
     assert old == {"reward_scale": 1.0, "tanh_kernel": "torch", "cruise_max_steps": 1000}
     assert old != {k: getattr(TrainConfig(), k) for k in old}  # today's defaults differ
     assert resume_settings(tmp_path / "loose.zip") == {}  # no run folder: nothing carried over
-    (run / "config.json").write_text("{not json")
-    with pytest.raises(St3mError, match="not an st3m run config"):
-        resume_settings(run / "final_model.zip")
+    for bad in ("{not json", '{"config": [1, 2]}', "{}"):
+        (run / "config.json").write_text(bad)
+        with pytest.raises(St3mError, match="not an st3m run config"):
+            resume_settings(run / "final_model.zip")
 
 
 def test_resume_from_missing_checkpoint_is_a_clear_error(tmp_path, capsys):

@@ -57,7 +57,7 @@ def train_command(
 
     given = {"reward_scale": reward_scale, "tanh_kernel": tanh_kernel, "cruise_max_steps": cruise_max_steps}
     # a resumed run keeps its own settings unless told otherwise; a new run takes TrainConfig's
-    saved = resume_settings(resume) if resume is not None else {}
+    saved = resume_settings(resume) if resume is not None and None in given.values() else {}
     kept = {k: v for k, v in saved.items() if given[k] is None}
     if kept:
         console().print("resuming with the run's " + ", ".join(f"{k}={v}" for k, v in kept.items()))

@@ -289,9 +289,11 @@ def resume_settings(checkpoint: str | Path) -> dict[str, Any]:
         if f.is_file():
             try:
                 saved = json.loads(f.read_text())["config"]
+                if not isinstance(saved, dict):
+                    raise TypeError("its 'config' is not a table")
             except (ValueError, KeyError, TypeError) as exc:
-                raise St3mError(f"{f} is not an st3m run config ({exc}); pass the training options "
-                                "explicitly or remove it") from exc  # fmt: skip
+                raise St3mError(f"{f} is not an st3m run config ({exc}); pass --reward-scale, --tanh-kernel "
+                                "and --cruise-max-steps explicitly, or remove it") from exc  # fmt: skip
             return {k: saved.get(k, old) for k, old in RESUMED_FIELDS.items()}
     return {}
 
