@@ -48,11 +48,12 @@ trajectories):
 
 (1.5 s / 2.5 s ties at three decimals; the higher acceptance decides.) The
 clip barely matters: 1.5, 0 with 4 m scores 1.946. Higher gains cost hover
-precision (the estimate's velocity noise moves the target: 84 of 100 held at
-3 s) and buy little more. The search went: the horizontal gain at the old
-lead 0.6 s (best near 1-1.5 s), then the lead (0.45 s; the table in
-``st3m.eval.controllers``: the shift already pushes a lagging vehicle's
-target ahead), then this table at 0.45 s. ``st3m eval --no-damping`` turns it off.
+precision (84 of 100 held at 3 s) and buy little more. The search went: the
+horizontal gain at the old lead 0.6 s (best near 1-1.5 s), then the lead
+(0.45 s: the shift already pushes a lagging vehicle's target ahead), this
+table at 0.45 s, the integrator's sweep, and the lead once more (0.38 s;
+the table in ``st3m.eval.controllers``). ``st3m eval --no-damping`` turns
+it off.
 """
 
 from __future__ import annotations
