@@ -21,6 +21,7 @@ to face the way the targets move (:mod:`st3m.control.heading`).
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import asdict
 from pathlib import Path
 from typing import Protocol
 
@@ -133,6 +134,14 @@ class ST3MController:
             return amap.to_command(np.asarray(act, dtype=np.float64))
 
         return cls(vehicle, policy, options, integral, heading, damping=damping)
+
+    def record(self) -> dict[str, dict[str, float] | None]:
+        """What wraps the policy, for a flight's record: each wrapper's parameters, or None when off."""
+        return {
+            "target_integral": asdict(self.integral) if self.integral is not None else None,
+            "heading_follow": asdict(self.heading) if self.heading is not None else None,
+            "target_damping": asdict(self.damping) if self.damping is not None else None,
+        }
 
     def reset(self, n: int) -> None:
         # the training episodes start with S_prev = the hover trim action

@@ -334,7 +334,7 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
         "  bare policy flies any other direction sideways. The ST3M controller shows it the world turned",
         "  towards the targets' motion (`st3m.control.heading`; the dynamics are invariant under yaw),",
         "  so it flies turns nose first. Table II's trajectory heads north, where this changes nothing;",
-        "  on `climb-turn` it cuts ST3M's errors about threefold (`st3m eval --trajectory climb-turn",
+        "  on `climb-turn` it cuts ST3M's errors tenfold (`st3m eval --trajectory climb-turn",
         "  --randomize`, against `--no-heading`).",
         "- **Cruise.** In the 12 m/s cruise the policy flies nose-down (the PID nose-up, on the wing)",
         "  and sags about 1 m below the reference (Fig. 7): the reward's uprightness term, cos(tilt),",

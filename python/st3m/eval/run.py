@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -80,9 +79,7 @@ def evaluate(
         res["balancepath"] = {"K_m": cfg.K_m, "lead_s": cfg.lead_s, "eps1_m_s": cfg.eps1_m_s,
                               "eps2_rad_s": cfg.eps2_rad_s}  # fmt: skip
         if isinstance(c, ST3MController):  # what wraps the policy: parameters, or None when off
-            res["target_integral"] = asdict(c.integral) if c.integral is not None else None
-            res["heading_follow"] = asdict(c.heading) if c.heading is not None else None
-            res["target_damping"] = asdict(c.damping) if c.damping is not None else None
+            res.update(c.record())
         results[c.name] = res
         logs.append(log)
     return results, logs

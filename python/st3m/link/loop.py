@@ -34,7 +34,7 @@ import math
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -201,10 +201,7 @@ class GroundStation:
             "attitude": self.cfg.attitude,
         }
         if isinstance(self.controller, ST3MController):  # what wraps the policy, for the flight's record
-            c = self.controller
-            meta["target_integral"] = asdict(c.integral) if c.integral is not None else None
-            meta["heading_follow"] = asdict(c.heading) if c.heading is not None else None
-            meta["target_damping"] = asdict(c.damping) if c.damping is not None else None
+            meta.update(self.controller.record())
         pol = getattr(self.controller, "policy", None)
         owner = getattr(pol, "__self__", None)
         if owner is not None and hasattr(owner, "run_id"):
