@@ -111,3 +111,22 @@ def test_eval_json_says_whether_the_integrator_flew(capsys):
         r = json.loads(capsys.readouterr().out)["results"]["st3m"]
         got = r["target_integral"]
         assert (got if got is None else got["gain_per_s"]) == expect
+
+
+def test_landed_vehicle_does_not_wind_the_integrator_into_the_ground(vehicle):
+    """Resting on its gear, a vehicle sits above a ground-level target: the land detector clears the bias
+    instead of integrating that error (in the air the same error does integrate)."""
+    from st3m.eval.controllers import FlightState, ST3MController
+
+    ctl = ST3MController(vehicle, lambda obs: np.tile([0.5, 0.5, 0.5, 0.0, 0.0], (obs.shape[0], 1)))
+    gear = vehicle.geometry.gear_height_m
+    for altitude, integrates in ((gear, False), (10.0 + gear, True)):
+        x = np.zeros((1, 18))
+        x[0, 6] = 1.0
+        x[0, 2] = -altitude  # resting on the gear, or 10 m up
+        target = np.array([[0.0, 0.0, x[0, 2] + gear]])  # the gear's height below the vehicle
+        ctl.reset(1)
+        for _ in range(500):  # 5 s
+            ctl.command(FlightState.from_state(x), target)
+        assert (ctl.integrator.bias[0, 2] > 0.01) == integrates, ctl.integrator.bias
+        assert ctl.landed(target, x[:, 0:3], np.zeros((1, 3)), np.zeros((1, 3)))[0] == (not integrates)

@@ -87,6 +87,11 @@ class ST3MController:
     # ahead as the lead does. The damping, integrator and heading sweeps ran at 0.45 s.
     planner_K_m = 10.0
     planner_lead_s = 0.38
+    # land detector, as the PID's: the target and the vehicle within this of resting on the gear, the
+    # vehicle slow and the target not climbing. Landed, the target integrator's bias is cleared: the
+    # altitude error cannot be removed on the ground, and the bias would wind up into it (3 m in a
+    # minute from the 6 cm a resting vehicle sits above a ground-level target).
+    land_height_m = 0.15
 
     name = "st3m"
 
@@ -101,6 +106,7 @@ class ST3MController:
         damping: TargetDamping | None = DEFAULT_DAMPING,
     ) -> None:
         self.amap = ActionMap.from_vehicle(vehicle)
+        self.gear_height_m = vehicle.geometry.gear_height_m
         self.policy = policy
         self.trim_action = self.amap.to_action(hover_trim(vehicle, options).command)
         self.prev_action = np.zeros((0, 5))
@@ -143,6 +149,14 @@ class ST3MController:
             "target_damping": asdict(self.damping) if self.damping is not None else None,
         }
 
+    def landed(
+        self, targets: np.ndarray, pos: np.ndarray, v_ned: np.ndarray, target_vel: np.ndarray
+    ) -> np.ndarray:
+        """(N,) True where the vehicle rests on the ground at a ground-level target (the land detector)."""
+        gear = self.gear_height_m + self.land_height_m
+        slow = np.linalg.norm(v_ned, axis=1) < 0.5
+        return (-targets[:, 2] <= gear) & (-pos[:, 2] <= gear) & slow & (target_vel[:, 2] >= -0.05)
+
     def reset(self, n: int) -> None:
         # the training episodes start with S_prev = the hover trim action
         self.prev_action = np.tile(self.trim_action, (n, 1))
@@ -160,10 +174,17 @@ class ST3MController:
         # the targets' velocity from the last tick (none known on the first)
         vel = np.zeros((n, 3)) if self.prev_target is None else (raw - self.prev_target) / self.dt
         self.prev_target = raw.copy()
-        tgt = self.integrator(raw, state.pos, vel) if self.integrator is not None else raw
         R = rotmat(state.quat)
+        v_ned = np.einsum("nij,nj->ni", R, state.vel_body)
+        tgt = raw
+        if self.integrator is not None:
+            tgt = self.integrator(raw, state.pos, vel)
+            landed = self.landed(raw, state.pos, v_ned, vel)
+            if landed.any():
+                self.integrator.bias[landed] = 0.0
+                tgt = np.where(landed[:, None], raw, tgt)
         if self.damping is not None:
-            tgt = damped_targets(self.damping, tgt, np.einsum("nij,nj->ni", R, state.vel_body), vel)
+            tgt = damped_targets(self.damping, tgt, v_ned, vel)
         dp = tgt - state.pos
         if self.heading_ref is not None:
             R, dp = yaw_frame(self.heading_ref(vel), R, dp)
