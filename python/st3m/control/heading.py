@@ -33,7 +33,8 @@ the sweep). For the shipped policy:
 Below 3 m/s BalancePath's targets between step moves would swing the nose
 for nothing; at 3 m/s the turn gains all of it and the steps lose nothing.
 tune-cruise heads north, where no setting changes anything (4.37 2.88 /
-1.11). 2 rad/s scores 0.001 lower than the shipped 1 rad/s, within the
+1.11); the table predates the controller's land detector, which moves the
+scores by about 0.001. 2 rad/s scores 0.001 lower than the shipped 1 rad/s, within the
 sweep's noise; the setting chosen before the damping stays.
 
 Whether it helps depends on the policy: it needs one that yaws briskly. A

@@ -46,7 +46,9 @@ trajectories):
     1.5  1.5      1.844   99   4.37 2.28 / 1.04   7.02 2.45 / 1.50   4.37 2.88 / 1.11   <- shipped
     1.5  2.5      1.844   97   4.38 2.18 / 1.09   7.01 2.46 / 1.48   4.42 2.67 / 1.19
 
-(1.5 s / 2.5 s ties at three decimals; the higher acceptance decides.) The
+(1.5 s / 2.5 s ties at three decimals; the higher acceptance decides.
+The table predates the controller's land detector, which moves the scores
+by about 0.001.) The
 clip barely matters: 1.5, 0 with 4 m scores 1.946. Higher gains cost hover
 precision (84 of 100 held at 3 s) and buy little more. The search went: the
 horizontal gain at the old lead 0.6 s (best near 1-1.5 s), then the lead

@@ -52,7 +52,8 @@ tune-cruise):
     0.4      2       1          1.833   99   4.35 2.20 / 1.00   4.36 2.88 / 1.09
     0.4      2       always     2.441   99   4.31 3.86 / 1.66   4.35 4.07 / 2.09
 
-(0.4/s, 2 m was the choice before the velocity damping, at lead 0.6 s,
+(The table predates the controller's land detector, which moves the scores
+by about 0.001. 0.4/s, 2 m was the choice before the velocity damping, at lead 0.6 s,
 scoring 2.442 there; 0.3/s, 1 m before ``tune-cruise`` joined the set.)
 The still-axis gate matters: integrating every axis always ("always")
 loses a third of the gain. Without the integrator the policy holds only 16

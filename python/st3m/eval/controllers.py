@@ -84,7 +84,8 @@ class ST3MController:
     # 1.776) is therefore not taken. History: 0.45 s with the 9 m/s tuning cruise alone; 0.6 s once
     # tune-cruise joined (the policy falls far behind at 12 m/s); 0.45 s, then 0.38 s, after the
     # velocity damping (st3m.control.target_damping), whose shift pushes a lagging vehicle's target
-    # ahead as the lead does. The damping, integrator and heading sweeps ran at 0.45 s.
+    # ahead as the lead does. The damping, integrator and heading sweeps ran at 0.45 s. The table
+    # predates the land detector below, which moves the scores by about 0.001 (1.784 at 0.38 s).
     planner_K_m = 10.0
     planner_lead_s = 0.38
     # land detector, as the PID's: the target and the vehicle within this of resting on the gear, the
