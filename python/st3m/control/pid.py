@@ -43,6 +43,8 @@ from typing import Any
 
 import numpy as np
 
+from st3m.control.land import LAND_HEIGHT_M
+from st3m.control.land import landed as land_detector
 from st3m.control.mixer import MixerGeometry, mix
 from st3m.errors import St3mError
 from st3m.sim.frames import rotmat
@@ -174,7 +176,7 @@ class DualLoopPID:
     # itself (targets on it) with the target velocity fed forward, the conventional set-up.
     planner_lead_s = 0.0
     # land detector: target on the ground and the vehicle resting on its gear -> motors idle
-    land_height_m = 0.15
+    land_height_m = LAND_HEIGHT_M
 
     def __init__(
         self,
@@ -271,9 +273,9 @@ class DualLoopPID:
         moments = self.J * alpha + np.cross(w, Jw)
         cmd = mix(thrust, gamma_d, moments, self.geo) + self.trim_correction
         # landed (PX4's land detector, simplified): idle the motors, clear the integrators
-        gear = self.vehicle.geometry.gear_height_m + self.land_height_m
-        landed = (-tgt[:, 2] <= gear) & (-pos[:, 2] <= gear) & (np.linalg.norm(v, axis=1) < 0.5)
-        landed &= self.v_target[:, 2] >= -0.05  # not while the target is climbing away
+        landed = land_detector(
+            tgt, pos, v, self.v_target, self.vehicle.geometry.gear_height_m, self.land_height_m
+        )
         if landed.any():
             cmd[landed, 0:3] = 0.0
             cmd[landed, 3:5] = self.trim_command[3:5]

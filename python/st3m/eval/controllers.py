@@ -28,6 +28,8 @@ from typing import Protocol
 import numpy as np
 
 from st3m.control.heading import DEFAULT_HEADING, HeadingFollow, HeadingReference, yaw_frame
+from st3m.control.land import LAND_HEIGHT_M
+from st3m.control.land import landed as land_detector
 from st3m.control.target_damping import DEFAULT_DAMPING, TargetDamping, damped_targets
 from st3m.control.target_integral import DEFAULT_INTEGRAL, TargetIntegral, TargetIntegrator
 from st3m.envs.observation import build_observation
@@ -88,11 +90,10 @@ class ST3MController:
     # predates the land detector below, which moves the scores by about 0.001 (1.784 at 0.38 s).
     planner_K_m = 10.0
     planner_lead_s = 0.38
-    # land detector, as the PID's: the target and the vehicle within this of resting on the gear, the
-    # vehicle slow and the target not climbing. Landed, the target integrator's bias is cleared: the
-    # altitude error cannot be removed on the ground, and the bias would wind up into it (3 m in a
-    # minute from the 6 cm a resting vehicle sits above a ground-level target).
-    land_height_m = 0.15
+    # the land detector (st3m.control.land), as the PID's. Landed, the target integrator's bias is
+    # cleared: without it the 6 cm a resting vehicle sits above a ground-level target wound the bias
+    # towards 3 m into the ground within a minute.
+    land_height_m = LAND_HEIGHT_M
 
     name = "st3m"
 
@@ -154,9 +155,7 @@ class ST3MController:
         self, targets: np.ndarray, pos: np.ndarray, v_ned: np.ndarray, target_vel: np.ndarray
     ) -> np.ndarray:
         """(N,) True where the vehicle rests on the ground at a ground-level target (the land detector)."""
-        gear = self.gear_height_m + self.land_height_m
-        slow = np.linalg.norm(v_ned, axis=1) < 0.5
-        return (-targets[:, 2] <= gear) & (-pos[:, 2] <= gear) & slow & (target_vel[:, 2] >= -0.05)
+        return land_detector(targets, pos, v_ned, target_vel, self.gear_height_m, self.land_height_m)
 
     def reset(self, n: int) -> None:
         # the training episodes start with S_prev = the hover trim action
