@@ -19,7 +19,8 @@ Chosen on the tuning trajectories (5 randomised seeds from seed 100, with
 the integrator (0.4/s, 2 m at the time) and the velocity damping on,
 BalancePath lead 0.45 s; score as in ``st3m tune-planner``, then mean
 |pitch| deg, max / mean error m; ``python -m st3m.control.heading`` prints
-the sweep). For the shipped policy:
+the sweep, at the controller's current settings, since then lead 0.38 s, so
+a re-run differs slightly). For the shipped policy:
 
     speed_on yaw_rate   score  tune-turn            tune-steps           tune-transition
     off                 2.060  3.34  8.43 / 3.46    1.89  3.65 / 1.21    4.37  2.28 / 1.04

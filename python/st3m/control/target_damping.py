@@ -26,6 +26,10 @@ integrator's are:
 
     python -m st3m.control.target_damping      # prints the sweep
 
+(The sweep flies the controller's current settings, since then lead 0.38 s
+and integrator 0.5/s, so a re-run prints slightly different numbers from the
+table below.)
+
 The choice is the lowest ``st3m tune-planner`` score among settings that
 pass that acceptance (95 of 100). On the shipped policy (score; acceptance
 held; mean |pitch| deg, max / mean error m on three of the four tuning

@@ -32,6 +32,9 @@ randomised seeds from seed 100, BalancePath lead 0.45 s, velocity damping
 
     python -m st3m.control.target_integral      # prints the sweep
 
+(The sweep flies the controller's current settings, since then lead 0.38 s,
+so a re-run prints slightly different numbers from the table below.)
+
 The choice is the lowest ``st3m tune-planner`` score (geometric mean of the
 ST3M / PID ratios of Table II's measures over the four trajectories) among
 settings that pass that acceptance (95 of 100). On the shipped policy (score;
