@@ -89,7 +89,7 @@ def test_resume_from_a_checkpoint(tmp_path):
     assert meta["timesteps_done"] >= 4096
 
 
-def test_resume_keeps_the_runs_settings_unless_told_otherwise(tmp_path):
+def test_resume_keeps_the_runs_settings_unless_told_otherwise(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["train", "--timesteps", "1024", "--n-envs", "8", "--out", str(out), "--quiet",
                  "--reward-scale", "0.5", "--tanh-kernel", "torch",
@@ -99,9 +99,16 @@ def test_resume_keeps_the_runs_settings_unless_told_otherwise(tmp_path):
                  "--resume", str(out / "final_model.zip"), "--cruise-max-steps", "1200"]) == 0  # fmt: skip
     cfg = json.loads((out2 / "config.json").read_text())["config"]
     assert (cfg["reward_scale"], cfg["tanh_kernel"], cfg["cruise_max_steps"]) == (0.5, "torch", 1200)
-    # with every setting given, an unreadable run config beside the checkpoint is not needed
+    # with every setting given, an unreadable run config is still refused (it holds the curriculum's
+    # state), before anything is written; removed, the settings given suffice
     (out / "config.json").write_text("{not json")
     out3 = tmp_path / "given"
+    args = ["train", "--timesteps", "1024", "--n-envs", "8", "--out", str(out3), "--quiet",
+            "--resume", str(out / "final_model.zip"), "--reward-scale", "0.2",
+            "--tanh-kernel", "sigmoid", "--cruise-max-steps", "900"]  # fmt: skip
+    assert main(args) == 2
+    assert "no readable curriculum" in capsys.readouterr().err and not out3.exists()
+    (out / "config.json").unlink()
     assert main(["train", "--timesteps", "1024", "--n-envs", "8", "--out", str(out3), "--quiet",
                  "--resume", str(out / "final_model.zip"), "--reward-scale", "0.2",
                  "--tanh-kernel", "sigmoid", "--cruise-max-steps", "900"]) == 0  # fmt: skip
@@ -124,6 +131,41 @@ def test_resume_of_a_run_older_than_the_settings_continues_it_as_it_was(tmp_path
         (run / "config.json").write_text(bad)
         with pytest.raises(St3mError, match="not an st3m run config"):
             resume_settings(run / "final_model.zip")
+
+
+def test_resume_from_a_final_model_continues_its_curriculum(tmp_path):
+    # a direct run ends at k = K; resumed from final_model.zip (no k_XX.json sidecar) it must stay at
+    # K, not restart the curriculum at k = 0
+    out = tmp_path / "run"
+    assert main(["train", "--timesteps", "1024", "--n-envs", "8", "--out", str(out), "--quiet",
+                 "--direct", "--k-max", "2"]) == 0  # fmt: skip
+    out2 = tmp_path / "resumed"
+    assert main(["train", "--timesteps", "1024", "--n-envs", "8", "--out", str(out2), "--quiet",
+                 "--k-max", "2", "--resume", str(out / "final_model.zip")]) == 0  # fmt: skip
+    cur = json.loads((out2 / "config.json").read_text())["curriculum"]
+    assert cur["k"] == 2 and cur["history"] == []
+
+
+def test_resume_curriculum_sources_and_bad_state(tmp_path):
+    from st3m.errors import St3mError
+    from st3m.train.curriculum import Curriculum
+    from st3m.train.run import resume_curriculum
+
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    state = Curriculum(k_max=10, threshold=1950.0, window=100, k=7).state_dict()
+    (run / "config.json").write_text(json.dumps({"config": {}, "curriculum": state}))
+    assert resume_curriculum(run / "final_model.zip").k == 7  # the run config's final state
+    side = run / "checkpoints" / "k_03.json"
+    side.write_text(json.dumps({"curriculum": {**state, "k": 3}, "timesteps": 100}))
+    assert resume_curriculum(run / "checkpoints" / "k_03.zip").k == 3  # the sidecar
+    assert resume_curriculum(run / "checkpoints" / "k_04.zip") is None  # neither: start at k = 0
+    (run / "config.json").write_text(json.dumps({"config": {}}))  # a run that has not finished
+    assert resume_curriculum(run / "final_model.zip") is None
+    for bad in ("{not json", '{"curriculum": [1]}', '{"curriculum": {"k": 1}}'):
+        side.write_text(bad)
+        with pytest.raises(St3mError, match="no readable curriculum"):
+            resume_curriculum(run / "checkpoints" / "k_03.zip")
 
 
 def test_resume_from_missing_checkpoint_is_a_clear_error(tmp_path, capsys):

@@ -35,7 +35,7 @@ from st3m.errors import St3mError
 from st3m.sim.params import DEFAULT_VEHICLE, load_vehicle
 from st3m.train.curriculum import Curriculum, default_threshold
 
-__all__ = ["TrainConfig", "train", "resume_settings", "RESUMED_FIELDS"]
+__all__ = ["TrainConfig", "train", "resume_settings", "resume_curriculum", "RESUMED_FIELDS"]
 
 
 @dataclass(frozen=True)
@@ -215,11 +215,16 @@ def train(
     run_dir = Path(out)
     if run_dir.exists() and (run_dir / "final_model.zip").exists() and resume is None:
         raise St3mError(f"{run_dir} already holds a trained model; choose another --out or pass --resume")
+    curriculum = Curriculum(k_max=cfg.k_max, threshold=cfg.threshold, window=cfg.window,
+                            k=cfg.k_max if cfg.direct else 0)  # fmt: skip
+    if resume is not None:  # checked before anything is written
+        resume = Path(resume)
+        if not resume.is_file():
+            raise St3mError(f"checkpoint {resume} not found (look in runs/NAME/checkpoints/)")
+        curriculum = resume_curriculum(resume) or curriculum
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.torch_threads)
 
-    curriculum = Curriculum(k_max=cfg.k_max, threshold=cfg.threshold, window=cfg.window,
-                            k=cfg.k_max if cfg.direct else 0)  # fmt: skip
     run_id = uuid.uuid4().hex[:12]
     meta = {"run_id": run_id, "st3m_version": __version__, "vehicle_name": vehicle.name,
             "vehicle_file": str(Path(cfg.vehicle).resolve()), "vehicle_sha256": vehicle.sha256,
@@ -228,12 +233,6 @@ def train(
     env = HoverVecEnv(vehicle, cfg.n_envs, task, seed=cfg.seed, reward_scale=cfg.reward_scale)
     env.seed(cfg.seed)
     if resume is not None:
-        resume = Path(resume)
-        if not resume.is_file():
-            raise St3mError(f"checkpoint {resume} not found (look in runs/NAME/checkpoints/)")
-        side = resume.with_suffix(".json")
-        if side.is_file():
-            curriculum = Curriculum.from_state_dict(json.loads(side.read_text())["curriculum"])
         model = PPO.load(resume, env=env, device="cpu", tensorboard_log=str(run_dir / "tb"))
         old = run_dir / "config.json"
         if old.is_file():
@@ -296,6 +295,30 @@ def resume_settings(checkpoint: str | Path) -> dict[str, Any]:
                                 "and --cruise-max-steps explicitly, or remove it") from exc  # fmt: skip
             return {k: saved.get(k, old) for k, old in RESUMED_FIELDS.items()}
     return {}
+
+
+def resume_curriculum(checkpoint: str | Path) -> Curriculum | None:
+    """The curriculum to resume ``checkpoint`` with: its sidecar ``k_XX.json``, else, for a
+    ``final_model.zip``, the state its run's ``config.json`` recorded at the end; None when neither
+    exists (the curriculum then starts again at k = 0, or at K with ``direct``). An unreadable one is
+    refused: resuming must not silently restart a finished curriculum."""
+    ck = Path(checkpoint)
+    sources = ((ck.with_suffix(".json"), "checkpoint sidecar"), (ck.parent / "config.json", "run config"))
+    for f, where in sources:
+        if not f.is_file():
+            continue
+        try:
+            state = json.loads(f.read_text()).get("curriculum")
+            if state is None and where == "run config":
+                return None  # the run had not finished: its config holds no curriculum yet
+            if not isinstance(state, dict):
+                raise TypeError("its 'curriculum' is not a table")
+            return Curriculum.from_state_dict(state)
+        except (ValueError, TypeError, AttributeError, KeyError) as exc:
+            raise St3mError(f"{f} ({where}) holds no readable curriculum state ({exc}); repair or remove it "
+                            "(the curriculum then restarts at k = 0, or at k = K with --direct), or resume "
+                            "from another checkpoint in the run's checkpoints/ folder") from exc  # fmt: skip
+    return None
 
 
 def quick_config(**kw) -> TrainConfig:
