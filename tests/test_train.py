@@ -89,6 +89,24 @@ def test_resume_from_a_checkpoint(tmp_path):
     assert meta["timesteps_done"] >= 4096
 
 
+def test_resume_uses_the_seed_it_is_given(tmp_path):
+    # PPO.load restores the checkpoint's seed; a resumed run must use --seed: same seed, same result,
+    # another seed, another result
+    from stable_baselines3 import PPO
+
+    out = tmp_path / "run"
+    assert main(["train", "--timesteps", "1024", "--n-envs", "8", "--out", str(out), "--quiet"]) == 0
+    weights = {}
+    for name, seed in (("a", 3), ("b", 3), ("c", 4)):
+        ckpt = str(out / "final_model.zip")
+        assert main(["train", "--timesteps", "1024", "--n-envs", "8", "--out", str(tmp_path / name),
+                     "--quiet", "--seed", str(seed), "--resume", ckpt]) == 0  # fmt: skip
+        sd = PPO.load(tmp_path / name / "final_model.zip", device="cpu").policy.state_dict()
+        weights[name] = sd["action_net.weight"]
+    assert (weights["a"] == weights["b"]).all()
+    assert not (weights["a"] == weights["c"]).all()
+
+
 def test_resume_keeps_the_runs_settings_unless_told_otherwise(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["train", "--timesteps", "1024", "--n-envs", "8", "--out", str(out), "--quiet",

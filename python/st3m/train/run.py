@@ -234,6 +234,10 @@ def train(
     env.seed(cfg.seed)
     if resume is not None:
         model = PPO.load(resume, env=env, device="cpu", tensorboard_log=str(run_dir / "tb"))
+        # PPO.load re-seeds torch and the env with the seed saved in the checkpoint: use this run's
+        model.seed = cfg.seed
+        model.set_random_seed(cfg.seed)
+        env.seed(cfg.seed)
         old = run_dir / "config.json"
         if old.is_file():
             meta["run_id"] = json.loads(old.read_text()).get("run_id", run_id)
