@@ -212,8 +212,28 @@ def test_failsafe_timeline():
         r.core.imu((0.0, 0.0, -3.0 * G), (0.0, 0.0, 0.0), r.t)
         r.core.update(r.t)
     assert r.run(200).state == STATE_FAILSAFE_DESCEND
-    assert r.run(200).state == STATE_DISARMED
+    # still for 250 ms: the spool-down probe (st3m_fw.h: half the descent throttle for 300 ms); on the
+    # gear |f| stays at g, so it ends disarmed
+    assert r.run(200).state == STATE_FAILSAFE_DESCEND
+    assert r.out.throttle == pytest.approx((0.5 * DESCENT,) * 3)
+    assert r.run(300).state == STATE_DISARMED
     assert r.out.esc_us == (ESC_MIN,) * 3
+
+
+def test_touchdown_probe_finds_the_vehicle_airborne():
+    """Impact and stillness in the descent, but the probe's throttle cut makes |f| fall: still flying."""
+    r = Rig().arm()
+    r.run(1100)
+    assert r.out.state == STATE_FAILSAFE_DESCEND
+    for g_units, ms in ((2.0, 30), (1.0, 400), (0.4, 40), (1.0, 3000)):
+        for _ in range(ms):
+            r.t += 1000
+            r.core.imu((0.0, 0.0, -g_units * G), (0.0, 0.0, 0.0), r.t)
+            out = r.core.update(r.t)
+            assert out.state == STATE_FAILSAFE_DESCEND
+        if g_units == 1.0 and ms == 400:
+            assert out.throttle == pytest.approx((0.5 * DESCENT,) * 3)  # probing
+    assert out.throttle == pytest.approx((DESCENT,) * 3)  # the impact is forgotten: no second probe
 
 
 def test_hold_levels_a_tilted_airframe():

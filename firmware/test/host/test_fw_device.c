@@ -206,12 +206,95 @@ static void test_timeout_hold_descend_touchdown(void)
     FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_DESCEND);
     run(200, 0, 0.0f);
     FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_DESCEND); /* still for < 250 ms + settle */
+    FW_CHECK_NEAR(out.throttle[0], ST3M_VC_DESCENT_THROTTLE, 1e-6);
     run(200, 0, 0.0f);
+    /* still for 250 ms: the spool-down probe, the throttle cut; on the gear |f| stays at g */
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_DESCEND);
+    FW_CHECK_NEAR(out.throttle[0], ST3M_FW_TD_PROBE_THROTTLE_FRAC * ST3M_VC_DESCENT_THROTTLE, 1e-6);
+    FW_CHECK_NEAR(out.throttle[2], ST3M_FW_TD_PROBE_THROTTLE_FRAC * ST3M_VC_DESCENT_THROTTLE, 1e-6);
+    run(ST3M_FW_TD_PROBE_US / MS, 0, 0.0f);
     FW_CHECK_EQ_INT(out.state, ST3M_STATE_DISARMED);
     FW_CHECK_NEAR(out.esc_us[0], 1000.0, 0.0);
     /* commands coming back do not re-arm */
     run(500, 1, 0.0f);
     FW_CHECK_EQ_INT(out.state, ST3M_STATE_DISARMED);
+}
+
+/* feed `ms` ticks of a vertical specific force of `g_units` g (no rotation), no commands */
+static void run_force(uint32_t ms, float g_units)
+{
+    uint32_t i;
+    for (i = 0; i < ms; ++i) {
+        float f[3] = {0.0f, 0.0f, -g_units * ST3M_GRAVITY}, w[3] = {0.0f, 0.0f, 0.0f};
+        now += MS;
+        st3m_fw_imu_sample(&fw, f, w, now);
+        st3m_fw_update(&fw, now, &out);
+    }
+}
+
+static void test_touchdown_probe_in_the_air(void)
+{
+    /* an over-g in the descent (a gust) and then a steady descent reads like a touchdown (|f| = g,
+     * no rotation); the probe's throttle cut tells them apart: in the air |f| falls */
+    uint32_t i;
+    reset();
+    arm_now();
+    run(100, 0, 0.0f);
+    run(1000, 0, 0.0f);
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_DESCEND);
+    run_force(30, 2.0f);
+    run_force(400, 1.0f);
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_DESCEND);
+    FW_CHECK_NEAR(out.throttle[1], ST3M_FW_TD_PROBE_THROTTLE_FRAC * ST3M_VC_DESCENT_THROTTLE, 1e-6);
+    run_force(40, 0.4f); /* thrust cut, nothing else holds the vehicle: |f| drops */
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_DESCEND);
+    FW_CHECK_NEAR(out.throttle[1], ST3M_VC_DESCENT_THROTTLE, 1e-6); /* back to the descent */
+    /* the impact is forgotten: a long steady descent afterwards never probes or disarms */
+    for (i = 0; i < 3000u; ++i) {
+        run_force(1, 1.0f);
+        FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_DESCEND);
+        FW_CHECK_NEAR(out.throttle[1], ST3M_VC_DESCENT_THROTTLE, 1e-6);
+    }
+}
+
+static void test_impact_before_the_descent_does_not_count(void)
+{
+    /* an over-g while holding (rotors swinging back to vertical from cruise), then steady flight: the
+     * descent must not take it for a touchdown the moment it begins */
+    uint32_t i;
+    reset();
+    arm_now();
+    run(100, 0, 0.0f);
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_HOLD);
+    run_force(40, 1.6f);
+    run_force(960, 1.0f);
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_DESCEND);
+    for (i = 0; i < 2000u; ++i) {
+        run_force(1, 1.0f);
+        FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_DESCEND);
+        FW_CHECK_NEAR(out.throttle[0], ST3M_VC_DESCENT_THROTTLE, 1e-6); /* no probe either */
+    }
+}
+
+static void test_implausible_imu_sample_rejected(void)
+{
+    /* finite but absurd components (their squares overflow) would poison the filters for good */
+    st3m_fw_counters_t c;
+    float f[3] = {3e38f, 3e38f, 3e38f}, w[3] = {0.0f, 0.0f, 0.0f}, w_big[3] = {0.0f, 80.0f, 0.0f};
+    float g[3] = {0.0f, 0.0f, -ST3M_GRAVITY};
+    reset();
+    now += MS;
+    st3m_fw_imu_sample(&fw, f, w, now);
+    st3m_fw_imu_sample(&fw, g, w_big, now);
+    st3m_fw_get_counters(&fw, &c);
+    FW_CHECK_EQ_INT(c.imu_rejected, 2);
+    FW_CHECK(isfinite(fw.td.f_lpf));
+    FW_CHECK_NEAR(fw.td.f_lpf, ST3M_GRAVITY, 1e-3);
+    /* at the range limits a sample is still taken */
+    g[2] = -ST3M_FW_IMU_ACCEL_MAX_M_S2;
+    st3m_fw_imu_sample(&fw, g, w, now);
+    st3m_fw_get_counters(&fw, &c);
+    FW_CHECK_EQ_INT(c.imu_rejected, 2);
 }
 
 static void test_descend_max_time(void)
@@ -414,6 +497,20 @@ static void test_policy_fallback(void)
     FW_CHECK_NEAR(out.throttle[1], ST3M_VC_HOVER_THROTTLE, 1e-6);
     FW_CHECK_NEAR(out.throttle[2], 0.62, 1e-6);
     FW_CHECK_NEAR(out.tilt[0], 0.2, 1e-6);
+    /* an IMU dropout in the hold: the policy would steer on a frozen attitude, the levelling loop
+     * takes over (its corrections off without the IMU) until samples return */
+    {
+        uint32_t calls = fake_obs_calls;
+        now += 30u * MS;
+        st3m_fw_update(&fw, now, &out);
+        FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_HOLD);
+        FW_CHECK(out.flags & ST3M_TLM_FLAG_IMU_FAULT);
+        FW_CHECK_EQ_INT(fake_obs_calls, calls);
+        FW_CHECK_NEAR(out.throttle[0], ST3M_VC_HOVER_THROTTLE, 1e-6);
+        FW_CHECK_NEAR(out.throttle[2], ST3M_VC_HOVER_THROTTLE, 1e-6);
+        run(1, 0, 0.0f);
+        FW_CHECK_NEAR(out.throttle[0], 0.61, 1e-6);
+    }
     /* the descent phase is the attitude loop's */
     run(1000, 0, 0.0f);
     FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_DESCEND);
@@ -456,6 +553,22 @@ static void test_clock_wrap(void)
     FW_CHECK_EQ_INT(out.state, ST3M_STATE_ARMED);
     run(100, 0, 0.0f);
     FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_HOLD);
+
+    /* a command older than the wrap period must not read fresh again when the clock comes round:
+     * disarmed on the ground for 71.6 min, an ARM in that window would otherwise be taken */
+    reset();
+    run(30, 1, 0.0f);
+    now += 200u * MS; /* the link goes quiet */
+    st3m_fw_update(&fw, now, &out);
+    now += 0xFFFFFFFFu - 200u * MS - 10u * MS + 1u; /* 2^32 us after the last command, less 10 ms */
+    imu_level();
+    st3m_fw_update(&fw, now, &out);
+    send_arm(1);
+    st3m_fw_update(&fw, now, &out);
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_DISARMED);
+    now += 10u * MS;
+    run(20, 0, 0.0f);
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_DISARMED);
 }
 
 int main(void)
@@ -464,6 +577,9 @@ int main(void)
     test_arming_rules();
     test_imu_needed_to_arm();
     test_timeout_hold_descend_touchdown();
+    test_touchdown_probe_in_the_air();
+    test_impact_before_the_descent_does_not_count();
+    test_implausible_imu_sample_rejected();
     test_descend_max_time();
     test_recovery();
     test_validation();

@@ -77,6 +77,10 @@ static bool st3m_fs_recovered_(const st3m_failsafe_t *fs, uint32_t now_us)
 st3m_state_t st3m_failsafe_update(st3m_failsafe_t *fs, uint32_t now_us, bool touchdown)
 {
     uint32_t in_state = (uint32_t)(now_us - fs->state_since_us);
+    if (fs->have_cmd && (uint32_t)(now_us - fs->last_cmd_us) >= fs->cfg.link_timeout_us) {
+        /* stale: forgotten, so the u32 clock's wrap (71.6 min) never makes it read fresh again */
+        fs->have_cmd = false;
+    }
     switch (fs->state) {
     case ST3M_STATE_DISARMED:
         break;
@@ -121,6 +125,8 @@ void st3m_touchdown_rearm(st3m_touchdown_t *td)
     td->impact_seen = false;
     td->still = false;
     td->still_since_us = 0;
+    td->probing = false;
+    td->probe_since_us = 0;
 }
 
 void st3m_touchdown_feed(st3m_touchdown_t *td, const float accel[3], const float gyro[3], uint32_t now_us)
@@ -151,8 +157,30 @@ void st3m_touchdown_feed(st3m_touchdown_t *td, const float accel[3], const float
     td->still = still;
 }
 
-bool st3m_touchdown_detected(const st3m_touchdown_t *td, uint32_t now_us)
+uint8_t st3m_touchdown_step(st3m_touchdown_t *td, uint32_t now_us)
 {
     bool impact_ok = td->cfg.impact_m_s2 <= 0.0f || td->impact_seen;
-    return impact_ok && td->still && (uint32_t)(now_us - td->still_since_us) >= td->cfg.still_us;
+    if (td->probing) {
+        if (td->f_lpf < ST3M_GRAVITY - td->cfg.accel_tol_m_s2) {
+            /* the throttle cut made the specific force fall: nothing holds the
+             * vehicle up but its rotors, it is in the air */
+            st3m_touchdown_rearm(td);
+            return ST3M_TD_AIRBORNE;
+        }
+        if (!td->still) {
+            /* a bounce or a tip-over: wait for stillness again, then probe anew */
+            td->probing = false;
+            return ST3M_TD_AIRBORNE;
+        }
+        if ((uint32_t)(now_us - td->probe_since_us) >= td->cfg.probe_us) {
+            return ST3M_TD_LANDED;
+        }
+        return ST3M_TD_PROBING;
+    }
+    if (impact_ok && td->still && (uint32_t)(now_us - td->still_since_us) >= td->cfg.still_us) {
+        td->probing = true;
+        td->probe_since_us = now_us;
+        return td->cfg.probe_us == 0u ? ST3M_TD_LANDED : ST3M_TD_PROBING;
+    }
+    return ST3M_TD_AIRBORNE;
 }

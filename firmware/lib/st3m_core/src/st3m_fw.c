@@ -160,6 +160,7 @@ bool st3m_fw_init(st3m_fw_t *fw, const st3m_fw_config_t *cfg, uint32_t now_us)
     tdc.gyro_max_rad_s = fw->cfg.td_gyro_max_rad_s;
     tdc.still_us = fw->cfg.td_still_us;
     tdc.lpf_tau_s = fw->cfg.td_lpf_tau_s;
+    tdc.probe_us = ST3M_FW_TD_PROBE_US;
     st3m_touchdown_init(&fw->td, &tdc);
 
     st3m_ahrs_init(&fw->ahrs, fw->cfg.ahrs_kp, fw->cfg.ahrs_ki);
@@ -281,7 +282,8 @@ void st3m_fw_imu_sample(st3m_fw_t *fw, const float accel[3], const float gyro[3]
     float dt;
     int k;
     for (k = 0; k < 3; ++k) {
-        if (!st3m_fw_finite_(accel[k]) || !st3m_fw_finite_(gyro[k])) {
+        if (!st3m_fw_finite_(accel[k]) || !st3m_fw_finite_(gyro[k]) ||
+            fabsf(accel[k]) > ST3M_FW_IMU_ACCEL_MAX_M_S2 || fabsf(gyro[k]) > ST3M_FW_IMU_GYRO_MAX_RAD_S) {
             fw->counters.imu_rejected++;
             return;
         }
@@ -434,14 +436,28 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
     float tilt[2];
     float roll, pitch, yaw;
     bool imu_ok = st3m_fw_imu_ok_(fw, now_us);
+    uint8_t td = ST3M_TD_AIRBORNE;
     st3m_state_t s;
     int k;
 
+    if (fw->have_imu && (uint32_t)(now_us - fw->imu_us) > fw->cfg.imu_timeout_us) {
+        fw->have_imu = false; /* forgotten, so the u32 clock's wrap never makes a stale sample fresh */
+    }
     fw->flags = (uint8_t)(imu_ok ? (fw->flags & ~ST3M_TLM_FLAG_IMU_FAULT) : (fw->flags | ST3M_TLM_FLAG_IMU_FAULT));
-    s = st3m_failsafe_update(&fw->fs, now_us, imu_ok && st3m_touchdown_detected(&fw->td, now_us));
+    if (fw->fs.state == ST3M_STATE_FAILSAFE_DESCEND) {
+        if (imu_ok) {
+            td = st3m_touchdown_step(&fw->td, now_us);
+        } else {
+            st3m_touchdown_rearm(&fw->td); /* no evidence without the IMU: start over when it is back */
+        }
+    }
+    s = st3m_failsafe_update(&fw->fs, now_us, td == ST3M_TD_LANDED);
     if (s == ST3M_STATE_FAILSAFE_HOLD && fw->prev_state != ST3M_STATE_FAILSAFE_HOLD) {
         fw->link_lost_us = now_us;
-        st3m_touchdown_rearm(&fw->td);
+    }
+    if (s == ST3M_STATE_FAILSAFE_DESCEND && fw->prev_state != ST3M_STATE_FAILSAFE_DESCEND) {
+        st3m_touchdown_rearm(&fw->td); /* only what happens during the descent counts */
+        td = ST3M_TD_AIRBORNE;
     }
     fw->prev_state = s;
 
@@ -456,13 +472,16 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
         tilt[1] = fw->cmd.tilt[1];
         break;
     case ST3M_STATE_FAILSAFE_HOLD:
-        if (!st3m_fw_policy_(fw, now_us, throttle, tilt)) {
+        /* the policy steers on the attitude estimate: without a fresh IMU it would fly a frozen one */
+        if (!imu_ok || !st3m_fw_policy_(fw, now_us, throttle, tilt)) {
             tilt[0] = tilt[1] = fw->cfg.hover_tilt_rad;
             st3m_level_mix(&fw->gains, fw->cfg.hover_throttle, roll, pitch, fw->gyro, imu_ok, throttle);
         }
         break;
     case ST3M_STATE_FAILSAFE_DESCEND:
-        st3m_level_mix(&fw->gains, fw->cfg.descent_throttle, roll, pitch, fw->gyro, imu_ok, throttle);
+        st3m_level_mix(&fw->gains,
+                       fw->cfg.descent_throttle * (td == ST3M_TD_PROBING ? ST3M_FW_TD_PROBE_THROTTLE_FRAC : 1.0f),
+                       roll, pitch, fw->gyro, imu_ok, throttle);
         break;
     case ST3M_STATE_DISARMED:
     default:

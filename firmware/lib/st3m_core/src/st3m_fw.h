@@ -61,6 +61,15 @@ extern "C" {
 #define ST3M_FW_DEFAULT_TD_GYRO_MAX_RAD_S 0.5f
 #define ST3M_FW_DEFAULT_TD_STILL_US 250000u
 #define ST3M_FW_DEFAULT_TD_LPF_TAU_S 0.02f
+/* The touchdown probe (st3m_failsafe.h): after impact and stillness, the
+ * descent throttle is cut to this fraction for this long; a vehicle still at
+ * 1 g throughout rests on its gear. */
+#define ST3M_FW_TD_PROBE_US 300000u
+#define ST3M_FW_TD_PROBE_THROTTLE_FRAC 0.5f
+/* IMU samples beyond these (twice the largest MEMS ranges, +-16 g and
+ * +-2000 deg/s) are rejected as corrupt, like non-finite ones. */
+#define ST3M_FW_IMU_ACCEL_MAX_M_S2 313.8f
+#define ST3M_FW_IMU_GYRO_MAX_RAD_S 70.0f
 
 /* Configuration: plain data (the host binding mirrors it with ctypes). */
 typedef struct {
@@ -149,7 +158,7 @@ typedef struct {
     uint32_t telemetry_sent;
     uint32_t status_sent;
     uint32_t tx_dropped;         /* frames that did not fit the transmit queue */
-    uint32_t imu_rejected;       /* non-finite IMU samples */
+    uint32_t imu_rejected;       /* non-finite or out-of-range IMU samples */
     uint32_t policy_rejected;    /* policy outputs that failed validation */
     uint32_t loop_overruns;
 } st3m_fw_counters_t;
