@@ -560,7 +560,7 @@ static void test_clock_wrap(void)
     run(30, 1, 0.0f);
     now += 200u * MS; /* the link goes quiet */
     st3m_fw_update(&fw, now, &out);
-    now += 0xFFFFFFFFu - 200u * MS - 10u * MS + 1u; /* 2^32 us after the last command, less 10 ms */
+    now += 0xFFFFFFFFu - 190u * MS + 1u; /* 2^32 us + 10..19 ms after the last command: aliases fresh */
     imu_level();
     st3m_fw_update(&fw, now, &out);
     send_arm(1);
