@@ -28,16 +28,20 @@ from st3m.control.onnx_policy import OnnxPolicy  # noqa: E402
 from st3m.envs.observation import OBS_DIM, OBS_HIGH, OBS_LAYOUT, OBS_LOW  # noqa: E402
 from st3m.envs.task import HoverTask, TaskConfig  # noqa: E402
 from st3m.envs.vec import HoverVecEnv  # noqa: E402
+from st3m.errors import St3mError  # noqa: E402
 from st3m.export.c_header import (  # noqa: E402
     HOST_FLAGS,
     blocked_weights,
+    c_commands,
+    c_float,
     check_header,
     compile_host_library,
     export_c,
+    verify_header,
 )
-from st3m.export.onnx import PARITY_TOL, export_onnx  # noqa: E402
+from st3m.export.onnx import PARITY_TOL, check_observations, export_onnx  # noqa: E402
 from st3m.export.weights import load_policy  # noqa: E402
-from st3m.paths import FIRMWARE_DIR  # noqa: E402
+from st3m.paths import EXPORT_DIR, FIRMWARE_DIR  # noqa: E402
 from st3m.sim.actions import COMMAND_NAMES, COMMAND_UNITS, ActionMap  # noqa: E402
 from st3m.sim.params import DEFAULT_VEHICLE, load_vehicle  # noqa: E402
 from st3m.train.policy import policy_kwargs  # noqa: E402
@@ -226,6 +230,34 @@ def test_onnx_policy_exposes_metadata_and_batches(exported):
 
 
 # --------------------------------------------------------------------------- the C header
+def test_export_c_checks_the_header_numerically(model, exported, tmp_path):
+    # the CLI's export ran the parity check (it refuses otherwise); a damaged header is refused by it
+    pw, _ = load_policy(model)
+    res = export_c(model, tmp_path, weights=pw)
+    assert res["c_max_abs_diff"] <= PARITY_TOL and res["c_checked_with"]
+    text = (tmp_path / "st3m_policy.h").read_text()
+    last = len(pw.biases) - 1  # the output layer's first bias, off by 0.5
+    m = re.search(rf"static const float st3m_policy_b{last}_\[\d+\] = \{{\s*([^,\s]+)", text)
+    assert m is not None and m.group(1) == c_float(float(pw.biases[last][0]))
+    bad = text[: m.start(1)] + c_float(float(pw.biases[last][0]) + 0.5) + text[m.end(1) :]
+    (tmp_path / "st3m_policy.h").write_text(bad)
+    with pytest.raises(St3mError, match="disagrees with the policy"):
+        verify_header(tmp_path / "st3m_policy.h", pw)
+
+
+def test_shipped_header_equals_shipped_onnx(tmp_path):
+    # the pair in export/ (the ground station flies the ONNX, the firmware the header) is one policy
+    need("gcc")
+    onnx_path, header = EXPORT_DIR / "policy.onnx", EXPORT_DIR / "st3m_policy.h"
+    pol = OnnxPolicy(onnx_path)
+    run = re.search(r'#define ST3M_POLICY_RUN_ID "([^"]*)"', header.read_text())
+    assert run is not None and run.group(1) == pol.run_id
+    lib = ctypes.CDLL(str(compile_host_library(header, tmp_path / "shipped.so", cc="gcc")))
+    obs = np.vstack([check_observations(), edge_obs()])
+    diff = np.abs(c_commands(lib, obs).astype(np.float64) - pol.command(obs)).max(axis=0)
+    assert (diff <= PARITY_TOL).all(), diff
+
+
 def test_header_weights_round_trip_exactly(model, exported):
     pw, _ = load_policy(model)
     text = (exported / "st3m_policy.h").read_text()

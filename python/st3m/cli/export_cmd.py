@@ -66,7 +66,8 @@ def export(
         con.print(f"wrote {o['path']}  (onnxruntime vs PyTorch: max |diff| {o['max_abs_diff']:.2e})")
     if c:
         h = res["c"]
-        con.print(f"wrote {h['path']}  (compiles with: {', '.join(h['compiled_with'])})")
+        con.print(f"wrote {h['path']}  (compiles with: {', '.join(h['compiled_with'])}; C vs the policy: "
+                  f"max |diff| {h['c_max_abs_diff']:.2e} with {', '.join(h['c_checked_with'])})")  # fmt: skip
         if h["missing"]:
             con.print(f"  not checked with (not installed): {', '.join(h['missing'])}")
         if "flash_bytes" in h:

@@ -57,6 +57,8 @@ __all__ = [
     "c_float",
     "blocked_weights",
     "render_header",
+    "verify_header",
+    "c_commands",
     "export_c",
     "check_header",
     "compile_host_library",
@@ -282,17 +284,84 @@ def _run(cmd: list[str], cwd: Path) -> None:
 
 def compile_host_library(header: str | Path, out: str | Path, cc: str = "cc") -> Path:
     """Build a shared library exporting ``st3m_policy_forward`` (``cc -O2 -std=c99``, no fast-math)."""
-    header = Path(header).resolve()
-    out = Path(out).resolve()
+    return _compile_host(Path(header).resolve(), Path(out).resolve(), cc, [])
+
+
+def _compile_host(header: Path, out: Path, cc: str, extra: list[str]) -> Path:
     if shutil.which(cc) is None:
         raise St3mError(f"C compiler {cc!r} not found on PATH; install gcc (make sysdeps)")
     unit = out.with_suffix(".c")
     unit.write_text(_UNIT.format(name=header.name))
     _run(
-        [cc, *HOST_FLAGS, "-O2", "-fPIC", "-shared", f"-I{header.parent}", "-o", str(out), str(unit), "-lm"],
+        [cc, *HOST_FLAGS, *extra, "-O2", "-fPIC", "-shared", f"-I{header.parent}", "-o", str(out), str(unit),
+         "-lm"],
         out.parent,
-    )
+    )  # fmt: skip
     return out
+
+
+def _fma_flags() -> list[str] | None:
+    """Flags that make a host build take the header's ``fmaf`` path (the Cortex-M7's), when this CPU
+    can run it but the default build does not: ``-mfma`` on an x86 with FMA; else None."""
+    import platform
+
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return None  # aarch64 has FMA in its base ISA: the default build already takes that path
+    try:
+        return ["-mfma"] if "fma" in Path("/proc/cpuinfo").read_text().split() else None
+    except OSError:
+        return None
+
+
+def c_commands(lib: Any, obs: np.ndarray) -> np.ndarray:
+    """Run ``st3m_policy_forward`` of a loaded host library (ctypes) on each row of ``obs``."""
+    import ctypes
+
+    ptr = ctypes.POINTER(ctypes.c_float)
+    x = np.ascontiguousarray(obs, np.float32)
+    out = np.full((len(x), 5), np.nan, np.float32)
+    f = lib.st3m_policy_forward
+    for i in range(len(x)):
+        f(x[i].ctypes.data_as(ptr), out[i].ctypes.data_as(ptr))
+    return out
+
+
+def verify_header(header: str | Path, pw: PolicyWeights, obs: np.ndarray | None = None) -> dict[str, Any]:
+    """Run the header, compiled for this host, on ``obs`` (default :func:`check_observations`: edge
+    cases and random points) and compare it with the policy ``pw`` (float64); built once as the
+    Cortex-M7 computes (``fmaf``, with ``-mfma`` when this CPU has FMA) and once with separate
+    multiply and add. Returns ``{"c_max_abs_diff", "c_checked_with"}``; raises St3mError when any
+    command differs by more than :data:`~st3m.export.onnx.PARITY_TOL` (or is not finite)."""
+    import ctypes
+
+    from st3m.export.onnx import PARITY_TOL, check_observations
+
+    cc = next((c for c in ("gcc", "clang", "cc") if shutil.which(c)), None)
+    if cc is None:
+        raise St3mError("no C compiler (gcc or clang) on PATH to check the header with; install gcc "
+                        "(make sysdeps) or pass check=False")  # fmt: skip
+    x = check_observations() if obs is None else np.asarray(obs, np.float32)
+    want = pw.command(x)
+    fma = _fma_flags()
+    builds = [("", [])] + ([(" " + " ".join(fma), fma)] if fma else [])
+    worst, checked = 0.0, []
+    with tempfile.TemporaryDirectory(prefix="st3m_cpar_") as td:
+        for tag, extra in builds:
+            so = Path(td) / f"policy{len(checked)}.so"
+            _compile_host(Path(header).resolve(), so, cc, extra)
+            got = c_commands(ctypes.CDLL(str(so)), x).astype(np.float64)
+            diff = np.abs(got - want)
+            bad = ~(diff <= PARITY_TOL)  # NaN counts as bad
+            if bad.any():
+                i, j = np.argwhere(bad)[0]
+                raise St3mError(
+                    f"{header} ({cc}{tag}) disagrees with the policy by {diff[i, j]:.3g} > {PARITY_TOL:g} "
+                    f"(observation {i}, command {j}: C {got[i, j]!r}, policy {want[i, j]!r}); the header "
+                    "was not written by this exporter or is damaged: export it again"
+                )
+            worst = max(worst, float(diff.max()))
+            checked.append(cc + tag)
+    return {"c_max_abs_diff": worst, "c_checked_with": checked}
 
 
 def check_header(header: str | Path, compilers: tuple[str, ...] = ("gcc", "clang")) -> dict[str, Any]:
@@ -358,7 +427,9 @@ def export_c(
     check: bool = True,
     weights: PolicyWeights | None = None,
 ) -> dict[str, Any]:
-    """Write ``out_dir/st3m_policy.h``; returns ``{"path", "macs", ...check_header results}``.
+    """Write ``out_dir/st3m_policy.h``; returns ``{"path", "macs", ...}`` and, with ``check``, the
+    :func:`check_header` (compilers, Cortex-M7 flash and stack) and :func:`verify_header` (numeric
+    parity with the policy) results.
 
     ``weights`` skips loading when the caller already has them (``st3m export --onnx --c``).
     """
@@ -370,4 +441,5 @@ def export_c(
     res: dict[str, Any] = {"path": str(path), "macs": pw.macs, "n_tanh": pw.n_tanh, "n_params": pw.n_params}
     if check:
         res.update(check_header(path))
+        res.update(verify_header(path, pw))
     return res

@@ -119,6 +119,17 @@ class PolicyWeights:
     def n_params(self) -> int:
         return int(sum(w.size + b.size for w, b in zip(self.weights, self.biases, strict=True)))
 
+    def command(self, obs: np.ndarray) -> np.ndarray:
+        """(M, obs_dim) observations -> (M, act_dim) commands, computed in float64 from the float32
+        weights: the reference the exported C header is checked against (``st3m export --c``)."""
+        h = np.asarray(obs, dtype=np.float64)
+        last = len(self.weights) - 1
+        for k, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            h = h @ w.astype(np.float64).T + b.astype(np.float64)
+            if k < last:
+                h = np.tanh(h)
+        return self.action_map.to_command(h)
+
 
 # --------------------------------------------------------------------------- loading
 def load_sb3_model(path: Path):
