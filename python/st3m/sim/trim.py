@@ -95,6 +95,8 @@ def _solve(
 
     r = residual_batch(z[None])[0]
     for it in range(1, max_iter + 1):
+        if not np.isfinite(r).all():  # overflowed: Newton cannot recover (the caller refuses it)
+            return z, math.nan, it - 1
         if np.max(np.abs(r)) < tol:
             return z, float(np.max(np.abs(r))), it - 1
         zs = np.repeat(z[None], n, axis=0) + np.diag(eps)
@@ -126,14 +128,25 @@ def hover_trim(vehicle: VehicleParams, options: SimOptions | None = None, mu: fl
     """Hover equilibrium at mean tilt ``mu`` (rad).
 
     ``mu=None``: with the paper's rotor model, solve for the paper's tilt;
-    otherwise use the vehicle's ``servo.hover_mu``.
+    otherwise use the vehicle's ``servo.hover_mu``. The paper's model has an
+    equilibrium only at its own tilt, so a given ``mu`` with it is refused.
     """
     opts = _air_options(options)
     P = build_ptable(vehicle, opts, 1)
     omax = vehicle.rotor.omega_max_rad_s
     w0 = math.sqrt(vehicle.weight_n / (3 * vehicle.k_f))
+    if not math.isfinite(w0):  # the solver would only spin on NaN
+        raise _overflow("hover", math.nan, (w0, w0, w0))
     paper = opts.paper_rotor_model
-    if paper and mu is None:
+    if paper and mu is not None:
+        mu_trim = paper_closed_form(vehicle)["mu"]
+        raise St3mError(
+            f"the paper's idealised rotor model has a hover equilibrium only at its own tilt mu_trim = "
+            f"{math.degrees(mu_trim):.2f} deg (Eq. 5), which the trim solves for: drop the tilt (--mu) to "
+            f"get it, or drop the paper model (--paper) to hover the full model at "
+            f"{math.degrees(float(mu)):.1f} deg"
+        )
+    if paper:
         # unknowns: roll, pitch, W1, W2, W3, mu (common tilt)
         def unpack(z):
             x = D.hover_state(1)
@@ -176,8 +189,8 @@ def cruise_trim(
     opts = _air_options(options)
     if not opts.wing:
         raise St3mError("cruise trim needs the wing model (SimOptions.wing=True)")
-    if airspeed <= 0:
-        raise St3mError(f"airspeed must be > 0 m/s, got {airspeed}")
+    if not math.isfinite(airspeed) or airspeed <= 0:
+        raise St3mError(f"airspeed must be a finite number > 0 m/s, got {airspeed}")
     P = build_ptable(vehicle, opts, 1)
     # default: right rotor 5 deg short of full forward, leaving the left room to balance yaw/roll
     mu1 = vehicle.servo.mu_max - math.radians(5.0) if mu_right is None else float(mu_right)
@@ -200,8 +213,19 @@ def cruise_trim(
                    vehicle.rotor.omega_max_rad_s)  # fmt: skip
 
 
+def _overflow(kind: str, res: float, omega) -> St3mError:
+    return St3mError(
+        f"{kind} trim failed: the solver produced a non-finite result (residual {res}, rotor speeds "
+        f"{tuple(omega)}): the vehicle's numbers overflow the physics; give mass_kg, omega_max_rad_s and "
+        "thrust_to_weight as SI values of a real airframe (see the default vehicle file)"
+    )
+
+
 def _finish(kind, vehicle, roll, pitch, airspeed, omega, mus, res, it, omax) -> Trim:
     omega = tuple(float(w) for w in omega)
+    solution = [roll, pitch, *omega, *mus]
+    if not math.isfinite(res) or not all(math.isfinite(float(v)) for v in solution):
+        raise _overflow(kind, res, omega)
     if res > 1e-6:
         raise St3mError(
             f"{kind} trim did not converge (residual {res:.2e}): this vehicle has no such equilibrium"
