@@ -92,3 +92,17 @@ def test_cli_exit_codes_reach_the_shell():
     assert main(["_exit_probe", "3"]) == 3
     assert main(["_exit_probe", "0"]) == 0
     assert main(["no-such-command"]) == 2  # click usage error
+
+
+@pytest.mark.parametrize(
+    "edit",
+    [
+        lambda s: s.replace("omega_max_rad_s = 2600.0", "omega_max_rad_s = 1e-300"),  # squares to 0
+        lambda s: s.replace("mass_kg = 1.0", "mass_kg = 1e308"),  # weighs inf N
+    ],
+)
+def test_non_physical_derived_constants_are_refused(tmp_path, edit):
+    p = _write(tmp_path, edit(BASE))
+    with pytest.raises(St3mError, match=r"no finite, positive weight and thrust constant k_f") as exc:
+        load_vehicle(p)
+    assert str(p) in str(exc.value) and "omega_max_rad_s" in str(exc.value)

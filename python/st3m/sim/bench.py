@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 
+from st3m.errors import St3mError
 from st3m.sim import dynamics as D
 from st3m.sim.params import VehicleParams, load_vehicle
 from st3m.sim.ptable import SimOptions, build_ptable
@@ -29,6 +30,8 @@ def bench_sim(vehicle: VehicleParams | None = None, n: int = 4096, min_time: flo
     from st3m.envs.hover import HoverEnv
     from st3m.envs.task import HoverTask
 
+    if n < 1:
+        raise St3mError(f"the batch size must be >= 1 vehicle (st3m bench sim --n), got {n}")
     v = vehicle or load_vehicle()
     out: dict = {"n": n, "control_hz": 100, "physics_hz": 400}
     for name, opts in (("full", SimOptions()), ("paper", SimOptions.paper())):

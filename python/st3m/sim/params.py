@@ -387,12 +387,31 @@ def vehicle_from_dict(data: dict[str, Any], where: str = "<memory>", sha256: str
     parts = {sec: _build_section(cls, data[sec], sec, where) for sec, cls in _SECTIONS.items()}
     params = VehicleParams(name=veh["name"], source=where, sha256=sha256, **parts)
     # cross-section checks
+    _check_derived(params, where)
     g = params.geometry
     if params.rotor.rotor_inertia_kgm2 > params.mass.izz_kgm2:
         raise St3mError(f"{where}: rotor.rotor_inertia_kgm2 exceeds the airframe's izz_kgm2")
     if g.gear_height_m > g.body_length_m:
         raise St3mError(f"{where}: geometry.gear_height_m is taller than the body is long")
     return params
+
+
+def _check_derived(params: VehicleParams, where: str) -> None:
+    """Derived constants must be finite and positive: each input can be finite and yet their
+    combination overflow (mass_kg = 1e308 weighs inf N) or vanish (omega_max_rad_s = 1e-300 squares to 0)."""
+    r = params.rotor
+    try:
+        values = (params.weight_n, params.k_f, params.max_thrust_per_rotor_n)
+    except (ZeroDivisionError, OverflowError):
+        values = (math.nan,)
+    if not all(math.isfinite(v) and v > 0 for v in values) or not math.isfinite(params.k_m):
+        raise St3mError(
+            f"{where}: mass.mass_kg = {params.m}, rotor.omega_max_rad_s = {r.omega_max_rad_s} and "
+            f"rotor.thrust_to_weight = {r.thrust_to_weight} give no finite, positive weight and thrust "
+            "constant k_f = thrust_to_weight * m g / (3 omega_max^2); give SI values of a real airframe "
+            f"(the default, {DEFAULT_VEHICLE}: mass_kg = 1.0, omega_max_rad_s = 2600.0, "
+            "thrust_to_weight = 4.0)"
+        )
 
 
 def load_vehicle(path: str | Path | None = None) -> VehicleParams:
