@@ -183,3 +183,34 @@ def test_cruise_episodes_can_last_longer_than_hover_ones(vehicle):
         elif k < 20:
             assert not trunc.any()
     assert (HoverTask(vehicle, 2, TaskConfig(max_steps=30), seed=0).limit == 30).all()  # default: T
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_action_is_refused_and_changes_nothing(bad):
+    # before: np.clip kept NaN, the plant replaced it by 0 (motors off) and obs[15:20] was NaN
+    from st3m.errors import St3mError
+
+    env = gym.make("st3m/Hover-v0").unwrapped
+    env.reset(seed=0)
+    task = env.task
+    state, steps, prev = task.state.copy(), task.steps.copy(), task.prev_action.copy()
+    for action in (np.full(5, bad, dtype=np.float32), np.array([0, 0, bad, 0, 0], dtype=np.float32)):
+        with pytest.raises(St3mError, match="non-finite action"):
+            env.step(action)
+    assert np.array_equal(task.state, state) and np.array_equal(task.steps, steps)
+    assert np.array_equal(task.prev_action, prev)
+    obs, *_ = env.step(np.zeros(5, dtype=np.float32))  # still usable
+    assert env.observation_space.contains(obs)
+
+
+def test_vec_env_refuses_a_non_finite_action(vehicle):
+    pytest.importorskip("stable_baselines3")
+    from st3m.envs.vec import HoverVecEnv
+    from st3m.errors import St3mError
+
+    env = HoverVecEnv(vehicle, 3, seed=0)
+    env.reset()
+    a = np.zeros((3, 5), dtype=np.float32)
+    a[1, 3] = np.nan
+    with pytest.raises(St3mError, match=r"vehicle\(s\) \[1\]"):
+        env.step(a)

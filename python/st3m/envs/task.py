@@ -30,6 +30,7 @@ import numpy as np
 
 from st3m.envs.observation import OBS_DIM, build_observation
 from st3m.envs.reward import CRASH_PENALTY, REACH_RADIUS, hover_reward
+from st3m.errors import St3mError
 from st3m.sim import dynamics as D
 from st3m.sim.actions import ActionMap
 from st3m.sim.frames import quat_from_euler, rotmat
@@ -222,9 +223,18 @@ class HoverTask:
         """Apply (N, 5) actions; returns obs, reward, terminated, truncated, info arrays.
 
         Finished vehicles are *not* reset here (the adapters decide); their
-        final observation is in the returned ``obs``.
+        final observation is in the returned ``obs``. A non-finite action (a
+        diverged policy) raises :class:`St3mError` before anything changes.
         """
-        a = np.clip(np.asarray(action, dtype=np.float64).reshape(self.n, 5), -1.0, 1.0)
+        a = np.asarray(action, dtype=np.float64).reshape(self.n, 5)
+        if not np.isfinite(a).all():
+            bad = np.flatnonzero(~np.isfinite(a).all(axis=1))
+            raise St3mError(
+                f"non-finite action for vehicle(s) {bad[:8].tolist()} (first: {a[bad[0]].tolist()}); "
+                "actions must be finite numbers in [-1, 1]: the policy has diverged (NaN weights or "
+                "observations), so restart training from a sound checkpoint or lower the learning rate"
+            )
+        a = np.clip(a, -1.0, 1.0)
         self.plant.step(self.amap.to_command(a))
         self.prev_action = a
         self.steps += 1
