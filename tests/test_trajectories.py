@@ -87,3 +87,93 @@ def test_missing_file_and_unknown_name(tmp_path):
         load_trajectory(tmp_path / "nope.csv")
     with pytest.raises(St3mError, match="built-ins"):
         load_trajectory("no-such-trajectory")
+
+
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        # 1e300 m: before, a numpy ValueError deep in BalancePath
+        ("t,x,y,z\n0,0,0,-5\n10,1e300,0,-5\n", "beyond 10000 m"),
+        ("t,x,y,z\n0,0,0,-5\n10,0,-10001,-5\n", "data row 3"),
+        # 100 000 s: before, minutes of flight and gigabytes of logs
+        ("t,x,y,z\n0,0,0,-5\n100000,0,0,-5\n", "longer than the 3600 s"),
+        ("t,x,y,z\n0,0,0,-5\n10,0,0,0.5\n", "below the ground"),
+        ("t,x,y,z\n0,0,0,-5\n1,150,0,-5\n", "moves 150.0 m within 1 s"),
+        # 150 m over 0.7 s between rows 3 and 4: some 1 s window holds it all
+        ("t,x,y,z\n0,0,0,-5\n0.5,0,0,-5\n1.2,150,0,-5\n9,150,0,-5\n", "data rows 3-5"),
+    ],
+)
+def test_out_of_bounds_csv_is_refused_with_the_fix(tmp_path, text, needle):
+    p = tmp_path / "far.csv"
+    p.write_text(text)
+    with pytest.raises(St3mError) as ei:
+        Trajectory.from_csv(p)
+    assert needle in str(ei.value) and str(p) in str(ei.value)
+
+
+def test_limits_are_the_documented_ones(tmp_path):
+    # exactly at each limit is accepted: 1 h, 10 km, 100 m within 1 s, z = 0 (ground level)
+    p = tmp_path / "edge.csv"
+    p.write_text("t,x,y,z\n0,0,0,-20\n1,100,0,-20\n3600,10000,0,-10000\n3601,10000,0,0\n")
+    with pytest.raises(St3mError, match="longer than"):
+        Trajectory.from_csv(p)
+    p.write_text("t,x,y,z\n0,0,0,-20\n1,100,0,-20\n3600,10000,0,-10000\n")
+    tr = Trajectory.from_csv(p)
+    assert tr.duration == 3600.0 and not tr.start_on_ground
+
+
+def test_true_steps_are_not_a_speed(tmp_path):
+    # the built-in steps jump 4 m between two samples 0.01 s apart, and must stay loadable from CSV
+    tr = builtin("steps")
+    p = tmp_path / "steps.csv"
+    tr.to_csv(p)
+    assert np.allclose(Trajectory.from_csv(p).pos, tr.pos, atol=1e-6)
+
+
+def test_csv_with_a_utf8_bom_loads(tmp_path):
+    # Excel's "CSV UTF-8": before, the header's first cell was '\ufefft' and t was "missing"
+    p = tmp_path / "excel.csv"
+    p.write_bytes(b"\xef\xbb\xbft,x,y,z\r\n0,0,0,-5\r\n2,1,0,-5\r\n")
+    tr = Trajectory.from_csv(p)
+    assert np.allclose(tr.t, [0, 2]) and np.allclose(tr.at(1.0), [0.5, 0, -5])
+
+
+@pytest.mark.parametrize("name", [*BUILTIN, *ST3M_TUNING])
+def test_csv_roundtrip_keeps_start_on_ground(tmp_path, name):
+    tr = builtin(name)
+    p = tmp_path / f"{name}.csv"
+    tr.to_csv(p)
+    back = Trajectory.from_csv(p)
+    assert back.start_on_ground == tr.start_on_ground
+    assert back.start_on_ground == (name in ("transition", "tune-transition", "tune-cruise"))
+
+
+@pytest.mark.parametrize("z0, on_ground", [(0.0, True), (-0.01, True), (-0.02, False), (-10.0, False)])
+def test_csv_starts_on_the_ground_at_ground_level(tmp_path, z0, on_ground):
+    p = tmp_path / "g.csv"
+    p.write_text(f"t,x,y,z\n0,0,0,{z0}\n5,0,0,-10\n")
+    assert Trajectory.from_csv(p).start_on_ground is on_ground
+
+
+def test_to_csv_refuses_a_flag_the_csv_cannot_carry(tmp_path):
+    tr = Trajectory(
+        "odd", np.array([0.0, 1.0]), np.array([[0, 0, -10.0], [0, 0, -10.0]]), start_on_ground=True
+    )
+    with pytest.raises(St3mError, match="start_on_ground=True"):
+        tr.to_csv(tmp_path / "odd.csv")
+    assert not (tmp_path / "odd.csv").exists()
+
+
+def test_transition_flown_from_its_csv_scores_as_the_builtin(tmp_path):
+    # before, the CSV copy started in hover at ground level instead of resting on the gear
+    from st3m.eval.run import evaluate, make_controller
+    from st3m.sim.params import load_vehicle
+
+    v = load_vehicle()
+    tr = builtin("transition")
+    tr.to_csv(tmp_path / "transition.csv")
+    back = load_trajectory(tmp_path / "transition.csv")
+    a, _ = evaluate([make_controller("pid", v)], tr, v, seeds=1)
+    b, _ = evaluate([make_controller("pid", v)], back, v, seeds=1)
+    for k in ("pitch_mean_abs_deg", "pos_err_max_m", "pos_err_mean_m", "time_to_finish_s"):
+        assert b["pid"][k] == pytest.approx(a["pid"][k], rel=1e-5), k

@@ -6,8 +6,21 @@ NED (x north, y east, z down; altitude = -z), the position of the vehicle's
 centre of gravity. Between samples it is interpolated linearly; before the
 first sample it is the first point and after the last the last point.
 
+Every trajectory lasts at most :data:`MAX_DURATION_S` (1 h) and keeps every
+coordinate within :data:`MAX_COORD_M` (10 km) of the origin.
+
 CSV files have a header with (at least) the columns ``t,x,y,z``; any other
-columns are ignored. ``t`` may start at any value (it is shifted to 0).
+columns are ignored. ``t`` may start at any value (it is shifted to 0). A
+UTF-8 byte-order mark (Excel's "CSV UTF-8") is accepted. A CSV reference is
+flown as given, so it must also be flyable: never below the ground
+(``z <= 0``; ground level is ``z = 0``, the vehicle's centre of gravity then
+stands ``gear_height_m`` higher) and never faster than :data:`MAX_SPEED_M_S`
+(100 m/s): within any 1 s the reference moves at most 100 m (true steps, as in
+``steps``, are fine). A CSV trajectory whose first point is at ground level
+(``z >= -GROUND_START_M``, within 1 cm of 0) starts on the ground at rest with
+the motors stopped, as the built-in ``transition`` does; any other starts in
+hover at its first point. :meth:`Trajectory.to_csv` writes trajectories that
+follow this rule, so a CSV round trip keeps ``start_on_ground``.
 
 Built-in evaluation trajectories (:data:`BUILTIN`)
 ------------------------------------------------------
@@ -66,10 +79,18 @@ __all__ = [
     "load_trajectory",
     "builtin",
     "smoothstep5",
+    "MAX_DURATION_S",
+    "MAX_COORD_M",
+    "MAX_SPEED_M_S",
+    "GROUND_START_M",
 ]
 
 CRUISE_SPEED_M_S = 12.0
 DT_S = 0.01  # sample period of the built-in trajectories
+MAX_DURATION_S = 3600.0  # s, longest trajectory (a 1 h reference is already 360 000 control ticks)
+MAX_COORD_M = 10_000.0  # m, largest |x|, |y|, |z|
+MAX_SPEED_M_S = 100.0  # m/s, fastest CSV reference: at most 100 m within any 1 s
+GROUND_START_M = 0.01  # m, a CSV trajectory whose first z is within this of 0 starts on the ground
 
 
 @dataclass(frozen=True)
@@ -113,6 +134,14 @@ class Trajectory:
         return np.stack([np.interp(tt, self.t, v[:, i]) for i in range(3)], axis=-1)
 
     def to_csv(self, path: str | Path) -> None:
+        """Write ``t,x,y,z``; the first point's height carries ``start_on_ground`` (module docstring)."""
+        if self.start_on_ground != _starts_on_ground(self.pos):
+            raise St3mError(
+                f"trajectory {self.name}: start_on_ground={self.start_on_ground} with a first point at "
+                f"z = {self.pos[0, 2]} m cannot be written as CSV, where a trajectory starts on the ground "
+                f"exactly when its first z is within {GROUND_START_M} m of 0; move the first point to the "
+                "ground (z = 0) or up, to match the flag"
+            )
         with open(path, "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(["t", "x", "y", "z"])
@@ -121,13 +150,21 @@ class Trajectory:
 
     @classmethod
     def from_csv(cls, path: str | Path) -> Trajectory:
-        """Load ``t,x,y,z`` (s, m NED) from a CSV file with a header row."""
+        """Load ``t,x,y,z`` (s, m NED) from a CSV file with a header row.
+
+        The trajectory starts on the ground when its first point is at ground
+        level (``z >= -GROUND_START_M``, within 1 cm of 0), else in hover there.
+        Refused with :class:`St3mError` (naming the data row): fewer than 2
+        rows, a non-number, NaN or inf, ``t`` not strictly increasing, a
+        duration over 1 h, a coordinate beyond 10 km, a point below the ground
+        (``z > 0``), or more than 100 m travelled within 1 s.
+        """
         p = Path(path)
         if not p.is_file():
             raise St3mError(f"trajectory file {p} not found; give a CSV with columns t,x,y,z or a built-in "
                             f"name ({', '.join(BUILTIN)})")  # fmt: skip
         try:
-            with open(p, newline="") as f:
+            with open(p, newline="", encoding="utf-8-sig") as f:  # -sig: Excel's byte-order mark
                 rows = list(csv.reader(f))
         except (OSError, UnicodeDecodeError) as exc:
             raise St3mError(f"{p}: cannot read: {exc}") from None
@@ -150,7 +187,42 @@ class Trajectory:
                 except (IndexError, ValueError):
                     cell = r[k] if k < len(r) else "<missing>"
                     raise St3mError(f"{p}:{i}: column {'txyz'[j]} is not a number: {cell!r}") from None
-        return cls(p.stem, data[:, 0], data[:, 1:4])
+        try:
+            tr = cls(p.stem, data[:, 0], data[:, 1:4], start_on_ground=_starts_on_ground(data[:, 1:4]))
+        except St3mError as exc:
+            raise St3mError(f"{p}: {exc}") from None
+        _validate_flyable(tr.t, tr.pos, str(p))
+        return tr
+
+
+def _starts_on_ground(pos: np.ndarray) -> bool:
+    return bool(pos[0, 2] >= -GROUND_START_M)
+
+
+def _validate_flyable(t: np.ndarray, p: np.ndarray, name: str) -> None:
+    """A CSV reference is flown as given: never below the ground, never faster than MAX_SPEED_M_S."""
+    below = p[:, 2] > 1e-6  # (a micrometre of rounding)
+    if below.any():
+        i = int(np.flatnonzero(below)[0])
+        raise St3mError(
+            f"{name}: data row {i + 2} has z = {p[i, 2]} m, below the ground; z is down (NED), ground "
+            "level is z = 0 and altitude is -z: give heights as negative z (10 m up is z = -10)"
+        )
+    # The reference is linear between samples and held outside them, so the displacement over a 1 s
+    # window [s, s + 1] is largest for a window that starts or ends at a sample: check those.
+    for s0 in (t, t - 1.0):
+        a = np.stack([np.interp(s0, t, p[:, j]) for j in range(3)], axis=1)
+        b = np.stack([np.interp(s0 + 1.0, t, p[:, j]) for j in range(3)], axis=1)
+        d = np.linalg.norm(b - a, axis=1)
+        if (d > MAX_SPEED_M_S + 1e-9).any():
+            i = int(np.argmax(d))
+            k0 = max(int(np.searchsorted(t, s0[i], "right")) - 1, 0)
+            k1 = min(int(np.searchsorted(t, s0[i] + 1.0)), t.size - 1)
+            raise St3mError(
+                f"{name}: the reference moves {d[i]:.1f} m within 1 s (data rows {k0 + 2}-{k1 + 2}), "
+                f"faster than {MAX_SPEED_M_S:g} m/s; positions are in metres and t in seconds: slow it "
+                "down (spread the rows over more time)"
+            )
 
 
 def _validate(t: np.ndarray, p: np.ndarray, name: str) -> None:
@@ -171,6 +243,20 @@ def _validate(t: np.ndarray, p: np.ndarray, name: str) -> None:
         raise St3mError(
             f"trajectory {name}: t is not strictly increasing at sample {i + 1} (data row {i + 3}): "
             f"{t[i]} then {t[i + 1]}; sort the rows by t and remove duplicate times"
+        )
+    duration = t[-1] - t[0]
+    if duration > MAX_DURATION_S:
+        raise St3mError(
+            f"trajectory {name}: lasts {duration:g} s, longer than the {MAX_DURATION_S:g} s (1 h) the "
+            "simulator flies; t is in seconds: shorten it or split it into several trajectories"
+        )
+    far = np.abs(p).max(axis=1) > MAX_COORD_M
+    if far.any():
+        i = int(np.flatnonzero(far)[0])
+        raise St3mError(
+            f"trajectory {name}: sample {i} (data row {i + 2}) at {p[i].tolist()} m is beyond "
+            f"{MAX_COORD_M:g} m of the origin on some axis; positions are in metres (NED), keep every "
+            f"x, y, z within +-{MAX_COORD_M:g} m"
         )
 
 
