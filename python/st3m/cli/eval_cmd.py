@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated
 
@@ -56,6 +57,10 @@ def eval_(
     from st3m.planning.trajectories import load_trajectory
     from st3m.sim.params import load_vehicle
 
+    if plot is not None:  # before any flight: a bad path must not cost the results
+        from st3m.eval.plot import check_figure_path
+
+        check_figure_path(plot)
     v = load_vehicle(vehicle)
     c = console()
     if controller is None:
@@ -86,29 +91,40 @@ def eval_(
         return
     traj = load_trajectory(trajectory)
     res, logs = evaluate(ctrls, traj, v, seeds=seeds, randomize=randomize, seed=seed, K_m=K, lead_s=lead)
-    if plot is not None:
+    if json:
+        print_json({"trajectory": traj.name, "seeds": seeds, "randomize": randomize, "results": res})
+    else:
+        _print_table(res, traj.name, seeds, randomize)
+    if plot is not None:  # after the results are out, so a failing write loses nothing
         from st3m.eval.plot import plot_fig7
 
         plot_fig7(logs, plot)
-    if json:
-        print_json({"trajectory": traj.name, "seeds": seeds, "randomize": randomize, "results": res})
-        return
+        if not json:
+            c.print(f"plot written to {plot}")
+
+
+def _f(x: float | None, nd: int) -> str:
+    """A metric for the table; "-" when it is missing or not finite (summarize gives None then)."""
+    if x is None or not math.isfinite(x):
+        return "-"
+    return f"{x:.{nd}f}"
+
+
+def _print_table(res: dict, name: str, seeds: int, randomize: bool) -> None:
     from rich.table import Table
 
-    tab = Table(title=f"{traj.name}: {seeds} seed(s), randomisation {'on' if randomize else 'off'}")
+    tab = Table(title=f"{name}: {seeds} seed(s), randomisation {'on' if randomize else 'off'}")
     tab.add_column("controller")
     for h in ("mean |pitch| (deg)", "max |pitch| (deg)", "max err (m)", "mean err (m)", "rate RMS (rad/s)",
               "finish (s)", "crashed"):  # fmt: skip
         tab.add_column(h, justify="right")
-    for name, r in res.items():
+    for cname, r in res.items():
         tf = r["time_to_finish_s"]
-        tab.add_row(name, f"{r['pitch_mean_abs_deg']:.2f}", f"{r['pitch_max_abs_deg']:.2f}",
-                    f"{r['pos_err_max_m']:.3f}", f"{r['pos_err_mean_m']:.3f}", f"{r['rate_rms_rad_s']:.3f}",
+        tab.add_row(cname, _f(r["pitch_mean_abs_deg"], 2), _f(r["pitch_max_abs_deg"], 2),
+                    _f(r["pos_err_max_m"], 3), _f(r["pos_err_mean_m"], 3), _f(r["rate_rms_rad_s"], 3),
                     "-" if tf is None else f"{tf:.2f} ({r['n_finished']}/{r['n_seeds']})",
                     f"{r['n_crashed']}/{r['n_seeds']}")  # fmt: skip
-    c.print(tab)
-    if plot is not None:
-        c.print(f"plot written to {plot}")
+    console().print(tab)
 
 
 def register(app: typer.Typer) -> None:

@@ -31,13 +31,14 @@ def tune_pid(
     json: JsonOpt = False,
 ) -> None:
     """Search PID gains on the tuning trajectories (not the evaluation ones); write them with provenance."""
-    from st3m.control.pid import DEFAULT_GAINS_FILE, save_gains
+    from st3m.control.pid import DEFAULT_GAINS_FILE, check_gains_path, gains_toml, save_gains
     from st3m.control.pid_tune import tune_pid as run
     from st3m.errors import St3mError
     from st3m.sim.params import load_vehicle
 
     if budget < population or population < 4:
         raise St3mError("need --population >= 4 and --budget >= --population")
+    dest = check_gains_path(out or DEFAULT_GAINS_FILE)  # before the search: a bad --out must not cost it
     v = load_vehicle(vehicle)
     c = console()
 
@@ -47,7 +48,6 @@ def tune_pid(
 
     gains, rep = run(v, budget=budget, seed=seed, population=population, randomize=not no_randomize,
                      progress=progress)  # fmt: skip
-    dest = out or DEFAULT_GAINS_FILE
     argv = " ".join(shlex.quote(a) for a in sys.argv[1:]) or "tune-pid"
     prov = {
         "command": f"st3m {argv}",
@@ -61,7 +61,13 @@ def tune_pid(
         "tuning_trajectories": rep["tuning_trajectories"],
         "wall_time_s": round(rep["wall_time_s"], 1),
     }
-    save_gains(dest, gains, prov)
+    try:
+        save_gains(dest, gains, prov)
+    except St3mError as exc:
+        # the search is done: never lose it. The gains go to stdout, ready to save as a file.
+        sys.stdout.write(gains_toml(gains, prov))
+        sys.stdout.flush()
+        raise St3mError(f"{exc}; the tuned gains file is printed on stdout instead") from None
     if json:
         print_json({"gains": gains.to_dict(), "report": rep, "out": str(dest)})
         return

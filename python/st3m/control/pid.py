@@ -36,6 +36,7 @@ may carry one gain set per vehicle (the tuner flies a population at once).
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -52,7 +53,16 @@ from st3m.sim.params import G, VehicleParams
 from st3m.sim.ptable import SimOptions
 from st3m.sim.trim import hover_trim
 
-__all__ = ["PIDGains", "DualLoopPID", "load_gains", "save_gains", "DEFAULT_GAINS_FILE", "GAIN_BOUNDS"]
+__all__ = [
+    "PIDGains",
+    "DualLoopPID",
+    "load_gains",
+    "save_gains",
+    "gains_toml",
+    "check_gains_path",
+    "DEFAULT_GAINS_FILE",
+    "GAIN_BOUNDS",
+]
 
 DEFAULT_GAINS_FILE = Path(__file__).resolve().parent / "pid_gains.toml"
 
@@ -137,8 +147,40 @@ def load_gains(path: str | Path | None = None) -> tuple[PIDGains, dict[str, Any]
     return PIDGains(**{k: float(v) for k, v in g.items()}), dict(data.get("provenance", {}))
 
 
+def check_gains_path(path: str | Path) -> Path:
+    """Make sure a gains file can be written at ``path`` (before a search): create its folder, or
+    raise :class:`St3mError`. Nothing is written to ``path`` itself."""
+    p = Path(path)
+    if p.is_dir():
+        raise St3mError(
+            f"the gains file {p} is a folder; give a file name in it, such as {p / 'pid_gains.toml'}"
+        )
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise St3mError(
+            f"cannot create the folder {p.parent} for the gains file {p}: {exc.strerror or exc}; "
+            "choose another --out"
+        ) from None
+    if not os.access(p.parent, os.W_OK | os.X_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        raise St3mError(f"cannot write the gains file {p}: permission denied; choose another --out")
+    return p
+
+
 def save_gains(path: str | Path, gains: PIDGains, provenance: dict[str, Any]) -> None:
-    """Write a gains file; ``provenance`` (strings and numbers) goes in ``[provenance]``."""
+    """Write a gains file (its folder is created); ``provenance`` (strings and numbers) goes in
+    ``[provenance]``. A path that cannot be written is a :class:`St3mError`."""
+    p = check_gains_path(path)
+    try:
+        p.write_text(gains_toml(gains, provenance))
+    except OSError as exc:
+        raise St3mError(
+            f"cannot write the gains file {p}: {exc.strerror or exc}; choose another --out"
+        ) from None
+
+
+def gains_toml(gains: PIDGains, provenance: dict[str, Any]) -> str:
+    """The text of a gains file, as :func:`save_gains` writes it."""
 
     def val(v: Any) -> str:
         if isinstance(v, str):
@@ -154,7 +196,7 @@ def save_gains(path: str | Path, gains: PIDGains, provenance: dict[str, Any]) ->
     lines += [f"{k} = {val(v)}" for k, v in provenance.items()]
     lines += ["", "[gains]"]
     lines += [f"{k} = {v!r}" for k, v in gains.to_dict().items()]
-    Path(path).write_text("\n".join(lines) + "\n")
+    return "\n".join(lines) + "\n"
 
 
 def _smoothstep3(u: np.ndarray) -> np.ndarray:

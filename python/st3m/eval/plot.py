@@ -2,19 +2,60 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 
+from st3m.errors import St3mError
 from st3m.eval.sim import FlightLog
 
-__all__ = ["plot_fig7"]
+__all__ = ["plot_fig7", "check_output_path", "check_figure_path"]
 
 _COLORS = {"st3m": "tab:blue", "pid": "tab:red"}
 
 
+def check_output_path(path: str | Path, what: str) -> Path:
+    """Make sure ``path`` can be written before any work is done: create its folder, or refuse.
+
+    Raises :class:`St3mError` when ``path`` is a folder, its folder cannot be
+    created, or either is not writable. Nothing is written to ``path`` itself.
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise St3mError(f"the {what} {p} is a folder; give a file name in it, such as {p / 'out.png'}")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise St3mError(
+            f"cannot create the folder {p.parent} for the {what} {p}: {exc.strerror or exc}; "
+            "choose another path"
+        ) from None
+    if not os.access(p.parent, os.W_OK | os.X_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        raise St3mError(f"cannot write the {what} {p}: permission denied; choose another path")
+    return p
+
+
+def check_figure_path(path: str | Path) -> Path:
+    """:func:`check_output_path` for a figure, whose suffix must be a format matplotlib writes."""
+    from matplotlib.figure import Figure
+
+    p = Path(path)
+    kinds = Figure().canvas.get_supported_filetypes()
+    if p.suffix.lower().lstrip(".") not in kinds:
+        raise St3mError(
+            f"cannot write the plot {p}: its suffix {p.suffix or '(none)'!r} is not a figure format; "
+            f"end the name in .png (or {', '.join('.' + k for k in sorted(kinds) if k != 'png')})"
+        )
+    return check_output_path(p, "plot")
+
+
 def plot_fig7(logs: list[FlightLog], path: str | Path, vehicle_index: int = 0) -> Path:
-    """Write a 4-panel PNG (seed ``vehicle_index`` of each log) to ``path``."""
+    """Write a 4-panel PNG (seed ``vehicle_index`` of each log) to ``path``.
+
+    The folder is created if missing; an unwritable path is a :class:`St3mError`.
+    """
+    p = check_figure_path(path)
     import matplotlib
 
     matplotlib.use("Agg")
@@ -44,7 +85,10 @@ def plot_fig7(logs: list[FlightLog], path: str | Path, vehicle_index: int = 0) -
     ax[0].legend(loc="best", fontsize=8)
     fig.suptitle(f"trajectory {ref.trajectory}: translation, tracking error and pitch")
     fig.tight_layout()
-    p = Path(path)
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
+    try:
+        fig.savefig(p, dpi=120)
+    except OSError as exc:
+        raise St3mError(f"cannot write the plot {p}: {exc.strerror or exc}; choose another path") from None
+    finally:
+        plt.close(fig)
     return p

@@ -34,7 +34,16 @@ from st3m.eval.run import evaluate, make_controller
 from st3m.planning.trajectories import load_trajectory
 from st3m.sim.params import VehicleParams
 
-__all__ = ["PAPER_TABLE2", "table2", "acceptance", "k_sweep", "read_progress", "write_report", "ReproConfig"]
+__all__ = [
+    "PAPER_TABLE2",
+    "PROGRESS_COLUMNS",
+    "table2",
+    "acceptance",
+    "k_sweep",
+    "read_progress",
+    "write_report",
+    "ReproConfig",
+]
 
 # Paper, Table II (simulation)
 PAPER_TABLE2 = {
@@ -102,15 +111,31 @@ def k_sweep(vehicle: VehicleParams, cfg: ReproConfig) -> list[dict[str, Any]]:
     return out
 
 
+PROGRESS_COLUMNS = ("timesteps", "wall_s", "k", "mean_return")  # what Fig. 6 and its table read
+
+
 def read_progress(run: Path) -> dict[str, np.ndarray]:
+    """The columns of a training run's ``progress.csv`` (St3mError if missing, empty or not numbers)."""
     p = Path(run) / "progress.csv"
     if not p.is_file():
-        raise St3mError(f"{p} not found: train the run first (st3m train --out {run})")
-    with open(p) as f:
-        rows = list(csv.DictReader(f))
+        raise St3mError(f"{p} not found: train the run first (st3m train --out {run}) or give its folder")
+    try:
+        with open(p, newline="") as f:
+            rows = list(csv.DictReader(f))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise St3mError(f"cannot read {p}: {exc}") from None
     if not rows:
-        raise St3mError(f"{p} is empty")
-    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+        raise St3mError(f"{p} is empty: the run has not logged any progress yet")
+    missing = [c for c in PROGRESS_COLUMNS if c not in rows[0]]
+    if missing:
+        raise St3mError(f"{p} lacks column(s) {', '.join(missing)}: not a progress.csv written by st3m train")
+    out = {}
+    for k in rows[0]:
+        try:
+            out[k] = np.array([float(r[k]) for r in rows])
+        except (TypeError, ValueError):
+            raise St3mError(f"{p}: column {k} has a value that is not a number (a damaged file?)") from None
+    return out
 
 
 def _plot_fig6(prog: dict, direct: dict | None, path: Path) -> None:
@@ -168,15 +193,18 @@ def _f(x: Any, nd: int = 3) -> str:
 
 def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, command: str) -> Path:
     """Measure everything and write ``out_dir/reproduction.md`` and ``out_dir/figures/*.png``."""
-    from st3m.eval.plot import plot_fig7
+    from st3m.eval.plot import check_output_path, plot_fig7
 
     out_dir = Path(out_dir)
     figs = out_dir / "figures"
-    figs.mkdir(parents=True, exist_ok=True)
-    t2 = table2(vehicle, cfg)
-    plot_fig7(t2["logs"], figs / "fig7_transition.png")
+    # every input and output before the minutes of measurement, so a typo costs nothing
     prog = read_progress(cfg.progressive_run)
     direct = read_progress(cfg.direct_run) if cfg.direct_run is not None else None
+    for f in ("fig7_transition.png", "fig6_training.png", "fig8_k_tradeoff.png"):
+        check_output_path(figs / f, "figure")
+    check_output_path(out_dir / "reproduction.md", "report")
+    t2 = table2(vehicle, cfg)
+    plot_fig7(t2["logs"], figs / "fig7_transition.png")
     _plot_fig6(prog, direct, figs / "fig6_training.png")
     sweep = k_sweep(vehicle, cfg)
     _plot_fig8(sweep, figs / "fig8_k_tradeoff.png")

@@ -23,7 +23,11 @@ end        reason, metrics, counters
 
 :func:`read_log` and :func:`to_flight_log` turn a log back into the
 evaluation's :class:`st3m.eval.sim.FlightLog`, so ``st3m plot`` and the
-metrics are the evaluation's own.
+metrics are the evaluation's own. A damaged record (bytes that are not UTF-8,
+a line that is not a JSON object, a tick without a numeric ``t`` or with an
+array of the wrong length) is skipped and counted in a :class:`LogDamage`, so
+one bad line does not cost the flight; only a log with no usable meta record
+or no usable tick is refused.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -41,7 +46,7 @@ from st3m.eval.crash import CRASH_REASONS, crash_codes
 from st3m.eval.sim import FlightLog
 from st3m.sim.frames import euler_from_quat, rotmat
 
-__all__ = ["LogWriter", "read_log", "to_flight_log", "LOG_VERSION"]
+__all__ = ["LogWriter", "LogDamage", "read_log", "to_flight_log", "LOG_VERSION"]
 
 LOG_VERSION = 1
 _FLUSH_S = 0.5
@@ -102,21 +107,76 @@ class LogWriter:
             self._f = None
 
 
-def read_log(path: str | Path) -> list[dict[str, Any]]:
-    """All records of a flight log (a truncated last line, from a crash, is skipped)."""
+@dataclass
+class LogDamage:
+    """Damaged records skipped while reading a flight log: how many, and the first one's line."""
+
+    count: int = 0
+    first_line: int | None = None  # 1-based; None when only records without a line were skipped
+
+    def add(self, line: int | None) -> None:
+        self.count += 1
+        if line is not None and (self.first_line is None or line < self.first_line):
+            self.first_line = line
+
+    def __str__(self) -> str:
+        where = "" if self.first_line is None else f", the first at line {self.first_line}"
+        return f"skipped {self.count} damaged record(s){where}"
+
+
+# the arrays a tick carries (key, length); each may be null (not measured)
+_TICK_ARRAYS = (("pos", 3), ("vel", 3), ("quat", 4), ("omega", 3), ("target", 3), ("ref", 3), ("cmd", 5))
+
+
+def _number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _tick_ok(r: dict[str, Any]) -> bool:
+    """A tick the plot can use: a finite number ``t`` and each array null or of its length."""
+    t = r.get("t")
+    if not _number(t) or not math.isfinite(t):
+        return False
+    for key, width in _TICK_ARRAYS:
+        v = r.get(key)
+        if v is None:
+            continue
+        if not isinstance(v, list) or len(v) != width or not all(x is None or _number(x) for x in v):
+            return False
+    return True
+
+
+def read_log(path: str | Path, damage: LogDamage | None = None) -> list[dict[str, Any]]:
+    """The usable records of a flight log.
+
+    A truncated last line (from a crash) is dropped silently; any other damaged
+    record (not UTF-8, not a JSON object, a tick :func:`to_flight_log` could not
+    use) is dropped and counted in ``damage``. Raises :class:`St3mError` if the
+    first usable record is not the meta record.
+    """
     p = Path(path)
     if not p.is_file():
         raise St3mError(f"flight log {p} not found (write one with `st3m link --log FILE`)")
+    damage = LogDamage() if damage is None else damage
     out = []
-    with p.open() as f:
-        for i, line in enumerate(f):
-            try:
-                out.append(json.loads(line))
-            except json.JSONDecodeError:
-                if line.endswith("\n"):
-                    raise St3mError(f"{p} line {i + 1} is not JSON: not an st3m link flight log?") from None
+    try:
+        with p.open("rb") as f:
+            for i, raw in enumerate(f, start=1):
+                try:
+                    rec = json.loads(raw.decode("utf-8"))
+                except (UnicodeDecodeError, json.JSONDecodeError):
+                    if raw.endswith(b"\n") and raw.strip():
+                        damage.add(i)
+                    continue  # a truncated last line is the crash's, not damage
+                if not isinstance(rec, dict) or (rec.get("k") == "tick" and not _tick_ok(rec)):
+                    damage.add(i)
+                    continue
+                out.append(rec)
+    except OSError as exc:
+        raise St3mError(f"cannot read the flight log {p}: {exc.strerror or exc}") from None
     if not out or out[0].get("k") != "meta":
-        raise St3mError(f"{p} does not start with a meta record: not an st3m link flight log")
+        extra = f" ({damage})" if damage.count else ""
+        raise St3mError(f"{p} does not start with a meta record{extra}: not an st3m link flight log")
     return out
 
 
@@ -125,24 +185,49 @@ def _arr(ticks: list[dict], key: str, width: int) -> np.ndarray:
     return a.reshape(len(ticks), width)
 
 
-def to_flight_log(records: list[dict[str, Any]], gear_height_m: float | None = None) -> FlightLog:
+def _meta_reference(meta: dict[str, Any]) -> tuple[float, np.ndarray]:
+    d, end = meta.get("ref_duration"), meta.get("ref_end")
+    ok = _number(d) and math.isfinite(d) and isinstance(end, list) and len(end) == 3
+    ok = ok and all(_number(x) and math.isfinite(x) for x in end)
+    if not ok:
+        raise St3mError(
+            f"the flight log's meta record has no usable ref_duration / ref_end ({d!r}, {end!r}): the "
+            "metrics need the reference it flew; the log is damaged or not written by `st3m link`"
+        )
+    return float(d), np.array(end, dtype=np.float64)
+
+
+def to_flight_log(
+    records: list[dict[str, Any]], gear_height_m: float | None = None, damage: LogDamage | None = None
+) -> FlightLog:
     """The evaluation's FlightLog (N = 1) of a link flight, from what the ground station saw.
 
     Positions and velocities are the position source's, attitude the
     on-board estimate, rates the gyro. A crash is what the evaluation calls
     one (inverted, non-finite, or touching the ground faster than 2 m/s
-    downwards), judged on the estimate.
+    downwards), judged on the estimate. Ticks it cannot use are skipped and
+    counted in ``damage``; no usable tick at all is a :class:`St3mError`.
     """
     meta = records[0]
-    ticks = [r for r in records if r.get("k") == "tick"]
+    ref_duration, ref_end = _meta_reference(meta)
+    ticks = []
+    for r in records:
+        if r.get("k") != "tick":
+            continue
+        if _tick_ok(r):
+            ticks.append(r)
+        elif damage is not None:
+            damage.add(None)
     if not ticks:
-        raise St3mError("the flight log has no control ticks (the vehicle was never flown)")
+        extra = f"; {damage}" if damage is not None and damage.count else ""
+        raise St3mError(f"the flight log has no usable control ticks (the vehicle was never flown{extra})")
     t = np.array([r["t"] for r in ticks], dtype=np.float64)
     pos = _arr(ticks, "pos", 3)
     vel = _arr(ticks, "vel", 3)
     quat = _arr(ticks, "quat", 4)
     omega = _arr(ticks, "omega", 3)
-    gear = float(meta.get("gear_height_m", 0.0) if gear_height_m is None else gear_height_m)
+    g = meta.get("gear_height_m") if gear_height_m is None else gear_height_m
+    gear = float(g) if _number(g) and math.isfinite(g) else 0.0
     finite = np.isfinite(quat).all(1)
     R = rotmat(np.where(finite[:, None], quat, [1.0, 0.0, 0.0, 0.0]))
     codes = np.where(finite, crash_codes(pos, vel, R[:, 2, 2], gear), 1)
@@ -162,6 +247,6 @@ def to_flight_log(records: list[dict[str, Any]], gear_height_m: float | None = N
         planner_done=np.array([bool(r.get("done")) for r in ticks])[:, None],
         crash_step=np.array([crash], dtype=np.int64),
         crash_reason=[reason],
-        ref_duration=float(meta["ref_duration"]),
-        ref_end=np.array(meta["ref_end"], dtype=np.float64),
+        ref_duration=ref_duration,
+        ref_end=ref_end,
     )
