@@ -7,7 +7,6 @@ ground station (``GroundStation``, in this process or as ``st3m link``).
 from __future__ import annotations
 
 import json
-import math
 import signal
 import struct
 import subprocess
@@ -205,9 +204,16 @@ def test_vanished_port_at_start_is_a_clear_error(tmp_path, vehicle, transition):
     from st3m.errors import St3mError
     from st3m.link.loop import GroundStation
 
-    cfg = LinkConfig(port=str(tmp_path / "nothing"), position_source=f"udp://127.0.0.1:{free_udp_port()}",
-                     yes=True, connect_timeout_s=0.3, status=False)  # fmt: skip
+    port = tmp_path / "nothing"
+    cfg = LinkConfig(port=str(port), position_source=f"udp://127.0.0.1:{free_udp_port()}",
+                     yes=True, connect_timeout_s=0.3, status=False, log=tmp_path / "f.jsonl")  # fmt: skip
     gs = GroundStation(cfg, vehicle, make_controller("pid", vehicle), transition)
-    with pytest.raises(St3mError, match="cannot open"):
+    t0 = time.monotonic()
+    with pytest.raises(St3mError, match="cannot open") as err:
         gs.run()
-    assert math.isfinite(cfg.connect_timeout_s)
+    waited = time.monotonic() - t0
+    # it kept trying for the connect timeout (a port may appear late), then gave up with a clear message
+    assert cfg.connect_timeout_s <= waited < cfg.connect_timeout_s + 5.0, waited
+    assert str(port) in str(err.value) and "sim-device" in str(err.value)
+    end = read_log(cfg.log)[-1]
+    assert end["k"] == "end" and end["reason"] == "error" and end["counters"]["commands_sent"] == 0

@@ -53,21 +53,32 @@ def link(
     tail: Annotated[float, typer.Option("--tail", help="Flight time allowed after the plan ends, s.")] = 15.0,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="No status line.")] = False,
+    attitude: Annotated[
+        str,
+        typer.Option(
+            "--attitude",
+            help="aided: the ground station's filter, aided by the position source's velocity "
+            "(docs/position-source.md); onboard: the vehicle's own estimate (TELEMETRY quat).",
+        ),
+    ] = "aided",
 ) -> None:
     """Fly a trajectory through the real protocol: telemetry, estimate, BalancePath, policy, COMMAND."""
     from st3m.errors import St3mError
     from st3m.eval.run import make_controller
     from st3m.link import GroundStation, LinkConfig
+    from st3m.link.estimator import ATTITUDE_SOURCES
     from st3m.planning.trajectories import load_trajectory
     from st3m.sim.params import load_vehicle
 
     if controller not in ("st3m", "pid"):
         raise St3mError(f"--controller is st3m or pid, got {controller!r}")
+    if attitude not in ATTITUDE_SOURCES:
+        raise St3mError(f"--attitude is {' or '.join(ATTITUDE_SOURCES)}, got {attitude!r}")
     veh = load_vehicle(vehicle) if vehicle else load_vehicle()
     ctrl = make_controller(controller, veh, policy)  # refuses a policy of another observation layout
     traj = load_trajectory(trajectory)
     cfg = LinkConfig(port=port, position_source=position_source, log=log, yes=yes, baudrate=baud, tail_s=tail,
-                     status=not quiet)  # fmt: skip
+                     status=not quiet, attitude=attitude)  # fmt: skip
 
     def ask() -> bool:
         return typer.confirm(

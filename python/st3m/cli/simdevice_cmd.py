@@ -33,6 +33,13 @@ def parse_speed(s: str) -> float:
     return v
 
 
+def _check_time(option: str, value: float, allow_zero: bool) -> None:
+    """A finite time, > 0 (or >= 0 with ``allow_zero``), else a clear error naming the option."""
+    if not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise St3mError(f"{option} takes a finite number {bound}, got {value:g}")
+
+
 def sim_device(
     vehicle: VehicleOpt = None,
     speed: Annotated[
@@ -92,9 +99,28 @@ def sim_device(
     """
     from st3m.planning.trajectories import load_trajectory
     from st3m.sim.params import load_vehicle
-    from st3m.simdevice import DeviceConfig, Impairments, PtyPort, SideChannel, SimDevice, TcpPort
+    from st3m.simdevice import (
+        DeviceConfig,
+        Impairments,
+        PtyPort,
+        SideChannel,
+        SimDevice,
+        TcpPort,
+        parse_udp_url,
+    )
 
     spd = parse_speed(speed)
+    _check_time("--latency-ms", latency_ms, allow_zero=True)
+    if cut_at is not None:
+        _check_time("--cut-at", cut_at, allow_zero=True)
+    if cut_for is not None:
+        _check_time("--cut-for", cut_for, allow_zero=False)
+    if duration is not None:
+        _check_time("--duration", duration, allow_zero=False)
+    if tcp is not None and not 0 <= tcp <= 65535:
+        raise St3mError(f"--tcp takes a TCP port in 0-65535 (0 = a free one), got {tcp}")
+    if side_channel:
+        parse_udp_url(side_channel)  # refused before any port is opened
     ls = (spd != 1.0) if lockstep is None else lockstep
     if math.isinf(spd):
         ls = True

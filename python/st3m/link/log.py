@@ -17,8 +17,10 @@ tick       one control tick: t (flight time, s), tel_seq, t_us, pos, vel (NED),
            (throttle x3, tilt x2), state, us (decode/estimate/policy/encode compute, us)
 cmd        any other frame sent: seq, type (command/arm), values, why
            (idle, resend, arm, disarm)
-event      what, msg: link lost/reopened, armed, failsafe, finished, aborted, ...
-end        reason, metrics, counters
+event      what, msg: link lost/reopened, armed, failsafe, finished, controller_failed, ...;
+           an internal_error event also holds the traceback
+end        reason, error (the message of an error exit, else null), phase, metrics,
+           counters, stats - last line, written on every exit
 =========  =====================================================================
 
 :func:`read_log` and :func:`to_flight_log` turn a log back into the
@@ -32,9 +34,11 @@ or no usable tick is refused.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
@@ -66,20 +70,32 @@ def _clean(x: Any) -> Any:
 
 
 class LogWriter:
-    """Appends records; flushes when the last flush is older than half a second (and on close)."""
+    """Appends records; flushes when the last flush is older than half a second (and on close).
 
-    def __init__(self, path: str | Path | None, t0: float | None = None) -> None:
+    A write that fails (disk full, file size limit, the medium gone) stops the
+    logging, not the flight: the error is passed once to ``on_error`` (a
+    message naming the file), :attr:`failed` keeps it, and later records are
+    dropped. What was written before stays a readable log.
+    """
+
+    def __init__(
+        self, path: str | Path | None, t0: float | None = None, on_error: Callable[[str], None] | None = None
+    ) -> None:
         self.path = Path(path) if path else None
         self.t0 = time.monotonic() if t0 is None else t0
+        self.on_error = on_error
+        self.failed: str | None = None
         self._f: TextIO | None = None
         self._last = time.monotonic()
         self.records = 0
         if self.path is not None:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
             try:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
                 self._f = self.path.open("w", buffering=1 << 16)
             except OSError as exc:
-                raise St3mError(f"cannot write the flight log {self.path}: {exc}") from exc
+                raise St3mError(
+                    f"cannot write the flight log {self.path}: {exc}; choose another --log path"
+                ) from exc
 
     def write(self, kind: str, **fields: Any) -> None:
         if self._f is None:
@@ -89,7 +105,11 @@ class LogWriter:
             line = json.dumps(rec, separators=(",", ":"), allow_nan=False)
         except ValueError:
             line = json.dumps(_clean(rec), separators=(",", ":"))
-        self._f.write(line + "\n")
+        try:
+            self._f.write(line + "\n")
+        except OSError as exc:
+            self._fail(exc)
+            return
         self.records += 1
         now = time.monotonic()
         if now - self._last >= _FLUSH_S:
@@ -97,14 +117,30 @@ class LogWriter:
 
     def flush(self) -> None:
         if self._f is not None:
-            self._f.flush()
+            try:
+                self._f.flush()
+            except OSError as exc:
+                self._fail(exc)
+                return
             self._last = time.monotonic()
 
     def close(self) -> None:
         if self._f is not None:
-            self._f.flush()
+            try:
+                self._f.flush()
+            except OSError as exc:
+                self._fail(exc)
+                return
             self._f.close()
             self._f = None
+
+    def _fail(self, exc: OSError) -> None:
+        f, self._f = self._f, None
+        with contextlib.suppress(OSError):
+            f.close()  # its buffer cannot be written either: losing it is the point
+        self.failed = f"cannot write the flight log {self.path} any more ({exc}); logging stopped"
+        if self.on_error is not None:
+            self.on_error(self.failed)
 
 
 @dataclass

@@ -17,15 +17,30 @@ ARM arrives (the firmware arms only then), and in flight::
 A frame that arrives corrupted (CRC or framing error) is answered by
 repeating the last command, at most ``max_resends`` times in a row, so a
 noisy downlink does not starve the vehicle; a silent one does, and the
-vehicle fails safe on its own after 100 ms. A non-finite or out-of-range
-command is never sent (the last good one is repeated, the controller reset;
-after 0.5 s of bad output the ground station stops commanding).
+vehicle fails safe on its own after 100 ms. No valid TELEMETRY for
+``telemetry_timeout_s`` is reported, with the number of undecodable frames
+(many: a wrong baud rate or port). A non-finite or out-of-range command is
+never sent (the last good one is repeated, the controller reset; after 0.5 s
+of bad output the ground station stops commanding, as in the ``coast`` phase:
+the vehicle's failsafe holds, descends and disarms at touchdown).
 
-Safety: Ctrl-C (or :meth:`GroundStation.request_stop`) sends ARM(0) frames,
-waits for DISARMED (0.5 s at most), then closes. A port that vanishes is
-reported and reopened every ``reconnect_period_s`` until it is back (the
-vehicle meanwhile fails safe by itself); a vehicle found disarmed after
-that ends the flight.
+Safety:
+
+* The ground station commands only a vehicle it armed: one that is not
+  DISARMED when it connects (in failsafe after its ground station was lost,
+  or flown by another) gets nothing, not even the idle COMMAND, whose 200 ms
+  would recover the failsafe to ARMED at zero throttle; :meth:`run` ends with
+  a :class:`St3mError` saying so.
+* ARM(0) cuts the motors, so it is sent in the air only on Ctrl-C (or
+  :meth:`GroundStation.request_stop`): ARM(0) frames, then wait for DISARMED
+  (0.5 s at most), then close. A failed controller and any unexpected error
+  in flight stop the commands instead (on the gear: ARM(0)); an unexpected
+  error then ends :meth:`run` with a :class:`St3mError` and its traceback in
+  the flight log. A flight log that cannot be written is reported once and
+  the flight goes on without it. Every exit writes the log's ``end`` record.
+* A port that vanishes is reported and reopened every ``reconnect_period_s``
+  until it is back (the vehicle meanwhile fails safe by itself); a vehicle
+  found disarmed after that ends the flight.
 """
 
 from __future__ import annotations
@@ -33,6 +48,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,6 +56,7 @@ from typing import Any
 
 import numpy as np
 
+from st3m.control.land import LAND_HEIGHT_M
 from st3m.errors import St3mError
 from st3m.eval.controllers import Controller, ST3MController
 from st3m.eval.crash import crash_codes
@@ -47,7 +64,7 @@ from st3m.eval.metrics import flight_metrics
 from st3m.link.estimator import ATTITUDE_SOURCES, AidedAttitude, estimate, u32_diff_us
 from st3m.link.log import LOG_VERSION, LogWriter, to_flight_log
 from st3m.link.port import LinkPort, PortLost
-from st3m.link.position import UdpPositionSource
+from st3m.link.position import UdpPositionSource, check_position_source, open_position_source
 from st3m.link.status import LoopStats, StatusLine
 from st3m.planning.balancepath import BalanceConfig, BalancePlanner, config_for
 from st3m.planning.trajectories import Trajectory
@@ -62,6 +79,8 @@ STATE_NAMES = {0: "DISARMED", 1: "ARMED", 2: "FAILSAFE_HOLD", 3: "FAILSAFE_DESCE
 _FLAG_IMU_FAULT = 0x02
 FINISH_RADIUS_M = 0.5
 FINISH_SPEED_M_S = 0.5
+_BAD_TICKS_MAX = 50  # 0.5 s of invalid controller output at 100 Hz: the controller has failed
+_GROUND_SPEED_M_S = 0.5  # on the gear (for ARM(0) instead of a failsafe): within the land band, slower
 
 
 @dataclass(frozen=True)
@@ -91,7 +110,7 @@ class LinkConfig:
 
 @dataclass
 class LinkResult:
-    reason: str  # finished, interrupted, vehicle_disarmed, aborted, timeout, ...
+    reason: str  # finished, interrupted, vehicle_disarmed, controller_failed, timeout, crashed, ...
     metrics: dict[str, Any] | None
     counters: dict[str, int]
     stats: dict[str, Any]
@@ -134,19 +153,24 @@ class GroundStation:
         self.idle = Command((0.0, 0.0, 0.0), (mu, mu))
         bal = config.balance if config.balance is not None else config_for(controller)
         self.planner = BalancePlanner.plan(trajectory, bal)
+        if config.attitude not in ATTITUDE_SOURCES:
+            raise St3mError(f"attitude source must be one of {ATTITUDE_SOURCES}, got {config.attitude!r}")
+        check_position_source(config.position_source)
         self.port = LinkPort(config.port, config.baudrate)
         self.decoder = Decoder()
         self.stats = LoopStats()
         self._stop = threading.Event()
         self._t0 = time.monotonic()
-        self.log = LogWriter(config.log, self._t0)
+        self.events: list[str] = []
+        self.log = LogWriter(config.log, self._t0, on_error=self._log_failed)
         self.seq = 0
         self.phase = "connect"
         self.vstate: int | None = None
         self.healthy = 0
         self.last_status: Status | None = None
         self.last_tel_wall = 0.0
-        self.silent = False
+        self.silent = 0  # reported: 0 nothing, 1 no telemetry, 2 no valid telemetry but undecodable frames
+        self.bad_frames = 0  # CRC/framing errors since the last valid TELEMETRY
         self.t0_us: int | None = None
         self.last_cmd: Command | None = None
         self.resends = 0
@@ -157,7 +181,7 @@ class GroundStation:
         self.flight_t = 0.0
         self.pos_err = math.nan
         self.ticks: list[dict[str, Any]] = []
-        self.events: list[str] = []
+        self.last_tick_wall = -math.inf
         self.counters = {
             "telemetry": 0,
             "status": 0,
@@ -173,8 +197,6 @@ class GroundStation:
         self._confirm_result: bool | None = None
         self._failsafe_reported = False
         self.pos_src: UdpPositionSource | None = None
-        if config.attitude not in ATTITUDE_SOURCES:
-            raise St3mError(f"attitude source must be one of {ATTITUDE_SOURCES}, got {config.attitude!r}")
         self.aided = AidedAttitude() if config.attitude == "aided" else None
 
     # ------------------------------------------------------------------ public
@@ -183,9 +205,11 @@ class GroundStation:
         self._stop.set()
 
     def run(self) -> LinkResult:
-        from st3m.link.position import open_position_source
+        """Fly; returns the result, or raises :class:`St3mError` (also for an unexpected error).
 
-        self.pos_src = open_position_source(self.cfg.position_source)
+        Whatever the exit, the vehicle is left as the module docstring says and
+        the flight log ends with its ``end`` record (reason, error).
+        """
         meta = {
             "version": LOG_VERSION,
             "controller": getattr(self.controller, "name", type(self.controller).__name__),
@@ -208,34 +232,105 @@ class GroundStation:
             meta["policy"] = {"path": str(owner.path), "run_id": owner.run_id}
         self.log.write("meta", **meta)
         reason = "aborted"
+        error: St3mError | None = None
+        bug: Exception | None = None
         try:
-            self._connect_first()
-            reason = self._loop()
-        except _Stop as s:
-            reason = s.reason
-        except KeyboardInterrupt:
-            reason = "interrupted"
+            try:
+                self.pos_src = open_position_source(self.cfg.position_source)
+                self._connect_first()
+                reason = self._loop()
+            except _Stop as s:
+                reason = s.reason
+            except KeyboardInterrupt:
+                reason = "interrupted"
+            except St3mError as exc:  # a clear error: the port never opened, the vehicle refused to arm, ...
+                reason, error = "error", exc
+            except Exception as exc:  # a bug: reported below, never answered with ARM(0) in the air
+                reason, bug = "internal_error", exc
+                self._record_bug(exc)
+            left = self._leave(reason)
+            if bug is not None:
+                error = self._bug_error(bug, left)
         finally:
-            if reason in ("interrupted", "aborted", "controller_failed") or self.phase in ("arm", "fly"):
-                if self.vstate not in (None, 0) or self.phase in ("arm", "fly"):
-                    self._disarm(reason)
             self.port.close()
             if self.pos_src is not None:
                 self.pos_src.close()
-        metrics = None
-        if self.ticks:
-            fl = to_flight_log([{"k": "meta", **meta}] + self.ticks)
-            metrics = flight_metrics(fl)[0]
-        self.log.write(
-            "end", reason=reason, metrics=metrics, counters=self.counters, stats=self.stats.summary()
-        )
-        self.log.close()
-        self.status.close()
+            metrics = None
+            if self.ticks:
+                fl = to_flight_log([{"k": "meta", **meta}] + self.ticks)
+                metrics = flight_metrics(fl)[0]
+            self.log.write(
+                "end",
+                reason=reason,
+                error=None if error is None else str(error),
+                phase=self.phase,
+                metrics=metrics,
+                counters=self.counters,
+                stats=self.stats.summary(),
+            )
+            self.log.close()
+            self.status.close()
+        if error is not None:
+            raise error from bug
         return LinkResult(
             reason, metrics, dict(self.counters), self.stats.summary(), self.cfg.log, self.events, self.stats
         )
 
+    def _leave(self, reason: str) -> str:
+        """Leave the vehicle safe at the end of :meth:`run`; returns what was done, for the user.
+
+        Arming, or already disarming (on the ground, a crash): ARM(0). Flying:
+        ARM(0) on Ctrl-C, as documented, or when the vehicle rests on its gear;
+        otherwise nothing more is sent and the vehicle's failsafe holds,
+        descends and disarms at touchdown (ARM(0) would cut its motors in the
+        air). Before arming the vehicle was DISARMED (or not ours), and after the
+        flight it is: nothing.
+        """
+        phase = self.phase
+        flying = phase in ("fly", "coast")
+        if phase in ("arm", "disarm") or (flying and (reason == "interrupted" or self._on_ground())):
+            self._disarm(reason)
+            return "DISARM was sent"
+        if flying:
+            what = (
+                "the ground station stopped commanding in the air; the vehicle fails safe on its own "
+                "(hold, descend, disarm at touchdown)"
+            )
+            self._event("stopped_commanding", f"{reason}: {what}")
+            return what
+        return ""
+
+    def _on_ground(self) -> bool:
+        """Whether the newest control tick (at most 0.5 s old) saw the vehicle resting on its gear."""
+        if not self.ticks or time.monotonic() - self.last_tick_wall > 0.5:
+            return False
+        r = self.ticks[-1]
+        gear = self.vehicle.geometry.gear_height_m + LAND_HEIGHT_M
+        return -r["pos"][2] <= gear and float(np.linalg.norm(r["vel"])) < _GROUND_SPEED_M_S
+
+    def _record_bug(self, exc: Exception) -> None:
+        tb = "".join(traceback.format_exception(exc))
+        self.events.append("internal_error")
+        self.log.write("event", what="internal_error", msg=f"{type(exc).__name__}: {exc}", traceback=tb)
+        self.log.flush()
+
+    def _bug_error(self, exc: Exception, left: str) -> St3mError:
+        frames = traceback.extract_tb(exc.__traceback__)
+        where = f" at {Path(frames[-1].filename).name}:{frames[-1].lineno}" if frames else ""
+        logged = self.cfg.log is not None and not self.log.failed
+        log = f"; the traceback is in the flight log {self.cfg.log}" if logged else ""
+        return St3mError(
+            f"unexpected error in the {self.phase} phase: {type(exc).__name__}: {exc}{where}. "
+            + (f"{left[0].upper()}{left[1:]}. " if left else "")
+            + f"This is a bug in st3m: please report it{log}"
+        )
+
     # ------------------------------------------------------------------ helpers
+    def _log_failed(self, msg: str) -> None:
+        """The flight log's writer gave up (disk full, ...): say so once; the flight goes on."""
+        self.events.append("log_failed")
+        self.status.event(f"{msg}; the flight goes on")
+
     def _event(self, what: str, msg: str) -> None:
         self.events.append(what)
         self.log.write("event", what=what, msg=msg)
@@ -292,6 +387,7 @@ class GroundStation:
         self.counters["reopens"] += 1
         self.decoder.reset()
         self.last_tel_wall = time.monotonic()
+        self.silent, self.bad_frames = 0, 0
         self._event("reopened", f"{self.cfg.port} reopened after {tries} attempts; waiting for telemetry")
 
     # ------------------------------------------------------------------ loop
@@ -301,33 +397,43 @@ class GroundStation:
             if self._stop.is_set():
                 raise _Stop("interrupted")
             try:
-                if not port.wait_readable(0.05):
-                    self._idle_checks()
-                    continue
-                data = port.read()
-                if not data:
-                    continue
-                t_rx = time.perf_counter()
-                t_a = time.perf_counter_ns()
-                events = self.decoder.feed_events(data)
-                decode_us = (time.perf_counter_ns() - t_a) / 1000 / max(1, len(events))
-                for ev in events:
-                    done = self._on_event(ev, t_rx, decode_us)
-                    if done is not None:
-                        return done
+                if port.wait_readable(0.05):
+                    data = port.read()
+                    if data:
+                        t_rx = time.perf_counter()
+                        t_a = time.perf_counter_ns()
+                        events = self.decoder.feed_events(data)
+                        decode_us = (time.perf_counter_ns() - t_a) / 1000 / max(1, len(events))
+                        for ev in events:
+                            done = self._on_event(ev, t_rx, decode_us)
+                            if done is not None:
+                                return done
+                # also while bytes arrive: bytes that never make a valid frame are not telemetry
+                self._idle_checks()
             except PortLost as exc:
                 self._reconnect(str(exc))
 
     def _idle_checks(self) -> None:
         now = time.monotonic()
-        if not self.silent and now - self.last_tel_wall > self.cfg.telemetry_timeout_s:
-            self.silent = True
-            self._event("silent", f"no telemetry for {self.cfg.telemetry_timeout_s:g} s on {self.cfg.port}")
+        if now - self.last_tel_wall > self.cfg.telemetry_timeout_s:
+            level = 2 if self.bad_frames else 1
+            if level > self.silent:
+                self.silent = level
+                t = f"{self.cfg.telemetry_timeout_s:g} s on {self.cfg.port}"
+                if self.bad_frames:
+                    msg = (
+                        f"no valid telemetry for {t}, {self.bad_frames} CRC/framing errors: wrong baud rate "
+                        f"or port? (--baud {self.cfg.baudrate} must match the firmware's ST3M_LINK_BAUD)"
+                    )
+                else:
+                    msg = f"no telemetry for {t}"
+                self._event("silent", msg)
         if self.status.due():
             self._show()
 
     def _on_event(self, ev, t_rx: float, decode_us: float) -> str | None:
         if isinstance(ev, ErrorKind):
+            self.bad_frames += 1
             if ev is ErrorKind.CRC:
                 self.counters["rx_crc_errors"] += 1
             else:
@@ -360,8 +466,9 @@ class GroundStation:
     def _on_telemetry(self, seq: int, tel: Telemetry, t_rx: float, decode_us: float) -> str | None:
         self.counters["telemetry"] += 1
         self.last_tel_wall = time.monotonic()
+        self.bad_frames = 0
         if self.silent:
-            self.silent = False
+            self.silent = 0
             self._event("telemetry_back", "telemetry is back")
         self.stats.arrival(t_rx, tel.time_us)
         self.log.write(
@@ -395,12 +502,12 @@ class GroundStation:
             self._send(Arm(0), "disarm")
             if tel.state == 0:
                 self._event("disarmed", "vehicle DISARMED")
-                out = self.end_reason
+                self.phase, out = "done", self.end_reason
         elif phase == "coast":
             # an air-ending trajectory: no more commands; the vehicle's failsafe lands and disarms it
             if tel.state == 0:
                 self._event("landed", "vehicle landed and DISARMED itself (failsafe descent)")
-                out = self.end_reason
+                self.phase, out = "done", self.end_reason
         if self.status.due():
             self._show()
         return out
@@ -418,17 +525,19 @@ class GroundStation:
         return s
 
     def _pre_flight(self, tel: Telemetry) -> None:
+        if self.phase in ("wait", "confirm") and tel.state != 0:
+            # not ours: answering with the idle COMMAND would recover a failsafe to ARMED at zero throttle
+            state = STATE_NAMES.get(tel.state, f"in state {tel.state}")
+            raise St3mError(
+                f"the vehicle on {self.cfg.port} is {state}, not DISARMED: st3m link will not take over a "
+                "vehicle it did not arm, and sent it nothing. If its ground station was lost, its failsafe "
+                "holds, descends and disarms at touchdown (firmware/README.md, 'States and transitions'); "
+                "start st3m link again once it is DISARMED. If another ground station flies it, leave it be"
+            )
         q = np.array(tel.quat)
         ok = (tel.flags & _FLAG_IMU_FAULT) == 0 and np.isfinite(q).all() and abs(float(q @ q) - 1.0) < 0.05
         pos_ok = self._position(tel) is not None
         if self.phase == "wait":
-            if tel.state != 0:
-                self.healthy = 0
-                if self.status.due():
-                    self.status.show(
-                        f"vehicle is {STATE_NAMES.get(tel.state)}; waiting for it to be DISARMED"
-                    )
-                return
             self.healthy = self.healthy + 1 if (ok and pos_ok) else 0
             if self.healthy >= self.cfg.healthy_frames:
                 self._event("healthy", f"telemetry healthy ({self.healthy} frames), position source fresh")
@@ -449,7 +558,7 @@ class GroundStation:
                 return
             if not self._confirm_result:
                 raise _Stop("declined")
-            if not (ok and pos_ok and tel.state == 0):
+            if not (ok and pos_ok):
                 self.phase, self.healthy, self._confirm_result = "wait", 0, None
                 self._event(
                     "unhealthy", "telemetry or position became unhealthy before arming; waiting again"
@@ -538,8 +647,8 @@ class GroundStation:
                     "repeating the last good one, resetting the controller",
                 )
             self.controller.reset(1)
-            if self.bad_ticks > 50:
-                raise _Stop("controller_failed")
+            if self.bad_ticks > _BAD_TICKS_MAX:
+                return self._controller_failed(t)
             msg = self.last_cmd or self.idle
         cmd_seq = self._send(msg)
         self.last_cmd = msg
@@ -572,6 +681,7 @@ class GroundStation:
             ],
         }
         self.ticks.append(rec)
+        self.last_tick_wall = time.monotonic()
         self.log.write("tick", **{k: v for k, v in rec.items() if k != "k"})
         # a crash as st3m eval judges one: inverted, or hitting the ground faster than 2 m/s
         gear = self.vehicle.geometry.gear_height_m
@@ -613,6 +723,22 @@ class GroundStation:
                     "trajectory ends in the air: no more commands; the vehicle's failsafe "
                     "holds, descends and disarms at touchdown",
                 )
+        return None
+
+    def _controller_failed(self, t: float) -> None:
+        """0.5 s without a valid command: stop commanding (the failsafe lands it), or disarm on the gear."""
+        self.end_reason = "controller_failed"
+        what = f"the controller gave no valid command for {_BAD_TICKS_MAX / 100:g} s (t = {t:.2f} s)"
+        if self._on_ground():
+            self.phase = "disarm"
+            self._send(Arm(0), "disarm")
+            self._event("controller_failed", f"{what}; on the ground: disarming")
+        else:
+            self.phase = "coast"
+            self._event(
+                "controller_failed",
+                f"{what}: no more commands; the vehicle's failsafe holds, descends and disarms at touchdown",
+            )
         return None
 
     def _disarm(self, reason: str) -> None:

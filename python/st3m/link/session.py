@@ -11,9 +11,11 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from st3m.eval.controllers import Controller
 from st3m.link.loop import GroundStation, LinkConfig, LinkResult
-from st3m.planning.trajectories import Trajectory
+from st3m.planning.trajectories import BUILTIN, ST3M_TUNING, Trajectory, builtin
 from st3m.sim.params import VehicleParams
 from st3m.simdevice.launch import SimDeviceProcess, free_udp_port
 
@@ -30,6 +32,23 @@ def device_summary(truth_log: Path) -> dict[str, Any] | None:
             if line.startswith('{"k":"summary"'):
                 last = json.loads(line)
     return last
+
+
+def _device_trajectory(trajectory: Trajectory, csv: Path) -> str:
+    """What the sim-device's ``--trajectory`` takes for ``trajectory``: a built-in's name, else a CSV path.
+
+    The device reads the trajectory only for where (and whether on the
+    ground) the vehicle starts. A CSV trajectory's name is its file's stem, not
+    a path the device could open, so any trajectory that does not start as the
+    built-in of its name is written to ``csv`` (``Trajectory.to_csv`` keeps the
+    ground start).
+    """
+    if trajectory.name in BUILTIN or trajectory.name in ST3M_TUNING:
+        ref = builtin(trajectory.name)  # a CSV may be called transition.csv: the start decides
+        if np.array_equal(ref.start, trajectory.start) and ref.start_on_ground == trajectory.start_on_ground:
+            return trajectory.name
+    trajectory.to_csv(csv)
+    return str(csv)
 
 
 def fly_sim(
@@ -49,8 +68,8 @@ def fly_sim(
     udp = f"udp://127.0.0.1:{free_udp_port()}"
     truth = workdir / f"{name}.truth.jsonl"
     args = ["--speed", "max" if math.isinf(speed) else str(speed), "--side-channel", udp, "--seed", str(seed),
-            "--trajectory", trajectory.name if trajectory.name else "transition", "--truth-log", str(truth),
-            *(device_args or [])]  # fmt: skip
+            "--trajectory", _device_trajectory(trajectory, workdir / f"{name}.trajectory.csv"),
+            "--truth-log", str(truth), *(device_args or [])]  # fmt: skip
     if vehicle.source and Path(vehicle.source).is_file():
         args += ["--vehicle", str(vehicle.source)]
     with SimDeviceProcess(args) as dev:

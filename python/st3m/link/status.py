@@ -108,8 +108,10 @@ class StatusLine:
     def event(self, msg: str) -> None:
         if not self.enabled:
             return
-        if self._live is not None:
-            self._live.console.print(f"[bold]link:[/bold] {msg}", highlight=False)
+        if self._live is not None:  # plain text: a message's "[...]" is data, not rich markup
+            from rich.text import Text
+
+            self._live.console.print(Text.assemble(("link:", "bold"), " ", msg), highlight=False)
         else:
             print(f"link: {msg}", file=self.stream, flush=True)
 
@@ -121,7 +123,9 @@ class StatusLine:
         if not self.enabled:
             return
         if self._live is not None:
-            self._live.update(text, refresh=True)
+            from rich.text import Text
+
+            self._live.update(Text(text), refresh=True)
         else:
             print(f"link: {text}", file=self.stream, flush=True)
 

@@ -28,9 +28,15 @@ __all__ = ["SideChannel", "parse_udp_url", "encode_sample"]
 def parse_udp_url(spec: str) -> tuple[str, int]:
     """``udp://HOST:PORT`` -> (host, port)."""
     u = urlparse(spec)
-    if u.scheme != "udp" or not u.hostname or u.port is None:
-        raise St3mError(f"expected udp://HOST:PORT (e.g. udp://127.0.0.1:14560), got {spec!r}")
-    return u.hostname, int(u.port)
+    try:
+        port = u.port  # raises ValueError for a port that is not a number in 0-65535
+    except ValueError:
+        port = None
+    if u.scheme != "udp" or not u.hostname or port is None or not 1 <= port <= 65535:
+        raise St3mError(
+            f"expected udp://HOST:PORT with PORT in 1-65535 (e.g. udp://127.0.0.1:14560), got {spec!r}"
+        )
+    return u.hostname, int(port)
 
 
 def encode_sample(seq: int, t_us: int, pos, vel) -> bytes:

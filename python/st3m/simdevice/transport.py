@@ -121,6 +121,8 @@ class TcpPort:
     def __init__(self, port: int = 0, host: str = "127.0.0.1") -> None:
         self.host = host
         self.port = int(port)
+        if not 0 <= self.port <= 65535:
+            raise St3mError(f"--tcp takes a TCP port in 0-65535 (0 = a free one), got {self.port}")
         self._srv: socket.socket | None = None
         self._cli: socket.socket | None = None
         self.dropped_bytes = 0
@@ -132,7 +134,7 @@ class TcpPort:
         srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             srv.bind((self.host, self.port))
-        except OSError as exc:
+        except (OSError, OverflowError) as exc:
             srv.close()
             msg = f"cannot listen on {self.host}:{self.port}: {exc}; choose another --tcp port"
             raise St3mError(msg) from exc
