@@ -31,24 +31,79 @@ def test_threshold_is_a_fraction_of_the_perfect_episode():
 def test_curriculum_raises_k_exactly_when_the_threshold_is_crossed():
     c = Curriculum(k_max=3, threshold=100.0, window=4)
     for r in (200, 200, 200):  # window not full yet
-        c.add_episode(r)
+        c.add_episode(r, 0)
         assert not c.maybe_advance(0)
-    c.add_episode(99.0)  # mean 149.75 >= 100 -> advance
+    c.add_episode(99.0, 0)  # mean 149.75 >= 100 -> advance
     assert c.maybe_advance(10) and c.k == 1
     for _ in range(4):
-        c.add_episode(99.9)  # mean just below the threshold
+        c.add_episode(99.9, 1)  # mean just below the threshold
     assert not c.maybe_advance(20) and c.k == 1
-    c.add_episode(100.4)  # window slides: mean = (99.9 * 3 + 100.4) / 4 = 100.025
+    c.add_episode(100.4, 1)  # window slides: mean = (99.9 * 3 + 100.4) / 4 = 100.025
     assert c.maybe_advance(30) and c.k == 2
     # returns of the previous level are not counted for the next one
     assert not c.maybe_advance(31)
     for _ in range(4):
-        c.add_episode(1e6)
+        c.add_episode(1e6, 2)
     assert c.maybe_advance(40) and c.k == 3 and c.done
-    c.add_episode(1e6)
+    c.add_episode(1e6, 3)
     assert not c.maybe_advance(50) and c.k == 3  # never beyond K
     assert c.history == [(10, 1), (30, 2), (40, 3)]
     assert Curriculum.from_state_dict(c.state_dict()).history == c.history
+
+
+def test_curriculum_ignores_episodes_that_started_at_another_level():
+    c = Curriculum(k_max=3, threshold=100.0, window=3, k=1)
+    for _ in range(10):  # in flight when k was raised to 1: not counted, however good
+        assert not c.add_episode(1e6, 0)
+    assert not c.maybe_advance(5) and c.mean_return is None
+    assert c.add_episode(150.0, 1) and c.add_episode(150.0, 1)
+    assert not c.add_episode(1e6, 0) and not c.add_episode(1e6, 2.0)
+    assert not c.maybe_advance(6)  # two episodes of k = 1: the window is not full
+    c.add_episode(-0.03, 1)  # mean 99.99: just below
+    assert not c.maybe_advance(7) and c.k == 1
+    c.add_episode(0.03, 1)  # window (150, -0.03, 0.03): mean 49.99
+    assert not c.maybe_advance(8)
+    for r in (150.0, 150.0):
+        c.add_episode(r, 1.0)  # window (0.03, 150, 150): mean 100.01, crosses it
+    assert c.maybe_advance(9) and c.k == 2 and c.history == [(9, 2)]
+
+
+def test_the_callback_feeds_the_curriculum_episodes_by_their_starting_k(tmp_path):
+    from st3m.train.run import _make_callback, quick_config
+
+    cur = Curriculum(k_max=2, threshold=100.0, window=3, k=1)
+    cb = _make_callback(quick_config(window=3), tmp_path, cur, show_progress=False)
+
+    def ep(r, k):
+        return {"episode": {"r": r, "l": 10, "t": 0.0}, "mean_distance": 1.0, "crashed": False, "k_start": k}
+
+    cb.locals = {"infos": [ep(1e6, 0.0)] * 5 + [{}, ep(150.0, 1.0), ep(150.0, 1.0)]}
+    assert cb._on_step()
+    assert not cur.maybe_advance(100) and cur.mean_return == 150.0  # the stale k = 0 episodes are ignored
+    cb.locals = {"infos": [ep(0.0, 1.0), ep(1e6, 0.0)]}
+    cb._on_step()
+    assert cur.maybe_advance(200) and cur.k == 2  # the window of k = 1 episodes: mean 100
+    cb._on_training_end()
+
+
+def test_the_vec_env_tags_each_episode_with_the_k_at_its_first_step():
+    import numpy as np
+
+    from st3m.envs.task import TaskConfig
+    from st3m.envs.vec import HoverVecEnv
+    from st3m.sim.params import load_vehicle
+
+    env = HoverVecEnv(load_vehicle(None), 2, TaskConfig(max_steps=4), seed=1)
+    env.reset()
+    env.k = 3.0  # before the first step: these episodes start at k = 3
+    tags = []
+    for step in range(12):
+        if step == 2:
+            env.k = 5.0  # raised in flight: the episodes under way keep k = 3
+        env.step_async(np.zeros((2, 5), dtype=np.float32))
+        infos = env.step_wait()[3]
+        tags += [(step, i["k_start"]) for i in infos if "episode" in i]
+    assert tags == [(3, 3.0), (3, 3.0), (7, 5.0), (7, 5.0), (11, 5.0), (11, 5.0)]
 
 
 def test_training_smoke_run_through_the_cli(tmp_path):

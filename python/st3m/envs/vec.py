@@ -4,6 +4,8 @@ No Python object per vehicle: ``step_wait`` is one batched physics call plus
 array bookkeeping. Finished vehicles are reset in place and, as SB3 expects,
 their last observation is in ``infos[i]["terminal_observation"]`` and
 ``infos[i]["episode"]`` carries the return and length (what ``Monitor`` gives).
+``infos[i]["k_start"]`` is the curriculum k in force at the episode's first
+step (the curriculum counts an episode only for the level it started at).
 """
 
 from __future__ import annotations
@@ -47,6 +49,7 @@ class HoverVecEnv(VecEnv):  # type: ignore[misc]
         self._ret = np.zeros(num_envs)
         self._len = np.zeros(num_envs, dtype=np.int64)
         self._dist_sum = np.zeros(num_envs)
+        self._k_start = np.zeros(num_envs)  # k at each episode's first step
         self.reward_scale = float(reward_scale)
 
     # --- curriculum hook
@@ -80,6 +83,7 @@ class HoverVecEnv(VecEnv):  # type: ignore[misc]
         self._actions = actions
 
     def step_wait(self):
+        self._k_start[self._len == 0] = self.task.k  # episodes taking their first step
         obs, rew, term, trunc, info = self.task.step(self._actions)
         self._ret += rew
         self._len += 1
@@ -96,6 +100,7 @@ class HoverVecEnv(VecEnv):  # type: ignore[misc]
                     "mean_distance": float(self._dist_sum[i] / self._len[i]),
                     "crashed": bool(term[i]),
                     "cycles": int(info["cycles"][i]),
+                    "k_start": float(self._k_start[i]),
                 }
             self._ret[idx] = 0
             self._len[idx] = 0

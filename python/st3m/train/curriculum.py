@@ -1,8 +1,12 @@
 """The progressive curriculum of Stage I (paper Sec. IV-C, Algorithm 2 lines 3-6).
 
 Training starts at k = 0 (a fixed target) and raises k by 1 each time the
-mean episode return over the last ``window`` episodes *completed at the
-current k* crosses the threshold, until k = K.
+mean episode return over the last ``window`` episodes *started at the
+current k* crosses the threshold, until k = K. An episode still in flight when
+k is raised began at the previous level: it is not counted for the new one
+(with 128 vehicles and a window of 100, the first 100 episodes to finish after
+a raise almost all began before it, so counting them judged level k + 1 on
+level k's episodes).
 
 The threshold, on our reward scale
 ----------------------------------
@@ -20,6 +24,11 @@ the precision term was added to the reward): the policy passed k = 0..8
 within 2.8 M steps, then sat at k = 9 with a mean return of 66-68 % for 2 M
 more steps - 70 % stalls the last level without making the policy better;
 65 % lets it reach K (the shipped run reaches k = 10 after about 4 M steps).
+These runs, the shipped one included, counted every finished episode for the
+current level, most of them begun at the previous one (the shipped run's
+k rose about every 100 k steps from k = 1 on, about one episode length of
+128 vehicles); counted by the level they started at, a run today raises k
+later, so its schedule differs.
 """
 
 from __future__ import annotations
@@ -63,8 +72,13 @@ class Curriculum:
     def mean_return(self) -> float | None:
         return sum(self._returns) / len(self._returns) if self._returns else None
 
-    def add_episode(self, episode_return: float) -> None:
+    def add_episode(self, episode_return: float, k_start: float) -> bool:
+        """Count a finished episode that started at level ``k_start``; returns whether it was counted
+        (only episodes that started at the current k are)."""
+        if k_start != self.k:
+            return False
         self._returns.append(float(episode_return))
+        return True
 
     def maybe_advance(self, timestep: int) -> bool:
         """Raise k by one if the window is full and its mean crosses the threshold."""
@@ -74,7 +88,7 @@ class Curriculum:
             return False
         self.k += 1
         self.history.append((int(timestep), self.k))
-        self._returns.clear()  # judge the next level on its own episodes only
+        self._returns.clear()  # the next level is judged on episodes started at it only
         return True
 
     def state_dict(self) -> dict:

@@ -138,7 +138,7 @@ def _make_callback(cfg: TrainConfig, run_dir: Path, curriculum: Curriculum, show
             for info in self.locals["infos"]:
                 ep = info.get("episode")
                 if ep is not None:
-                    curriculum.add_episode(ep["r"])
+                    curriculum.add_episode(ep["r"], info["k_start"])
                     self.rets.append(ep["r"])
                     self.dist.append(info["mean_distance"])
                     self.crash.append(info["crashed"])
