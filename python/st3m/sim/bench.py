@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 
@@ -11,7 +12,7 @@ from st3m.sim import dynamics as D
 from st3m.sim.params import VehicleParams, load_vehicle
 from st3m.sim.ptable import SimOptions, build_ptable
 
-__all__ = ["bench_sim"]
+__all__ = ["bench_sim", "training_step"]
 
 
 def _rate(fn, n_items: int, min_time: float) -> float:
@@ -25,10 +26,22 @@ def _rate(fn, n_items: int, min_time: float) -> float:
     return reps * n_items / t
 
 
+def training_step(task: Any, action: np.ndarray) -> np.ndarray:
+    """One step of :class:`~st3m.envs.task.HoverTask` as the training env takes it: step all vehicles,
+    then reset the finished ones (crashed or timed out) in place; returns their indices."""
+    _, _, crashed, truncated, _ = task.step(action)
+    done = np.flatnonzero(crashed | truncated)
+    task.reset(done)
+    return done
+
+
 def bench_sim(vehicle: VehicleParams | None = None, n: int = 4096, min_time: float = 2.0) -> dict:
-    """Env-steps/s (100 Hz control, 4 RK4 substeps = 400 Hz physics) on one core."""
+    """Env-steps/s (100 Hz control, 4 RK4 substeps = 400 Hz physics) on one core: the bare physics
+    (full and paper model), the batched HRM task as training runs it (randomisation on, finished
+    vehicles reset: :func:`training_step`, without SB3's VecEnv bookkeeping) and the single gymnasium env
+    (its defaults: randomisation off)."""
     from st3m.envs.hover import HoverEnv
-    from st3m.envs.task import HoverTask
+    from st3m.envs.task import HoverTask, TaskConfig
 
     if n < 1:
         raise St3mError(f"the batch size must be >= 1 vehicle (st3m bench sim --n), got {n}")
@@ -47,13 +60,14 @@ def bench_sim(vehicle: VehicleParams | None = None, n: int = 4096, min_time: flo
             D.step_inplace(X, cmd, P, 0.01, 4, wind, sf)
 
         out[f"physics_{name}_steps_per_s"] = _rate(phys, n, min_time)
-    task = HoverTask(v, n, seed=0)
+    # the task as training runs it: randomised airframes, latency, wind and estimate noise, and every
+    # finished vehicle (crashed or timed out) reset in place
+    task = HoverTask(v, n, TaskConfig(randomize=True), seed=0)
     task.reset()
     act = np.zeros((n, 5))
 
     def vec_step():
-        task.step(act)
-        task.reset(np.flatnonzero(task.steps >= 1000))
+        training_step(task, act)
 
     out["batched_task_steps_per_s"] = _rate(vec_step, n, min_time)
     env = HoverEnv(v)
