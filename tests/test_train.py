@@ -162,6 +162,15 @@ def test_resume_uses_the_seed_it_is_given(tmp_path):
     assert not (weights["a"] == weights["c"]).all()
 
 
+def _activation(zip_path):
+    """The class names of the hidden activations of the policy in ``zip_path``."""
+    import torch
+    from stable_baselines3 import PPO
+
+    net = PPO.load(zip_path, device="cpu").policy.mlp_extractor.policy_net
+    return {type(m).__name__ for m in net.modules() if isinstance(m, torch.nn.Tanh)}
+
+
 def test_resume_keeps_the_runs_settings_unless_told_otherwise(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["train", "--timesteps", "1024", "--n-envs", "8", "--out", str(out), "--quiet",
@@ -172,21 +181,43 @@ def test_resume_keeps_the_runs_settings_unless_told_otherwise(tmp_path, capsys):
                  "--resume", str(out / "final_model.zip"), "--cruise-max-steps", "1200"]) == 0  # fmt: skip
     cfg = json.loads((out2 / "config.json").read_text())["config"]
     assert (cfg["reward_scale"], cfg["tanh_kernel"], cfg["cruise_max_steps"]) == (0.5, "torch", 1200)
-    # with every setting given, an unreadable run config is still refused (it holds the curriculum's
-    # state), before anything is written; removed, the settings given suffice
-    (out / "config.json").write_text("{not json")
+    assert _activation(out2 / "final_model.zip") == {"Tanh"}  # the network computes what is recorded
+    # another kernel is refused (PPO.load keeps the checkpoint's network), before anything is written
     out3 = tmp_path / "given"
     args = ["train", "--timesteps", "1024", "--n-envs", "8", "--out", str(out3), "--quiet",
             "--resume", str(out / "final_model.zip"), "--reward-scale", "0.2",
-            "--tanh-kernel", "sigmoid", "--cruise-max-steps", "900"]  # fmt: skip
-    assert main(args) == 2
+            "--cruise-max-steps", "900", "--tanh-kernel"]  # fmt: skip
+    assert main([*args, "sigmoid"]) == 2
+    assert "--tanh-kernel torch" in capsys.readouterr().err and not out3.exists()
+    # a run older than the final model's sidecar: an unreadable run config is refused (it holds the
+    # curriculum's state), before anything is written; removed, the settings given suffice
+    (out / "final_model.json").unlink()
+    (out / "config.json").write_text("{not json")
+    assert main([*args, "torch"]) == 2
     assert "no readable curriculum" in capsys.readouterr().err and not out3.exists()
     (out / "config.json").unlink()
-    assert main(["train", "--timesteps", "1024", "--n-envs", "8", "--out", str(out3), "--quiet",
-                 "--resume", str(out / "final_model.zip"), "--reward-scale", "0.2",
-                 "--tanh-kernel", "sigmoid", "--cruise-max-steps", "900"]) == 0  # fmt: skip
+    assert main([*args, "torch"]) == 0
     cfg = json.loads((out3 / "config.json").read_text())["config"]
-    assert (cfg["reward_scale"], cfg["tanh_kernel"], cfg["cruise_max_steps"]) == (0.2, "sigmoid", 900)
+    assert (cfg["reward_scale"], cfg["tanh_kernel"], cfg["cruise_max_steps"]) == (0.2, "torch", 900)
+    assert _activation(out3 / "final_model.zip") == {"Tanh"}
+
+
+def test_a_resumed_network_keeps_its_kernel_and_the_config_says_so(tmp_path):
+    # before, --tanh-kernel torch on a sigmoid checkpoint was recorded in config.json, not applied
+    from st3m.errors import St3mError
+    from st3m.train.run import quick_config, train
+
+    run = tmp_path / "run"
+    train(quick_config(timesteps=512, n_envs=8, tanh_kernel="sigmoid"), run, show_progress=False)
+    assert _activation(run / "final_model.zip") == {"SigmoidTanh"}
+    with pytest.raises(St3mError, match="kernel"):
+        train(quick_config(timesteps=512, n_envs=8, tanh_kernel="torch"), tmp_path / "b",
+              resume=run / "final_model.zip", show_progress=False)  # fmt: skip
+    assert not (tmp_path / "b").exists()
+    assert main(["train", "--timesteps", "512", "--n-envs", "8", "--out", str(tmp_path / "c"), "--quiet",
+                 "--resume", str(run / "final_model.zip")]) == 0  # fmt: skip
+    assert json.loads((tmp_path / "c" / "config.json").read_text())["config"]["tanh_kernel"] == "sigmoid"
+    assert _activation(tmp_path / "c" / "final_model.zip") == {"SigmoidTanh"}
 
 
 def test_resume_of_a_run_older_than_the_settings_continues_it_as_it_was(tmp_path):
@@ -197,7 +228,7 @@ def test_resume_of_a_run_older_than_the_settings_continues_it_as_it_was(tmp_path
     (run / "checkpoints").mkdir(parents=True)
     (run / "config.json").write_text(json.dumps({"config": {"k_max": 10}}))  # the fields did not exist
     old = resume_settings(run / "checkpoints" / "k_03.zip")
-    assert old == {"reward_scale": 1.0, "tanh_kernel": "torch", "cruise_max_steps": 1000}
+    assert old == {"reward_scale": 1.0, "cruise_max_steps": 1000}
     assert old != {k: getattr(TrainConfig(), k) for k in old}  # today's defaults differ
     assert resume_settings(tmp_path / "loose.zip") == {}  # no run folder: nothing carried over
     for bad in ("{not json", '{"config": [1, 2]}', "{}"):

@@ -13,11 +13,19 @@ from st3m.sim.params import DEFAULT_VEHICLE
 
 def train_command(
     vehicle: VehicleOpt = None,
-    k_max: Annotated[int, typer.Option("--k-max", help="K: final target random-walk range, m.")] = 10,
+    k_max: Annotated[
+        int | None,
+        typer.Option(
+            "--k-max", help="K: final target random-walk range, m (default 10; resumed: the run's K)."
+        ),
+    ] = None,
     direct: Annotated[
         bool, typer.Option("--direct", help="Train at k = K from the start (no curriculum).")
     ] = False,
-    timesteps: Annotated[int, typer.Option("--timesteps", help="Environment steps in total.")] = 12_000_000,
+    timesteps: Annotated[
+        int,
+        typer.Option("--timesteps", help="Environment steps to train (resumed: on top of the checkpoint's)."),
+    ] = 12_000_000,
     seed: Annotated[int, typer.Option("--seed")] = 0,
     out: Annotated[Path, typer.Option("--out", help="Run folder.")] = Path("runs/st3m"),
     n_envs: Annotated[int, typer.Option("--n-envs", help="Vehicles simulated in parallel.")] = 128,
@@ -28,10 +36,17 @@ def train_command(
         Path | None,
         typer.Option(
             "--resume",
-            help="Checkpoint zip to continue from; the run's reward scale, tanh kernel and cruise length "
-            "carry over unless given.",
+            help="Checkpoint zip to continue from (final_model.zip or checkpoints/*.zip): its curriculum, "
+            "network kernel and vehicle go on; the run's reward scale and cruise length unless given.",
         ),
     ] = None,
+    other_vehicle: Annotated[
+        bool,
+        typer.Option(
+            "--other-vehicle",
+            help="With --resume and --vehicle: fine-tune the policy for a vehicle other than the run's.",
+        ),
+    ] = False,
     reward_scale: Annotated[
         float | None,
         typer.Option(
@@ -41,7 +56,9 @@ def train_command(
     tanh_kernel: Annotated[
         str | None,
         typer.Option(
-            "--tanh-kernel", help="How the hidden tanh is computed: sigmoid (default, fast) or torch."
+            "--tanh-kernel",
+            help="How the hidden tanh is computed: sigmoid (default, fast) or torch (resumed: the "
+            "checkpoint's).",
         ),
     ] = None,
     cruise_max_steps: Annotated[
@@ -53,26 +70,32 @@ def train_command(
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
 ) -> None:
     """Train the hover policy with HRM and the progressive curriculum k = 0 -> K."""
-    from st3m.train.run import quick_config, resume_settings, train
+    from st3m.train.resume import resumed_defaults
+    from st3m.train.run import quick_config, train
 
-    given = {"reward_scale": reward_scale, "tanh_kernel": tanh_kernel, "cruise_max_steps": cruise_max_steps}
-    # a resumed run keeps its own settings unless told otherwise; a new run takes TrainConfig's
-    saved = resume_settings(resume) if resume is not None and None in given.values() else {}
-    kept = {k: v for k, v in saved.items() if given[k] is None}
+    given = {"reward_scale": reward_scale, "cruise_max_steps": cruise_max_steps, "k_max": k_max,
+             "tanh_kernel": tanh_kernel, "vehicle": None if vehicle is None else str(vehicle)}  # fmt: skip
+    # a resumed run continues its checkpoint (curriculum, kernel, vehicle) and keeps the run's settings
+    # unless told otherwise; a new run takes TrainConfig's defaults. (train() refuses a missing one.)
+    kept = resumed_defaults(resume, given) if resume is not None and resume.is_file() else {}
     if kept:
         console().print("resuming with the run's " + ", ".join(f"{k}={v}" for k, v in kept.items()))
     cfg = quick_config(
-        vehicle=str(vehicle or DEFAULT_VEHICLE),
-        k_max=k_max,
+        **{"vehicle": str(DEFAULT_VEHICLE), **kept, **{k: v for k, v in given.items() if v is not None}},
         direct=direct,
         timesteps=timesteps,
         seed=seed,
         n_envs=n_envs,
         randomize=not no_randomize,
-        **kept,
-        **{k: v for k, v in given.items() if v is not None},
     )
-    final = train(cfg, out, resume=resume, show_progress=not quiet)
+    try:
+        final = train(cfg, out, resume=resume, show_progress=not quiet, other_vehicle=other_vehicle)
+    except KeyboardInterrupt:
+        ck = Path(out) / "checkpoints" / "latest.zip"  # saved on Ctrl-C once training has started
+        if ck.is_file():
+            console().print(f"interrupted; the latest checkpoint is {ck} (continue: st3m train --out {out} "
+                            f"--resume {ck})")  # fmt: skip
+        raise typer.Abort() from None
     console().print(f"saved {final}  (export it: st3m export --onnx --c --model {out})")
 
 

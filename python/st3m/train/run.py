@@ -2,13 +2,21 @@
 
 A run folder ``runs/NAME/`` holds:
 
-* ``config.json`` - the :class:`TrainConfig`, run id, vehicle name/hash, st3m version
+* ``config.json`` - the :class:`TrainConfig`, run id, vehicle name/hash, st3m version, and the
+  curriculum state the run is in (written when training starts, at every raise of k and every
+  checkpoint, and at the end; ``status`` says training, interrupted or finished)
 * ``vehicle.toml`` - the exact vehicle file used
 * ``tb/`` - TensorBoard logs (return, episode length, k, tracking distance, crash rate)
-* ``checkpoints/k_XX.zip`` + ``k_XX.json`` - the model the moment level k = XX was passed
-  (and the curriculum state), to resume from
+* ``checkpoints/k_XX.zip`` + ``k_XX.json`` - the model at the moment it passed level k = XX; the
+  sidecar's curriculum is already at k = XX + 1, so resuming ``k_XX.zip`` trains at k = XX + 1
+  (``k_09.zip`` holds the model that raised k to 10 = K). A curriculum to K writes k_00 .. k_{K-1}
+* ``checkpoints/latest.zip`` + ``latest.json`` - the newest periodic checkpoint (every
+  ``checkpoint_every`` steps, at every k, ``--direct`` runs too) or the one saved on Ctrl-C
 * ``progress.csv`` - timesteps, wall time, k, mean return, mean distance per rollout (Fig. 6)
-* ``final_model.zip`` - the trained policy (export it with ``st3m export``)
+* ``final_model.zip`` + ``final_model.json`` - the trained policy (export it with ``st3m export``)
+  and its curriculum state
+
+Every ``.zip`` resumes with ``st3m train --resume`` (see :mod:`st3m.train.resume`).
 
 There is no ``VecNormalize``: the observation is already scaled (so there are
 no normalisation statistics to ship). Same seed, same result on the same
@@ -19,6 +27,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import shutil
 import time
 import uuid
@@ -34,6 +43,7 @@ from st3m.envs.task import TaskConfig
 from st3m.errors import St3mError
 from st3m.sim.params import DEFAULT_VEHICLE, load_vehicle
 from st3m.train.curriculum import Curriculum, default_threshold
+from st3m.train.resume import RESUMED_FIELDS, check_resume, resume_curriculum, resume_settings
 
 __all__ = ["TrainConfig", "train", "resume_settings", "resume_curriculum", "RESUMED_FIELDS"]
 
@@ -43,7 +53,7 @@ class TrainConfig:
     vehicle: str = str(DEFAULT_VEHICLE)
     k_max: int = 10  # K, metres
     direct: bool = False  # train at k = K from the start (paper Fig. 6 comparison)
-    timesteps: int = 12_000_000
+    timesteps: int = 12_000_000  # steps to train (resumed: on top of the checkpoint's)
     seed: int = 0
     n_envs: int = 128
     n_steps: int = 64  # per env per rollout -> 8192 samples per update
@@ -70,6 +80,7 @@ class TrainConfig:
     # with torch's tanh and 10 s cruise episodes (export/README.md).
     reward_scale: float = 0.1
     tanh_kernel: str = "sigmoid"  # how the hidden tanh is computed (st3m.train.policy); "torch" for nn.Tanh
+    checkpoint_every: int = 1_000_000  # steps between checkpoints/latest.zip saves (0: none)
 
     @property
     def threshold(self) -> float:
@@ -85,12 +96,31 @@ def _linear_schedule(start: float, end: float):
     return rate
 
 
+def _write_json(path: Path, data: dict) -> None:
+    """Write ``data`` to ``path`` whole or not at all (an interrupt never leaves half a file)."""
+    part = path.with_name(path.name + ".part")
+    part.write_text(json.dumps(data, indent=2))
+    os.replace(part, path)
+
+
+def _save_checkpoint(model: Any, path: Path, curriculum: Curriculum) -> None:
+    """``path`` (a .zip) and its ``.json`` sidecar: the curriculum state and the step count."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    part = path.with_name(path.stem + ".part.zip")
+    model.save(part)
+    os.replace(part, path)
+    _write_json(path.with_suffix(".json"),
+                {"curriculum": curriculum.state_dict(), "timesteps": int(model.num_timesteps)})  # fmt: skip
+
+
 def _make_callback(cfg: TrainConfig, run_dir: Path, curriculum: Curriculum, show_progress: bool,
-                   check: Callable[[Any, int], bool] | None = None, check_every: int = 0):  # fmt: skip
+                   check: Callable[[Any, int], bool] | None = None, check_every: int = 0,
+                   record: Callable[[str], None] | None = None):  # fmt: skip
     from stable_baselines3.common.callbacks import BaseCallback
 
     class CurriculumCallback(BaseCallback):
-        """Raises k on the env, checkpoints, logs, draws the progress bar."""
+        """Raises k on the env, checkpoints, logs, draws the progress bar; ``record(status)`` writes
+        the run's config.json with the curriculum's state."""
 
         def __init__(self) -> None:
             super().__init__()
@@ -102,6 +132,8 @@ def _make_callback(cfg: TrainConfig, run_dir: Path, curriculum: Curriculum, show
             self.next_check = check_every
             self.stop = False
             self.task_id = None
+            self.next_save = 0
+            self.closed = False
             self.csv = open(run_dir / "progress.csv", "a", newline="")  # noqa: SIM115
             self.writer = csv.writer(self.csv)
             if self.csv.tell() == 0:
@@ -117,6 +149,8 @@ def _make_callback(cfg: TrainConfig, run_dir: Path, curriculum: Curriculum, show
         def _on_training_start(self) -> None:
             self.training_env.k = float(curriculum.k)
             self.training_env.cruise_enabled = self._cruise_on()
+            if cfg.checkpoint_every > 0:
+                self.next_save = (self.num_timesteps // cfg.checkpoint_every + 1) * cfg.checkpoint_every
             if show_progress:
                 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -129,8 +163,8 @@ def _make_callback(cfg: TrainConfig, run_dir: Path, curriculum: Curriculum, show
                     TimeElapsedColumn(),
                 )
                 self.progress.start()
-                self.task_id = self.progress.add_task(
-                    "train", total=cfg.timesteps, completed=self.num_timesteps,
+                self.task_id = self.progress.add_task(  # a resumed run trains timesteps on top of its own
+                    "train", total=self.num_timesteps + cfg.timesteps, completed=self.num_timesteps,
                     k=curriculum.k, kmax=cfg.k_max, ret="-",
                 )  # fmt: skip
 
@@ -156,17 +190,19 @@ def _make_callback(cfg: TrainConfig, run_dir: Path, curriculum: Curriculum, show
                                   mean_ret, mean_d, crash])  # fmt: skip
             self.csv.flush()
             passed = curriculum.k
+            saved = False
             if curriculum.maybe_advance(self.num_timesteps):
-                ck = run_dir / "checkpoints"
-                ck.mkdir(exist_ok=True)
-                self.model.save(ck / f"k_{passed:02d}.zip")
-                (ck / f"k_{passed:02d}.json").write_text(
-                    json.dumps(
-                        {"curriculum": curriculum.state_dict(), "timesteps": self.num_timesteps}, indent=2
-                    )
-                )
+                _save_checkpoint(self.model, run_dir / "checkpoints" / f"k_{passed:02d}.zip", curriculum)
                 self.training_env.k = float(curriculum.k)
                 self.training_env.cruise_enabled = self._cruise_on()
+                saved = True
+            if cfg.checkpoint_every > 0 and self.num_timesteps >= self.next_save:
+                _save_checkpoint(self.model, run_dir / "checkpoints" / "latest.zip", curriculum)
+                while self.next_save <= self.num_timesteps:
+                    self.next_save += cfg.checkpoint_every
+                saved = True
+            if saved and record is not None:
+                record("training")
             if self.progress is not None:
                 self.progress.update(self.task_id, completed=self.num_timesteps, k=curriculum.k,
                                      ret=f"{mean_ret:,.0f}")  # fmt: skip
@@ -175,6 +211,12 @@ def _make_callback(cfg: TrainConfig, run_dir: Path, curriculum: Curriculum, show
                 self.stop = bool(check(self.model, self.num_timesteps))
 
         def _on_training_end(self) -> None:
+            self.close()
+
+        def close(self) -> None:
+            if self.closed:
+                return
+            self.closed = True
             if self.progress is not None:
                 self.progress.stop()
             self.csv.close()
@@ -189,8 +231,14 @@ def train(
     show_progress: bool = True,
     check: Callable[[Any, int], bool] | None = None,
     check_every: int = 0,
+    other_vehicle: bool = False,
 ) -> Path:
     """Train a policy into run folder ``out``; returns the path of ``final_model.zip``.
+
+    ``resume``: a checkpoint to continue, as it was trained (:mod:`st3m.train.resume`: its curriculum,
+    network kernel and airframe; ``other_vehicle`` allows fine-tuning it on another vehicle file);
+    ``cfg.timesteps`` are then trained on top of the checkpoint's steps. Ctrl-C saves
+    ``checkpoints/latest.zip`` before the KeyboardInterrupt goes on.
 
     ``check(model, timesteps)``, when given, is called after the first rollout past every
     ``check_every`` steps; training stops early when it returns True (``st3m bench train`` uses it to
@@ -211,6 +259,9 @@ def train(
     if cfg.cruise_max_steps < 1 or cfg.max_steps < 1:
         raise St3mError(f"episode lengths must be >= 1 step, got max_steps={cfg.max_steps}, "
                         f"cruise_max_steps={cfg.cruise_max_steps}")  # fmt: skip
+    if cfg.checkpoint_every < 0:
+        raise St3mError(f"checkpoint_every must be >= 0 steps (0: no periodic checkpoint), "
+                        f"got {cfg.checkpoint_every}")  # fmt: skip
     vehicle = load_vehicle(cfg.vehicle)
     run_dir = Path(out)
     if run_dir.exists() and (run_dir / "final_model.zip").exists() and resume is None:
@@ -221,14 +272,18 @@ def train(
         resume = Path(resume)
         if not resume.is_file():
             raise St3mError(f"checkpoint {resume} not found (look in runs/NAME/checkpoints/)")
-        curriculum = resume_curriculum(resume) or curriculum
+        state = check_resume(cfg, resume, vehicle.sha256, run_dir, other_vehicle)
+        if state is not None:  # the recorded curriculum goes on, with its own window and threshold
+            curriculum = state
+            cfg = replace(cfg, window=state.window)
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.torch_threads)
 
-    run_id = uuid.uuid4().hex[:12]
-    meta = {"run_id": run_id, "st3m_version": __version__, "vehicle_name": vehicle.name,
-            "vehicle_file": str(Path(cfg.vehicle).resolve()), "vehicle_sha256": vehicle.sha256,
-            "config": asdict(cfg), "threshold": cfg.threshold}  # fmt: skip
+    old = _read_run_config(run_dir)
+    meta = {"run_id": old.get("run_id") or uuid.uuid4().hex[:12], "st3m_version": __version__,
+            "vehicle_name": vehicle.name, "vehicle_file": str(Path(cfg.vehicle).resolve()),
+            "vehicle_sha256": vehicle.sha256, "config": asdict(cfg),
+            "threshold": curriculum.threshold}  # fmt: skip
     task = TaskConfig(max_steps=cfg.max_steps, cruise_max_steps=cfg.cruise_max_steps, randomize=cfg.randomize)
     env = HoverVecEnv(vehicle, cfg.n_envs, task, seed=cfg.seed, reward_scale=cfg.reward_scale)
     env.seed(cfg.seed)
@@ -238,9 +293,6 @@ def train(
         model.seed = cfg.seed
         model.set_random_seed(cfg.seed)
         env.seed(cfg.seed)
-        old = run_dir / "config.json"
-        if old.is_file():
-            meta["run_id"] = json.loads(old.read_text()).get("run_id", run_id)
         meta["resumed_from"] = str(resume)
         reset = False
     else:
@@ -253,76 +305,52 @@ def train(
             seed=cfg.seed, device="cpu", verbose=0, tensorboard_log=str(run_dir / "tb"),
         )  # fmt: skip
         reset = True
-    (run_dir / "config.json").write_text(json.dumps(meta, indent=2))
-    shutil.copyfile(cfg.vehicle, run_dir / "vehicle.toml")
-    cb = _make_callback(cfg, run_dir, curriculum, show_progress, check, check_every)
+
+    def record(status: str) -> None:
+        meta.update({"status": status, "timesteps_done": int(model.num_timesteps),
+                     "curriculum": curriculum.state_dict()})  # fmt: skip
+        _write_json(run_dir / "config.json", meta)
+
+    _pair_final_model(run_dir, old)  # before config.json, which paired an older final model, changes
+    record("training")
+    copy = run_dir / "vehicle.toml"
+    if not (copy.is_file() and os.path.samefile(cfg.vehicle, copy)):  # resumed in place: it is the copy
+        shutil.copyfile(cfg.vehicle, copy)
+    cb = _make_callback(cfg, run_dir, curriculum, show_progress, check, check_every, record)
     start = int(model.num_timesteps)  # > 0 when resuming
     t0 = time.time()
-    model.learn(cfg.timesteps, callback=cb, reset_num_timesteps=reset, tb_log_name="ppo")
+    try:
+        model.learn(cfg.timesteps, callback=cb, reset_num_timesteps=reset, tb_log_name="ppo")
+    except KeyboardInterrupt:
+        cb.close()
+        _save_checkpoint(model, run_dir / "checkpoints" / "latest.zip", curriculum)
+        record("interrupted")
+        raise
+    finally:
+        cb.close()
     wall = time.time() - t0
     final = run_dir / "final_model.zip"
-    model.save(final)
-    meta.update(
-        {
-            "wall_s": wall,
-            "timesteps_done": int(model.num_timesteps),
-            "steps_per_s": (model.num_timesteps - start) / wall,
-            "curriculum": curriculum.state_dict(),
-        }
-    )
-    (run_dir / "config.json").write_text(json.dumps(meta, indent=2))
+    _save_checkpoint(model, final, curriculum)
+    meta.update({"wall_s": wall, "steps_per_s": (model.num_timesteps - start) / wall})
+    record("finished")
     return final
 
 
-# The settings a resumed run keeps from the run it continues unless told otherwise (they change what PPO
-# learns from or how the network computes), and the values runs made before each field existed trained with.
-RESUMED_FIELDS = {"reward_scale": 1.0, "tanh_kernel": "torch", "cruise_max_steps": 1000}
+def _read_run_config(run_dir: Path) -> dict:
+    """The run folder's config.json as it was, or {} (none yet, or unreadable: it is rewritten)."""
+    try:
+        old = json.loads((run_dir / "config.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    return old if isinstance(old, dict) else {}
 
 
-def resume_settings(checkpoint: str | Path) -> dict[str, Any]:
-    """The :data:`RESUMED_FIELDS` of the run that wrote ``checkpoint`` (its ``config.json``, found beside
-    ``final_model.zip`` or one folder above ``checkpoints/k_XX.zip``); {} when no run config is found.
-
-    A run config that predates a field gives that field's old value (runs before the reward scale
-    trained at 1.0 with torch's tanh and 10 s cruise episodes), so resuming one continues it as it was.
-    """
-    ck = Path(checkpoint)
-    for folder in (ck.parent, ck.parent.parent):
-        f = folder / "config.json"
-        if f.is_file():
-            try:
-                saved = json.loads(f.read_text())["config"]
-                if not isinstance(saved, dict):
-                    raise TypeError("its 'config' is not a table")
-            except (ValueError, KeyError, TypeError) as exc:
-                raise St3mError(f"{f} is not an st3m run config ({exc}); pass --reward-scale, --tanh-kernel "
-                                "and --cruise-max-steps explicitly, or remove it") from exc  # fmt: skip
-            return {k: saved.get(k, old) for k, old in RESUMED_FIELDS.items()}
-    return {}
-
-
-def resume_curriculum(checkpoint: str | Path) -> Curriculum | None:
-    """The curriculum to resume ``checkpoint`` with: its sidecar ``k_XX.json``, else, for a
-    ``final_model.zip``, the state its run's ``config.json`` recorded at the end; None when neither
-    exists (the curriculum then starts again at k = 0, or at K with ``direct``). An unreadable one is
-    refused: resuming must not silently restart a finished curriculum."""
-    ck = Path(checkpoint)
-    sources = ((ck.with_suffix(".json"), "checkpoint sidecar"), (ck.parent / "config.json", "run config"))
-    for f, where in sources:
-        if not f.is_file():
-            continue
-        try:
-            state = json.loads(f.read_text()).get("curriculum")
-            if state is None and where == "run config":
-                return None  # the run had not finished: its config holds no curriculum yet
-            if not isinstance(state, dict):
-                raise TypeError("its 'curriculum' is not a table")
-            return Curriculum.from_state_dict(state)
-        except (ValueError, TypeError, AttributeError, KeyError) as exc:
-            raise St3mError(f"{f} ({where}) holds no readable curriculum state ({exc}); repair or remove it "
-                            "(the curriculum then restarts at k = 0, or at k = K with --direct), or resume "
-                            "from another checkpoint in the run's checkpoints/ folder") from exc  # fmt: skip
-    return None
+def _pair_final_model(run_dir: Path, old: dict) -> None:
+    """Give a ``final_model.zip`` older than the sidecars its ``final_model.json``, from the config.json
+    written with it, so resuming it still finds its curriculum once this run rewrites config.json."""
+    final, side = run_dir / "final_model.zip", run_dir / "final_model.json"
+    if final.is_file() and not side.is_file() and isinstance(old.get("curriculum"), dict):
+        _write_json(side, {"curriculum": old["curriculum"], "timesteps": old.get("timesteps_done")})
 
 
 def quick_config(**kw) -> TrainConfig:
