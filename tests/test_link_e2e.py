@@ -102,12 +102,36 @@ def test_link_cut_failsafe_then_reconnect(vehicle, transition, tmp_path):
     assert res.counters["link_losses"] >= 1 and res.counters["reopens"] >= 1
 
 
+class _CountingController:
+    """A controller that counts its calls (the ground station's control periods)."""
+
+    def __init__(self, inner) -> None:
+        self.inner, self.calls = inner, 0
+        self.name, self.dt = inner.name, inner.dt
+        self.planner_lead_s = getattr(inner, "planner_lead_s", None)
+
+    def reset(self, n: int) -> None:
+        self.inner.reset(n)
+
+    def command(self, state, targets):
+        self.calls += 1
+        return self.inner.command(state, targets)
+
+
 def test_corrupted_bytes_both_directions(vehicle, transition, tmp_path):
-    res, dev = fly_sim(make_controller("pid", vehicle), transition, vehicle, tmp_path,
+    ctl = _CountingController(make_controller("pid", vehicle))
+    res, dev = fly_sim(ctl, transition, vehicle, tmp_path,
                        device_args=["--corrupt", "0.01", "--seed", "4"], tag="corrupt")  # fmt: skip
     assert res.reason == "finished", res.events
     assert not res.metrics["crashed"]
-    assert res.metrics["pos_err_max_m"] < 5.0  # measured 2.9 m (seed 4): degraded, not lost
+    # about a tenth of the TELEMETRY frames are lost; the controller still runs every 10 ms period (the
+    # lost ones caught up), so its target velocity never sees two periods of motion as one. Without
+    # the catch-up this flight's max error was 2.9 m (7-82 m with other gains); with it 0.23 m.
+    assert res.counters["caught_up_ticks"] > 50
+    ticks = [r for r in read_log(res.log) if r["k"] == "tick"]
+    periods = round((ticks[-1]["t"] - ticks[0]["t"]) / 0.01) + 1
+    assert abs(ctl.calls - periods) <= 0.01 * periods + 2, (ctl.calls, periods)
+    assert res.metrics["pos_err_max_m"] < 1.0
     # errors counted on both sides
     assert dev["downlink"]["bytes_corrupted"] > 0 and dev["uplink"]["bytes_corrupted"] > 0
     assert dev["firmware"]["crc_errors"] + dev["firmware"]["framing_errors"] > 0

@@ -80,6 +80,7 @@ _FLAG_IMU_FAULT = 0x02
 FINISH_RADIUS_M = 0.5
 FINISH_SPEED_M_S = 0.5
 _BAD_TICKS_MAX = 50  # 0.5 s of invalid controller output at 100 Hz: the controller has failed
+_CATCH_UP_MAX = 10  # control periods a lost-telemetry gap is caught up for; longer: the controller is reset
 _GROUND_SPEED_M_S = 0.5  # on the gear (for ARM(0) instead of a failsafe): within the land band, slower
 
 
@@ -179,6 +180,7 @@ class GroundStation:
         self.finished_at: float | None = None
         self.end_reason = "finished"
         self.flight_t = 0.0
+        self.ctrl_t: float | None = None  # flight time of the controller's last call
         self.pos_err = math.nan
         self.ticks: list[dict[str, Any]] = []
         self.last_tick_wall = -math.inf
@@ -191,6 +193,7 @@ class GroundStation:
             "resends": 0,
             "bad_commands": 0,
             "stale_position": 0,
+            "caught_up_ticks": 0,  # control periods run for lost TELEMETRY frames (see _catch_up)
             "link_losses": 0,
             "reopens": 0,
         }
@@ -572,6 +575,7 @@ class GroundStation:
                 self.phase = "fly"
                 self.t0_us = tel.time_us
                 self.controller.reset(1)
+                self.ctrl_t = None
                 self.planner.reset()
                 if self.aided is not None:
                     self.aided.reset()
@@ -625,8 +629,10 @@ class GroundStation:
             if self.counters["stale_position"] % 50 == 1:
                 self._event("stale_position", "no fresh position sample (or bad attitude): not commanding")
             return None
+        self._catch_up(t, est.state)
         tgt, done = self.planner.target(t, est.state.pos[0])
         cmd = np.asarray(self.controller.command(est.state, tgt[None, :]), dtype=np.float64).reshape(-1)
+        self.ctrl_t = t
         t_c = time.perf_counter_ns()
         good = cmd.size == 5 and np.isfinite(cmd).all()
         if good:
@@ -724,6 +730,30 @@ class GroundStation:
                     "holds, descends and disarms at touchdown",
                 )
         return None
+
+    def _catch_up(self, t: float, state: Any) -> None:
+        """Call the controller for the control periods lost TELEMETRY frames skipped since its last call.
+
+        The controllers are discrete-time at their period ``dt`` (10 ms): each call advances their
+        integrators and differences the targets over one period. A lost frame would otherwise make the
+        next call see two periods of target motion as one: at 12 m/s, a 24 m/s target velocity kick.
+        The skipped periods are therefore run with the newest estimate and the targets of their own
+        times, their commands discarded. A gap over ``_CATCH_UP_MAX`` periods (the vehicle's failsafe
+        has taken over) resets the controller instead.
+        """
+        dt = float(getattr(self.controller, "dt", 0.01))
+        if self.ctrl_t is None or not dt > 0:
+            return
+        missed = int(round((t - self.ctrl_t) / dt)) - 1
+        if missed <= 0:
+            return
+        self.counters["caught_up_ticks"] += min(missed, _CATCH_UP_MAX)
+        if missed > _CATCH_UP_MAX:
+            self.controller.reset(1)
+            return
+        for j in range(1, missed + 1):
+            tgt, _ = self.planner.target(self.ctrl_t + j * dt, state.pos[0])
+            self.controller.command(state, tgt[None, :])
 
     def _controller_failed(self, t: float) -> None:
         """0.5 s without a valid command: stop commanding (the failsafe lands it), or disarm on the gear."""
