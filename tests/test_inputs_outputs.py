@@ -100,7 +100,8 @@ def test_tune_pid_prints_the_gains_when_the_write_fails_after_the_search(tmp_pat
     from st3m.control.pid import PIDGains
 
     dest = tmp_path / "gone" / "g.toml"
-    rep = {"cost": 1.25, "budget": 4, "randomize": False, "tuning_trajectories": ["t"], "wall_time_s": 1.0}
+    rep = {"cost": 1.25, "budget": 4, "randomize": False, "tuning_trajectories": ["t"], "wall_time_s": 1.0,
+           "final_draws": 8}  # fmt: skip
 
     def search(*a, **k):  # the folder disappears during the search (a file takes its place)
         dest.parent.rmdir()

@@ -97,3 +97,31 @@ def test_gains_file_roundtrip_and_validation(tmp_path):
         PIDGains(att_rp_kp=-1.0)
     with pytest.raises(St3mError, match="not found"):
         load_gains(tmp_path / "none.toml")
+
+
+def test_tuner_compares_costs_on_the_same_draw_only(vehicle, monkeypatch):
+    """Half the draws are easy for every gain set (cost - 50): the search must still keep the gains that
+    are better on the draw they share, and choose among its finalists by their mean over the final draws."""
+    import st3m.control.pid_tune as T
+
+    def quality(kp: float) -> float:
+        return abs(kp - 3.0)  # the best position gain is 3
+
+    calls = []
+
+    def fake_costs(vehicle, gains, trajs, randomize, draw):
+        kps = [g.pos_xy_kp for g in gains]
+        calls.append(kps)
+        return np.array([quality(k) for k in kps]) - (50.0 if draw % 2 else 0.0)
+
+    monkeypatch.setattr(T, "_costs", fake_costs)
+    g, rep = T.tune_pid(vehicle, budget=64, population=8, seed=3, final_draws=4)
+    search, final = calls[: rep["generations"]], calls[rep["generations"] :]
+    assert len(final) == 4 and all(f == final[0] for f in final)
+    winners = [s[int(np.argmin([quality(k) for k in s]))] for s in search]
+    for w, cur in zip(winners, search[1:], strict=False):  # member 0 is the incumbent: the last winner
+        assert cur[0] == pytest.approx(w)
+    best = int(np.argmin([quality(k) for k in final[0]]))
+    assert rep["chosen_finalist"] == best and g.pos_xy_kp == pytest.approx(final[0][best])
+    assert rep["cost"] == pytest.approx(min(rep["finalist_costs"]))
+    assert all(any(k == pytest.approx(w) for k in final[0]) for w in winners)  # every winner is a finalist

@@ -20,6 +20,9 @@ def tune_pid(
         int, typer.Option("--seed", help="Seed of the search and of the randomised flights.")
     ] = 0,
     population: Annotated[int, typer.Option("--population", help="Gain sets flown at once.")] = 32,
+    final_draws: Annotated[
+        int, typer.Option("--final-draws", help="Further random draws each generation's winner flies.")
+    ] = 8,
     out: Annotated[
         Path | None,
         typer.Option("--out", help="Gains file to write (default: the committed pid_gains.toml)."),
@@ -36,8 +39,8 @@ def tune_pid(
     from st3m.errors import St3mError
     from st3m.sim.params import load_vehicle
 
-    if budget < population or population < 4:
-        raise St3mError("need --population >= 4 and --budget >= --population")
+    if budget < population or population < 4 or final_draws < 1:
+        raise St3mError("need --population >= 4, --budget >= --population and --final-draws >= 1")
     dest = check_gains_path(out or DEFAULT_GAINS_FILE)  # before the search: a bad --out must not cost it
     v = load_vehicle(vehicle)
     c = console()
@@ -47,7 +50,7 @@ def tune_pid(
             c.print(f"generation {g}/{n}: best cost {best:.3f}, median {med:.3f}")
 
     gains, rep = run(v, budget=budget, seed=seed, population=population, randomize=not no_randomize,
-                     progress=progress)  # fmt: skip
+                     progress=progress, final_draws=final_draws)  # fmt: skip
     argv = " ".join(shlex.quote(a) for a in sys.argv[1:]) or "tune-pid"
     prov = {
         "command": f"st3m {argv}",
@@ -57,6 +60,7 @@ def tune_pid(
         "budget": rep["budget"],
         "seed": seed,
         "population": population,
+        "final_draws": rep["final_draws"],
         "randomize": rep["randomize"],
         "tuning_trajectories": rep["tuning_trajectories"],
         "wall_time_s": round(rep["wall_time_s"], 1),

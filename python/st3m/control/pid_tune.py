@@ -13,7 +13,17 @@ the same randomised airframe, wind and latency (common random numbers,
 redrawn each generation from the seed). The tuning trajectories
 (:data:`st3m.planning.trajectories.TUNING`) are not the evaluation ones.
 
-Cost of a gain set, averaged over the tuning trajectories::
+Costs are compared only within a draw: the incumbent flies in every
+generation, and the generation's best on that draw (the incumbent included)
+becomes the next incumbent. Each generation's winner is a finalist; the
+finalists then fly ``final_draws`` further independent draws together, and
+the lowest mean cost over those draws is the result. (Before, a challenger
+had to beat the best cost of any earlier generation, whatever its draw, so
+the gains that won on the easiest draw, 0 ms latency and light wind, were
+kept: they held only 94 of 100 episodes of the hover acceptance, every
+failure at 30 ms latency.)
+
+Cost of a gain set on one draw, averaged over the tuning trajectories::
 
     pos_err_mean + 0.3 pos_err_max + 2 rate_rms + 0.05 (time to finish - duration)
     + 100 if crashed (+ 30 s of finishing time if never finished)
@@ -72,6 +82,22 @@ def gains_cost(metrics_per_traj: list[list[dict]], durations: list[float]) -> np
     return cost
 
 
+def _costs(
+    vehicle: VehicleParams, gains: list[PIDGains], trajs: list, randomize: bool, draw: int
+) -> np.ndarray:
+    """(len(gains),) costs of the gain sets flown together on one draw (every tuning trajectory)."""
+    from st3m.eval.metrics import flight_metrics
+    from st3m.eval.sim import fly
+
+    mets = []
+    for tr in trajs:
+        pid = DualLoopPID(vehicle, gains)
+        log = fly(pid, tr, vehicle, n=len(gains), randomize=randomize, seed=draw, tail_s=8.0,
+                  common_draw=True)  # fmt: skip
+        mets.append(flight_metrics(log))
+    return gains_cost(mets, [t.duration for t in trajs])
+
+
 def tune_pid(
     vehicle: VehicleParams,
     budget: int = 384,
@@ -80,15 +106,17 @@ def tune_pid(
     start: PIDGains | None = None,
     randomize: bool = True,
     progress: Callable[[int, int, float, float], None] | None = None,
+    final_draws: int = 8,
 ) -> tuple[PIDGains, dict]:
-    """Search gains; ``budget`` = gain sets evaluated. Returns the best gains and a report dict."""
-    from st3m.eval.metrics import flight_metrics
-    from st3m.eval.sim import fly
+    """Search gains; ``budget`` = gain sets evaluated in the search, then each generation's winner flies
+    ``final_draws`` more draws (see the module docstring). Returns the chosen gains and a report dict."""
+    from st3m.errors import St3mError
     from st3m.planning.trajectories import TUNING
 
+    if final_draws < 1:
+        raise St3mError(f"final_draws must be >= 1, got {final_draws}")
     rng = np.random.default_rng(seed)
     trajs = [f() for f in TUNING.values()]
-    durations = [t.duration for t in trajs]
     dim = len(_NAMES)
     mean = _to_unit(start or PIDGains())
     sigma = np.full(dim, 0.12)
@@ -96,25 +124,21 @@ def tune_pid(
     mu = population // 4
     w = np.log(mu + 0.5) - np.log(np.arange(1, mu + 1))
     w /= w.sum()
-    best_u, best_c = mean.copy(), math.inf
+    best_u = mean.copy()
+    finalists: list[np.ndarray] = []
     history = []
     t0 = time.perf_counter()
     for gen in range(n_gen):
         U = np.clip(mean + sigma * rng.standard_normal((population, dim)), 0.0, 1.0)
-        U[0] = best_u if gen else mean  # keep the incumbent: re-evaluated on this generation's draw
+        U[0] = best_u  # the incumbent flies this generation's draw with the challengers
         gains = [_from_unit(u) for u in U]
         U = np.array([_to_unit(g) for g in gains])
         draw = int(rng.integers(0, 2**31 - 1))
-        mets = []
-        for tr in trajs:
-            pid = DualLoopPID(vehicle, gains)
-            log = fly(pid, tr, vehicle, n=population, randomize=randomize, seed=draw, tail_s=8.0,
-                      common_draw=True)  # fmt: skip
-            mets.append(flight_metrics(log))
-        cost = gains_cost(mets, durations)
-        order = np.argsort(cost)
-        if cost[order[0]] < best_c or gen == 0 or order[0] == 0:
-            best_u, best_c = U[order[0]].copy(), float(cost[order[0]])
+        cost = _costs(vehicle, gains, trajs, randomize, draw)
+        order = np.argsort(cost, kind="stable")  # a tie keeps the incumbent (index 0)
+        best_u = U[order[0]].copy()  # compared on the same draw only
+        if not any(np.array_equal(best_u, f) for f in finalists):
+            finalists.append(best_u)
         sel = U[order[:mu]]
         new_mean = w @ sel
         spread = np.sqrt(w @ (sel - mean) ** 2)
@@ -125,6 +149,11 @@ def tune_pid(
         )
         if progress:
             progress(gen + 1, n_gen, float(cost[order[0]]), float(np.median(cost)))
+    # the finalists on further draws, together: the lowest mean cost wins (a tie: the earliest)
+    fin_gains = [_from_unit(u) for u in finalists]
+    draws = [int(rng.integers(0, 2**31 - 1)) for _ in range(final_draws)]
+    fin_cost = np.mean([_costs(vehicle, fin_gains, trajs, randomize, d) for d in draws], axis=0)
+    pick = int(np.argmin(fin_cost))
     report = {
         "budget": n_gen * population,
         "population": population,
@@ -132,8 +161,11 @@ def tune_pid(
         "seed": seed,
         "randomize": randomize,
         "tuning_trajectories": list(TUNING),
-        "cost": best_c,
+        "cost": float(fin_cost[pick]),  # mean over the final draws
+        "final_draws": final_draws,
+        "finalist_costs": [float(c) for c in fin_cost],
+        "chosen_finalist": pick,
         "wall_time_s": time.perf_counter() - t0,
         "history": history,
     }
-    return _from_unit(best_u), report
+    return fin_gains[pick], report
