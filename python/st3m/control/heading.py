@@ -38,6 +38,10 @@ tune-cruise heads north, where no setting changes anything (4.37 2.88 /
 scores by about 0.001. 2 rad/s scores 0.001 lower than the shipped 1 rad/s, within the
 sweep's noise; the setting chosen before the damping stays.
 
+Scores are ratios to the PID of the time, since re-tuned
+(``st3m.control.pid_tune``); this sweep was not re-run against it (the lead's
+was, and kept its choice: ``st3m.eval.controllers``).
+
 Whether it helps depends on the policy: it needs one that yaws briskly. A
 policy trained with the reward scaled by 0.1 (seed 0, not shipped) flew
 the turn sideways better and yawed more slowly, and lost a little with it

@@ -60,6 +60,10 @@ horizontal gain at the old lead 0.6 s (best near 1-1.5 s), then the lead
 table at 0.45 s, the integrator's sweep, and the lead once more (0.38 s;
 the table in ``st3m.eval.controllers``). ``st3m eval --no-damping`` turns
 it off.
+
+Scores are ratios to the PID of the time, since re-tuned
+(``st3m.control.pid_tune``); this sweep was not re-run against it (the lead's
+was, and kept its choice: ``st3m.eval.controllers``).
 """
 
 from __future__ import annotations

@@ -61,6 +61,10 @@ scoring 2.442 there; 0.3/s, 1 m before ``tune-cruise`` joined the set.)
 The still-axis gate matters: integrating every axis always ("always")
 loses a third of the gain. Without the integrator the policy holds only 16
 of 100 acceptance episodes within 0.2 m: its steady offset stays.
+
+Scores are ratios to the PID of the time, since re-tuned
+(``st3m.control.pid_tune``); this sweep was not re-run against it (the lead's
+was, and kept its choice: ``st3m.eval.controllers``).
 """
 
 from __future__ import annotations

@@ -87,7 +87,11 @@ class ST3MController:
     # tune-cruise joined (the policy falls far behind at 12 m/s); 0.45 s, then 0.38 s, after the
     # velocity damping (st3m.control.target_damping), whose shift pushes a lagging vehicle's target
     # ahead as the lead does. The damping, integrator and heading sweeps ran at 0.45 s. The table
-    # predates the land detector below, which moves the scores by about 0.001 (1.784 at 0.38 s).
+    # predates the land detector below, which moves the scores by about 0.001 (1.784 at 0.38 s). Its
+    # scores are ratios to the PID of the time; the PID was re-tuned since (st3m.control.pid_tune: gain
+    # sets compared on a shared draw). Against today's PID, `st3m tune-planner --lead 0.3,0.38,0.45,0.52`
+    # gives 1.621, 1.573, 1.611, 1.692: the same lead. The integrator, damping and heading sweeps were
+    # not re-run against it.
     planner_K_m = 10.0
     planner_lead_s = 0.38
     # the land detector (st3m.control.land), as the PID's. Landed, the target integrator's bias is
