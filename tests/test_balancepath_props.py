@@ -100,3 +100,13 @@ def test_config_validation():
         BalanceConfig(eps1_m_s=5.0, period_s=0.1)
     with pytest.raises(St3mError, match="K_m"):
         BalanceConfig(K_m=0.0)
+
+
+def test_a_too_large_turn_per_target_is_refused_not_planned_as_nan():
+    # eps2 * period / 2 beyond pi/2: the sine bounding the thrust direction's turn falls (and beyond pi
+    # turns negative: every target NaN); refused with how to fix it
+    for eps2, period in ((70.0, 0.1), (4.0, 2.0), (31.5, 0.1)):
+        with pytest.raises(St3mError, match="lower eps2_rad_s or period_s"):
+            BalanceConfig(eps2_rad_s=eps2, period_s=period, eps1_m_s=0.5 * period)
+    cfg = BalanceConfig(eps2_rad_s=31.0, period_s=0.1)  # just inside: planned, finite
+    assert np.isfinite(balance_path(builtin("steps"), cfg).pos).all()

@@ -225,6 +225,8 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
         "| rate RMS (rad/s) | time to finish (s) | crashed |",
         "|---|---|---|---|---|---|---|---|",
     ]
+    legend = ("Each cell is the mean over the vehicles of that vehicle's value: a \"max\" column is the mean "
+              "of the vehicles' maxima (`st3m.eval.metrics.summarize`).")  # fmt: skip
     for name, label in (("pid", "Dual loop PID"), ("st3m", "ST3M"), ("st3m_bare", "ST3M, bare policy")):
         r = res[name]
         cells = [_f(r[k]) for k in ("pitch_mean_abs_deg", "pitch_max_abs_deg", "pos_err_max_m",
@@ -232,6 +234,8 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
         cells += [_f(r["time_to_finish_s"], 1), f"{r['n_crashed']}/{r['n_seeds']}"]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     lines += [
+        "",
+        legend,
         "",
         "| ratio ST3M / PID | mean abs pitch | max P_err | mean P_err |",
         "|---|---|---|---|",

@@ -38,7 +38,9 @@ Algorithm
    minimum jerk keeps the speed under the cap), so a clamp never forces a
    later violation. The constraints therefore hold *by construction* for any
    input trajectory, including steps; ``tests/test_balancepath_props.py``
-   checks them on random trajectories with hypothesis.
+   checks them on random trajectories with hypothesis. They cover the planned L;
+   the runtime gate below changes the speed along L when a vehicle lags, and
+   is not bound by them (``docs/balancepath.md`` gives the measured effect).
 3. **Settle.** After the reference ends, the filter runs until L rests within
    1 cm of the end point (at most ``settle_max_s``).
 
@@ -97,6 +99,11 @@ class BalanceConfig:
             (self.omega_n_rad_s > 0, "omega_n_rad_s must be > 0 rad/s"),
             (0 <= self.gate < 1, "gate must be in [0, 1)"),
             (self.settle_max_s >= 0, "settle_max_s must be >= 0 s"),
+            (
+                0.5 * self.eps2_rad_s * self.period_s < 0.5 * math.pi,
+                f"eps2_rad_s * period_s / 2 (the thrust direction's largest turn per target) must be "
+                f"< pi/2 rad, got {0.5 * self.eps2_rad_s * self.period_s:.3g}; lower eps2_rad_s or period_s",
+            ),
             (
                 self.eps1_m_s / self.period_s <= 0.8 * G,
                 f"eps1_m_s / period_s (the largest target acceleration) must be <= 0.8 g = {0.8 * G:.2f} "
