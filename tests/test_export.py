@@ -129,16 +129,6 @@ def torch_command(model: PPO, obs: np.ndarray) -> np.ndarray:
     return ActionMap.from_vehicle(load_vehicle()).to_command(act)
 
 
-def c_command(lib, obs: np.ndarray) -> np.ndarray:
-    ptr = ctypes.POINTER(ctypes.c_float)
-    obs = np.ascontiguousarray(obs, np.float32)
-    out = np.full((len(obs), 5), np.nan, np.float32)
-    f = lib.st3m_policy_forward
-    for i in range(len(obs)):
-        f(obs[i].ctypes.data_as(ptr), out[i].ctypes.data_as(ptr))
-    return out
-
-
 def need(cc: str) -> None:
     if shutil.which(cc) is None:
         pytest.skip(f"{cc} is not installed (CI installs it with `make sysdeps`)")
@@ -173,7 +163,7 @@ def test_c_header_matches_onnx(exported, rollout_obs, tmp_path, cc):
     lib = ctypes.CDLL(str(compile_host_library(exported / "st3m_policy.h", tmp_path / f"pol_{cc}.so", cc=cc)))
     pol = OnnxPolicy(exported / "policy.onnx")
     for obs in (rollout_obs, edge_obs()):
-        got = c_command(lib, obs)
+        got = c_commands(lib, obs)
         want = pol.command(obs)
         diff = np.abs(got.astype(np.float64) - want).max(axis=0)
         assert (diff <= TOL).all(), diff

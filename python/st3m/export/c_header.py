@@ -328,10 +328,11 @@ def c_commands(lib: Any, obs: np.ndarray) -> np.ndarray:
 
 def verify_header(header: str | Path, pw: PolicyWeights, obs: np.ndarray | None = None) -> dict[str, Any]:
     """Run the header, compiled for this host, on ``obs`` (default :func:`check_observations`: edge
-    cases and random points) and compare it with the policy ``pw`` (float64); built once as the
-    Cortex-M7 computes (``fmaf``, with ``-mfma`` when this CPU has FMA) and once with separate
-    multiply and add. Returns ``{"c_max_abs_diff", "c_checked_with"}``; raises St3mError when any
-    command differs by more than :data:`~st3m.export.onnx.PARITY_TOL` (or is not finite)."""
+    cases and random points) and compare it with the policy ``pw`` (float64). Built with the host's
+    default flags and, on an x86 with FMA, once more with ``-mfma``: the ``fmaf`` path the Cortex-M7
+    takes (aarch64 takes it by default). Returns ``{"c_max_abs_diff", "c_checked_with"}``; raises
+    St3mError when any command differs by more than :data:`~st3m.export.onnx.PARITY_TOL` (or is not
+    finite)."""
     import ctypes
 
     from st3m.export.onnx import PARITY_TOL, check_observations
