@@ -8,22 +8,6 @@ from st3m.train.curriculum import Curriculum, default_threshold
 pytest.importorskip("stable_baselines3")
 
 
-@pytest.fixture
-def made_envs(monkeypatch):
-    """The training envs train() builds, in order (HoverVecEnv wrapped to record each)."""
-    import st3m.envs.vec as vec
-
-    made = []
-
-    class Spy(vec.HoverVecEnv):
-        def __init__(self, *a, **kw):
-            super().__init__(*a, **kw)
-            made.append(self)
-
-    monkeypatch.setattr(vec, "HoverVecEnv", Spy)
-    return made
-
-
 def test_threshold_is_a_fraction_of_the_perfect_episode():
     assert default_threshold(1000) == pytest.approx(0.65 * 1000 * 3.0)
 

@@ -16,22 +16,6 @@ pytest.importorskip("stable_baselines3")
 ALWAYS = {"threshold_fraction": -100.0, "window": 4, "k_max": 2, "max_steps": 100, "n_envs": 8, "n_steps": 64}
 
 
-@pytest.fixture
-def made_envs(monkeypatch):
-    """The training envs train() builds, in order (HoverVecEnv wrapped to record each)."""
-    import st3m.envs.vec as vec
-
-    made = []
-
-    class Spy(vec.HoverVecEnv):
-        def __init__(self, *a, **kw):
-            super().__init__(*a, **kw)
-            made.append(self)
-
-    monkeypatch.setattr(vec, "HoverVecEnv", Spy)
-    return made
-
-
 def _json(path):
     return json.loads(path.read_text())
 

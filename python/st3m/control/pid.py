@@ -36,7 +36,6 @@ may carry one gain set per vehicle (the tuner flies a population at once).
 from __future__ import annotations
 
 import math
-import os
 import tomllib
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -48,6 +47,7 @@ from st3m.control.land import LAND_HEIGHT_M
 from st3m.control.land import landed as land_detector
 from st3m.control.mixer import MixerGeometry, mix
 from st3m.errors import St3mError
+from st3m.paths import check_output_path
 from st3m.sim.frames import rotmat
 from st3m.sim.params import G, VehicleParams
 from st3m.sim.ptable import SimOptions
@@ -150,21 +150,7 @@ def load_gains(path: str | Path | None = None) -> tuple[PIDGains, dict[str, Any]
 def check_gains_path(path: str | Path) -> Path:
     """Make sure a gains file can be written at ``path`` (before a search): create its folder, or
     raise :class:`St3mError`. Nothing is written to ``path`` itself."""
-    p = Path(path)
-    if p.is_dir():
-        raise St3mError(
-            f"the gains file {p} is a folder; give a file name in it, such as {p / 'pid_gains.toml'}"
-        )
-    try:
-        p.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise St3mError(
-            f"cannot create the folder {p.parent} for the gains file {p}: {exc.strerror or exc}; "
-            "choose another --out"
-        ) from None
-    if not os.access(p.parent, os.W_OK | os.X_OK) or (p.exists() and not os.access(p, os.W_OK)):
-        raise St3mError(f"cannot write the gains file {p}: permission denied; choose another --out")
-    return p
+    return check_output_path(path, "gains file", "pid_gains.toml")
 
 
 def save_gains(path: str | Path, gains: PIDGains, provenance: dict[str, Any]) -> None:

@@ -2,38 +2,17 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
 from st3m.errors import St3mError
 from st3m.eval.sim import FlightLog
+from st3m.paths import check_output_path
 
 __all__ = ["plot_fig7", "check_output_path", "check_figure_path"]
 
 _COLORS = {"st3m": "tab:blue", "pid": "tab:red"}
-
-
-def check_output_path(path: str | Path, what: str) -> Path:
-    """Make sure ``path`` can be written before any work is done: create its folder, or refuse.
-
-    Raises :class:`St3mError` when ``path`` is a folder, its folder cannot be
-    created, or either is not writable. Nothing is written to ``path`` itself.
-    """
-    p = Path(path)
-    if p.is_dir():
-        raise St3mError(f"the {what} {p} is a folder; give a file name in it, such as {p / 'out.png'}")
-    try:
-        p.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise St3mError(
-            f"cannot create the folder {p.parent} for the {what} {p}: {exc.strerror or exc}; "
-            "choose another path"
-        ) from None
-    if not os.access(p.parent, os.W_OK | os.X_OK) or (p.exists() and not os.access(p, os.W_OK)):
-        raise St3mError(f"cannot write the {what} {p}: permission denied; choose another path")
-    return p
 
 
 def check_figure_path(path: str | Path) -> Path:
