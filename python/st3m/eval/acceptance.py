@@ -21,7 +21,19 @@ from st3m.eval.controllers import Controller
 from st3m.eval.sim import DT, crash_check
 from st3m.sim.params import VehicleParams
 
-__all__ = ["hover_acceptance"]
+__all__ = ["hover_acceptance", "held"]
+
+
+def held(inside: np.ndarray, alive_at_end: np.ndarray, hold_steps: int) -> np.ndarray:
+    """(T, N) inside the radius per step, (N,) alive at the end -> (N,) whether each episode held: some
+    run of at least ``hold_steps`` consecutive steps inside, and no crash by the end."""
+    inside = np.asarray(inside, dtype=bool)
+    run = np.zeros(inside.shape[1], dtype=np.int64)
+    best = np.zeros_like(run)
+    for row in inside:
+        run = np.where(row, run + 1, 0)
+        best = np.maximum(best, run)
+    return (best >= hold_steps) & np.asarray(alive_at_end, dtype=bool)
 
 
 def hover_acceptance(
@@ -42,8 +54,7 @@ def hover_acceptance(
     target = task.target.copy()
     controller.reset(episodes)
     hold_steps = int(round(hold_s / DT))
-    run = np.zeros(episodes, dtype=np.int64)
-    best = np.zeros(episodes, dtype=np.int64)
+    inside_log = []
     reached_at = np.full(episodes, np.nan)
     alive = np.ones(episodes, dtype=bool)
     with np.errstate(invalid="ignore", over="ignore"):
@@ -55,11 +66,10 @@ def hover_acceptance(
             alive &= ~crashed
             d = np.linalg.norm(world.state[:, 0:3] - target, axis=1)
             inside = (d <= radius_m) & alive
-            run = np.where(inside, run + 1, 0)
-            best = np.maximum(best, run)
+            inside_log.append(inside)
             first = inside & np.isnan(reached_at)
             reached_at[first] = (k + 1) * DT
-    success = (best >= hold_steps) & alive
+    success = held(np.array(inside_log), alive, hold_steps)
     n_ok = int(success.sum())
     return {
         "episodes": episodes,
