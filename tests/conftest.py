@@ -9,16 +9,26 @@ def vehicle():
 
 
 @pytest.fixture
-def made_envs(monkeypatch):
-    """The training envs train() builds, in order (HoverVecEnv wrapped to record each)."""
+def spy(monkeypatch):
+    """``spy(module, "Class")`` -> the list of instances of ``module.Class`` made from then on."""
+
+    def watch(module, name: str) -> list:
+        made = []
+
+        class Spy(getattr(module, name)):
+            def __init__(self, *a, **kw):
+                super().__init__(*a, **kw)
+                made.append(self)
+
+        monkeypatch.setattr(module, name, Spy)
+        return made
+
+    return watch
+
+
+@pytest.fixture
+def made_envs(spy):
+    """The training envs train() builds, in order."""
     import st3m.envs.vec as vec
 
-    made = []
-
-    class Spy(vec.HoverVecEnv):
-        def __init__(self, *a, **kw):
-            super().__init__(*a, **kw)
-            made.append(self)
-
-    monkeypatch.setattr(vec, "HoverVecEnv", Spy)
-    return made
+    return spy(vec, "HoverVecEnv")

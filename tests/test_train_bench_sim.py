@@ -21,17 +21,10 @@ def test_a_training_step_resets_crashed_and_timed_out_vehicles():
     assert training_step(task, act).tolist() == [0, 2]  # their 5 steps are up
 
 
-def test_bench_sim_times_the_randomised_task(monkeypatch):
+def test_bench_sim_times_the_randomised_task(spy):
     import st3m.envs.task as task_mod
 
-    made = []
-
-    class Spy(task_mod.HoverTask):
-        def __init__(self, *a, **kw):
-            super().__init__(*a, **kw)
-            made.append(self)
-
-    monkeypatch.setattr(task_mod, "HoverTask", Spy)
+    made = spy(task_mod, "HoverTask")
     res = bench_sim(n=4, min_time=1e-3)
     assert res["batched_task_steps_per_s"] > 0
     batched = [t for t in made if t.n == 4]
