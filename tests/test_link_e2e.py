@@ -126,12 +126,14 @@ def test_corrupted_bytes_both_directions(vehicle, transition, tmp_path):
     assert not res.metrics["crashed"]
     # about a tenth of the TELEMETRY frames are lost; the controller still runs every 10 ms period (the
     # lost ones caught up), so its target velocity never sees two periods of motion as one. Without
-    # the catch-up this flight's max error was 2.9 m (7-82 m with other gains); with it 0.23 m.
+    # the catch-up this flight's max error was 2.9 m (7-82 m with other gains); with it 0.23 m on an
+    # idle machine. On a loaded one the full-speed sim-device also sees late commands (failsafe holds
+    # of its own): 1.2-1.6 m measured with two CPU hogs beside the test, hence the bound.
     assert res.counters["caught_up_ticks"] > 50
     ticks = [r for r in read_log(res.log) if r["k"] == "tick"]
     periods = round((ticks[-1]["t"] - ticks[0]["t"]) / 0.01) + 1
     assert abs(ctl.calls - periods) <= 0.01 * periods + 2, (ctl.calls, periods)
-    assert res.metrics["pos_err_max_m"] < 1.0
+    assert res.metrics["pos_err_max_m"] < 2.0
     # errors counted on both sides
     assert dev["downlink"]["bytes_corrupted"] > 0 and dev["uplink"]["bytes_corrupted"] > 0
     assert dev["firmware"]["crc_errors"] + dev["firmware"]["framing_errors"] > 0

@@ -80,7 +80,7 @@ _FLAG_IMU_FAULT = 0x02
 FINISH_RADIUS_M = 0.5
 FINISH_SPEED_M_S = 0.5
 _BAD_TICKS_MAX = 50  # 0.5 s of invalid controller output at 100 Hz: the controller has failed
-_CATCH_UP_MAX = 10  # control periods a lost-telemetry gap is caught up for; longer: the controller is reset
+_CATCH_UP_MAX = 100  # control periods (1 s) a lost-telemetry gap is caught up for; longer: controller reset
 _GROUND_SPEED_M_S = 0.5  # on the gear (for ARM(0) instead of a failsafe): within the land band, slower
 
 
@@ -654,7 +654,8 @@ class GroundStation:
                 )
             self.controller.reset(1)
             if self.bad_ticks > _BAD_TICKS_MAX:
-                return self._controller_failed(t)
+                self._controller_failed(t)
+                return None
             msg = self.last_cmd or self.idle
         cmd_seq = self._send(msg)
         self.last_cmd = msg
@@ -738,8 +739,9 @@ class GroundStation:
         integrators and differences the targets over one period. A lost frame would otherwise make the
         next call see two periods of target motion as one: at 12 m/s, a 24 m/s target velocity kick.
         The skipped periods are therefore run with the newest estimate and the targets of their own
-        times, their commands discarded. A gap over ``_CATCH_UP_MAX`` periods (the vehicle's failsafe
-        has taken over) resets the controller instead.
+        times, their commands discarded. A gap over ``_CATCH_UP_MAX`` periods (1 s: the vehicle's
+        failsafe has held it for most of that) resets the controller instead. (A 0.1 s limit reset the
+        PID mid-cruise, its feed-forward with it, whenever a loaded machine delayed a few frames.)
         """
         dt = float(getattr(self.controller, "dt", 0.01))
         if self.ctrl_t is None or not dt > 0:
@@ -747,10 +749,10 @@ class GroundStation:
         missed = int(round((t - self.ctrl_t) / dt)) - 1
         if missed <= 0:
             return
-        self.counters["caught_up_ticks"] += min(missed, _CATCH_UP_MAX)
         if missed > _CATCH_UP_MAX:
             self.controller.reset(1)
             return
+        self.counters["caught_up_ticks"] += missed
         for j in range(1, missed + 1):
             tgt, _ = self.planner.target(self.ctrl_t + j * dt, state.pos[0])
             self.controller.command(state, tgt[None, :])
@@ -769,7 +771,6 @@ class GroundStation:
                 "controller_failed",
                 f"{what}: no more commands; the vehicle's failsafe holds, descends and disarms at touchdown",
             )
-        return None
 
     def _disarm(self, reason: str) -> None:
         """Send ARM(0) frames and wait (0.5 s at most) for DISARMED."""
