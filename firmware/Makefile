@@ -2,10 +2,13 @@
 # and for machines without the PlatformIO registry. `pio run` (platformio.ini)
 # remains the way to build and flash the Teensy.
 #
-#   make check        host library + host tests (+ASan/UBSan) + Cortex-M7 cross-compile
+#   make check        host library + host tests (+ASan/UBSan) + Cortex-M7 cross-compile + glue
 #   make host-lib     build/host/libst3m_core.so (loaded by Python: st3m.firmware.hostlib)
 #   make tests        build and run every test/host/test_*.c
 #   make cross        arm-none-eabi-gcc objects for the Teensy 4.0 (Cortex-M7), with size
+#   make glue         compile teensy/*.cpp against test/teensy_api (declarations of the
+#                     Teensy core and Wire) with the Teensy 4.0 flags, in each build
+#                     variant, for the M7 and the host; compile only, no link
 #   make fuzz-smoke   every fuzz/fuzz_*.c under libFuzzer+ASan+UBSan for FUZZ_SECONDS each
 #   make fuzz FUZZ_SECONDS=3600   the same, longer
 #
@@ -17,6 +20,8 @@ CC        ?= cc
 CLANG     ?= clang
 ARM_CC    ?= arm-none-eabi-gcc
 ARM_SIZE  ?= arm-none-eabi-size
+ARM_CXX   ?= arm-none-eabi-g++
+CXX       ?= c++
 FUZZ_SECONDS ?= 30
 
 CORE_DIR  := lib/st3m_core/src
@@ -33,9 +38,9 @@ ARM_CFLAGS  := $(WARN) -mcpu=cortex-m7 -mfpu=fpv5-d16 -mfloat-abi=hard -mthumb -
 
 B := build
 
-.PHONY: check host-lib tests cross fuzz-smoke fuzz clean
+.PHONY: check host-lib tests cross glue fuzz-smoke fuzz clean
 
-check: host-lib tests cross
+check: host-lib tests cross glue
 
 host-lib: $(B)/host/libst3m_core.so
 
@@ -60,6 +65,43 @@ cross: $(CORE_SRC) $(CORE_HDR)
 	done
 	@echo "Cortex-M7 (arm-none-eabi-gcc -O2) object sizes of the core:"
 	@$(ARM_SIZE) -t $(B)/arm/*.o
+
+# The glue with PlatformIO's teensy40 flags (platform-teensy builder/frameworks/arduino.py
+# and boards/teensy40.json: -O2, gnu++14, hard-float M7, F_CPU, USB_SERIAL, ...) plus
+# -Wextra -Werror. Variants: the default build and each build_flags option in
+# platformio.ini / README (USB link, battery pin, on-board policy from ../export).
+GLUE_DIR  := teensy
+GLUE_SRC  := $(sort $(wildcard $(GLUE_DIR)/*.cpp))
+GLUE_HDR  := $(wildcard $(GLUE_DIR)/*.h) $(wildcard test/teensy_api/*.h)
+GLUE_DEFS := -DF_CPU=600000000L -DARDUINO=10805 -DTEENSYDUINO=159 -DCORE_TEENSY \
+             -DARDUINO_TEENSY40 -D__IMXRT1062__ -DUSB_SERIAL -DLAYOUT_US_ENGLISH
+GLUE_WARN := -Wall -Wextra -Werror -Wundef
+GLUE_CXXFLAGS := -std=gnu++14 -fno-exceptions -felide-constructors -fno-rtti \
+             -fno-threadsafe-statics -Wno-error=narrowing -fpermissive \
+             -ffunction-sections -fdata-sections -fsingle-precision-constant -nostdlib -O2 \
+             $(GLUE_WARN) $(GLUE_DEFS) -Itest/teensy_api -I$(CORE_DIR) -I$(GLUE_DIR)
+GLUE_ARM  := -mcpu=cortex-m7 -mfpu=fpv5-d16 -mfloat-abi=hard -mthumb
+GLUE_VARIANTS := default usb battery policy
+GLUE_FLAGS_default :=
+GLUE_FLAGS_usb     := -DST3M_LINK_USB
+GLUE_FLAGS_battery := -DST3M_BATTERY_PIN=PIN_A9
+GLUE_FLAGS_policy  := -DST3M_WITH_POLICY -I../export
+
+glue: $(GLUE_SRC) $(GLUE_HDR) $(CORE_HDR)
+	@set -e; for v in $(GLUE_VARIANTS); do \
+	  mkdir -p $(B)/glue/$$v $(B)/glue-host/$$v; \
+	  for s in $(GLUE_SRC); do \
+	    n=$$(basename $$s .cpp); \
+	    case $$v in \
+	      default) f="$(GLUE_FLAGS_default)";; usb) f="$(GLUE_FLAGS_usb)";; \
+	      battery) f="$(GLUE_FLAGS_battery)";; policy) f="$(GLUE_FLAGS_policy)";; \
+	    esac; \
+	    $(ARM_CXX) $(GLUE_CXXFLAGS) $(GLUE_ARM) $$f -c -o $(B)/glue/$$v/$$n.o $$s; \
+	    $(CXX) $(GLUE_CXXFLAGS) $$f -c -o $(B)/glue-host/$$v/$$n.o $$s; \
+	  done; \
+	done
+	@echo "Cortex-M7 (arm-none-eabi-g++ -O2) object sizes of the glue, per variant (not linked):"
+	@$(ARM_SIZE) $(B)/glue/*/*.o
 
 fuzz-smoke fuzz: $(CORE_SRC) $(CORE_HDR) $(FUZZ_SRC)
 	@mkdir -p $(B)/fuzz
