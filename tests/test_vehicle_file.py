@@ -47,6 +47,7 @@ def test_every_number_in_the_default_file_says_where_it_comes_from():
         ),
         (lambda s: s.replace("[imu]", "[imu\n"), r"not valid TOML"),
         (lambda s: s.replace("spin_2 = 1 ", "spin_2 = 2 "), r"rotor\.spin_2"),
+        (lambda s: s.replace("esc_max_us = 2000.0", "esc_max_us = 2400.0"), r"esc_max_us <= 2250"),
     ],
 )
 def test_bad_vehicle_files_name_the_key_and_the_file(tmp_path, edit, match):

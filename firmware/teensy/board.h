@@ -13,6 +13,17 @@
 #else
 #define ST3M_LINK Serial1
 #endif
+// Bytes added to Serial1's 64-byte receive ring (addMemoryForRead): the link must
+// survive the longest loop stall, a failed I2C transaction (about 66 ms), without
+// losing bytes: 1024 + 64 bytes are 94 ms at 115200 baud.
+#ifndef ST3M_LINK_RX_EXTRA
+#define ST3M_LINK_RX_EXTRA 1024
+#endif
+// USB link: a host that has not taken a transfer for this long is not reading;
+// frames queued meanwhile are dropped, not delivered late (main.cpp link_tx).
+#ifndef ST3M_USB_STALE_US
+#define ST3M_USB_STALE_US 20000u
+#endif
 
 // ---- actuators ---------------------------------------------------------------
 // ESCs on FlexPWM4 submodule 2 (pins 2, 3) and FlexPWM2 submodule 0 (pin 4): all
@@ -26,7 +37,7 @@
 #define ST3M_PIN_SERVO2 6 // left tilt servo (tilt_2)
 #define ST3M_PWM_BITS 15  // analogWriteResolution: 0.076 us steps at 400 Hz
 
-// ---- IMU: MPU-6050 on Wire (pins 18 SDA0 / 19 SCL0), 3.3 V ----------------------
+// ---- IMU: MPU-6050 / MPU-6500 / MPU-9250 on Wire (pins 18 SDA0 / 19 SCL0), 3.3 V --
 #ifndef ST3M_MPU6050_ADDR
 #define ST3M_MPU6050_ADDR 0x68 // AD0 low; 0x69 with AD0 high
 #endif
@@ -34,7 +45,9 @@
 
 // ---- battery (optional) -------------------------------------------------------
 // An analog pin behind a divider (e.g. 10k / 1k for 4S: 16.8 V -> 1.53 V);
-// -1 = not fitted (STATUS reports 0 mV).
+// -1 = not fitted (STATUS reports 0 mV). Give a number or a macro, e.g.
+// -DST3M_BATTERY_PIN=PIN_A9 or =23: it is tested in #if, where the core's A9 (a
+// static const) would read as 0.
 #ifndef ST3M_BATTERY_PIN
 #define ST3M_BATTERY_PIN -1
 #endif

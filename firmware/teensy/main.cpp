@@ -1,12 +1,15 @@
 // main.cpp: Teensy 4.0 glue of the st3m firmware. It only moves bytes, pulses
 // and IMU samples; every decision (validation, arming, failsafe, outputs,
-// telemetry) is the portable core's (lib/st3m_core, the same C code the host
-// tests and the sim-device run).
+// telemetry, IMU fault handling and calibration, loop overruns) is the
+// portable core's (lib/st3m_core, the same C code the host tests and the
+// sim-device run).
 //
-//   loop, every ST3M_LOOP_US (1 kHz):
-//     link bytes -> st3m_fw_rx_byte;  MPU-6050 sample -> st3m_fw_imu_sample
+//   loop, every ST3M_LOOP_US (1 kHz, st3m_tick):
+//     link bytes -> st3m_fw_rx_byte
+//     one IMU operation chosen by st3m_imu_health (a burst read, most ticks)
+//       -> a fresh, calibrated sample -> st3m_fw_imu_sample
 //     st3m_fw_update(micros()) -> ESC / servo pulses;  st3m_fw_tx -> link
-//     feed the watchdog; count overruns (late ticks or ticks longer than the period)
+//     feed the watchdog
 //
 // Built with -DST3M_WITH_POLICY (and the exported st3m_policy.h on the include
 // path), FAILSAFE_HOLD is flown by the on-board policy: observation from the
@@ -18,6 +21,8 @@
 #include "board.h"
 #include "mpu6050.h"
 #include "st3m_fw.h"
+#include "st3m_imu_health.h"
+#include "st3m_tick.h"
 #if defined(ST3M_WITH_POLICY)
 #include "st3m_obs.h"
 #endif
@@ -25,14 +30,21 @@
 namespace {
 
 st3m_fw_t g_fw;                 // the device (glue-owned; the core has no globals)
+st3m_imu_health_t g_imu;        // IMU bring-up, fault handling, gyro bias
+st3m_tick_t g_tick;             // the 1 kHz schedule and its overrun count
 #if defined(ST3M_WITH_POLICY)
 st3m_obs_onboard_t g_onboard;   // velocity / position estimate for the policy: none (zeros)
 #endif
-uint32_t g_next_tick_us = 0;
-uint32_t g_overruns = 0;
-uint32_t g_loop_us_max = 0;     // longest tick seen, for bench readings over USB
-float g_gyro_bias[3] = {0.0f, 0.0f, 0.0f};
-bool g_imu_ok = false;
+#if !defined(ST3M_LINK_USB)
+// Serial1's own receive ring is 64 bytes, 5.5 ms at 115200 baud; this holds
+// ST3M_LINK_RX_EXTRA more (1024: 94 ms with it), longer than the longest
+// stall of a failed I2C transaction (Wire: about 16 + 50 ms).
+uint8_t g_link_rx_extra[ST3M_LINK_RX_EXTRA];
+#else
+int g_usb_room_idle = 0;        // availableForWrite() with no USB transfer in flight
+uint32_t g_usb_blocked_since = 0;
+bool g_usb_blocked = false;
+#endif
 float g_esc_period_us = 2500.0f;
 const float kServoPeriodUs = 1e6f / ST3M_SERVO_HZ;
 const uint8_t kEscPins[3] = {ST3M_PIN_ESC1, ST3M_PIN_ESC2, ST3M_PIN_ESC3};
@@ -73,42 +85,81 @@ void watchdog_begin()
 {
     CCM_CCGR3 |= CCM_CCGR3_WDOG1(CCM_CCGR_ON);
     WDOG1_WMCR = 0; // power-down counter off
-    WDOG1_WCR |= WDOG_WCR_SRS | WDOG_WCR_WT(ST3M_WDOG_WT);
-    WDOG1_WCR |= WDOG_WCR_WDE | WDOG_WCR_WDT | WDOG_WCR_SRE;
+    // WT is an 8-bit field: clear it, then set it (OR-ing alone is right only while
+    // it still holds its reset value 0). SRS and WDA are kept 1: 0 would request a
+    // software reset / assert WDOG_B. The timeout is set before WDE enables it.
+    uint16_t wcr = static_cast<uint16_t>(WDOG1_WCR & ~WDOG_WCR_WT(0xFF));
+    wcr = static_cast<uint16_t>(wcr | WDOG_WCR_WT(ST3M_WDOG_WT) | WDOG_WCR_SRS | WDOG_WCR_WDA | WDOG_WCR_WDT |
+                                WDOG_WCR_SRE);
+    WDOG1_WCR = wcr;
+    WDOG1_WCR = static_cast<uint16_t>(wcr | WDOG_WCR_WDE);
     watchdog_feed();
 }
 
-bool read_imu(float accel[3], float gyro[3])
+// One IMU operation per tick, chosen by the core's health state machine; a
+// fresh calibrated sample (gyro bias removed) goes to the device. Without one
+// for imu_timeout_us (20 ms) the device reports an IMU fault and refuses ARM;
+// that is also how "not calibrated yet" shows in TELEMETRY (flags bit 1).
+void imu_tick(uint32_t now)
 {
-    if (!g_imu_ok || !mpu6050_read(ST3M_MPU6050_ADDR, accel, gyro)) {
-        return false;
+    st3m_imu_io_t io;
+    float gyro[3];
+    const st3m_imu_op_t op = st3m_imu_health_next(&g_imu, now);
+    if (op == ST3M_IMU_OP_NONE) {
+        return;
     }
-    for (int k = 0; k < 3; ++k) {
-        gyro[k] -= g_gyro_bias[k];
+    mpu6050_do(ST3M_MPU6050_ADDR, op, st3m_imu_health_chip(&g_imu), &io);
+    const bool may_calibrate = g_fw.fs.state == ST3M_STATE_DISARMED;
+    if (st3m_imu_health_result(&g_imu, op, &io, micros(), may_calibrate, gyro)) {
+        st3m_fw_imu_sample(&g_fw, io.accel, gyro, now);
     }
-    return true;
 }
 
-// Average the gyro for 0.5 s at power-on (the vehicle sits still while disarmed).
-void calibrate_gyro()
+// Queued TELEMETRY / STATUS bytes to the link.
+void link_tx(uint32_t now)
 {
-    float sum[3] = {0.0f, 0.0f, 0.0f};
-    int n = 0;
-    for (int i = 0; i < 500; ++i) {
-        float a[3], w[3];
-        if (mpu6050_read(ST3M_MPU6050_ADDR, a, w)) {
-            for (int k = 0; k < 3; ++k) {
-                sum[k] += w[k];
+    uint8_t buf[128];
+#if defined(ST3M_LINK_USB)
+    // usb_serial's availableForWrite() is the sum of its free 2 KB transfer
+    // buffers (not bytes, and not the one being filled): a host that stops
+    // reading leaves about 8 KB, 1.4 s of telemetry, to arrive stale later.
+    // Send only while no transfer is waiting for the host (room at its idle
+    // value); blocked longer than ST3M_USB_STALE_US, drop what the core has
+    // queued meanwhile, so the host gets fresh frames when it reads again.
+    const int room = ST3M_LINK.availableForWrite();
+    if (room > g_usb_room_idle) {
+        g_usb_room_idle = room;
+    }
+    if (room <= 0 || room < g_usb_room_idle) {
+        if (!g_usb_blocked) {
+            g_usb_blocked = true;
+            g_usb_blocked_since = now;
+        } else if (static_cast<uint32_t>(now - g_usb_blocked_since) >= ST3M_USB_STALE_US) {
+            while (st3m_fw_tx(&g_fw, buf, sizeof buf) > 0) {
             }
-            ++n;
         }
-        delayMicroseconds(1000);
+        return;
     }
-    if (n > 0) {
-        for (int k = 0; k < 3; ++k) {
-            g_gyro_bias[k] = sum[k] / static_cast<float>(n);
+    g_usb_blocked = false;
+    // room is at least one whole buffer: the queue (ST3M_FW_TX_BUFFER) goes at once
+    size_t n;
+    while ((n = st3m_fw_tx(&g_fw, buf, sizeof buf)) > 0) {
+        ST3M_LINK.write(buf, n);
+    }
+#else
+    (void)now;
+    // Serial1 counts bytes: the UART drains at the baud rate, frames never go stale.
+    int room = ST3M_LINK.availableForWrite();
+    if (room > static_cast<int>(sizeof buf)) {
+        room = sizeof buf;
+    }
+    if (room > 0) {
+        const size_t n = st3m_fw_tx(&g_fw, buf, static_cast<size_t>(room));
+        if (n > 0) {
+            ST3M_LINK.write(buf, n);
         }
     }
+#endif
 }
 
 uint16_t battery_mv()
@@ -142,7 +193,7 @@ void setup()
 {
     st3m_fw_outputs_t out;
 
-    // 1. Outputs first, at their disarmed pulses.
+    // 1. Outputs first, at their disarmed pulses; the device starts DISARMED.
     device_init();
     g_esc_period_us = 1e6f / st3m_esc_frame_hz(static_cast<uint8_t>(g_fw.cfg.esc_protocol));
     analogWriteResolution(ST3M_PWM_BITS);
@@ -155,66 +206,42 @@ void setup()
     st3m_fw_update(&g_fw, micros(), &out);
     write_outputs(out);
 
-    // 2. Link and IMU.
+    // 2. Link and I2C. The IMU is brought up by the loop (st3m_imu_health: reset,
+    //    wake, identify, configure, settle, calibrate when still), without blocking.
+#if !defined(ST3M_LINK_USB)
+    ST3M_LINK.addMemoryForRead(g_link_rx_extra, sizeof g_link_rx_extra);
+#endif
     ST3M_LINK.begin(ST3M_LINK_BAUD);
     Wire.begin();
     Wire.setClock(ST3M_I2C_HZ);
-    g_imu_ok = mpu6050_begin(ST3M_MPU6050_ADDR);
-    if (g_imu_ok) {
-        calibrate_gyro();
-    }
+    st3m_imu_health_init(&g_imu, nullptr, micros());
 
-    // 3. Start the device clean (DISARMED) and the watchdog.
-    device_init();
+    // 3. The watchdog and the schedule.
     watchdog_begin();
-    g_next_tick_us = micros();
+    st3m_tick_init(&g_tick, ST3M_LOOP_US, micros());
 }
 
 void loop()
 {
     const uint32_t now = micros();
-    if (static_cast<int32_t>(now - g_next_tick_us) < 0) {
+    if (!st3m_tick_begin(&g_tick, now)) {
         return; // not yet: Arduino calls loop() again at once
     }
-    if (static_cast<uint32_t>(now - g_next_tick_us) >= ST3M_LOOP_US) {
-        ++g_overruns;            // a whole period late: resynchronise
-        g_next_tick_us = now;
-    }
-    g_next_tick_us += ST3M_LOOP_US;
 
     int avail = ST3M_LINK.available();
     while (avail-- > 0) {
         st3m_fw_rx_byte(&g_fw, static_cast<uint8_t>(ST3M_LINK.read()), now);
     }
 
-    float accel[3], gyro[3];
-    if (read_imu(accel, gyro)) {
-        st3m_fw_imu_sample(&g_fw, accel, gyro, now);
-    }
+    imu_tick(now);
 
-    st3m_fw_set_health(&g_fw, g_overruns, battery_mv());
+    st3m_fw_set_health(&g_fw, g_tick.overruns, battery_mv());
     st3m_fw_outputs_t out;
     st3m_fw_update(&g_fw, now, &out);
     write_outputs(out);
 
-    uint8_t buf[128];
-    int room = ST3M_LINK.availableForWrite();
-    if (room > static_cast<int>(sizeof buf)) {
-        room = sizeof buf;
-    }
-    if (room > 0) {
-        const size_t n = st3m_fw_tx(&g_fw, buf, static_cast<size_t>(room));
-        if (n > 0) {
-            ST3M_LINK.write(buf, n);
-        }
-    }
+    link_tx(now);
 
     watchdog_feed();
-    const uint32_t took = micros() - now;
-    if (took > g_loop_us_max) {
-        g_loop_us_max = took;
-    }
-    if (took >= ST3M_LOOP_US) {
-        ++g_overruns;
-    }
+    st3m_tick_end(&g_tick, now, micros());
 }

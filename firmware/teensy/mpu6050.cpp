@@ -1,23 +1,18 @@
-// mpu6050.cpp: register-level MPU-6050 driver on the Teensy Wire library.
+// mpu6050.cpp: register-level MPU-6050 / MPU-6500 family driver on the Teensy Wire library.
 #include "mpu6050.h"
 
 #include <Arduino.h>
 #include <Wire.h>
 
-namespace {
+#include "board.h"
 
-constexpr uint8_t kRegSmplrtDiv = 0x19;
-constexpr uint8_t kRegConfig = 0x1A;
-constexpr uint8_t kRegGyroConfig = 0x1B;
-constexpr uint8_t kRegAccelConfig = 0x1C;
-constexpr uint8_t kRegAccelXoutH = 0x3B; // 14 bytes: accel xyz, temperature, gyro xyz
-constexpr uint8_t kRegPwrMgmt1 = 0x6B;
-constexpr uint8_t kRegWhoAmI = 0x75;
+namespace {
 
 constexpr float kG = 9.80665f;
 constexpr float kAccelLsbPerG = 4096.0f;  // AFS_SEL = 2: +-8 g
 constexpr float kGyroLsbPerDps = 32.8f;   // FS_SEL = 2: +-1000 deg/s
 constexpr float kDegToRad = 0.017453292519943295f;
+constexpr uint8_t kBurst = 15;            // INT_STATUS, accel xyz, temperature, gyro xyz
 
 bool write_reg(uint8_t addr, uint8_t reg, uint8_t value)
 {
@@ -45,46 +40,66 @@ bool read_regs(uint8_t addr, uint8_t reg, uint8_t *buf, uint8_t n)
 
 int16_t be16(const uint8_t *p) { return static_cast<int16_t>((p[0] << 8) | p[1]); }
 
-} // namespace
-
-bool mpu6050_begin(uint8_t addr)
+bool configure(uint8_t addr, st3m_imu_chip_t chip)
 {
-    uint8_t who = 0;
-    if (!write_reg(addr, kRegPwrMgmt1, 0x80)) { // device reset
-        return false;
+    bool ok = write_reg(addr, ST3M_MPU_REG_CONFIG, 0x03)          // DLPF 44 Hz (6500: 41 Hz) -> 1 kHz internal rate
+              && write_reg(addr, ST3M_MPU_REG_SMPLRT_DIV, 0x00)   // 1 kHz / (1 + 0)
+              && write_reg(addr, ST3M_MPU_REG_GYRO_CONFIG, 0x10)  // +-1000 deg/s (6500: FCHOICE_B = 0)
+              && write_reg(addr, ST3M_MPU_REG_ACCEL_CONFIG, 0x10) // +-8 g
+              && write_reg(addr, ST3M_MPU_REG_INT_ENABLE, 0x01);  // DATA_RDY in INT_STATUS
+    if (ok && chip == ST3M_IMU_CHIP_MPU6500) {
+        ok = write_reg(addr, ST3M_MPU_REG_ACCEL_CONFIG2, 0x03);   // accelerometer DLPF 44.8 Hz, 1 kHz
     }
-    delay(100);
-    if (!write_reg(addr, kRegPwrMgmt1, 0x01)) { // wake, clock = PLL on gyro X
-        return false;
-    }
-    delay(10);
-    if (!read_regs(addr, kRegWhoAmI, &who, 1) || (who & 0x7E) != 0x68) {
-        return false;
-    }
-    return write_reg(addr, kRegConfig, 0x03)         // DLPF 44 Hz -> 1 kHz internal rate
-           && write_reg(addr, kRegSmplrtDiv, 0x00)   // 1 kHz / (1 + 0)
-           && write_reg(addr, kRegGyroConfig, 0x10)  // +-1000 deg/s
-           && write_reg(addr, kRegAccelConfig, 0x10); // +-8 g
+    return ok;
 }
 
-bool mpu6050_read(uint8_t addr, float accel_frd[3], float gyro_frd[3])
+bool read_sample(uint8_t addr, st3m_imu_io_t *io)
 {
-    uint8_t b[14];
-    if (!read_regs(addr, kRegAccelXoutH, b, sizeof b)) {
+    uint8_t b[kBurst];
+    if (!read_regs(addr, ST3M_MPU_REG_INT_STATUS, b, kBurst)) {
         return false;
     }
-    // chip axes (x forward, y left, z up when mounted as in the README) -> FRD
-    const float ax = be16(&b[0]) * (kG / kAccelLsbPerG);
-    const float ay = be16(&b[2]) * (kG / kAccelLsbPerG);
-    const float az = be16(&b[4]) * (kG / kAccelLsbPerG);
-    const float gx = be16(&b[8]) * (kDegToRad / kGyroLsbPerDps);
-    const float gy = be16(&b[10]) * (kDegToRad / kGyroLsbPerDps);
-    const float gz = be16(&b[12]) * (kDegToRad / kGyroLsbPerDps);
-    accel_frd[0] = ax;
-    accel_frd[1] = -ay;
-    accel_frd[2] = -az;
-    gyro_frd[0] = gx;
-    gyro_frd[1] = -gy;
-    gyro_frd[2] = -gz;
+    // b[0] INT_STATUS; chip axes (x forward, y left, z up when mounted as in the README) -> FRD
+    io->value = b[0];
+    io->accel[0] = be16(&b[1]) * (kG / kAccelLsbPerG);
+    io->accel[1] = -be16(&b[3]) * (kG / kAccelLsbPerG);
+    io->accel[2] = -be16(&b[5]) * (kG / kAccelLsbPerG);
+    io->gyro[0] = be16(&b[9]) * (kDegToRad / kGyroLsbPerDps);
+    io->gyro[1] = -be16(&b[11]) * (kDegToRad / kGyroLsbPerDps);
+    io->gyro[2] = -be16(&b[13]) * (kDegToRad / kGyroLsbPerDps);
     return true;
+}
+
+} // namespace
+
+void mpu6050_do(uint8_t addr, st3m_imu_op_t op, st3m_imu_chip_t chip, st3m_imu_io_t *io)
+{
+    io->ok = false;
+    io->value = 0;
+    switch (op) {
+    case ST3M_IMU_OP_RESET:
+        // restart the LPI2C peripheral too (begin() resets it and sets 100 kHz)
+        Wire.begin();
+        Wire.setClock(ST3M_I2C_HZ);
+        io->ok = write_reg(addr, ST3M_MPU_REG_PWR_MGMT_1, ST3M_MPU_PWR_RESET);
+        break;
+    case ST3M_IMU_OP_WAKE:
+        io->ok = write_reg(addr, ST3M_MPU_REG_PWR_MGMT_1, ST3M_MPU_PWR_RUN);
+        break;
+    case ST3M_IMU_OP_IDENTIFY:
+        io->ok = read_regs(addr, ST3M_MPU_REG_WHO_AM_I, &io->value, 1);
+        break;
+    case ST3M_IMU_OP_CONFIGURE:
+        io->ok = configure(addr, chip);
+        break;
+    case ST3M_IMU_OP_READ:
+        io->ok = read_sample(addr, io);
+        break;
+    case ST3M_IMU_OP_CHECK:
+        io->ok = read_regs(addr, ST3M_MPU_REG_PWR_MGMT_1, &io->value, 1);
+        break;
+    case ST3M_IMU_OP_NONE:
+    default:
+        break;
+    }
 }

@@ -1,13 +1,16 @@
-// mpu6050.h: the one IMU driver of the glue (InvenSense MPU-6050 over I2C).
-// Returns body-FRD values: see the axis mapping in firmware/README.md.
+// mpu6050.h: register-level driver of the InvenSense MPU-6050 / MPU-6500 /
+// MPU-9250 family on Wire. It only performs the I2C operation it is given;
+// st3m_imu_health (the portable core) decides which one, when, and what the
+// result means (back-off, stale data, re-initialisation, gyro calibration).
+// Samples are body-FRD: see the axis mapping in firmware/README.md.
 #pragma once
 
 #include <stdint.h>
 
-// Wake the part, 1 kHz sample rate, 44 Hz DLPF, +-8 g, +-1000 deg/s.
-// Returns false if WHO_AM_I does not answer 0x68.
-bool mpu6050_begin(uint8_t addr);
+#include "st3m_imu_health.h"
 
-// One sample: specific force (m/s^2) and angular rate (rad/s), body FRD.
-// Returns false on an I2C error (the core flags an IMU fault after 20 ms).
-bool mpu6050_read(uint8_t addr, float accel_frd[3], float gyro_frd[3]);
+// Perform op on the part at addr and fill io (io->ok = the transaction
+// completed). CONFIGURE sets 1 kHz sampling, a 44 Hz low-pass filter (gyro and,
+// on the MPU-6500 family, accelerometer), +-8 g, +-1000 deg/s and the DATA_RDY
+// status bit, for the chip family given. NONE does nothing.
+void mpu6050_do(uint8_t addr, st3m_imu_op_t op, st3m_imu_chip_t chip, st3m_imu_io_t *io);

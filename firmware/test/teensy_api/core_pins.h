@@ -9,10 +9,6 @@ extern "C" {
 #endif
 
 uint32_t micros(void);
-void delay(uint32_t msec);
-// The core defines this inline (a DWT cycle-count spin); declared here, as the
-// check compiles and never links.
-void delayMicroseconds(uint32_t usec);
 
 void analogWrite(uint8_t pin, int val);
 uint32_t analogWriteRes(uint32_t bits);

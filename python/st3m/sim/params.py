@@ -38,11 +38,15 @@ __all__ = [
     "FirmwareCal",
     "VehicleParams",
     "DEFAULT_VEHICLE",
+    "ESC_MAX_PULSE_US",
     "load_vehicle",
 ]
 
 G = 9.80665  # m/s^2, standard gravity
 DEFAULT_VEHICLE = VEHICLES_DIR / "default.toml"
+# Longest ESC pulse, standard-PWM us: the 400 Hz frame (2500 us) less 250 us of low
+# time. The firmware core checks the same bound (ST3M_FW_ESC_MAX_PULSE_US in st3m_fw.h).
+ESC_MAX_PULSE_US = 2250.0
 
 
 def _require(cond: bool, key: str, why: str) -> None:
@@ -242,9 +246,10 @@ class FirmwareCal:
 
     def __post_init__(self) -> None:
         _require(
-            500 <= self.esc_min_us < self.esc_max_us <= 2500,
+            500 <= self.esc_min_us < self.esc_max_us <= ESC_MAX_PULSE_US,
             "esc_min_us/esc_max_us",
-            "need 500 <= esc_min_us < esc_max_us <= 2500",
+            f"need 500 <= esc_min_us < esc_max_us <= {ESC_MAX_PULSE_US:g} (the 400 Hz ESC frame is 2500 us "
+            "and the ESC needs low time between pulses)",
         )
         _require(
             500 <= self.servo_min_us < self.servo_max_us <= 2500,

@@ -89,7 +89,7 @@ int st3m_fw_config_check(const st3m_fw_config_t *c)
 {
     int k;
     if (!(st3m_fw_finite_(c->esc_min_us) && c->esc_min_us >= 500.0f && c->esc_min_us < c->esc_max_us)) return 1;
-    if (!(st3m_fw_finite_(c->esc_max_us) && c->esc_max_us <= 2500.0f)) return 2;
+    if (!(st3m_fw_finite_(c->esc_max_us) && c->esc_max_us <= ST3M_FW_ESC_MAX_PULSE_US)) return 2;
     if (c->esc_protocol > (uint32_t)ST3M_ESC_ONESHOT125) return 3;
     for (k = 0; k < 2; ++k) {
         if (!(st3m_fw_finite_(c->servo_min_us[k]) && c->servo_min_us[k] >= 500.0f &&

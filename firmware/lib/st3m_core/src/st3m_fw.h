@@ -66,6 +66,10 @@ extern "C" {
  * 1 g throughout rests on its gear. */
 #define ST3M_FW_TD_PROBE_US 300000u
 #define ST3M_FW_TD_PROBE_THROTTLE_FRAC 0.5f
+/* Longest ESC pulse a config may ask for, standard-PWM us: the 400 Hz frame
+ * is 2500 us and the ESC needs a low time between pulses to find the next
+ * rising edge, so 250 us (10 %) of it stay low (OneShot125: 281 of 500 us). */
+#define ST3M_FW_ESC_MAX_PULSE_US 2250.0f
 /* IMU samples beyond these (twice the largest MEMS ranges, +-16 g and
  * +-2000 deg/s) are rejected as corrupt, like non-finite ones. */
 #define ST3M_FW_IMU_ACCEL_MAX_M_S2 313.8f
