@@ -404,6 +404,34 @@ static void test_occasional_stale_read_is_not_a_fault(void)
     FW_CHECK(st3m_imu_health_ok(&h, t));
 }
 
+/* A part whose clock runs 2 % slow leaves one read in 50 without DATA_RDY:
+ * the calibration still completes 0.5 s after it started. */
+static void test_calibration_with_beating_clocks(void)
+{
+    st3m_imu_health_t h;
+    fake_imu_t f;
+    uint32_t t = 0u, first = 0u;
+    int reads = 0;
+    fake_init(&f, 0x68u);
+    st3m_imu_health_init(&h, NULL, t);
+    while (t < 1000000u && first == 0u) {
+        st3m_imu_io_t io;
+        float g[3];
+        st3m_imu_op_t op = st3m_imu_health_next(&h, t);
+        fake_do(&f, op, t, &io);
+        if (op == ST3M_IMU_OP_READ && ++reads % 50 == 0) {
+            io.value = 0u;
+        }
+        if (st3m_imu_health_result(&h, op, &io, t, true, g)) {
+            first = t;
+        }
+        t += TICK_US;
+    }
+    FW_CHECK_EQ_INT(first, 812000u); /* as without the stale reads (test_startup_timing_and_bias, from 0) */
+    FW_CHECK(h.counters.stale_reads >= 9u);
+    FW_CHECK_EQ_INT(h.counters.cal_restarts, 0u);
+}
+
 /* A part that keeps setting DATA_RDY but returns the same sample forever. */
 static void test_frozen_sample_detected(void)
 {
@@ -572,6 +600,7 @@ int main(void)
     test_backoff_sequence();
     test_brownout_stale_detected();
     test_occasional_stale_read_is_not_a_fault();
+    test_calibration_with_beating_clocks();
     test_frozen_sample_detected();
     test_pwr_mgmt_check();
     test_calibration_needs_stillness();

@@ -130,8 +130,7 @@ static bool st3m_imu_read_(st3m_imu_health_t *h, const st3m_imu_io_t *io, uint32
     }
     if ((io->value & ST3M_MPU_INT_DATA_RDY) == 0u) {
         h->counters.stale_reads++;
-        h->stale++;
-        st3m_imu_cal_restart_(h);
+        h->stale++; /* no data, no evidence: a calibration window goes on (the two clocks beat) */
         if (h->stale >= h->cfg.stale_after_reads) {
             st3m_imu_reinit_(h, now_us, &h->counters.stale_faults);
         }

@@ -30,8 +30,9 @@
  *   - gyro bias: averaged over cal_us of consecutive fresh samples during
  *     which the vehicle was still (every gyro axis within cal_gyro_span_rad_s
  *     and every accelerometer axis within cal_accel_span_m_s2, peak to peak),
- *     and only while the caller allows it (disarmed). Motion, a miss or
- *     arming restarts the window. Until the bias is known no sample is fed,
+ *     and only while the caller allows it (disarmed). Motion, a failed
+ *     transaction, a re-initialisation or arming restarts the window (a read
+ *     without DATA_RDY only adds nothing to it). Until the bias is known no sample is fed,
  *     so the core reports an IMU fault (TELEMETRY flags bit 1) and refuses
  *     ARM: "calibration failed" is that flag staying set. A re-initialisation
  *     after a fault keeps the bias (the vehicle may be flying).
@@ -123,7 +124,7 @@ typedef struct {
     uint32_t sleep_faults;    /* ... for PWR_MGMT_1 not reading RUN */
     uint32_t bad_who_am_i;    /* IDENTIFY answered with an unknown chip */
     uint32_t inits;           /* completed initialisations */
-    uint32_t cal_restarts;    /* calibration windows restarted (motion, a miss, armed) */
+    uint32_t cal_restarts;    /* calibration windows restarted (motion, a failure, armed) */
 } st3m_imu_health_counters_t;
 
 typedef struct {
