@@ -55,6 +55,13 @@
 #define ST3M_BATTERY_DIVIDER 11.0f
 #endif
 
+// ---- stored parameters (st3m_params.h) -------------------------------------------
+// EEPROM byte address of the parameter image (ST3M_PARAMS_IMAGE_SIZE = 84 bytes;
+// the Teensy 4.0 emulates 1080 bytes of EEPROM).
+#ifndef ST3M_PARAMS_EEPROM_ADDR
+#define ST3M_PARAMS_EEPROM_ADDR 0
+#endif
+
 // ---- timing ----------------------------------------------------------------------
 #define ST3M_LOOP_US 1000 // 1 kHz control loop (IMU, AHRS, failsafe, outputs)
 // WDOG1 timeout = (WT + 1) * 0.5 s; WT = 0 is the shortest it offers: 0.5 s.

@@ -17,11 +17,13 @@
 // board, so V = 0 and dP = 0 (hold where the link was lost; see firmware/README.md).
 #include <Arduino.h>
 #include <Wire.h>
+#include <avr/eeprom.h>
 
 #include "board.h"
 #include "mpu6050.h"
 #include "st3m_fw.h"
 #include "st3m_imu_health.h"
+#include "st3m_params.h"
 #include "st3m_tick.h"
 #if defined(ST3M_WITH_POLICY)
 #include "st3m_obs.h"
@@ -32,6 +34,8 @@ namespace {
 st3m_fw_t g_fw;                 // the device (glue-owned; the core has no globals)
 st3m_imu_health_t g_imu;        // IMU bring-up, fault handling, gyro bias
 st3m_tick_t g_tick;             // the 1 kHz schedule and its overrun count
+st3m_params_t g_params;         // calibration from EEPROM (or the compiled defaults)
+st3m_params_status_t g_params_status = ST3M_PARAMS_BLANK; // why not, if the defaults
 #if defined(ST3M_WITH_POLICY)
 st3m_obs_onboard_t g_onboard;   // velocity / position estimate for the policy: none (zeros)
 #endif
@@ -109,6 +113,14 @@ void imu_tick(uint32_t now)
         return;
     }
     mpu6050_do(ST3M_MPU6050_ADDR, op, st3m_imu_health_chip(&g_imu), &io);
+    if (op == ST3M_IMU_OP_READ && io.ok) {
+        float a[3], w[3];
+        st3m_params_map_imu(&g_params, io.accel, io.gyro, a, w); // chip -> body FRD, accel calibration
+        for (int k = 0; k < 3; ++k) {
+            io.accel[k] = a[k];
+            io.gyro[k] = w[k];
+        }
+    }
     const bool may_calibrate = g_fw.fs.state == ST3M_STATE_DISARMED;
     if (st3m_imu_health_result(&g_imu, op, &io, micros(), may_calibrate, gyro)) {
         st3m_fw_imu_sample(&g_fw, io.accel, gyro, now);
@@ -172,18 +184,24 @@ uint16_t battery_mv()
 #endif
 }
 
-// (Re)start the device: DISARMED, with the policy fallback when built in.
+// (Re)start the device: DISARMED, with the stored calibration over the compiled
+// defaults (st3m_params_load: a blank, corrupt, other-version or out-of-range
+// image gives the defaults, and g_params_status says which), and the policy
+// fallback when built in.
 void device_init()
 {
+    uint8_t image[ST3M_PARAMS_IMAGE_SIZE];
+    st3m_fw_config_t defaults, cfg;
+    st3m_fw_default_config(&defaults);
 #if defined(ST3M_WITH_POLICY)
-    st3m_fw_config_t cfg;
-    st3m_fw_default_config(&cfg);
-    cfg.policy_fallback = 1u;
+    defaults.policy_fallback = 1u;
+#endif
+    eeprom_read_block(image, reinterpret_cast<const void *>(ST3M_PARAMS_EEPROM_ADDR), sizeof image);
+    g_params_status = st3m_params_load(image, sizeof image, &defaults, &g_params, &cfg);
     st3m_fw_init(&g_fw, &cfg, micros());
+#if defined(ST3M_WITH_POLICY)
     st3m_obs_onboard_init(&g_onboard);
     st3m_fw_set_policy(&g_fw, st3m_obs_fw_fn, g_fw.policy_fn, &g_onboard);
-#else
-    st3m_fw_init(&g_fw, nullptr, micros());
 #endif
 }
 

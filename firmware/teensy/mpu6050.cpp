@@ -59,14 +59,12 @@ bool read_sample(uint8_t addr, st3m_imu_io_t *io)
     if (!read_regs(addr, ST3M_MPU_REG_INT_STATUS, b, kBurst)) {
         return false;
     }
-    // b[0] INT_STATUS; chip axes (x forward, y left, z up when mounted as in the README) -> FRD
+    // b[0] INT_STATUS, then accel xyz, temperature, gyro xyz, in the chip's axes
     io->value = b[0];
-    io->accel[0] = be16(&b[1]) * (kG / kAccelLsbPerG);
-    io->accel[1] = -be16(&b[3]) * (kG / kAccelLsbPerG);
-    io->accel[2] = -be16(&b[5]) * (kG / kAccelLsbPerG);
-    io->gyro[0] = be16(&b[9]) * (kDegToRad / kGyroLsbPerDps);
-    io->gyro[1] = -be16(&b[11]) * (kDegToRad / kGyroLsbPerDps);
-    io->gyro[2] = -be16(&b[13]) * (kDegToRad / kGyroLsbPerDps);
+    for (int k = 0; k < 3; ++k) {
+        io->accel[k] = be16(&b[1 + 2 * k]) * (kG / kAccelLsbPerG);
+        io->gyro[k] = be16(&b[9 + 2 * k]) * (kDegToRad / kGyroLsbPerDps);
+    }
     return true;
 }
 
