@@ -74,6 +74,11 @@ void mpu6050_do(uint8_t addr, st3m_imu_op_t op, st3m_imu_chip_t chip, st3m_imu_i
 {
     io->ok = false;
     io->value = 0;
+    io->value2 = 0;
+    for (int k = 0; k < 3; ++k) {
+        io->accel[k] = 0.0f;
+        io->gyro[k] = 0.0f;
+    }
     switch (op) {
     case ST3M_IMU_OP_RESET:
         // restart the LPI2C peripheral too (begin() resets it and sets 100 kHz)
@@ -94,7 +99,8 @@ void mpu6050_do(uint8_t addr, st3m_imu_op_t op, st3m_imu_chip_t chip, st3m_imu_i
         io->ok = read_sample(addr, io);
         break;
     case ST3M_IMU_OP_CHECK:
-        io->ok = read_regs(addr, ST3M_MPU_REG_PWR_MGMT_1, &io->value, 1);
+        io->ok = read_regs(addr, ST3M_MPU_REG_PWR_MGMT_1, &io->value, 1) &&
+                 read_regs(addr, ST3M_MPU_REG_INT_ENABLE, &io->value2, 1);
         break;
     case ST3M_IMU_OP_NONE:
     default:

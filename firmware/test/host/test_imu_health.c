@@ -16,6 +16,7 @@ typedef struct {
     uint32_t stall_us;    /* loop time a failed transaction takes */
     uint8_t who;          /* WHO_AM_I */
     uint8_t pwr;          /* PWR_MGMT_1 as the part holds it */
+    uint8_t int_enable;   /* INT_ENABLE */
     bool configured;      /* sampling (after CONFIGURE, until a reset or brown-out) */
     bool frozen;          /* configured and awake but the data registers never change */
     bool drdy_when_frozen;
@@ -58,11 +59,19 @@ static void fake_init(fake_imu_t *f, uint8_t who)
     f->rng = 12345u;
 }
 
-static void fake_brownout(fake_imu_t *f)
+/* The part's own power-on reset: the MPU-6050 comes back asleep (PWR_MGMT_1
+ * 0x40, no data); the MPU-6500 family awake (0x01), sampling at its reset
+ * ranges with DATA_RDY set, its configuration cleared. */
+static bool fake_is_6500(const fake_imu_t *f) { return st3m_imu_identify(f->who) == ST3M_IMU_CHIP_MPU6500; }
+
+static void fake_power_on_reset(fake_imu_t *f)
 {
-    f->pwr = 0x40u;
+    f->pwr = fake_is_6500(f) ? ST3M_MPU_PWR_RUN : 0x40u;
+    f->int_enable = 0u;
     f->configured = false;
 }
+
+static void fake_brownout(fake_imu_t *f) { fake_power_on_reset(f); }
 
 /* Perform op on the fake part at time t (the sample's phase for motion). */
 static void fake_do(fake_imu_t *f, st3m_imu_op_t op, uint32_t t, st3m_imu_io_t *io)
@@ -80,8 +89,7 @@ static void fake_do(fake_imu_t *f, st3m_imu_op_t op, uint32_t t, st3m_imu_io_t *
     io->ok = true;
     switch (op) {
     case ST3M_IMU_OP_RESET:
-        f->pwr = 0x40u;
-        f->configured = false;
+        fake_power_on_reset(f);
         break;
     case ST3M_IMU_OP_WAKE:
         f->pwr = ST3M_MPU_PWR_RUN;
@@ -91,12 +99,15 @@ static void fake_do(fake_imu_t *f, st3m_imu_op_t op, uint32_t t, st3m_imu_io_t *
         break;
     case ST3M_IMU_OP_CONFIGURE:
         f->configured = true;
+        f->int_enable = ST3M_MPU_INT_DATA_RDY_EN;
         break;
     case ST3M_IMU_OP_CHECK:
         io->value = f->pwr_lies_asleep ? 0x40u : f->pwr;
+        io->value2 = f->int_enable;
         break;
     case ST3M_IMU_OP_READ: {
-        bool sampling = f->configured && f->pwr == ST3M_MPU_PWR_RUN;
+        /* an unconfigured MPU-6500 still samples (at its reset ranges) */
+        bool sampling = (f->configured || fake_is_6500(f)) && f->pwr == ST3M_MPU_PWR_RUN;
         if (sampling && !f->frozen) {
             float ph = (float)t * 1e-6f * 6.0f;
             for (k = 0; k < 3; ++k) {
@@ -471,6 +482,31 @@ static void test_pwr_mgmt_check(void)
     FW_CHECK(h.state != ST3M_IMU_STATE_RUN);
 }
 
+/* An MPU-6500 that resets itself comes back awake and keeps setting DATA_RDY
+ * (at its reset ranges: +-250 deg/s, +-2 g, wrong by 4x here): no stale
+ * read shows it. The periodic check finds INT_ENABLE cleared within 100 ms. */
+static void test_mpu6500_reset_found_by_check(void)
+{
+    st3m_imu_health_t h;
+    fake_imu_t f;
+    run_stats_t st;
+    uint32_t t = 0u, t0;
+    fake_init(&f, 0x71u);
+    st3m_imu_health_init(&h, NULL, t);
+    FW_CHECK(bring_up(&h, &f, &t) != 0u);
+    fake_brownout(&f);
+    FW_CHECK_EQ_INT(f.pwr, ST3M_MPU_PWR_RUN); /* PWR_MGMT_1 alone would not show it */
+    t0 = t;
+    memset(&st, 0, sizeof st);
+    run(&h, &f, NULL, &t, t0 + 101000u, false, &st);
+    FW_CHECK_EQ_INT(h.counters.sleep_faults, 1u);
+    FW_CHECK_EQ_INT(h.counters.stale_faults, 0u);
+    FW_CHECK(st.last_fed_us - t0 <= 100000u);
+    run(&h, &f, NULL, &t, t0 + 500000u, false, &st);
+    FW_CHECK_EQ_INT(f.int_enable, ST3M_MPU_INT_DATA_RDY_EN); /* configured again */
+    FW_CHECK(st3m_imu_health_ok(&h, t));
+}
+
 /* Calibration waits for stillness: a vehicle carried about for 3 s is not
  * calibrated (no sample fed: the core's IMU fault stays set); once still it
  * is calibrated 0.5 s later. Armed, it is never calibrated. */
@@ -603,6 +639,7 @@ int main(void)
     test_calibration_with_beating_clocks();
     test_frozen_sample_detected();
     test_pwr_mgmt_check();
+    test_mpu6500_reset_found_by_check();
     test_calibration_needs_stillness();
     test_calibration_threshold();
     test_calibration_miss_restarts_window();

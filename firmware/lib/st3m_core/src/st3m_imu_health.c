@@ -269,7 +269,7 @@ bool st3m_imu_health_result(st3m_imu_health_t *h, st3m_imu_op_t op, const st3m_i
         return false;
     case ST3M_IMU_OP_CHECK:
         h->last_check_us = now_us;
-        if (io->value != ST3M_MPU_PWR_RUN) {
+        if (io->value != ST3M_MPU_PWR_RUN || io->value2 != ST3M_MPU_INT_DATA_RDY_EN) {
             st3m_imu_reinit_(h, now_us, &h->counters.sleep_faults); /* reset or asleep (brown-out) */
         }
         return false;

@@ -19,10 +19,12 @@
  *   - stale data: each read is a burst from INT_STATUS, and a read whose
  *     DATA_RDY bit is clear carries no new sample (not fed). stale_after_reads
  *     of them in a row, or frozen_after_samples DATA_RDY samples identical in
- *     all six axes (a real MEMS sample has noise), or a PWR_MGMT_1 that no
- *     longer reads the configured value (checked every check_period_us: a
- *     part that browned out comes back asleep and still answers) mean the
- *     part has stopped: re-initialise;
+ *     all six axes (a real MEMS sample has noise), or a PWR_MGMT_1 or
+ *     INT_ENABLE that no longer reads the configured value (checked every
+ *     check_period_us: an MPU-6050 that browned out comes back asleep and
+ *     still answers; an MPU-6500 comes back awake, sampling at its reset
+ *     ranges, and only its cleared configuration shows it) mean the part
+ *     has lost its state: re-initialise;
  *   - initialisation, retried until it works: device reset, reset_us, wake,
  *     wake_us, WHO_AM_I (the MPU-6050 family and the MPU-6500 / 9250 / 9255),
  *     configuration, then settle_us before any sample is used (the gyro's
@@ -60,6 +62,7 @@ extern "C" {
 #define ST3M_MPU_REG_PWR_MGMT_1 0x6Bu
 #define ST3M_MPU_REG_WHO_AM_I 0x75u
 #define ST3M_MPU_INT_DATA_RDY 0x01u      /* INT_STATUS bit 0 (cleared by reading INT_STATUS) */
+#define ST3M_MPU_INT_DATA_RDY_EN 0x01u   /* INT_ENABLE as configured (a reset clears it to 0) */
 #define ST3M_MPU_PWR_RESET 0x80u         /* PWR_MGMT_1: device reset */
 #define ST3M_MPU_PWR_RUN 0x01u           /* PWR_MGMT_1: awake, clock = PLL on gyro X */
 
@@ -73,7 +76,7 @@ typedef enum {
                             * for st3m_imu_health_chip() (see firmware/teensy/mpu6050.cpp) */
     ST3M_IMU_OP_READ,      /* burst-read 15 bytes from INT_STATUS: io.value = INT_STATUS,
                             * io.accel / io.gyro = the sample (body FRD, bias not removed) */
-    ST3M_IMU_OP_CHECK      /* read PWR_MGMT_1 into io.value */
+    ST3M_IMU_OP_CHECK      /* read PWR_MGMT_1 into io.value and INT_ENABLE into io.value2 */
 } st3m_imu_op_t;
 
 typedef enum {
@@ -95,6 +98,7 @@ typedef enum {
 typedef struct {
     bool ok;          /* the transaction completed: acknowledged, every byte read */
     uint8_t value;    /* IDENTIFY: WHO_AM_I; CHECK: PWR_MGMT_1; READ: INT_STATUS */
+    uint8_t value2;   /* CHECK: INT_ENABLE */
     float accel[3];   /* READ: specific force, m/s^2, body FRD */
     float gyro[3];    /* READ: angular rate, rad/s, body FRD, bias not removed */
 } st3m_imu_io_t;
@@ -105,7 +109,7 @@ typedef struct {
     uint32_t fault_after_failures; /* failed operations in a row while running -> re-initialise */
     uint32_t stale_after_reads;    /* reads in a row without DATA_RDY -> re-initialise */
     uint32_t frozen_after_samples; /* identical DATA_RDY samples in a row -> re-initialise */
-    uint32_t check_period_us;      /* PWR_MGMT_1 check period while running */
+    uint32_t check_period_us;      /* PWR_MGMT_1 / INT_ENABLE check period while running */
     uint32_t reset_us;             /* wait after the device reset */
     uint32_t wake_us;              /* wait after the wake-up */
     uint32_t settle_us;            /* wait after the configuration before samples count */
@@ -121,7 +125,7 @@ typedef struct {
     uint32_t faults;          /* re-initialisations after a fault while running */
     uint32_t stale_faults;    /* ... of which for stale data */
     uint32_t frozen_faults;   /* ... for a frozen sample */
-    uint32_t sleep_faults;    /* ... for PWR_MGMT_1 not reading RUN */
+    uint32_t sleep_faults;    /* ... for PWR_MGMT_1 not RUN or INT_ENABLE cleared (reset, asleep) */
     uint32_t bad_who_am_i;    /* IDENTIFY answered with an unknown chip */
     uint32_t inits;           /* completed initialisations */
     uint32_t cal_restarts;    /* calibration windows restarted (motion, a failure, armed) */
@@ -153,7 +157,7 @@ typedef struct {
 } st3m_imu_health_t;
 
 /* Defaults (the Teensy glue's): back-off 2 ms .. 100 ms, re-initialise after
- * 3 failures, 10 stale reads or 20 frozen samples, PWR_MGMT_1 every 100 ms,
+ * 3 failures, 10 stale reads or 20 frozen samples, PWR_MGMT_1 and INT_ENABLE every 100 ms,
  * reset 100 ms, wake 10 ms, settle 200 ms, calibration 0.5 s still to within
  * 0.05 rad/s (2.9 deg/s) and 0.5 m/s^2 peak to peak. */
 void st3m_imu_health_default_config(st3m_imu_health_config_t *cfg);
