@@ -88,7 +88,9 @@ GLUE_FLAGS_battery := -DST3M_BATTERY_PIN=PIN_A9
 GLUE_FLAGS_policy  := -DST3M_WITH_POLICY -I../export
 
 glue: $(GLUE_SRC) $(GLUE_HDR) $(CORE_HDR)
-	@set -e; for v in $(GLUE_VARIANTS); do \
+	@set -e; hostcxx=$$(command -v $(CXX) || true); \
+	if [ -z "$$hostcxx" ]; then echo "glue: no host C++ compiler ($(CXX)): M7 compile only"; fi; \
+	for v in $(GLUE_VARIANTS); do \
 	  mkdir -p $(B)/glue/$$v $(B)/glue-host/$$v; \
 	  for s in $(GLUE_SRC); do \
 	    n=$$(basename $$s .cpp); \
@@ -97,7 +99,7 @@ glue: $(GLUE_SRC) $(GLUE_HDR) $(CORE_HDR)
 	      battery) f="$(GLUE_FLAGS_battery)";; policy) f="$(GLUE_FLAGS_policy)";; \
 	    esac; \
 	    $(ARM_CXX) $(GLUE_CXXFLAGS) $(GLUE_ARM) $$f -c -o $(B)/glue/$$v/$$n.o $$s; \
-	    $(CXX) $(GLUE_CXXFLAGS) $$f -c -o $(B)/glue-host/$$v/$$n.o $$s; \
+	    if [ -n "$$hostcxx" ]; then $(CXX) $(GLUE_CXXFLAGS) $$f -c -o $(B)/glue-host/$$v/$$n.o $$s; fi; \
 	  done; \
 	done
 	@echo "Cortex-M7 (arm-none-eabi-g++ -O2) object sizes of the glue, per variant (not linked):"
