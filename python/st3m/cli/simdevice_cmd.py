@@ -82,7 +82,11 @@ def sim_device(
         ),
     ] = None,
     trajectory: Annotated[
-        str, typer.Option("--trajectory", help="Start where this trajectory starts (as st3m eval does).")
+        str,
+        typer.Option(
+            "--trajectory",
+            help="Power on at rest on the ground below this trajectory's first point.",
+        ),
     ] = "transition",
     duration: Annotated[
         float | None, typer.Option("--duration", help="Stop after this much sim time, s.")
@@ -143,8 +147,7 @@ def sim_device(
     def say(msg: str) -> None:
         print(f"sim-device: {msg}", flush=True)
 
-    dev = SimDevice(veh, cfg, ports, side, truth_log, start=tuple(traj.start), on_ground=traj.start_on_ground,
-                    announce=say)  # fmt: skip
+    dev = SimDevice(veh, cfg, ports, side, truth_log, start=tuple(traj.start), announce=say)
     ready = {"pty": ports[0].path, "pty_link": str(pty_link) if pty_link else None,
              "tcp": ports[1].url if tcp is not None else None, "side_channel": side_channel,
              "speed": "max" if math.isinf(spd) else spd, "lockstep": ls}  # fmt: skip
@@ -153,6 +156,9 @@ def sim_device(
         say(f"tcp {ports[1].url}")
     if side_channel:
         say(f"side channel {side_channel} (position/velocity NED, 100 Hz, docs/position-source.md)")
+    if -dev.start_requested[2] > 0.05:  # the trajectory begins in the air
+        say(f"trajectory {traj.name!r} starts {-dev.start_requested[2]:.1f} m up: the vehicle waits on the "
+            "ground below its start, disarmed; the ground station takes off from there")  # fmt: skip
     say(f"vehicle {veh.name}, speed {ready['speed']}{', lockstep' if ls else ''}; Ctrl-C to stop")
     print(READY_PREFIX + json.dumps(ready), flush=True)
     stop = threading.Event()

@@ -13,6 +13,18 @@ after another. At tick ``t`` (us):
    position sample when a TELEMETRY frame is among them;
 5. the physics advances to ``t + 1 ms`` holding the new outputs (throttle, tilt).
 
+Start: the vehicle is powered on DISARMED, at rest on the ground (gear down,
+motors stopped) *below* the start point it is given, whatever that point's
+height: a trajectory that begins in the air (``--trajectory steps`` starts
+10 m up) does not drop a disarmed vehicle from there before a ground station
+connects. The ground station takes off from the ground below the start
+(:func:`ground_start`; the ``placed`` event of the truth log records both).
+
+Clients: see :mod:`st3m.simdevice.transport` (one TCP client is the link at
+a time, the first to connect; the others are closed at once). Clients that
+connect and leave in any order never stop the device: the port descriptors
+are asked for anew before every wait.
+
 The world's 400 Hz substeps start 1 ms after the firmware's clock, so the
 TELEMETRY instants (every 10 ms from power-on) fall 1 ms before a substep
 boundary: a COMMAND answering a TELEMETRY is fed at the next tick and holds
@@ -55,12 +67,20 @@ from st3m.simdevice.sidechannel import SideChannel
 from st3m.simdevice.transport import Port
 from st3m.simdevice.world import SimWorld
 
-__all__ = ["DeviceConfig", "SimDevice", "STATE_NAMES"]
+__all__ = ["DeviceConfig", "SimDevice", "STATE_NAMES", "ground_start"]
 
 STATE_NAMES = {0: "DISARMED", 1: "ARMED", 2: "FAILSAFE_HOLD", 3: "FAILSAFE_DESCEND"}
 _TEL_LEN = frame_len(MessageType.TELEMETRY)  # 59 bytes on the wire
 _PHASE_US = 1000  # physics clock offset after the firmware's (see the module docstring)
 _SLIP_S = 0.05  # pacing: a wall-clock backlog larger than this is dropped, not caught up
+
+
+def ground_start(start: tuple[float, float, float] | np.ndarray) -> tuple[float, float, float]:
+    """The point on the ground (NED, z = 0) below ``start`` (3,), m: where the device powers on."""
+    x, y, z = (float(v) for v in start)
+    if not all(math.isfinite(v) for v in (x, y, z)):
+        raise St3mError(f"the start position must be finite (m, NED), got {tuple(start)!r}")
+    return (x, y, 0.0)
 
 
 @dataclass(frozen=True)
@@ -95,7 +115,6 @@ class SimDevice:
         side_channel: SideChannel | None = None,
         truth_log: str | Path | None = None,
         start: tuple[float, float, float] = (0.0, 0.0, 0.0),
-        on_ground: bool = True,
         announce: Callable[[str], None] | None = None,
     ) -> None:
         self.vehicle = vehicle
@@ -106,7 +125,9 @@ class SimDevice:
         trim = hover_trim(vehicle)
         fw_cfg = config_from_vehicle(vehicle, float(np.mean(trim.throttle)), float(np.mean(trim.mu)))
         self.core = FirmwareCore(fw_cfg, 0)
-        self.world = SimWorld(vehicle, start, on_ground, seed=config.seed, imu_noise=config.imu_noise)
+        self.start_requested = tuple(float(v) for v in start)
+        self.start = ground_start(start)
+        self.world = SimWorld(vehicle, self.start, True, seed=config.seed, imu_noise=config.imu_noise)
         self.world.t_us = self.world._t_prev = _PHASE_US
         rng = np.random.default_rng(config.seed + 1)
         self.up = Channel(config.impairments, rng)
@@ -250,7 +271,6 @@ class SimDevice:
         """Wait (wall clock) until the ground station's next frame has arrived, or time out."""
         self.lockstep_waits += 1
         deadline = time.perf_counter() + self.cfg.lockstep_timeout_s
-        fds = self._fds()
         while True:
             if self._read_ports(self.t_us):
                 return
@@ -259,24 +279,33 @@ class SimDevice:
                 self.lockstep_timeouts += 1
                 self.engaged = False
                 return
-            if fds:
-                select.select(fds, [], [], left)
-            else:
-                time.sleep(min(left, 0.01))
+            self._wait_readable(left)
+
+    def _wait_readable(self, seconds: float) -> bool:
+        """Wait up to ``seconds`` (wall) until a port has something to read; True if one has.
+
+        The descriptors are asked for anew at every call: a TCP client that left
+        (or was refused) since the last call has closed its socket, and a stale
+        descriptor in ``select`` fails with EBADF.
+        """
+        fds = [] if self.cut else self._fds()
+        if not fds:
+            time.sleep(min(seconds, 0.01))
+            return False
+        try:
+            r, _, _ = select.select(fds, [], [], seconds)
+        except (OSError, ValueError):  # a descriptor closed under us: ask again next time
+            return False
+        return bool(r)
 
     def _idle(self, seconds: float) -> None:
         """Sleep ``seconds`` of wall time, reading the ports as bytes arrive."""
         end = time.perf_counter() + seconds
-        fds = self._fds()
         while True:
             left = end - time.perf_counter()
             if left <= 0:
                 return
-            if not fds or self.cut:
-                time.sleep(left)
-                return
-            r, _, _ = select.select(fds, [], [], left)
-            if r:
+            if self._wait_readable(left):
                 self._read_ports(self.t_us)
 
     # ------------------------------------------------------------------ run
@@ -289,6 +318,7 @@ class SimDevice:
         w0 = time.perf_counter()
         t_base = t
         self._event("start", speed=cfg.speed if math.isfinite(cfg.speed) else "max", lockstep=cfg.lockstep)
+        self._event("placed", requested=list(self.start_requested), pos=list(self.start), on_ground=True)
         try:
             while stop is None or not stop.is_set():
                 t += tick

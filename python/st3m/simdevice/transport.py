@@ -6,9 +6,14 @@ ground station can open, close and reopen ``/dev/pts/N`` freely; an optional
 ``link`` path is a stable symlink to it, replaced atomically whenever the
 pty is recreated (after a cut the kernel may hand out another number).
 
-:class:`TcpPort` listens on ``127.0.0.1:PORT`` (0 picks a free port) for one
-client at a time, which pyserial opens as ``socket://127.0.0.1:PORT``; a new
-client replaces the previous one.
+:class:`TcpPort` listens on ``127.0.0.1:PORT`` (0 picks a free port); pyserial
+opens it as ``socket://127.0.0.1:PORT``. **One client is the link at a time:
+the first to connect keeps it** until it closes its socket (or dies: the
+kernel closes it); any client that connects meanwhile is accepted and closed
+at once (it reads end-of-file), counted in ``clients_refused``. A ground
+station that is flying is never displaced by a second one started by
+mistake; after the first leaves, the next to connect gets the link. Clients
+may connect and leave in any order: nothing a client does stops the device.
 
 Both are non-blocking: :meth:`read` returns what has arrived, :meth:`write`
 drops what the port cannot take (counted in ``dropped_bytes``), like a UART
@@ -114,7 +119,7 @@ class PtyPort:
 
 
 class TcpPort:
-    """A loopback TCP server for one client (pyserial: ``socket://127.0.0.1:PORT``)."""
+    """A loopback TCP server; the first client holds the link (pyserial: ``socket://127.0.0.1:PORT``)."""
 
     kind = "tcp"
 
@@ -126,6 +131,8 @@ class TcpPort:
         self._srv: socket.socket | None = None
         self._cli: socket.socket | None = None
         self.dropped_bytes = 0
+        self.clients_served = 0  # clients that held the link
+        self.clients_refused = 0  # clients closed at once: the link was busy
         self.reopen()
 
     def reopen(self) -> None:
@@ -138,7 +145,7 @@ class TcpPort:
             srv.close()
             msg = f"cannot listen on {self.host}:{self.port}: {exc}; choose another --tcp port"
             raise St3mError(msg) from exc
-        srv.listen(1)
+        srv.listen(8)
         srv.setblocking(False)
         self._srv = srv
         self.port = srv.getsockname()[1]
@@ -152,39 +159,56 @@ class TcpPort:
         return self._cli is not None
 
     def _accept(self) -> None:
-        if self._srv is None:
-            return
-        try:
-            cli, _ = self._srv.accept()
-        except (BlockingIOError, OSError):
-            return
+        """Take every pending connection: the first becomes the link if it is free, the others are closed."""
+        while self._srv is not None:
+            try:
+                cli, _ = self._srv.accept()
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as exc:
+                if exc.errno == errno.ECONNABORTED:  # the client left before we took it
+                    continue
+                return  # e.g. EMFILE: try again at the next read
+            if self._cli is not None:
+                with contextlib.suppress(OSError):
+                    cli.close()
+                self.clients_refused += 1
+                continue
+            try:
+                cli.setblocking(False)
+                cli.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            except OSError:
+                with contextlib.suppress(OSError):
+                    cli.close()
+                continue
+            self._cli = cli
+            self.clients_served += 1
+
+    def _drop_client(self) -> None:
         if self._cli is not None:
-            self._cli.close()
-        cli.setblocking(False)
-        cli.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self._cli = cli
+            with contextlib.suppress(OSError):
+                self._cli.close()
+        self._cli = None
 
     def filenos(self) -> list[int]:
         return [s.fileno() for s in (self._srv, self._cli) if s is not None]
 
     def read(self) -> bytes:
+        """What the link client sent; a client that left is dropped first, then pending ones are taken."""
+        chunks: list[bytes] = []
+        if self._cli is not None:
+            while True:
+                try:
+                    b = self._cli.recv(4096)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError:  # reset by the peer
+                    b = b""
+                if not b:  # the client went away: free the link
+                    self._drop_client()
+                    break
+                chunks.append(b)
         self._accept()
-        if self._cli is None:
-            return b""
-        chunks = []
-        while True:
-            try:
-                b = self._cli.recv(4096)
-            except BlockingIOError:
-                break
-            except OSError:
-                b = b""
-            if not b:  # the client went away
-                if not chunks:
-                    self._cli.close()
-                    self._cli = None
-                break
-            chunks.append(b)
         return b"".join(chunks)
 
     def write(self, data: bytes) -> None:
@@ -193,11 +217,10 @@ class TcpPort:
             return
         try:
             n = self._cli.send(data)
-        except BlockingIOError:
+        except (BlockingIOError, InterruptedError):
             n = 0
-        except OSError:
-            self._cli.close()
-            self._cli = None
+        except OSError:  # broken pipe, reset: the client is gone
+            self._drop_client()
             n = 0
         self.dropped_bytes += len(data) - n
 
