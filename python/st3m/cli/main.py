@@ -44,6 +44,7 @@ _COMMAND_MODULES = [
     "st3m.cli.demo_cmd",
     "st3m.cli.plot_cmd",
     "st3m.cli.bench_link_cmd",
+    "st3m.cli.bench_failsafe_cmd",
     "st3m.cli.firmware_config_cmd",
 ]
 

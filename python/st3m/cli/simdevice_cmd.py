@@ -95,6 +95,12 @@ def sim_device(
         Path | None, typer.Option("--truth-log", help="JSON lines: true state, applied outputs, events.")
     ] = None,
     ideal_imu: Annotated[bool, typer.Option("--ideal-imu", help="No IMU bias or noise.")] = False,
+    randomize: Annotated[
+        bool,
+        typer.Option(
+            "--randomize", help="Draw the airframe, wind and gusts from the training randomisation (--seed)."
+        ),
+    ] = False,
 ) -> None:
     """Run the firmware core (the Teensy's C code, host build) behind a serial port, its world the simulator.
 
@@ -138,7 +144,7 @@ def sim_device(
         cut_for_us=None if cut_for is None else int(round(cut_for * 1e6)),
     )
     cfg = DeviceConfig(speed=spd, lockstep=ls, impairments=imp, seed=seed, duration_s=duration,
-                       imu_noise=not ideal_imu)  # fmt: skip
+                       imu_noise=not ideal_imu, randomize=randomize)  # fmt: skip
     ports = [PtyPort(pty_link)]
     if tcp is not None:
         ports.append(TcpPort(tcp))

@@ -31,6 +31,17 @@ l3 k u_roll``; pitch: ``I_yy theta'' = (l1 + l2) k u_pitch`` (the mixer's front
 rotor takes ``u_pitch``, each rear rotor ``-u_pitch / 2``). With
 ``b = arm k / I`` the gains ``kp = wn^2 / b`` and ``kd = 2 zeta wn / b`` place
 both axes at ``wn`` rad/s with damping ``zeta``.
+
+Failsafe vertical-speed loop (``st3m_vz.h``): the hold keeps 0 m/s, the descent
+sinks at :data:`FAILSAFE_DESCENT_RATE_M_S`, a PI on the IMU-only vertical speed
+around the hover throttle. Near hover ``d(vertical acceleration)/d(throttle)
+= b = 2 g / t_hover`` (thrust grows with the square of the throttle), so
+``kp = 2 zeta wn / b`` and ``ki = wn^2 / b`` place the loop at
+:data:`VZ_WN_RAD_S`, :data:`VZ_ZETA`. The descent's time limit is at least
+long enough to come down from :data:`FAILSAFE_MAX_ALTITUDE_M` at that rate
+with 50 % margin: ``max(failsafe_descend_max_s, 1.5 * 30 m / rate)``, so the
+vehicle file's value is a floor (a limit shorter than the descent would stop
+the motors in the air).
 """
 
 from __future__ import annotations
@@ -42,7 +53,7 @@ from pathlib import Path
 
 from st3m.errors import St3mError
 from st3m.paths import FIRMWARE_DIR
-from st3m.sim.params import VehicleParams, load_vehicle
+from st3m.sim.params import G, VehicleParams, load_vehicle
 
 __all__ = [
     "HEADER_PATH",
@@ -52,6 +63,10 @@ __all__ = [
     "LEVEL_WN_RAD_S",
     "LEVEL_ZETA",
     "LEVEL_MAX_CORRECTION",
+    "VZ_WN_RAD_S",
+    "VZ_ZETA",
+    "FAILSAFE_DESCENT_RATE_M_S",
+    "FAILSAFE_MAX_ALTITUDE_M",
     "config_values",
     "generate",
     "generated_args",
@@ -65,6 +80,10 @@ LEVEL_WN_RAD_S = 6.0  # natural frequency of the failsafe levelling loop, rad/s 
 LEVEL_ZETA = 0.7  # its damping ratio
 LEVEL_MAX_CORRECTION = 0.25  # throttle authority of the levelling loop on each axis
 TRIM_DECIMALS = 6  # hover throttle / tilt (rad) as written to the header
+VZ_WN_RAD_S = 1.5  # natural frequency of the failsafe vertical-speed loop, rad/s
+VZ_ZETA = 0.9  # its damping ratio
+FAILSAFE_DESCENT_RATE_M_S = 1.0  # failsafe sink rate, m/s (touchdown goal: <= 1.5 m/s)
+FAILSAFE_MAX_ALTITUDE_M = 30.0  # highest link loss the descent time limit is sized for, m
 
 
 def hover_setpoints(vehicle: VehicleParams) -> tuple[float, float]:
@@ -104,6 +123,9 @@ _FIELDS: tuple[tuple[str, str], ...] = (
     ("level_kp_pitch", "levelling loop, throttle per rad of pitch"),
     ("level_kd_pitch", "levelling loop, throttle per rad/s of pitch rate"),
     ("level_max_correction", "levelling loop authority per axis, throttle"),
+    ("descent_rate_m_s", "failsafe descent sink rate, m/s (IMU vertical-speed loop)"),
+    ("vz_kp", "vertical-speed loop, throttle per m/s"),
+    ("vz_ki", "vertical-speed loop, throttle per m"),
 )
 _INT_FIELDS = frozenset({"descend_max_us"})
 
@@ -140,6 +162,8 @@ def config_values(vehicle: VehicleParams, hover_throttle: float, hover_tilt: flo
     b_roll = g.l3_m * k_thrust / vehicle.mass.ixx_kgm2
     b_pitch = (g.l1_m + g.l2_m) * k_thrust / vehicle.mass.iyy_kgm2
     wn, zeta = LEVEL_WN_RAD_S, LEVEL_ZETA
+    b_vz = 2.0 * G / hover_throttle  # vertical acceleration per unit throttle, m/s^2
+    descend_max_s = max(fw.failsafe_descend_max_s, 1.5 * FAILSAFE_MAX_ALTITUDE_M / FAILSAFE_DESCENT_RATE_M_S)
     return {
         "esc_min_us": fw.esc_min_us,
         "esc_max_us": fw.esc_max_us,
@@ -154,12 +178,15 @@ def config_values(vehicle: VehicleParams, hover_throttle: float, hover_tilt: flo
         "hover_tilt_rad": float(hover_tilt),
         "hover_throttle": float(hover_throttle),
         "descent_throttle": fw.descent_throttle_ratio * hover_throttle,
-        "descend_max_us": round(fw.failsafe_descend_max_s * 1e6),
+        "descend_max_us": round(descend_max_s * 1e6),
         "level_kp_roll": wn * wn / b_roll,
         "level_kd_roll": 2.0 * zeta * wn / b_roll,
         "level_kp_pitch": wn * wn / b_pitch,
         "level_kd_pitch": 2.0 * zeta * wn / b_pitch,
         "level_max_correction": LEVEL_MAX_CORRECTION,
+        "descent_rate_m_s": FAILSAFE_DESCENT_RATE_M_S,
+        "vz_kp": 2.0 * VZ_ZETA * VZ_WN_RAD_S / b_vz,
+        "vz_ki": VZ_WN_RAD_S * VZ_WN_RAD_S / b_vz,
     }
 
 

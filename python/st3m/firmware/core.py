@@ -98,6 +98,9 @@ class FwConfig(ctypes.Structure):
         ("ahrs_kp", _f),
         ("ahrs_ki", _f),
         ("policy_fallback", _u32),
+        ("descent_rate_m_s", _f),
+        ("vz_kp", _f),
+        ("vz_ki", _f),
     ]
 
 
@@ -215,6 +218,7 @@ def _lib() -> ctypes.CDLL:
         "st3m_fw_tx_pending": ([vp], ctypes.c_size_t),
         "st3m_fw_get_counters": ([vp, ctypes.POINTER(_FwCounters)], None),
         "st3m_fw_get_quat": ([vp, ctypes.POINTER(_f)], None),
+        "st3m_fw_get_vz": ([vp, ctypes.POINTER(_f)], ctypes.c_bool),
     }
     for name, (args, res) in sigs.items():
         fn = getattr(lib, name)
@@ -263,6 +267,9 @@ def config_from_vehicle(
         "level_kp_pitch",
         "level_kd_pitch",
         "level_max_correction",
+        "descent_rate_m_s",
+        "vz_kp",
+        "vz_ki",
     ):
         setattr(cfg, name, v[name])
     for k in (0, 1):
@@ -368,6 +375,12 @@ class FirmwareCore:
         self._lib.st3m_fw_get_counters(self._dev, ctypes.byref(c))
         vals = [getattr(c.parser, n) for n in _PARSER_FIELDS] + [getattr(c, n) for n in _FW_COUNTER_FIELDS]
         return Counters(*(int(v) for v in vals))
+
+    def vertical_speed(self) -> tuple[float, bool]:
+        """(vertical speed estimate m/s NED (down +), valid) of the failsafe's loop (``st3m_vz.h``)."""
+        v = _f()
+        ok = self._lib.st3m_fw_get_vz(self._dev, ctypes.byref(v))
+        return float(v.value), bool(ok)
 
     def quat(self) -> tuple[float, float, float, float]:
         """Attitude estimate (w, x, y, z), body to NED."""

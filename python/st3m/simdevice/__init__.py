@@ -3,7 +3,7 @@
 from st3m.simdevice.device import STATE_NAMES, DeviceConfig, SimDevice
 from st3m.simdevice.impair import Channel, Impairments
 from st3m.simdevice.sidechannel import SideChannel, encode_sample, parse_udp_url
-from st3m.simdevice.transport import PtyPort, TcpPort
+from st3m.simdevice.transport import LoopbackPort, PtyPort, TcpPort
 from st3m.simdevice.world import PHYS_DT_US, SimWorld
 
 __all__ = [
@@ -17,6 +17,7 @@ __all__ = [
     "parse_udp_url",
     "PtyPort",
     "TcpPort",
+    "LoopbackPort",
     "SimWorld",
     "PHYS_DT_US",
 ]

@@ -96,6 +96,7 @@ class DeviceConfig:
     seed: int = 0
     imu_noise: bool = True
     truth_log_period_us: int = 10_000
+    randomize: bool = False  # the world's airframe and wind from the training randomisation (SimWorld)
 
     def __post_init__(self) -> None:
         if not (self.speed > 0):
@@ -127,7 +128,8 @@ class SimDevice:
         self.core = FirmwareCore(fw_cfg, 0)
         self.start_requested = tuple(float(v) for v in start)
         self.start = ground_start(start)
-        self.world = SimWorld(vehicle, self.start, True, seed=config.seed, imu_noise=config.imu_noise)
+        self.world = SimWorld(vehicle, self.start, True, seed=config.seed, imu_noise=config.imu_noise,
+                              randomize=config.randomize)  # fmt: skip
         self.world.t_us = self.world._t_prev = _PHASE_US
         rng = np.random.default_rng(config.seed + 1)
         self.up = Channel(config.impairments, rng)

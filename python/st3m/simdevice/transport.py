@@ -33,7 +33,7 @@ from pathlib import Path
 
 from st3m.errors import St3mError
 
-__all__ = ["PtyPort", "TcpPort", "Port"]
+__all__ = ["PtyPort", "TcpPort", "LoopbackPort", "Port"]
 
 
 class PtyPort:
@@ -232,4 +232,57 @@ class TcpPort:
         self._cli = self._srv = None
 
 
-Port = PtyPort | TcpPort
+class LoopbackPort:
+    """An in-process port: a ground station in the same process calls :meth:`send` and :meth:`take`.
+
+    The device sees it like any port (:meth:`read`, :meth:`write`); it has no
+    descriptor, so it suits an unpaced device (``speed = inf``) that never
+    waits on ``select``. Used by ``st3m bench failsafe``.
+    """
+
+    kind = "loopback"
+
+    def __init__(self) -> None:
+        self._up = bytearray()
+        self._down = bytearray()
+        self.open = True
+        self.dropped_bytes = 0
+
+    @property
+    def url(self) -> str:
+        return "loopback:"
+
+    def filenos(self) -> list[int]:
+        return []
+
+    def send(self, data: bytes) -> None:
+        """Bytes from the ground station to the device (lost while the port is closed)."""
+        if self.open:
+            self._up += data
+
+    def take(self) -> bytes:
+        """Everything the device wrote since the last call."""
+        b = bytes(self._down)
+        self._down.clear()
+        return b
+
+    def read(self) -> bytes:
+        b = bytes(self._up)
+        self._up.clear()
+        return b
+
+    def write(self, data: bytes) -> None:
+        if self.open:
+            self._down += data
+        else:
+            self.dropped_bytes += len(data)
+
+    def close(self) -> None:
+        self.open = False
+        self._up.clear()
+
+    def reopen(self) -> None:
+        self.open = True
+
+
+Port = PtyPort | TcpPort | LoopbackPort

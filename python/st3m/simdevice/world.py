@@ -18,6 +18,13 @@ Rates, honestly:
   and body rates *linearly interpolated* between the two bracketing 400 Hz
   physics samples, then passed through the vehicle file's
   :class:`~st3m.sim.imu.ImuModel` (turn-on bias plus white noise per sample).
+
+With ``randomize`` the world is drawn from the training distribution
+(:mod:`st3m.sim.randomization`, seeded): mass, inertia, thrust and torque
+constants and motor lag of the airframe, a steady wind and an
+Ornstein-Uhlenbeck gust on top of it (advanced at every substep). The
+randomisation's command latency is not used here: the link's latency is the
+device's own impairment (``--latency-ms``).
 """
 
 from __future__ import annotations
@@ -31,10 +38,12 @@ from st3m.sim.frames import rotmat
 from st3m.sim.imu import ImuModel
 from st3m.sim.params import G, VehicleParams
 from st3m.sim.ptable import SimOptions
+from st3m.sim.randomization import Randomization
 
 __all__ = ["SimWorld", "PHYS_DT_US"]
 
 PHYS_DT_US = 2500  # one physics substep, us (400 Hz)
+_PLANT_SEED = 0x5EED  # the randomisation's stream differs from the IMU's for the same seed
 
 
 class SimWorld:
@@ -47,6 +56,8 @@ class SimWorld:
         seed: seeds the IMU bias and noise.
         imu_noise: False gives the ideal IMU (true specific force and rates).
         options: simulator model switches (default: the realistic model, as ``st3m eval``).
+        randomize: draw the airframe and the wind from ``randomization`` (default: the
+            training distribution), seeded by ``seed``.
     """
 
     def __init__(
@@ -57,9 +68,14 @@ class SimWorld:
         seed: int = 0,
         imu_noise: bool = True,
         options: SimOptions | None = None,
+        randomize: bool = False,
+        randomization: Randomization | None = None,
     ) -> None:
         self.vehicle = vehicle
-        self._plant = EvalWorld(vehicle, 1, randomize=False, seed=seed, options=options)
+        self.randomize = bool(randomize)
+        plant_seed = seed + _PLANT_SEED if randomize else seed
+        self._plant = EvalWorld(vehicle, 1, randomize=self.randomize, seed=plant_seed, options=options,
+                                randomization=randomization)  # fmt: skip
         self._plant.place(np.asarray(start, dtype=np.float64), on_ground)
         self.state = self._plant.state  # (1, 18), advanced in place
         self.ptable = self._plant.ptable
@@ -90,8 +106,18 @@ class SimWorld:
             self._sf_prev = self.sf.copy()
             self._w_prev = self.state[0, 10:13].copy()
             self._cmd[0, :] = command
+            if self.randomize:
+                self._gust()
             D.step_inplace(self.state, self._cmd, self.ptable, PHYS_DT_US * 1e-6, 1, self.wind, self.sf)
             self.t_us += PHYS_DT_US
+
+    def _gust(self) -> None:
+        """Advance the Ornstein-Uhlenbeck gust one substep (the same process as the training plant's)."""
+        p = self._plant
+        r = p.rnd
+        a_g = np.exp(-PHYS_DT_US * 1e-6 / r.gust_tau_s)
+        noise = p.rng.normal(size=(1, 3)) * r.gust_sigma_m_s * np.sqrt(1.0 - a_g * a_g)
+        self.wind[:] = p.wind_mean + a_g * (self.wind - p.wind_mean) + noise
 
     def imu_sample(self, t_us: int) -> tuple[np.ndarray, np.ndarray]:
         """Measured (accel (3,), gyro (3,)) at ``t_us`` in [previous substep, current substep]."""

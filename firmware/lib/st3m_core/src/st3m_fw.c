@@ -24,6 +24,7 @@ static void st3m_fw_handle_(st3m_fw_t *fw, const st3m_msg_t *msg, uint32_t now_u
 static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, float throttle[3], float tilt[2]);
 static void st3m_fw_send_telemetry_(st3m_fw_t *fw, uint32_t now_us);
 static void st3m_fw_send_status_(st3m_fw_t *fw, uint32_t now_us);
+static float st3m_fw_vz_throttle_(st3m_fw_t *fw, bool imu_ok, float v_set, float open_loop, uint32_t now_us);
 
 static bool st3m_fw_finite_(float x) { return isfinite(x) != 0; }
 
@@ -83,6 +84,9 @@ void st3m_fw_default_config(st3m_fw_config_t *c)
     c->ahrs_kp = ST3M_FW_DEFAULT_AHRS_KP;
     c->ahrs_ki = ST3M_FW_DEFAULT_AHRS_KI;
     c->policy_fallback = 0u;
+    c->descent_rate_m_s = ST3M_VC_DESCENT_RATE_M_S;
+    c->vz_kp = ST3M_VC_VZ_KP;
+    c->vz_ki = ST3M_VC_VZ_KI;
 }
 
 int st3m_fw_config_check(const st3m_fw_config_t *c)
@@ -129,6 +133,9 @@ int st3m_fw_config_check(const st3m_fw_config_t *c)
     if (!(st3m_fw_finite_(c->ahrs_kp) && c->ahrs_kp >= 0.0f)) return 33;
     if (!(st3m_fw_finite_(c->ahrs_ki) && c->ahrs_ki >= 0.0f)) return 34;
     if (c->policy_fallback > 1u) return 35;
+    if (!(st3m_fw_finite_(c->descent_rate_m_s) && c->descent_rate_m_s > 0.0f && c->descent_rate_m_s <= 5.0f)) return 36;
+    if (!(st3m_fw_finite_(c->vz_kp) && c->vz_kp >= 0.0f && c->vz_kp <= 1.0f)) return 37;
+    if (!(st3m_fw_finite_(c->vz_ki) && c->vz_ki >= 0.0f && c->vz_ki <= 1.0f)) return 38;
     return 0;
 }
 
@@ -164,6 +171,18 @@ bool st3m_fw_init(st3m_fw_t *fw, const st3m_fw_config_t *cfg, uint32_t now_us)
     st3m_touchdown_init(&fw->td, &tdc);
 
     st3m_ahrs_init(&fw->ahrs, fw->cfg.ahrs_kp, fw->cfg.ahrs_ki);
+    {
+        st3m_vz_config_t vzc;
+        vzc.cal_tau_s = ST3M_FW_VZ_CAL_TAU_S;
+        vzc.cal_min_s = ST3M_FW_VZ_CAL_MIN_S;
+        vzc.v_max_m_s = ST3M_FW_VZ_V_MAX_M_S;
+        vzc.gap_max_s = ST3M_FW_VZ_GAP_MAX_S;
+        vzc.leak_tau_s = 0.0f;
+        st3m_vz_init(&fw->vz, &vzc);
+        st3m_vzc_init(&fw->vzc, fw->cfg.vz_kp, fw->cfg.vz_ki, fw->cfg.hover_throttle,
+                      ST3M_FW_VZ_U_MIN_FRAC * fw->cfg.hover_throttle,
+                      st3m_clampf(ST3M_FW_VZ_U_MAX_FRAC * fw->cfg.hover_throttle, 0.0f, 1.0f));
+    }
 
     fw->esc.min_us = fw->cfg.esc_min_us;
     fw->esc.max_us = fw->cfg.esc_max_us;
@@ -291,6 +310,11 @@ void st3m_fw_imu_sample(st3m_fw_t *fw, const float accel[3], const float gyro[3]
     dt = fw->have_imu ? (float)(uint32_t)(now_us - fw->imu_us) * 1e-6f : 0.0f;
     (void)st3m_ahrs_update(&fw->ahrs, accel, gyro, dt);
     st3m_touchdown_feed(&fw->td, accel, gyro, now_us);
+    if (!fw->have_imu) {
+        st3m_vz_invalidate(&fw->vz); /* first sample, or after an IMU fault: the integral is lost */
+    }
+    st3m_vz_update(&fw->vz, fw->ahrs.q, accel, dt,
+                   fw->fs.state == ST3M_STATE_DISARMED && fw->ahrs.still_s >= ST3M_AHRS_STILL_S);
     for (k = 0; k < 3; ++k) {
         fw->accel[k] = accel[k];
         fw->gyro[k] = gyro[k];
@@ -369,6 +393,17 @@ static void st3m_fw_send_status_(st3m_fw_t *fw, uint32_t now_us)
     m.u.status.battery_mv = fw->battery_mv;
     st3m_fw_queue_(fw, &m);
     fw->counters.status_sent++;
+}
+
+/* The failsafe's base throttle: the vertical-speed loop towards v_set (m/s,
+ * NED) when the estimate is valid and the IMU fresh, else `open_loop`. */
+static float st3m_fw_vz_throttle_(st3m_fw_t *fw, bool imu_ok, float v_set, float open_loop, uint32_t now_us)
+{
+    float dt = (float)(uint32_t)(now_us - fw->vz_last_us) * 1e-6f;
+    if (!imu_ok || !fw->vz.valid || fw->cfg.vz_kp <= 0.0f) {
+        return open_loop;
+    }
+    return st3m_vzc_step(&fw->vzc, v_set, fw->vz.v_m_s, dt > 0.05f ? 0.05f : dt);
 }
 
 static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, float throttle[3], float tilt[2])
@@ -454,6 +489,7 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
     s = st3m_failsafe_update(&fw->fs, now_us, td == ST3M_TD_LANDED);
     if (s == ST3M_STATE_FAILSAFE_HOLD && fw->prev_state != ST3M_STATE_FAILSAFE_HOLD) {
         fw->link_lost_us = now_us;
+        st3m_vzc_reset(&fw->vzc);
     }
     if (s == ST3M_STATE_FAILSAFE_DESCEND && fw->prev_state != ST3M_STATE_FAILSAFE_DESCEND) {
         st3m_touchdown_rearm(&fw->td); /* only what happens during the descent counts */
@@ -475,12 +511,16 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
         /* the policy steers on the attitude estimate: without a fresh IMU it would fly a frozen one */
         if (!imu_ok || !st3m_fw_policy_(fw, now_us, throttle, tilt)) {
             tilt[0] = tilt[1] = fw->cfg.hover_tilt_rad;
-            st3m_level_mix(&fw->gains, fw->cfg.hover_throttle, roll, pitch, fw->gyro, imu_ok, throttle);
+            st3m_level_mix(&fw->gains, st3m_fw_vz_throttle_(fw, imu_ok, 0.0f, fw->cfg.hover_throttle, now_us),
+                           roll, pitch, fw->gyro, imu_ok, throttle);
         }
         break;
     case ST3M_STATE_FAILSAFE_DESCEND:
         st3m_level_mix(&fw->gains,
-                       fw->cfg.descent_throttle * (td == ST3M_TD_PROBING ? ST3M_FW_TD_PROBE_THROTTLE_FRAC : 1.0f),
+                       td == ST3M_TD_PROBING
+                           ? fw->cfg.descent_throttle * ST3M_FW_TD_PROBE_THROTTLE_FRAC
+                           : st3m_fw_vz_throttle_(fw, imu_ok, fw->cfg.descent_rate_m_s, fw->cfg.descent_throttle,
+                                                  now_us),
                        roll, pitch, fw->gyro, imu_ok, throttle);
         break;
     case ST3M_STATE_DISARMED:
@@ -488,6 +528,8 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
         throttle[0] = throttle[1] = throttle[2] = 0.0f;
         break;
     }
+
+    fw->vz_last_us = now_us;
 
     for (k = 0; k < 3; ++k) {
         out->throttle[k] = st3m_clampf(throttle[k], 0.0f, 1.0f);
@@ -542,6 +584,12 @@ void st3m_fw_get_quat(const st3m_fw_t *fw, float q[4])
     for (k = 0; k < 4; ++k) {
         q[k] = fw->ahrs.q[k];
     }
+}
+
+bool st3m_fw_get_vz(const st3m_fw_t *fw, float *v_m_s)
+{
+    *v_m_s = fw->vz.v_m_s;
+    return fw->vz.valid;
 }
 
 void st3m_fw_set_policy(st3m_fw_t *fw, st3m_obs_fn obs, st3m_policy_fn policy, void *obs_ctx)

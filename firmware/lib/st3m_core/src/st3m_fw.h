@@ -35,6 +35,7 @@
 #include "st3m_level.h"
 #include "st3m_outputs.h"
 #include "st3m_protocol.h"
+#include "st3m_vz.h"
 
 #ifdef __cplusplus
 extern "C" {
@@ -66,6 +67,17 @@ extern "C" {
  * 1 g throughout rests on its gear. */
 #define ST3M_FW_TD_PROBE_US 300000u
 #define ST3M_FW_TD_PROBE_THROTTLE_FRAC 0.5f
+/* The failsafe's vertical-speed loop (st3m_vz.h): FAILSAFE_HOLD holds 0 m/s,
+ * FAILSAFE_DESCEND sinks at descent_rate_m_s, both on the IMU-only estimate,
+ * which is valid after ST3M_FW_VZ_CAL_MIN_S at rest on the ground (DISARMED,
+ * the AHRS's rest test). The rate and the gains come from st3m_vehicle_config.h. Without a valid estimate the failsafe flies the
+ * open-loop throttles (hover_throttle, descent_throttle). */
+#define ST3M_FW_VZ_CAL_TAU_S 5.0f
+#define ST3M_FW_VZ_CAL_MIN_S 1.0f
+#define ST3M_FW_VZ_V_MAX_M_S 10.0f
+#define ST3M_FW_VZ_GAP_MAX_S 0.05f
+#define ST3M_FW_VZ_U_MIN_FRAC 0.5f   /* throttle range of the loop, fractions of hover_throttle */
+#define ST3M_FW_VZ_U_MAX_FRAC 1.6f
 /* IMU samples beyond these (twice the largest MEMS ranges, +-16 g and
  * +-2000 deg/s) are rejected as corrupt, like non-finite ones. */
 #define ST3M_FW_IMU_ACCEL_MAX_M_S2 313.8f
@@ -115,6 +127,10 @@ typedef struct {
     float ahrs_ki;
     /* on-board policy as the link-loss fallback of FAILSAFE_HOLD (0 = off) */
     uint32_t policy_fallback;
+    /* failsafe vertical-speed loop (st3m_vz.h) */
+    float descent_rate_m_s;         /* FAILSAFE_DESCEND sink rate, m/s (> 0) */
+    float vz_kp;                    /* throttle per m/s of vertical speed error (0 = open loop) */
+    float vz_ki;                    /* throttle per m of integrated error */
 } st3m_fw_config_t;
 
 /* What the policy's observation builder is given (the C mirror of the env's
@@ -172,6 +188,9 @@ typedef struct {
     st3m_esc_cal_t esc;
     st3m_servo_cal_t servo[2];
     st3m_level_gains_t gains;
+    st3m_vz_t vz;                /* vertical speed estimate */
+    st3m_vzc_t vzc;              /* its controller (failsafe hold and descent) */
+    uint32_t vz_last_us;         /* the previous update, for the controller's dt */
     st3m_command_t cmd;          /* last valid command */
     uint16_t last_cmd_seq;
     uint8_t flags;
@@ -239,6 +258,8 @@ size_t st3m_fw_tx_pending(const st3m_fw_t *fw);
 void st3m_fw_get_counters(const st3m_fw_t *fw, st3m_fw_counters_t *out);
 /* Current attitude estimate (w, x, y, z). */
 void st3m_fw_get_quat(const st3m_fw_t *fw, float q[4]);
+/* Vertical speed estimate, m/s NED (down +); returns whether it is valid (st3m_vz.h). */
+bool st3m_fw_get_vz(const st3m_fw_t *fw, float *v_m_s);
 
 /* Policy fallback hooks (NULL to clear). With ST3M_WITH_POLICY, init sets
  * policy = st3m_policy_forward and obs = st3m_obs_fw_fn (ctx NULL: no velocity

@@ -21,11 +21,14 @@
 #define ST3M_VC_HOVER_TILT_RAD           0.0f             /* tilt while disarmed and in failsafe, rad (trim) */
 #define ST3M_VC_HOVER_THROTTLE           0.500131f        /* failsafe hold throttle, fraction (trim) */
 #define ST3M_VC_DESCENT_THROTTLE         0.42511135f      /* failsafe descent throttle, fraction */
-#define ST3M_VC_DESCEND_MAX_US           20000000u        /* longest FAILSAFE_DESCEND before the motors stop, us */
+#define ST3M_VC_DESCEND_MAX_US           45000000u        /* longest FAILSAFE_DESCEND before the motors stop, us */
 #define ST3M_VC_LEVEL_KP_ROLL            0.137625631f     /* levelling loop, throttle per rad of roll */
 #define ST3M_VC_LEVEL_KD_ROLL            0.0321126472f    /* levelling loop, throttle per rad/s of roll rate */
 #define ST3M_VC_LEVEL_KP_PITCH           0.183500841f     /* levelling loop, throttle per rad of pitch */
 #define ST3M_VC_LEVEL_KD_PITCH           0.0428168629f    /* levelling loop, throttle per rad/s of pitch rate */
 #define ST3M_VC_LEVEL_MAX_CORRECTION     0.25f            /* levelling loop authority per axis, throttle */
+#define ST3M_VC_DESCENT_RATE_M_S         1.0f             /* failsafe descent sink rate, m/s (IMU vertical-speed loop) */
+#define ST3M_VC_VZ_KP                    0.0688488781f    /* vertical-speed loop, throttle per m/s */
+#define ST3M_VC_VZ_KI                    0.057374065f     /* vertical-speed loop, throttle per m */
 
 #endif /* ST3M_VEHICLE_CONFIG_H */
