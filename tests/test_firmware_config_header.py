@@ -75,7 +75,15 @@ def test_values_known_answers():
     assert vals["tilt_min_rad"] == pytest.approx(-math.pi / 2)
     assert vals["tilt_max_rad"] == pytest.approx(math.pi / 2)
     assert vals["descent_throttle"] == pytest.approx(0.85 * 0.5)
-    assert vals["descend_max_us"] == 20_000_000
+    # the vehicle file's 20 s is a floor: the descent from 30 m at 1 m/s, with 50 % margin, needs 45 s
+    assert vals["descend_max_us"] == 45_000_000
+    assert vals["descent_rate_m_s"] == 1.0
+    # vertical-speed loop: b = 2 g / 0.5; kp = 2 * 0.9 * 1.5 / b, ki = 1.5^2 / b
+    b_vz = 2.0 * 9.80665 / 0.5
+    assert vals["vz_kp"] == pytest.approx(2.7 / b_vz)
+    assert vals["vz_ki"] == pytest.approx(2.25 / b_vz)
+    long = dataclasses.replace(v, firmware=dataclasses.replace(v.firmware, failsafe_descend_max_s=90.0))
+    assert ch.config_values(long, 0.5, 0.0)["descend_max_us"] == 90_000_000
     # T_max = 4 * 1 kg * g / 3; k = 2 T_max * 0.5; b_roll = 0.2 k / 0.01; kp = 36 / b
     t_max = 4.0 * 9.80665 / 3.0
     b_roll = 0.2 * t_max / 0.01
@@ -89,7 +97,7 @@ def test_values_known_answers():
 def test_header_text_is_valid_c_literals():
     text = ch.generate(load_vehicle(), 0.5, 0.0)
     assert "#define ST3M_VC_ESC_MIN_US" in text
-    assert "1000.0f" in text and "20000000u" in text
+    assert "1000.0f" in text and "45000000u" in text
     assert ch.generated_args(text) == (0.5, 0.0)
 
 

@@ -34,15 +34,19 @@ from st3m.protocol.codec import (
     frame_len,
 )
 from st3m.protocol.messages import (
+    TELEMETRY_ARM_REFUSAL_MASK,
+    TELEMETRY_ARM_REFUSAL_SHIFT,
     TELEMETRY_FLAG_CMD_REJECTED,
     TELEMETRY_FLAG_IMU_FAULT,
     Arm,
+    ArmRefusal,
     Command,
     Message,
     MessageType,
     Status,
     Telemetry,
     VehicleState,
+    arm_refusal_reason,
 )
 
 __all__ = [
@@ -62,6 +66,10 @@ __all__ = [
     "VehicleState",
     "TELEMETRY_FLAG_CMD_REJECTED",
     "TELEMETRY_FLAG_IMU_FAULT",
+    "TELEMETRY_ARM_REFUSAL_SHIFT",
+    "TELEMETRY_ARM_REFUSAL_MASK",
+    "ArmRefusal",
+    "arm_refusal_reason",
     "encode",
     "encode_body",
     "frame_body",

@@ -27,6 +27,10 @@ __all__ = [
     "VehicleState",
     "TELEMETRY_FLAG_CMD_REJECTED",
     "TELEMETRY_FLAG_IMU_FAULT",
+    "TELEMETRY_ARM_REFUSAL_SHIFT",
+    "TELEMETRY_ARM_REFUSAL_MASK",
+    "ArmRefusal",
+    "arm_refusal_reason",
 ]
 
 
@@ -52,6 +56,46 @@ TELEMETRY_FLAG_CMD_REJECTED = 0x01
 """:attr:`Telemetry.flags` bit 0: the last COMMAND received was rejected."""
 TELEMETRY_FLAG_IMU_FAULT = 0x02
 """:attr:`Telemetry.flags` bit 1: the IMU reports a fault."""
+TELEMETRY_ARM_REFUSAL_SHIFT = 2
+""":attr:`Telemetry.flags` bits 2..4 hold the :class:`ArmRefusal` of the last refused ARM."""
+TELEMETRY_ARM_REFUSAL_MASK = 0x1C
+""":attr:`Telemetry.flags` mask of the :class:`ArmRefusal` field (bits 2..4)."""
+
+
+class ArmRefusal(IntEnum):
+    """Why the vehicle refused the last ARM (TELEMETRY flags bits 2..4; ``protocol/SPEC.md``).
+
+    NONE until an ARM is refused, and again once an ARM (or a DISARM) is accepted.
+    """
+
+    NONE = 0
+    LINK_STALE = 1  # no valid COMMAND in the last link timeout (100 ms)
+    THROTTLE_NOT_IDLE = 2  # the last COMMAND's throttles are above the arming limit
+    IMU_FAULT = 3  # no fresh, plausible IMU samples
+    IN_FAILSAFE = 4  # the vehicle is in failsafe: valid COMMANDs recover it, ARM does not
+    BAD_VALUE = 5  # the ARM value was neither 0 nor 1
+
+
+_ARM_REFUSAL_TEXT = {
+    ArmRefusal.NONE: "no ARM refused",
+    ArmRefusal.LINK_STALE: "no valid COMMAND reached the vehicle in the last 100 ms: send commands, then ARM",
+    ArmRefusal.THROTTLE_NOT_IDLE: "the commanded throttles are not idle: command zero throttle, then ARM",
+    ArmRefusal.IMU_FAULT: "the vehicle's IMU is faulty or silent (the IMU-fault flag): check the sensor",
+    ArmRefusal.IN_FAILSAFE: "the vehicle is in failsafe: valid COMMANDs recover it, ARM does not",
+    ArmRefusal.BAD_VALUE: "the ARM value was neither 0 nor 1",
+}
+
+
+def arm_refusal_reason(code: int) -> str:
+    """One line for the operator: why the vehicle refused an ARM, and what to do.
+
+    ``code`` is an :class:`ArmRefusal` value (``Telemetry.arm_refusal``); a code
+    this version does not know (6, 7: reserved) is named as such.
+    """
+    try:
+        return _ARM_REFUSAL_TEXT[ArmRefusal(int(code))]
+    except ValueError:
+        return f"refusal code {int(code)} (unknown to this ground station: update st3m)"
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,7 +139,8 @@ class Telemetry:
         last_cmd_seq: sequence number of the last COMMAND applied, u16.
         state: u8, a :class:`VehicleState` value (0 disarmed, 1 armed,
             2 failsafe-hold, 3 failsafe-descend).
-        flags: u8, bit 0 last command rejected, bit 1 IMU fault.
+        flags: u8, bit 0 last command rejected, bit 1 IMU fault, bits 2..4 the
+            :class:`ArmRefusal` of the last refused ARM (:attr:`arm_refusal`).
     """
 
     TYPE: ClassVar[MessageType] = MessageType.TELEMETRY
@@ -106,6 +151,11 @@ class Telemetry:
     last_cmd_seq: int
     state: int
     flags: int
+
+    @property
+    def arm_refusal(self) -> int:
+        """The :class:`ArmRefusal` code in bits 2..4 of :attr:`flags` (0: none)."""
+        return (int(self.flags) & TELEMETRY_ARM_REFUSAL_MASK) >> TELEMETRY_ARM_REFUSAL_SHIFT
 
 
 @dataclass(frozen=True, slots=True)

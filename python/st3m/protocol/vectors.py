@@ -215,6 +215,20 @@ def _good_messages() -> list[tuple[str, int, Message, str]]:
             "max integers, NaN gyro, failsafe-descend, both flags",
         ),
         (
+            "telemetry_arm_refused",
+            77,
+            Telemetry(
+                2_000_000,
+                (0.0, 0.0, -9.80665),
+                (0.0, 0.0, 0.0),
+                (1.0, 0.0, 0.0, 0.0),
+                76,
+                0,
+                0x08,
+            ),
+            "disarmed, the last ARM refused: flags bits 2..4 = 2 (throttle not idle)",
+        ),
+        (
             "status_typical",
             60,
             Status(60_000_000, 6000, 3, 1, 2, 0, 11_100),

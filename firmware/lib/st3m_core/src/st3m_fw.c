@@ -21,6 +21,7 @@ static bool st3m_fw_imu_ok_(const st3m_fw_t *fw, uint32_t now_us);
 static bool st3m_fw_due_(uint32_t now_us, uint32_t *last_us, uint32_t period_us);
 static void st3m_fw_queue_(st3m_fw_t *fw, const st3m_msg_t *msg);
 static void st3m_fw_handle_(st3m_fw_t *fw, const st3m_msg_t *msg, uint32_t now_us);
+static void st3m_fw_set_refusal_(st3m_fw_t *fw, uint8_t why);
 static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, float throttle[3], float tilt[2]);
 static void st3m_fw_send_telemetry_(st3m_fw_t *fw, uint32_t now_us);
 static void st3m_fw_send_status_(st3m_fw_t *fw, uint32_t now_us);
@@ -243,6 +244,13 @@ static bool st3m_fw_imu_ok_(const st3m_fw_t *fw, uint32_t now_us)
            (uint32_t)(now_us - fw->imu_us) <= fw->cfg.imu_timeout_us;
 }
 
+/* TELEMETRY flags bits 2..4: the reason of the last refused ARM (0: none since one was accepted). */
+static void st3m_fw_set_refusal_(st3m_fw_t *fw, uint8_t why)
+{
+    fw->flags = (uint8_t)((fw->flags & ~ST3M_TLM_ARM_REFUSAL_MASK) |
+                          ((uint32_t)why << ST3M_TLM_ARM_REFUSAL_SHIFT & ST3M_TLM_ARM_REFUSAL_MASK));
+}
+
 static void st3m_fw_handle_(st3m_fw_t *fw, const st3m_msg_t *msg, uint32_t now_us)
 {
     int k;
@@ -260,21 +268,34 @@ static void st3m_fw_handle_(st3m_fw_t *fw, const st3m_msg_t *msg, uint32_t now_u
         }
     } else if (msg->type == ST3M_MSG_ARM) {
         bool may_arm = true;
+        uint8_t why = ST3M_ARM_REFUSED_NONE;
         if (msg->u.arm.arm > 1u) {
             fw->flags = (uint8_t)(fw->flags | ST3M_TLM_FLAG_CMD_REJECTED);
             fw->counters.rejected_commands++;
+            st3m_fw_set_refusal_(fw, ST3M_ARM_REFUSED_BAD_VALUE);
             return;
         }
         for (k = 0; k < 3; ++k) {
             if (!(fw->cmd.throttle[k] <= fw->cfg.arm_max_throttle)) {
                 may_arm = false;
+                why = ST3M_ARM_REFUSED_THROTTLE_NOT_IDLE;
             }
         }
         if (fw->cfg.arm_requires_imu && !st3m_fw_imu_ok_(fw, now_us)) {
             may_arm = false;
+            why = ST3M_ARM_REFUSED_IMU_FAULT;
+        }
+        if (!st3m_failsafe_link_fresh(&fw->fs, now_us)) {
+            why = ST3M_ARM_REFUSED_LINK_STALE;
+        }
+        if (fw->fs.state == ST3M_STATE_FAILSAFE_HOLD || fw->fs.state == ST3M_STATE_FAILSAFE_DESCEND) {
+            why = ST3M_ARM_REFUSED_IN_FAILSAFE;
         }
         if (!st3m_failsafe_on_arm(&fw->fs, msg->u.arm.arm != 0u, may_arm, now_us)) {
             fw->counters.arms_refused++;
+            st3m_fw_set_refusal_(fw, why == ST3M_ARM_REFUSED_NONE ? ST3M_ARM_REFUSED_LINK_STALE : why);
+        } else {
+            st3m_fw_set_refusal_(fw, ST3M_ARM_REFUSED_NONE);
         }
     }
     /* TELEMETRY / STATUS travel the other way: a vehicle ignores them. */
@@ -387,7 +408,8 @@ static void st3m_fw_send_status_(st3m_fw_t *fw, uint32_t now_us)
     m.u.status.frames_ok = fw->parser.counters.frames_ok;
     m.u.status.crc_errors = fw->parser.counters.crc_errors;
     m.u.status.framing_errors = st3m_parser_framing_errors(&fw->parser);
-    m.u.status.rejected_commands = fw->counters.rejected_commands;
+    /* refused ARMs are refused frames too (SPEC: COMMAND/ARM frames the firmware refused) */
+    m.u.status.rejected_commands = fw->counters.rejected_commands + fw->counters.arms_refused;
     m.u.status.loop_overruns =
         (uint16_t)(fw->counters.loop_overruns > 0xFFFFu ? 0xFFFFu : fw->counters.loop_overruns);
     m.u.status.battery_mv = fw->battery_mv;

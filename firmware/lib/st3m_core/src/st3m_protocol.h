@@ -57,6 +57,18 @@ enum {
 };
 #define ST3M_TLM_FLAG_CMD_REJECTED 0x01u
 #define ST3M_TLM_FLAG_IMU_FAULT 0x02u
+/* TELEMETRY flags bits 2..4: why the last ARM was refused (ST3M_ARM_REFUSED_*;
+ * 0 until one is, and again once an ARM or DISARM is accepted). */
+#define ST3M_TLM_ARM_REFUSAL_SHIFT 2u
+#define ST3M_TLM_ARM_REFUSAL_MASK 0x1Cu
+enum {
+    ST3M_ARM_REFUSED_NONE = 0,
+    ST3M_ARM_REFUSED_LINK_STALE = 1,        /* no valid COMMAND within the link timeout */
+    ST3M_ARM_REFUSED_THROTTLE_NOT_IDLE = 2, /* commanded throttles above arm_max_throttle */
+    ST3M_ARM_REFUSED_IMU_FAULT = 3,         /* IMU silent, stale or not initialised */
+    ST3M_ARM_REFUSED_IN_FAILSAFE = 4,       /* recovery is by COMMANDs, not ARM */
+    ST3M_ARM_REFUSED_BAD_VALUE = 5          /* ARM value other than 0 / 1 */
+};
 
 /* --------------------------------------------------------------- messages */
 
