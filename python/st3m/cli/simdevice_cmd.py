@@ -105,7 +105,10 @@ def sim_device(
     """Run the firmware core (the Teensy's C code, host build) behind a serial port, its world the simulator.
 
     Prints the pty path (and the TCP URL), then a line 'READY {json}' with every
-    address, then runs until Ctrl-C or --duration.
+    address, then runs until Ctrl-C or --duration. The vehicle powers on
+    disarmed, at rest on the ground below the trajectory's start. One TCP
+    client is the link at a time (the first to connect; others are closed at
+    once); clients may come and go in any order.
     """
     from st3m.planning.trajectories import load_trajectory
     from st3m.sim.params import load_vehicle
