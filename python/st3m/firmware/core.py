@@ -26,6 +26,7 @@ from st3m.errors import St3mError
 from st3m.firmware.config_header import config_values, hover_setpoints
 from st3m.firmware.hostlib import load_core
 from st3m.protocol.codec import COUNTER_NAMES
+from st3m.protocol.messages import TELEMETRY_FLAG_CMD_REJECTED, TELEMETRY_FLAG_IMU_FAULT, VehicleState
 from st3m.sim.params import VehicleParams
 
 __all__ = [
@@ -47,12 +48,13 @@ __all__ = [
 
 ESC_PWM400 = 0
 ESC_ONESHOT125 = 1
-STATE_DISARMED = 0
-STATE_ARMED = 1
-STATE_FAILSAFE_HOLD = 2
-STATE_FAILSAFE_DESCEND = 3
-FLAG_CMD_REJECTED = 0x01
-FLAG_IMU_FAULT = 0x02
+# the protocol's one spelling of the states and flags (TELEMETRY state / flags fields)
+STATE_DISARMED = int(VehicleState.DISARMED)
+STATE_ARMED = int(VehicleState.ARMED)
+STATE_FAILSAFE_HOLD = int(VehicleState.FAILSAFE_HOLD)
+STATE_FAILSAFE_DESCEND = int(VehicleState.FAILSAFE_DESCEND)
+FLAG_CMD_REJECTED = TELEMETRY_FLAG_CMD_REJECTED
+FLAG_IMU_FAULT = TELEMETRY_FLAG_IMU_FAULT
 
 _U32 = 0xFFFFFFFF
 _f = ctypes.c_float

@@ -59,7 +59,7 @@ import numpy as np
 from st3m.errors import St3mError
 from st3m.firmware.core import STATE_DISARMED, FirmwareCore, config_from_vehicle
 from st3m.protocol import Decoder, Telemetry, frame_len
-from st3m.protocol.messages import MessageType
+from st3m.protocol.messages import MessageType, VehicleState
 from st3m.sim.params import VehicleParams
 from st3m.sim.trim import hover_trim
 from st3m.simdevice.impair import Channel, Impairments
@@ -69,7 +69,7 @@ from st3m.simdevice.world import SimWorld
 
 __all__ = ["DeviceConfig", "SimDevice", "STATE_NAMES", "ground_start"]
 
-STATE_NAMES = {0: "DISARMED", 1: "ARMED", 2: "FAILSAFE_HOLD", 3: "FAILSAFE_DESCEND"}
+STATE_NAMES = {int(s): s.name for s in VehicleState}  # the truth log's spelling of the protocol's states
 _TEL_LEN = frame_len(MessageType.TELEMETRY)  # 59 bytes on the wire
 _PHASE_US = 1000  # physics clock offset after the firmware's (see the module docstring)
 _SLIP_S = 0.05  # pacing: a wall-clock backlog larger than this is dropped, not caught up
