@@ -63,7 +63,9 @@ def failsafe(
                 f"  seed {r.seed:3d}  {r.altitude_m:5.1f} m  {r.speed_at_loss_m_s:4.1f} m/s  -> touchdown "
                 f"{r.touchdown_v_m_s:5.2f} m/s down, {r.touchdown_h_m_s:4.2f} m/s across, "
                 f"{'upright' if r.upright else 'NOT upright'}, "
-                f"{'disarmed' if r.disarmed else 'NOT disarmed'} {r.disarm_after_touchdown_s:4.2f} s after"
+                f"{'disarmed' if r.disarmed else 'NOT disarmed'} {r.disarm_after_touchdown_s:4.2f} s after; "
+                f"estimate error {r.est_v_at_loss_m_s:+.2f} m/s at loss, "
+                f"{r.est_v_at_touchdown_m_s:+.2f} at touchdown"
             )
 
     res = bench_failsafe(veh, seeds, alts, cruise, randomize, open_loop, first_seed, progress)
@@ -80,6 +82,9 @@ def failsafe(
         f"{res['touchdown_worst_m_s']:.2f} m/s (goal <= {res['goal_m_s']:.1f}); "
         f"{res['over_goal']} over the goal, {res['crashes']} crashed, {res['not_disarmed']} not disarmed, "
         f"{seeds - res['touched_down']} never touched down"
+    )
+    c.print(
+        f"vertical-speed estimate error (estimate - truth): worst {res['estimate_error_worst_m_s']:.2f} m/s"
     )
 
 

@@ -74,6 +74,7 @@ class FailsafeRun:
         descent_s: time from link loss to touchdown, s.
         est_v_at_loss_m_s: the firmware's vertical-speed estimate minus the truth at link loss, m/s
             (NaN if the estimate was not valid).
+        est_v_at_touchdown_m_s: the same just before touchdown, m/s: the drift over the descent.
     """
 
     seed: int
@@ -86,6 +87,7 @@ class FailsafeRun:
     disarm_after_touchdown_s: float
     descent_s: float
     est_v_at_loss_m_s: float
+    est_v_at_touchdown_m_s: float
 
 
 class _Station:
@@ -167,6 +169,7 @@ def fly_link_loss(
     loss: dict[str, float] | None = None
     touch: dict[str, float] | None = None
     prev_v = np.zeros(3)
+    prev_est = math.nan
     disarm_s = math.nan
     while t_us * 1e-6 < end_s:
         t_us += _TICK_US
@@ -181,11 +184,19 @@ def fly_link_loss(
             loss = {"alt": -p[2] - gear, "speed": float(np.hypot(v[0], v[1])),
                     "est": v_est - v[2] if ok else math.nan, "t": t}  # fmt: skip
         if loss is not None and touch is None and -p[2] <= gear:
-            touch = {"v": float(prev_v[2]), "h": float(np.hypot(prev_v[0], prev_v[1])), "t": t}
+            touch = {
+                "v": float(prev_v[2]),
+                "h": float(np.hypot(prev_v[0], prev_v[1])),
+                "t": t,
+                "est": prev_est,
+            }
         if loss is not None and dev.state == STATE_DISARMED:
             disarm_s = t
             break
         prev_v = v
+        if loss is not None and touch is None:
+            v_est, ok = dev.core.vertical_speed()
+            prev_est = v_est - v[2] if ok else math.nan
     x = dev.world.state[0]
     q = x[6:10] / np.linalg.norm(x[6:10])
     r22 = 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2)
@@ -204,6 +215,7 @@ def fly_link_loss(
         else math.nan,
         descent_s=round(touch["t"] - loss["t"], 3) if touch else math.nan,
         est_v_at_loss_m_s=round(loss["est"], 4),
+        est_v_at_touchdown_m_s=round(touch["est"], 4) if touch else math.nan,
     )
 
 
@@ -245,6 +257,9 @@ def bench_failsafe(
         "over_goal": int((vv > GOAL_TOUCHDOWN_M_S).sum()),
         "crashes": int((vv > CRASH_IMPACT_M_S).sum() + sum(not r.upright for r in runs)),
         "not_disarmed": int(sum(not r.disarmed for r in runs)),
+        "estimate_error_worst_m_s": float(
+            np.nanmax(np.abs([[r.est_v_at_loss_m_s, r.est_v_at_touchdown_m_s] for r in runs]))
+        ),
         "goal_m_s": GOAL_TOUCHDOWN_M_S,
         "runs": [asdict(r) for r in runs],
     }
