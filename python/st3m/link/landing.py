@@ -78,9 +78,9 @@ def landing_trajectory(pos: np.ndarray, vel: np.ndarray, config: LandConfig | No
     d = v0 / speed if speed > 0 else np.zeros(3)
     ts: list[float] = []
     ps: list[np.ndarray] = []
-    n = max(1, math.ceil(t_brake / c.period_s))
+    n = math.ceil(t_brake / c.period_s)
     for k in range(n + 1):
-        t = t_brake * k / n
+        t = t_brake * k / n if n else 0.0
         p = p0 + v0 * t - 0.5 * c.decel_m_s2 * d * t * t
         p[2] = min(p[2], 0.0)
         ts.append(t)

@@ -603,10 +603,10 @@ class Supervisor:
         if code == 0 or self.crash is not None:
             return False
         self.crash = (t, CRASH_REASONS[code])
-        self.reason = "crashed"
-        if self.phase is Phase.WATCH or self.phase is Phase.DISARM:
+        if self.phase is Phase.WATCH or self.phase is Phase.DISARM:  # the reason stays what ended the flight
             self._event("crashed", f"CRASH at t = {t:.2f} s ({CRASH_REASONS[code]})")
             return False
+        self.reason = "crashed"
         if -float(p[2]) > self.gear + _AIR_M:  # inverted in the air: never cut the motors unasked
             self._to(Phase.WATCH)
             self._event(
