@@ -7,7 +7,6 @@ ground station (``GroundStation``, in this process or as ``st3m link``).
 from __future__ import annotations
 
 import json
-import signal
 import struct
 import subprocess
 import sys
@@ -22,7 +21,7 @@ from st3m.link.loop import LinkConfig
 from st3m.link.session import fly_sim
 from st3m.planning.trajectories import load_trajectory
 from st3m.sim.params import load_vehicle
-from st3m.simdevice.launch import SimDeviceProcess, free_udp_port
+from st3m.simdevice.launch import free_udp_port
 
 TOL = 0.10  # the bound: tracking metrics within 10 % of st3m eval
 COMPARED = ("pos_err_mean_m", "pos_err_max_m", "pitch_mean_abs_deg", "pitch_max_abs_deg", "rate_rms_rad_s",
@@ -151,47 +150,6 @@ def test_corrupted_bytes_both_directions(vehicle, transition, tmp_path):
     for r in applied:
         assert r["last_cmd_seq"] in sent, r
         assert f32(sent[r["last_cmd_seq"]]) == f32(r["applied"]), r
-
-
-def test_ctrl_c_mid_flight_disarms(vehicle, tmp_path):
-    udp = f"udp://127.0.0.1:{free_udp_port()}"
-    truth = tmp_path / "sigint.truth.jsonl"
-    log = tmp_path / "sigint.jsonl"
-    # at twice real time the 44 s flight lasts 22 s of wall time: margin on a loaded machine between
-    # "flying" (8 s of flight) and the end of the flight
-    with SimDeviceProcess(["--speed", "2", "--side-channel", udp, "--truth-log", str(truth)]) as dev:
-        cmd = [sys.executable, "-m", "st3m.cli.main", "link", "--port", dev.pty, "--controller", "pid",
-               "--position-source", udp, "--yes", "--quiet", "--log", str(log)]  # fmt: skip
-        # a terminal's Ctrl-C: SIGINT at its default disposition in the child, even when this test
-        # runs in a background job (whose children inherit SIGINT ignored, so Python installs no handler)
-        gs = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                              preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
-        deadline = time.monotonic() + 60
-        flying = False
-        seen = 0  # bytes of the log already read: read only what is new
-        while time.monotonic() < deadline and not flying and gs.poll() is None:
-            time.sleep(0.2)
-            if log.is_file():
-                with open(log, "rb") as f:
-                    f.seek(seen)
-                    chunk = f.read()
-                done = chunk.rfind(b"\n") + 1  # whole lines only
-                seen += done
-                lines = chunk[:done].decode().splitlines()
-                ticks = [json.loads(x) for x in lines if x.startswith('{"k":"tick"')]
-                flying = bool(ticks) and ticks[-1]["t"] > 8.0 and -ticks[-1]["pos"][2] > 5.0
-        assert flying, gs.communicate(timeout=5)[0] if gs.poll() is not None else "not flying within 60 s"
-        gs.send_signal(signal.SIGINT)
-        out, _ = gs.communicate(timeout=20)
-        assert gs.returncode == 130, out
-        time.sleep(0.3)
-        dev.stop()
-    rec = _truth(truth)
-    assert rec[-1]["k"] == "summary" and rec[-1]["state"] == "DISARMED"
-    states = [r for r in rec if r["k"] == "event" and r["what"] == "state"]
-    # disarmed by the ground station's DISARM (ARMED -> DISARMED), not by a failsafe descent
-    assert states[-1]["state"] == "DISARMED" and states[-1]["previous"] == "ARMED", states
-    assert "DISARMED" in out or "disarm" in out.lower()
 
 
 def test_policy_with_another_observation_layout_is_refused(tmp_path):

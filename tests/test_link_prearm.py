@@ -27,7 +27,9 @@ def _quat_about_x(deg: float) -> tuple[float, float, float, float]:
 def _tel(quat=(1.0, 0.0, 0.0, 0.0), accel=None, gyro=(0.0, 0.0, 0.0), flags=0, t_us=5_000_000) -> Telemetry:
     if accel is None:  # what the accelerometer reads at rest in that attitude: -(R^T e_z) g
         q0, q1, q2, q3 = quat
-        accel = tuple(-G * x for x in (2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), 1 - 2 * (q1 * q1 + q2 * q2)))
+        accel = tuple(
+            -G * x for x in (2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), 1 - 2 * (q1 * q1 + q2 * q2))
+        )
     return Telemetry(t_us, accel, gyro, quat, 0, 0, flags)
 
 
@@ -57,11 +59,14 @@ def test_a_level_vehicle_at_rest_at_the_start_may_arm():
         (_tel(quat=(0.5, 0.0, 0.0, 0.0)), "estimator", "not a unit quaternion"),
         (_tel(quat=(math.nan, 0.0, 0.0, 0.0), accel=(0.0, 0.0, -G)), "estimator", "not a unit quaternion"),
         # level estimate, but the accelerometer's gravity is 10 deg off: the filter has not converged
-        (_tel(accel=(0.0, G * math.sin(math.radians(10)), -G * math.cos(math.radians(10)))), "estimator",
-         "has not converged (10.0 deg"),
+        (
+            _tel(accel=(0.0, G * math.sin(math.radians(10)), -G * math.cos(math.radians(10)))),
+            "estimator",
+            "has not converged (10.0 deg",
+        ),
         (_tel(accel=(0.0, 0.0, -G - 3.0)), "at_rest", "3.0 m/s^2 off gravity"),
     ],
-)  # fmt: skip
+)
 def test_each_attitude_check_refuses_with_its_reason(tel, key, says):
     r = prearm_reasons(tel, _sample(), 0.01, START, GEAR)
     assert [x.key for x in r] == [key], r
@@ -78,9 +83,9 @@ def test_within_the_limits_is_accepted():
 @pytest.mark.parametrize(
     "sample, age, key, says",
     [
-        (None, math.inf, "position", "no position sample"),
-        (_sample(), 0.8, "position", "0.80 s old (limit 0.5 s)"),
-        (_sample(t_us=4_500_000), 0.01, "position", "500 ms from the telemetry"),
+        (None, math.inf, "position_missing", "no position sample"),
+        (_sample(), 0.8, "position_stale", "0.80 s old (limit 0.5 s)"),
+        (_sample(t_us=4_500_000), 0.01, "position_lag", "500 ms from the telemetry"),
         (_sample(pos=(1.5, 0.0, -GEAR)), 0.01, "start", "1.50 m from the trajectory's start"),
         (_sample(pos=(192.0, 0.0, -GEAR)), 0.01, "start", "192.00 m from"),
         (_sample(pos=(0.0, 0.0, -10.0)), 0.01, "start", "m from the trajectory's start"),  # in the air
@@ -109,7 +114,9 @@ def test_an_air_start_arms_on_the_ground_below_it():
     assert arm_point(start, GEAR).tolist() == [3.0, 4.0, -GEAR]
     assert _keys(sample=_sample(pos=(3.0, 4.0, -GEAR)), start=start) == []
     r = prearm_reasons(_tel(), _sample(pos=(0.0, 0.0, -GEAR)), 0.01, start, GEAR)
-    assert [x.key for x in r] == ["start"] and "5.00 m from the ground below the trajectory's start" in r[0].reason
+    assert [x.key for x in r] == ["start"] and "5.00 m from the ground below the trajectory's start" in r[
+        0
+    ].reason
 
 
 def test_battery_is_checked_only_when_reported():
@@ -131,8 +138,9 @@ def test_no_telemetry_is_one_reason():
     assert [x.key for x in r] == ["telemetry"]
 
 
-@pytest.mark.parametrize("kw", [{"max_tilt_deg": 0}, {"start_radius_m": math.nan}, {"min_battery_mv": -1},
-                                {"max_speed_m_s": -0.1}])  # fmt: skip
+@pytest.mark.parametrize(
+    "kw", [{"max_tilt_deg": 0}, {"start_radius_m": math.nan}, {"min_battery_mv": -1}, {"max_speed_m_s": -0.1}]
+)
 def test_bad_limits_are_refused(kw):
     with pytest.raises(St3mError, match=next(iter(kw))):
         PrearmLimits(**kw)

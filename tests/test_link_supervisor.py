@@ -22,8 +22,12 @@ from st3m.protocol.messages import Arm, Command, Status, Telemetry, VehicleState
 from st3m.sim.trim import hover_trim
 
 G = 9.80665
-D, A, FH, FD = (VehicleState.DISARMED, VehicleState.ARMED, VehicleState.FAILSAFE_HOLD,
-                VehicleState.FAILSAFE_DESCEND)  # fmt: skip
+D, A, FH, FD = (
+    VehicleState.DISARMED,
+    VehicleState.ARMED,
+    VehicleState.FAILSAFE_HOLD,
+    VehicleState.FAILSAFE_DESCEND,
+)
 
 
 class Hover:
@@ -56,8 +60,9 @@ class Rig:
         self.gear = vehicle.geometry.gear_height_m
         self.ctrl = controller or Hover(vehicle)
         cfg.setdefault("yes", True)
-        self.sup = Supervisor(SupervisorConfig(**cfg), vehicle, self.ctrl, traj or _traj(False),
-                              BalanceConfig(lead_s=0.0))  # fmt: skip
+        self.sup = Supervisor(
+            SupervisorConfig(**cfg), vehicle, self.ctrl, traj or _traj(False), BalanceConfig(lead_s=0.0)
+        )
         self.t_us = 1_000_000
         self.seq = 0
         self.frames: list = []
@@ -89,7 +94,11 @@ class Rig:
         if vel is not None:
             self.vel = np.asarray(vel, float)
         tel = Telemetry(self.t_us, (0.0, 0.0, -G), (0.0, 0.0, 0.0), quat, 0, int(self.state), 0)
-        s = PositionSample(self.seq, self.t_us, True, self.pos.copy(), self.vel.copy(), 0.0) if sample else None
+        s = (
+            PositionSample(self.seq, self.t_us, True, self.pos.copy(), self.vel.copy(), 0.0)
+            if sample
+            else None
+        )
         return self._take(self.sup.on_telemetry(self.seq, tel, s, age))
 
     def op(self, op: Operator):
@@ -113,7 +122,9 @@ class Rig:
             vel = np.zeros(3) if prev is None else (tgt - prev) / 0.01
             prev = tgt.copy()
             self.tel(pos=tgt.copy(), vel=vel, **kw)
-        raise AssertionError(f"not reached in {max_frames} frames: phase {self.sup.phase}, events {self.events}")
+        raise AssertionError(
+            f"not reached in {max_frames} frames: phase {self.sup.phase}, events {self.events}"
+        )
 
 
 def _arms(frames, value):
@@ -125,7 +136,7 @@ def _arms(frames, value):
 
 def test_healthy_vehicle_is_armed_after_the_healthy_frames(vehicle):
     r = Rig(vehicle)
-    for i in range(19):
+    for _ in range(19):
         out = r.tel(D)
         assert [type(f.msg) for f in out.frames] == [Command]  # every frame: one idle COMMAND
         assert out.frames[0].msg.throttle == (0.0, 0.0, 0.0)
@@ -153,8 +164,8 @@ def test_a_vehicle_not_disarmed_on_connect_gets_nothing(vehicle, state):
     [
         ({"pos": (30.0, 0.0, -0.1)}, "start"),
         ({"vel": (0.0, 1.0, 0.0)}, "at_rest"),
-        ({"age": 2.0}, "position"),
-        ({"sample": False}, "position"),
+        ({"age": 2.0}, "position_stale"),
+        ({"sample": False}, "position_missing"),
         ({"quat": (0.0, 1.0, 0.0, 0.0)}, "attitude"),  # upside down
     ],
 )

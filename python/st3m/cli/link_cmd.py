@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 from typing import Annotated
 
@@ -61,12 +62,36 @@ def link(
             "(docs/position-source.md); onboard: the vehicle's own estimate (TELEMETRY quat).",
         ),
     ] = "aided",
+    kill_on_interrupt: Annotated[
+        bool,
+        typer.Option(
+            "--kill-on-interrupt",
+            help="EMERGENCY USE: the first Ctrl-C stops the motors (DISARM) even in the air, and the "
+            "vehicle FALLS. Without it Ctrl-C lands here; typing 'kill' + Enter stops the motors.",
+        ),
+    ] = False,
+    start_radius: Annotated[
+        float,
+        typer.Option("--start-radius", help="Pre-arm: the vehicle must rest this close to the start, m."),
+    ] = 1.0,
+    min_battery: Annotated[
+        float,
+        typer.Option("--min-battery", help="Pre-arm: least battery voltage, V (when reported; 0: none)."),
+    ] = 10.5,
 ) -> None:
-    """Fly a trajectory through the real protocol: telemetry, estimate, BalancePath, policy, COMMAND."""
+    """Fly a trajectory through the real protocol: telemetry, estimate, BalancePath, policy, COMMAND.
+
+    Before arming, the pre-arm checks (level, still, at the start, fresh position, IMU healthy,
+    battery) must pass. In the air, Ctrl-C (or SIGTERM) lands the vehicle where it is and disarms it
+    on the ground; Ctrl-C again stops commanding (the vehicle's failsafe lands it). Type 'land' +
+    Enter to land, 'kill' + Enter to stop the motors (the vehicle falls). A trajectory that ends in
+    the air holds at its last point until you type 'land' (with --yes it lands by itself).
+    """
     from st3m.errors import St3mError
     from st3m.eval.run import make_controller
     from st3m.link import GroundStation, LinkConfig
     from st3m.link.estimator import ATTITUDE_SOURCES
+    from st3m.link.prearm import PrearmLimits
     from st3m.planning.trajectories import load_trajectory
     from st3m.sim.params import load_vehicle
 
@@ -74,11 +99,18 @@ def link(
         raise St3mError(f"--controller is st3m or pid, got {controller!r}")
     if attitude not in ATTITUDE_SOURCES:
         raise St3mError(f"--attitude is {' or '.join(ATTITUDE_SOURCES)}, got {attitude!r}")
+    if not (start_radius > 0 and start_radius < float("inf")):
+        raise St3mError(f"--start-radius is a distance > 0 m, got {start_radius}")
+    if not (0 <= min_battery <= 65.535):
+        raise St3mError(f"--min-battery is a voltage in 0..65.5 V (0: no check), got {min_battery}")
     veh = load_vehicle(vehicle) if vehicle else load_vehicle()
     ctrl = make_controller(controller, veh, policy)  # refuses a policy of another observation layout
     traj = load_trajectory(trajectory)
     cfg = LinkConfig(port=port, position_source=position_source, log=log, yes=yes, baudrate=baud, tail_s=tail,
-                     status=not quiet, attitude=attitude)  # fmt: skip
+                     status=not quiet, attitude=attitude, kill_on_interrupt=kill_on_interrupt,
+                     prearm=PrearmLimits(start_radius_m=start_radius,
+                                         min_battery_mv=round(min_battery * 1000)),
+                     console=sys.stdin.isatty())  # fmt: skip
 
     def ask() -> bool:
         return typer.confirm(
@@ -88,9 +120,13 @@ def link(
     gs = GroundStation(cfg, veh, ctrl, traj, confirm=None if yes else ask)
     res = gs.run()
     if json_out:
-        print(json.dumps({"reason": res.reason, "metrics": res.metrics, "counters": res.counters}, indent=2))
+        print(json.dumps({"reason": res.reason, "metrics": res.metrics, "counters": res.counters,
+                          "touchdown_m_s": res.touchdown_m_s, "crash": res.crash}, indent=2))  # fmt: skip
     else:
         typer.echo(f"flight ended: {res.reason}" + (f"; log {log}" if log else ""))
+        if res.touchdown_m_s is not None:
+            typer.echo(f"hardest touchdown: {res.touchdown_m_s:.2f} m/s down")
+        typer.echo(f"crashed: {'yes, ' + res.crash if res.crash else 'no'}")
         if res.metrics is not None:
             print_metrics({controller: res.metrics})
     if res.reason == "interrupted":

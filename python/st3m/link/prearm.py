@@ -183,12 +183,12 @@ def prearm_reasons(
             )
         )
     if sample is None:
-        out.append(Refusal("position", f"no position sample from {source} yet"))
+        out.append(Refusal("position_missing", f"no position sample from {source} yet"))
         return out
     if not sample_age_s <= lim.position_stale_s:
         out.append(
             Refusal(
-                "position",
+                "position_stale",
                 f"the newest position sample is {sample_age_s:.2f} s old "
                 f"(limit {lim.position_stale_s:g} s): is {source} sending?",
             )
@@ -199,7 +199,7 @@ def prearm_reasons(
         if abs(lag) > lim.position_stale_vehicle_us:
             out.append(
                 Refusal(
-                    "position",
+                    "position_lag",
                     f"the position sample is {lag / 1e3:.0f} ms from the telemetry "
                     f"(vehicle clock, limit {lim.position_stale_vehicle_us / 1e3:g} ms)",
                 )
