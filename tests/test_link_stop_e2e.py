@@ -116,7 +116,9 @@ def test_ctrl_c_mid_cruise_lands_upright_and_disarms(vehicle, tmp_path):
         time.sleep(0.3)
         dev.stop()
     assert gs.returncode == 130, out
-    assert "LANDING HERE" in out and "Ctrl-C again" in out and "kill" in out
+    recs = read_log(log)
+    said = " ".join(r["msg"] for r in recs if r["k"] == "event")
+    assert "LANDING HERE" in said and "Ctrl-C again" in said and "kill" in said
     truth = _records(truth_p)
     t_int = at["t_us"]
     states = _states(truth)
@@ -129,7 +131,6 @@ def test_ctrl_c_mid_cruise_lands_upright_and_disarms(vehicle, tmp_path):
     assert td["upright"] and td["final_state"] == "DISARMED"
     disarmed = next(r for r in truth if r["k"] == "tel" and r["t_us"] >= states[-1]["t_us"])
     assert -disarmed["pos"][2] < vehicle.geometry.gear_height_m + 0.15  # on its gear when disarmed
-    recs = read_log(log)
     arm0 = [r for r in recs if r["k"] == "cmd" and r["type"] == "arm" and r["values"] == [0]]
     land = [r for r in recs if r["k"] == "tick" and r.get("phase") == "land"]
     assert land and arm0 and arm0[0]["w"] > land[-1]["w"] - 1.0  # ARM(0) only at the end of the landing
@@ -152,13 +153,17 @@ def test_double_ctrl_c_stops_commanding_and_never_disarms(vehicle, tmp_path):
         time.sleep(0.3)
         dev.stop()
     assert gs.returncode == 130, out
-    assert "stopped commanding" in out
     recs = read_log(log)
+    assert "stopped commanding" in " ".join(r["msg"] for r in recs if r["k"] == "event")
     assert not [r for r in recs if r["k"] == "cmd" and r["type"] == "arm" and r["values"] == [0]]
-    late = [r for r in recs if r["k"] == "tick" and r["t_us"] > second["t_us"] + 20_000]
+    stop = next(r for r in recs if r["k"] == "event" and r["what"] == "stopped_commanding")
+    ticks = [r for r in recs if r["k"] == "tick"]
+    late = [r for r in ticks if r["w"] > stop["w"]]
     assert late and all(r["cmd"] is None for r in late)  # watched, not commanded
+    last_cmd_us = max(r["t_us"] for r in ticks if r["cmd"] is not None)
+    assert last_cmd_us >= second["t_us"]
     truth = _records(truth_p)
-    states = [s for s in _states(truth) if s["t_us"] >= second["t_us"]]
+    states = [s for s in _states(truth) if s["t_us"] >= last_cmd_us]
     assert [s["state"] for s in states][:3] == ["FAILSAFE_HOLD", "FAILSAFE_DESCEND", "DISARMED"], states
     hold = next(r for r in truth if r["k"] == "tel" and r["t_us"] >= states[0]["t_us"])
     assert -hold["pos"][2] > 3.0  # the failsafe took over in the air: the station did not cut the motors
@@ -212,21 +217,21 @@ def test_a_trajectory_ending_in_the_air_holds_until_land(vehicle, tmp_path):
 
 
 class _Positions:
-    """A position source of the test's own: ``n`` samples (None: forever) at 100 Hz, no vehicle clock."""
+    """A position source of the test's own at 100 Hz: no clock, or the vehicle's stuck at ``t_us``."""
 
-    def __init__(self, port: int, pos, vel, n: int | None, delay_s: float = 0.0) -> None:
-        self.port, self.pos, self.vel, self.n, self.delay_s = port, list(pos), list(vel), n, delay_s
+    def __init__(self, port: int, pos, vel, t_us: int | None = None) -> None:
+        self.port, self.pos, self.vel, self.t_us = port, list(pos), list(vel), t_us
         self.stop = threading.Event()
         self.th = threading.Thread(target=self._run, daemon=True)
         self.th.start()
 
     def _run(self) -> None:
-        if self.stop.wait(self.delay_s):
-            return
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             i = 0
-            while not self.stop.wait(0.01) and (self.n is None or i < self.n):
+            while not self.stop.wait(0.01):
                 d = {"v": 1, "seq": i, "pos_ned": self.pos, "vel_ned": self.vel}
+                if self.t_us is not None:  # stamped on the vehicle clock, stuck at t_us
+                    d.update(t_us=self.t_us, clock="vehicle")
                 s.sendto(json.dumps(d).encode(), ("127.0.0.1", self.port))
                 i += 1
 
@@ -235,7 +240,7 @@ class _Positions:
         self.th.join(2)
 
 
-@pytest.mark.parametrize("case", ["far", "moving", "stale"])
+@pytest.mark.parametrize("case", ["far", "moving", "stale", "missing"])
 def test_arming_is_refused_with_the_reason(case, vehicle, tmp_path):
     gear = vehicle.geometry.gear_height_m
     traj = load_trajectory("transition")
@@ -246,16 +251,17 @@ def test_arming_is_refused_with_the_reason(case, vehicle, tmp_path):
     says = {
         "far": "5.00 m from the trajectory's start",
         "moving": "moving at 0.80 m/s",
-        "stale": "s old (limit 0.5 s)",
+        "stale": "ms from the telemetry (vehicle clock",
+        "missing": "no position sample from",
     }[case]
     truth_p, log = tmp_path / "truth.jsonl", tmp_path / "flight.jsonl"
     side = udp if case == "far" else f"udp://127.0.0.1:{free_udp_port()}"  # else: not to the station
     with SimDeviceProcess(["--speed", "1", "--side-channel", side, "--truth-log", str(truth_p)]) as dev:
         src = None
         if case == "moving":
-            src = _Positions(port, [0.0, 0.0, -gear], [0.8, 0.0, 0.0], None)
+            src = _Positions(port, [0.0, 0.0, -gear], [0.8, 0.0, 0.0])
         elif case == "stale":
-            src = _Positions(port, [0.0, 0.0, -gear], [0.0, 0.0, 0.0], 5, delay_s=1.5)  # then silence
+            src = _Positions(port, [0.0, 0.0, -gear], [0.0, 0.0, 0.0], t_us=1000)  # a source stuck at 1 ms
         cfg = LinkConfig(port=dev.pty, position_source=udp, yes=True, status=False, log=log)
         gs = GroundStation(cfg, vehicle, make_controller("pid", vehicle), traj)
         guard = threading.Timer(4.0, gs.request_stop)

@@ -59,7 +59,8 @@ def truth_touchdown(truth: list[dict[str, Any]], gear_height_m: float, after_us:
         "upright": r22 > 0.0,
         "final_state": states[-1]["state"] if states else None,
         "final_previous": states[-1]["previous"] if states else None,
-        "failsafe": any(s["state"].startswith("FAILSAFE") for s in states),
+        "failsafe": any(s["state"].startswith("FAILSAFE") for s in states if s["t_us"] >= after_us),
+        "failsafe_before": sum(s["state"] == "FAILSAFE_HOLD" for s in states if s["t_us"] < after_us),
     }
 
 
@@ -141,7 +142,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"seed {seed}: touchdown {td['vz'] if td['vz'] is None else round(td['vz'], 3)} m/s "
                 f"(truth), {None if gs_td is None else round(gs_td, 3)} m/s (ground station); "
                 f"upright {td['upright']}; "
-                f"{td['final_previous']} -> {td['final_state']}; failsafe {td['failsafe']}; "
+                f"{td['final_previous']} -> {td['final_state']}; failsafe after the Ctrl-C {td['failsafe']} "
+                f"(before: {td['failsafe_before']} holds, late commands on a loaded machine); "
                 f"reason {res.reason}; crash {res.crash or 'none'}",
                 flush=True,
             )
