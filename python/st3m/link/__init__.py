@@ -1,4 +1,8 @@
-"""The ground station ``st3m link``: telemetry in, estimate, BalancePath, policy, COMMAND out."""
+"""The ground station ``st3m link``: telemetry in, estimate, BalancePath, policy, COMMAND out.
+
+:mod:`st3m.link.supervisor` decides (typed phases, pre-arm checks, stop semantics);
+:mod:`st3m.link.loop` is its I/O shell (port, reconnect, prompt, status line).
+"""
 
 from st3m.link.estimator import Estimate, estimate, u32_diff_us
 from st3m.link.landing import LandConfig, landing_trajectory

@@ -14,13 +14,17 @@ status     every STATUS frame: seq, t_us, frames_ok, crc_errors, framing_errors,
            rejected_commands, loop_overruns, battery_mv
 tick       one control tick: t (flight time, s), tel_seq, t_us, pos, vel (NED),
            vel_body, quat, omega (the estimate), target, ref, done, cmd_seq, cmd
-           (throttle x3, tilt x2), state, us (decode/estimate/policy/encode compute, us)
+           (throttle x3, tilt x2), state, phase (fly, hold, land; watch and disarm
+           ticks have cmd and target null: observed, not commanded),
+           us (estimate/policy/encode compute, us)
 cmd        any other frame sent: seq, type (command/arm), values, why
            (idle, resend, arm, disarm)
 event      what, msg: link lost/reopened, armed, failsafe, finished, controller_failed, ...;
            an internal_error event also holds the traceback
 end        reason, error (the message of an error exit, else null), phase, metrics,
-           counters, stats - last line, written on every exit
+           touchdown_m_s (hardest ground contact, m/s down), touchdowns, crash
+           (the first crash's reason, "" none), counters, stats - last line,
+           written on every exit
 =========  =====================================================================
 
 :func:`read_log` and :func:`to_flight_log` turn a log back into the
