@@ -296,13 +296,27 @@ class GroundStation:
 
     # ------------------------------------------------------------------ applying outputs
     def _apply(self, out: Output) -> None:
+        """Send, log and show ``out``; a lost port is raised after the rest is applied."""
+        lost: PortLost | None = None
         for f in out.frames:
-            self.port.write(encode(f.msg, f.seq))
+            if lost is None:
+                try:
+                    self.port.write(encode(f.msg, f.seq))
+                except PortLost as exc:
+                    lost = exc
             if f.why is not None:
                 m = f.msg
                 vals = [*m.throttle, *m.tilt] if isinstance(m, Command) else [m.arm]
-                self.log.write("cmd", seq=f.seq, type="command" if isinstance(m, Command) else "arm",
-                               values=vals, why=f.why)  # fmt: skip
+                kind = "command" if isinstance(m, Command) else "arm"
+                extra = {} if lost is None else {"sent": False}
+                self.log.write("cmd", seq=f.seq, type=kind, values=vals, why=f.why, **extra)
+        try:
+            self._apply_rest(out)
+        finally:
+            if lost is not None:
+                raise lost
+
+    def _apply_rest(self, out: Output) -> None:
         for kind, rec in out.records:
             self.log.write(kind, **rec)
         for ev in out.events:
@@ -479,7 +493,7 @@ class GroundStation:
                         if ev.message.state == VehicleState.DISARMED:
                             self._event("disarmed", f"{reason}: DISARM sent, vehicle DISARMED")
                             return what
-                        self._apply(Output(frames=[self.sup._frame(Arm(0), "disarm")]))
+                        self._apply(Output(frames=[self.sup.frame(Arm(0), "disarm")]))
             self._event("disarm_unconfirmed", f"{reason}: DISARM sent, no DISARMED telemetry within 0.5 s")
         except PortLost as exc:
             self._event("disarm_failed", f"port lost while disarming: {exc}")

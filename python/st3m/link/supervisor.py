@@ -304,7 +304,7 @@ class Supervisor:
         if self.phase in _COMMANDING and self.last_cmd is not None and self.resends < self.cfg.max_resends:
             self.resends += 1
             self.counters["resends"] += 1
-            out.frames.append(self._frame(self.last_cmd, "resend"))
+            out.frames.append(self.frame(self.last_cmd, "resend"))
         return out
 
     def on_operator(self, op: Operator) -> Output:
@@ -365,8 +365,9 @@ class Supervisor:
                     "quit watching; type 'kill' to stop the motors",
                 )
             )
-        else:  # DISARM, WATCH, DONE: quit now
-            self._to(Phase.DONE)
+        else:  # DISARM, WATCH, DONE: quit now (DISARM: the shell's leave() still sends ARM(0) on the gear)
+            if p is not Phase.DISARM:
+                self._to(Phase.DONE)
             out.done = self.reason if self.reason != "finished" else "interrupted"
         return out
 
@@ -383,7 +384,7 @@ class Supervisor:
         on_gear = self.last_pos is not None and resting(self.last_pos, self.last_vel, self.gear)
         if p in (Phase.ARM, Phase.DISARM) or (p in _COMMANDING and on_gear):
             for _ in range(3):
-                out.frames.append(self._frame(Arm(0), "disarm"))
+                out.frames.append(self.frame(Arm(0), "disarm"))
             self._to(Phase.DISARM)
             return out, "DISARM was sent"
         if p in _COMMANDING:
@@ -419,7 +420,8 @@ class Supervisor:
         return self.touchdowns.worst
 
     # ------------------------------------------------------------------ helpers
-    def _frame(self, msg: Message, why: str | None) -> Frame:
+    def frame(self, msg: Message, why: str | None) -> Frame:
+        """``msg`` with the next sequence number (counted when it is a COMMAND)."""
         seq = self.seq
         self.seq = (self.seq + 1) & 0xFFFF
         if isinstance(msg, Command):
@@ -427,7 +429,7 @@ class Supervisor:
         return Frame(seq, msg, why)
 
     def _send(self, msg: Message, why: str | None = None) -> int:
-        f = self._frame(msg, why)
+        f = self.frame(msg, why)
         self._out.frames.append(f)
         return f.seq
 
@@ -789,7 +791,7 @@ class Supervisor:
         self._to(Phase.DISARM)
         self.disarm_frames = 0
         out.events.append(Event(what, why))
-        out.frames.append(self._frame(Arm(0), "disarm"))
+        out.frames.append(self.frame(Arm(0), "disarm"))
 
     def _kill(self, out: Output, who: str) -> None:
         on_gear = self.last_pos is not None and resting(self.last_pos, self.last_vel, self.gear)
@@ -804,7 +806,7 @@ class Supervisor:
                 f"EMERGENCY MOTOR STOP ({who}): DISARM sent" + ("; the vehicle falls" if in_air else ""),
             )
         )
-        out.frames.append(self._frame(Arm(0), "kill"))
+        out.frames.append(self.frame(Arm(0), "kill"))
 
     def _on_disarm(self, seq: int, tel: Telemetry, sample, age_s: float) -> None:
         if tel.state == VehicleState.DISARMED:
