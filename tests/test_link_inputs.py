@@ -19,6 +19,7 @@ import pytest
 from st3m.cli.main import main
 from st3m.errors import St3mError
 from st3m.eval.run import make_controller
+from st3m.link import supervisor as st3m_supervisor
 from st3m.link.log import LogWriter, read_log
 from st3m.link.loop import GroundStation, LinkConfig, LinkResult
 from st3m.link.position import UdpPositionSource
@@ -253,3 +254,39 @@ def test_log_path_in_a_missing_directory_is_created(tmp_path):
     w.write("meta", x=1)
     w.close()
     assert (tmp_path / "a" / "b" / "f.jsonl").read_text().startswith('{"k":"meta"')
+
+
+def test_sigterm_is_an_interrupt_and_the_handlers_are_restored(vehicle):
+    import signal
+
+    before = signal.getsignal(signal.SIGTERM)
+    fake = FakeVehicle(lambda i: _telemetry(i, 0))
+    try:
+        gs = _station(fake.path, vehicle, _Lines())
+
+        def term() -> None:
+            while gs.counters["telemetry"] < 5:
+                time.sleep(0.01)
+            os.kill(os.getpid(), signal.SIGTERM)  # while run() has its handler installed
+
+        threading.Thread(target=term, daemon=True).start()
+        guard = threading.Timer(10.0, gs.request_stop)
+        guard.start()
+        try:
+            res = gs.run()
+        finally:
+            guard.cancel()
+    finally:
+        fake.close()
+    assert res.reason == "interrupted"
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_unknown_operator_words_are_reported_not_acted_on(vehicle):
+    out = _Lines()
+    gs = _station("/nonexistent", vehicle, out)
+    gs.operator("lnad")
+    gs.operator("")
+    gs.operator(" KILL \n")
+    assert "unknown command 'lnad': type 'land' or 'kill'" in out.getvalue()
+    assert list(gs._ops) == [st3m_supervisor.Operator.KILL]
