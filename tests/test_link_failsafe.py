@@ -107,6 +107,18 @@ def _wait_state(truth: Path, state: str, timeout_s: float = 30.0) -> None:
     raise AssertionError(f"the vehicle never reached {state}")
 
 
+def _wait_disarmed_after(truth: Path, state: str, timeout_s: float) -> None:
+    """Wait until the truth log records DISARMED after ``state`` (a loaded machine runs the device slowly)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        text = truth.read_text() if truth.is_file() else ""
+        i = text.find(f'"state":"{state}"')
+        if i >= 0 and '"state":"DISARMED"' in text[i:]:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"the vehicle was not DISARMED after {state} within {timeout_s} s")
+
+
 def test_restarted_station_does_not_take_over_a_vehicle_in_failsafe(vehicle, transition, tmp_path):
     udp = f"udp://127.0.0.1:{free_udp_port()}"
     truth_p, log1, log2 = tmp_path / "truth.jsonl", tmp_path / "first.jsonl", tmp_path / "second.jsonl"
@@ -162,7 +174,9 @@ def test_controller_failure_in_the_air_lets_the_failsafe_land(how, vehicle, tran
             with pytest.raises(St3mError, match="RuntimeError: simulated bug") as err:
                 gs.run()
             assert "stopped commanding" in str(err.value)
-            time.sleep(3.0)  # the station is gone: the failsafe lands the vehicle (25x real time)
+            # the station is gone: the failsafe lands the vehicle (25x real time when the machine keeps up)
+            _wait_state(truth_p, "FAILSAFE_DESCEND", timeout_s=60.0)
+            _wait_disarmed_after(truth_p, "FAILSAFE_DESCEND", timeout_s=60.0)
         dev.stop()
     assert ctrl.failed_at_alt is not None
     truth = _records(truth_p)
