@@ -211,3 +211,29 @@ def test_resting_means_on_the_gear_and_slow():
     assert resting(np.array([0, 0, -GEAR]), np.zeros(3), GEAR)
     assert not resting(np.array([0, 0, -GEAR - 0.3]), np.zeros(3), GEAR)
     assert not resting(np.array([0, 0, -GEAR]), np.array([0.6, 0, 0]), GEAR)
+
+
+def test_truth_touchdown_reads_the_first_contact_after_the_interrupt():
+    from st3m.link.land_bench import truth_touchdown
+
+    def tel(t, z, vz, q=(1.0, 0.0, 0.0, 0.0)):
+        return {"k": "tel", "t_us": t, "pos": [0, 0, z], "vel": [0, 0, vz], "quat": list(q)}
+
+    truth = [
+        tel(0, -GEAR, 0.0),
+        tel(10, -5.0, 0.0),
+        tel(20, -GEAR - 0.2, 2.5),
+        tel(30, -GEAR, 0.5),
+        tel(40, -6.0, 0.0),
+        tel(50, -GEAR - 0.1, 0.9),
+        tel(60, -GEAR - 0.03, 0.6),
+        tel(70, -GEAR, 0.0),
+        {"k": "event", "t_us": 5, "what": "state", "state": "ARMED", "previous": "DISARMED"},
+        {"k": "event", "t_us": 70, "what": "state", "state": "DISARMED", "previous": "ARMED"},
+    ]
+    td = truth_touchdown(truth, GEAR, after_us=35)
+    assert td["vz"] == pytest.approx(0.9) and td["t_us"] == 60  # the contact after 35, not the one at 30
+    assert td["upright"] and td["final_state"] == "DISARMED" and not td["failsafe"]
+    assert truth_touchdown(truth, GEAR)["vz"] == pytest.approx(2.5)
+    flipped = truth[:-2] + [tel(80, -GEAR, 0.0, (0.0, 1.0, 0.0, 0.0))]
+    assert not truth_touchdown(flipped, GEAR, after_us=35)["upright"]
