@@ -136,7 +136,7 @@ class GroundStation:
         scfg = SupervisorConfig(
             yes=config.yes or confirm is None, healthy_frames=config.healthy_frames,
             arm_timeout_frames=config.arm_timeout_frames, tail_s=config.tail_s,
-            finish_hold_s=config.finish_hold_s, max_resends=config.max_resends, balance=bal,
+            finish_hold_s=config.finish_hold_s, max_resends=config.max_resends,
             max_flight_s=config.max_flight_s, attitude=config.attitude,
             kill_on_interrupt=config.kill_on_interrupt,
             land_at_end=config.yes if config.land_at_end is None else config.land_at_end,

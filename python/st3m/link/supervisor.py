@@ -152,7 +152,6 @@ class SupervisorConfig:
     tail_s: float = 15.0  # flight time after the planned path's end (as st3m eval), then land
     finish_hold_s: float = 1.0  # keep flying this long after the finish condition
     max_resends: int = 3
-    balance: BalanceConfig | None = None
     max_flight_s: float | None = None  # benchmarks: stop commanding and end after this much flight time
     attitude: str = "aided"
     kill_on_interrupt: bool = False  # Ctrl-C stops the motors (the vehicle falls) instead of landing
@@ -165,8 +164,11 @@ class SupervisorConfig:
 class Supervisor:
     """One flight of ``controller`` through ``trajectory`` (see the module docstring).
 
-    ``perf_ns`` is read only to measure the compute of each stage (for the
-    loop statistics); it decides nothing.
+    ``trajectory`` gets a climb from the ground in front when it starts in the
+    air (:func:`~st3m.link.landing.with_takeoff`); it and the landing are played
+    through BalancePath with ``balance`` (the controller's lead). ``perf_ns``
+    is read only to measure the compute of each stage (for the loop
+    statistics); it decides nothing.
     """
 
     def __init__(
