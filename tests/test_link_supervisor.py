@@ -18,7 +18,16 @@ from st3m.link.supervisor import Operator, Phase, Supervisor, SupervisorConfig
 from st3m.planning.balancepath import BalanceConfig
 from st3m.planning.trajectories import Trajectory
 from st3m.protocol.codec import ErrorKind
-from st3m.protocol.messages import Arm, Command, Status, Telemetry, VehicleState
+from st3m.protocol.messages import (
+    TELEMETRY_ARM_REFUSAL_SHIFT,
+    Arm,
+    ArmRefusal,
+    Command,
+    Status,
+    Telemetry,
+    VehicleState,
+    arm_refusal_reason,
+)
 from st3m.sim.trim import hover_trim
 
 G = 9.80665
@@ -84,7 +93,10 @@ class Rig:
         self.ask = self.ask or out.ask
         return out
 
-    def tel(self, state=None, pos=None, vel=None, dt_us=10_000, age=0.01, sample=True, quat=(1.0, 0, 0, 0)):
+    def tel(
+        self, state=None, pos=None, vel=None, dt_us=10_000, age=0.01, sample=True, quat=(1.0, 0, 0, 0),
+        flags=0,
+    ):
         self.t_us += dt_us
         self.seq += 1
         if state is not None:
@@ -93,7 +105,7 @@ class Rig:
             self.pos = np.asarray(pos, float)
         if vel is not None:
             self.vel = np.asarray(vel, float)
-        tel = Telemetry(self.t_us, (0.0, 0.0, -G), (0.0, 0.0, 0.0), quat, 0, int(self.state), 0)
+        tel = Telemetry(self.t_us, (0.0, 0.0, -G), (0.0, 0.0, 0.0), quat, 0, int(self.state), flags)
         s = (
             PositionSample(self.seq, self.t_us, True, self.pos.copy(), self.vel.copy(), 0.0)
             if sample
@@ -233,6 +245,24 @@ def test_a_rising_rejected_count_while_arming_is_reported(vehicle):
         r.tel(D)
     r._take(r.sup.on_status(1, Status(0, 20, 0, 0, 6, 0, 0)))
     assert "arm_rejected" in r.events and "rejected 2 frame(s)" in r.msgs[-1]
+
+
+def test_the_vehicles_arm_refusal_reason_is_reported_once_and_in_the_timeout(vehicle):
+    stale = int(ArmRefusal.LINK_STALE) << TELEMETRY_ARM_REFUSAL_SHIFT
+    idle = int(ArmRefusal.THROTTLE_NOT_IDLE) << TELEMETRY_ARM_REFUSAL_SHIFT
+    r = Rig(vehicle, arm_timeout_frames=30)
+    for _ in range(20):
+        r.tel(D, flags=stale)  # a refusal left from before this station armed: not news
+    assert r.sup.phase is Phase.ARM and "arm_refused" not in r.events
+    for _ in range(5):
+        r.tel(D, flags=idle)
+    assert r.events.count("arm_refused") == 1
+    assert r.msgs[r.events.index("arm_refused")] == "the vehicle refused ARM: " + arm_refusal_reason(
+        ArmRefusal.THROTTLE_NOT_IDLE
+    )
+    for _ in range(30):
+        r.tel(D, flags=idle)
+    assert r.done == "error" and arm_refusal_reason(ArmRefusal.THROTTLE_NOT_IDLE) in r.error
 
 
 def test_interrupt_before_arming_quits_and_while_arming_disarms(vehicle):

@@ -57,7 +57,16 @@ from st3m.link.prearm import PrearmLimits, Refusal, prearm_reasons
 from st3m.planning.balancepath import BalanceConfig, BalancePlanner
 from st3m.planning.trajectories import Trajectory
 from st3m.protocol.codec import ErrorKind
-from st3m.protocol.messages import Arm, Command, Message, Status, Telemetry, VehicleState
+from st3m.protocol.messages import (
+    Arm,
+    ArmRefusal,
+    Command,
+    Message,
+    Status,
+    Telemetry,
+    VehicleState,
+    arm_refusal_reason,
+)
 from st3m.sim.actions import ActionMap
 from st3m.sim.params import VehicleParams
 from st3m.sim.trim import hover_trim
@@ -212,6 +221,8 @@ class Supervisor:
         self.bad_ticks = 0
         self.arm_frames = 0
         self.arm_rejected0: int | None = None
+        self.vrefusal: int = ArmRefusal.NONE  # the ArmRefusal of the last telemetry before this one
+        self.arm_refusal0: int = ArmRefusal.NONE  # ... when arming began, then the last one reported
         self.disarm_frames = 0
         self.finished_at: float | None = None
         self.landed_since: float | None = None
@@ -261,6 +272,7 @@ class Supervisor:
         self.resends = 0
         self._out = out
         self._handlers[self.phase](seq, tel, sample, sample_age_s)
+        self.vrefusal = tel.arm_refusal
         del self._out
         return out
 
@@ -510,6 +522,7 @@ class Supervisor:
         self._to(Phase.ARM)
         self.arm_frames = 0
         self.arm_rejected0 = self.last_status.rejected_commands if self.last_status is not None else None
+        self.arm_refusal0 = self.vrefusal
         out.events.append(Event("arming", "arming"))
 
     def _on_arm(self, seq: int, tel: Telemetry, sample, age_s: float) -> None:
@@ -532,6 +545,10 @@ class Supervisor:
         if tel.state != VehicleState.DISARMED:
             self._not_ours(tel)
             return
+        if tel.arm_refusal != self.arm_refusal0:  # the vehicle says why it refused our ARM
+            self.arm_refusal0 = tel.arm_refusal
+            if tel.arm_refusal != ArmRefusal.NONE:
+                self._event("arm_refused", "the vehicle refused ARM: " + arm_refusal_reason(tel.arm_refusal))
         if self.arm_frames % ARM_RESEND_FRAMES == 0:
             self._send(Arm(1), "arm")
         self._send(self.idle, "idle")
@@ -540,9 +557,13 @@ class Supervisor:
             self._to(Phase.DONE)
             self._out.done = "error"
             self._out.error = (
-                f"the vehicle refused to arm for {self.cfg.arm_timeout_frames / 100:g} s (it arms only with "
-                "a healthy IMU, a fresh idle COMMAND and from DISARMED; see firmware/README.md, "
-                "'States and transitions')"
+                f"the vehicle refused to arm for {self.cfg.arm_timeout_frames / 100:g} s ("
+                + (
+                    arm_refusal_reason(tel.arm_refusal)
+                    if tel.arm_refusal != ArmRefusal.NONE
+                    else "it arms only with a healthy IMU, a fresh idle COMMAND and from DISARMED"
+                )
+                + "; see firmware/README.md, 'States and transitions')"
             )
 
     # ------------------------------------------------------------------ flight phases
