@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from st3m.cli.common import PolicyOpt, VehicleOpt
+from st3m.paths import check_output_dir, check_output_path
 
 __all__ = ["register"]
 
@@ -36,6 +37,9 @@ def demo(
     from st3m.planning.trajectories import load_trajectory
     from st3m.sim.params import load_vehicle
 
+    check_output_dir(out, "demo folder")
+    for name in ("demo.png", "demo-st3m.jsonl", "demo-pid.jsonl"):  # replaced on each run
+        check_output_path(out / name, "demo output")
     veh = load_vehicle(vehicle) if vehicle else load_vehicle()
     traj = load_trajectory(trajectory)
     pol = policy or DEFAULT_POLICY

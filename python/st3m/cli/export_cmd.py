@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
 from pathlib import Path
 from typing import Annotated
 
@@ -9,7 +12,7 @@ import typer
 
 from st3m.cli.common import JsonOpt, VehicleOpt, console, print_json
 from st3m.errors import St3mError
-from st3m.paths import EXPORT_DIR, REPO_ROOT
+from st3m.paths import EXPORT_DIR, REPO_ROOT, check_output_dir, check_output_path
 
 RUNS_DIR = REPO_ROOT / "runs"
 
@@ -29,7 +32,17 @@ def export(
         Path | None,
         typer.Option("--model", help="Run folder runs/NAME or a model .zip (default: the newest run)."),
     ] = None,
-    out: Annotated[Path, typer.Option("--out", help="Output folder.")] = EXPORT_DIR,
+    out: Annotated[
+        Path,
+        typer.Option(
+            "--out",
+            help="Output folder. policy.onnx and st3m_policy.h are written together or not at all; "
+            "existing ones are refused unless --force.",
+        ),
+    ] = EXPORT_DIR,
+    force: Annotated[
+        bool, typer.Option("--force", help="Replace policy.onnx / st3m_policy.h already in --out.")
+    ] = False,
     vehicle: VehicleOpt = None,
     run_id: Annotated[
         str | None, typer.Option("--run-id", help="Override the run id in the metadata.")
@@ -39,20 +52,18 @@ def export(
     """Export the trained policy, clip and action mapping included, and check it against PyTorch."""
     if not (onnx or c):
         raise St3mError("nothing to do: give --onnx and/or --c")
+    from st3m.export.c_header import HEADER_FILE
+    from st3m.export.onnx import ONNX_FILE
     from st3m.export.weights import load_policy
 
+    names = ([ONNX_FILE] if onnx else []) + ([HEADER_FILE] if c else [])
+    check_output_dir(out, "export folder")
+    for name in names:  # before the work: an unwritable or occupied output fails in one line, at once
+        check_output_path(out / name, "exported file", overwrite=force)
     src = model if model is not None else latest_run()
     pw, sb3 = load_policy(src, vehicle=vehicle, run_id=run_id)
     res: dict = {"model": str(src), "run_id": pw.metadata["st3m.run_id"], "macs": pw.macs}
-    if onnx:
-        from st3m.export.onnx import export_onnx
-
-        res["onnx"] = export_onnx(sb3, out, weights=pw)
-        res["onnx"].pop("metadata", None)
-    if c:
-        from st3m.export.c_header import export_c
-
-        res["c"] = export_c(None, out, weights=pw)
+    res.update(_write_pair(out, onnx, c, sb3, pw))
     if json:
         print_json(res)
         return
@@ -75,6 +86,31 @@ def export(
                 f"  Cortex-M7 (arm-none-eabi-gcc -O2): flash {h['flash_bytes']} bytes "
                 f"(text {h['text']}, data {h['data']}, bss {h['bss']}), stack {h['stack_bytes']} bytes"
             )
+
+
+def _write_pair(out: Path, onnx: bool, c: bool, sb3, pw) -> dict:
+    """Export into a temporary folder inside ``out``, then rename the files into ``out``: a failed
+    export (parity, compiler, disk) leaves the old pair as it was, never a new ONNX beside an old
+    header. Returns ``{"onnx": ..., "c": ...}`` with the final paths."""
+    res: dict = {}
+    tmp = Path(tempfile.mkdtemp(prefix=".st3m-export-", dir=out))
+    try:
+        if onnx:
+            from st3m.export.onnx import export_onnx
+
+            res["onnx"] = export_onnx(sb3, tmp, weights=pw)
+            res["onnx"].pop("metadata", None)
+        if c:
+            from st3m.export.c_header import export_c
+
+            res["c"] = export_c(None, tmp, weights=pw)
+        for r in res.values():  # same file system: each rename is atomic, and both follow the work
+            final = out / Path(r["path"]).name
+            os.replace(r["path"], final)
+            r["path"] = str(final)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return res
 
 
 def register(app: typer.Typer) -> None:

@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from st3m.cli.common import VehicleOpt, console
+from st3m.paths import check_output_path
 
 
 def firmware_config(
@@ -39,6 +40,7 @@ def firmware_config(
             raise typer.Exit(1)
         c.print(f"{path} is up to date for {v.name}")
         return
+    check_output_path(path, "vehicle header", example="st3m_vehicle_config.h")
     p = write_header(v, path=path)
     h, mu = generated_args(p.read_text(encoding="utf-8"))
     c.print(f"wrote {p} ({v.name}: hover throttle {h:g}, hover tilt {mu:g} rad, from the trim)")

@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from st3m.cli.common import VehicleOpt, console
+from st3m.paths import check_output_dir
 from st3m.sim.params import DEFAULT_VEHICLE
 
 
@@ -24,11 +25,13 @@ def train_command(
     ] = False,
     timesteps: Annotated[
         int,
-        typer.Option("--timesteps", help="Environment steps to train (resumed: on top of the checkpoint's)."),
+        typer.Option(
+            "--timesteps", min=1, help="Environment steps to train (resumed: on top of the checkpoint's)."
+        ),
     ] = 12_000_000,
     seed: Annotated[int, typer.Option("--seed")] = 0,
     out: Annotated[Path, typer.Option("--out", help="Run folder.")] = Path("runs/st3m"),
-    n_envs: Annotated[int, typer.Option("--n-envs", help="Vehicles simulated in parallel.")] = 128,
+    n_envs: Annotated[int, typer.Option("--n-envs", min=1, help="Vehicles simulated in parallel.")] = 128,
     no_randomize: Annotated[
         bool, typer.Option("--no-randomize", help="Turn domain randomisation off.")
     ] = False,
@@ -72,6 +75,8 @@ def train_command(
     """Train the hover policy with HRM and the progressive curriculum k = 0 -> K."""
     from st3m.train.resume import resumed_defaults
     from st3m.train.run import quick_config, train
+
+    check_output_dir(out, "run folder", create=False)  # nothing is created when it is refused
 
     given = {"reward_scale": reward_scale, "cruise_max_steps": cruise_max_steps, "k_max": k_max,
              "tanh_kernel": tanh_kernel, "vehicle": None if vehicle is None else str(vehicle)}  # fmt: skip
