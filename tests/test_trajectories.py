@@ -69,7 +69,7 @@ def test_csv_extra_columns_and_shifted_time(tmp_path):
         ("t,x,y,z\n0,0,0,0\n2,0,0,0\n1,0,0,0\n", "not strictly increasing"),
         ("t,x,y,z\n0,0,0,0\n0,1,0,0\n", "not strictly increasing"),
         ("t,x,y,z\n0,0,0,0\n1,a,0,0\n", "not a number"),
-        ("t,x,y,z\n0,0,0,0\n", "at least 2 samples"),
+        ("t,x,y,z\n0,0,0,0\n", "at least two rows"),
         ("", "empty file"),
     ],
 )

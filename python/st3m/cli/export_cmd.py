@@ -47,6 +47,14 @@ def export(
     run_id: Annotated[
         str | None, typer.Option("--run-id", help="Override the run id in the metadata.")
     ] = None,
+    acceptance: Annotated[
+        bool,
+        typer.Option(
+            "--acceptance/--no-acceptance",
+            help="Fly the exported policy through the hover acceptance (100 randomised hovers, a few "
+            "seconds) and warn when it fails.",
+        ),
+    ] = True,
     json: JsonOpt = False,
 ) -> None:
     """Export the trained policy, clip and action mapping included, and check it against PyTorch."""
@@ -64,10 +72,17 @@ def export(
     pw, sb3 = load_policy(src, vehicle=vehicle, run_id=run_id)
     res: dict = {"model": str(src), "run_id": pw.metadata["st3m.run_id"], "macs": pw.macs}
     res.update(_write_pair(out, onnx, c, sb3, pw))
+    res["warnings"] = readiness_warnings(src, vehicle, sb3, acceptance, res)
+    for w in res["warnings"]:
+        typer.secho(f"warning: {w}", err=True, fg=typer.colors.YELLOW)
     if json:
         print_json(res)
         return
     con = console()
+    if "acceptance" in res:
+        a = res["acceptance"]
+        con.print(f"hover acceptance: {a['successes']}/{a['episodes']} held, "
+                  f"{'passed' if a['passed'] else 'FAILED'}")  # fmt: skip
     con.print(
         f"policy {res['run_id']} from {src}: {pw.obs_dim} -> {' -> '.join(map(str, pw.hidden))} -> "
         f"{pw.act_dim}, {pw.macs} MACs, {pw.n_tanh} tanh"
@@ -86,6 +101,64 @@ def export(
                 f"  Cortex-M7 (arm-none-eabi-gcc -O2): flash {h['flash_bytes']} bytes "
                 f"(text {h['text']}, data {h['data']}, bss {h['bss']}), stack {h['stack_bytes']} bytes"
             )
+
+
+def curriculum_warning(src: Path) -> str | None:
+    """Why the run ``src`` (a folder or a model in one) has not finished its curriculum, or None.
+
+    Reads the run's ``config.json``: ``curriculum.k`` below ``curriculum.k_max`` means training stopped
+    before the target's random walk reached its full range K. A bare model zip (no config.json beside
+    it) records nothing and gives None.
+    """
+    import json
+
+    run = src if src.is_dir() else src.parent
+    try:
+        cfg = json.loads((run / "config.json").read_text())
+        cur = cfg["curriculum"]
+        k, k_max = float(cur["k"]), float(cur["k_max"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if k >= k_max:
+        return None
+    steps = cfg.get("timesteps_done")
+    done = f" after {int(steps):,} steps" if isinstance(steps, int | float) else ""
+    return (
+        f"run {run} stopped at curriculum k = {k:g} m of K = {k_max:g} m{done}: it never trained on the "
+        f"full target range; train on (`st3m train --resume {run / 'final_model.zip'} --out {run}`) "
+        "before flying it"
+    )
+
+
+def readiness_warnings(src: Path, vehicle: Path | None, sb3, acceptance: bool, res: dict) -> list[str]:
+    """The warnings for a policy exported before it is ready: the curriculum never reached K, or (with
+    ``acceptance``) the hover acceptance fails. The acceptance flies the written ONNX when there is
+    one, else the PyTorch policy; its counts go into ``res["acceptance"]``."""
+    out = [w for w in [curriculum_warning(Path(src))] if w]
+    if not acceptance:
+        return out
+    from st3m.eval.acceptance import hover_acceptance
+    from st3m.eval.controllers import ST3MController
+    from st3m.sim.params import load_vehicle
+
+    run = Path(src) if Path(src).is_dir() else Path(src).parent
+    vpath = vehicle if vehicle is not None else (run / "vehicle.toml" if (run / "vehicle.toml").is_file()
+                                                 else None)  # fmt: skip
+    veh = load_vehicle(vpath)
+    if "onnx" in res:
+        ctrl = ST3MController.from_onnx(veh, res["onnx"]["path"])
+    else:
+        ctrl = ST3MController.from_sb3(veh, sb3)
+    acc = hover_acceptance(ctrl, veh)
+    res["acceptance"] = {k: acc[k] for k in ("episodes", "successes", "passed", "crashed")}
+    if not acc["passed"]:
+        c = acc["criteria"]
+        out.append(
+            f"the policy fails the hover acceptance: {acc['successes']}/{acc['episodes']} randomised "
+            f"hovers held {c['hold_s']:g} s within {c['radius_m']:g} m ({c['pass_percent']} needed), "
+            f"{acc['crashed']} crashed; it is not ready to fly: train it longer"
+        )
+    return out
 
 
 def _write_pair(out: Path, onnx: bool, c: bool, sb3, pw) -> dict:

@@ -178,6 +178,11 @@ class Trajectory:
                 f"{p}: missing column(s) {', '.join(missing)} in the header {rows[0]}; the first row must "
                 "name the columns t,x,y,z (seconds, metres NED: x north, y east, z down)"
             )
+        if len(rows) < 3:  # the header and at least two samples
+            raise St3mError(
+                f"{p}: {len(rows) - 1} data row(s) under the header; a trajectory needs at least two rows "
+                "t,x,y,z (such as 0,0,0,-5 and 10,0,0,-5 for a 10 s hover at 5 m)"
+            )
         idx = [header.index(c) for c in ("t", "x", "y", "z")]
         data = np.empty((len(rows) - 1, 4))
         for i, r in enumerate(rows[1:], start=2):
