@@ -41,7 +41,7 @@ from st3m.export.c_header import (  # noqa: E402
 )
 from st3m.export.onnx import PARITY_TOL, check_observations, export_onnx  # noqa: E402
 from st3m.export.weights import load_policy  # noqa: E402
-from st3m.paths import EXPORT_DIR, FIRMWARE_DIR  # noqa: E402
+from st3m.paths import FIRMWARE_DIR, POLICY_DIR  # noqa: E402
 from st3m.sim.actions import COMMAND_NAMES, COMMAND_UNITS, ActionMap  # noqa: E402
 from st3m.sim.params import DEFAULT_VEHICLE, load_vehicle  # noqa: E402
 from st3m.train.policy import policy_kwargs  # noqa: E402
@@ -236,9 +236,9 @@ def test_export_c_checks_the_header_numerically(model, exported, tmp_path):
 
 
 def test_shipped_header_equals_shipped_onnx(tmp_path):
-    # the pair in export/ (the ground station flies the ONNX, the firmware the header) is one policy
+    # the shipped pair (the ground station flies the ONNX, the firmware the header) is one policy
     need("gcc")
-    onnx_path, header = EXPORT_DIR / "policy.onnx", EXPORT_DIR / "st3m_policy.h"
+    onnx_path, header = POLICY_DIR / "policy.onnx", POLICY_DIR / "st3m_policy.h"
     pol = OnnxPolicy(onnx_path)
     run = re.search(r'#define ST3M_POLICY_RUN_ID "([^"]*)"', header.read_text())
     assert run is not None and run.group(1) == pol.run_id

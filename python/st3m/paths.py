@@ -1,5 +1,5 @@
-"""Where the project's non-Python parts live (firmware sources, protocol files, export/), and the check
-that an output file can be written before work that would be lost."""
+"""Where the project's non-Python parts live (firmware sources, protocol files, the shipped policy), and
+the check that an output file can be written before work that would be lost."""
 
 from __future__ import annotations
 
@@ -8,17 +8,20 @@ from pathlib import Path
 
 from st3m.errors import St3mError
 
-__all__ = ["PACKAGE_DIR", "REPO_ROOT", "FIRMWARE_DIR", "PROTOCOL_DIR", "EXPORT_DIR", "VEHICLES_DIR",
-           "check_output_path", "check_output_dir"]  # fmt: skip
+__all__ = ["PACKAGE_DIR", "REPO_ROOT", "FIRMWARE_DIR", "PROTOCOL_DIR", "POLICY_DIR", "SHIPPED_POLICY",
+           "VEHICLES_DIR", "check_output_path", "check_output_dir"]  # fmt: skip
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 VEHICLES_DIR = PACKAGE_DIR / "vehicles"
-# st3m is installed editable from the repository (``pip install -e .``); the C
-# firmware core and the protocol vectors are read from the checkout.
+# The shipped policy (policy.onnx, st3m_policy.h, the run's config) is package data, so a
+# `pip install st3m` flies it; defaults never point into the checkout an install was made from.
+POLICY_DIR = PACKAGE_DIR / "data"
+SHIPPED_POLICY = POLICY_DIR / "policy.onnx"
+# The C firmware core and the protocol vectors are read from the checkout (the firmware
+# build, the sim-device's host library and the tests need the repository).
 REPO_ROOT = PACKAGE_DIR.parents[1]
 FIRMWARE_DIR = REPO_ROOT / "firmware"
 PROTOCOL_DIR = REPO_ROOT / "protocol"
-EXPORT_DIR = REPO_ROOT / "export"
 
 
 def check_output_path(

@@ -17,42 +17,38 @@ GOALS_US = {"c_host_us": 2.0, "onnxruntime_us": 50.0, "m7_us_at_600mhz": 25.0}
 def policy(
     model: Annotated[
         Path | None,
+        typer.Option("--model", help="Run folder or .zip to export and time (needs the [train] extra)."),
+    ] = None,
+    policy_file: Annotated[
+        Path | None,
         typer.Option(
-            "--model", help="Run folder or .zip (default: newest run, else an untrained net of the shape)."
+            "--policy", help="An exported policy.onnx to time (default: the one shipped with st3m).",
+            show_default=False,
         ),
     ] = None,
     json: JsonOpt = False,
 ) -> None:
     """Per-call latency at batch 1 of policy.onnx (onnxruntime, 1 thread) and of the C header."""
-    from st3m.cli.export_cmd import latest_run
     from st3m.errors import St3mError
     from st3m.export.bench import bench_policy
     from st3m.export.c_header import export_c
-    from st3m.export.onnx import export_onnx
+    from st3m.export.onnx import export_onnx, weights_from_onnx
     from st3m.export.weights import load_policy
+    from st3m.paths import SHIPPED_POLICY
 
-    if model is None:
-        try:
-            model = latest_run()
-        except St3mError:
-            model = None
-    if model is None:
-        from stable_baselines3 import PPO
-
-        from st3m.envs.vec import HoverVecEnv
-        from st3m.sim.params import load_vehicle
-        from st3m.train.policy import policy_kwargs
-
-        env = HoverVecEnv(load_vehicle(), 1, seed=0)
-        src: object = PPO("MlpPolicy", env, policy_kwargs=policy_kwargs(), seed=0, device="cpu")
-        label = "untrained policy of the shipped shape (no run found)"
-    else:
-        src, label = model, str(model)
-    pw, sb3 = load_policy(src)
+    if model is not None and policy_file is not None:
+        raise St3mError("give --model (a training run) or --policy (an exported .onnx), not both")
     with tempfile.TemporaryDirectory(prefix="st3m_bench_") as td:
-        export_onnx(sb3, td, weights=pw)
+        if model is not None:
+            pw, sb3 = load_policy(model)
+            export_onnx(sb3, td, weights=pw)
+            onnx_path, label = Path(td) / "policy.onnx", str(model)
+        else:
+            onnx_path = policy_file if policy_file is not None else SHIPPED_POLICY
+            pw = weights_from_onnx(onnx_path)  # the header is generated from the file's own weights
+            label = str(onnx_path) if policy_file is not None else f"the shipped policy ({onnx_path.name})"
         h = export_c(None, td, weights=pw, check=False)
-        res = bench_policy(Path(td) / "policy.onnx", pw, h["path"])
+        res = bench_policy(onnx_path, pw, h["path"])
     res["model"] = label
     res["goals_us"] = GOALS_US
     if json:

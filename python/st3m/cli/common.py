@@ -17,7 +17,10 @@ VehicleOpt = Annotated[
 ]
 PolicyOpt = Annotated[
     Path | None,
-    typer.Option("--policy", help="ONNX policy (default export/policy.onnx).", show_default=False),
+    typer.Option(
+        "--policy", help="ONNX policy (default: the one shipped with st3m, st3m/data/policy.onnx).",
+        show_default=False,
+    ),
 ]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print machine-readable JSON instead of a table.")]
 

@@ -1,4 +1,8 @@
-"""``st3m export --onnx [--c] [--model RUN_OR_ZIP] [--out export/]``: ship the trained policy."""
+"""``st3m export --onnx [--c] [--model RUN_OR_ZIP] [--out export/]``: ship the trained policy.
+
+Paths are relative to the current folder (``runs/``, ``export/``); the policy shipped with st3m is
+package data (``st3m.paths.POLICY_DIR``), replaced by exporting into that folder (``--out``).
+"""
 
 from __future__ import annotations
 
@@ -12,9 +16,9 @@ import typer
 
 from st3m.cli.common import JsonOpt, VehicleOpt, console, print_json
 from st3m.errors import St3mError
-from st3m.paths import EXPORT_DIR, REPO_ROOT, check_output_dir, check_output_path
+from st3m.paths import check_output_dir, check_output_path
 
-RUNS_DIR = REPO_ROOT / "runs"
+RUNS_DIR = Path("runs")  # in the current folder, where `st3m train` puts its runs
 
 
 def latest_run(runs_dir: Path = RUNS_DIR) -> Path:
@@ -39,7 +43,7 @@ def export(
             help="Output folder. policy.onnx and st3m_policy.h are written together or not at all; "
             "existing ones are refused unless --force.",
         ),
-    ] = EXPORT_DIR,
+    ] = Path("export"),
     force: Annotated[
         bool, typer.Option("--force", help="Replace policy.onnx / st3m_policy.h already in --out.")
     ] = False,

@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import importlib
 import sys
+import warnings
 
 import typer
 
-from st3m.errors import St3mError
+from st3m.errors import St3mError, St3mWarning
 
 __all__ = ["app", "main"]
 
@@ -48,6 +49,23 @@ _COMMAND_MODULES = [
 ]
 
 
+def _version(value: bool) -> None:
+    if value:
+        from st3m import __version__
+
+        typer.echo(f"st3m {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False, "--version", is_eager=True, callback=_version, help="Print the st3m version and exit."
+    ),
+) -> None:
+    """Smooth Transition Trajectory Tracking for a tri-rotor tilt VTOL: simulate, train, export, fly."""
+
+
 def _register_all() -> None:
     for name in _COMMAND_MODULES:
         importlib.import_module(name).register(app)
@@ -56,8 +74,27 @@ def _register_all() -> None:
 _register_all()
 
 
+_show_warning = warnings.showwarning
+
+
+def _show_st3m_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """St3mWarnings print as one ``warning:`` line (no source location); others as Python prints them."""
+    if issubclass(category, St3mWarning):
+        typer.secho(f"warning: {message}", err=True, fg=typer.colors.YELLOW)
+    else:
+        _show_warning(message, category, filename, lineno, file, line)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit code (tests call ``main([...])``)."""
+    before, warnings.showwarning = warnings.showwarning, _show_st3m_warning
+    try:
+        return _run(argv)
+    finally:
+        warnings.showwarning = before
+
+
+def _run(argv: list[str] | None) -> int:
     try:
         rc = app(args=argv, standalone_mode=False)  # click returns typer.Exit's code here
     except St3mError as exc:

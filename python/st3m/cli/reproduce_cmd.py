@@ -11,9 +11,11 @@ from st3m.cli.common import VehicleOpt, console
 
 
 def reproduce(
-    policy: Annotated[Path, typer.Option("--policy", help="ONNX policy to evaluate.")] = Path(
-        "export/policy.onnx"
-    ),
+    policy: Annotated[
+        Path | None,
+        typer.Option("--policy", help="ONNX policy to evaluate (default: the one shipped with st3m).",
+                     show_default=False),
+    ] = None,
     progressive: Annotated[
         Path, typer.Option("--progressive", help="Run folder of the progressive training (Fig. 6).")
     ] = Path("runs/st3m"),
@@ -29,13 +31,17 @@ def reproduce(
 ) -> None:
     """Measure Table II, Fig. 6 and Fig. 8 and write them to docs/reproduction.md."""
     from st3m.eval.reproduce import ReproConfig, write_report
+    from st3m.paths import SHIPPED_POLICY
     from st3m.sim.params import load_vehicle
 
+    given = policy
+    if policy is None:
+        policy = SHIPPED_POLICY
     if direct is not None and not (direct / "progress.csv").is_file():
         console().print(f"[yellow]{direct}/progress.csv not found: Fig. 6 shows the progressive run only[/]")
         direct = None
     cfg = ReproConfig(policy=policy, progressive_run=progressive, direct_run=direct, seeds=seeds, seed=seed)
-    cmd = f"st3m reproduce --policy {policy} --progressive {progressive}" + (
+    cmd = "st3m reproduce" + (f" --policy {given}" if given else "") + f" --progressive {progressive}" + (
         f" --direct {direct}" if direct else ""
     )
     path = write_report(load_vehicle(vehicle), cfg, out, cmd)

@@ -17,6 +17,7 @@ import numpy as np
 from st3m.envs.observation import OBS_DIM, OBS_LAYOUT
 from st3m.errors import St3mError
 from st3m.sim.actions import COMMAND_NAMES
+from st3m.sim.params import VehicleParams
 
 __all__ = ["OnnxPolicy"]
 
@@ -37,7 +38,8 @@ class OnnxPolicy:
         if not self.path.is_file():
             raise St3mError(
                 f"policy file {self.path} does not exist; export one with "
-                "`st3m export --onnx --model runs/NAME --out export/`"
+                "`st3m export --onnx --model runs/NAME --out export/` (the shipped policy is "
+                "st3m.paths.SHIPPED_POLICY)"
             )
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = int(threads)
@@ -85,6 +87,22 @@ class OnnxPolicy:
     @property
     def vehicle_sha256(self) -> str:
         return self.metadata.get("st3m.vehicle_sha256", "")
+
+    def vehicle_mismatch(self, vehicle: VehicleParams) -> str | None:
+        """Why ``vehicle`` is not the vehicle file this policy was trained for, or None when it is.
+
+        Compares the sha256 of the vehicle file recorded at export (``st3m.vehicle_sha256``) with
+        ``vehicle.sha256``; a model or a vehicle that records no hash (built in memory) gives None.
+        """
+        want, have = self.vehicle_sha256, vehicle.sha256
+        if not want or not have or want == have:
+            return None
+        return (
+            f"policy {self.path} was trained for vehicle {self.vehicle_name!r} (file sha256 "
+            f"{want[:12]}...) but flies {vehicle.name!r} from {vehicle.source} (sha256 {have[:12]}...): "
+            "its thrust, mass and limits may differ from what it learnt; fly the vehicle file it was "
+            "trained on, or train a policy for this one (`st3m train --vehicle FILE`)"
+        )
 
     @property
     def run_id(self) -> str:

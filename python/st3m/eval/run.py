@@ -2,24 +2,25 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Any
 
 from st3m.control.heading import DEFAULT_HEADING, HeadingFollow
 from st3m.control.target_damping import DEFAULT_DAMPING, TargetDamping
 from st3m.control.target_integral import DEFAULT_INTEGRAL, TargetIntegral
-from st3m.errors import St3mError
+from st3m.errors import St3mError, St3mWarning
 from st3m.eval.controllers import Controller, ST3MController
 from st3m.eval.metrics import flight_metrics, summarize
 from st3m.eval.sim import FlightLog, fly
-from st3m.paths import EXPORT_DIR
+from st3m.paths import SHIPPED_POLICY
 from st3m.planning.balancepath import config_for
 from st3m.planning.trajectories import Trajectory
 from st3m.sim.params import VehicleParams
 
 __all__ = ["make_controller", "evaluate", "DEFAULT_POLICY"]
 
-DEFAULT_POLICY = EXPORT_DIR / "policy.onnx"
+DEFAULT_POLICY = SHIPPED_POLICY  # package data: the installed policy, wherever st3m is run from
 
 
 def make_controller(
@@ -46,6 +47,11 @@ def make_controller(
                 f"no ST3M policy at {p}: train one (`st3m train`) and export it (`st3m export`), "
                 "pass --policy FILE, or evaluate the baseline alone with --controller pid"
             )
+        from st3m.control.onnx_policy import OnnxPolicy
+
+        why = OnnxPolicy(p).vehicle_mismatch(vehicle)  # warn, not refuse: a tweaked file may be meant
+        if why:
+            warnings.warn(why, St3mWarning, stacklevel=2)
         return ST3MController.from_onnx(vehicle, p, integral=integral, heading=heading, damping=damping)
     raise St3mError(f"unknown controller {name!r}; use st3m, pid or both")
 

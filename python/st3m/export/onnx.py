@@ -33,9 +33,11 @@ import numpy as np
 from st3m.envs.observation import OBS_HIGH, OBS_LOW
 from st3m.errors import St3mError
 from st3m.export.weights import PolicyWeights, load_policy, reference_command
+from st3m.sim.actions import COMMAND_NAMES, ActionMap
 from st3m.sim.params import VehicleParams
 
-__all__ = ["ONNX_FILE", "PARITY_TOL", "build_onnx_model", "export_onnx", "verify_onnx", "check_observations"]
+__all__ = ["ONNX_FILE", "PARITY_TOL", "build_onnx_model", "export_onnx", "verify_onnx", "check_observations",
+           "weights_from_onnx"]  # fmt: skip
 
 ONNX_FILE = "policy.onnx"
 PARITY_TOL = 1e-5  # max abs difference on any command, any observation
@@ -107,6 +109,43 @@ def build_onnx_model(pw: PolicyWeights, opset: int = MIN_OPSET):
     except Exception as exc:  # onnx.checker.ValidationError, shape inference errors
         raise St3mError(f"generated ONNX graph failed onnx.checker: {exc}") from exc
     return model
+
+
+def weights_from_onnx(path: str | Path) -> PolicyWeights:
+    """Read the weights back from a ``policy.onnx`` written by :func:`build_onnx_model`.
+
+    The layers are the ``W{k}``/``b{k}`` initializers, the action map the one recorded in the metadata
+    (``st3m.command_low``/``st3m.command_high``), the metadata the model's. Lets a shipped ``.onnx``
+    be benchmarked or turned into a C header without the training run. Raises :class:`St3mError` for
+    a file that is not such a model.
+    """
+    try:
+        import onnx
+        from onnx import numpy_helper
+    except ImportError as exc:  # pragma: no cover - ground-station installs
+        raise St3mError("reading ONNX weights needs the onnx package: pip install 'st3m[train]'") from exc
+    p = Path(path)
+    if not p.is_file():
+        raise St3mError(f"policy file {p} does not exist")
+    try:
+        model = onnx.load(str(p))
+    except Exception as exc:  # onnx raises DecodeError and friends
+        raise St3mError(f"{p} is not an ONNX model: {exc}") from None
+    inits = {t.name: numpy_helper.to_array(t) for t in model.graph.initializer}
+    meta = {m.key: m.value for m in model.metadata_props}
+    ws, bs = [], []
+    while f"W{len(ws)}" in inits and f"b{len(ws)}" in inits:
+        ws.append(np.ascontiguousarray(inits[f"W{len(ws)}"], np.float32))
+        bs.append(np.ascontiguousarray(inits[f"b{len(bs)}"], np.float32))
+    try:
+        low = [float(x) for x in meta["st3m.command_low"].split(",")]
+        high = [float(x) for x in meta["st3m.command_high"].split(",")]
+    except (KeyError, ValueError):
+        low = high = []
+    if not ws or len(low) != len(COMMAND_NAMES) or len(high) != len(COMMAND_NAMES):
+        raise St3mError(f"{p} is not a policy written by `st3m export --onnx` (no W0/b0 layers or command "
+                        "range in its metadata); export it again")  # fmt: skip
+    return PolicyWeights(tuple(ws), tuple(bs), ActionMap(mu_min=low[3], mu_max=high[3]), meta)
 
 
 def check_observations(n_random: int = 2000, seed: int = 0) -> np.ndarray:
