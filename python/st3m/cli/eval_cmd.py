@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated
 
@@ -90,7 +91,9 @@ def eval_(
                     f"{r['crashed']} crashed: {verdict}")  # fmt: skip
         return
     traj = load_trajectory(trajectory)
-    res, logs = evaluate(ctrls, traj, v, seeds=seeds, randomize=randomize, seed=seed, K_m=K, lead_s=lead)
+    with flight_progress(f"{traj.name}: {' + '.join(names)}, {seeds} seed(s)") as tick:
+        res, logs = evaluate(ctrls, traj, v, seeds=seeds, randomize=randomize, seed=seed, K_m=K, lead_s=lead,
+                             progress=tick)  # fmt: skip
     if json:
         print_json({"trajectory": traj.name, "seeds": seeds, "randomize": randomize, "results": res})
     else:
@@ -103,6 +106,25 @@ def eval_(
             c.print(f"plot written to {plot}")
 
 
+@contextmanager
+def flight_progress(what: str):
+    """A rich progress bar on stderr (stdout stays the table or the JSON) for the seeds flown; yields
+    the ``progress(done, total)`` callback :func:`st3m.eval.run.evaluate` takes. Gone when finished."""
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    bar = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+                   TimeElapsedColumn(), TimeRemainingColumn(), console=Console(stderr=True),
+                   transient=True)  # fmt: skip
+    task = bar.add_task(what, total=None)
+
+    def tick(done: float, total: int) -> None:
+        bar.update(task, completed=done, total=total)
+
+    with bar:
+        yield tick
+
+
 def _f(x: float | None, nd: int) -> str:
     """A metric for the table; "-" when it is missing or not finite (summarize gives None then)."""
     if x is None or not math.isfinite(x):
@@ -110,19 +132,26 @@ def _f(x: float | None, nd: int) -> str:
     return f"{x:.{nd}f}"
 
 
+# Headers in short words that wrap, so 80 columns never cut one ("contro…" before)
+# (pitch: its absolute value; done: seeds that finished; a number too wide folds, never loses digits).
+TABLE_HEADERS = ("mean pitch deg", "max pitch deg", "max err m", "mean err m", "rate RMS rad/s",
+                 "finish s", "done", "crashed")  # fmt: skip
+
+
 def _print_table(res: dict, name: str, seeds: int, randomize: bool) -> None:
+    from rich import box
     from rich.table import Table
 
-    tab = Table(title=f"{name}: {seeds} seed(s), randomisation {'on' if randomize else 'off'}")
-    tab.add_column("controller")
-    for h in ("mean |pitch| (deg)", "max |pitch| (deg)", "max err (m)", "mean err (m)", "rate RMS (rad/s)",
-              "finish (s)", "crashed"):  # fmt: skip
-        tab.add_column(h, justify="right")
+    tab = Table(title=f"{name}: {seeds} seed(s), randomisation {'on' if randomize else 'off'}",
+                box=box.SIMPLE_HEAD, collapse_padding=True, pad_edge=False)  # fmt: skip
+    tab.add_column("controller", no_wrap=True)
+    for h in TABLE_HEADERS:
+        tab.add_column(h, justify="right", min_width=max(map(len, h.split())), overflow="fold")
     for cname, r in res.items():
         tf = r["time_to_finish_s"]
         tab.add_row(cname, _f(r["pitch_mean_abs_deg"], 2), _f(r["pitch_max_abs_deg"], 2),
                     _f(r["pos_err_max_m"], 3), _f(r["pos_err_mean_m"], 3), _f(r["rate_rms_rad_s"], 3),
-                    "-" if tf is None else f"{tf:.2f} ({r['n_finished']}/{r['n_seeds']})",
+                    "-" if tf is None else f"{tf:.2f}", f"{r['n_finished']}/{r['n_seeds']}",
                     f"{r['n_crashed']}/{r['n_seeds']}")  # fmt: skip
     console().print(tab)
 

@@ -19,6 +19,24 @@ from st3m.errors import St3mError, St3mWarning
 
 __all__ = ["app", "main"]
 
+def _flags_take_no_value() -> None:
+    """Show on/off flags as flags: typer's rich help prints a type for every option, ``--yes <bool>``
+    and even ``--help <bool>``, as if they took a value. One place for every command (and --help)."""
+    from typer.core import TyperOption
+
+    shown = TyperOption.display_type_rich
+    if getattr(shown, "_st3m_flags", False):
+        return
+
+    def display_type_rich(self, ctx):
+        return None if self.is_flag else shown(self, ctx)
+
+    display_type_rich._st3m_flags = True  # type: ignore[attr-defined]
+    TyperOption.display_type_rich = display_type_rich
+
+
+_flags_take_no_value()
+
 app = typer.Typer(
     name="st3m",
     help="Smooth Transition Trajectory Tracking for a tri-rotor tilt VTOL: simulate, train, export, fly.",

@@ -8,6 +8,13 @@ from typing import Annotated
 import typer
 
 from st3m.cli.common import VehicleOpt, console
+from st3m.errors import St3mError
+
+# The training runs Fig. 6 plots are not shipped (hundreds of MB of checkpoints); these make them
+# (the shipped policy's recipe, export/README.md; about 6 min each on 2 cores).
+TRAIN_RECIPE = ("st3m train --timesteps 8000000 --reward-scale 1 --tanh-kernel torch "
+                "--cruise-max-steps 1000 --out runs/st3m")  # fmt: skip
+TRAIN_RECIPE_DIRECT = TRAIN_RECIPE.replace("--out runs/st3m", "--direct --out runs/direct")
 
 
 def reproduce(
@@ -29,11 +36,23 @@ def reproduce(
     ),
     vehicle: VehicleOpt = None,
 ) -> None:
-    """Measure Table II, Fig. 6 and Fig. 8 and write them to docs/reproduction.md."""
+    """Measure Table II, Fig. 6 and Fig. 8 and write them to docs/reproduction.md.
+
+    Needs the training runs Fig. 6 plots, which are not shipped: runs/st3m (from `st3m train
+    --timesteps 8000000 --reward-scale 1 --tanh-kernel torch --cruise-max-steps 1000 --out
+    runs/st3m`) and, optionally, runs/direct (the same with --direct --out runs/direct), in the
+    current folder or given with --progressive / --direct.
+    """
     from st3m.eval.reproduce import ReproConfig, write_report
     from st3m.paths import SHIPPED_POLICY
     from st3m.sim.params import load_vehicle
 
+    if not (progressive / "progress.csv").is_file():  # before minutes of flights
+        raise St3mError(
+            f"st3m reproduce needs the training run Fig. 6 plots, which is not shipped: "
+            f"{progressive / 'progress.csv'} not found; make it with `{TRAIN_RECIPE}` "
+            f"(and `{TRAIN_RECIPE_DIRECT}` for the direct curve), or give its folder with --progressive"
+        )
     given = policy
     if policy is None:
         policy = SHIPPED_POLICY

@@ -17,6 +17,7 @@ physics advances. :class:`FlightLog` records everything the metrics need.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -117,13 +118,15 @@ def fly(
     tail_s: float = 15.0,
     options: SimOptions | None = None,
     common_draw: bool = False,
+    progress: Callable[[int, int], None] | None = None,
 ) -> FlightLog:
     """Fly ``controller`` through ``trajectory`` with ``n`` vehicles (seeds); returns the log.
 
     ``balance=None`` uses the default BalancePath, with the controller's
     ``planner_lead_s`` when it has one (the PID: 0). The flight lasts the planned path's
     duration plus ``tail_s`` (time to
-    finish is detected within it). Vehicles that crash are frozen.
+    finish is detected within it). Vehicles that crash are frozen. ``progress(k, T)``, when given,
+    is called every 100 steps and at the end (steps flown, steps in all).
     """
     world = World(vehicle, n, randomize, seed, options, common_draw=common_draw)
     world.place(trajectory.start, trajectory.start_on_ground)
@@ -178,4 +181,6 @@ def fly(
             log.target[k] = tgt
             log.command[k] = cmd
             log.planner_done[k] = done
+            if progress is not None and (k % 100 == 99 or k == T - 1):
+                progress(k + 1, T)
     return log
