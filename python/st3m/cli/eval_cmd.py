@@ -50,6 +50,16 @@ def eval_(
             help="Turn the ST3M policy's frame towards the targets' motion (heading follow).",
         ),
     ] = DEFAULT_HEADING is not None,
+    log: Annotated[
+        Path | None,
+        typer.Option(
+            "--log",
+            help="Folder for each flight's time series, one flight log per controller and seed "
+            "(CONTROLLER-TRAJECTORY-seedN.jsonl, the format of `st3m link --log`; existing ones are "
+            "refused unless --force).",
+        ),
+    ] = None,
+    force: Annotated[bool, typer.Option("--force", help="Replace flight logs already in --log.")] = False,
     vehicle: VehicleOpt = None,
     json: JsonOpt = False,
 ) -> None:
@@ -91,19 +101,54 @@ def eval_(
                     f"{r['crashed']} crashed: {verdict}")  # fmt: skip
         return
     traj = load_trajectory(trajectory)
+    on_flight = None
+    if log is not None:  # every file checked before the first flight
+        on_flight = eval_log_writer(log, [cc.name for cc in ctrls], traj.name, seeds, force,
+                                    {"vehicle": v.name, "vehicle_sha256": v.sha256, "randomize": randomize,
+                                     "seed": seed, "gear_height_m": v.geometry.gear_height_m})  # fmt: skip
     with flight_progress(f"{traj.name}: {' + '.join(names)}, {seeds} seed(s)") as tick:
         res, logs = evaluate(ctrls, traj, v, seeds=seeds, randomize=randomize, seed=seed, K_m=K, lead_s=lead,
-                             progress=tick)  # fmt: skip
+                             progress=tick, on_flight=on_flight)  # fmt: skip
     if json:
         print_json({"trajectory": traj.name, "seeds": seeds, "randomize": randomize, "results": res})
     else:
         _print_table(res, traj.name, seeds, randomize)
+    if log is not None and not json:
+        c.print(f"flight logs written to {log}/ ({len(ctrls) * seeds} files)")
     if plot is not None:  # after the results are out, so a failing write loses nothing
         from st3m.eval.plot import plot_fig7
 
         plot_fig7(logs, plot)
         if not json:
             c.print(f"plot written to {plot}")
+
+
+def eval_log_name(controller: str, trajectory: str, i: int, seeds: int) -> str:
+    """The file of seed ``i`` of ``controller`` in ``st3m eval --log DIR``."""
+    return f"{controller}-{trajectory}-seed{i:0{len(str(seeds - 1))}d}.jsonl"
+
+
+def eval_log_writer(folder: Path, controllers: list[str], trajectory: str, seeds: int, force: bool,
+                    meta: dict):  # fmt: skip
+    """Check every flight log ``st3m eval --log`` will write (refused when one exists, unless
+    ``force``) and return the ``on_flight(log, first)`` callback that writes each chunk's flights."""
+    from st3m.eval.metrics import flight_metrics
+    from st3m.flight.logexport import flight_records, write_jsonl
+    from st3m.paths import check_output_dir, check_output_path
+
+    check_output_dir(folder, "flight-log folder")
+    for name in controllers:
+        for i in range(seeds):
+            check_output_path(folder / eval_log_name(name, trajectory, i, seeds), "flight log",
+                              overwrite=force)  # fmt: skip
+
+    def on_flight(flight, first: int) -> None:
+        per = flight_metrics(flight)
+        for j in range(flight.pos.shape[1]):
+            path = folder / eval_log_name(flight.controller, trajectory, first + j, seeds)
+            write_jsonl(flight_records(flight, j, {**meta, "seed_index": first + j}, per[j]), path)
+
+    return on_flight
 
 
 @contextmanager
