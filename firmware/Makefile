@@ -69,7 +69,7 @@ cross: $(CORE_SRC) $(CORE_HDR)
 # The glue with PlatformIO's teensy40 flags (platform-teensy builder/frameworks/arduino.py
 # and boards/teensy40.json: -O2, gnu++14, hard-float M7, F_CPU, USB_SERIAL, ...) plus
 # -Wextra -Werror. Variants: the default build and each build_flags option in
-# platformio.ini / README (USB link, battery pin, on-board policy from ../export).
+# platformio.ini / README (USB link, battery pin, on-board policy from ../python/st3m/data).
 GLUE_DIR  := teensy
 GLUE_SRC  := $(sort $(wildcard $(GLUE_DIR)/*.cpp))
 GLUE_HDR  := $(wildcard $(GLUE_DIR)/*.h) $(wildcard test/teensy_api/*.h)
@@ -85,7 +85,7 @@ GLUE_VARIANTS := default usb battery policy
 GLUE_FLAGS_default :=
 GLUE_FLAGS_usb     := -DST3M_LINK_USB
 GLUE_FLAGS_battery := -DST3M_BATTERY_PIN=PIN_A9
-GLUE_FLAGS_policy  := -DST3M_WITH_POLICY -I../export
+GLUE_FLAGS_policy  := -DST3M_WITH_POLICY -I../python/st3m/data
 
 glue: $(GLUE_SRC) $(GLUE_HDR) $(CORE_HDR)
 	@set -e; hostcxx=$$(command -v $(CXX) || true); \

@@ -11,12 +11,31 @@ from __future__ import annotations
 
 import importlib
 import sys
+import warnings
 
 import typer
 
-from st3m.errors import St3mError
+from st3m.errors import St3mError, St3mWarning
 
 __all__ = ["app", "main"]
+
+def _flags_take_no_value() -> None:
+    """Show on/off flags as flags: typer's rich help prints a type for every option, ``--yes <bool>``
+    and even ``--help <bool>``, as if they took a value. One place for every command (and --help)."""
+    from typer.core import TyperOption
+
+    shown = TyperOption.display_type_rich
+    if getattr(shown, "_st3m_flags", False):
+        return
+
+    def display_type_rich(self, ctx):
+        return None if self.is_flag else shown(self, ctx)
+
+    display_type_rich._st3m_flags = True  # type: ignore[attr-defined]
+    TyperOption.display_type_rich = display_type_rich
+
+
+_flags_take_no_value()
 
 app = typer.Typer(
     name="st3m",
@@ -46,7 +65,25 @@ _COMMAND_MODULES = [
     "st3m.cli.bench_link_cmd",
     "st3m.cli.bench_failsafe_cmd",
     "st3m.cli.firmware_config_cmd",
+    "st3m.cli.log_cmd",
 ]
+
+
+def _version(value: bool) -> None:
+    if value:
+        from st3m import __version__
+
+        typer.echo(f"st3m {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False, "--version", is_eager=True, callback=_version, help="Print the st3m version and exit."
+    ),
+) -> None:
+    """Smooth Transition Trajectory Tracking for a tri-rotor tilt VTOL: simulate, train, export, fly."""
 
 
 def _register_all() -> None:
@@ -57,8 +94,27 @@ def _register_all() -> None:
 _register_all()
 
 
+_show_warning = warnings.showwarning
+
+
+def _show_st3m_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """St3mWarnings print as one ``warning:`` line (no source location); others as Python prints them."""
+    if issubclass(category, St3mWarning):
+        typer.secho(f"warning: {message}", err=True, fg=typer.colors.YELLOW)
+    else:
+        _show_warning(message, category, filename, lineno, file, line)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit code (tests call ``main([...])``)."""
+    before, warnings.showwarning = warnings.showwarning, _show_st3m_warning
+    try:
+        return _run(argv)
+    finally:
+        warnings.showwarning = before
+
+
+def _run(argv: list[str] | None) -> int:
     try:
         rc = app(args=argv, standalone_mode=False)  # click returns typer.Exit's code here
     except St3mError as exc:
