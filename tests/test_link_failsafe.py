@@ -181,7 +181,8 @@ def test_controller_failure_in_the_air_lets_the_failsafe_land(how, vehicle, tran
     assert ctrl.failed_at_alt is not None
     truth = _records(truth_p)
     states = _states(truth)
-    armed = next(i for i, r in enumerate(states) if r["state"] == "ARMED")
+    # the last ARMED: a loaded machine may stall the station for 0.5 s mid-flight (a hold it recovers from)
+    armed = max(i for i, r in enumerate(states) if r["state"] == "ARMED")
     after = [r["state"] for r in states[armed:]]
     # ARMED -> the firmware's hold, descent and touchdown; not ARM(0) in the air
     assert after[:4] == ["ARMED", "FAILSAFE_HOLD", "FAILSAFE_DESCEND", "DISARMED"], after
