@@ -467,3 +467,19 @@ def test_landing_config_reaches_the_landing(vehicle):
     r.fly_perfectly(lambda: r.sup.phase is not Phase.LAND)
     assert r.sup.touchdown_m_s <= 0.25
     assert math.isfinite(r.sup.flight_t)
+
+
+def test_checked_command_refuses_what_is_not_a_command(vehicle):
+    from st3m.link.control_tick import checked_command
+    from st3m.sim.actions import ActionMap
+
+    amap = ActionMap.from_vehicle(vehicle)
+    lo, hi = amap.command_low, amap.command_high
+    mid = (lo + hi) / 2
+    c = checked_command(mid, amap)
+    assert c is not None and c.throttle == tuple(float(x) for x in mid[:3])
+    assert checked_command(np.append(mid, 0.0), amap) is None
+    assert checked_command(np.where(np.arange(5) == 2, np.nan, mid), amap) is None
+    assert checked_command(np.where(np.arange(5) == 0, hi[0] + 0.01, mid), amap) is None
+    edge = checked_command(np.where(np.arange(5) == 0, hi[0] + 5e-7, mid), amap)
+    assert edge is not None and edge.throttle[0] == float(hi[0])  # clipped into the range

@@ -144,7 +144,7 @@ class GroundStation:
         )  # fmt: skip
         self.sup = Supervisor(scfg, vehicle, controller, trajectory, bal)
         self.traj = self.sup.traj
-        self.planner = self.sup.planner
+        self.planner = self.sup.player.planner  # the trajectory's schedule (the landing gets its own)
         self.port = LinkPort(config.port, config.baudrate)
         self.decoder = Decoder()
         self.stats = LoopStats()

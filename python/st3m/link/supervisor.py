@@ -48,6 +48,7 @@ from st3m.control.land import LAND_HEIGHT_M
 from st3m.control.land import landed as land_detector
 from st3m.eval.controllers import Controller
 from st3m.eval.crash import CRASH_REASONS, crash_codes
+from st3m.link.control_tick import ReferencePlayer, checked_command
 from st3m.link.estimator import AidedAttitude, estimate, u32_diff_us
 from st3m.link.landing import Touchdowns, landing_trajectory, resting, with_takeoff
 from st3m.link.phases import Event, Frame, Operator, Output, Phase, SupervisorConfig, state_name
@@ -66,7 +67,6 @@ __all__ = ["Phase", "Operator", "Frame", "Event", "Output", "SupervisorConfig", 
 FINISH_RADIUS_M = 0.5
 FINISH_SPEED_M_S = 0.5
 BAD_TICKS_MAX = 50  # 0.5 s of invalid controller output at 100 Hz: the controller has failed
-CATCH_UP_MAX = 100  # control periods (1 s) a lost-telemetry gap is caught up for; longer: controller reset
 ARM_RESEND_FRAMES = 10  # ARM(1) every 10th frame while arming
 DISARM_FRAMES = 50  # ARM(0) frames (0.5 s) without DISARMED before giving up
 WATCH_REST_S = 10.0  # after a kill: watch the fall this long (vehicle time) at most
@@ -102,8 +102,7 @@ class Supervisor:
         self.controller = controller
         self.traj = with_takeoff(trajectory)
         self.balance = balance
-        self.planner = BalancePlanner.plan(self.traj, balance)
-        self.plan_t0 = 0.0  # flight time at which self.planner's time 0 is
+        self.player = ReferencePlayer(controller, BalancePlanner.plan(self.traj, balance))
         self.amap = ActionMap.from_vehicle(vehicle)
         mu = float(np.mean(hover_trim(vehicle).mu))
         self.idle = Command((0.0, 0.0, 0.0), (mu, mu))
@@ -119,7 +118,6 @@ class Supervisor:
         self.last_status: Status | None = None
         self.t0_us: int | None = None
         self.flight_t = 0.0
-        self.ctrl_t: float | None = None
         self.last_cmd: Command | None = None
         self.last_target: np.ndarray | None = None
         self.last_pos: np.ndarray | None = None
@@ -433,9 +431,7 @@ class Supervisor:
             self._to(Phase.FLY)
             self.t0_us = tel.time_us
             self.controller.reset(1)
-            self.ctrl_t = None
-            self.planner.reset()
-            self.plan_t0 = 0.0
+            self.player.restart()
             if self.aided is not None:
                 self.aided.reset()
             self._event(
@@ -552,18 +548,12 @@ class Supervisor:
             if self.counters["stale_position"] % 50 == 1:
                 self._event("stale_position", "no fresh position sample (or bad attitude): not commanding")
             return None
-        self._catch_up(t, est.state)
-        tgt, done = self.planner.target(t - self.plan_t0, est.state.pos[0])
-        cmd = np.asarray(self.controller.command(est.state, tgt[None, :]), dtype=np.float64).reshape(-1)
-        self.ctrl_t = t
+        n0 = self.player.caught_up
+        cmd, tgt, done = self.player.step(t, est.state)
+        self.counters["caught_up_ticks"] += self.player.caught_up - n0
         t_c = self.perf_ns()
-        good = cmd.size == 5 and bool(np.isfinite(cmd).all())
-        lo, hi = self.amap.command_low, self.amap.command_high
-        if good and ((cmd < lo - 1e-6) | (cmd > hi + 1e-6)).any():
-            good = False
-        if good:
-            cmd = np.clip(cmd, lo, hi)
-            msg = Command((float(cmd[0]), float(cmd[1]), float(cmd[2])), (float(cmd[3]), float(cmd[4])))
+        msg = checked_command(cmd, self.amap)
+        if msg is not None:
             self.bad_ticks = 0
         else:
             self.counters["bad_commands"] += 1
@@ -587,31 +577,6 @@ class Supervisor:
         if self._observe(t, seq, tel, est, tgt, done, cmd_seq, msg):
             return None
         return t, est, bool(done)
-
-    def _catch_up(self, t: float, state: Any) -> None:
-        """Call the controller for the control periods lost TELEMETRY frames skipped since its last call.
-
-        The controllers are discrete-time at their period ``dt`` (10 ms): each call advances their
-        integrators and differences the targets over one period. A lost frame would otherwise make the
-        next call see two periods of target motion as one: at 12 m/s, a 24 m/s target velocity kick.
-        The skipped periods are therefore run with the newest estimate and the targets of their own
-        times, their commands discarded. A gap over ``CATCH_UP_MAX`` periods (1 s: the vehicle's
-        failsafe has held it for most of that) resets the controller instead. (A 0.1 s limit reset the
-        PID mid-cruise, its feed-forward with it, whenever a loaded machine delayed a few frames.)
-        """
-        dt = float(getattr(self.controller, "dt", 0.01))
-        if self.ctrl_t is None or not dt > 0:
-            return
-        missed = int(round((t - self.ctrl_t) / dt)) - 1
-        if missed <= 0:
-            return
-        if missed > CATCH_UP_MAX:
-            self.controller.reset(1)
-            return
-        self.counters["caught_up_ticks"] += missed
-        for j in range(1, missed + 1):
-            tgt, _ = self.planner.target(self.ctrl_t + j * dt - self.plan_t0, state.pos[0])
-            self.controller.command(state, tgt[None, :])
 
     def _on_fly(self, seq: int, tel: Telemetry, sample, age_s: float) -> None:
         if self._disarmed_in_flight(tel):
@@ -637,7 +602,7 @@ class Supervisor:
             )
             return
         over = self.finished_at is not None and t >= self.finished_at + self.cfg.finish_hold_s
-        timeout = t >= self.planner.L.duration + self.cfg.tail_s
+        timeout = t >= self.player.planner.L.duration + self.cfg.tail_s
         if not (over or timeout):
             return
         if timeout and self.finished_at is None:
@@ -670,8 +635,7 @@ class Supervisor:
         lead = float(self.balance.lead_s)
         start = self.last_target - vel * lead if self.last_target is not None else pos
         land = landing_trajectory(start, vel, self.cfg.landing)
-        self.planner = BalancePlanner.plan(land, self.balance)
-        self.plan_t0 = self.flight_t
+        self.player.follow(BalancePlanner.plan(land, self.balance), self.flight_t)
         self.landed_since = None
         self._to(Phase.LAND)
         stop = land.end
