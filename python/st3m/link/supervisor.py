@@ -37,11 +37,9 @@ so the summary tells a crash whatever ended the flight.
 
 from __future__ import annotations
 
-import enum
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -50,10 +48,12 @@ from st3m.control.land import LAND_HEIGHT_M
 from st3m.control.land import landed as land_detector
 from st3m.eval.controllers import Controller
 from st3m.eval.crash import CRASH_REASONS, crash_codes
+from st3m.link.control_tick import ReferencePlayer, checked_command
 from st3m.link.estimator import AidedAttitude, estimate, u32_diff_us
-from st3m.link.landing import LandConfig, Touchdowns, landing_trajectory, resting, with_takeoff
+from st3m.link.landing import Touchdowns, landing_trajectory, resting, with_takeoff
+from st3m.link.phases import Event, Frame, Operator, Output, Phase, SupervisorConfig, state_name
 from st3m.link.position import PositionSample
-from st3m.link.prearm import PrearmLimits, Refusal, prearm_reasons
+from st3m.link.prearm import Refusal, prearm_reasons
 from st3m.planning.balancepath import BalanceConfig, BalancePlanner
 from st3m.planning.trajectories import Trajectory
 from st3m.protocol.codec import ErrorKind
@@ -76,98 +76,14 @@ __all__ = ["Phase", "Operator", "Frame", "Event", "Output", "SupervisorConfig", 
 FINISH_RADIUS_M = 0.5
 FINISH_SPEED_M_S = 0.5
 BAD_TICKS_MAX = 50  # 0.5 s of invalid controller output at 100 Hz: the controller has failed
-CATCH_UP_MAX = 100  # control periods (1 s) a lost-telemetry gap is caught up for; longer: controller reset
 ARM_RESEND_FRAMES = 10  # ARM(1) every 10th frame while arming
 DISARM_FRAMES = 50  # ARM(0) frames (0.5 s) without DISARMED before giving up
 WATCH_REST_S = 10.0  # after a kill: watch the fall this long (vehicle time) at most
 _AIR_M = 0.5  # m above resting on the gear: "in the air" for the crash and end decisions
 
 
-class Phase(enum.Enum):
-    WAIT = "wait"  # pre-arm checks
-    CONFIRM = "confirm"  # asking the operator
-    ARM = "arm"  # ARM(1) until ARMED
-    FLY = "fly"  # the trajectory
-    HOLD = "hold"  # at the last point of a trajectory that ends in the air
-    LAND = "land"  # the controlled landing
-    DISARM = "disarm"  # ARM(0) until DISARMED
-    WATCH = "watch"  # no commands; watching the vehicle (failsafe or after a kill)
-    DONE = "done"
-
-
-class Operator(enum.Enum):
-    INTERRUPT = "interrupt"  # Ctrl-C or SIGTERM
-    LAND = "land"
-    KILL = "kill"  # the emergency motor stop
-    CONFIRM_YES = "yes"
-    CONFIRM_NO = "no"
-
-
 _ARMED_PHASES = (Phase.ARM, Phase.FLY, Phase.HOLD, Phase.LAND, Phase.WATCH)
 _COMMANDING = (Phase.FLY, Phase.HOLD, Phase.LAND)
-
-
-def state_name(state: int | None) -> str:
-    """A TELEMETRY state byte's name (``?`` for none, ``STATE n`` for an unknown value)."""
-    if state is None:
-        return "?"
-    try:
-        return VehicleState(state).name
-    except ValueError:
-        return f"STATE {state}"
-
-
-@dataclass(frozen=True)
-class Frame:
-    seq: int
-    msg: Message
-    why: str | None  # logged as a "cmd" record when set (control commands are in the tick record)
-
-
-@dataclass(frozen=True)
-class Event:
-    what: str
-    msg: str
-
-
-@dataclass
-class Output:
-    """What one input leads to; the shell sends ``frames``, shows ``events``, logs ``records``."""
-
-    frames: list[Frame] = field(default_factory=list)
-    events: list[Event] = field(default_factory=list)
-    records: list[tuple[str, dict[str, Any]]] = field(default_factory=list)
-    done: str | None = None  # the run is over, for this reason
-    error: str | None = None  # ... and ends with this error (St3mError in the shell)
-    ask: bool = False  # start the arm prompt (its answer comes back as CONFIRM_YES / CONFIRM_NO)
-
-    def extend(self, other: Output) -> Output:
-        self.frames += other.frames
-        self.events += other.events
-        self.records += other.records
-        self.done = self.done or other.done
-        self.error = self.error or other.error
-        self.ask = self.ask or other.ask
-        return self
-
-
-@dataclass(frozen=True)
-class SupervisorConfig:
-    """The supervisor's options (times in the names' units; ``_s`` wall unless said)."""
-
-    yes: bool = False  # arm without asking
-    healthy_frames: int = 20  # pre-arm checks pass this many TELEMETRY frames in a row
-    arm_timeout_frames: int = 300  # give up arming after 3 s of telemetry
-    tail_s: float = 15.0  # flight time after the planned path's end (as st3m eval), then land
-    finish_hold_s: float = 1.0  # keep flying this long after the finish condition
-    max_resends: int = 3
-    max_flight_s: float | None = None  # benchmarks: stop commanding and end after this much flight time
-    attitude: str = "aided"
-    kill_on_interrupt: bool = False  # Ctrl-C stops the motors (the vehicle falls) instead of landing
-    land_at_end: bool | None = None  # a trajectory ending in the air: land (True) or hold; None: = yes
-    prearm: PrearmLimits = field(default_factory=PrearmLimits)
-    landing: LandConfig = field(default_factory=LandConfig)
-    position_source: str = "the position source"
 
 
 class Supervisor:
@@ -195,8 +111,7 @@ class Supervisor:
         self.controller = controller
         self.traj = with_takeoff(trajectory)
         self.balance = balance
-        self.planner = BalancePlanner.plan(self.traj, balance)
-        self.plan_t0 = 0.0  # flight time at which self.planner's time 0 is
+        self.player = ReferencePlayer(controller, BalancePlanner.plan(self.traj, balance))
         self.amap = ActionMap.from_vehicle(vehicle)
         mu = float(np.mean(hover_trim(vehicle).mu))
         self.idle = Command((0.0, 0.0, 0.0), (mu, mu))
@@ -212,7 +127,6 @@ class Supervisor:
         self.last_status: Status | None = None
         self.t0_us: int | None = None
         self.flight_t = 0.0
-        self.ctrl_t: float | None = None
         self.last_cmd: Command | None = None
         self.last_target: np.ndarray | None = None
         self.last_pos: np.ndarray | None = None
@@ -530,9 +444,7 @@ class Supervisor:
             self._to(Phase.FLY)
             self.t0_us = tel.time_us
             self.controller.reset(1)
-            self.ctrl_t = None
-            self.planner.reset()
-            self.plan_t0 = 0.0
+            self.player.restart()
             if self.aided is not None:
                 self.aided.reset()
             self._event(
@@ -657,18 +569,12 @@ class Supervisor:
             if self.counters["stale_position"] % 50 == 1:
                 self._event("stale_position", "no fresh position sample (or bad attitude): not commanding")
             return None
-        self._catch_up(t, est.state)
-        tgt, done = self.planner.target(t - self.plan_t0, est.state.pos[0])
-        cmd = np.asarray(self.controller.command(est.state, tgt[None, :]), dtype=np.float64).reshape(-1)
-        self.ctrl_t = t
+        n0 = self.player.caught_up
+        cmd, tgt, done = self.player.step(t, est.state)
+        self.counters["caught_up_ticks"] += self.player.caught_up - n0
         t_c = self.perf_ns()
-        good = cmd.size == 5 and bool(np.isfinite(cmd).all())
-        lo, hi = self.amap.command_low, self.amap.command_high
-        if good and ((cmd < lo - 1e-6) | (cmd > hi + 1e-6)).any():
-            good = False
-        if good:
-            cmd = np.clip(cmd, lo, hi)
-            msg = Command((float(cmd[0]), float(cmd[1]), float(cmd[2])), (float(cmd[3]), float(cmd[4])))
+        msg = checked_command(cmd, self.amap)
+        if msg is not None:
             self.bad_ticks = 0
         else:
             self.counters["bad_commands"] += 1
@@ -692,31 +598,6 @@ class Supervisor:
         if self._observe(t, seq, tel, est, tgt, done, cmd_seq, msg):
             return None
         return t, est, bool(done)
-
-    def _catch_up(self, t: float, state: Any) -> None:
-        """Call the controller for the control periods lost TELEMETRY frames skipped since its last call.
-
-        The controllers are discrete-time at their period ``dt`` (10 ms): each call advances their
-        integrators and differences the targets over one period. A lost frame would otherwise make the
-        next call see two periods of target motion as one: at 12 m/s, a 24 m/s target velocity kick.
-        The skipped periods are therefore run with the newest estimate and the targets of their own
-        times, their commands discarded. A gap over ``CATCH_UP_MAX`` periods (1 s: the vehicle's
-        failsafe has held it for most of that) resets the controller instead. (A 0.1 s limit reset the
-        PID mid-cruise, its feed-forward with it, whenever a loaded machine delayed a few frames.)
-        """
-        dt = float(getattr(self.controller, "dt", 0.01))
-        if self.ctrl_t is None or not dt > 0:
-            return
-        missed = int(round((t - self.ctrl_t) / dt)) - 1
-        if missed <= 0:
-            return
-        if missed > CATCH_UP_MAX:
-            self.controller.reset(1)
-            return
-        self.counters["caught_up_ticks"] += missed
-        for j in range(1, missed + 1):
-            tgt, _ = self.planner.target(self.ctrl_t + j * dt - self.plan_t0, state.pos[0])
-            self.controller.command(state, tgt[None, :])
 
     def _on_fly(self, seq: int, tel: Telemetry, sample, age_s: float) -> None:
         if self._disarmed_in_flight(tel):
@@ -742,7 +623,7 @@ class Supervisor:
             )
             return
         over = self.finished_at is not None and t >= self.finished_at + self.cfg.finish_hold_s
-        timeout = t >= self.planner.L.duration + self.cfg.tail_s
+        timeout = t >= self.player.planner.L.duration + self.cfg.tail_s
         if not (over or timeout):
             return
         if timeout and self.finished_at is None:
@@ -775,8 +656,7 @@ class Supervisor:
         lead = float(self.balance.lead_s)
         start = self.last_target - vel * lead if self.last_target is not None else pos
         land = landing_trajectory(start, vel, self.cfg.landing)
-        self.planner = BalancePlanner.plan(land, self.balance)
-        self.plan_t0 = self.flight_t
+        self.player.follow(BalancePlanner.plan(land, self.balance), self.flight_t)
         self.landed_since = None
         self._to(Phase.LAND)
         stop = land.end
