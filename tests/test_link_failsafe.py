@@ -162,7 +162,8 @@ def test_controller_failure_in_the_air_lets_the_failsafe_land(how, vehicle, tran
             with pytest.raises(St3mError, match="RuntimeError: simulated bug") as err:
                 gs.run()
             assert "stopped commanding" in str(err.value)
-            time.sleep(3.0)  # the station is gone: the failsafe lands the vehicle (25x real time)
+            # the station is gone: the failsafe lands the vehicle (a 1 m/s descent, 25x real time)
+            _wait_state(truth_p, "DISARMED", timeout_s=120.0)
         dev.stop()
     assert ctrl.failed_at_alt is not None
     truth = _records(truth_p)
