@@ -342,6 +342,40 @@ static void test_device_without_calibration_flies_open_loop(void)
     FW_CHECK_NEAR(out.throttle[0], ST3M_VC_DESCENT_THROTTLE, 0.02); /* levelling correction only */
 }
 
+static void test_failsafe_ahrs_gains(void)
+{
+    /* in failsafe the attitude runs on the gyro: kp weak, no bias learning; back to normal when armed */
+    plant_t p;
+    uint32_t i;
+    memset(&p, 0, sizeof p);
+    p.hover = ST3M_VC_HOVER_THROTTLE;
+    p.f_z = -ST3M_GRAVITY;
+    now = 5000000u;
+    FW_CHECK(st3m_fw_init(&fw, NULL, now));
+    for (i = 0; i < 300u; ++i) {
+        device_tick(&p, 1, 0.0f);
+    }
+    FW_CHECK_NEAR(fw.ahrs.kp, ST3M_FW_DEFAULT_AHRS_KP, 0.0);
+    send_arm(1);
+    for (i = 0; i < 200u; ++i) {
+        device_tick(&p, 1, station(&p, 0.0));
+    }
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_ARMED);
+    FW_CHECK_NEAR(fw.ahrs.ki, ST3M_FW_DEFAULT_AHRS_KI, 0.0);
+    for (i = 0; i < 150u; ++i) {
+        device_tick(&p, 0, 0.0f);
+    }
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_HOLD);
+    FW_CHECK_NEAR(fw.ahrs.kp, ST3M_FW_FAILSAFE_AHRS_KP, 0.0);
+    FW_CHECK_NEAR(fw.ahrs.ki, 0.0, 0.0);
+    for (i = 0; i < 300u; ++i) { /* the link is back: recovered to ARMED, normal gains */
+        device_tick(&p, 1, station(&p, 0.0));
+    }
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_ARMED);
+    FW_CHECK_NEAR(fw.ahrs.kp, ST3M_FW_DEFAULT_AHRS_KP, 0.0);
+    FW_CHECK_NEAR(fw.ahrs.ki, ST3M_FW_DEFAULT_AHRS_KI, 0.0);
+}
+
 int main(void)
 {
     test_estimate_known_answers();
@@ -352,5 +386,6 @@ int main(void)
     test_controller();
     test_device_lands_at_the_descent_rate();
     test_device_without_calibration_flies_open_loop();
+    test_failsafe_ahrs_gains();
     return fw_test_finish("test_fw_vz");
 }

@@ -518,6 +518,13 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
         td = ST3M_TD_AIRBORNE;
     }
     fw->prev_state = s;
+    if (s == ST3M_STATE_FAILSAFE_HOLD || s == ST3M_STATE_FAILSAFE_DESCEND) {
+        fw->ahrs.kp = fw->cfg.ahrs_kp < ST3M_FW_FAILSAFE_AHRS_KP ? fw->cfg.ahrs_kp : ST3M_FW_FAILSAFE_AHRS_KP;
+        fw->ahrs.ki = 0.0f;
+    } else {
+        fw->ahrs.kp = fw->cfg.ahrs_kp;
+        fw->ahrs.ki = fw->cfg.ahrs_ki;
+    }
 
     tilt[0] = tilt[1] = fw->cfg.hover_tilt_rad;
     st3m_ahrs_euler(&fw->ahrs, &roll, &pitch, &yaw);

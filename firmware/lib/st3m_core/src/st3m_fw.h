@@ -78,6 +78,12 @@ extern "C" {
 #define ST3M_FW_VZ_GAP_MAX_S 0.05f
 #define ST3M_FW_VZ_U_MIN_FRAC 0.5f   /* throttle range of the loop, fractions of hover_throttle */
 #define ST3M_FW_VZ_U_MAX_FRAC 1.6f
+/* AHRS gains in FAILSAFE_HOLD / DESCEND: the accelerometer sees thrust and
+ * drag there, not gravity (a levelled vehicle drifting at 8 m/s reads its drag
+ * as a tilt, and levelling on that tilt speeds it up), so the attitude runs on
+ * the gyro with the bias learnt before (ki 0) and a weak accelerometer pull
+ * (kp at most this, 1/s) that only bounds the gyro drift. */
+#define ST3M_FW_FAILSAFE_AHRS_KP 0.02f
 /* IMU samples beyond these (twice the largest MEMS ranges, +-16 g and
  * +-2000 deg/s) are rejected as corrupt, like non-finite ones. */
 #define ST3M_FW_IMU_ACCEL_MAX_M_S2 313.8f
