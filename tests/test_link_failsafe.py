@@ -174,9 +174,10 @@ def test_controller_failure_in_the_air_lets_the_failsafe_land(how, vehicle, tran
             with pytest.raises(St3mError, match="RuntimeError: simulated bug") as err:
                 gs.run()
             assert "stopped commanding" in str(err.value)
-            # the station is gone: the failsafe lands the vehicle (25x real time when the machine keeps up)
+            # the station is gone: the failsafe lands the vehicle (a 1 m/s descent, 25x real time when the
+            # machine keeps up)
             _wait_state(truth_p, "FAILSAFE_DESCEND", timeout_s=60.0)
-            _wait_disarmed_after(truth_p, "FAILSAFE_DESCEND", timeout_s=60.0)
+            _wait_disarmed_after(truth_p, "FAILSAFE_DESCEND", timeout_s=120.0)
         dev.stop()
     assert ctrl.failed_at_alt is not None
     truth = _records(truth_p)
