@@ -10,7 +10,7 @@ APT_PACKAGES := clang gcc-arm-none-eabi libnewlib-arm-none-eabi libclang-rt-14-d
 
 .PHONY: setup sysdeps demo test lint pytest firmware-check fuzz-smoke fuzz clean
 
-FUZZ_SECONDS ?= 60
+FUZZ_SECONDS ?= 30
 
 setup: $(VENV)/.installed
 
@@ -38,12 +38,12 @@ sysdeps:
 demo: setup
 	$(VENV)/bin/st3m demo
 
-# The bounded fuzz run of the protocol parser is part of the tests (about a minute);
+# The bounded fuzz runs (protocol parser, whole core: 30 s each) are part of the tests;
 # a longer one is `make fuzz FUZZ_SECONDS=3600`.
 test: setup sysdeps
 	$(MAKE) lint
 	$(MAKE) firmware-check
-	$(MAKE) fuzz-smoke FUZZ_SECONDS=60
+	$(MAKE) fuzz-smoke FUZZ_SECONDS=30
 	$(MAKE) pytest
 
 lint: setup

@@ -7,7 +7,9 @@
 #   make tests        build and run every test/host/test_*.c
 #   make cross        arm-none-eabi-gcc objects for the Teensy 4.0 (Cortex-M7), with size
 #   make fuzz-smoke   every fuzz/fuzz_*.c under libFuzzer+ASan+UBSan for FUZZ_SECONDS each
-#   make fuzz FUZZ_SECONDS=3600   the same, longer
+#   make fuzz FUZZ_SECONDS=3600   the same, longer (FUZZ_TARGETS=fuzz_core: only that one)
+#   make fuzz-breaks  the core with each deliberately wrong rule (fuzz/README.md): how
+#                     long fuzz_core takes to catch it (BREAK_SECONDS each, BREAK_FROM=seeds|empty)
 #
 # Conventions: every .c in lib/st3m_core/src is part of the core; every
 # test/host/test_*.c is a standalone program (exit 0 = pass) linked with the
@@ -18,12 +20,15 @@ CLANG     ?= clang
 ARM_CC    ?= arm-none-eabi-gcc
 ARM_SIZE  ?= arm-none-eabi-size
 FUZZ_SECONDS ?= 30
+BREAK_SECONDS ?= 60
+BREAK_FROM ?= seeds
 
 CORE_DIR  := lib/st3m_core/src
 CORE_SRC  := $(sort $(wildcard $(CORE_DIR)/*.c))
 CORE_HDR  := $(wildcard $(CORE_DIR)/*.h)
 TEST_SRC  := $(sort $(wildcard test/host/test_*.c))
 FUZZ_SRC  := $(sort $(wildcard fuzz/fuzz_*.c))
+FUZZ_TARGETS ?= $(basename $(notdir $(FUZZ_SRC)))
 
 WARN      := -std=c99 -Wall -Wextra -Werror -pedantic -Wshadow -Wstrict-prototypes -Wconversion -Wno-sign-conversion
 INC       := -I$(CORE_DIR) -Itest/host
@@ -33,7 +38,7 @@ ARM_CFLAGS  := $(WARN) -mcpu=cortex-m7 -mfpu=fpv5-d16 -mfloat-abi=hard -mthumb -
 
 B := build
 
-.PHONY: check host-lib tests cross fuzz-smoke fuzz clean
+.PHONY: check host-lib tests cross fuzz-smoke fuzz fuzz-breaks clean
 
 check: host-lib tests cross
 
@@ -63,15 +68,17 @@ cross: $(CORE_SRC) $(CORE_HDR)
 
 fuzz-smoke fuzz: $(CORE_SRC) $(CORE_HDR) $(FUZZ_SRC)
 	@mkdir -p $(B)/fuzz
-	@set -e; for f in $(FUZZ_SRC); do \
-	  n=$$(basename $$f .c); \
+	@set -e; for n in $(FUZZ_TARGETS); do \
 	  $(CLANG) -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all $(INC) \
-	    -o $(B)/fuzz/$$n $$f $(CORE_SRC) -lm; \
+	    -o $(B)/fuzz/$$n fuzz/$$n.c $(CORE_SRC) -lm; \
 	  mkdir -p $(B)/fuzz/corpus_$$n; \
 	  if [ -d fuzz/seeds_$$n ]; then cp -n fuzz/seeds_$$n/* $(B)/fuzz/corpus_$$n/ 2>/dev/null || true; fi; \
 	  echo "== fuzzing $$n for $(FUZZ_SECONDS) s"; \
 	  ./$(B)/fuzz/$$n -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 $(B)/fuzz/corpus_$$n; \
 	done
+
+fuzz-breaks: $(CORE_SRC) $(CORE_HDR) fuzz/fuzz_core.c fuzz/breaks.sh
+	CLANG=$(CLANG) B=$(B) sh fuzz/breaks.sh $(BREAK_SECONDS) $(BREAK_FROM) $(BREAKS)
 
 clean:
 	rm -rf $(B)

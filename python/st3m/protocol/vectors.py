@@ -8,7 +8,9 @@ reproduces it. Derived from it (never edited by hand):
 
 * ``firmware/test/host/protocol_vectors.inc`` - the same vectors as C data,
   for ``firmware/test/host/test_protocol.c``;
-* ``firmware/fuzz/seeds_fuzz_protocol/*.bin`` - libFuzzer seeds.
+* ``firmware/fuzz/seeds_fuzz_protocol/*.bin`` - libFuzzer seeds;
+* ``firmware/fuzz/seeds_fuzz_core/*.bin`` - flight scripts for the core's
+  fuzzer (``st3m.protocol.core_seeds``).
 
 Usage::
 
@@ -49,12 +51,15 @@ from st3m.protocol.codec import (
     f32_from_bits,
     frame_body,
 )
+from st3m.protocol.core_seeds import SEEDS_DIR_NAME as _CORE_SEEDS_DIR_NAME
+from st3m.protocol.core_seeds import core_seed_files
 from st3m.protocol.messages import Arm, Command, Message, MessageType, Status, Telemetry
 
 __all__ = [
     "VECTORS_PATH",
     "C_INCLUDE_PATH",
     "SEEDS_DIR",
+    "CORE_SEEDS_DIR",
     "build_vectors",
     "load_vectors",
     "message_from_fields",
@@ -68,6 +73,7 @@ __all__ = [
 VECTORS_PATH = PROTOCOL_DIR / "vectors.json"
 C_INCLUDE_PATH = FIRMWARE_DIR / "test" / "host" / "protocol_vectors.inc"
 SEEDS_DIR = FIRMWARE_DIR / "fuzz" / "seeds_fuzz_protocol"
+CORE_SEEDS_DIR = FIRMWARE_DIR / "fuzz" / _CORE_SEEDS_DIR_NAME
 
 _CLASSES: dict[str, type] = {"COMMAND": Command, "ARM": Arm, "TELEMETRY": Telemetry, "STATUS": Status}
 _FLOAT_FIELDS = {"throttle", "tilt", "accel", "gyro", "quat"}
@@ -568,6 +574,7 @@ def seed_files(vectors: dict[str, Any]) -> dict[str, bytes]:
 def _expected_files(vectors: dict[str, Any]) -> dict[Path, bytes]:
     files = {C_INCLUDE_PATH: render_c_include(vectors).encode()}
     files.update({SEEDS_DIR / n: b for n, b in seed_files(vectors).items()})
+    files.update({CORE_SEEDS_DIR / n: b for n, b in core_seed_files(vectors).items()})
     return files
 
 
@@ -584,7 +591,8 @@ def main(argv: list[str] | None = None) -> int:
     files = _expected_files(vectors)
     if args.check:
         stale = [p for p, b in files.items() if not p.is_file() or p.read_bytes() != b]
-        extra = sorted(set(SEEDS_DIR.glob("*.bin")) - set(files)) if SEEDS_DIR.is_dir() else []
+        on_disk = {p for d in (SEEDS_DIR, CORE_SEEDS_DIR) if d.is_dir() for p in d.glob("*.bin")}
+        extra = sorted(on_disk - set(files))
         if current != fresh:
             stale.insert(0, VECTORS_PATH)
         for p in stale + extra:
@@ -593,6 +601,7 @@ def main(argv: list[str] | None = None) -> int:
     if not current:
         VECTORS_PATH.write_text(fresh)
     SEEDS_DIR.mkdir(parents=True, exist_ok=True)
+    CORE_SEEDS_DIR.mkdir(parents=True, exist_ok=True)
     for p, b in files.items():
         p.write_bytes(b)
     return 0

@@ -238,12 +238,20 @@ static void st3m_fw_handle_(st3m_fw_t *fw, const st3m_msg_t *msg, uint32_t now_u
             fw->flags = (uint8_t)(fw->flags | ST3M_TLM_FLAG_CMD_REJECTED);
             fw->counters.rejected_commands++;
             st3m_failsafe_on_rejected_command(&fw->fs);
+#if defined(ST3M_FUZZ_BREAK_HOLD) /* test-only (fuzz/README.md): a rejected COMMAND keeps the link up */
+            if (fw->fs.state == ST3M_STATE_ARMED) fw->fs.last_cmd_us = now_us;
+#endif
+#if defined(ST3M_FUZZ_BREAK_DESCEND) /* test-only: a rejected COMMAND restarts the hold */
+            if (fw->fs.state == ST3M_STATE_FAILSAFE_HOLD) fw->fs.state_since_us = now_us;
+#endif
         }
     } else if (msg->type == ST3M_MSG_ARM) {
         bool may_arm = true;
         if (msg->u.arm.arm > 1u) {
             fw->flags = (uint8_t)(fw->flags | ST3M_TLM_FLAG_CMD_REJECTED);
+#if !defined(ST3M_FUZZ_BREAK_COUNTERS) /* test-only: a bad ARM payload goes uncounted */
             fw->counters.rejected_commands++;
+#endif
             return;
         }
         for (k = 0; k < 3; ++k) {
@@ -251,6 +259,9 @@ static void st3m_fw_handle_(st3m_fw_t *fw, const st3m_msg_t *msg, uint32_t now_u
                 may_arm = false;
             }
         }
+#if defined(ST3M_FUZZ_BREAK_ARMING) /* test-only: arms whatever the throttle */
+        may_arm = true;
+#endif
         if (fw->cfg.arm_requires_imu && !st3m_fw_imu_ok_(fw, now_us)) {
             may_arm = false;
         }
@@ -321,6 +332,9 @@ static void st3m_fw_queue_(st3m_fw_t *fw, const st3m_msg_t *msg)
     uint8_t frame[ST3M_PROTO_MAX_FRAME];
     size_t n = st3m_encode(msg, frame, sizeof frame);
     size_t i;
+#if defined(ST3M_FUZZ_BREAK_TELEMETRY) /* test-only: a frame that does not fit is cut, not dropped */
+    if (n > ST3M_FW_TX_BUFFER - fw->tx_len) n = ST3M_FW_TX_BUFFER - fw->tx_len;
+#endif
     if (n == 0u || n > ST3M_FW_TX_BUFFER - fw->tx_len) {
         fw->counters.tx_dropped++;
         return;
@@ -486,6 +500,9 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
     case ST3M_STATE_DISARMED:
     default:
         throttle[0] = throttle[1] = throttle[2] = 0.0f;
+#if defined(ST3M_FUZZ_BREAK_IDLE) /* test-only: a disarmed rotor spins at the last command */
+        throttle[0] = fw->cmd.throttle[0];
+#endif
         break;
     }
 

@@ -25,6 +25,9 @@ float st3m_esc_pulse_us(const st3m_esc_cal_t *cal, float throttle)
     float t = st3m_clampf(throttle, 0.0f, 1.0f);
     float us = cal->min_us + t * (cal->max_us - cal->min_us);
     us = st3m_clampf(us, cal->min_us, cal->max_us);
+#if defined(ST3M_FUZZ_BREAK_BOUNDS) /* test-only (fuzz/README.md): full throttle overshoots */
+    if (t > 0.99f) us = cal->max_us + 10.0f;
+#endif
     if (cal->protocol == (uint8_t)ST3M_ESC_ONESHOT125) {
         us *= 0.125f;
     }
