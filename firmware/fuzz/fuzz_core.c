@@ -5,7 +5,10 @@
  * The input is a script. Header (missing bytes read as 0):
  *   byte 0     bit 0: ESCs on OneShot125 (else PWM400); bit 1: arm_requires_imu = 0;
  *              bits 2-4: k, the link drains 16*k bytes of telemetry per loop
- *              tick (k = 0: everything, like an idle link)
+ *              tick (k = 0: everything, like an idle link); bit 5: the on-board
+ *              policy flies FAILSAFE_HOLD (policy_fallback = 1, the Teensy's
+ *              ST3M_WITH_POLICY build) with the harness's policy, whose output
+ *              the script sets (event 7 with op bit 3)
  *   bytes 1-4  the clock at power-on, u32 little-endian us (0xFFF..: the u32 wrap soon)
  * then events, one opcode byte each (op & 7 picks the kind, the other bits modify it):
  *   0 COMMAND  5 field bytes (throttle x3, tilt x2; see field()): a valid frame
@@ -24,7 +27,9 @@
  *   6 TICKS    a burst of loop ticks 1 ms apart: 1 byte n (1..256 ticks), 1 byte
  *              p (the last COMMAND's fields resent every p ticks; 0: never); op
  *              bit 3: a sane IMU sample every tick
- *   7 HEALTH   1 byte (loop overruns added), 2 bytes battery mV
+ *   7 HEALTH   1 byte (loop overruns added), 2 bytes battery mV; with op bit 3
+ *              instead POLICY: 5 field bytes, the policy's output from now on
+ *              (op bit 4: its observation builder fails)
  * Every event ends as a loop tick does: st3m_fw_update(now), then up to the
  * link's budget of st3m_fw_tx bytes are read. python/st3m/protocol/core_seeds.py
  * writes seeds in this format (firmware/fuzz/seeds_fuzz_core/).
@@ -43,6 +48,10 @@
  *   counters          never decrease; every input counted exactly once in its counter
  *   telemetry         every byte the core sends decodes (core parser) to the
  *                     TELEMETRY / STATUS frame that tick queued, 100 Hz / 1 Hz
+ *   policy_fallback   HOLD with the policy: its output is applied exactly when
+ *                     valid (COMMAND rules) and the IMU fresh, otherwise the
+ *                     levelling loop holds and the rejection is counted once; the
+ *                     policy sees the time since link loss and the last outputs
  * The rules and timing constants are the README's ("States and transitions",
  * "Timing"), written here independently of the core. The core's own parser is
  * the oracle of which frames the link bytes hold (fuzz_protocol.c fuzzes it).
@@ -131,6 +140,14 @@ typedef struct {
     uint16_t battery_mv;
     uint64_t last_tlm_us, last_status_us;
     uint16_t tx_seq;
+
+    /* the harness's on-board policy */
+    st3m_command_t policy_act;
+    bool obs_fails;
+    unsigned policy_calls;
+    st3m_state_t pre_state; /* the state before the tick under way */
+    bool have_out;
+    st3m_fw_outputs_t last_out;
 
     expect_t fifo[FIFO_CAP];
     unsigned fifo_head, fifo_len;
@@ -567,6 +584,35 @@ static void drain(size_t budget)
     }
 }
 
+/* ------------------------------------------------------- on-board policy */
+
+static size_t fuzz_obs(const st3m_fw_obs_input_t *in, float *obs, size_t cap, void *ctx)
+{
+    int k;
+    INVARIANT("policy_fallback", ctx == &H && cap >= 4u);
+    INVARIANT("policy_fallback", in->now_us == now32());
+    INVARIANT("policy_fallback", in->since_link_loss_us ==
+                                     (H.pre_state == ST3M_STATE_ARMED ? 0u : (uint32_t)(H.t - H.hold_since_us)));
+    if (H.have_out) {
+        for (k = 0; k < 3; ++k) INVARIANT("policy_fallback", in->last_command[k] == H.last_out.throttle[k]);
+        for (k = 0; k < 2; ++k) INVARIANT("policy_fallback", in->last_command[3 + k] == H.last_out.tilt[k]);
+    }
+    for (k = 0; k < 4; ++k) INVARIANT("policy_fallback", isfinite(in->quat[k]));
+    H.policy_calls++;
+    for (k = 0; k < 4; ++k) obs[k] = in->quat[k];
+    return H.obs_fails ? 0u : 4u;
+}
+
+static void fuzz_policy(const float *obs, float *act)
+{
+    int k;
+    (void)obs;
+    INVARIANT("policy_fallback", !H.obs_fails);
+    for (k = 0; k < 3; ++k) act[k] = H.policy_act.throttle[k];
+    act[3] = H.policy_act.tilt[0];
+    act[4] = H.policy_act.tilt[1];
+}
+
 /* ------------------------------------------------------------- the tick */
 
 static void check_outputs(const st3m_fw_outputs_t *o)
@@ -599,8 +645,13 @@ static void check_outputs(const st3m_fw_outputs_t *o)
         for (k = 0; k < 3; ++k) INVARIANT("outputs_bounded", o->throttle[k] == H.cmd.throttle[k]);
         for (k = 0; k < 2; ++k) INVARIANT("outputs_bounded", o->tilt[k] == H.cmd.tilt[k]);
         break;
-    default: /* failsafe without the policy: levelled at hover tilt */
-        for (k = 0; k < 2; ++k) INVARIANT("outputs_bounded", o->tilt[k] == H.cfg.hover_tilt_rad);
+    default: /* failsafe: levelled at hover tilt, unless the policy flies */
+        if (H.policy_calls > 0u && !H.obs_fails && model_cmd_valid(&H.policy_act)) {
+            for (k = 0; k < 3; ++k) INVARIANT("policy_fallback", o->throttle[k] == H.policy_act.throttle[k]);
+            for (k = 0; k < 2; ++k) INVARIANT("policy_fallback", o->tilt[k] == H.policy_act.tilt[k]);
+        } else {
+            for (k = 0; k < 2; ++k) INVARIANT("outputs_bounded", o->tilt[k] == H.cfg.hover_tilt_rad);
+        }
         break;
     }
     INVARIANT("counters", ((o->flags & ST3M_TLM_FLAG_CMD_REJECTED) != 0u) == H.rejected_flag);
@@ -658,6 +709,8 @@ static void tick(void)
     expect_t e;
 
     H.ticks++;
+    H.pre_state = s0;
+    H.policy_calls = 0u;
     counters_now(&before);
     memset(&out, 0x7F, sizeof out);
     ret = st3m_fw_update(&H.fw, now32(), &out);
@@ -665,6 +718,13 @@ static void tick(void)
     counters_now(&after);
     check_monotonic(&before, &after);
     check_transition(s0, out.state);
+    /* the policy flies HOLD on a fresh IMU only, once per tick */
+    if (H.cfg.policy_fallback && out.state == ST3M_STATE_FAILSAFE_HOLD &&
+        (out.flags & ST3M_TLM_FLAG_IMU_FAULT) == 0u) {
+        INVARIANT("policy_fallback", H.policy_calls == 1u);
+    } else {
+        INVARIANT("policy_fallback", H.policy_calls == 0u);
+    }
 #if defined(FUZZ_CORE_STATS)
     fuzz_core_seen[out.state & 3u]++;
 #endif
@@ -690,7 +750,13 @@ static void tick(void)
     want.telemetry_sent += dt;
     want.status_sent += ds;
     want.tx_dropped += (dt - tq) + (ds - sq); /* every frame that did not fit counted once */
+    if (H.policy_calls > 0u && (H.obs_fails || !model_cmd_valid(&H.policy_act))) {
+        INVARIANT("policy_fallback", after.policy_rejected == before.policy_rejected + 1u);
+        want.policy_rejected++;
+    }
     check_counters_equal(&want, &after);
+    H.last_out = out;
+    H.have_out = true;
     if (H.t - H.last_tlm_us >= SPEC_TELEMETRY_US) INVARIANT("telemetry", dt == 1u);
     if (H.t - H.last_status_us >= SPEC_STATUS_US) INVARIANT("telemetry", ds == 1u);
 
@@ -822,6 +888,11 @@ static void run_event(void)
         ticks_event(op);
         return; /* each tick of the burst was checked */
     default:
+        if (op & 0x08u) {
+            take_command(&H.policy_act);
+            H.obs_fails = (op & 0x10u) != 0u;
+            break;
+        }
         H.overruns += take_u8();
         H.battery_mv = take_u16();
         st3m_fw_set_health(&H.fw, H.overruns, H.battery_mv);
@@ -843,7 +914,11 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     if (hdr & 1u) H.cfg.esc_protocol = (uint32_t)ST3M_ESC_ONESHOT125;
     if (hdr & 2u) H.cfg.arm_requires_imu = 0u;
     H.drain_budget = 16u * ((hdr >> 2) & 7u);
+    if (hdr & 0x20u) H.cfg.policy_fallback = 1u;
     if (!st3m_fw_init(&H.fw, &H.cfg, now32())) abort();
+    st3m_fw_set_policy(&H.fw, fuzz_obs, fuzz_policy, &H);
+    H.policy_act.throttle[0] = H.policy_act.throttle[1] = H.policy_act.throttle[2] = H.cfg.hover_throttle;
+    H.policy_act.tilt[0] = H.policy_act.tilt[1] = H.cfg.hover_tilt_rad;
     st3m_parser_init(&H.link);
     st3m_parser_init(&H.ground);
     H.stick.tilt[0] = H.stick.tilt[1] = H.cfg.hover_tilt_rad;

@@ -35,15 +35,22 @@ class Script:
 
     Parameters: ``oneshot`` ESCs on OneShot125; ``no_imu_to_arm`` sets
     arm_requires_imu = 0; ``drain16`` the link drains 16 * drain16 bytes per
-    tick (0: all, 1..7); ``start_us`` the clock at power-on (u32).
+    tick (0: all, 1..7); ``policy`` the on-board policy flies FAILSAFE_HOLD
+    (its output set by :meth:`policy_output`); ``start_us`` the clock at
+    power-on (u32).
     """
 
     def __init__(
-        self, oneshot: bool = False, no_imu_to_arm: bool = False, drain16: int = 0, start_us: int = 0
+        self,
+        oneshot: bool = False,
+        no_imu_to_arm: bool = False,
+        drain16: int = 0,
+        policy: bool = False,
+        start_us: int = 0,
     ) -> None:
         if not 0 <= drain16 <= 7 or not 0 <= start_us < 2**32:
             raise ValueError("drain16 must be 0..7 and start_us a u32")
-        hdr = int(oneshot) | (int(no_imu_to_arm) << 1) | (drain16 << 2)
+        hdr = int(oneshot) | (int(no_imu_to_arm) << 1) | (drain16 << 2) | (int(policy) << 5)
         self.data = bytearray([hdr]) + struct.pack("<I", start_us)
 
     def _op(self, op: int, *payload: bytes) -> Script:
@@ -96,6 +103,10 @@ class Script:
     def health(self, overruns: int, battery_mv: int) -> Script:
         return self._op(_HEALTH, bytes([overruns]), struct.pack("<H", battery_mv))
 
+    def policy_output(self, fields: bytes, obs_fails: bool = False) -> Script:
+        """The harness policy's output from now on (5 field bytes); its observation may fail."""
+        return self._op(_HEALTH | _BIT3 | (_BIT4 if obs_fails else 0), fields)
+
     def armed(self, fields: bytes = _HOVER) -> Script:
         """Power-on to an armed hover: IMU, idle COMMAND, ARM, 100 ms of flight."""
         return self.imu().command().arm().command(fields).fly(100)
@@ -136,7 +147,7 @@ def core_seed_files(vectors: dict[str, Any]) -> dict[str, bytes]:
     seeds["scenario_recovery"] = Script().armed().fly(150, cmd_every=0).fly(300, cmd_every=10).fly(50)
     seeds["scenario_clock_wrap"] = Script(start_us=2**32 - 300_000).armed().fly(400).fly(1300, cmd_every=0)
     slow = Script(drain16=1).armed().fly(20).command()
-    for _ in range(8):  # 59 bytes of TELEMETRY every 10 ms, 16 drained per tick
+    for _ in range(30):  # 59 bytes of TELEMETRY every 10 ms, 16 drained per tick: the queue fills
         slow.step_us(20_000)
     seeds["scenario_slow_link"] = slow.fly(50)
     full = bytes([200, 200, 200, 200, 0])  # full throttle, tilts at their limits
@@ -144,6 +155,20 @@ def core_seed_files(vectors: dict[str, Any]) -> dict[str, bytes]:
     seeds["scenario_oneshot_no_imu_to_arm"] = no_imu.command().arm().command(full).fly(50)
     seeds["scenario_arm_refused"] = (
         Script().command(_HOVER).arm().imu().arm().command().step_us(150_000).arm().command().step_us(30_000).arm()
+    )
+    nan_fields = bytes([110, 251, 110, 100, 100])
+    seeds["scenario_policy_fallback"] = (
+        Script(policy=True)
+        .armed()
+        .policy_output(bytes([120, 100, 100, 130, 70]))
+        .fly(150, cmd_every=0)
+        .policy_output(nan_fields)
+        .fly(20, cmd_every=0)
+        .policy_output(_HOVER, obs_fails=True)
+        .fly(20, cmd_every=0)
+        .policy_output(_HOVER)
+        .fly(20, cmd_every=0, imu=False)
+        .fly(30, cmd_every=0)
     )
     imu = Script().armed()
     for mode, payload in ((1, bytes([40, 200, 7, 3, 250, 128])), (2, b"\x04"), (3, b"\x06\x05"), (4, b""),

@@ -487,6 +487,9 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
         break;
     case ST3M_STATE_FAILSAFE_HOLD:
         /* the policy steers on the attitude estimate: without a fresh IMU it would fly a frozen one */
+#if defined(ST3M_FUZZ_BREAK_POLICY) /* test-only: the policy flies on a stale IMU too */
+        imu_ok = true;
+#endif
         if (!imu_ok || !st3m_fw_policy_(fw, now_us, throttle, tilt)) {
             tilt[0] = tilt[1] = fw->cfg.hover_tilt_rad;
             st3m_level_mix(&fw->gains, fw->cfg.hover_throttle, roll, pitch, fw->gyro, imu_ok, throttle);
