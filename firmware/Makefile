@@ -10,6 +10,7 @@
 #   make fuzz FUZZ_SECONDS=3600   the same, longer (FUZZ_TARGETS=fuzz_core: only that one)
 #   make fuzz-breaks  the core with each deliberately wrong rule (fuzz/README.md): how
 #                     long fuzz_core takes to catch it (BREAK_SECONDS each, BREAK_FROM=seeds|empty)
+#   make fuzz-core-stats  loop ticks per vehicle state over a fuzz_core corpus (CORPUS=dir)
 #
 # Conventions: every .c in lib/st3m_core/src is part of the core; every
 # test/host/test_*.c is a standalone program (exit 0 = pass) linked with the
@@ -38,7 +39,7 @@ ARM_CFLAGS  := $(WARN) -mcpu=cortex-m7 -mfpu=fpv5-d16 -mfloat-abi=hard -mthumb -
 
 B := build
 
-.PHONY: check host-lib tests cross fuzz-smoke fuzz fuzz-breaks clean
+.PHONY: check host-lib tests cross fuzz-smoke fuzz fuzz-breaks fuzz-core-stats clean
 
 check: host-lib tests cross
 
@@ -76,6 +77,12 @@ fuzz-smoke fuzz: $(CORE_SRC) $(CORE_HDR) $(FUZZ_SRC)
 	  echo "== fuzzing $$n for $(FUZZ_SECONDS) s"; \
 	  ./$(B)/fuzz/$$n -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 $(B)/fuzz/corpus_$$n; \
 	done
+
+CORPUS ?= $(B)/fuzz/corpus_fuzz_core
+fuzz-core-stats: $(CORE_SRC) $(CORE_HDR) fuzz/fuzz_core.c fuzz/corpus_stats.c
+	@mkdir -p $(B)/fuzz
+	$(CLANG) -g -O1 -DFUZZ_CORE_STATS $(INC) -o $(B)/fuzz/corpus_stats fuzz/corpus_stats.c fuzz/fuzz_core.c $(CORE_SRC) -lm
+	./$(B)/fuzz/corpus_stats $(CORPUS)
 
 fuzz-breaks: $(CORE_SRC) $(CORE_HDR) fuzz/fuzz_core.c fuzz/breaks.sh
 	CLANG=$(CLANG) B=$(B) sh fuzz/breaks.sh $(BREAK_SECONDS) $(BREAK_FROM) $(BREAKS)
