@@ -30,6 +30,7 @@ BREAKS = {
     "COUNTERS": "counters",
     "TELEMETRY": "telemetry",
     "POLICY": "policy_fallback",
+    "TOUCHDOWN": "touchdown",
 }
 
 

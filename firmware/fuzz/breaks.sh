@@ -18,7 +18,7 @@ CLANG=${CLANG:-clang}
 B=${B:-build}
 SEED=${SEED:-1}
 CORE_DIR=lib/st3m_core/src
-ALL="IDLE:disarmed_idle BOUNDS:outputs_bounded ARMING:arming HOLD:failsafe_timing DESCEND:failsafe_timing COUNTERS:counters TELEMETRY:telemetry POLICY:policy_fallback"
+ALL="IDLE:disarmed_idle BOUNDS:outputs_bounded ARMING:arming HOLD:failsafe_timing DESCEND:failsafe_timing COUNTERS:counters TELEMETRY:telemetry POLICY:policy_fallback TOUCHDOWN:touchdown"
 case "$FROM" in seeds | empty) ;; *) echo "breaks.sh: FROM must be seeds or empty, not '$FROM'" >&2; exit 2 ;; esac
 
 pick=""
@@ -26,7 +26,7 @@ if [ $# -gt 0 ]; then
     for want in "$@"; do
         found=""
         for pair in $ALL; do [ "${pair%%:*}" = "$want" ] && found=$pair; done
-        [ -n "$found" ] || { echo "breaks.sh: unknown break '$want' (one of: IDLE BOUNDS ARMING HOLD DESCEND COUNTERS TELEMETRY POLICY)" >&2; exit 2; }
+        [ -n "$found" ] || { echo "breaks.sh: unknown break '$want' (one of: IDLE BOUNDS ARMING HOLD DESCEND COUNTERS TELEMETRY POLICY TOUCHDOWN)" >&2; exit 2; }
         pick="$pick $found"
     done
 else

@@ -48,6 +48,10 @@
  *   counters          never decrease; every input counted exactly once in its counter
  *   telemetry         every byte the core sends decodes (core parser) to the
  *                     TELEMETRY / STATUS frame that tick queued, 100 Hz / 1 Hz
+ *   touchdown         DESCEND ends in DISARMED before its time limit only with the
+ *                     evidence the README asks for: an impact during the descent,
+ *                     stillness and the spool-down probe (so not sooner than
+ *                     still + probe time after it began), on a fresh IMU
  *   policy_fallback   HOLD with the policy: its output is applied exactly when
  *                     valid (COMMAND rules) and the IMU fresh, otherwise the
  *                     levelling loop holds and the rejection is counted once; the
@@ -87,6 +91,9 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 #define SPEC_IMU_GYRO_MAX 70.0f        /* rad/s */
 #define SPEC_DESCEND_MAX_US ((uint64_t)ST3M_VC_DESCEND_MAX_US) /* vehicle file */
 #define SPEC_TICK_US 1000u             /* the Teensy's loop period */
+#define SPEC_TD_IMPACT_M_S2 4.0f       /* touchdown: |f| (low-passed) above g by this ... */
+#define SPEC_TD_STILL_US 250000u       /* ... then still this long ... */
+#define SPEC_TD_PROBE_US 300000u       /* ... then the spool-down probe this long */
 
 #define MAX_EVENTS 4096u
 #define MAX_TICKS 20000u
@@ -146,6 +153,7 @@ typedef struct {
     bool obs_fails;
     unsigned policy_calls;
     st3m_state_t pre_state; /* the state before the tick under way */
+    float td_max_excess;    /* the largest |f| - g of a valid sample since DESCEND began */
     bool have_out;
     st3m_fw_outputs_t last_out;
 
@@ -455,6 +463,8 @@ static void imu(const float a[3], const float g[3])
     memcpy(H.last_in_gyro, g, sizeof H.last_in_gyro);
     H.have_sample = true;
     if (valid) {
+        float excess = sqrtf(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) - ST3M_GRAVITY;
+        if (excess > H.td_max_excess) H.td_max_excess = excess;
         H.have_imu = true;
         H.imu_us = H.t;
         memcpy(H.accel, a, sizeof H.accel);
@@ -684,6 +694,7 @@ static void check_transition(st3m_state_t s0, st3m_state_t s1)
             INVARIANT("failsafe_timing", s1 == ST3M_STATE_FAILSAFE_DESCEND);
             INVARIANT("failsafe_timing", H.t - H.hold_since_us >= SPEC_HOLD_US);
             H.descend_since_us = H.t;
+            H.td_max_excess = 0.0f; /* an impact before the descent does not count */
         }
         break;
     default:
@@ -693,6 +704,11 @@ static void check_transition(st3m_state_t s0, st3m_state_t s1)
             INVARIANT("failsafe_timing", H.t - H.descend_since_us < SPEC_DESCEND_MAX_US);
         } else {
             INVARIANT("failsafe_timing", s1 == ST3M_STATE_DISARMED); /* touchdown or time limit */
+            if (H.t - H.descend_since_us < SPEC_DESCEND_MAX_US) { /* touchdown: on evidence only */
+                INVARIANT("touchdown", model_imu_healthy());
+                INVARIANT("touchdown", H.t - H.descend_since_us >= (uint64_t)SPEC_TD_STILL_US + SPEC_TD_PROBE_US);
+                INVARIANT("touchdown", H.td_max_excess > SPEC_TD_IMPACT_M_S2);
+            }
         }
         break;
     }

@@ -276,6 +276,29 @@ static void test_impact_before_the_descent_does_not_count(void)
     }
 }
 
+static void test_impact_just_before_the_descent_does_not_count(void)
+{
+    /* the same 3 ms before the descent begins: the over-g is still in the low-passed |f| (20 ms) when
+     * the detector is re-armed, and must not count as the descent's impact (found by fuzz_core's
+     * touchdown invariant: the vehicle disarmed 0.59 s into the descent, at rest the whole time) */
+    uint32_t i;
+    reset();
+    arm_now();
+    run(100, 0, 0.0f);
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_HOLD);
+    while ((uint32_t)(now + 4u * MS - fw.fs.state_since_us) < fw.cfg.hold_us) {
+        run_force(1, 1.0f);
+    }
+    run_force(3, 6.0f);
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_HOLD);
+    run_force(1, 1.0f);
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_DESCEND);
+    for (i = 0; i < 2000u; ++i) {
+        run_force(1, 1.0f);
+        FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_DESCEND);
+    }
+}
+
 static void test_implausible_imu_sample_rejected(void)
 {
     /* finite but absurd components (their squares overflow) would poison the filters for good */
@@ -579,6 +602,7 @@ int main(void)
     test_timeout_hold_descend_touchdown();
     test_touchdown_probe_in_the_air();
     test_impact_before_the_descent_does_not_count();
+    test_impact_just_before_the_descent_does_not_count();
     test_implausible_imu_sample_rejected();
     test_descend_max_time();
     test_recovery();

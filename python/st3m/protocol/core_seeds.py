@@ -141,6 +141,16 @@ def core_seed_files(vectors: dict[str, Any]) -> dict[str, bytes]:
     for _ in range(11):  # FAILSAFE_DESCEND's time limit (20 s) ends in DISARMED
         lost.step_us(2_000_000)
     seeds["scenario_hold_descend_disarm"] = lost.ticks(3)
+    impact = struct.pack("<6f", 0.0, 0.0, -60.0, 0.0, 0.0, 0.0)  # 6 g for 3 ms: a touchdown's jolt
+    landing = Script().armed().fly(150, cmd_every=0).fly(1000, cmd_every=0)
+    for _ in range(3):
+        landing.step_us(1000).imu(5, impact)
+    seeds["scenario_touchdown"] = landing.fly(700, cmd_every=0)
+    # the same jolt 1-3 ms before the descent begins (HOLD at 191 ms, DESCEND at 1191 ms): it must not count
+    early = Script().armed().fly(150, cmd_every=0).fly(937, cmd_every=0)
+    for _ in range(3):
+        early.step_us(1000).imu(5, impact)
+    seeds["scenario_impact_just_before_descent"] = early.fly(900, cmd_every=0)
     seeds["scenario_rejected_in_hold"] = (
         Script().armed().fly(120, 0).command_bits(nan).fly(500, 0).command_bits(nan).fly(600, 0)
     )

@@ -147,7 +147,10 @@ void st3m_touchdown_feed(st3m_touchdown_t *td, const float accel[3], const float
         td->f_lpf += alpha * (fn - td->f_lpf);
     }
     td->last_us = now_us;
-    if (td->f_lpf - ST3M_GRAVITY > td->cfg.impact_m_s2 && td->cfg.impact_m_s2 > 0.0f) {
+    /* an impact is now: the sample too exceeds the threshold (the low-pass only rises above it on
+     * such samples), so one before the last re-arm that is still decaying in f_lpf does not count */
+    if (td->f_lpf - ST3M_GRAVITY > td->cfg.impact_m_s2 && fn - ST3M_GRAVITY > td->cfg.impact_m_s2 &&
+        td->cfg.impact_m_s2 > 0.0f) {
         td->impact_seen = true;
     }
     still = fabsf(td->f_lpf - ST3M_GRAVITY) < td->cfg.accel_tol_m_s2 && wn < td->cfg.gyro_max_rad_s;

@@ -465,6 +465,9 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
             st3m_touchdown_rearm(&fw->td); /* no evidence without the IMU: start over when it is back */
         }
     }
+#if defined(ST3M_FUZZ_BREAK_TOUCHDOWN) /* test-only: landed as soon as the probe begins */
+    td = td == ST3M_TD_PROBING ? ST3M_TD_LANDED : td;
+#endif
     s = st3m_failsafe_update(&fw->fs, now_us, td == ST3M_TD_LANDED);
     if (s == ST3M_STATE_FAILSAFE_HOLD && fw->prev_state != ST3M_STATE_FAILSAFE_HOLD) {
         fw->link_lost_us = now_us;
