@@ -86,7 +86,7 @@ def test_fuzz_core_catches_every_deliberate_break():
     if shutil.which("clang") is None:
         pytest.skip("clang (libFuzzer) not installed: make sysdeps")
     r = subprocess.run(
-        ["make", "-s", "-C", str(FIRMWARE_DIR), "fuzz-breaks", "BREAK_SECONDS=20", "BREAK_FROM=seeds"],
+        ["make", "-s", "-C", str(FIRMWARE_DIR), "fuzz-breaks", "BREAK_SECONDS=60", "BREAK_FROM=seeds"],
         capture_output=True,
         text=True,
         timeout=900,

@@ -177,7 +177,7 @@ def core_seed_files(vectors: dict[str, Any]) -> dict[str, bytes]:
         .policy_output(_HOVER, obs_fails=True)
         .fly(20, cmd_every=0)
         .policy_output(_HOVER)
-        .fly(20, cmd_every=0, imu=False)
+        .fly(40, cmd_every=0, imu=False)  # the IMU goes stale (20 ms): the levelling loop holds
         .fly(30, cmd_every=0)
     )
     imu = Script().armed()
