@@ -10,7 +10,10 @@
 #                     Teensy core and Wire) with the Teensy 4.0 flags, in each build
 #                     variant, for the M7 and the host; compile only, no link
 #   make fuzz-smoke   every fuzz/fuzz_*.c under libFuzzer+ASan+UBSan for FUZZ_SECONDS each
-#   make fuzz FUZZ_SECONDS=3600   the same, longer
+#   make fuzz FUZZ_SECONDS=3600   the same, longer (FUZZ_TARGETS=fuzz_core: only that one)
+#   make fuzz-breaks  the core with each deliberately wrong rule (fuzz/README.md): how
+#                     long fuzz_core takes to catch it (BREAK_SECONDS each, BREAK_FROM=seeds|empty)
+#   make fuzz-core-stats  loop ticks per vehicle state over a fuzz_core corpus (CORPUS=dir)
 #
 # Conventions: every .c in lib/st3m_core/src is part of the core; every
 # test/host/test_*.c is a standalone program (exit 0 = pass) linked with the
@@ -23,12 +26,15 @@ ARM_SIZE  ?= arm-none-eabi-size
 ARM_CXX   ?= arm-none-eabi-g++
 CXX       ?= c++
 FUZZ_SECONDS ?= 30
+BREAK_SECONDS ?= 60
+BREAK_FROM ?= seeds
 
 CORE_DIR  := lib/st3m_core/src
 CORE_SRC  := $(sort $(wildcard $(CORE_DIR)/*.c))
 CORE_HDR  := $(wildcard $(CORE_DIR)/*.h)
 TEST_SRC  := $(sort $(wildcard test/host/test_*.c))
 FUZZ_SRC  := $(sort $(wildcard fuzz/fuzz_*.c))
+FUZZ_TARGETS ?= $(basename $(notdir $(FUZZ_SRC)))
 
 WARN      := -std=c99 -Wall -Wextra -Werror -pedantic -Wshadow -Wstrict-prototypes -Wconversion -Wno-sign-conversion
 INC       := -I$(CORE_DIR) -Itest/host
@@ -38,7 +44,7 @@ ARM_CFLAGS  := $(WARN) -mcpu=cortex-m7 -mfpu=fpv5-d16 -mfloat-abi=hard -mthumb -
 
 B := build
 
-.PHONY: check host-lib tests cross glue fuzz-smoke fuzz clean
+.PHONY: check host-lib tests cross glue fuzz-smoke fuzz fuzz-breaks fuzz-core-stats clean
 
 check: host-lib tests cross glue
 
@@ -107,15 +113,23 @@ glue: $(GLUE_SRC) $(GLUE_HDR) $(CORE_HDR)
 
 fuzz-smoke fuzz: $(CORE_SRC) $(CORE_HDR) $(FUZZ_SRC)
 	@mkdir -p $(B)/fuzz
-	@set -e; for f in $(FUZZ_SRC); do \
-	  n=$$(basename $$f .c); \
+	@set -e; for n in $(FUZZ_TARGETS); do \
 	  $(CLANG) -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all $(INC) \
-	    -o $(B)/fuzz/$$n $$f $(CORE_SRC) -lm; \
+	    -o $(B)/fuzz/$$n fuzz/$$n.c $(CORE_SRC) -lm; \
 	  mkdir -p $(B)/fuzz/corpus_$$n; \
 	  if [ -d fuzz/seeds_$$n ]; then cp -n fuzz/seeds_$$n/* $(B)/fuzz/corpus_$$n/ 2>/dev/null || true; fi; \
 	  echo "== fuzzing $$n for $(FUZZ_SECONDS) s"; \
 	  ./$(B)/fuzz/$$n -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 $(B)/fuzz/corpus_$$n; \
 	done
+
+CORPUS ?= $(B)/fuzz/corpus_fuzz_core
+fuzz-core-stats: $(CORE_SRC) $(CORE_HDR) fuzz/fuzz_core.c fuzz/corpus_stats.c
+	@mkdir -p $(B)/fuzz
+	$(CLANG) -g -O1 -DFUZZ_CORE_STATS $(INC) -o $(B)/fuzz/corpus_stats fuzz/corpus_stats.c fuzz/fuzz_core.c $(CORE_SRC) -lm
+	./$(B)/fuzz/corpus_stats $(CORPUS)
+
+fuzz-breaks: $(CORE_SRC) $(CORE_HDR) fuzz/fuzz_core.c fuzz/breaks.sh
+	CLANG=$(CLANG) B=$(B) sh fuzz/breaks.sh $(BREAK_SECONDS) $(BREAK_FROM) $(BREAKS)
 
 clean:
 	rm -rf $(B)

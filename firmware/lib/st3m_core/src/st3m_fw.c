@@ -265,13 +265,21 @@ static void st3m_fw_handle_(st3m_fw_t *fw, const st3m_msg_t *msg, uint32_t now_u
             fw->flags = (uint8_t)(fw->flags | ST3M_TLM_FLAG_CMD_REJECTED);
             fw->counters.rejected_commands++;
             st3m_failsafe_on_rejected_command(&fw->fs);
+#if defined(ST3M_FUZZ_BREAK_HOLD) /* test-only (fuzz/README.md): a rejected COMMAND keeps the link up */
+            if (fw->fs.state == ST3M_STATE_ARMED) fw->fs.last_cmd_us = now_us;
+#endif
+#if defined(ST3M_FUZZ_BREAK_DESCEND) /* test-only: a rejected COMMAND restarts the hold */
+            if (fw->fs.state == ST3M_STATE_FAILSAFE_HOLD) fw->fs.state_since_us = now_us;
+#endif
         }
     } else if (msg->type == ST3M_MSG_ARM) {
         bool may_arm = true;
         uint8_t why = ST3M_ARM_REFUSED_NONE;
         if (msg->u.arm.arm > 1u) {
             fw->flags = (uint8_t)(fw->flags | ST3M_TLM_FLAG_CMD_REJECTED);
+#if !defined(ST3M_FUZZ_BREAK_COUNTERS) /* test-only: a bad ARM payload goes uncounted */
             fw->counters.rejected_commands++;
+#endif
             st3m_fw_set_refusal_(fw, ST3M_ARM_REFUSED_BAD_VALUE);
             return;
         }
@@ -281,6 +289,9 @@ static void st3m_fw_handle_(st3m_fw_t *fw, const st3m_msg_t *msg, uint32_t now_u
                 why = ST3M_ARM_REFUSED_THROTTLE_NOT_IDLE;
             }
         }
+#if defined(ST3M_FUZZ_BREAK_ARMING) /* test-only: arms whatever the throttle */
+        may_arm = true;
+#endif
         if (fw->cfg.arm_requires_imu && !st3m_fw_imu_ok_(fw, now_us)) {
             may_arm = false;
             why = ST3M_ARM_REFUSED_IMU_FAULT;
@@ -366,6 +377,9 @@ static void st3m_fw_queue_(st3m_fw_t *fw, const st3m_msg_t *msg)
     uint8_t frame[ST3M_PROTO_MAX_FRAME];
     size_t n = st3m_encode(msg, frame, sizeof frame);
     size_t i;
+#if defined(ST3M_FUZZ_BREAK_TELEMETRY) /* test-only: a frame that does not fit is cut, not dropped */
+    if (n > ST3M_FW_TX_BUFFER - fw->tx_len) n = ST3M_FW_TX_BUFFER - fw->tx_len;
+#endif
     if (n == 0u || n > ST3M_FW_TX_BUFFER - fw->tx_len) {
         fw->counters.tx_dropped++;
         return;
@@ -508,6 +522,9 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
             st3m_touchdown_rearm(&fw->td); /* no evidence without the IMU: start over when it is back */
         }
     }
+#if defined(ST3M_FUZZ_BREAK_TOUCHDOWN) /* test-only: landed as soon as the probe begins */
+    td = td == ST3M_TD_PROBING ? ST3M_TD_LANDED : td;
+#endif
     s = st3m_failsafe_update(&fw->fs, now_us, td == ST3M_TD_LANDED);
     if (s == ST3M_STATE_FAILSAFE_HOLD && fw->prev_state != ST3M_STATE_FAILSAFE_HOLD) {
         fw->link_lost_us = now_us;
@@ -538,6 +555,9 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
         break;
     case ST3M_STATE_FAILSAFE_HOLD:
         /* the policy steers on the attitude estimate: without a fresh IMU it would fly a frozen one */
+#if defined(ST3M_FUZZ_BREAK_POLICY) /* test-only: the policy flies on a stale IMU too */
+        imu_ok = true;
+#endif
         if (!imu_ok || !st3m_fw_policy_(fw, now_us, throttle, tilt)) {
             tilt[0] = tilt[1] = fw->cfg.hover_tilt_rad;
             st3m_level_mix(&fw->gains, st3m_fw_vz_throttle_(fw, imu_ok, 0.0f, fw->cfg.hover_throttle, now_us),
@@ -555,6 +575,9 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
     case ST3M_STATE_DISARMED:
     default:
         throttle[0] = throttle[1] = throttle[2] = 0.0f;
+#if defined(ST3M_FUZZ_BREAK_IDLE) /* test-only: a disarmed rotor spins at the last command */
+        throttle[0] = fw->cmd.throttle[0];
+#endif
         break;
     }
 
