@@ -1,0 +1,36 @@
+"""``st3m key``: make a link key, print its id, provision a vehicle over USB."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from st3m.protocol.keys import key_id, new_key, read_key_file, write_key_file
+
+__all__ = ["key_app", "register"]
+
+key_app = typer.Typer(help="Link keys for authenticated commands (SPEC.md, 'Authenticated frames').")
+
+KeyFileArg = Annotated[Path, typer.Argument(help="Key file (64 hex characters, mode 0600).")]
+
+
+@key_app.command("new")
+def new(
+    out: Annotated[Path, typer.Option("--out", help="Write the new key here (must not exist).")],
+) -> None:
+    """Make a fresh random 32-byte key, write it with mode 0600, print its id."""
+    key = new_key()
+    write_key_file(out, key)
+    typer.echo(f"wrote key {key_id(key)} to {out}")
+
+
+@key_app.command("id")
+def id_(key_file: KeyFileArg) -> None:
+    """Print the key's id: the first 4 bytes of SHA-256(key), hex."""
+    typer.echo(key_id(read_key_file(key_file)))
+
+
+def register(app: typer.Typer) -> None:
+    app.add_typer(key_app, name="key")
