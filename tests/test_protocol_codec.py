@@ -170,11 +170,12 @@ def test_encode_keeps_out_of_range_values_for_the_firmware_to_judge():
         (cobs.encode(bytes(range(1, 9))), ErrorKind.LENGTH),
         (cobs.encode(_body(crc=0)), ErrorKind.CRC),
         (cobs.encode(_body(version=2)), ErrorKind.VERSION),
-        (cobs.encode(_body(flags=1)), ErrorKind.FLAGS),
-        (cobs.encode(_body(mtype=0x03)), ErrorKind.TYPE),
+        (cobs.encode(_body(flags=2)), ErrorKind.FLAGS),
+        (cobs.encode(_body(flags=1)), ErrorKind.LENGTH),  # AUTH without its 16-byte trailer
+        (cobs.encode(_body(mtype=0x05)), ErrorKind.TYPE),
         (cobs.encode(_body(payload=bytes(19))), ErrorKind.LENGTH),
         (cobs.encode(_body(mtype=0x81, payload=bytes(20))), ErrorKind.LENGTH),
-        (b"\x01" * 59, ErrorKind.OVERSIZE),
+        (b"\x01" * 75, ErrorKind.OVERSIZE),
     ],
 )
 def test_decode_frame_kinds(run, kind):
@@ -185,10 +186,10 @@ def test_decode_frame_kinds(run, kind):
     "body, kind",
     [
         # CRC before everything else: a corrupt frame is a CRC error whatever its header says
-        (_body(version=2, flags=1, mtype=0x03, payload=bytes(3), crc=1), ErrorKind.CRC),
-        (_body(version=2, flags=1, mtype=0x03, payload=bytes(3)), ErrorKind.VERSION),
-        (_body(flags=1, mtype=0x03, payload=bytes(3)), ErrorKind.FLAGS),
-        (_body(mtype=0x03, payload=bytes(3)), ErrorKind.TYPE),
+        (_body(version=2, flags=2, mtype=0x05, payload=bytes(3), crc=1), ErrorKind.CRC),
+        (_body(version=2, flags=2, mtype=0x05, payload=bytes(3)), ErrorKind.VERSION),
+        (_body(flags=2, mtype=0x05, payload=bytes(3)), ErrorKind.FLAGS),
+        (_body(mtype=0x05, payload=bytes(3)), ErrorKind.TYPE),
     ],
 )
 def test_fault_order_is_crc_version_flags_type_length(body, kind):
@@ -259,7 +260,7 @@ def test_decoder_memory_is_bounded_and_oversize_counts_once():
     dec = Decoder()
     for _ in range(1000):
         assert dec.feed(b"\x11" * 1000) == []
-        assert len(dec._pending) <= 58
+        assert len(dec._pending) <= 74
     assert dec.counters.oversize_errors == 1
     assert dec.feed(b"\x00" + encode(CMD, 1)) == [Decoded(1, CMD)]
     assert dec.counters.oversize_errors == 1

@@ -83,7 +83,7 @@ def _rand_msg(rng: random.Random):
         return Arm(u(8))
     if k == 2:
         return Telemetry(u(32), f(3), f(3), f(4), u(16), u(8), u(8))
-    return Status(u(32), u(32), u(32), u(32), u(32), u(16), u(16))
+    return Status(u(32), u(32), u(32), u(32), u(32), u(16), u(16), u(32))
 
 
 def _corpus(rng: random.Random, n_items: int) -> bytes:

@@ -46,9 +46,18 @@ def test_derived_files_are_fresh():
 
 def test_sizes_match_the_spec():
     s = VEC["sizes"]
-    assert (s["max_body"], s["max_encoded_run"], s["max_frame"]) == (57, 58, 59)
-    assert (MAX_BODY_LEN, MAX_ENCODED_LEN, MAX_FRAME_LEN) == (57, 58, 59)
-    assert s["frame"] == {"COMMAND": 31, "ARM": 12, "TELEMETRY": 59, "STATUS": 35}
+    assert (s["max_body"], s["max_encoded_run"], s["max_frame"]) == (73, 74, 75)
+    assert (MAX_BODY_LEN, MAX_ENCODED_LEN, MAX_FRAME_LEN) == (73, 74, 75)
+    assert s["frame"] == {
+        "COMMAND": 31,
+        "ARM": 12,
+        "KEY_SET": 43,
+        "KEY_CLEAR": 11,
+        "TELEMETRY": 59,
+        "STATUS": 39,
+        "KEY_INFO": 16,
+    }
+    assert s["frame_authenticated"]["COMMAND"] == 47 and s["frame_authenticated"]["TELEMETRY"] == 75
     assert {t.name: frame_len(t) for t in MessageType} == s["frame"]
 
 
@@ -152,8 +161,9 @@ def test_bad_vector_catalogue_is_complete():
     kinds = {ev["result"] for s in VEC["streams"] for ev in s["events"]}
     assert kinds == {"message", "crc", "length", "type", "version", "flags", "cobs", "oversize"}
     names = set(STREAMS)
-    for t in MessageType:  # each wrong length of each type
-        assert {f"length_{t.name.lower()}_short", f"length_{t.name.lower()}_long"} <= names
+    for t in MessageType:  # each wrong length of each type (KEY_CLEAR has no payload to shorten)
+        assert f"length_{t.name.lower()}_long" in names
+        assert f"length_{t.name.lower()}_short" in names or t == MessageType.KEY_CLEAR
     assert STREAMS["truncated_end_of_stream"]["events"] == []
     assert STREAMS["oversize_1000"]["counters"]["oversize_errors"] == 1
     assert len(STREAMS["split_telemetry_bytewise"]["chunks"]) == 59

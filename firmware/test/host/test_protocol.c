@@ -9,6 +9,7 @@
 #include <string.h>
 
 #include "proto_test.h"
+#include "st3m_auth.h"
 #include "st3m_cobs.h"
 #include "st3m_crc32.h"
 #include "st3m_protocol.h"
@@ -66,8 +67,16 @@ static size_t msg_words(const st3m_msg_t *m, uint32_t *w)
         w[n++] = m->u.status.rejected_commands;
         w[n++] = m->u.status.loop_overruns;
         w[n++] = m->u.status.battery_mv;
+        w[n++] = m->u.status.auth_rejected;
         break;
-    default:
+    case ST3M_MSG_KEY_SET: /* bytes: one word each */
+        for (i = 0; i < 32u; i++) w[n++] = m->u.key_set.key[i];
+        break;
+    case ST3M_MSG_KEY_INFO:
+        for (i = 0; i < 4u; i++) w[n++] = m->u.key_info.key_id[i];
+        w[n++] = m->u.key_info.key_set;
+        break;
+    default: /* KEY_CLEAR: no fields */
         break;
     }
     return n;
@@ -98,6 +107,15 @@ static void msg_from_vector(const st3m_vec_good_t *g, st3m_msg_t *m)
         m->u.telemetry.state = (uint8_t)w[12];
         m->u.telemetry.flags = (uint8_t)w[13];
         break;
+    case ST3M_MSG_KEY_SET:
+        for (i = 0; i < 32u; i++) m->u.key_set.key[i] = (uint8_t)w[i];
+        break;
+    case ST3M_MSG_KEY_INFO:
+        for (i = 0; i < 4u; i++) m->u.key_info.key_id[i] = (uint8_t)w[i];
+        m->u.key_info.key_set = (uint8_t)w[4];
+        break;
+    case ST3M_MSG_KEY_CLEAR:
+        break;
     default:
         m->u.status.time_us = w[0];
         m->u.status.frames_ok = w[1];
@@ -106,6 +124,7 @@ static void msg_from_vector(const st3m_vec_good_t *g, st3m_msg_t *m)
         m->u.status.rejected_commands = w[4];
         m->u.status.loop_overruns = (uint16_t)w[5];
         m->u.status.battery_mv = (uint16_t)w[6];
+        m->u.status.auth_rejected = w[7];
         break;
     }
 }
@@ -245,18 +264,26 @@ static void test_cobs(void)
 
 static void test_sizes(void)
 {
-    PT_CHECK_EQ("sizes", ST3M_PROTO_MAX_BODY, 57u);
-    PT_CHECK_EQ("sizes", ST3M_PROTO_MAX_ENCODED, 58u);
-    PT_CHECK_EQ("sizes", ST3M_PROTO_MAX_FRAME, 59u);
+    PT_CHECK_EQ("sizes", ST3M_PROTO_MAX_BODY, 73u);
+    PT_CHECK_EQ("sizes", ST3M_PROTO_MAX_ENCODED, 74u);
+    PT_CHECK_EQ("sizes", ST3M_PROTO_MAX_FRAME, 75u);
     PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_COMMAND), ST3M_FRAME_SIZE_COMMAND);
     PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_ARM), ST3M_FRAME_SIZE_ARM);
     PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_TELEMETRY), ST3M_FRAME_SIZE_TELEMETRY);
     PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_STATUS), ST3M_FRAME_SIZE_STATUS);
-    PT_CHECK_EQ("sizes", st3m_frame_size(0x03u), 0u);
+    PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_KEY_SET), ST3M_FRAME_SIZE_KEY_SET);
+    PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_KEY_CLEAR), ST3M_FRAME_SIZE_KEY_CLEAR);
+    PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_KEY_INFO), ST3M_FRAME_SIZE_KEY_INFO);
+    PT_CHECK_EQ("sizes", st3m_frame_size(0x05u), 0u);
     PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_COMMAND), 20u);
     PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_ARM), 1u);
     PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_TELEMETRY), 48u);
-    PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_STATUS), 24u);
+    PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_STATUS), 28u);
+    PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_KEY_SET), 32u);
+    PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_KEY_CLEAR), 0u);
+    PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_KEY_INFO), 5u);
+    PT_CHECK_EQ("sizes", st3m_type_known(ST3M_MSG_KEY_CLEAR), 1u);
+    PT_CHECK_EQ("sizes", st3m_type_known(0x05u), 0u);
     PT_CHECK_EQ("sizes", st3m_payload_size(0x00u), 0u);
     PT_CHECK_EQ("sizes", st3m_payload_size(0xFFu), 0u);
 }
@@ -324,8 +351,12 @@ static void test_encode_bad_args(void)
     m.type = ST3M_MSG_COMMAND;
     PT_CHECK_EQ("encode", st3m_encode(&m, NULL, 64u), 0u);
     PT_CHECK_EQ("encode", st3m_encode(NULL, buf, sizeof buf), 0u);
-    m.type = 0x03u;
+    m.type = 0x05u;
     PT_CHECK_EQ("encode", st3m_encode(&m, buf, sizeof buf), 0u);
+    m.type = ST3M_MSG_COMMAND;
+    m.flags = 0x02u; /* only the AUTH flag may be set */
+    PT_CHECK_EQ("encode", st3m_encode(&m, buf, sizeof buf), 0u);
+    m.flags = 0u;
     m.type = 0x00u;
     PT_CHECK_EQ("encode", st3m_encode(&m, buf, sizeof buf), 0u);
     m.type = 0x80u;
@@ -533,7 +564,8 @@ static void test_oversize_boundary(void)
 /* Random messages of every type with random bits: encode, parse, same words. */
 static void test_random_roundtrip(void)
 {
-    static const uint8_t types[4] = {ST3M_MSG_COMMAND, ST3M_MSG_ARM, ST3M_MSG_TELEMETRY, ST3M_MSG_STATUS};
+    static const uint8_t types[7] = {ST3M_MSG_COMMAND,   ST3M_MSG_ARM,    ST3M_MSG_TELEMETRY, ST3M_MSG_STATUS,
+                                     ST3M_MSG_KEY_SET,   ST3M_MSG_KEY_CLEAR, ST3M_MSG_KEY_INFO};
     uint32_t x = 0x12345678u;
     size_t it, i;
     st3m_parser_t p;
@@ -550,20 +582,163 @@ static void test_random_roundtrip(void)
         }
         memset(&m, 0, sizeof m);
         memcpy(&m.u, raw, sizeof raw);
-        m.type = types[it % 4u];
+        m.type = types[it % 7u];
         m.seq = (uint16_t)(x >> 8);
+        if ((it / 7u) % 2u == 1u) { /* every other round authenticated, with random trailer */
+            m.flags = ST3M_FLAG_AUTH_TAG;
+            memcpy(&m.auth, raw, sizeof m.auth);
+        }
         n = st3m_encode(&m, buf, sizeof buf);
-        PT_CHECK_EQ("random", n, st3m_frame_size(m.type));
+        PT_CHECK_EQ("random", n, st3m_frame_size(m.type) + (m.flags ? ST3M_PROTO_AUTH_SIZE : 0u));
         PT_CHECK(memchr(buf, 0, n - 1u) == NULL && buf[n - 1u] == 0u);
         PT_CHECK_EQ("random", feed_all(&p, buf, n, &out, NULL), ST3M_PARSE_MESSAGE);
         PT_CHECK_EQ("random", out.type, m.type);
         PT_CHECK_EQ("random", out.seq, m.seq);
+        PT_CHECK_EQ("random", out.flags, m.flags);
+        PT_CHECK(memcmp(&out.auth, &m.auth, sizeof m.auth) == 0);
         n1 = msg_words(&m, w1);
         n2 = msg_words(&out, w2);
         PT_CHECK(n1 == n2 && memcmp(w1, w2, n1 * sizeof w1[0]) == 0);
     }
     PT_CHECK_EQ("random", p.counters.frames_ok, 20000u);
     PT_CHECK_EQ("random", errors_total(&p), 0u);
+}
+
+/* ------------------------------------------------------------------- auth */
+
+/* Authenticated good vectors: decoded with their trailer, re-encoded exactly by
+ * st3m_encode (tag as given) and by st3m_encode_signed (tag computed with the
+ * test key), and verified by st3m_auth_check for a device of their session. */
+static void test_auth_good_vectors(void)
+{
+    st3m_hmac_key_t key;
+    size_t v, i;
+    st3m_hmac_key_init(&key, st3m_vec_auth_key, 32u);
+    for (v = 0; v < ST3M_VEC_AUTH_N_GOOD; v++) {
+        const st3m_vec_auth_good_t *g = &st3m_vec_auth_good[v];
+        st3m_vec_good_t as_v1;
+        st3m_parser_t p;
+        st3m_msg_t m, want;
+        st3m_auth_t a;
+        uint32_t w[ST3M_VEC_MAX_WORDS];
+        uint8_t buf[ST3M_PROTO_MAX_FRAME + 8];
+        const uint8_t *body;
+        size_t n, blen;
+
+        st3m_parser_init(&p);
+        PT_CHECK_EQ(g->name, feed_all(&p, g->frame, g->frame_len, &m, NULL), ST3M_PARSE_MESSAGE);
+        PT_CHECK_EQ(g->name, m.type, g->type);
+        PT_CHECK_EQ(g->name, m.flags, ST3M_FLAG_AUTH_TAG);
+        PT_CHECK_EQ(g->name, m.seq, g->seq);
+        PT_CHECK_EQ(g->name, m.auth.session, g->session);
+        PT_CHECK_EQ(g->name, m.auth.counter, g->counter);
+        PT_CHECK(memcmp(m.auth.tag, g->tag, 8u) == 0);
+        n = msg_words(&m, w);
+        PT_CHECK_EQ(g->name, n, g->n_words);
+        for (i = 0; i < n && i < g->n_words; i++) {
+            PT_CHECK_EQ(g->name, w[i], g->words[i]);
+        }
+        PT_CHECK_EQ(g->name, g->frame_len, st3m_frame_size(g->type) + ST3M_PROTO_AUTH_SIZE);
+
+        /* the body the parser kept is what the tag covers: it verifies */
+        body = st3m_parser_body(&p, &blen);
+        PT_CHECK_EQ(g->name, blen, g->frame_len - 2u - ST3M_PROTO_CRC_SIZE); /* COBS byte, 0x00, CRC */
+        st3m_auth_init(&a, g->session);
+        st3m_auth_set_key(&a, st3m_vec_auth_key);
+        a.session = g->session; /* session 0 is a vector of the codec, not a device's */
+        if (g->counter > 0u) {
+            PT_CHECK_EQ(g->name, st3m_auth_check(&a, body, blen, true), ST3M_AUTH_ACCEPT);
+        } else {
+            PT_CHECK_EQ(g->name, st3m_auth_check(&a, body, blen, true), ST3M_AUTH_REJECT_REPLAY);
+        }
+
+        memset(&as_v1, 0, sizeof as_v1);
+        as_v1.type = g->type;
+        as_v1.seq = g->seq;
+        as_v1.n_words = g->n_words;
+        memcpy(as_v1.words, g->words, sizeof as_v1.words);
+        msg_from_vector(&as_v1, &want);
+        want.flags = ST3M_FLAG_AUTH_TAG;
+        want.auth.session = g->session;
+        want.auth.counter = g->counter;
+        memcpy(want.auth.tag, g->tag, 8u);
+        memset(buf, 0xEE, sizeof buf);
+        PT_CHECK_EQ(g->name, st3m_encode(&want, buf, sizeof buf), g->frame_len);
+        PT_CHECK(memcmp(buf, g->frame, g->frame_len) == 0);
+        PT_CHECK_EQ(g->name, st3m_encode(&want, buf, g->frame_len - 1u), 0u);
+        memset(want.auth.tag, 0, 8u);
+        memset(buf, 0xEE, sizeof buf);
+        want.flags = 0u; /* st3m_encode_signed sets the flag itself */
+        PT_CHECK_EQ(g->name, st3m_encode_signed(&want, &key, buf, sizeof buf), g->frame_len);
+        PT_CHECK(memcmp(buf, g->frame, g->frame_len) == 0);
+        PT_CHECK_EQ(g->name, buf[g->frame_len], 0xEEu);
+    }
+}
+
+/* The device-rule streams: each frame parses, and st3m_auth_check gives the
+ * vector's verdict for a device with (or without) the test key. */
+static void test_auth_streams(void)
+{
+    size_t v, i;
+    for (v = 0; v < ST3M_VEC_AUTH_N_STREAMS; v++) {
+        const st3m_vec_auth_stream_t *s = &st3m_vec_auth_streams[v];
+        st3m_auth_t a;
+        st3m_parser_t p;
+        st3m_auth_init(&a, s->session);
+        if (s->key_set) {
+            st3m_auth_set_key(&a, st3m_vec_auth_key);
+        }
+        st3m_parser_init(&p);
+        for (i = 0; i < s->n_frames; i++) {
+            st3m_msg_t m;
+            const uint8_t *body;
+            size_t blen;
+            PT_CHECK_EQ(s->name, feed_all(&p, s->frames[i].frame, s->frames[i].len, &m, NULL),
+                        ST3M_PARSE_MESSAGE);
+            body = st3m_parser_body(&p, &blen);
+            PT_CHECK_EQ(s->name, st3m_auth_check(&a, body, blen, (m.flags & ST3M_FLAG_AUTH_TAG) != 0u),
+                        s->frames[i].verdict);
+        }
+    }
+}
+
+/* Every single bit flip anywhere in an authenticated frame on the wire is
+ * refused: by the parser (CRC, COBS, length, ...) or by the tag. */
+static void test_auth_bit_flips(void)
+{
+    size_t v, bit;
+    unsigned long refused = 0;
+    for (v = 0; v < ST3M_VEC_AUTH_N_GOOD; v++) {
+        const st3m_vec_auth_good_t *g = &st3m_vec_auth_good[v];
+        for (bit = 0; bit < 8u * g->frame_len; bit++) {
+            uint8_t f[ST3M_PROTO_MAX_FRAME + 1];
+            st3m_parser_t p;
+            st3m_auth_t a;
+            size_t i;
+            int accepted = 0;
+            memcpy(f, g->frame, g->frame_len);
+            f[bit / 8u] ^= (uint8_t)(1u << (bit % 8u));
+            f[g->frame_len] = 0u; /* a delimiter after, in case the flip hid the first */
+            st3m_auth_init(&a, g->session);
+            st3m_auth_set_key(&a, st3m_vec_auth_key);
+            a.session = g->session;
+            st3m_parser_init(&p);
+            for (i = 0; i <= g->frame_len; i++) {
+                st3m_msg_t m;
+                if (st3m_parser_feed(&p, f[i], &m) == ST3M_PARSE_MESSAGE) {
+                    size_t blen;
+                    const uint8_t *body = st3m_parser_body(&p, &blen);
+                    if (st3m_auth_check(&a, body, blen, (m.flags & ST3M_FLAG_AUTH_TAG) != 0u) ==
+                        ST3M_AUTH_ACCEPT) {
+                        accepted = 1;
+                    }
+                }
+            }
+            PT_CHECK_EQ(g->name, accepted, 0);
+            refused++;
+        }
+    }
+    PT_CHECK(refused > 1000u);
 }
 
 int main(void)
@@ -578,5 +753,8 @@ int main(void)
     test_truncations_and_delimiters();
     test_oversize_boundary();
     test_random_roundtrip();
+    test_auth_good_vectors();
+    test_auth_streams();
+    test_auth_bit_flips();
     return proto_test_result("test_protocol");
 }

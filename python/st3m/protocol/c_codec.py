@@ -13,10 +13,29 @@ import ctypes
 from ctypes import POINTER, Structure, Union, byref, c_size_t, c_uint8, c_uint16, c_uint32
 
 from st3m.errors import St3mError
-from st3m.protocol.codec import COUNTER_NAMES, Decoded, ErrorKind, f32_from_bits
-from st3m.protocol.messages import Arm, Command, Message, MessageType, Status, Telemetry
+from st3m.protocol.codec import (
+    COUNTER_NAMES,
+    MAX_ENCODED_LEN,
+    TAG_LEN,
+    Auth,
+    AuthTrailer,
+    Decoded,
+    ErrorKind,
+    f32_from_bits,
+)
+from st3m.protocol.messages import (
+    Arm,
+    Command,
+    KeyClear,
+    KeyInfo,
+    KeySet,
+    Message,
+    MessageType,
+    Status,
+    Telemetry,
+)
 
-__all__ = ["CParser", "c_encode", "load", "RESULT_KIND", "RESULT_MESSAGE"]
+__all__ = ["CParser", "HmacKey", "c_encode", "c_hmac_sha256", "load", "RESULT_KIND", "RESULT_MESSAGE"]
 
 RESULT_MESSAGE = 1
 RESULT_KIND: dict[int, ErrorKind] = {
@@ -60,15 +79,35 @@ class _Status(Structure):
         ("rejected_commands", c_uint32),
         ("loop_overruns", c_uint16),
         ("battery_mv", c_uint16),
+        ("auth_rejected", c_uint32),
     ]
 
 
+class _KeySet(Structure):
+    _fields_ = [("key", c_uint8 * 32)]
+
+
+class _KeyInfo(Structure):
+    _fields_ = [("key_id", c_uint8 * 4), ("key_set", c_uint8)]
+
+
+class _AuthTrailer(Structure):
+    _fields_ = [("session", c_uint32), ("counter", c_uint32), ("tag", c_uint8 * TAG_LEN)]
+
+
 class _U(Union):
-    _fields_ = [("command", _Command), ("arm", _Arm), ("telemetry", _Telemetry), ("status", _Status)]
+    _fields_ = [
+        ("command", _Command),
+        ("arm", _Arm),
+        ("telemetry", _Telemetry),
+        ("status", _Status),
+        ("key_set", _KeySet),
+        ("key_info", _KeyInfo),
+    ]
 
 
 class _Msg(Structure):
-    _fields_ = [("type", c_uint8), ("seq", c_uint16), ("u", _U)]
+    _fields_ = [("type", c_uint8), ("flags", c_uint8), ("seq", c_uint16), ("u", _U), ("auth", _AuthTrailer)]
 
 
 class _Counters(Structure):
@@ -78,9 +117,10 @@ class _Counters(Structure):
 class _Parser(Structure):
     _fields_ = [
         ("counters", _Counters),
-        ("buf", c_uint8 * 58),
+        ("buf", c_uint8 * MAX_ENCODED_LEN),
         ("len", c_uint8),
         ("discarding", c_uint8),
+        ("body_len", c_uint8),
     ]
 
 
@@ -107,6 +147,8 @@ def load() -> ctypes.CDLL:
     lib.st3m_parser_framing_errors.restype = c_uint32
     lib.st3m_encode.argtypes = [POINTER(_Msg), ctypes.c_char_p, c_size_t]
     lib.st3m_encode.restype = c_size_t
+    lib.st3m_parser_body.argtypes = [POINTER(_Parser), POINTER(c_size_t)]
+    lib.st3m_parser_body.restype = ctypes.POINTER(c_uint8)
     lib.st3m_parse_buffer.argtypes = [
         POINTER(_Parser),
         ctypes.c_char_p,
@@ -116,6 +158,13 @@ def load() -> ctypes.CDLL:
         POINTER(c_size_t),
     ]
     lib.st3m_parse_buffer.restype = c_size_t
+    lib.st3m_encode_signed.argtypes = [POINTER(_Msg), ctypes.c_void_p, ctypes.c_char_p, c_size_t]
+    lib.st3m_encode_signed.restype = c_size_t
+    lib.st3m_hmac_key_init.argtypes = [ctypes.c_void_p, ctypes.c_char_p, c_size_t]
+    lib.st3m_hmac_key_init.restype = None
+    cp = ctypes.c_char_p
+    lib.st3m_hmac_sha256_raw.argtypes = [cp, c_size_t, cp, c_size_t, cp]
+    lib.st3m_hmac_sha256_raw.restype = None
     for fn in ("st3m_sizeof_msg", "st3m_sizeof_parser", "st3m_sizeof_parse_event"):
         getattr(lib, fn).argtypes = []
         getattr(lib, fn).restype = c_size_t
@@ -165,8 +214,29 @@ def _message(m: _Msg) -> Message:
             s.rejected_commands,
             s.loop_overruns,
             s.battery_mv,
+            s.auth_rejected,
         )
+    if m.type == MessageType.KEY_SET:
+        return KeySet(bytes(u.key_set.key))
+    if m.type == MessageType.KEY_CLEAR:
+        return KeyClear()
+    if m.type == MessageType.KEY_INFO:
+        return KeyInfo(bytes(u.key_info.key_id), u.key_info.key_set)
     raise St3mError(f"C parser returned a message of unknown type {m.type:#04x}")
+
+
+def _decoded(m: _Msg) -> Decoded:
+    if not m.flags:
+        return Decoded(m.seq, _message(m))
+    # The C parser reports the trailer; the bytes the tag covers are rebuilt by
+    # the C encoder (the codec is exact), so a Python verifier can judge them.
+    a = m.auth
+    raw = _encode_msg(m, 128)
+    from st3m.protocol import cobs
+
+    body = cobs.decode(raw[:-1]) if raw else None
+    signed = body[: -(TAG_LEN + 4)] if body else b""
+    return Decoded(m.seq, _message(m), AuthTrailer(a.session, a.counter, bytes(a.tag), signed))
 
 
 class CParser:
@@ -189,11 +259,7 @@ class CParser:
                 byref(self._p), chunk, len(chunk), events, max_events, byref(consumed)
             )
             for ev in events[:n]:
-                item = (
-                    Decoded(ev.msg.seq, _message(ev.msg))
-                    if ev.result == RESULT_MESSAGE
-                    else RESULT_KIND[ev.result]
-                )
+                item = _decoded(ev.msg) if ev.result == RESULT_MESSAGE else RESULT_KIND[ev.result]
                 out.append((pos + ev.offset, item))
             pos += consumed.value
         return out
@@ -212,8 +278,18 @@ class CParser:
         return self._lib.st3m_parser_framing_errors(byref(self._p))
 
 
-def c_encode(msg: Message, seq: int, buf_size: int = 64) -> bytes:
-    """Encode with the C encoder (``st3m_encode``); ``b""`` when it returns 0."""
+def _encode_msg(m: _Msg, buf_size: int) -> bytes:
+    buf = ctypes.create_string_buffer(max(buf_size, 1))
+    n = load().st3m_encode(byref(m), buf, buf_size)
+    return buf.raw[:n]
+
+
+def c_encode(msg: Message, seq: int, buf_size: int = 96, auth: Auth | None = None) -> bytes:
+    """Encode with the C encoder (``st3m_encode``); ``b""`` when it returns 0.
+
+    With ``auth`` the frame is authenticated: the C side writes session and
+    counter, and the tag computed by the C HMAC (``st3m_encode_signed``).
+    """
     from st3m.protocol.codec import f32_bits
 
     lib = load()
@@ -232,10 +308,40 @@ def c_encode(msg: Message, seq: int, buf_size: int = 64) -> bytes:
         t.gyro[:] = [f32_bits(x) for x in msg.gyro]
         t.quat[:] = [f32_bits(x) for x in msg.quat]
         t.last_cmd_seq, t.state, t.flags = msg.last_cmd_seq, msg.state, msg.flags
-    else:
+    elif isinstance(msg, Status):
         s = m.u.status
         for name in (f[0] for f in _Status._fields_):
             setattr(s, name, getattr(msg, name))
+    elif isinstance(msg, KeySet):
+        m.u.key_set.key[:] = list(msg.key)
+    elif isinstance(msg, KeyInfo):
+        m.u.key_info.key_id[:] = list(msg.key_id)
+        m.u.key_info.key_set = msg.key_set
+    if auth is None:
+        return _encode_msg(m, buf_size)
+    m.auth.session, m.auth.counter = auth.session, auth.counter
+    key = _hmac_key(auth.key)
     buf = ctypes.create_string_buffer(max(buf_size, 1))
-    n = lib.st3m_encode(byref(m), buf, buf_size)
+    n = lib.st3m_encode_signed(byref(m), byref(key), buf, buf_size)
     return buf.raw[:n]
+
+
+class HmacKey(Structure):
+    """Mirror of ``st3m_hmac_key_t`` (the precomputed inner and outer SHA-256 states)."""
+
+    _fields_ = [("inner", c_uint32 * 8), ("outer", c_uint32 * 8)]
+
+
+def _hmac_key(key: bytes) -> HmacKey:
+    lib = load()
+    k = HmacKey()
+    lib.st3m_hmac_key_init(byref(k), key, len(key))
+    return k
+
+
+def c_hmac_sha256(key: bytes, msg: bytes) -> bytes:
+    """HMAC-SHA256 by the firmware core's C implementation (``st3m_hmac_sha256_raw``)."""
+    lib = load()
+    out = ctypes.create_string_buffer(32)
+    lib.st3m_hmac_sha256_raw(key, len(key), msg, len(msg), out)
+    return out.raw

@@ -1,8 +1,14 @@
-"""Encode st3m v1 messages and decode a byte stream of frames (``protocol/SPEC.md``).
+"""Encode st3m messages and decode a byte stream of frames (``protocol/SPEC.md``).
 
-Wire format: body = version u8 (1) | type u8 | flags u8 (0) | seq u16 |
-payload | CRC-32 u32 (``zlib.crc32`` of everything before it), all
-little-endian; the body is COBS-encoded and followed by one 0x00.
+Wire format: body = version u8 (1) | type u8 | flags u8 | seq u16 |
+payload | [session u32 | counter u32 | tag 8 bytes, when flags bit 0 (AUTH)
+is set] | CRC-32 u32 (``zlib.crc32`` of everything before it), all
+little-endian; the body is COBS-encoded and followed by one 0x00. The tag is
+the first 8 bytes of HMAC-SHA256(key, every body byte before the tag).
+
+The codec frames and checks integrity; it needs no key. It reports an
+authenticated frame's trailer in :attr:`Decoded.auth` (with the bytes the tag
+covers), and :mod:`st3m.protocol.auth` judges it with a key.
 
 :func:`encode` builds one frame. :class:`Decoder` is the streaming receiver:
 feed it chunks of any size, it returns the messages decoded from them and
@@ -17,6 +23,8 @@ Floats travel as binary32 and are reported as sent, NaN payloads included
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import struct
 import zlib
 from collections.abc import Callable
@@ -26,12 +34,25 @@ from typing import Any
 
 from st3m.errors import St3mError
 from st3m.protocol import cobs
-from st3m.protocol.messages import Arm, Command, Message, MessageType, Status, Telemetry
+from st3m.protocol.messages import (
+    Arm,
+    Command,
+    KeyClear,
+    KeyInfo,
+    KeySet,
+    Message,
+    MessageType,
+    Status,
+    Telemetry,
+)
 
 __all__ = [
     "PROTOCOL_VERSION",
     "HEADER_LEN",
     "CRC_LEN",
+    "FLAG_AUTH",
+    "AUTH_TRAILER_LEN",
+    "TAG_LEN",
     "PAYLOAD_LEN",
     "MAX_BODY_LEN",
     "MAX_ENCODED_LEN",
@@ -41,6 +62,9 @@ __all__ = [
     "encode_body",
     "frame_body",
     "decode_frame",
+    "Auth",
+    "AuthTrailer",
+    "auth_tag",
     "Decoded",
     "DecodeCounters",
     "COUNTER_NAMES",
@@ -54,19 +78,28 @@ PROTOCOL_VERSION = 1
 HEADER_LEN = 5
 """version, type, flags, seq (bytes)."""
 CRC_LEN = 4
+FLAG_AUTH = 0x01
+"""flags bit 0: the frame is authenticated (session, counter and tag before the CRC)."""
+TAG_LEN = 8
+"""Bytes of HMAC-SHA256 kept as the tag."""
+AUTH_TRAILER_LEN = 4 + 4 + TAG_LEN
+"""session u32, counter u32, tag: what AUTH adds to a body (16 bytes)."""
 PAYLOAD_LEN: dict[int, int] = {
     MessageType.COMMAND: 20,
     MessageType.ARM: 1,
+    MessageType.KEY_SET: 32,
+    MessageType.KEY_CLEAR: 0,
     MessageType.TELEMETRY: 48,
-    MessageType.STATUS: 24,
+    MessageType.STATUS: 28,
+    MessageType.KEY_INFO: 5,
 }
 """Payload size in bytes, by message type."""
-MAX_BODY_LEN = HEADER_LEN + max(PAYLOAD_LEN.values()) + CRC_LEN
-"""57 bytes: the TELEMETRY body."""
+MAX_BODY_LEN = HEADER_LEN + max(PAYLOAD_LEN.values()) + AUTH_TRAILER_LEN + CRC_LEN
+"""73 bytes: the authenticated TELEMETRY body."""
 MAX_ENCODED_LEN = cobs.max_encoded_len(MAX_BODY_LEN)
-"""58 bytes: the longest valid run between delimiters; a longer run is oversize."""
+"""74 bytes: the longest valid run between delimiters; a longer run is oversize."""
 MAX_FRAME_LEN = MAX_ENCODED_LEN + 1
-"""59 bytes: the longest frame on the wire, delimiter included."""
+"""75 bytes: the longest frame on the wire, delimiter included."""
 
 _MIN_BODY_LEN = HEADER_LEN + CRC_LEN
 _HEADER = struct.Struct("<BBBH")
@@ -75,6 +108,7 @@ _F32 = struct.Struct("<f")
 _U32 = struct.Struct("<I")
 _F64 = struct.Struct("<d")
 _U64 = struct.Struct("<Q")
+_SESSION_COUNTER = struct.Struct("<II")
 
 
 class ErrorKind(StrEnum):
@@ -176,7 +210,20 @@ def _flat_status(m: Status) -> tuple:
         m.rejected_commands,
         m.loop_overruns,
         m.battery_mv,
+        m.auth_rejected,
     )
+
+
+def _flat_key_set(m: KeySet) -> tuple:
+    if not isinstance(m.key, bytes | bytearray) or len(m.key) != 32:
+        raise St3mError("KeySet.key must be 32 bytes (a key from `st3m key new`)")
+    return (bytes(m.key),)
+
+
+def _flat_key_info(m: KeyInfo) -> tuple:
+    if not isinstance(m.key_id, bytes | bytearray) or len(m.key_id) != 4:
+        raise St3mError("KeyInfo.key_id must be 4 bytes (the first 4 of SHA-256(key))")
+    return (bytes(m.key_id), m.key_set)
 
 
 _LAYOUTS = (
@@ -206,11 +253,35 @@ _LAYOUTS = (
     ),
     _Layout(
         MessageType.STATUS,
-        struct.Struct("<5I2H"),
-        struct.Struct("<5I2H"),
+        struct.Struct("<5I2HI"),
+        struct.Struct("<5I2HI"),
         slice(0, 0),
         _flat_status,
         lambda f: Status(*f),
+    ),
+    _Layout(
+        MessageType.KEY_SET,
+        struct.Struct("<32s"),
+        struct.Struct("<32s"),
+        slice(0, 0),
+        _flat_key_set,
+        lambda f: KeySet(f[0]),
+    ),
+    _Layout(
+        MessageType.KEY_CLEAR,
+        struct.Struct("<"),
+        struct.Struct("<"),
+        slice(0, 0),
+        lambda m: (),
+        lambda f: KeyClear(),
+    ),
+    _Layout(
+        MessageType.KEY_INFO,
+        struct.Struct("<4sB"),
+        struct.Struct("<4sB"),
+        slice(0, 0),
+        _flat_key_info,
+        lambda f: KeyInfo(f[0], f[1]),
     ),
 )
 _BY_TYPE: dict[int, _Layout] = {lay.type.value: lay for lay in _LAYOUTS}
@@ -219,23 +290,47 @@ _BY_CLASS: dict[type, _Layout] = {
     Arm: _BY_TYPE[MessageType.ARM],
     Telemetry: _BY_TYPE[MessageType.TELEMETRY],
     Status: _BY_TYPE[MessageType.STATUS],
+    KeySet: _BY_TYPE[MessageType.KEY_SET],
+    KeyClear: _BY_TYPE[MessageType.KEY_CLEAR],
+    KeyInfo: _BY_TYPE[MessageType.KEY_INFO],
 }
 assert all(_BY_TYPE[t].payload.size == n for t, n in PAYLOAD_LEN.items())
 
 
-def frame_len(msg_type: int) -> int:
-    """Bytes on the wire for one frame of ``msg_type``, delimiter included."""
+def frame_len(msg_type: int, auth: bool = False) -> int:
+    """Bytes on the wire for one frame of ``msg_type`` (authenticated if ``auth``), delimiter included."""
     try:
-        return cobs.max_encoded_len(_BY_TYPE[msg_type].body_len) + 1
+        body = _BY_TYPE[msg_type].body_len + (AUTH_TRAILER_LEN if auth else 0)
     except KeyError:
         raise St3mError(f"unknown st3m message type {msg_type:#04x}") from None
+    return cobs.max_encoded_len(body) + 1
+
+
+@dataclass(frozen=True, slots=True)
+class Auth:
+    """What makes a frame authenticated: the key that signs it, the session and the counter.
+
+    Attributes:
+        key: the 32-byte link key.
+        session: u32, the device's boot session S.
+        counter: u32, the sender's counter in that session (1, 2, ...).
+    """
+
+    key: bytes
+    session: int
+    counter: int
+
+
+def auth_tag(key: bytes, signed: bytes) -> bytes:
+    """The tag: the first 8 bytes of HMAC-SHA256(key, signed)."""
+    return hmac.new(key, signed, hashlib.sha256).digest()[:TAG_LEN]
 
 
 # --------------------------------------------------------------------------- encode
 
 
-def encode_body(msg: Message, seq: int) -> bytes:
-    """The frame body of ``msg`` (header, payload, CRC), before COBS."""
+def encode_body(msg: Message, seq: int, auth: Auth | None = None) -> bytes:
+    """The frame body of ``msg`` (header, payload, [auth trailer], CRC), before COBS."""
     lay = _BY_CLASS.get(type(msg))
     if lay is None:
         raise St3mError(f"cannot encode {type(msg).__name__}: expected Command, Arm, Telemetry or Status")
@@ -254,7 +349,17 @@ def encode_body(msg: Message, seq: int) -> bytes:
         raise St3mError(
             f"cannot encode {msg!r}: {exc} (integers must fit their field, floats the binary32 range)"
         ) from None
-    head = _HEADER.pack(PROTOCOL_VERSION, lay.type, 0, seq) + payload
+    if auth is None:
+        head = _HEADER.pack(PROTOCOL_VERSION, lay.type, 0, seq) + payload
+    else:
+        if not (0 <= auth.session <= 0xFFFFFFFF and 0 <= auth.counter <= 0xFFFFFFFF):
+            raise St3mError(f"session and counter must be u32, got {auth.session}, {auth.counter}")
+        signed = (
+            _HEADER.pack(PROTOCOL_VERSION, lay.type, FLAG_AUTH, seq)
+            + payload
+            + _SESSION_COUNTER.pack(auth.session, auth.counter)
+        )
+        head = signed + auth_tag(auth.key, signed)
     return head + _CRC.pack(zlib.crc32(head))
 
 
@@ -263,23 +368,42 @@ def frame_body(body: bytes) -> bytes:
     return cobs.encode(body) + b"\x00"
 
 
-def encode(msg: Message, seq: int) -> bytes:
+def encode(msg: Message, seq: int, auth: Auth | None = None) -> bytes:
     """One complete frame for ``msg`` with sequence number ``seq`` (0..65535).
 
-    Raises :class:`~st3m.errors.St3mError` for a field out of its range.
+    With ``auth`` the frame is authenticated (flags bit 0, session, counter,
+    tag). Raises :class:`~st3m.errors.St3mError` for a field out of its range.
     """
-    return cobs.encode(encode_body(msg, seq)) + b"\x00"
+    return cobs.encode(encode_body(msg, seq, auth)) + b"\x00"
 
 
 # --------------------------------------------------------------------------- decode
 
 
 @dataclass(frozen=True, slots=True)
+class AuthTrailer:
+    """The authenticated part of a received frame (not yet judged: see :mod:`st3m.protocol.auth`).
+
+    Attributes:
+        session: u32 session S the sender put in the frame.
+        counter: u32 counter the sender put in the frame.
+        tag: the 8 tag bytes as received.
+        signed: every body byte before the tag (what the tag must cover).
+    """
+
+    session: int
+    counter: int
+    tag: bytes
+    signed: bytes
+
+
+@dataclass(frozen=True, slots=True)
 class Decoded:
-    """One received message and the sender's sequence number (u16)."""
+    """One received message, the sender's sequence number (u16) and, if authenticated, its trailer."""
 
     seq: int
     message: Message
+    auth: AuthTrailer | None = None
 
 
 def decode_frame(run: bytes) -> Decoded | ErrorKind:
@@ -287,8 +411,9 @@ def decode_frame(run: bytes) -> Decoded | ErrorKind:
 
     Faults are checked in this order, and the first one found is the answer:
     OVERSIZE (run longer than ``MAX_ENCODED_LEN``), COBS, LENGTH (body shorter
-    than header + CRC), CRC, VERSION, FLAGS, TYPE, LENGTH (body not the size of
-    its type). An empty run is not a frame: pass only non-empty runs.
+    than header + CRC), CRC, VERSION, FLAGS (a bit other than AUTH), TYPE,
+    LENGTH (body not the size of its type, with the 16-byte trailer when
+    AUTH is set). An empty run is not a frame: pass only non-empty runs.
     """
     if len(run) > MAX_ENCODED_LEN:
         return ErrorKind.OVERSIZE
@@ -306,12 +431,13 @@ def _decode_body(body: bytes) -> Decoded | ErrorKind:
         return ErrorKind.CRC
     if body[0] != PROTOCOL_VERSION:
         return ErrorKind.VERSION
-    if body[2]:
+    flags = body[2]
+    if flags & ~FLAG_AUTH:
         return ErrorKind.FLAGS
     lay = _BY_TYPE.get(body[1])
     if lay is None:
         return ErrorKind.TYPE
-    if n != lay.body_len:
+    if n != lay.body_len + (AUTH_TRAILER_LEN if flags else 0):
         return ErrorKind.LENGTH
     fields = lay.payload.unpack_from(body, HEADER_LEN)
     floats = fields[lay.floats]
@@ -319,6 +445,11 @@ def _decode_body(body: bytes) -> Decoded | ErrorKind:
         fl = lay.floats
         exact = tuple(f32_from_bits(b) for b in lay.payload_bits.unpack_from(body, HEADER_LEN)[fl])
         fields = fields[: fl.start] + exact + fields[fl.stop :]
+    if flags:
+        t = n - CRC_LEN - TAG_LEN
+        session, counter = _SESSION_COUNTER.unpack_from(body, t - 8)
+        trailer = AuthTrailer(session, counter, body[t : t + TAG_LEN], body[:t])
+        return Decoded(body[3] | body[4] << 8, lay.build(fields), trailer)
     return Decoded(body[3] | body[4] << 8, lay.build(fields))
 
 

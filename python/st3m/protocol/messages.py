@@ -1,4 +1,4 @@
-"""The four st3m v1 messages, one frozen dataclass each (``protocol/SPEC.md``).
+"""The st3m messages, one frozen dataclass each (``protocol/SPEC.md``).
 
 Fields mirror the C structs in ``firmware/lib/st3m_core/src/st3m_protocol.h``.
 Floats are IEEE-754 binary32 on the wire; here they are Python floats holding
@@ -23,6 +23,9 @@ __all__ = [
     "Arm",
     "Telemetry",
     "Status",
+    "KeySet",
+    "KeyClear",
+    "KeyInfo",
     "Message",
     "VehicleState",
     "TELEMETRY_FLAG_CMD_REJECTED",
@@ -35,8 +38,11 @@ class MessageType(IntEnum):
 
     COMMAND = 0x01
     ARM = 0x02
+    KEY_SET = 0x03
+    KEY_CLEAR = 0x04
     TELEMETRY = 0x81
     STATUS = 0x82
+    KEY_INFO = 0x83
 
 
 class VehicleState(IntEnum):
@@ -125,6 +131,10 @@ class Status:
         loop_overruns: control loop iterations that missed their deadline
             (count), u16.
         battery_mv: battery voltage (mV), u16.
+        auth_rejected: COMMAND, ARM, KEY_SET and KEY_CLEAR frames refused by
+            the authentication and provisioning rules (no or bad tag, wrong
+            session, replayed counter, tag without a key, KEY_* off USB or
+            while armed), count, u32. Not in ``rejected_commands``.
     """
 
     TYPE: ClassVar[MessageType] = MessageType.STATUS
@@ -135,7 +145,45 @@ class Status:
     rejected_commands: int
     loop_overruns: int
     battery_mv: int
+    auth_rejected: int = 0
 
 
-Message = Command | Arm | Telemetry | Status
-"""Any st3m v1 message."""
+@dataclass(frozen=True, slots=True)
+class KeySet:
+    """KEY_SET (0x03), ground -> vehicle over USB only, while disarmed; 32-byte payload.
+
+    Attributes:
+        key: the 32-byte link key (``st3m key new``). The vehicle stores it and
+            answers with :class:`KeyInfo`.
+    """
+
+    TYPE: ClassVar[MessageType] = MessageType.KEY_SET
+    key: bytes
+
+
+@dataclass(frozen=True, slots=True)
+class KeyClear:
+    """KEY_CLEAR (0x04), ground -> vehicle over USB only, while disarmed; empty payload.
+
+    The vehicle forgets its key (back to unauthenticated v1) and answers with :class:`KeyInfo`.
+    """
+
+    TYPE: ClassVar[MessageType] = MessageType.KEY_CLEAR
+
+
+@dataclass(frozen=True, slots=True)
+class KeyInfo:
+    """KEY_INFO (0x83), vehicle -> ground, the answer to KEY_SET / KEY_CLEAR; 5-byte payload.
+
+    Attributes:
+        key_id: the first 4 bytes of SHA-256(key) (zeros when no key is set).
+        key_set: u8, 1 when a key is set, 0 when not.
+    """
+
+    TYPE: ClassVar[MessageType] = MessageType.KEY_INFO
+    key_id: bytes
+    key_set: int
+
+
+Message = Command | Arm | Telemetry | Status | KeySet | KeyClear | KeyInfo
+"""Any st3m message."""

@@ -10,6 +10,11 @@ reproduces it. Derived from it (never edited by hand):
   for ``firmware/test/host/test_protocol.c``;
 * ``firmware/fuzz/seeds_fuzz_protocol/*.bin`` - libFuzzer seeds.
 
+The ``auth`` section holds authenticated frames signed with the test key
+(bytes 0x00..0x1f) and streams of frames, each with the verdict of the
+device's rule (``st3m_auth_check`` in C, :class:`st3m.protocol.auth.DeviceAuth`
+in Python) for a device with or without that key and a given session.
+
 Usage::
 
     python -m st3m.protocol.vectors            # rewrite the derived files from vectors.json
@@ -36,12 +41,16 @@ from typing import Any
 from st3m.errors import St3mError
 from st3m.paths import FIRMWARE_DIR, PROTOCOL_DIR
 from st3m.protocol import cobs
+from st3m.protocol.auth import DeviceAuth, Verdict
 from st3m.protocol.codec import (
+    AUTH_TRAILER_LEN,
     COUNTER_NAMES,
     MAX_BODY_LEN,
     MAX_ENCODED_LEN,
     MAX_FRAME_LEN,
     PAYLOAD_LEN,
+    TAG_LEN,
+    Auth,
     Decoded,
     Decoder,
     encode,
@@ -49,7 +58,18 @@ from st3m.protocol.codec import (
     f32_from_bits,
     frame_body,
 )
-from st3m.protocol.messages import Arm, Command, Message, MessageType, Status, Telemetry
+from st3m.protocol.keys import key_id
+from st3m.protocol.messages import (
+    Arm,
+    Command,
+    KeyClear,
+    KeyInfo,
+    KeySet,
+    Message,
+    MessageType,
+    Status,
+    Telemetry,
+)
 
 __all__ = [
     "VECTORS_PATH",
@@ -69,8 +89,29 @@ VECTORS_PATH = PROTOCOL_DIR / "vectors.json"
 C_INCLUDE_PATH = FIRMWARE_DIR / "test" / "host" / "protocol_vectors.inc"
 SEEDS_DIR = FIRMWARE_DIR / "fuzz" / "seeds_fuzz_protocol"
 
-_CLASSES: dict[str, type] = {"COMMAND": Command, "ARM": Arm, "TELEMETRY": Telemetry, "STATUS": Status}
+_CLASSES: dict[str, type] = {
+    "COMMAND": Command,
+    "ARM": Arm,
+    "TELEMETRY": Telemetry,
+    "STATUS": Status,
+    "KEY_SET": KeySet,
+    "KEY_CLEAR": KeyClear,
+    "KEY_INFO": KeyInfo,
+}
 _FLOAT_FIELDS = {"throttle", "tilt", "accel", "gyro", "quat"}
+_BYTES_FIELDS = {"key", "key_id"}
+TEST_KEY = bytes(range(32))
+"""The auth vectors' key: bytes 0x00..0x1f."""
+TEST_SESSION = 0x5E55_10A7
+"""The auth vectors' device session S."""
+_C_VERDICT = {
+    Verdict.ACCEPT: "ST3M_AUTH_ACCEPT",
+    Verdict.UNAUTHENTICATED: "ST3M_AUTH_REJECT_UNAUTHENTICATED",
+    Verdict.NO_KEY: "ST3M_AUTH_REJECT_NO_KEY",
+    Verdict.BAD_TAG: "ST3M_AUTH_REJECT_BAD_TAG",
+    Verdict.SESSION: "ST3M_AUTH_REJECT_SESSION",
+    Verdict.REPLAY: "ST3M_AUTH_REJECT_REPLAY",
+}
 _C_RESULT = {
     "message": "ST3M_PARSE_MESSAGE",
     "crc": "ST3M_PARSE_ERR_CRC",
@@ -97,7 +138,12 @@ def _fields_json(msg: Message) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for f in dc_fields(msg):
         v = getattr(msg, f.name)
-        out[f.name] = [_float_json(x) for x in v] if f.name in _FLOAT_FIELDS else v
+        if f.name in _FLOAT_FIELDS:
+            out[f.name] = [_float_json(x) for x in v]
+        elif f.name in _BYTES_FIELDS:
+            out[f.name] = bytes(v).hex()
+        else:
+            out[f.name] = v
     return out
 
 
@@ -107,6 +153,8 @@ def message_from_fields(type_name: str, fields: dict[str, Any]) -> Message:
     for name, v in fields.items():
         if name in _FLOAT_FIELDS:
             kwargs[name] = tuple(_F(int(x["bits"], 16)) for x in v)
+        elif name in _BYTES_FIELDS:
+            kwargs[name] = bytes.fromhex(v)
         else:
             kwargs[name] = v
     return _CLASSES[type_name](**kwargs)
@@ -116,12 +164,15 @@ def message_words(msg: Message) -> list[int]:
     """The message's fields as u32 words in wire order (floats as their bits).
 
     This is how the C test compares a decoded ``st3m_msg_t`` with a vector.
+    Byte-string fields (a key, a key id) give one word per byte.
     """
     words: list[int] = []
     for f in dc_fields(msg):
         v = getattr(msg, f.name)
         if f.name in _FLOAT_FIELDS:
             words.extend(f32_bits(x) for x in v)
+        elif f.name in _BYTES_FIELDS:
+            words.extend(bytes(v))
         else:
             words.append(v)
     return words
@@ -217,16 +268,21 @@ def _good_messages() -> list[tuple[str, int, Message, str]]:
         (
             "status_typical",
             60,
-            Status(60_000_000, 6000, 3, 1, 2, 0, 11_100),
-            "one minute in, 11.1 V",
+            Status(60_000_000, 6000, 3, 1, 2, 0, 11_100, 4),
+            "one minute in, 11.1 V, 4 frames refused by the auth rules",
         ),
-        ("status_zero", 0, Status(0, 0, 0, 0, 0, 0, 0), "all zero"),
+        ("status_zero", 0, Status(0, 0, 0, 0, 0, 0, 0, 0), "all zero"),
         (
             "status_max",
             0xFFFF,
-            Status(0xFFFFFFFF, 0xFFFFFFFF, 0xFFFFFFFF, 0xFFFFFFFF, 0xFFFFFFFF, 0xFFFF, 0xFFFF),
+            Status(0xFFFFFFFF, 0xFFFFFFFF, 0xFFFFFFFF, 0xFFFFFFFF, 0xFFFFFFFF, 0xFFFF, 0xFFFF, 0xFFFFFFFF),
             "every counter at its maximum",
         ),
+        ("key_set_test_key", 20, KeySet(TEST_KEY), "KEY_SET with the test key 0x00..0x1f"),
+        ("key_set_zero", 21, KeySet(bytes(32)), "KEY_SET with an all-zero key: many COBS groups"),
+        ("key_clear", 22, KeyClear(), "KEY_CLEAR: no payload, a 9-byte body"),
+        ("key_info_set", 23, KeyInfo(bytes.fromhex(key_id(TEST_KEY)), 1), "KEY_INFO: the test key's id"),
+        ("key_info_none", 24, KeyInfo(bytes(4), 0), "KEY_INFO: no key set"),
     ]
 
 
@@ -281,6 +337,8 @@ def _streams(good: dict[str, bytes]) -> list[tuple[str, str, list[bytes]]]:
     for t in MessageType:
         n = PAYLOAD_LEN[t]
         for m, tag in ((n - 1, "short"), (n + 1, "long")):
+            if m < 0:
+                continue
             desc = f"{t.name} with a {m}-byte payload (needs {n}), CRC correct"
             if len(cobs.encode(_body(1, t, 0, 9, bytes(m)))) > MAX_ENCODED_LEN:
                 desc += ": its run is longer than any valid frame, so oversize, not length"
@@ -294,7 +352,7 @@ def _streams(good: dict[str, bytes]) -> list[tuple[str, str, list[bytes]]]:
     )
 
     # unknown type, wrong version, flags
-    for t in (0x00, 0x03, 0x80, 0x83, 0xFF):
+    for t in (0x00, 0x05, 0x80, 0x84, 0xFF):
         one(
             f"type_unknown_{t:02x}",
             f"type 0x{t:02x}, 20-byte payload, CRC correct",
@@ -306,16 +364,21 @@ def _streams(good: dict[str, bytes]) -> list[tuple[str, str, list[bytes]]]:
             f"version {v}, otherwise a good COMMAND",
             frame_body(_body(v, 0x01, 0, 1, cmd_body[5:-4])),
         )
-    for f in (0x01, 0x02, 0x80):
+    for f in (0x02, 0x03, 0x80):
         one(
             f"flags_{f:02x}",
-            f"flags 0x{f:02x} set, otherwise a good COMMAND",
-            frame_body(_body(1, 0x01, f, 1, cmd_body[5:-4])),
+            f"flags 0x{f:02x} set, otherwise a good COMMAND (with a 16-byte trailer when bit 0 is set)",
+            frame_body(_body(1, 0x01, f, 1, cmd_body[5:-4] + (bytes(16) if f & 1 else b""))),
         )
     one(
-        "flags_auth_tag_appended",
-        "flag bit 0 with a 16-byte tag after the payload (a future sender): flags, not length",
-        frame_body(_body(1, 0x01, 0x01, 1, cmd_body[5:-4] + bytes(range(0xA0, 0xB0)))),
+        "flags_auth_without_trailer",
+        "AUTH flag on a v1-sized COMMAND (no session, counter, tag): length",
+        frame_body(_body(1, 0x01, 0x01, 1, cmd_body[5:-4])),
+    )
+    one(
+        "flags_auth_tag_only",
+        "AUTH flag with only an 8-byte tag after the payload: length",
+        frame_body(_body(1, 0x01, 0x01, 1, cmd_body[5:-4] + bytes(range(0xA0, 0xA8)))),
     )
 
     # COBS
@@ -347,19 +410,24 @@ def _streams(good: dict[str, bytes]) -> list[tuple[str, str, list[bytes]]]:
     )
 
     # oversize
+    top = MAX_ENCODED_LEN
     one(
-        "max_run_58_not_oversize",
-        "58 bytes 0x01: as long as a frame may be, judged (not oversize)",
-        b"\x01" * 58 + b"\x00" + cmd,
+        f"max_run_{top}_not_oversize",
+        f"{top} bytes 0x01: as long as a frame may be, judged (not oversize)",
+        b"\x01" * top + b"\x00" + cmd,
     )
-    one("oversize_59", "59 non-zero bytes: oversize, then a good frame", b"\x01" * 59 + b"\x00" + cmd)
+    one(
+        f"oversize_{top + 1}",
+        f"{top + 1} non-zero bytes: oversize, then a good frame",
+        b"\x01" * (top + 1) + b"\x00" + cmd,
+    )
     one(
         "oversize_1000",
         "1000 non-zero bytes count once",
         bytes(rng.randrange(1, 256) for _ in range(1000)) + b"\x00" + cmd,
     )
     one("oversize_across_chunks", "a long run spread over chunks", b"\x33" * 40, b"\x44" * 40, b"\x00" + cmd)
-    one("oversize_no_delimiter", "a long run with no end yet counts at once", b"\x55" * 70)
+    one("oversize_no_delimiter", "a long run with no end yet counts at once", b"\x55" * 90)
 
     # garbage before a good frame
     one("garbage_mid_frame_start", "receiver starts mid-frame: a tail, then a good frame", tlm[-13:] + cmd)
@@ -383,6 +451,168 @@ def _code_positions(run: bytes) -> list[int]:
         pos.append(i)
         i += run[i]
     return pos
+
+
+# --------------------------------------------------------------------------- auth
+
+
+def _auth_good_messages() -> list[tuple[str, int, Message, int, int, str]]:
+    """(name, seq, message, session, counter, note) of every authenticated good vector."""
+    s = TEST_SESSION
+    hover = Command((0.55, 0.55, 0.6), (0.0, 0.0))
+    return [
+        ("command_hover", 1, hover, s, 1, "the ground's first command of the session"),
+        ("arm_arm", 2, Arm(1), s, 2, "arm, counter 2"),
+        ("arm_disarm", 3, Arm(0), s, 3, "disarm, counter 3"),
+        (
+            "telemetry_hover",
+            1234,
+            Telemetry(
+                12_345_678, (0.01, -0.02, -9.81), (0.001, -0.002, 0.0005), (1.0, 0.0, 0.0, 0.0), 3, 1, 0
+            ),
+            s,
+            7,
+            "the device's telemetry, its own counter 7",
+        ),
+        ("status_typical", 60, Status(60_000_000, 6000, 3, 1, 2, 0, 11_100, 4), s, 8, "the device's status"),
+        (
+            "command_max_session_counter",
+            0xFFFF,
+            Command((1.0, 1.0, 1.0), (0.0, 0.0)),
+            0xFFFFFFFF,
+            0xFFFFFFFF,
+            "largest session and counter: all-0xff trailer bytes",
+        ),
+        ("command_zero_session", 0, Command((0.0,) * 3, (0.0,) * 2), 0, 0, "session 0, counter 0: zeros"),
+    ]
+
+
+def _with_crc(body_wo_crc: bytes) -> bytes:
+    return frame_body(body_wo_crc + struct.pack("<I", zlib.crc32(body_wo_crc)))
+
+
+def _retagged(frame: bytes, xor: bytes) -> bytes:
+    """``frame`` with its tag xored by ``xor`` (8 bytes) and the CRC made right again."""
+    body = cobs.decode(frame[:-1])
+    assert body is not None
+    t = len(body) - 4 - TAG_LEN
+    tag = bytes(a ^ b for a, b in zip(body[t : t + TAG_LEN], xor, strict=True))
+    return _with_crc(body[:t] + tag)
+
+
+def _auth_streams() -> list[tuple[str, str, bool, list[bytes]]]:
+    """(name, description, key set, frames) of every auth stream: the device's rule judges each frame."""
+    k, s = TEST_KEY, TEST_SESSION
+    other_key = bytes(range(1, 33))
+    hover = Command((0.55, 0.55, 0.6), (0.0, 0.0))
+    full = Command((1.0, 1.0, 1.0), (0.0, 0.0))
+
+    def c(msg: Message, counter: int, session: int = s, key: bytes = k, seq: int = 1) -> bytes:
+        return encode(msg, seq, Auth(key, session, counter))
+
+    return [
+        (
+            "accept_in_order",
+            "COMMAND, ARM, COMMAND with counters 1, 2, 5: all accepted (gaps are fine)",
+            True,
+            [c(hover, 1), c(Arm(1), 2, seq=2), c(hover, 5, seq=3)],
+        ),
+        (
+            "bad_tag",
+            "a tag with one bit flipped, then the last byte, then all bytes (CRC right): bad_tag; then good",
+            True,
+            [
+                _retagged(c(full, 1), bytes([1, 0, 0, 0, 0, 0, 0, 0])),
+                _retagged(c(full, 1), bytes([0, 0, 0, 0, 0, 0, 0, 0x80])),
+                _retagged(c(full, 1), bytes([0xFF] * 8)),
+                c(hover, 1),
+            ],
+        ),
+        (
+            "wrong_key",
+            "signed with another key: bad_tag",
+            True,
+            [c(full, 1, key=other_key), c(Arm(1), 2, key=other_key)],
+        ),
+        (
+            "replayed_counter",
+            "a frame accepted, then the same frame again, then another frame with the same counter: replay",
+            True,
+            [c(hover, 1), c(hover, 1), c(full, 1, seq=9), c(hover, 2, seq=2)],
+        ),
+        (
+            "old_counter",
+            "counter 5 accepted, then 3 and 5 (never above the last accepted): replay, then 6 accepted",
+            True,
+            [c(hover, 5), c(full, 3), c(full, 5), c(hover, 6)],
+        ),
+        (
+            "wrong_session",
+            "a good tag for another session (an earlier boot, a neighbour's 0): session; then S accepted",
+            True,
+            [c(full, 1, session=s ^ 1), c(Arm(1), 9, session=0), c(hover, 1)],
+        ),
+        (
+            "unauthenticated_with_key",
+            "v1 COMMAND and ARM to a device with a key: unauthenticated",
+            True,
+            [encode(full, 1), encode(Arm(1), 2), c(hover, 1)],
+        ),
+        (
+            "authenticated_without_key",
+            "a device without a key: authenticated frames are no_key, v1 frames are accepted",
+            False,
+            [c(hover, 1), c(Arm(1), 2), encode(hover, 3), encode(Arm(1), 4)],
+        ),
+    ]
+
+
+def _build_auth() -> dict[str, Any]:
+    good = []
+    for name, seq, msg, session, counter, note in _auth_good_messages():
+        frame = encode(msg, seq, Auth(TEST_KEY, session, counter))
+        body = cobs.decode(frame[:-1])
+        assert body is not None
+        t = len(body) - 4 - TAG_LEN
+        good.append(
+            {
+                "name": name,
+                "note": note,
+                "type": msg.TYPE.name,
+                "type_id": int(msg.TYPE),
+                "seq": seq,
+                "session": session,
+                "counter": counter,
+                "fields": _fields_json(msg),
+                "signed": body[:t].hex(),
+                "tag": body[t : t + TAG_LEN].hex(),
+                "body": body.hex(),
+                "frame": frame.hex(),
+            }
+        )
+    streams = []
+    for name, desc, key_set, frames in _auth_streams():
+        dev = DeviceAuth(TEST_KEY if key_set else None, TEST_SESSION)
+        judged = []
+        for f in frames:
+            decoded = Decoder().feed(f)
+            if len(decoded) != 1:
+                raise St3mError(f"auth stream {name}: a frame did not decode: {f.hex()}")
+            judged.append({"frame": f.hex(), "verdict": str(dev.check(decoded[0]))})
+        streams.append(
+            {"name": name, "description": desc, "key_set": key_set, "session": TEST_SESSION, "frames": judged}
+        )
+    return {
+        "key": TEST_KEY.hex(),
+        "key_id": key_id(TEST_KEY),
+        "session": TEST_SESSION,
+        "trailer_len": AUTH_TRAILER_LEN,
+        "rule": "a device with the key accepts a frame only if its tag verifies, its session is the "
+        "device's and its counter is above the last accepted; without a key, authenticated frames "
+        "are no_key and v1 frames are accepted",
+        "good": good,
+        "streams": streams,
+    }
 
 
 # --------------------------------------------------------------------------- build
@@ -436,7 +666,7 @@ def build_vectors() -> dict[str, Any]:
             }
         )
     return {
-        "protocol": "st3m wire format v1, see protocol/SPEC.md",
+        "protocol": "st3m wire format v1 with authenticated frames, see protocol/SPEC.md",
         "generator": "python -m st3m.protocol.vectors --regenerate (then frozen)",
         "conventions": {
             "hex": "bytes are lowercase hex strings",
@@ -449,9 +679,11 @@ def build_vectors() -> dict[str, Any]:
             "max_encoded_run": MAX_ENCODED_LEN,
             "max_frame": MAX_FRAME_LEN,
             "frame": {t.name: len(encode_default(t)) for t in MessageType},
+            "frame_authenticated": {t.name: len(encode_default(t)) + AUTH_TRAILER_LEN for t in MessageType},
         },
         "good": good_list,
         "streams": streams,
+        "auth": _build_auth(),
     }
 
 
@@ -461,7 +693,10 @@ def encode_default(t: MessageType) -> bytes:
         MessageType.COMMAND: Command((0.0,) * 3, (0.0,) * 2),
         MessageType.ARM: Arm(0),
         MessageType.TELEMETRY: Telemetry(0, (0.0,) * 3, (0.0,) * 3, (0.0,) * 4, 0, 0, 0),
-        MessageType.STATUS: Status(0, 0, 0, 0, 0, 0, 0),
+        MessageType.STATUS: Status(0, 0, 0, 0, 0, 0, 0, 0),
+        MessageType.KEY_SET: KeySet(bytes(32)),
+        MessageType.KEY_CLEAR: KeyClear(),
+        MessageType.KEY_INFO: KeyInfo(bytes(4), 0),
     }[t]
     return encode(msg, 0)
 
@@ -529,7 +764,7 @@ def render_c_include(vectors: dict[str, Any]) -> str:
         words = message_words(message_from_fields(g["type"], g["fields"]))
         frame = bytes.fromhex(g["frame"])
         out.append(f'    {{"{g["name"]}", 0x{g["type_id"]:02x}u, {g["seq"]}u, {len(words)}u,')
-        out.append("     {" + ", ".join(f"0x{w:08x}u" for w in words) + "},")
+        out.append("     {" + (", ".join(f"0x{w:08x}u" for w in words) or "0") + "},")
         out.append(f"     {len(frame)}u,")
         out.append("     {" + _c_bytes(frame, "      ") + "}},")
     out += ["};", f"#define ST3M_VEC_N_GOOD {len(good)}u", ""]
@@ -554,7 +789,75 @@ def render_c_include(vectors: dict[str, Any]) -> str:
             f"{ev}, {n}u, {{{counters}}}}},"
         )
     out += ["};", f"#define ST3M_VEC_N_STREAMS {len(vectors['streams'])}u", ""]
+    out += _render_c_auth(vectors["auth"], max_words)
     return "\n".join(out)
+
+
+def _render_c_auth(auth: dict[str, Any], max_words: int) -> list[str]:
+    """The ``auth`` section as C data (needs st3m_auth.h for the verdicts)."""
+    key = bytes.fromhex(auth["key"])
+    out = [
+        "/* ---- auth: test key, session, authenticated good frames, device-rule streams ---- */",
+        f"static const uint8_t st3m_vec_auth_key[32] = {{\n    {_c_bytes(key)}}};",
+        f"#define ST3M_VEC_AUTH_SESSION 0x{auth['session']:08x}u",
+        "",
+        "typedef struct {",
+        "    const char *name;",
+        "    uint8_t type;",
+        "    uint16_t seq;",
+        "    uint32_t session, counter;",
+        "    uint8_t tag[8];",
+        "    size_t n_words;",
+        "    uint32_t words[ST3M_VEC_MAX_WORDS];",
+        "    size_t frame_len;",
+        "    uint8_t frame[ST3M_PROTO_MAX_FRAME];",
+        "} st3m_vec_auth_good_t;",
+        "",
+        "typedef struct {",
+        "    size_t len;",
+        "    uint8_t frame[ST3M_PROTO_MAX_FRAME];",
+        "    uint8_t verdict; /* st3m_auth_verdict_t */",
+        "} st3m_vec_auth_frame_t;",
+        "",
+        "typedef struct {",
+        "    const char *name;",
+        "    int key_set;",
+        "    uint32_t session;",
+        "    const st3m_vec_auth_frame_t *frames;",
+        "    size_t n_frames;",
+        "} st3m_vec_auth_stream_t;",
+        "",
+        "static const st3m_vec_auth_good_t st3m_vec_auth_good[] = {",
+    ]
+    for g in auth["good"]:
+        words = message_words(message_from_fields(g["type"], g["fields"]))
+        assert len(words) <= max_words
+        frame = bytes.fromhex(g["frame"])
+        out.append(
+            f'    {{"{g["name"]}", 0x{g["type_id"]:02x}u, {g["seq"]}u, 0x{g["session"]:08x}u, '
+            f"0x{g['counter']:08x}u,"
+        )
+        out.append("     {" + _c_bytes(bytes.fromhex(g["tag"])) + f"}}, {len(words)}u,")
+        out.append("     {" + (", ".join(f"0x{w:08x}u" for w in words) or "0") + "},")
+        out.append(f"     {len(frame)}u,")
+        out.append("     {" + _c_bytes(frame, "      ") + "}},")
+    out += ["};", f"#define ST3M_VEC_AUTH_N_GOOD {len(auth['good'])}u", ""]
+    for i, st in enumerate(auth["streams"]):
+        out.append(f"/* {st['name']}: {st['description']} */")
+        out.append(f"static const st3m_vec_auth_frame_t st3m_vec_auth_stream_{i}[] = {{")
+        for f in st["frames"]:
+            fr = bytes.fromhex(f["frame"])
+            verdict = _C_VERDICT[Verdict(f["verdict"])]
+            out.append(f"    {{{len(fr)}u, {{{_c_bytes(fr, '      ')}}}, {verdict}}},")
+        out.append("};")
+    out.append("static const st3m_vec_auth_stream_t st3m_vec_auth_streams[] = {")
+    for i, st in enumerate(auth["streams"]):
+        out.append(
+            f'    {{"{st["name"]}", {1 if st["key_set"] else 0}, 0x{st["session"]:08x}u, '
+            f"st3m_vec_auth_stream_{i}, {len(st['frames'])}u}},"
+        )
+    out += ["};", f"#define ST3M_VEC_AUTH_N_STREAMS {len(auth['streams'])}u", ""]
+    return out
 
 
 def seed_files(vectors: dict[str, Any]) -> dict[str, bytes]:
@@ -562,6 +865,10 @@ def seed_files(vectors: dict[str, Any]) -> dict[str, bytes]:
     seeds = {f"good_{g['name']}.bin": bytes.fromhex(g["frame"]) for g in vectors["good"]}
     for st in vectors["streams"]:
         seeds[f"stream_{st['name']}.bin"] = b"".join(bytes.fromhex(c) for c in st["chunks"])
+    for g in vectors["auth"]["good"]:
+        seeds[f"auth_good_{g['name']}.bin"] = bytes.fromhex(g["frame"])
+    for st in vectors["auth"]["streams"]:
+        seeds[f"auth_stream_{st['name']}.bin"] = b"".join(bytes.fromhex(f["frame"]) for f in st["frames"])
     return seeds
 
 

@@ -1,5 +1,5 @@
 /*
- * st3m_protocol.c - st3m wire protocol v1 (see st3m_protocol.h, protocol/SPEC.md).
+ * st3m_protocol.c - st3m wire protocol (see st3m_protocol.h, protocol/SPEC.md).
  *
  * Little-endian fields are assembled byte by byte, so the code is the same on
  * any host and never reads through unaligned pointers; float bits move
@@ -13,7 +13,7 @@
 #include "st3m_crc32.h"
 
 /* Compile-time checks (C99 has no static_assert). */
-typedef char st3m_check_max_encoded[(ST3M_PROTO_MAX_ENCODED == 58u) ? 1 : -1];
+typedef char st3m_check_max_encoded[(ST3M_PROTO_MAX_ENCODED == 74u) ? 1 : -1];
 typedef char st3m_check_len_fits[(ST3M_PROTO_MAX_ENCODED <= 255u) ? 1 : -1];
 typedef char st3m_check_cobs_bound[(ST3M_COBS_MAX_ENCODED(ST3M_PROTO_MAX_BODY) == ST3M_PROTO_MAX_ENCODED) ? 1 : -1];
 typedef char st3m_check_float[(sizeof(float) == 4u) ? 1 : -1];
@@ -27,7 +27,8 @@ static void get_f32s(const uint8_t *b, float *dst, size_t n);
 static uint8_t *put_u16(uint8_t *b, uint16_t v);
 static uint8_t *put_u32(uint8_t *b, uint32_t v);
 static uint8_t *put_f32s(uint8_t *b, const float *src, size_t n);
-static size_t encode_body(const st3m_msg_t *msg, uint8_t *body);
+static size_t encode_signed_part(const st3m_msg_t *msg, uint8_t *body);
+static size_t encode_frame(const st3m_msg_t *msg, const st3m_hmac_key_t *key, uint8_t *buf, size_t buf_size);
 static void decode_payload(const uint8_t *pl, uint8_t type, st3m_msg_t *m);
 static st3m_parse_result_t finish_frame(st3m_parser_t *p, size_t len, st3m_msg_t *out);
 
@@ -88,6 +89,22 @@ static uint8_t *put_f32s(uint8_t *b, const float *src, size_t n)
 
 /* ---------------------------------------------------------------- sizes */
 
+int st3m_type_known(uint8_t type)
+{
+    switch (type) {
+    case ST3M_MSG_COMMAND:
+    case ST3M_MSG_ARM:
+    case ST3M_MSG_KEY_SET:
+    case ST3M_MSG_KEY_CLEAR:
+    case ST3M_MSG_TELEMETRY:
+    case ST3M_MSG_STATUS:
+    case ST3M_MSG_KEY_INFO:
+        return 1;
+    default:
+        return 0;
+    }
+}
+
 size_t st3m_payload_size(uint8_t type)
 {
     switch (type) {
@@ -95,33 +112,36 @@ size_t st3m_payload_size(uint8_t type)
         return ST3M_PAYLOAD_COMMAND;
     case ST3M_MSG_ARM:
         return ST3M_PAYLOAD_ARM;
+    case ST3M_MSG_KEY_SET:
+        return ST3M_PAYLOAD_KEY_SET;
     case ST3M_MSG_TELEMETRY:
         return ST3M_PAYLOAD_TELEMETRY;
     case ST3M_MSG_STATUS:
         return ST3M_PAYLOAD_STATUS;
-    default:
+    case ST3M_MSG_KEY_INFO:
+        return ST3M_PAYLOAD_KEY_INFO;
+    default: /* KEY_CLEAR has no payload; unknown types have none either */
         return 0u;
     }
 }
 
 size_t st3m_frame_size(uint8_t type)
 {
-    const size_t n = st3m_payload_size(type);
     /* body + 1 COBS code byte (bodies are < 254 bytes) + 0x00 */
-    return n == 0u ? 0u : ST3M_MIN_BODY + n + 2u;
+    return st3m_type_known(type) ? ST3M_MIN_BODY + st3m_payload_size(type) + 2u : 0u;
 }
 
 /* -------------------------------------------------------------- encoder */
 
-/* Writes the body (header, payload, CRC) of a known type; returns its length. */
-static size_t encode_body(const st3m_msg_t *msg, uint8_t *body)
+/* Writes header, payload and (when authenticated) session and counter of a
+ * known type: every byte the tag covers. Returns their length. */
+static size_t encode_signed_part(const st3m_msg_t *msg, uint8_t *body)
 {
     uint8_t *b = body;
-    size_t n;
 
     *b++ = (uint8_t)ST3M_PROTO_VERSION;
     *b++ = msg->type;
-    *b++ = 0u;
+    *b++ = msg->flags;
     b = put_u16(b, msg->seq);
     switch (msg->type) {
     case ST3M_MSG_COMMAND:
@@ -130,6 +150,17 @@ static size_t encode_body(const st3m_msg_t *msg, uint8_t *body)
         break;
     case ST3M_MSG_ARM:
         *b++ = msg->u.arm.arm;
+        break;
+    case ST3M_MSG_KEY_SET:
+        memcpy(b, msg->u.key_set.key, ST3M_PAYLOAD_KEY_SET);
+        b += ST3M_PAYLOAD_KEY_SET;
+        break;
+    case ST3M_MSG_KEY_CLEAR:
+        break;
+    case ST3M_MSG_KEY_INFO:
+        memcpy(b, msg->u.key_info.key_id, 4u);
+        b[4] = msg->u.key_info.key_set;
+        b += ST3M_PAYLOAD_KEY_INFO;
         break;
     case ST3M_MSG_TELEMETRY: {
         const st3m_telemetry_t *t = &msg->u.telemetry;
@@ -151,33 +182,74 @@ static size_t encode_body(const st3m_msg_t *msg, uint8_t *body)
         b = put_u32(b, s->rejected_commands);
         b = put_u16(b, s->loop_overruns);
         b = put_u16(b, s->battery_mv);
+        b = put_u32(b, s->auth_rejected);
         break;
     }
     }
-    n = (size_t)(b - body);
-    (void)put_u32(b, st3m_crc32(body, n));
-    return n + ST3M_PROTO_CRC_SIZE;
+    if (msg->flags & ST3M_FLAG_AUTH_TAG) {
+        b = put_u32(b, msg->auth.session);
+        b = put_u32(b, msg->auth.counter);
+    }
+    return (size_t)(b - body);
+}
+
+/* The frame of msg; the tag is computed with key when key is not NULL, else
+ * taken from msg->auth. */
+static size_t encode_frame(const st3m_msg_t *msg, const st3m_hmac_key_t *key, uint8_t *buf, size_t buf_size)
+{
+    uint8_t body[ST3M_PROTO_MAX_BODY];
+    size_t need, n, enc_len;
+    const int auth = (msg->flags & ST3M_FLAG_AUTH_TAG) != 0u;
+
+    if ((msg->flags & (uint8_t)~ST3M_FLAG_AUTH_TAG) != 0u) {
+        return 0u;
+    }
+    need = st3m_frame_size(msg->type);
+    if (need == 0u) {
+        return 0u;
+    }
+    need += auth ? ST3M_PROTO_AUTH_SIZE : 0u;
+    if (buf_size < need) {
+        return 0u;
+    }
+    n = encode_signed_part(msg, body);
+    if (auth) {
+        if (key != NULL) {
+            uint8_t mac[ST3M_HMAC_SHA256_BYTES];
+            st3m_hmac_sha256(key, body, n, mac);
+            memcpy(body + n, mac, ST3M_PROTO_TAG_SIZE);
+        } else {
+            memcpy(body + n, msg->auth.tag, ST3M_PROTO_TAG_SIZE);
+        }
+        n += ST3M_PROTO_TAG_SIZE;
+    }
+    (void)put_u32(body + n, st3m_crc32(body, n));
+    n += ST3M_PROTO_CRC_SIZE;
+    enc_len = st3m_cobs_encode(body, n, buf, need - 1u);
+    if (enc_len != need - 1u) {
+        return 0u; /* cannot happen: every body encodes to n + 1 */
+    }
+    buf[enc_len] = 0u;
+    return need;
 }
 
 size_t st3m_encode(const st3m_msg_t *msg, uint8_t *buf, size_t buf_size)
 {
-    uint8_t body[ST3M_PROTO_MAX_BODY];
-    size_t need, body_len, enc_len;
-
     if (msg == NULL || buf == NULL) {
         return 0u;
     }
-    need = st3m_frame_size(msg->type);
-    if (need == 0u || buf_size < need) {
+    return encode_frame(msg, NULL, buf, buf_size);
+}
+
+size_t st3m_encode_signed(const st3m_msg_t *msg, const st3m_hmac_key_t *key, uint8_t *buf, size_t buf_size)
+{
+    st3m_msg_t m;
+    if (msg == NULL || key == NULL || buf == NULL) {
         return 0u;
     }
-    body_len = encode_body(msg, body);
-    enc_len = st3m_cobs_encode(body, body_len, buf, need - 1u);
-    if (enc_len != need - 1u) {
-        return 0u; /* cannot happen: every body encodes to body_len + 1 */
-    }
-    buf[enc_len] = 0u;
-    return need;
+    m = *msg;
+    m.flags = ST3M_FLAG_AUTH_TAG;
+    return encode_frame(&m, key, buf, buf_size);
 }
 
 /* --------------------------------------------------------------- parser */
@@ -205,6 +277,15 @@ static void decode_payload(const uint8_t *pl, uint8_t type, st3m_msg_t *m)
     case ST3M_MSG_ARM:
         m->u.arm.arm = pl[0];
         break;
+    case ST3M_MSG_KEY_SET:
+        memcpy(m->u.key_set.key, pl, ST3M_PAYLOAD_KEY_SET);
+        break;
+    case ST3M_MSG_KEY_CLEAR:
+        break;
+    case ST3M_MSG_KEY_INFO:
+        memcpy(m->u.key_info.key_id, pl, 4u);
+        m->u.key_info.key_set = pl[4];
+        break;
     case ST3M_MSG_TELEMETRY: {
         st3m_telemetry_t *t = &m->u.telemetry;
         t->time_us = get_u32(pl);
@@ -225,6 +306,7 @@ static void decode_payload(const uint8_t *pl, uint8_t type, st3m_msg_t *m)
         s->rejected_commands = get_u32(pl + 16);
         s->loop_overruns = get_u16(pl + 20);
         s->battery_mv = get_u16(pl + 22);
+        s->auth_rejected = get_u32(pl + 24);
         break;
     }
     }
@@ -238,7 +320,7 @@ static st3m_parse_result_t finish_frame(st3m_parser_t *p, size_t len, st3m_msg_t
 {
     uint8_t *b = p->buf;
     st3m_parser_counters_t *c = &p->counters;
-    size_t n = 0, payload;
+    size_t n = 0, payload, want;
 
     if (!st3m_cobs_decode(b, len, b, sizeof p->buf, &n)) {
         c->cobs_errors++;
@@ -256,31 +338,47 @@ static st3m_parse_result_t finish_frame(st3m_parser_t *p, size_t len, st3m_msg_t
         c->version_errors++;
         return ST3M_PARSE_ERR_VERSION;
     }
-    if (b[2] != 0u) {
+    if ((b[2] & (uint8_t)~ST3M_FLAG_AUTH_TAG) != 0u) {
         c->flag_errors++;
         return ST3M_PARSE_ERR_FLAGS;
     }
-    payload = st3m_payload_size(b[1]);
-    if (payload == 0u) {
+    if (!st3m_type_known(b[1])) {
         c->type_errors++;
         return ST3M_PARSE_ERR_TYPE;
     }
-    if (n != ST3M_MIN_BODY + payload) {
+    payload = st3m_payload_size(b[1]);
+    want = ST3M_MIN_BODY + payload + (b[2] != 0u ? ST3M_PROTO_AUTH_SIZE : 0u);
+    if (n != want) {
         c->length_errors++;
         return ST3M_PARSE_ERR_LENGTH;
     }
     c->frames_ok++;
+    p->body_len = (uint8_t)(n - ST3M_PROTO_CRC_SIZE);
     if (out != NULL) {
         memset(out, 0, sizeof *out);
         out->type = b[1];
+        out->flags = b[2];
         out->seq = get_u16(b + 3);
         decode_payload(b + ST3M_PROTO_HEADER_SIZE, b[1], out);
+        if (b[2] != 0u) {
+            const uint8_t *t = b + ST3M_PROTO_HEADER_SIZE + payload;
+            out->auth.session = get_u32(t);
+            out->auth.counter = get_u32(t + 4);
+            memcpy(out->auth.tag, t + 8, ST3M_PROTO_TAG_SIZE);
+        }
     }
     return ST3M_PARSE_MESSAGE;
 }
 
+const uint8_t *st3m_parser_body(const st3m_parser_t *p, size_t *len)
+{
+    *len = p->body_len;
+    return p->buf;
+}
+
 st3m_parse_result_t st3m_parser_feed(st3m_parser_t *p, uint8_t byte, st3m_msg_t *out)
 {
+    p->body_len = 0u;
     if (byte == 0u) {
         const size_t len = p->len;
         p->len = 0u;

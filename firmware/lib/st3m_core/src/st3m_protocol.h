@@ -1,13 +1,17 @@
 /*
- * st3m_protocol.h - st3m wire protocol v1: messages, encoder, byte-fed parser.
+ * st3m_protocol.h - st3m wire protocol: messages, encoder, byte-fed parser.
  *
  * The contract is protocol/SPEC.md; protocol/vectors.json (compiled into the
  * host test as test/host/protocol_vectors.inc) holds the frames this codec
  * and the Python codec (st3m.protocol) must agree on.
  *
- * Frame body: version u8 (=1) | type u8 | flags u8 (=0) | seq u16 | payload |
+ * Frame body: version u8 (=1) | type u8 | flags u8 | seq u16 | payload |
+ * [session u32 | counter u32 | tag 8 bytes, when flags bit 0 (AUTH) is set] |
  * CRC-32 u32 over the bytes before it; all little-endian, floats binary32.
- * On the wire the body is COBS-encoded and followed by one 0x00.
+ * On the wire the body is COBS-encoded and followed by one 0x00. The tag is
+ * the first 8 bytes of HMAC-SHA256(key, every body byte before the tag); the
+ * parser reports the trailer and keeps the body (st3m_parser_body) for the
+ * firmware to judge with st3m_auth_check: the codec needs no key.
  *
  * Plain C99, no globals, no heap: the parser state is caller-owned and its
  * buffer is sized by ST3M_PROTO_MAX_ENCODED. Floats are reported as sent
@@ -18,6 +22,8 @@
 
 #include <stddef.h>
 #include <stdint.h>
+
+#include "st3m_hmac.h"
 
 #ifdef __cplusplus
 extern "C" {
@@ -32,21 +38,31 @@ extern "C" {
 
 #define ST3M_PAYLOAD_COMMAND 20u
 #define ST3M_PAYLOAD_ARM 1u
+#define ST3M_PAYLOAD_KEY_SET 32u
+#define ST3M_PAYLOAD_KEY_CLEAR 0u
 #define ST3M_PAYLOAD_TELEMETRY 48u
-#define ST3M_PAYLOAD_STATUS 24u
+#define ST3M_PAYLOAD_STATUS 28u
+#define ST3M_PAYLOAD_KEY_INFO 5u
 
-/* Body = header + payload + CRC; encoded = body + 1 (COBS, bodies < 254). */
-#define ST3M_PROTO_MAX_BODY (ST3M_PROTO_HEADER_SIZE + ST3M_PAYLOAD_TELEMETRY + ST3M_PROTO_CRC_SIZE)
-#define ST3M_PROTO_MAX_ENCODED (ST3M_PROTO_MAX_BODY + 1u) /* 58: longest valid run */
-#define ST3M_PROTO_MAX_FRAME (ST3M_PROTO_MAX_ENCODED + 1u) /* 59: with the 0x00 */
+#define ST3M_FLAG_AUTH_TAG 0x01u    /* flags bit 0: session, counter and tag follow the payload */
+#define ST3M_PROTO_AUTH_SIZE 16u    /* session u32, counter u32, tag */
+#define ST3M_PROTO_TAG_SIZE 8u
 
-/* Whole frames on the wire, delimiter included. */
+/* Body = header + payload + [auth] + CRC; encoded = body + 1 (COBS, bodies < 254). */
+#define ST3M_PROTO_MAX_BODY \
+    (ST3M_PROTO_HEADER_SIZE + ST3M_PAYLOAD_TELEMETRY + ST3M_PROTO_AUTH_SIZE + ST3M_PROTO_CRC_SIZE)
+#define ST3M_PROTO_MAX_ENCODED (ST3M_PROTO_MAX_BODY + 1u) /* 74: longest valid run */
+#define ST3M_PROTO_MAX_FRAME (ST3M_PROTO_MAX_ENCODED + 1u) /* 75: with the 0x00 */
+
+/* Whole unauthenticated frames on the wire, delimiter included; an
+ * authenticated frame is ST3M_PROTO_AUTH_SIZE (16) bytes longer. */
 #define ST3M_FRAME_SIZE_COMMAND 31u
 #define ST3M_FRAME_SIZE_ARM 12u
+#define ST3M_FRAME_SIZE_KEY_SET 43u
+#define ST3M_FRAME_SIZE_KEY_CLEAR 11u
 #define ST3M_FRAME_SIZE_TELEMETRY 59u
-#define ST3M_FRAME_SIZE_STATUS 35u
-
-#define ST3M_FLAG_AUTH_TAG 0x01u /* flags bit 0: reserved in v1, must be 0 */
+#define ST3M_FRAME_SIZE_STATUS 39u
+#define ST3M_FRAME_SIZE_KEY_INFO 16u
 
 /* TELEMETRY.state and TELEMETRY.flags values. */
 enum {
@@ -60,7 +76,15 @@ enum {
 
 /* --------------------------------------------------------------- messages */
 
-enum { ST3M_MSG_COMMAND = 0x01, ST3M_MSG_ARM = 0x02, ST3M_MSG_TELEMETRY = 0x81, ST3M_MSG_STATUS = 0x82 };
+enum {
+    ST3M_MSG_COMMAND = 0x01,
+    ST3M_MSG_ARM = 0x02,
+    ST3M_MSG_KEY_SET = 0x03,
+    ST3M_MSG_KEY_CLEAR = 0x04,
+    ST3M_MSG_TELEMETRY = 0x81,
+    ST3M_MSG_STATUS = 0x82,
+    ST3M_MSG_KEY_INFO = 0x83
+};
 
 typedef struct {
     float throttle[3]; /* rotors 1..3, fraction of full throttle, nominally 0..1 */
@@ -84,17 +108,38 @@ typedef struct {
 typedef struct {
     uint32_t time_us, frames_ok, crc_errors, framing_errors, rejected_commands;
     uint16_t loop_overruns, battery_mv; /* count; mV */
+    uint32_t auth_rejected;             /* count: frames refused by the auth / provisioning rules */
 } st3m_status_t;
 
 typedef struct {
-    uint8_t type; /* ST3M_MSG_* */
-    uint16_t seq; /* sender's sequence number, wraps */
+    uint8_t key[32]; /* the link key */
+} st3m_key_set_t;
+
+typedef struct {
+    uint8_t key_id[4]; /* SHA-256(key)[0..3], zeros without a key */
+    uint8_t key_set;   /* 1 a key is set, 0 none */
+} st3m_key_info_t;
+
+/* The authenticated part of a frame (valid when flags has ST3M_FLAG_AUTH_TAG). */
+typedef struct {
+    uint32_t session;                 /* the device's boot session S */
+    uint32_t counter;                 /* the sender's counter in S */
+    uint8_t tag[ST3M_PROTO_TAG_SIZE]; /* HMAC-SHA256(key, body before the tag)[0..7] */
+} st3m_auth_trailer_t;
+
+typedef struct {
+    uint8_t type;  /* ST3M_MSG_* */
+    uint8_t flags; /* 0, or ST3M_FLAG_AUTH_TAG */
+    uint16_t seq;  /* sender's sequence number, wraps */
     union {
         st3m_command_t command;
         st3m_arm_t arm;
         st3m_telemetry_t telemetry;
         st3m_status_t status;
+        st3m_key_set_t key_set;
+        st3m_key_info_t key_info;
     } u;
+    st3m_auth_trailer_t auth; /* zeros unless flags has ST3M_FLAG_AUTH_TAG */
 } st3m_msg_t;
 
 /* ----------------------------------------------------------------- parser */
@@ -103,10 +148,10 @@ typedef enum {
     ST3M_PARSE_INCOMPLETE = 0, /* byte consumed, nothing to report */
     ST3M_PARSE_MESSAGE = 1,    /* *out holds a message */
     ST3M_PARSE_ERR_CRC,        /* CRC mismatch */
-    ST3M_PARSE_ERR_LENGTH,     /* body shorter than 9 bytes or not the size of its type */
+    ST3M_PARSE_ERR_LENGTH,     /* body shorter than 9 bytes or not the size of its type (and auth) */
     ST3M_PARSE_ERR_TYPE,       /* unknown message type */
     ST3M_PARSE_ERR_VERSION,    /* version != 1 */
-    ST3M_PARSE_ERR_FLAGS,      /* a flag bit set */
+    ST3M_PARSE_ERR_FLAGS,      /* a flag bit other than AUTH set */
     ST3M_PARSE_ERR_COBS,       /* invalid COBS encoding */
     ST3M_PARSE_ERR_OVERSIZE    /* run longer than ST3M_PROTO_MAX_ENCODED: discarded to the next 0x00 */
 } st3m_parse_result_t;
@@ -122,6 +167,7 @@ typedef struct {
     uint8_t buf[ST3M_PROTO_MAX_ENCODED]; /* encoded bytes of the current run */
     uint8_t len;                         /* bytes in buf */
     uint8_t discarding;                  /* 1 while skipping an oversize run */
+    uint8_t body_len;                    /* after a MESSAGE: its decoded body is buf[0..body_len) */
 } st3m_parser_t;
 
 /* Zero the counters and forget any partial frame. */
@@ -143,19 +189,38 @@ st3m_parse_result_t st3m_parser_feed(st3m_parser_t *p, uint8_t byte, st3m_msg_t 
  */
 uint32_t st3m_parser_framing_errors(const st3m_parser_t *p);
 
+/*
+ * Right after st3m_parser_feed returned ST3M_PARSE_MESSAGE: the decoded body
+ * of that frame without its CRC (what st3m_auth_check judges); *len is its
+ * length. Invalid once another byte is fed.
+ */
+const uint8_t *st3m_parser_body(const st3m_parser_t *p, size_t *len);
+
 /* ---------------------------------------------------------------- encoder */
 
 /*
- * Write msg as one frame (COBS body + 0x00) into buf. Returns its length
- * (st3m_frame_size(msg->type)), or 0 if buf is NULL, buf_size is too small or
- * msg->type is unknown; buf is left untouched then.
+ * Write msg as one frame (COBS body + 0x00) into buf. With ST3M_FLAG_AUTH_TAG
+ * in msg->flags the trailer msg->auth is written as given (tag included).
+ * Returns the frame's length (st3m_frame_size, +16 when authenticated), or 0
+ * if buf is NULL, buf_size is too small, msg->type is unknown or msg->flags
+ * has another bit; buf is left untouched then.
  */
 size_t st3m_encode(const st3m_msg_t *msg, uint8_t *buf, size_t buf_size);
 
-/* Payload bytes of a message type, 0 if unknown. */
+/*
+ * Write msg as an authenticated frame: flags = AUTH, session and counter from
+ * msg->auth, the tag computed with key over every body byte before it.
+ * Returns the length as st3m_encode does.
+ */
+size_t st3m_encode_signed(const st3m_msg_t *msg, const st3m_hmac_key_t *key, uint8_t *buf, size_t buf_size);
+
+/* 1 if type is a message type of the protocol, else 0. */
+int st3m_type_known(uint8_t type);
+
+/* Payload bytes of a message type (0 for KEY_CLEAR, and for unknown types). */
 size_t st3m_payload_size(uint8_t type);
 
-/* Frame bytes on the wire (delimiter included) of a message type, 0 if unknown. */
+/* Unauthenticated frame bytes on the wire (delimiter included) of a message type, 0 if unknown. */
 size_t st3m_frame_size(uint8_t type);
 
 /* ------------------------------------------------- whole buffers (host use) */
