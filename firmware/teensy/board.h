@@ -61,6 +61,11 @@
 #ifndef ST3M_PARAMS_EEPROM_ADDR
 #define ST3M_PARAMS_EEPROM_ADDR 0
 #endif
+// EEPROM byte address of the link key image (ST3M_KEYSTORE_IMAGE_SIZE = 44 bytes, with
+// its CRC; written when KEY_SET / KEY_CLEAR arrive over USB while disarmed).
+#ifndef ST3M_KEY_EEPROM_ADDR
+#define ST3M_KEY_EEPROM_ADDR 128
+#endif
 
 // ---- timing ----------------------------------------------------------------------
 #define ST3M_LOOP_US 1000 // 1 kHz control loop (IMU, AHRS, failsafe, outputs)

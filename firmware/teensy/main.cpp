@@ -4,8 +4,12 @@
 // portable core's (lib/st3m_core, the same C code the host tests and the
 // sim-device run).
 //
+//   setup: the session S from the TRNG (trng.cpp), the link key from EEPROM
+//     (st3m_keystore) -> st3m_fw_auth_begin
 //   loop, every ST3M_LOOP_US (1 kHz, st3m_tick):
-//     link bytes -> st3m_fw_rx_byte
+//     link bytes -> st3m_fw_rx_byte (the radio port; the USB port in a USB-link build)
+//     USB bytes -> st3m_fw_rx_port(USB): KEY_SET / KEY_CLEAR are taken only there;
+//       a changed key is written to EEPROM and KEY_INFO answered on USB
 //     one IMU operation chosen by st3m_imu_health (a burst read, most ticks)
 //       -> a fresh, calibrated sample -> st3m_fw_imu_sample
 //     st3m_fw_update(micros()) -> ESC / servo pulses;  st3m_fw_tx -> link
@@ -23,8 +27,10 @@
 #include "mpu6050.h"
 #include "st3m_fw.h"
 #include "st3m_imu_health.h"
+#include "st3m_keystore.h"
 #include "st3m_params.h"
 #include "st3m_tick.h"
+#include "trng.h"
 #if defined(ST3M_WITH_POLICY)
 #include "st3m_obs.h"
 #endif
@@ -53,6 +59,11 @@ float g_esc_period_us = 2500.0f;
 const float kServoPeriodUs = 1e6f / ST3M_SERVO_HZ;
 const uint8_t kEscPins[3] = {ST3M_PIN_ESC1, ST3M_PIN_ESC2, ST3M_PIN_ESC3};
 const uint8_t kServoPins[2] = {ST3M_PIN_SERVO1, ST3M_PIN_SERVO2};
+#if defined(ST3M_LINK_USB)
+const int kLinkPort = ST3M_FW_PORT_USB; // the link is the USB port: it may also provision
+#else
+const int kLinkPort = ST3M_FW_PORT_RADIO;
+#endif
 
 void write_pulse(uint8_t pin, float pulse_us, float period_us)
 {
@@ -174,6 +185,21 @@ void link_tx(uint32_t now)
 #endif
 }
 
+// A changed key goes to EEPROM (with its CRC); KEY_INFO answers go out on USB.
+void key_store_and_answer()
+{
+    uint8_t image[ST3M_KEYSTORE_IMAGE_SIZE];
+    if (st3m_fw_take_key_image(&g_fw, image)) {
+        eeprom_write_block(image, reinterpret_cast<void *>(ST3M_KEY_EEPROM_ADDR), sizeof image);
+        memset(image, 0, sizeof image);
+    }
+    uint8_t buf[ST3M_FW_USB_TX_BUFFER];
+    const size_t n = st3m_fw_tx_port(&g_fw, ST3M_FW_PORT_USB, buf, sizeof buf);
+    if (n > 0) {
+        Serial.write(buf, n);
+    }
+}
+
 uint16_t battery_mv()
 {
 #if ST3M_BATTERY_PIN >= 0
@@ -199,6 +225,13 @@ void device_init()
     eeprom_read_block(image, reinterpret_cast<const void *>(ST3M_PARAMS_EEPROM_ADDR), sizeof image);
     g_params_status = st3m_params_load(image, sizeof image, &defaults, &g_params, &cfg);
     st3m_fw_init(&g_fw, &cfg, micros());
+    // Authentication: a fresh session S every boot, the key as provisioned over USB.
+    uint8_t key_image[ST3M_KEYSTORE_IMAGE_SIZE];
+    uint8_t key[ST3M_KEY_SIZE];
+    eeprom_read_block(key_image, reinterpret_cast<const void *>(ST3M_KEY_EEPROM_ADDR), sizeof key_image);
+    const bool have_key = st3m_keystore_unpack(key_image, sizeof key_image, key) == ST3M_KEYSTORE_KEY;
+    st3m_fw_auth_begin(&g_fw, st3m_trng_session(), have_key ? key : nullptr);
+    memset(key, 0, sizeof key);
 #if defined(ST3M_WITH_POLICY)
     st3m_obs_onboard_init(&g_onboard);
     st3m_fw_set_policy(&g_fw, st3m_obs_fw_fn, g_fw.policy_fn, &g_onboard);
@@ -228,6 +261,7 @@ void setup()
     //    wake, identify, configure, settle, calibrate when still), without blocking.
 #if !defined(ST3M_LINK_USB)
     ST3M_LINK.addMemoryForRead(g_link_rx_extra, sizeof g_link_rx_extra);
+    Serial.begin(115200); // USB: provisioning only
 #endif
     ST3M_LINK.begin(ST3M_LINK_BAUD);
     Wire.begin();
@@ -248,8 +282,18 @@ void loop()
 
     int avail = ST3M_LINK.available();
     while (avail-- > 0) {
-        st3m_fw_rx_byte(&g_fw, static_cast<uint8_t>(ST3M_LINK.read()), now);
+        const uint8_t b = static_cast<uint8_t>(ST3M_LINK.read());
+        st3m_fw_rx_port(&g_fw, kLinkPort, &b, 1, now);
     }
+#if !defined(ST3M_LINK_USB)
+    // USB serial: provisioning (KEY_SET / KEY_CLEAR) and its KEY_INFO answers.
+    avail = Serial.available();
+    while (avail-- > 0) {
+        const uint8_t b = static_cast<uint8_t>(Serial.read());
+        st3m_fw_rx_port(&g_fw, ST3M_FW_PORT_USB, &b, 1, now);
+    }
+#endif
+    key_store_and_answer();
 
     imu_tick(now);
 

@@ -29,6 +29,8 @@ from st3m.protocol.codec import COUNTER_NAMES
 from st3m.sim.params import VehicleParams
 
 __all__ = [
+    "PORT_RADIO",
+    "PORT_USB",
     "ESC_PWM400",
     "ESC_ONESHOT125",
     "STATE_DISARMED",
@@ -45,6 +47,10 @@ __all__ = [
     "config_from_vehicle",
 ]
 
+PORT_RADIO = 0
+"""The link port (Serial1 to the radio on the Teensy; the pty / TCP port of the sim-device)."""
+PORT_USB = 1
+"""The USB serial port: the only one that takes KEY_SET / KEY_CLEAR."""
 ESC_PWM400 = 0
 ESC_ONESHOT125 = 1
 STATE_DISARMED = 0
@@ -125,6 +131,14 @@ _FW_COUNTER_FIELDS = (
     "imu_rejected",
     "policy_rejected",
     "loop_overruns",
+    "auth_unauthenticated",
+    "auth_no_key",
+    "auth_bad_tag",
+    "auth_session",
+    "auth_replay",
+    "key_refused",
+    "keys_changed",
+    "usb_frames_ok",
 )
 
 
@@ -180,6 +194,26 @@ class Counters:
     imu_rejected: int
     policy_rejected: int
     loop_overruns: int
+    auth_unauthenticated: int
+    auth_no_key: int
+    auth_bad_tag: int
+    auth_session: int
+    auth_replay: int
+    key_refused: int
+    keys_changed: int
+    usb_frames_ok: int
+
+    @property
+    def auth_rejected(self) -> int:
+        """Frames refused by the authentication and provisioning rules (STATUS.auth_rejected)."""
+        return (
+            self.auth_unauthenticated
+            + self.auth_no_key
+            + self.auth_bad_tag
+            + self.auth_session
+            + self.auth_replay
+            + self.key_refused
+        ) & _U32
 
 
 _bound: ctypes.CDLL | None = None
@@ -208,6 +242,11 @@ def _lib() -> ctypes.CDLL:
         "st3m_fw_config_check": ([ctypes.POINTER(FwConfig)], ctypes.c_int),
         "st3m_fw_init": ([vp, ctypes.POINTER(FwConfig), u32], ctypes.c_bool),
         "st3m_fw_rx": ([vp, ctypes.c_char_p, ctypes.c_size_t, u32], None),
+        "st3m_fw_rx_port": ([vp, ctypes.c_int, ctypes.c_char_p, ctypes.c_size_t, u32], None),
+        "st3m_fw_auth_begin": ([vp, u32, ctypes.c_char_p], None),
+        "st3m_fw_tx_port": ([vp, ctypes.c_int, ctypes.c_char_p, ctypes.c_size_t], ctypes.c_size_t),
+        "st3m_fw_take_key_image": ([vp, ctypes.c_char_p], ctypes.c_bool),
+        "st3m_fw_key_info": ([vp, ctypes.c_char_p, ctypes.POINTER(u32)], ctypes.c_bool),
         "st3m_fw_imu_sample": ([vp, ctypes.POINTER(_f), ctypes.POINTER(_f), u32], None),
         "st3m_fw_set_health": ([vp, u32, ctypes.c_uint16], None),
         "st3m_fw_update": ([vp, u32, ctypes.POINTER(_FwOutputs)], ctypes.c_uint8),
@@ -321,11 +360,36 @@ class FirmwareCore:
         """A copy of the configuration in use."""
         return FwConfig.from_buffer_copy(self._config)
 
-    def feed(self, data: bytes | bytearray | memoryview, now_us: int) -> None:
-        """Bytes received on the link at ``now_us``."""
+    def feed(self, data: bytes | bytearray | memoryview, now_us: int, port: int = 0) -> None:
+        """Bytes received at ``now_us`` on ``port`` (:data:`PORT_RADIO`, the link, or :data:`PORT_USB`)."""
         b = bytes(data)
         if b:
-            self._lib.st3m_fw_rx(self._dev, b, len(b), now_us & _U32)
+            self._lib.st3m_fw_rx_port(self._dev, int(port), b, len(b), now_us & _U32)
+
+    def auth_begin(self, session: int, key: bytes | None) -> None:
+        """This boot's session S (non-zero u32) and the stored key (32 bytes) or None (v1)."""
+        if not 0 < session <= _U32:
+            raise St3mError(f"a session is a non-zero u32, got {session}")
+        if key is not None and len(key) != 32:
+            raise St3mError("a link key is 32 bytes; make one with `st3m key new --out FILE`")
+        self._lib.st3m_fw_auth_begin(self._dev, session, None if key is None else bytes(key))
+
+    def key_info(self) -> tuple[bool, bytes, int]:
+        """(key set, key id (4 bytes), session S)."""
+        kid = ctypes.create_string_buffer(4)
+        s = ctypes.c_uint32(0)
+        ok = self._lib.st3m_fw_key_info(self._dev, kid, ctypes.byref(s))
+        return bool(ok), kid.raw, int(s.value)
+
+    def read_usb_tx(self) -> bytes:
+        """Queued answers on the USB port (KEY_INFO frames)."""
+        n = self._lib.st3m_fw_tx_port(self._dev, PORT_USB, self._txbuf, len(self._txbuf))
+        return self._txbuf.raw[:n]
+
+    def take_key_image(self) -> bytes | None:
+        """After KEY_SET / KEY_CLEAR: the 44-byte image to store (st3m_keystore.h), once; else None."""
+        img = ctypes.create_string_buffer(44)
+        return img.raw if self._lib.st3m_fw_take_key_image(self._dev, img) else None
 
     def imu(self, accel: Sequence[float], gyro: Sequence[float], now_us: int) -> None:
         """One IMU sample: specific force (m/s^2) and angular rate (rad/s), body FRD."""

@@ -3,6 +3,7 @@
 #include <math.h>
 #include <string.h>
 
+#include "st3m_keystore.h"
 #include "st3m_vehicle_config.h"
 
 #if defined(ST3M_WITH_POLICY)
@@ -21,6 +22,9 @@ static bool st3m_fw_imu_ok_(const st3m_fw_t *fw, uint32_t now_us);
 static bool st3m_fw_due_(uint32_t now_us, uint32_t *last_us, uint32_t period_us);
 static void st3m_fw_queue_(st3m_fw_t *fw, const st3m_msg_t *msg);
 static void st3m_fw_handle_(st3m_fw_t *fw, const st3m_msg_t *msg, uint32_t now_us);
+static void st3m_fw_receive_(st3m_fw_t *fw, int port, const st3m_msg_t *msg, uint32_t now_us);
+static void st3m_fw_key_msg_(st3m_fw_t *fw, int port, const st3m_msg_t *msg);
+static void st3m_fw_count_verdict_(st3m_fw_t *fw, st3m_auth_verdict_t v);
 static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, float throttle[3], float tilt[2]);
 static void st3m_fw_send_telemetry_(st3m_fw_t *fw, uint32_t now_us);
 static void st3m_fw_send_status_(st3m_fw_t *fw, uint32_t now_us);
@@ -191,6 +195,8 @@ bool st3m_fw_init(st3m_fw_t *fw, const st3m_fw_config_t *cfg, uint32_t now_us)
         fw->last_applied[k] = 0.0f;
     }
     fw->last_applied[3] = fw->last_applied[4] = fw->cfg.hover_tilt_rad;
+    st3m_auth_init(&fw->auth, 1u);
+    st3m_parser_init(&fw->usb_parser);
 #if defined(ST3M_WITH_POLICY)
     fw->policy_fn = st3m_fw_policy_adapter_;
 #if defined(ST3M_POLICY_OBS_DIM) && ST3M_POLICY_OBS_DIM == ST3M_OBS_DIM
@@ -261,20 +267,142 @@ static void st3m_fw_handle_(st3m_fw_t *fw, const st3m_msg_t *msg, uint32_t now_u
     /* TELEMETRY / STATUS travel the other way: a vehicle ignores them. */
 }
 
+void st3m_fw_auth_begin(st3m_fw_t *fw, uint32_t session, const uint8_t *key)
+{
+    st3m_auth_init(&fw->auth, session);
+    if (key != NULL) {
+        st3m_auth_set_key(&fw->auth, key);
+    }
+}
+
+static void st3m_fw_count_verdict_(st3m_fw_t *fw, st3m_auth_verdict_t v)
+{
+    switch (v) {
+    case ST3M_AUTH_REJECT_UNAUTHENTICATED:
+        fw->counters.auth_unauthenticated++;
+        break;
+    case ST3M_AUTH_REJECT_NO_KEY:
+        fw->counters.auth_no_key++;
+        break;
+    case ST3M_AUTH_REJECT_BAD_TAG:
+        fw->counters.auth_bad_tag++;
+        break;
+    case ST3M_AUTH_REJECT_SESSION:
+        fw->counters.auth_session++;
+        break;
+    case ST3M_AUTH_REJECT_REPLAY:
+        fw->counters.auth_replay++;
+        break;
+    default:
+        break;
+    }
+}
+
+/* KEY_SET / KEY_CLEAR: USB only, unauthenticated, while DISARMED; answered with KEY_INFO on USB. */
+static void st3m_fw_key_msg_(st3m_fw_t *fw, int port, const st3m_msg_t *msg)
+{
+    st3m_msg_t info;
+    uint8_t frame[ST3M_FRAME_SIZE_KEY_INFO];
+    size_t n;
+    if (port != ST3M_FW_PORT_USB || msg->flags != 0u || fw->fs.state != ST3M_STATE_DISARMED) {
+        fw->counters.key_refused++;
+        return;
+    }
+    if (msg->type == ST3M_MSG_KEY_SET) {
+        st3m_auth_set_key(&fw->auth, msg->u.key_set.key);
+        memcpy(fw->key_pending, msg->u.key_set.key, sizeof fw->key_pending);
+    } else {
+        st3m_auth_clear_key(&fw->auth);
+        memset(fw->key_pending, 0, sizeof fw->key_pending);
+    }
+    fw->key_dirty = 1u;
+    fw->counters.keys_changed++;
+    memset(&info, 0, sizeof info);
+    info.type = ST3M_MSG_KEY_INFO;
+    info.seq = fw->tx_seq++;
+    memcpy(info.u.key_info.key_id, fw->auth.key_id, 4u);
+    info.u.key_info.key_set = fw->auth.key_set;
+    n = st3m_encode(&info, frame, sizeof frame);
+    if (n != 0u && n <= sizeof fw->usb_tx - fw->usb_tx_len) {
+        memcpy(fw->usb_tx + fw->usb_tx_len, frame, n);
+        fw->usb_tx_len += n;
+    } else {
+        fw->counters.tx_dropped++;
+    }
+}
+
+/* One parsed frame from a port: the authentication rule, then the handler. */
+static void st3m_fw_receive_(st3m_fw_t *fw, int port, const st3m_msg_t *msg, uint32_t now_us)
+{
+    const st3m_parser_t *p = port == ST3M_FW_PORT_USB ? &fw->usb_parser : &fw->parser;
+    if (msg->type == ST3M_MSG_KEY_SET || msg->type == ST3M_MSG_KEY_CLEAR) {
+        st3m_fw_key_msg_(fw, port, msg);
+    } else if (msg->type == ST3M_MSG_COMMAND || msg->type == ST3M_MSG_ARM) {
+        size_t len;
+        const uint8_t *body = st3m_parser_body(p, &len);
+        const st3m_auth_verdict_t v =
+            st3m_auth_check(&fw->auth, body, len, (msg->flags & ST3M_FLAG_AUTH_TAG) != 0u);
+        if (v != ST3M_AUTH_ACCEPT) {
+            st3m_fw_count_verdict_(fw, v);
+            return; /* never applied: no output, flag or link-loss timer changes */
+        }
+        st3m_fw_handle_(fw, msg, now_us);
+    }
+    /* TELEMETRY / STATUS / KEY_INFO travel the other way: a vehicle ignores them. */
+}
+
+void st3m_fw_rx_port(st3m_fw_t *fw, int port, const uint8_t *data, size_t len, uint32_t now_us)
+{
+    st3m_parser_t *p = port == ST3M_FW_PORT_USB ? &fw->usb_parser : &fw->parser;
+    const int which = port == ST3M_FW_PORT_USB ? ST3M_FW_PORT_USB : ST3M_FW_PORT_RADIO;
+    size_t i;
+    for (i = 0; i < len; ++i) {
+        st3m_msg_t msg;
+        if (st3m_parser_feed(p, data[i], &msg) == ST3M_PARSE_MESSAGE) {
+            st3m_fw_receive_(fw, which, &msg, now_us);
+        }
+    }
+}
+
 void st3m_fw_rx_byte(st3m_fw_t *fw, uint8_t byte, uint32_t now_us)
 {
-    st3m_msg_t msg;
-    if (st3m_parser_feed(&fw->parser, byte, &msg) == ST3M_PARSE_MESSAGE) {
-        st3m_fw_handle_(fw, &msg, now_us);
-    }
+    st3m_fw_rx_port(fw, ST3M_FW_PORT_RADIO, &byte, 1u, now_us);
 }
 
 void st3m_fw_rx(st3m_fw_t *fw, const uint8_t *data, size_t len, uint32_t now_us)
 {
-    size_t i;
-    for (i = 0; i < len; ++i) {
-        st3m_fw_rx_byte(fw, data[i], now_us);
+    st3m_fw_rx_port(fw, ST3M_FW_PORT_RADIO, data, len, now_us);
+}
+
+size_t st3m_fw_tx_port(st3m_fw_t *fw, int port, uint8_t *buf, size_t cap)
+{
+    size_t n;
+    if (port != ST3M_FW_PORT_USB) {
+        return st3m_fw_tx(fw, buf, cap);
     }
+    n = fw->usb_tx_len < cap ? fw->usb_tx_len : cap;
+    memcpy(buf, fw->usb_tx, n);
+    memmove(fw->usb_tx, fw->usb_tx + n, fw->usb_tx_len - n);
+    fw->usb_tx_len -= n;
+    return n;
+}
+
+bool st3m_fw_take_key_image(st3m_fw_t *fw, uint8_t *image)
+{
+    if (!fw->key_dirty) {
+        return false;
+    }
+    st3m_keystore_pack(fw->auth.key_set ? fw->key_pending : NULL, image);
+    memset(fw->key_pending, 0, sizeof fw->key_pending);
+    fw->key_dirty = 0u;
+    return true;
+}
+
+bool st3m_fw_key_info(const st3m_fw_t *fw, uint8_t key_id[4], uint32_t *session)
+{
+    memcpy(key_id, fw->auth.key_id, 4u);
+    *session = fw->auth.session;
+    return fw->auth.key_set != 0u;
 }
 
 void st3m_fw_imu_sample(st3m_fw_t *fw, const float accel[3], const float gyro[3], uint32_t now_us)
@@ -316,10 +444,19 @@ static bool st3m_fw_due_(uint32_t now_us, uint32_t *last_us, uint32_t period_us)
     return true;
 }
 
+/* Queue msg on the link; signed with the key (session S, the next counter) when one is set. */
 static void st3m_fw_queue_(st3m_fw_t *fw, const st3m_msg_t *msg)
 {
     uint8_t frame[ST3M_PROTO_MAX_FRAME];
-    size_t n = st3m_encode(msg, frame, sizeof frame);
+    size_t n;
+    if (fw->auth.key_set) {
+        st3m_msg_t m = *msg;
+        m.auth.session = fw->auth.session;
+        m.auth.counter = st3m_auth_next_tx(&fw->auth);
+        n = st3m_encode_signed(&m, &fw->auth.key, frame, sizeof frame);
+    } else {
+        n = st3m_encode(msg, frame, sizeof frame);
+    }
     size_t i;
     if (n == 0u || n > ST3M_FW_TX_BUFFER - fw->tx_len) {
         fw->counters.tx_dropped++;
@@ -367,6 +504,9 @@ static void st3m_fw_send_status_(st3m_fw_t *fw, uint32_t now_us)
     m.u.status.loop_overruns =
         (uint16_t)(fw->counters.loop_overruns > 0xFFFFu ? 0xFFFFu : fw->counters.loop_overruns);
     m.u.status.battery_mv = fw->battery_mv;
+    m.u.status.auth_rejected = fw->counters.auth_unauthenticated + fw->counters.auth_no_key +
+                               fw->counters.auth_bad_tag + fw->counters.auth_session +
+                               fw->counters.auth_replay + fw->counters.key_refused;
     st3m_fw_queue_(fw, &m);
     fw->counters.status_sent++;
 }
@@ -533,6 +673,7 @@ void st3m_fw_get_counters(const st3m_fw_t *fw, st3m_fw_counters_t *out)
 {
     *out = fw->counters;
     out->parser = fw->parser.counters;
+    out->usb_frames_ok = fw->usb_parser.counters.frames_ok;
     out->framing_errors = st3m_parser_framing_errors(&fw->parser);
 }
 

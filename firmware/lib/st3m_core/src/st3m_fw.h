@@ -7,7 +7,9 @@
  * globals, no heap and no hidden clock, so one process may run many devices.
  *
  * Typical loop (the Teensy glue and the sim-device both do this):
- *     while (byte available) st3m_fw_rx_byte(&fw, byte, now);
+ *     st3m_fw_auth_begin(&fw, session, key_or_NULL);  -> once after init (TRNG, EEPROM)
+ *     while (byte available) st3m_fw_rx_byte(&fw, byte, now);   (the radio link)
+ *     while (USB byte)       st3m_fw_rx_port(&fw, ST3M_FW_PORT_USB, &b, 1, now);
  *     if (IMU sample ready)  st3m_fw_imu_sample(&fw, accel, gyro, now);
  *     st3m_fw_update(&fw, now, &out);        -> write out.esc_us / servo_us
  *     n = st3m_fw_tx(&fw, buf, sizeof buf);  -> send n bytes
@@ -31,6 +33,7 @@
 #include <stdint.h>
 
 #include "st3m_ahrs.h"
+#include "st3m_auth.h"
 #include "st3m_failsafe.h"
 #include "st3m_level.h"
 #include "st3m_outputs.h"
@@ -44,6 +47,10 @@ extern "C" {
 #define ST3M_FW_TX_BUFFER 1024
 #endif
 #define ST3M_FW_MAX_OBS 128
+#define ST3M_FW_USB_TX_BUFFER 64   /* answers on the USB port (KEY_INFO) */
+
+/* Where received bytes came from: KEY_SET / KEY_CLEAR are taken only from USB. */
+enum { ST3M_FW_PORT_RADIO = 0, ST3M_FW_PORT_USB = 1, ST3M_FW_N_PORTS = 2 };
 
 /* Defaults that are protocol/safety constants, not vehicle constants. */
 #define ST3M_FW_DEFAULT_LINK_TIMEOUT_US 100000u     /* 10 missed COMMANDs at 100 Hz */
@@ -165,6 +172,16 @@ typedef struct {
     uint32_t imu_rejected;       /* non-finite or out-of-range IMU samples */
     uint32_t policy_rejected;    /* policy outputs that failed validation */
     uint32_t loop_overruns;
+    /* authentication and provisioning (SPEC.md "Authenticated frames"); the
+     * sum of these is STATUS.auth_rejected */
+    uint32_t auth_unauthenticated; /* COMMAND/ARM without a tag while a key is set */
+    uint32_t auth_no_key;          /* COMMAND/ARM with a tag and no key set */
+    uint32_t auth_bad_tag;
+    uint32_t auth_session;         /* verifying tag, another session */
+    uint32_t auth_replay;          /* verifying tag, counter not above the last accepted */
+    uint32_t key_refused;          /* KEY_SET / KEY_CLEAR off USB, while armed, or flagged */
+    uint32_t keys_changed;         /* KEY_SET / KEY_CLEAR accepted */
+    uint32_t usb_frames_ok;        /* frames the USB port's parser accepted */
 } st3m_fw_counters_t;
 
 typedef struct {
@@ -197,6 +214,13 @@ typedef struct {
     uint8_t tx[ST3M_FW_TX_BUFFER];
     size_t tx_head;              /* next byte to send */
     size_t tx_len;               /* bytes queued */
+    /* authentication: key, session S, counters (st3m_auth.h) */
+    st3m_auth_t auth;
+    st3m_parser_t usb_parser;    /* the USB port's own parser (parser is the radio's) */
+    uint8_t usb_tx[ST3M_FW_USB_TX_BUFFER];
+    size_t usb_tx_len;
+    uint8_t key_dirty;           /* 1: the key changed since st3m_fw_take_key_image */
+    uint8_t key_pending[ST3M_AUTH_KEY_SIZE]; /* the key to store (zeros when cleared) */
 } st3m_fw_t;
 
 /* Which sizeof st3m_fw_sizeof() reports (for the host binding's layout check). */
@@ -220,9 +244,40 @@ int st3m_fw_config_check(const st3m_fw_config_t *cfg);
  * defaults if cfg fails st3m_fw_config_check (NULL cfg = defaults). */
 bool st3m_fw_init(st3m_fw_t *fw, const st3m_fw_config_t *cfg, uint32_t now_us);
 
-/* Link bytes from the ground station. */
+/*
+ * Authentication at boot: session is this boot's random non-zero u32 S (the
+ * Teensy's TRNG, the host's random source, or a seed in tests; 0 becomes 1),
+ * key the stored 32-byte key or NULL (unprovisioned: protocol v1). Call once
+ * after st3m_fw_init; without it the session is 1 and no key is set.
+ */
+void st3m_fw_auth_begin(st3m_fw_t *fw, uint32_t session, const uint8_t *key);
+
+/*
+ * Bytes received on a port (ST3M_FW_PORT_RADIO or ST3M_FW_PORT_USB; each has
+ * its own parser). With a key set, a COMMAND or ARM is applied only if its
+ * tag verifies, its session is S and its counter is above the last accepted
+ * (st3m_auth_check); anything else is counted (auth_* counters,
+ * STATUS.auth_rejected) and changes nothing: no output, no flag, no link-loss
+ * timer. Without a key, v1 frames are applied and authenticated ones refused.
+ * KEY_SET / KEY_CLEAR are taken only on the USB port, unauthenticated, while
+ * DISARMED; the answer is a KEY_INFO on the USB port (st3m_fw_tx_port).
+ */
+void st3m_fw_rx_port(st3m_fw_t *fw, int port, const uint8_t *data, size_t len, uint32_t now_us);
+
+/* Link bytes from the ground station on the radio port (st3m_fw_rx_port with ST3M_FW_PORT_RADIO). */
 void st3m_fw_rx_byte(st3m_fw_t *fw, uint8_t byte, uint32_t now_us);
 void st3m_fw_rx(st3m_fw_t *fw, const uint8_t *data, size_t len, uint32_t now_us);
+
+/* Move up to cap queued bytes for a port into buf: ST3M_FW_PORT_RADIO is the
+ * link queue (st3m_fw_tx), ST3M_FW_PORT_USB the KEY_INFO answers. */
+size_t st3m_fw_tx_port(st3m_fw_t *fw, int port, uint8_t *buf, size_t cap);
+
+/* After a KEY_SET / KEY_CLEAR: true once, with the 44-byte image to store
+ * (st3m_keystore.h) in image; false when nothing changed. */
+bool st3m_fw_take_key_image(st3m_fw_t *fw, uint8_t *image);
+
+/* Whether a key is set and its id (4 bytes, zeros without a key); the session. */
+bool st3m_fw_key_info(const st3m_fw_t *fw, uint8_t key_id[4], uint32_t *session);
 
 /* One IMU sample, body FRD: specific force m/s^2, angular rate rad/s.
  * Non-finite samples are dropped (counted; IMU fault after imu_timeout_us). */
