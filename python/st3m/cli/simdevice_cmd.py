@@ -101,6 +101,18 @@ def sim_device(
             "--randomize", help="Draw the airframe, wind and gusts from the training randomisation (--seed)."
         ),
     ] = False,
+    key: Annotated[
+        Path | None,
+        typer.Option(
+            "--key",
+            help="Act as provisioned with this link key (st3m key new): sign telemetry, "
+            "apply only authenticated commands.",
+        ),
+    ] = None,
+    session: Annotated[
+        int | None,
+        typer.Option("--session", help="Boot session S (non-zero u32), for tests; default: a random one."),
+    ] = None,
 ) -> None:
     """Run the firmware core (the Teensy's C code, host build) behind a serial port, its world the simulator.
 
@@ -146,8 +158,14 @@ def sim_device(
         cut_at_us=None if cut_at is None else int(round(cut_at * 1e6)),
         cut_for_us=None if cut_for is None else int(round(cut_for * 1e6)),
     )
+    link_key = None
+    if key is not None:
+        from st3m.protocol.keys import read_key_file
+
+        link_key = read_key_file(key)
     cfg = DeviceConfig(speed=spd, lockstep=ls, impairments=imp, seed=seed, duration_s=duration,
-                       imu_noise=not ideal_imu, randomize=randomize)  # fmt: skip
+                       imu_noise=not ideal_imu, randomize=randomize, key=link_key,
+                       session=session)  # fmt: skip
     ports = [PtyPort(pty_link)]
     if tcp is not None:
         ports.append(TcpPort(tcp))
@@ -159,7 +177,8 @@ def sim_device(
     dev = SimDevice(veh, cfg, ports, side, truth_log, start=tuple(traj.start), announce=say)
     ready = {"pty": ports[0].path, "pty_link": str(pty_link) if pty_link else None,
              "tcp": ports[1].url if tcp is not None else None, "side_channel": side_channel,
-             "speed": "max" if math.isinf(spd) else spd, "lockstep": ls}  # fmt: skip
+             "speed": "max" if math.isinf(spd) else spd, "lockstep": ls,
+             "authenticated": link_key is not None}  # fmt: skip
     say(f"pty {ports[0].path}" + (f" (link {pty_link})" if pty_link else ""))
     if tcp is not None:
         say(f"tcp {ports[1].url}")
@@ -168,6 +187,13 @@ def sim_device(
     if -dev.start_requested[2] > 0.05:  # the trajectory begins in the air
         say(f"trajectory {traj.name!r} starts {-dev.start_requested[2]:.1f} m up: the vehicle waits on the "
             "ground below its start, disarmed; the ground station takes off from there")  # fmt: skip
+    if link_key is not None:
+        from st3m.protocol.keys import key_id
+
+        say(f"authenticated: key {key_id(link_key)}, session {dev.session:#010x}; "
+            "unauthenticated, forged and replayed commands are refused")  # fmt: skip
+    else:
+        say("no key: protocol v1, unauthenticated (anyone on the link can command it)")
     say(f"vehicle {veh.name}, speed {ready['speed']}{', lockstep' if ls else ''}; Ctrl-C to stop")
     print(READY_PREFIX + json.dumps(ready), flush=True)
     stop = threading.Event()
@@ -186,7 +212,7 @@ def sim_device(
         f"stopped at t = {summary['t_us'] / 1e6:.3f} s in {summary['state']}; "
         f"firmware: {fw['frames_ok']} frames ok, "
         f"{fw['crc_errors']} CRC / {fw['framing_errors']} framing errors, "
-        f"{fw['rejected_commands']} rejected; "
+        f"{fw['rejected_commands']} rejected, {fw['auth_rejected']} refused by authentication; "
         f"impairments: {up['frames_dropped']}+{down['frames_dropped']} frames dropped, "
         f"{up['bytes_corrupted']}+{down['bytes_corrupted']} bytes corrupted (up+down)"
     )

@@ -20,6 +20,12 @@ height: a trajectory that begins in the air (``--trajectory steps`` starts
 connects. The ground station takes off from the ground below the start
 (:func:`ground_start`; the ``placed`` event of the truth log records both).
 
+Authentication: with ``DeviceConfig.key`` the device acts as provisioned
+with that key (SPEC.md section 8): it draws its boot session S from the OS's
+random source (``DeviceConfig.session`` fixes it, for tests), signs its
+TELEMETRY and STATUS, and applies only COMMAND and ARM frames that verify,
+carry S and a fresh counter. Without a key it speaks protocol v1.
+
 Clients: see :mod:`st3m.simdevice.transport` (one TCP client is the link at
 a time, the first to connect; the others are closed at once). Clients that
 connect and leave in any order never stop the device: the port descriptors
@@ -45,6 +51,7 @@ from __future__ import annotations
 
 import json
 import math
+import secrets
 import select
 import threading
 import time
@@ -70,7 +77,7 @@ from st3m.simdevice.world import SimWorld
 __all__ = ["DeviceConfig", "SimDevice", "STATE_NAMES", "ground_start"]
 
 STATE_NAMES = {int(s): s.name for s in VehicleState}  # the truth log's spelling of the protocol's states
-_TEL_LEN = frame_len(MessageType.TELEMETRY)  # 59 bytes on the wire
+_TEL_LEN = frame_len(MessageType.TELEMETRY)  # 59 bytes on the wire (75 authenticated)
 _PHASE_US = 1000  # physics clock offset after the firmware's (see the module docstring)
 _SLIP_S = 0.05  # pacing: a wall-clock backlog larger than this is dropped, not caught up
 
@@ -97,8 +104,14 @@ class DeviceConfig:
     imu_noise: bool = True
     truth_log_period_us: int = 10_000
     randomize: bool = False  # the world's airframe and wind from the training randomisation (SimWorld)
+    key: bytes | None = None  # the link key (32 bytes): the device acts as provisioned with it
+    session: int | None = None  # boot session S (non-zero u32); None: drawn from the OS's random source
 
     def __post_init__(self) -> None:
+        if self.key is not None and len(self.key) != 32:
+            raise St3mError("a link key is 32 bytes; make one with `st3m key new --out FILE`")
+        if self.session is not None and not 0 < self.session <= 0xFFFFFFFF:
+            raise St3mError(f"--session takes a non-zero u32, got {self.session}")
         if not (self.speed > 0):
             raise St3mError(f"--speed must be > 0 (or 'max'), got {self.speed}")
         if self.lockstep_timeout_s <= 0:
@@ -126,6 +139,9 @@ class SimDevice:
         trim = hover_trim(vehicle)
         fw_cfg = config_from_vehicle(vehicle, float(np.mean(trim.throttle)), float(np.mean(trim.mu)))
         self.core = FirmwareCore(fw_cfg, 0)
+        self.session = config.session if config.session is not None else secrets.randbelow(0xFFFFFFFF) + 1
+        self.core.auth_begin(self.session, config.key)
+        self._tel_len = frame_len(MessageType.TELEMETRY, auth=config.key is not None)
         self.start_requested = tuple(float(v) for v in start)
         self.start = ground_start(start)
         self.world = SimWorld(vehicle, self.start, True, seed=config.seed, imu_noise=config.imu_noise,
@@ -244,7 +260,7 @@ class SimDevice:
                 self._truth(out)
             if not cut:
                 for fate in self.down.push(tx, t_us):
-                    if fate.length == _TEL_LEN and not fate.dropped and fate.corrupted == 0:
+                    if fate.length == self._tel_len and not fate.dropped and fate.corrupted == 0:
                         self._await.append(t_us + imp.latency_us)
         if not cut:
             self._write_ports(self.down.pop_due(t_us))
@@ -361,7 +377,15 @@ class SimDevice:
                 "arms_refused": c.arms_refused,
                 "telemetry_sent": c.telemetry_sent,
                 "tx_dropped": c.tx_dropped,
+                "auth_rejected": c.auth_rejected,
+                "auth_unauthenticated": c.auth_unauthenticated,
+                "auth_bad_tag": c.auth_bad_tag,
+                "auth_session": c.auth_session,
+                "auth_replay": c.auth_replay,
+                "auth_no_key": c.auth_no_key,
             },
+            "authenticated": self.cfg.key is not None,
+            "session": self.session,
             "uplink": self.up.counters(),
             "downlink": self.down.counters(),
             "port_dropped_bytes": sum(p.dropped_bytes for p in self.ports),

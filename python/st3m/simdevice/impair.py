@@ -20,7 +20,7 @@ from st3m.errors import St3mError
 
 __all__ = ["Impairments", "Channel", "FrameFate"]
 
-_PENDING_MAX = 64  # a run longer than the longest frame (59) is passed on as it is
+_PENDING_MAX = 96  # a run longer than the longest frame (75, authenticated TELEMETRY) is passed on as it is
 
 
 @dataclass(frozen=True)
