@@ -25,3 +25,26 @@ def test_bench_protocol_small_run_reports_figures():
 def test_bench_protocol_is_a_bench_subcommand(capsys):
     assert main(["bench", "--help"]) == 0
     assert "protocol" in capsys.readouterr().out
+
+
+def test_auth_cost_known_answers():
+    from st3m.protocol.auth_bench import compressions_per_frame, m7_compress_instructions, wire_budget
+    from st3m.protocol.messages import MessageType
+
+    # signed bytes 33 (COMMAND), 14 (ARM), 61 (TELEMETRY), 41 (STATUS) -> inner blocks + 1 outer
+    types = (MessageType.COMMAND, MessageType.ARM, MessageType.TELEMETRY, MessageType.STATUS)
+    assert [compressions_per_frame(t) for t in types] == [2, 2, 3, 2]
+    n, source = m7_compress_instructions()
+    assert 1000 < n < 10000 and source
+    w = wire_budget()
+    assert (w["up_bytes_per_s"], w["down_bytes_per_s"]) == (4700, 7555)
+    assert w["up_share"] < 0.70 and w["down_share"] < 0.70
+
+
+def test_bench_auth_small_run_reports_figures():
+    from st3m.protocol.auth_bench import bench_auth
+
+    res = bench_auth(n_frames=500, repeat=1)
+    assert res["host_rx_auth_us_per_frame"] > 0 and res["host_rx_v1_us_per_frame"] > 0
+    assert res["m7"]["TELEMETRY"]["compressions"] == 3
+    assert res["m7"]["COMMAND"]["m7_cycles"] == 2 * res["m7_compress_instructions"]

@@ -40,6 +40,20 @@ static void st3m_sha256_store_be(uint8_t *p, uint32_t v)
     p[3] = (uint8_t)v;
 }
 
+/* One round with the working variables named in place (no shuffling): the
+ * caller rotates the names, eight rounds per loop iteration. */
+#define ST3M_SHA256_ROUND(a, b, c, d, e, f, g, h, i)                                                 \
+    do {                                                                                             \
+        const uint32_t t1_ = (h) + (st3m_sha256_rotr((e), 6) ^ st3m_sha256_rotr((e), 11) ^           \
+                                    st3m_sha256_rotr((e), 25)) +                                     \
+                             (((e) & (f)) ^ (~(e) & (g))) + st3m_sha256_k[(i)] + w[(i)];             \
+        const uint32_t t2_ = (st3m_sha256_rotr((a), 2) ^ st3m_sha256_rotr((a), 13) ^                 \
+                              st3m_sha256_rotr((a), 22)) +                                           \
+                             (((a) & (b)) ^ ((a) & (c)) ^ ((b) & (c)));                              \
+        (d) += t1_;                                                                                  \
+        (h) = t1_ + t2_;                                                                             \
+    } while (0)
+
 void st3m_sha256_compress(uint32_t h[8], const uint8_t block[ST3M_SHA256_BLOCK_BYTES])
 {
     uint32_t w[64];
@@ -61,21 +75,15 @@ void st3m_sha256_compress(uint32_t h[8], const uint8_t block[ST3M_SHA256_BLOCK_B
     f = h[5];
     g = h[6];
     hh = h[7];
-    for (t = 0; t < 64u; ++t) {
-        const uint32_t S1 = st3m_sha256_rotr(e, 6) ^ st3m_sha256_rotr(e, 11) ^ st3m_sha256_rotr(e, 25);
-        const uint32_t ch = (e & f) ^ (~e & g);
-        const uint32_t t1 = hh + S1 + ch + st3m_sha256_k[t] + w[t];
-        const uint32_t S0 = st3m_sha256_rotr(a, 2) ^ st3m_sha256_rotr(a, 13) ^ st3m_sha256_rotr(a, 22);
-        const uint32_t maj = (a & b) ^ (a & c) ^ (b & c);
-        const uint32_t t2 = S0 + maj;
-        hh = g;
-        g = f;
-        f = e;
-        e = d + t1;
-        d = c;
-        c = b;
-        b = a;
-        a = t1 + t2;
+    for (t = 0; t < 64u; t += 8u) {
+        ST3M_SHA256_ROUND(a, b, c, d, e, f, g, hh, t);
+        ST3M_SHA256_ROUND(hh, a, b, c, d, e, f, g, t + 1u);
+        ST3M_SHA256_ROUND(g, hh, a, b, c, d, e, f, t + 2u);
+        ST3M_SHA256_ROUND(f, g, hh, a, b, c, d, e, t + 3u);
+        ST3M_SHA256_ROUND(e, f, g, hh, a, b, c, d, t + 4u);
+        ST3M_SHA256_ROUND(d, e, f, g, hh, a, b, c, t + 5u);
+        ST3M_SHA256_ROUND(c, d, e, f, g, hh, a, b, t + 6u);
+        ST3M_SHA256_ROUND(b, c, d, e, f, g, hh, a, t + 7u);
     }
     h[0] += a;
     h[1] += b;
