@@ -78,6 +78,14 @@ def link(
         float,
         typer.Option("--min-battery", help="Pre-arm: least battery voltage, V (when reported; 0: none)."),
     ] = 10.5,
+    key: Annotated[
+        Path | None,
+        typer.Option(
+            "--key",
+            help="Link key (st3m key new): sign commands, accept only telemetry that verifies "
+            "(the vehicle must be provisioned with it: st3m key provision).",
+        ),
+    ] = None,
 ) -> None:
     """Fly a trajectory through the real protocol: telemetry, estimate, BalancePath, policy, COMMAND.
 
@@ -103,6 +111,11 @@ def link(
         raise St3mError(f"--start-radius is a distance > 0 m, got {start_radius}")
     if not (0 <= min_battery <= 65.535):
         raise St3mError(f"--min-battery is a voltage in 0..65.5 V (0: no check), got {min_battery}")
+    link_key = None
+    if key is not None:
+        from st3m.protocol.keys import read_key_file
+
+        link_key = read_key_file(key)
     veh = load_vehicle(vehicle) if vehicle else load_vehicle()
     ctrl = make_controller(controller, veh, policy)  # refuses a policy of another observation layout
     traj = load_trajectory(trajectory)
@@ -110,7 +123,7 @@ def link(
                      status=not quiet, attitude=attitude, kill_on_interrupt=kill_on_interrupt,
                      prearm=PrearmLimits(start_radius_m=start_radius,
                                          min_battery_mv=round(min_battery * 1000)),
-                     console=sys.stdin.isatty())  # fmt: skip
+                     console=sys.stdin.isatty(), key=link_key)  # fmt: skip
 
     def ask() -> bool:
         return typer.confirm(

@@ -49,6 +49,7 @@ from st3m.errors import St3mError
 from st3m.eval.controllers import Controller, ST3MController
 from st3m.eval.metrics import flight_metrics
 from st3m.link.estimator import ATTITUDE_SOURCES
+from st3m.link.guard import LinkGuard
 from st3m.link.landing import LandConfig
 from st3m.link.log import LOG_VERSION, LogWriter, to_flight_log
 from st3m.link.port import LinkPort, PortLost
@@ -93,6 +94,7 @@ class LinkConfig:
     prearm: PrearmLimits = field(default_factory=PrearmLimits)
     landing: LandConfig = field(default_factory=LandConfig)
     console: bool = False  # read 'land' / 'kill' from stdin (a terminal)
+    key: bytes | None = None  # the link key (SPEC.md section 8): authenticated frames only
 
 
 @dataclass
@@ -147,6 +149,7 @@ class GroundStation:
         self.planner = self.sup.planner
         self.port = LinkPort(config.port, config.baudrate)
         self.decoder = Decoder()
+        self.guard = LinkGuard(config.key)
         self.stats = LoopStats()
         self._ops: collections.deque[Operator] = collections.deque()
         self._t0 = time.monotonic()
@@ -156,6 +159,7 @@ class GroundStation:
         self.silent = 0  # reported: 0 nothing, 1 no telemetry, 2 no valid telemetry but undecodable frames
         self.bad_frames = 0  # CRC/framing errors since the last valid TELEMETRY
         self.counters = self.sup.counters
+        self.counters.update(rx_refused=0, foreign_acks=0)  # the guard's (st3m.link.guard)
         self.pos_src: UdpPositionSource | None = None
         self._asked = False
         self._console_started = False
@@ -301,7 +305,7 @@ class GroundStation:
         for f in out.frames:
             if lost is None:
                 try:
-                    self.port.write(encode(f.msg, f.seq))
+                    self.port.write(encode(f.msg, f.seq, self.guard.sign(f.msg, f.seq)))
                 except PortLost as exc:
                     lost = exc
             if f.why is not None:
@@ -435,12 +439,22 @@ class GroundStation:
             self.bad_frames += 1
             self._apply(self.sup.on_bad_frame(ev))
             return
+        ok, guard_events = self.guard.accept(ev, self._now_us())
+        self.counters["rx_refused"] = self.guard.counts["rx_refused"]
+        self.counters["foreign_acks"] = self.guard.counts["foreign_acks"]
+        for g in guard_events:
+            self._event(g.what, g.msg)
+        if not ok:
+            return
         msg = ev.message
         if isinstance(msg, Status):
             self._apply(self.sup.on_status(ev.seq, msg))
         elif isinstance(msg, Telemetry):
             self._on_telemetry(ev.seq, msg, t_rx, decode_us)
         # an uplink message type echoed back: ignore
+
+    def _now_us(self) -> int:
+        return int((time.monotonic() - self._t0) * 1e6)
 
     def _on_telemetry(self, seq: int, tel: Telemetry, t_rx: float, decode_us: float) -> None:
         self.last_tel_wall = time.monotonic()
@@ -488,6 +502,8 @@ class GroundStation:
                 if not self.port.wait_readable(0.02):
                     continue
                 for ev in self.decoder.feed(self.port.read()):
+                    if not self.guard.accept(ev, self._now_us())[0]:
+                        continue
                     if isinstance(ev.message, Telemetry):
                         self.sup.vstate = ev.message.state
                         if ev.message.state == VehicleState.DISARMED:

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
+import tempfile
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -61,8 +63,14 @@ def fly_sim(
     device_args: list[str] | None = None,
     link: LinkConfig | None = None,
     tag: str | None = None,
+    key: bytes | None = None,
 ) -> tuple[LinkResult, dict[str, Any] | None]:
-    """Fly ``controller`` through ``trajectory`` against a fresh sim-device -> (result, device summary)."""
+    """Fly ``controller`` through ``trajectory`` against a fresh sim-device -> (result, device summary).
+
+    With ``key`` (32 bytes) the device runs provisioned with it (``--key``, from a
+    0600 file in a private temporary folder, removed afterwards) and the ground
+    station flies authenticated (``LinkConfig.key``).
+    """
     workdir.mkdir(parents=True, exist_ok=True)
     name = tag or getattr(controller, "name", "flight")
     udp = f"udp://127.0.0.1:{free_udp_port()}"
@@ -72,11 +80,22 @@ def fly_sim(
             "--truth-log", str(truth), *(device_args or [])]  # fmt: skip
     if vehicle.source and Path(vehicle.source).is_file():
         args += ["--vehicle", str(vehicle.source)]
-    with SimDeviceProcess(args) as dev:
-        cfg = link or LinkConfig(port=dev.pty)
-        cfg = replace(cfg, port=dev.pty, position_source=udp, yes=True,
-                      log=cfg.log if cfg.log is not None else workdir / f"{name}.jsonl")  # fmt: skip
-        gs = GroundStation(cfg, vehicle, controller, trajectory)
-        res = gs.run()
-        dev.stop()
+    keydir = None
+    try:
+        if key is not None:
+            from st3m.protocol.keys import write_key_file
+
+            keydir = Path(tempfile.mkdtemp(prefix="st3m-key-"))
+            args += ["--key", str(write_key_file(keydir / "link.key", key))]
+        with SimDeviceProcess(args) as dev:
+            cfg = link or LinkConfig(port=dev.pty)
+            cfg = replace(cfg, port=dev.pty, position_source=udp, yes=True,
+                          log=cfg.log if cfg.log is not None else workdir / f"{name}.jsonl",
+                          key=key if key is not None else cfg.key)  # fmt: skip
+            gs = GroundStation(cfg, vehicle, controller, trajectory)
+            res = gs.run()
+            dev.stop()
+    finally:
+        if keydir is not None:
+            shutil.rmtree(keydir, ignore_errors=True)
     return res, device_summary(truth)
