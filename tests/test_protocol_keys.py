@@ -85,3 +85,42 @@ def test_cli_new_and_id(tmp_path, capsys):
     os.chmod(p, 0o644)
     assert main(["key", "id", str(p)]) == 2
     assert "chmod 600" in capsys.readouterr().err
+
+
+class _UsbOfCore:
+    """The firmware core's USB port as a link port (write -> PORT_USB, read <- its KEY_INFO answers)."""
+
+    def __init__(self, core, port):
+        self.core, self.port, self.t = core, port, 1000
+
+    def write(self, data):
+        from st3m.firmware.core import PORT_USB
+
+        self.t += 1000
+        self.core.feed(data, self.t, self.port)
+        self.core.update(self.t)
+        if self.port != PORT_USB:
+            self.core.read_tx()
+
+    def wait_readable(self, timeout):
+        return True
+
+    def read(self):
+        return self.core.read_usb_tx()
+
+
+def test_provision_over_usb_sets_the_key_and_checks_the_id():
+    from st3m.firmware.core import PORT_RADIO, PORT_USB, FirmwareCore
+    from st3m.link.provision import provision
+
+    core = FirmwareCore()
+    core.auth_begin(7, None)
+    assert provision(_UsbOfCore(core, PORT_USB), TEST_KEY, timeout_s=1.0) == "630dcd29"
+    assert core.key_info() == (True, bytes.fromhex("630dcd29"), 7)
+    image = core.take_key_image()
+    assert image is not None and image[:4] == b"S3MK" and image[8:40] == TEST_KEY
+
+    radio = FirmwareCore()  # the radio port never takes KEY_SET: no answer, a clear error
+    with pytest.raises(St3mError, match="only on its USB"):
+        provision(_UsbOfCore(radio, PORT_RADIO), TEST_KEY, timeout_s=0.3)
+    assert radio.key_info()[0] is False and radio.counters().key_refused >= 1

@@ -24,8 +24,19 @@ def demo(
     ),
     vehicle: VehicleOpt = None,
     seed: Annotated[int, typer.Option("--seed", help="sim-device seed (IMU noise).")] = 0,
+    auth: Annotated[
+        bool,
+        typer.Option(
+            "--auth/--no-auth",
+            help="Authenticated link (default): a fresh key per run, the sim-device provisioned with it.",
+        ),
+    ] = True,
 ) -> None:
-    """Fly ST3M and the PID through sim-device + link (the real protocol); print Table II, save the plot."""
+    """Fly ST3M and the PID through sim-device + link (the real protocol); print Table II, save the plot.
+
+    The link is authenticated by default (SPEC.md section 8): a fresh random key
+    for this run, never written outside a private temporary folder.
+    """
     from st3m.cli.link_cmd import print_metrics
     from st3m.cli.simdevice_cmd import parse_speed
     from st3m.eval.plot import plot_fig7
@@ -49,6 +60,14 @@ def demo(
         )
         names = ["pid"]
     spd = parse_speed(speed)
+    key = None
+    if auth:
+        from st3m.protocol.keys import key_id, new_key
+
+        key = new_key()
+        typer.echo(f"demo: authenticated link, a fresh key for this run (id {key_id(key)}); --no-auth for v1")
+    else:
+        typer.echo("demo: unauthenticated link (protocol v1)")
     results, logs = {}, []
     for name in names:
         ctrl = make_controller(name, veh, pol)
@@ -56,13 +75,13 @@ def demo(
         t0 = time.monotonic()
         res, dev = fly_sim(ctrl, traj, veh, out, speed=spd, seed=seed,
                            link=LinkConfig(port="", status=False, log=out / f"demo-{name}.jsonl"),
-                           tag=f"demo-{name}")  # fmt: skip
+                           tag=f"demo-{name}", key=key)  # fmt: skip
         wall = time.monotonic() - t0
         fw = (dev or {}).get("firmware", {})
         typer.echo(
             f"demo: {name}: {res.reason} in {wall:.1f} s wall; {res.counters['telemetry']} telemetry, "
             f"{res.counters['commands_sent']} commands; device {fw.get('frames_ok', '?')} frames ok, "
-            f"{fw.get('crc_errors', '?')} CRC errors"
+            f"{fw.get('crc_errors', '?')} CRC errors, {fw.get('auth_rejected', '?')} refused (authentication)"
         )
         results[name] = res.metrics
         if res.log is not None:

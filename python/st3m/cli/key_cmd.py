@@ -32,5 +32,25 @@ def id_(key_file: KeyFileArg) -> None:
     typer.echo(key_id(read_key_file(key_file)))
 
 
+@key_app.command("provision")
+def provision_cmd(
+    key_file: KeyFileArg,
+    port: Annotated[str, typer.Option("--port", help="The vehicle's USB serial port, e.g. /dev/ttyACM0.")],
+    timeout: Annotated[float, typer.Option("--timeout", help="Wait this long for the answer, s.")] = 3.0,
+) -> None:
+    """Store the key in the vehicle (KEY_SET over USB, disarmed) and check the id it answers with."""
+    from st3m.link.port import LinkPort
+    from st3m.link.provision import provision
+
+    key = read_key_file(key_file)
+    p = LinkPort(port)
+    p.open()
+    try:
+        got = provision(p, key, timeout_s=timeout, where=f" on {port}")
+    finally:
+        p.close()
+    typer.echo(f"provisioned: the vehicle on {port} holds key {got}")
+
+
 def register(app: typer.Typer) -> None:
     app.add_typer(key_app, name="key")
