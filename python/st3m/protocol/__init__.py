@@ -1,4 +1,4 @@
-"""st3m wire protocol v1: messages, framing and the streaming decoder.
+"""st3m wire protocol v1: messages, framing, the streaming decoder, authenticated frames.
 
 The contract is ``protocol/SPEC.md``; ``protocol/vectors.json`` holds the
 frames that this codec and the C codec in the firmware core must agree on.
@@ -14,13 +14,17 @@ frames that this codec and the C codec in the firmware core must agree on.
 from __future__ import annotations
 
 from st3m.protocol.codec import (
+    AUTH_TRAILER_LEN,
     CRC_LEN,
+    FLAG_AUTH,
     HEADER_LEN,
     MAX_BODY_LEN,
     MAX_ENCODED_LEN,
     MAX_FRAME_LEN,
     PAYLOAD_LEN,
     PROTOCOL_VERSION,
+    Auth,
+    AuthTrailer,
     DecodeCounters,
     Decoded,
     Decoder,
@@ -41,6 +45,9 @@ from st3m.protocol.messages import (
     Arm,
     ArmRefusal,
     Command,
+    KeyClear,
+    KeyInfo,
+    KeySet,
     Message,
     MessageType,
     Status,
@@ -57,6 +64,13 @@ __all__ = [
     "MAX_BODY_LEN",
     "MAX_ENCODED_LEN",
     "MAX_FRAME_LEN",
+    "FLAG_AUTH",
+    "AUTH_TRAILER_LEN",
+    "Auth",
+    "AuthTrailer",
+    "KeySet",
+    "KeyClear",
+    "KeyInfo",
     "MessageType",
     "Message",
     "Command",
