@@ -147,5 +147,6 @@ def test_attacker_without_the_key_changes_nothing(tmp_path, vehicle):
     assert abs(a["pos_err_mean_m"] - b["pos_err_mean_m"]) < 0.05
     assert abs(a["pos_err_max_m"] - b["pos_err_max_m"]) < 0.15
     assert abs(a["pitch_max_abs_deg"] - b["pitch_max_abs_deg"]) < 3.0
+    assert abs(a["rate_rms_rad_s"] - b["rate_rms_rad_s"]) < 0.025
     print(f"\nattack frames sent {sent}; device {fw}; ref {a}; attacked {b}; STATUS.auth_rejected "
           f"{st.auth_rejected}")  # fmt: skip

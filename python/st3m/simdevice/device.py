@@ -66,6 +66,7 @@ import numpy as np
 from st3m.errors import St3mError
 from st3m.firmware.core import STATE_DISARMED, FirmwareCore, config_from_vehicle
 from st3m.protocol import Decoder, Telemetry, frame_len
+from st3m.protocol.auth import tag_verifies
 from st3m.protocol.messages import MessageType, VehicleState
 from st3m.sim.params import VehicleParams
 from st3m.sim.trim import hover_trim
@@ -160,6 +161,7 @@ class SimDevice:
         self.lockstep_timeouts = 0
         self._await: deque[int] = deque()
         self._own = Decoder()  # reads the device's own TELEMETRY (before impairment) for the truth log
+        self._lock_dec: dict[int, Decoder] = {}  # per port: the frames that release the lockstep
         self._last_tel: Telemetry | None = None
         self._log: TextIO | None = None
         self._log_path = Path(truth_log) if truth_log else None
@@ -190,17 +192,32 @@ class SimDevice:
         return [fd for p in self.ports for fd in p.filenos()]
 
     def _read_ports(self, t_us: int) -> bool:
-        """Read every port into the uplink; True if a frame delimiter arrived."""
+        """Read every port into the uplink; True if a frame delimiter arrived.
+
+        With a key, only a frame that verifies with it for this session counts
+        as the ground station's answer (the lockstep's release): a second
+        sender's bytes do not make the device run ahead of the station.
+        """
         got_delim = False
-        for p in self.ports:
+        for i, p in enumerate(self.ports):
             data = p.read()
             if data:
                 if 0 in data:
-                    got_delim = True
+                    got_delim = got_delim or self._answers(i, data)
                 self.up.push(data, t_us)
         if got_delim and not self.engaged and self.cfg.lockstep:
             self.engaged = True
         return got_delim
+
+    def _answers(self, port: int, data: bytes) -> bool:
+        """Whether ``data`` (with a 0x00) from port ``port`` completes the ground station's frame."""
+        if self.cfg.key is None:
+            return True
+        dec = self._lock_dec.setdefault(port, Decoder())
+        return any(
+            d.auth is not None and d.auth.session == self.session and tag_verifies(self.cfg.key, d)
+            for d in dec.feed(data)
+        )
 
     def _write_ports(self, data: bytes) -> None:
         if data:
