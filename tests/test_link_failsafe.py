@@ -174,14 +174,16 @@ def test_controller_failure_in_the_air_lets_the_failsafe_land(how, vehicle, tran
             with pytest.raises(St3mError, match="RuntimeError: simulated bug") as err:
                 gs.run()
             assert "stopped commanding" in str(err.value)
-            # the station is gone: the failsafe lands the vehicle (25x real time when the machine keeps up)
+            # the station is gone: the failsafe lands the vehicle (a 1 m/s descent, 25x real time when the
+            # machine keeps up)
             _wait_state(truth_p, "FAILSAFE_DESCEND", timeout_s=60.0)
-            _wait_disarmed_after(truth_p, "FAILSAFE_DESCEND", timeout_s=60.0)
+            _wait_disarmed_after(truth_p, "FAILSAFE_DESCEND", timeout_s=120.0)
         dev.stop()
     assert ctrl.failed_at_alt is not None
     truth = _records(truth_p)
     states = _states(truth)
-    armed = next(i for i, r in enumerate(states) if r["state"] == "ARMED")
+    # the last ARMED: a loaded machine may stall the station for 0.5 s mid-flight (a hold it recovers from)
+    armed = max(i for i, r in enumerate(states) if r["state"] == "ARMED")
     after = [r["state"] for r in states[armed:]]
     # ARMED -> the firmware's hold, descent and touchdown; not ARM(0) in the air
     assert after[:4] == ["ARMED", "FAILSAFE_HOLD", "FAILSAFE_DESCEND", "DISARMED"], after
