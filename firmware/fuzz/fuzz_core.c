@@ -326,6 +326,13 @@ static void check_monotonic(const st3m_fw_counters_t *b, const st3m_fw_counters_
     MONO(imu_rejected);
     MONO(policy_rejected);
     MONO(loop_overruns);
+    MONO(auth_unauthenticated);
+    MONO(auth_no_key);
+    MONO(auth_bad_tag);
+    MONO(auth_session);
+    MONO(auth_replay);
+    MONO(key_refused);
+    MONO(keys_changed);
 }
 #undef MONO
 
@@ -342,6 +349,13 @@ static void check_counters_equal(const st3m_fw_counters_t *want, const st3m_fw_c
     INVARIANT("counters", want->imu_rejected == got->imu_rejected);
     INVARIANT("counters", want->policy_rejected == got->policy_rejected);
     INVARIANT("counters", want->loop_overruns == got->loop_overruns);
+    INVARIANT("counters", want->auth_unauthenticated == got->auth_unauthenticated);
+    INVARIANT("counters", want->auth_no_key == got->auth_no_key);
+    INVARIANT("counters", want->auth_bad_tag == got->auth_bad_tag);
+    INVARIANT("counters", want->auth_session == got->auth_session);
+    INVARIANT("counters", want->auth_replay == got->auth_replay);
+    INVARIANT("counters", want->key_refused == got->key_refused);
+    INVARIANT("counters", want->keys_changed == got->keys_changed);
 }
 
 /* ---------------------------------------------------------------- link in */
@@ -364,7 +378,17 @@ static void rx_byte(uint8_t byte)
     want.parser = H.link.counters; /* each byte reaches the core's parser exactly once */
     want.framing_errors = st3m_parser_framing_errors(&H.link);
 
-    if (r == ST3M_PARSE_MESSAGE && msg.type == ST3M_MSG_COMMAND) {
+    if (r == ST3M_PARSE_MESSAGE && (msg.type == ST3M_MSG_COMMAND || msg.type == ST3M_MSG_ARM) &&
+        (msg.flags & ST3M_FLAG_AUTH_TAG) != 0u) {
+        /* no key is set in this harness (protocol v1): an authenticated frame is unverifiable,
+         * refused and counted once as such, and changes nothing */
+        INVARIANT("arming", s1 == s0);
+        want.auth_no_key++;
+    } else if (r == ST3M_PARSE_MESSAGE && (msg.type == ST3M_MSG_KEY_SET || msg.type == ST3M_MSG_KEY_CLEAR)) {
+        /* key provisioning travels on USB only; the harness feeds the radio port */
+        INVARIANT("arming", s1 == s0);
+        want.key_refused++;
+    } else if (r == ST3M_PARSE_MESSAGE && msg.type == ST3M_MSG_COMMAND) {
         INVARIANT("arming", s1 == s0);
         if (model_cmd_valid(&msg.u.command)) {
             want.commands_ok++;

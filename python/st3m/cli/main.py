@@ -65,6 +65,7 @@ _COMMAND_MODULES = [
     "st3m.cli.bench_link_cmd",
     "st3m.cli.bench_failsafe_cmd",
     "st3m.cli.firmware_config_cmd",
+    "st3m.cli.key_cmd",
     "st3m.cli.log_cmd",
 ]
 
