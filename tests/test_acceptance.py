@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from st3m.eval.acceptance import held
-from st3m.eval.sim import DT
+from st3m.flight.world import DT
 
 HOLD = int(round(10.0 / DT))  # 10 s at the control rate
 

@@ -9,13 +9,17 @@ import pytest
 
 from st3m.cli.main import main
 from st3m.control.pid import DualLoopPID, load_gains
+from st3m.control.st3m_controller import ST3MController
 from st3m.envs.observation import build_observation
-from st3m.eval.controllers import FlightState, ST3MController
-from st3m.eval.metrics import METRIC_KEYS, flight_metrics, summarize
-from st3m.eval.sim import DT, FlightLog, fly
+from st3m.eval.sim import fly
+from st3m.flight.log import FlightLog
+from st3m.flight.metrics import METRIC_KEYS, flight_metrics, summarize
+from st3m.flight.world import DT
+from st3m.planning.balancepath import PlannerSettings
 from st3m.planning.trajectories import Trajectory
 from st3m.sim.frames import rotmat
 from st3m.sim.params import load_vehicle
+from st3m.sim.plant import FlightState
 
 
 def _synthetic(n_t=1001, crash_at=-1):
@@ -114,7 +118,7 @@ def test_pid_flight_takes_off_and_lands(vehicle):
 
 def test_a_falling_controller_crashes(vehicle):
     class Off:
-        name = "off"
+        name, dt, planner = "off", DT, PlannerSettings()
 
         def reset(self, n):
             pass

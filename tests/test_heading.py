@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 
 from st3m.cli.main import main
+from st3m.control.factory import DEFAULT_POLICY
 from st3m.control.heading import DEFAULT_HEADING, HEADING_FOLLOW, HeadingFollow, HeadingReference, yaw_frame
+from st3m.control.st3m_controller import ST3MController
 from st3m.errors import St3mError
-from st3m.eval.controllers import FlightState, ST3MController
-from st3m.eval.run import DEFAULT_POLICY
 from st3m.sim.frames import quat_from_euler, rotmat
+from st3m.sim.plant import FlightState
 
 DT = 0.01
 
@@ -98,7 +99,8 @@ def test_bad_parameters_are_refused(field):
 def test_heading_follow_flies_the_turn_nose_first():
     """Through the tuning turn (180 deg, north to south) the vehicle's nose follows the motion with the
     heading follow on, and stays north with it off, as trained."""
-    from st3m.eval.run import evaluate, make_controller
+    from st3m.control.factory import make_controller
+    from st3m.eval.run import evaluate
     from st3m.planning.trajectories import builtin
     from st3m.sim.params import load_vehicle
 

@@ -16,7 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from st3m.eval.run import DEFAULT_POLICY, evaluate, make_controller
+from st3m.control.factory import DEFAULT_POLICY, make_controller
+from st3m.eval.run import evaluate
 from st3m.link.log import read_log
 from st3m.link.loop import LinkConfig
 from st3m.link.session import fly_sim
@@ -107,8 +108,7 @@ class _CountingController:
 
     def __init__(self, inner) -> None:
         self.inner, self.calls = inner, 0
-        self.name, self.dt = inner.name, inner.dt
-        self.planner_lead_s = getattr(inner, "planner_lead_s", None)
+        self.name, self.dt, self.planner = inner.name, inner.dt, inner.planner
 
     def reset(self, n: int) -> None:
         self.inner.reset(n)

@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from st3m.control.factory import make_controller
 from st3m.errors import St3mError
-from st3m.eval.run import make_controller
 from st3m.link.log import read_log
 from st3m.link.loop import GroundStation, LinkConfig
 from st3m.link.session import fly_sim
@@ -59,7 +59,7 @@ class _Faulty:
 
     def __init__(self, inner, how: str) -> None:
         self.inner, self.how = inner, how
-        self.name = getattr(inner, "name", "pid")
+        self.name, self.dt, self.planner = inner.name, inner.dt, inner.planner
         self.failed_at_alt: float | None = None
 
     def reset(self, n: int) -> None:

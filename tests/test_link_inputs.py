@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 
 from st3m.cli.main import main
+from st3m.control.factory import make_controller
 from st3m.errors import St3mError
-from st3m.eval.run import make_controller
 from st3m.link.log import LogWriter, read_log
 from st3m.link.loop import GroundStation, LinkConfig, LinkResult
 from st3m.link.position import UdpPositionSource

@@ -8,10 +8,10 @@ import pytest
 from st3m.control.mixer import MixerGeometry, mix
 from st3m.control.pid import DEFAULT_GAINS_FILE, DualLoopPID, PIDGains, load_gains, save_gains
 from st3m.errors import St3mError
-from st3m.eval.controllers import FlightState
-from st3m.eval.sim import World
+from st3m.flight.world import World
 from st3m.sim import dynamics as D
 from st3m.sim.params import load_vehicle
+from st3m.sim.plant import FlightState
 from st3m.sim.ptable import SimOptions, build_ptable
 from st3m.sim.trim import hover_trim
 

@@ -2,9 +2,9 @@ import csv
 
 import pytest
 
+from st3m.control.factory import DEFAULT_POLICY
 from st3m.errors import St3mError
 from st3m.eval.reproduce import PAPER_TABLE2, ReproConfig, read_progress, write_report
-from st3m.eval.run import DEFAULT_POLICY
 
 
 def _progress(path, rows):

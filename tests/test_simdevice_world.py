@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from st3m.eval.sim import DT, N_SUB, World
+from st3m.flight.world import DT, N_SUB, World
 from st3m.sim import dynamics as D
 from st3m.sim.params import load_vehicle
 from st3m.simdevice.impair import Channel, Impairments

@@ -10,10 +10,11 @@ import math
 import numpy as np
 import pytest
 
+from st3m.control.factory import DEFAULT_POLICY
+from st3m.control.st3m_controller import ST3MController
 from st3m.control.target_damping import DEFAULT_DAMPING, TargetDamping, damped_targets
 from st3m.errors import St3mError
-from st3m.eval.controllers import FlightState, ST3MController
-from st3m.eval.run import DEFAULT_POLICY
+from st3m.sim.plant import FlightState
 
 
 def test_shift_is_the_gain_times_the_velocity_error_clipped():

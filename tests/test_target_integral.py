@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from st3m.control.factory import DEFAULT_POLICY, make_controller
 from st3m.control.target_integral import TargetIntegral, TargetIntegrator
 from st3m.errors import St3mError
 from st3m.eval.acceptance import hover_acceptance
-from st3m.eval.run import DEFAULT_POLICY, make_controller
 from st3m.sim.params import load_vehicle
 
 DT = 0.01
@@ -116,7 +116,8 @@ def test_eval_json_says_whether_the_integrator_flew(capsys):
 def test_landed_vehicle_does_not_wind_the_integrator_into_the_ground(vehicle):
     """Resting on its gear, a vehicle sits above a ground-level target: the land detector clears the bias
     instead of integrating that error (in the air the same error does integrate)."""
-    from st3m.eval.controllers import FlightState, ST3MController
+    from st3m.control.st3m_controller import ST3MController
+    from st3m.sim.plant import FlightState
 
     ctl = ST3MController(vehicle, lambda obs: np.tile([0.5, 0.5, 0.5, 0.0, 0.0], (obs.shape[0], 1)))
     gear = vehicle.geometry.gear_height_m

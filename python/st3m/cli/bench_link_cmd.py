@@ -25,7 +25,7 @@ def bench_link(
     warmup_ticks: int = 100,
 ) -> dict:
     """Fly ``seconds`` of the transition at real time against a sim-device; returns the figures (us)."""
-    from st3m.eval.run import DEFAULT_POLICY, make_controller
+    from st3m.control.factory import DEFAULT_POLICY, make_controller
     from st3m.link.loop import LinkConfig
     from st3m.link.session import fly_sim
     from st3m.planning.trajectories import load_trajectory
@@ -34,7 +34,7 @@ def bench_link(
     veh = load_vehicle()
     if controller == "st3m" and not Path(policy or DEFAULT_POLICY).is_file():
         controller = "pid"
-    ctrl = make_controller(controller, veh, policy)
+    ctrl = make_controller(controller, veh, policy=policy)
     traj = load_trajectory("transition")
     with tempfile.TemporaryDirectory() as d:
         cfg = LinkConfig(port="", status=False, max_flight_s=seconds)

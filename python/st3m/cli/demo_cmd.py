@@ -28,8 +28,8 @@ def demo(
     """Fly ST3M and the PID through sim-device + link (the real protocol); print Table II, save the plot."""
     from st3m.cli.link_cmd import print_metrics
     from st3m.cli.simdevice_cmd import parse_speed
+    from st3m.control.factory import DEFAULT_POLICY, make_controller
     from st3m.eval.plot import plot_fig7
-    from st3m.eval.run import DEFAULT_POLICY, make_controller
     from st3m.link.log import read_log, to_flight_log
     from st3m.link.loop import LinkConfig
     from st3m.link.session import fly_sim
@@ -51,7 +51,7 @@ def demo(
     spd = parse_speed(speed)
     results, logs = {}, []
     for name in names:
-        ctrl = make_controller(name, veh, pol)
+        ctrl = make_controller(name, veh, policy=pol)
         typer.echo(f"demo: flying {traj.name} with {name} through sim-device + link (speed {speed}) ...")
         t0 = time.monotonic()
         res, dev = fly_sim(ctrl, traj, veh, out, speed=spd, seed=seed,

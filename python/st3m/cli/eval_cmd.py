@@ -53,7 +53,8 @@ def eval_(
     json: JsonOpt = False,
 ) -> None:
     """Evaluate controllers on a trajectory: pitch, position error, rate RMS, time to finish, crashes."""
-    from st3m.eval.run import DEFAULT_POLICY, evaluate, make_controller
+    from st3m.control.factory import DEFAULT_POLICY, make_controller
+    from st3m.eval.run import evaluate
     from st3m.planning.trajectories import load_trajectory
     from st3m.sim.params import load_vehicle
 
@@ -75,7 +76,8 @@ def eval_(
     integral = None if no_integral else DEFAULT_INTEGRAL
     damping = None if no_damping else DEFAULT_DAMPING
     follow = (DEFAULT_HEADING or HEADING_FOLLOW) if heading else None
-    ctrls = [make_controller(n, v, policy, gains, integral, follow, damping) for n in names]
+    wrap = {"integral": integral, "heading": follow, "damping": damping}
+    ctrls = [make_controller(n, v, policy=policy, gains=gains, **wrap) for n in names]
     if acceptance:
         from st3m.eval.acceptance import hover_acceptance
 

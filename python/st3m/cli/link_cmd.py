@@ -18,7 +18,7 @@ def print_metrics(results: dict[str, dict | None]) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from st3m.eval.metrics import METRIC_KEYS
+    from st3m.flight.metrics import METRIC_KEYS
 
     tab = Table(title="Table II metrics (through the link)")
     tab.add_column("metric")
@@ -63,8 +63,8 @@ def link(
     ] = "aided",
 ) -> None:
     """Fly a trajectory through the real protocol: telemetry, estimate, BalancePath, policy, COMMAND."""
+    from st3m.control.factory import make_controller
     from st3m.errors import St3mError
-    from st3m.eval.run import make_controller
     from st3m.link import GroundStation, LinkConfig
     from st3m.link.estimator import ATTITUDE_SOURCES
     from st3m.planning.trajectories import load_trajectory
@@ -75,7 +75,7 @@ def link(
     if attitude not in ATTITUDE_SOURCES:
         raise St3mError(f"--attitude is {' or '.join(ATTITUDE_SOURCES)}, got {attitude!r}")
     veh = load_vehicle(vehicle) if vehicle else load_vehicle()
-    ctrl = make_controller(controller, veh, policy)  # refuses a policy of another observation layout
+    ctrl = make_controller(controller, veh, policy=policy)  # refuses a policy of another observation layout
     traj = load_trajectory(trajectory)
     cfg = LinkConfig(port=port, position_source=position_source, log=log, yes=yes, baudrate=baud, tail_s=tail,
                      status=not quiet, attitude=attitude)  # fmt: skip

@@ -20,8 +20,8 @@ def plot(
     skipped and counted; a log with nothing usable is refused.
     """
     from st3m.cli.link_cmd import print_metrics
-    from st3m.eval.metrics import flight_metrics
     from st3m.eval.plot import check_figure_path, plot_fig7
+    from st3m.flight.metrics import flight_metrics
     from st3m.link.log import LogDamage, read_log, to_flight_log
 
     png = check_figure_path(out or logs[0].with_suffix(".png"))  # before reading: a bad --out costs nothing

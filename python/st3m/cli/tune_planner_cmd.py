@@ -37,9 +37,9 @@ def tune_planner(
     json: JsonOpt = False,
 ) -> None:
     """Score (K, lead) pairs by the ST3M / PID ratios of Table II's measures on the tuning trajectories."""
+    from st3m.control.factory import DEFAULT_POLICY
     from st3m.errors import St3mError
     from st3m.eval.planner_tune import tune_planner as run
-    from st3m.eval.run import DEFAULT_POLICY
     from st3m.sim.params import load_vehicle
 
     if seeds < 1:

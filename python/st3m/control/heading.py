@@ -120,8 +120,8 @@ def yaw_frame(psi: np.ndarray, R: np.ndarray, delta_p: np.ndarray) -> tuple[np.n
 
 
 def _sweep() -> None:  # pragma: no cover - a tuning aid, run by hand
+    from st3m.control.factory import make_controller
     from st3m.eval.planner_tune import pid_reference, score_on_tuning, tuning_cells
-    from st3m.eval.run import make_controller
     from st3m.sim.params import load_vehicle
 
     vehicle = load_vehicle(None)

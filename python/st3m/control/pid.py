@@ -48,8 +48,10 @@ from st3m.control.land import landed as land_detector
 from st3m.control.mixer import MixerGeometry, mix
 from st3m.errors import St3mError
 from st3m.paths import check_output_path
+from st3m.planning.balancepath import PlannerSettings
 from st3m.sim.frames import rotmat
 from st3m.sim.params import G, VehicleParams
+from st3m.sim.plant import FlightState
 from st3m.sim.ptable import SimOptions
 from st3m.sim.trim import hover_trim
 
@@ -202,7 +204,7 @@ class DualLoopPID:
     name = "pid"
     # BalancePath lead this controller is flown with by default: the PID tracks the reference
     # itself (targets on it) with the target velocity fed forward, the conventional set-up.
-    planner_lead_s = 0.0
+    planner = PlannerSettings(lead_s=0.0)
     # land detector: target on the ground and the vehicle resting on its gear -> motors idle
     land_height_m = LAND_HEIGHT_M
 
@@ -242,7 +244,7 @@ class DualLoopPID:
         self.prev_target: np.ndarray | None = None
         self.v_target = np.zeros((n, 3))
 
-    def command(self, state: Any, targets: np.ndarray) -> np.ndarray:
+    def command(self, state: FlightState, targets: np.ndarray) -> np.ndarray:
         pos = np.asarray(state.pos)
         n = pos.shape[0]
         if self.n != n:

@@ -86,8 +86,8 @@ def _costs(
     vehicle: VehicleParams, gains: list[PIDGains], trajs: list, randomize: bool, draw: int
 ) -> np.ndarray:
     """(len(gains),) costs of the gain sets flown together on one draw (every tuning trajectory)."""
-    from st3m.eval.metrics import flight_metrics
     from st3m.eval.sim import fly
+    from st3m.flight.metrics import flight_metrics
 
     mets = []
     for tr in trajs:

@@ -1,17 +1,10 @@
-"""Evaluation: batched flights through a trajectory, metrics, the hover acceptance and Fig. 7."""
+"""Evaluation: batched flights through a trajectory, the Table II run, the hover acceptance and Fig. 7.
 
-from st3m.eval.controllers import Controller, FlightState, ST3MController
-from st3m.eval.metrics import METRIC_KEYS, flight_metrics, summarize
-from st3m.eval.sim import FlightLog, World, fly
+The controllers it flies live in :mod:`st3m.control`; the flight records and
+metrics it computes in :mod:`st3m.flight`.
+"""
 
-__all__ = [
-    "Controller",
-    "FlightState",
-    "ST3MController",
-    "FlightLog",
-    "World",
-    "fly",
-    "flight_metrics",
-    "summarize",
-    "METRIC_KEYS",
-]
+from st3m.eval.run import evaluate
+from st3m.eval.sim import fly
+
+__all__ = ["evaluate", "fly"]

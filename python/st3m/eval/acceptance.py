@@ -16,9 +16,10 @@ from typing import Any
 
 import numpy as np
 
+from st3m.control.interface import Controller
 from st3m.envs.task import HoverTask, TaskConfig
-from st3m.eval.controllers import Controller
-from st3m.eval.sim import DT, crash_check
+from st3m.flight.crash import crash_check
+from st3m.flight.world import DT
 from st3m.sim.params import VehicleParams
 
 __all__ = ["hover_acceptance", "held"]

@@ -21,7 +21,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from st3m.eval.run import evaluate, make_controller
+from st3m.control.factory import make_controller
+from st3m.eval.run import evaluate
 from st3m.planning.trajectories import ST3M_TUNING, builtin
 from st3m.sim.params import VehicleParams
 
@@ -87,7 +88,7 @@ def tune_planner(
 ) -> dict[str, Any]:
     """Score every (K, lead); returns ``{"pid": ..., "grid": [...], "best": {...}}`` (lower is better)."""
     ref = pid_reference(vehicle, seeds, seed)
-    st3m = make_controller("st3m", vehicle, policy)
+    st3m = make_controller("st3m", vehicle, policy=policy)
     grid = []
     for K in K_values:
         for lead in lead_values:

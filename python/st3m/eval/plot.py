@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from st3m.errors import St3mError
-from st3m.eval.sim import FlightLog
+from st3m.flight.log import FlightLog
 from st3m.paths import check_output_path
 
 __all__ = ["plot_fig7", "check_output_path", "check_figure_path"]

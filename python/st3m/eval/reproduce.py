@@ -26,11 +26,12 @@ from typing import Any
 
 import numpy as np
 
+from st3m.control.factory import make_controller
 from st3m.control.heading import DEFAULT_HEADING
+from st3m.control.st3m_controller import ST3MController
 from st3m.control.target_damping import DEFAULT_DAMPING
 from st3m.errors import St3mError
-from st3m.eval.controllers import ST3MController
-from st3m.eval.run import evaluate, make_controller
+from st3m.eval.run import evaluate
 from st3m.planning.trajectories import load_trajectory
 from st3m.sim.params import VehicleParams
 
@@ -65,10 +66,10 @@ class ReproConfig:
 
 
 def table2(vehicle: VehicleParams, cfg: ReproConfig) -> dict[str, Any]:
-    ctrls = [make_controller("st3m", vehicle, cfg.policy), make_controller("pid", vehicle)]
+    ctrls = [make_controller("st3m", vehicle, policy=cfg.policy), make_controller("pid", vehicle)]
     traj = load_trajectory(cfg.trajectory)
     res, logs = evaluate(ctrls, traj, vehicle, seeds=cfg.seeds, randomize=True, seed=cfg.seed)
-    bare_ctrl = make_controller("st3m", vehicle, cfg.policy, integral=None, heading=None, damping=None)
+    bare_ctrl = make_controller("st3m", vehicle, policy=cfg.policy, integral=None, heading=None, damping=None)
     bare, _ = evaluate([bare_ctrl], traj, vehicle, seeds=cfg.seeds, randomize=True, seed=cfg.seed)
     res["st3m_bare"] = bare["st3m"]
     ratios = {k: res["st3m"][k] / res["pid"][k] for k in TABLE2_KEYS}
@@ -81,9 +82,9 @@ def acceptance(vehicle: VehicleParams, cfg: ReproConfig) -> dict[str, Any]:
     from st3m.eval.acceptance import hover_acceptance
 
     return {
-        "ST3M": hover_acceptance(make_controller("st3m", vehicle, cfg.policy), vehicle, seed=cfg.seed),
+        "ST3M": hover_acceptance(make_controller("st3m", vehicle, policy=cfg.policy), vehicle, seed=cfg.seed),
         "ST3M, bare policy": hover_acceptance(
-            make_controller("st3m", vehicle, cfg.policy, integral=None, heading=None, damping=None),
+            make_controller("st3m", vehicle, policy=cfg.policy, integral=None, heading=None, damping=None),
             vehicle,
             seed=cfg.seed,
         ),
@@ -94,7 +95,7 @@ def k_sweep(vehicle: VehicleParams, cfg: ReproConfig) -> list[dict[str, Any]]:
     traj = load_trajectory(cfg.trajectory)
     out = []
     for K in cfg.k_values:
-        ctrl = make_controller("st3m", vehicle, cfg.policy)
+        ctrl = make_controller("st3m", vehicle, policy=cfg.policy)
         res, _ = evaluate([ctrl], traj, vehicle, seeds=cfg.seeds, randomize=True, seed=cfg.seed, K_m=K)
         r = res["st3m"]
         finish = r["time_to_finish_s"]
@@ -226,7 +227,7 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
         "|---|---|---|---|---|---|---|---|",
     ]
     legend = ("Each cell is the mean over the vehicles of that vehicle's value: a \"max\" column is the mean "
-              "of the vehicles' maxima (`st3m.eval.metrics.summarize`).")  # fmt: skip
+              "of the vehicles' maxima (`st3m.flight.metrics.summarize`).")  # fmt: skip
     for name, label in (("pid", "Dual loop PID"), ("st3m", "ST3M"), ("st3m_bare", "ST3M, bare policy")):
         r = res[name]
         cells = [_f(r[k]) for k in ("pitch_mean_abs_deg", "pitch_max_abs_deg", "pos_err_max_m",
@@ -351,10 +352,10 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
         "  the recipe of its time (`export/README.md`).",
         "- **Fig. 8 and the planner's K.** The paper varies the K it trains with; retraining per K is",
         "  minutes each, so we vary BalancePath's spacing for the one policy trained with K = 10. The",
-        f"  Table II run uses the training K = {ST3MController.planner_K_m:g} m and a lead of "
-        f"{ST3MController.planner_lead_s:g} s, chosen blind",
+        f"  Table II run uses the training K = {ST3MController.planner.K_m:g} m and a lead of "
+        f"{ST3MController.planner.lead_s:g} s, chosen blind",
         "  by `st3m tune-planner` on the tuning trajectories (the grid is in",
-        "  `st3m.eval.controllers.ST3MController`).",
+        "  `docs/tuning.md`).",
         "- **Integral action.** The paper's policy is a memoryless map from the observation to the",
         "  command; under the randomised airframe and wind it settles 0.1-0.3 m off a hover target. Our",
         "  ST3M controller adds a bounded integrator on the target the policy chases",

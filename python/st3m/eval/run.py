@@ -1,53 +1,20 @@
-"""``st3m eval`` as a library call: build the controllers, fly them, compute the metrics."""
+"""``st3m eval`` as a library call: fly the controllers, compute the metrics."""
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
-from st3m.control.heading import DEFAULT_HEADING, HeadingFollow
-from st3m.control.target_damping import DEFAULT_DAMPING, TargetDamping
-from st3m.control.target_integral import DEFAULT_INTEGRAL, TargetIntegral
+from st3m.control.interface import Controller
+from st3m.control.st3m_controller import ST3MController
 from st3m.errors import St3mError
-from st3m.eval.controllers import Controller, ST3MController
-from st3m.eval.metrics import flight_metrics, summarize
-from st3m.eval.sim import FlightLog, fly
-from st3m.paths import EXPORT_DIR
+from st3m.eval.sim import fly
+from st3m.flight.log import FlightLog
+from st3m.flight.metrics import flight_metrics, summarize
 from st3m.planning.balancepath import config_for
 from st3m.planning.trajectories import Trajectory
 from st3m.sim.params import VehicleParams
 
-__all__ = ["make_controller", "evaluate", "DEFAULT_POLICY"]
-
-DEFAULT_POLICY = EXPORT_DIR / "policy.onnx"
-
-
-def make_controller(
-    name: str,
-    vehicle: VehicleParams,
-    policy: str | Path | None = None,
-    gains: str | Path | None = None,
-    integral: TargetIntegral | None = DEFAULT_INTEGRAL,
-    heading: HeadingFollow | None = DEFAULT_HEADING,
-    damping: TargetDamping | None = DEFAULT_DAMPING,
-) -> Controller:
-    """``"pid"`` (gains from the committed file or ``gains``) or ``"st3m"`` (ONNX ``policy``, with
-    the target integrator ``integral``, the velocity damping ``damping`` and the heading follow
-    ``heading``; None turns any of them off)."""
-    if name == "pid":
-        from st3m.control.pid import DualLoopPID, load_gains
-
-        g, _ = load_gains(gains)
-        return DualLoopPID(vehicle, g)
-    if name == "st3m":
-        p = Path(policy) if policy is not None else DEFAULT_POLICY
-        if not p.is_file():
-            raise St3mError(
-                f"no ST3M policy at {p}: train one (`st3m train`) and export it (`st3m export`), "
-                "pass --policy FILE, or evaluate the baseline alone with --controller pid"
-            )
-        return ST3MController.from_onnx(vehicle, p, integral=integral, heading=heading, damping=damping)
-    raise St3mError(f"unknown controller {name!r}; use st3m, pid or both")
+__all__ = ["evaluate"]
 
 
 def evaluate(
@@ -62,9 +29,8 @@ def evaluate(
 ) -> tuple[dict[str, Any], list[FlightLog]]:
     """Fly each controller with ``seeds`` vehicles; returns ``({name: summary + per_seed}, logs)``.
 
-    BalancePath uses its defaults, ``K_m`` when given, and ``lead_s`` when
-    given, else the controller's own ``planner_lead_s`` (the PID: 0), else
-    the BalancePath default.
+    BalancePath uses ``K_m`` and ``lead_s`` when given, else the controller's own
+    :class:`~st3m.planning.balancepath.PlannerSettings` (the PID: lead 0), else its defaults.
     """
     if seeds < 1:
         raise St3mError("--seeds must be >= 1")

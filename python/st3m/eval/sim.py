@@ -12,98 +12,25 @@ the others start in hover at the first reference point.
 
 Each tick: the planner gives the hover targets from the (estimated)
 positions, the controller the commands, the latency ring delays them, the
-physics advances. :class:`FlightLog` records everything the metrics need.
+physics advances. :class:`~st3m.flight.log.FlightLog` records everything the metrics need; the world is
+:class:`st3m.flight.world.World`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
-from st3m.eval.controllers import Controller
-from st3m.eval.crash import CRASH_IMPACT_M_S, CRASH_REASONS, crash_codes
+from st3m.control.interface import Controller
+from st3m.flight.crash import CRASH_REASONS, crash_check
+from st3m.flight.log import FlightLog
+from st3m.flight.world import DT, World
 from st3m.planning.balancepath import BalanceConfig, BalancePlanner, config_for
 from st3m.planning.trajectories import Trajectory
-from st3m.sim import dynamics as D
 from st3m.sim.frames import euler_from_quat, rotmat
 from st3m.sim.params import VehicleParams
-from st3m.sim.plant import Plant
 from st3m.sim.ptable import SimOptions
-from st3m.sim.randomization import Randomization
-from st3m.sim.trim import hover_trim
 
-__all__ = ["FlightLog", "World", "fly", "crash_check", "CRASH_IMPACT_M_S", "DT", "N_SUB"]
-
-DT = 0.01  # s, control period (100 Hz)
-N_SUB = 4  # physics substeps (400 Hz)
-
-
-@dataclass
-class FlightLog:
-    """Recorded flights. T samples (after each step), N vehicles."""
-
-    controller: str
-    trajectory: str
-    t: np.ndarray  # (T,) s
-    pos: np.ndarray  # (T, N, 3) m NED, true
-    vel: np.ndarray  # (T, N, 3) m/s NED, true
-    euler: np.ndarray  # (T, N, 3) rad (roll, pitch, yaw), true
-    omega: np.ndarray  # (T, N, 3) rad/s, true body rates
-    target: np.ndarray  # (T, N, 3) m NED, the hover targets the controller chased
-    ref: np.ndarray  # (T, 3) m NED, the reference trajectory at t
-    command: np.ndarray  # (T, N, 5)
-    planner_done: np.ndarray  # (T, N) bool
-    crash_step: np.ndarray  # (N,) first crashed sample index, -1 if none
-    crash_reason: list[str] = field(default_factory=list)
-    ref_duration: float = 0.0  # s, the reference's duration (the metrics window)
-    ref_end: np.ndarray = field(default_factory=lambda: np.zeros(3))
-
-
-class World(Plant):
-    """N simulated vehicles for an evaluation flight: the shared :class:`~st3m.sim.plant.Plant`
-    plus the hover trim and :meth:`place`."""
-
-    def __init__(
-        self,
-        vehicle: VehicleParams,
-        n: int,
-        randomize: bool = False,
-        seed: int = 0,
-        options: SimOptions | None = None,
-        randomization: Randomization | None = None,
-        common_draw: bool = False,
-    ) -> None:
-        super().__init__(
-            vehicle, n, options, randomize, randomization, np.random.default_rng(seed), DT, N_SUB
-        )
-        self.trim = hover_trim(vehicle, self.options)
-        self.redraw()
-        if randomize and common_draw:  # every vehicle gets vehicle 0's draw (the tuner compares gains fairly)
-            for a in (self.ptable, self.latency, self.wind_mean, self.wind, self.rate_bias, self.vel_bias):
-                a[:] = a[0]
-
-    def place(self, position: np.ndarray, on_ground: bool) -> None:
-        """At rest at ``position`` (3,): on the ground with motors off, or in hover at the trim."""
-        x = D.hover_state(self.n, position)
-        if on_ground:
-            x[:, 2] = -self.vehicle.geometry.gear_height_m
-            self.cmd_buf[:] = 0.0
-        else:
-            x[:, 13:16] = self.trim.omega
-            x[:, 16:18] = self.trim.mu
-            self.cmd_buf[:] = self.trim.command
-        self.state = x
-
-
-def crash_check(x: np.ndarray, gear_h: float) -> tuple[np.ndarray, np.ndarray]:
-    """Simulator states (N, 18) -> (N,) crashed now, (N,) reason code (see :mod:`st3m.eval.crash`)."""
-    finite = np.isfinite(x).all(axis=1)
-    xs = np.where(finite[:, None], x, 0.0)
-    R = rotmat(xs[:, 6:10])
-    vel_ned = np.einsum("nij,nj->ni", R, xs[:, 3:6])
-    codes = np.where(finite, crash_codes(xs[:, 0:3], vel_ned, R[:, 2, 2], gear_h), 1)
-    return codes > 0, codes
+__all__ = ["fly"]
 
 
 def fly(
@@ -120,10 +47,10 @@ def fly(
 ) -> FlightLog:
     """Fly ``controller`` through ``trajectory`` with ``n`` vehicles (seeds); returns the log.
 
-    ``balance=None`` uses the default BalancePath, with the controller's
-    ``planner_lead_s`` when it has one (the PID: 0). The flight lasts the planned path's
-    duration plus ``tail_s`` (time to
-    finish is detected within it). Vehicles that crash are frozen.
+    ``balance=None`` uses the BalancePath the controller declares
+    (:attr:`~st3m.control.interface.Controller.planner`; the PID: lead 0). The flight lasts the
+    planned path's duration plus ``tail_s`` (time to finish is detected within it). Vehicles that
+    crash are frozen.
     """
     world = World(vehicle, n, randomize, seed, options, common_draw=common_draw)
     world.place(trajectory.start, trajectory.start_on_ground)
@@ -134,7 +61,7 @@ def fly(
     steps = int(np.ceil((planner.L.duration + tail_s) / DT))
     T = steps
     log = FlightLog(
-        controller=getattr(controller, "name", type(controller).__name__),
+        controller=controller.name,
         trajectory=trajectory.name,
         t=np.arange(1, T + 1) * DT,
         pos=np.zeros((T, n, 3)),

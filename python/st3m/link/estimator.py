@@ -22,9 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from st3m.eval.controllers import FlightState
 from st3m.link.position import PositionSample
 from st3m.protocol import Telemetry
+from st3m.sim.plant import FlightState
 
 __all__ = ["Estimate", "estimate", "u32_diff_us", "AidedAttitude", "ATTITUDE_SOURCES"]
 

@@ -46,8 +46,8 @@ from typing import Any, TextIO
 import numpy as np
 
 from st3m.errors import St3mError
-from st3m.eval.crash import CRASH_REASONS, crash_codes
-from st3m.eval.sim import FlightLog
+from st3m.flight.crash import CRASH_REASONS, crash_codes
+from st3m.flight.log import FlightLog
 from st3m.sim.frames import euler_from_quat, rotmat
 
 __all__ = ["LogWriter", "LogDamage", "read_log", "to_flight_log", "LOG_VERSION"]

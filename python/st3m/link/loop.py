@@ -56,11 +56,12 @@ from typing import Any
 
 import numpy as np
 
+from st3m.control.interface import Controller
 from st3m.control.land import LAND_HEIGHT_M
+from st3m.control.st3m_controller import ST3MController
 from st3m.errors import St3mError
-from st3m.eval.controllers import Controller, ST3MController
-from st3m.eval.crash import crash_codes
-from st3m.eval.metrics import flight_metrics
+from st3m.flight.crash import crash_codes
+from st3m.flight.metrics import flight_metrics
 from st3m.link.estimator import ATTITUDE_SOURCES, AidedAttitude, estimate, u32_diff_us
 from st3m.link.log import LOG_VERSION, LogWriter, to_flight_log
 from st3m.link.port import LinkPort, PortLost

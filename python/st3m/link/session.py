@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from st3m.eval.controllers import Controller
+from st3m.control.interface import Controller
 from st3m.link.loop import GroundStation, LinkConfig, LinkResult
 from st3m.planning.trajectories import BUILTIN, ST3M_TUNING, Trajectory, builtin
 from st3m.sim.params import VehicleParams

@@ -57,6 +57,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import Protocol
 
 import numpy as np
 
@@ -71,6 +72,8 @@ __all__ = [
     "balance_path",
     "eq1_quantities",
     "config_for",
+    "PlannerSettings",
+    "FlownWithPlanner",
 ]
 
 _S3 = math.sqrt(3.0)
@@ -304,8 +307,33 @@ class BalancePlanner:
         return tgt, fin
 
 
+@dataclass(frozen=True)
+class PlannerSettings:
+    """The BalancePath K and lead a controller is flown with; None keeps :class:`BalanceConfig`'s.
+
+    A controller declares its own (:attr:`st3m.control.interface.Controller.planner`): the PID chases
+    targets on the reference (lead 0); the ST3M policy flies its training K and a lead chosen on the
+    tuning trajectories (``docs/tuning.md``).
+    """
+
+    K_m: float | None = None  # m, max spacing / lead distance
+    lead_s: float | None = None  # s, how far ahead in trajectory time the targets aim
+
+    def __post_init__(self) -> None:
+        if self.K_m is not None and not self.K_m > 0:
+            raise St3mError(f"PlannerSettings.K_m must be > 0 m (or None), got {self.K_m!r}")
+        if self.lead_s is not None and not self.lead_s >= 0:
+            raise St3mError(f"PlannerSettings.lead_s must be >= 0 s (or None), got {self.lead_s!r}")
+
+
+class FlownWithPlanner(Protocol):
+    """Anything that declares the BalancePath settings it is flown with (every controller)."""
+
+    planner: PlannerSettings
+
+
 def config_for(
-    controller: object | None = None,
+    controller: FlownWithPlanner | None = None,
     base: BalanceConfig | None = None,
     K_m: float | None = None,
     lead_s: float | None = None,
@@ -313,16 +341,15 @@ def config_for(
     """The BalancePath configuration a controller flies with (evaluation and ground station alike).
 
     ``base`` (default :class:`BalanceConfig`), with K and the lead each taken
-    from the argument when given, else from the controller's ``planner_K_m`` /
-    ``planner_lead_s`` attribute when it has one (the PID chases targets on
-    the reference: lead 0; ST3M's values are tuned on the tuning
-    trajectories), else from the base.
+    from the argument when given, else from the controller's
+    :class:`PlannerSettings` when set, else from the base.
     """
     cfg = base or BalanceConfig()
-    K = K_m if K_m is not None else getattr(controller, "planner_K_m", None)
+    own = controller.planner if controller is not None else PlannerSettings()
+    K = K_m if K_m is not None else own.K_m
     if K is not None:
         cfg = replace(cfg, K_m=float(K))
-    lead = lead_s if lead_s is not None else getattr(controller, "planner_lead_s", None)
+    lead = lead_s if lead_s is not None else own.lead_s
     if lead is not None:
         cfg = replace(cfg, lead_s=float(lead))
     return cfg

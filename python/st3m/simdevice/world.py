@@ -1,6 +1,7 @@
 """The sim-device's world: the evaluation's physics for one vehicle, driven by firmware outputs.
 
-The plant is :class:`st3m.eval.sim.World` (N = 1, no randomisation): the same
+The plant is :class:`st3m.flight.world.World` (a :class:`st3m.sim.plant.Plant`; N = 1, no
+randomisation), as the evaluation's: the same
 parameter table, the same start state (:meth:`World.place`: on the ground at
 rest with the motors stopped for ``transition``) and the same integrator.
 ``st3m eval`` calls ``step_inplace(dt=0.01, n_sub=4)``; here the physics
@@ -24,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from st3m.eval.sim import World as EvalWorld
+from st3m.flight.world import World
 from st3m.planning.trajectories import Trajectory
 from st3m.sim import dynamics as D
 from st3m.sim.frames import rotmat
@@ -59,7 +60,7 @@ class SimWorld:
         options: SimOptions | None = None,
     ) -> None:
         self.vehicle = vehicle
-        self._plant = EvalWorld(vehicle, 1, randomize=False, seed=seed, options=options)
+        self._plant = World(vehicle, 1, randomize=False, seed=seed, options=options)
         self._plant.place(np.asarray(start, dtype=np.float64), on_ground)
         self.state = self._plant.state  # (1, 18), advanced in place
         self.ptable = self._plant.ptable

@@ -21,8 +21,8 @@ __all__ = ["bench_train"]
 
 def bench_train(timesteps: int = 3_000_000, seed: int = 0, check_every: int = 100_000, **overrides) -> dict:
     """``overrides``: :class:`st3m.train.run.TrainConfig` fields (``n_epochs=5``, ...); else as shipped."""
+    from st3m.control.st3m_controller import ST3MController
     from st3m.eval.acceptance import hover_acceptance
-    from st3m.eval.controllers import ST3MController
     from st3m.sim.params import load_vehicle
     from st3m.train.run import quick_config, train
 

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from st3m.eval.sim import FlightLog
+from st3m.flight.log import FlightLog
 
 __all__ = ["flight_metrics", "summarize", "METRIC_KEYS", "FINISH_RADIUS_M", "FINISH_SPEED_M_S"]
 

@@ -1,21 +1,12 @@
-"""The controller interface of the evaluation, and the ST3M policy wrapper.
+"""The ST3M controller: the learned hover policy chasing BalancePath's targets (paper Alg. 2).
 
-A controller is anything with
-
-* ``name: str``,
-* ``reset(n: int) -> None`` - start a flight of ``n`` vehicles,
-* ``command(state: FlightState, targets: np.ndarray) -> np.ndarray`` -
-  ``targets`` (N, 3) m NED hover targets -> (N, 5) commands in the
-  ActionMap's command units (throttle 0..1 x3, tilt rad x2).
-
-:class:`st3m.control.pid.DualLoopPID` implements it, and so does
-:class:`ST3MController`, which builds the observation with
-:func:`st3m.envs.observation.build_observation` (the one builder), keeps
-its own previous action ``S_prev`` via :meth:`ActionMap.to_action`, and by
-default adds integral action on the target
+It implements :class:`st3m.control.interface.Controller`. It builds the
+observation with :func:`st3m.envs.observation.build_observation` (the one
+builder), keeps its own previous action ``S_prev`` via
+:meth:`ActionMap.to_action`, and by default adds integral action on the target
 (:mod:`st3m.control.target_integral`), damps it with the vehicle's velocity
-error (:mod:`st3m.control.target_damping`) and shows the policy the world turned
-to face the way the targets move (:mod:`st3m.control.heading`).
+error (:mod:`st3m.control.target_damping`) and shows the policy the world
+turned to face the way the targets move (:mod:`st3m.control.heading`).
 """
 
 from __future__ import annotations
@@ -23,16 +14,17 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 
 from st3m.control.heading import DEFAULT_HEADING, HeadingFollow, HeadingReference, yaw_frame
 from st3m.control.land import LAND_HEIGHT_M
 from st3m.control.land import landed as land_detector
+from st3m.control.onnx_policy import OnnxPolicy
 from st3m.control.target_damping import DEFAULT_DAMPING, TargetDamping, damped_targets
 from st3m.control.target_integral import DEFAULT_INTEGRAL, TargetIntegral, TargetIntegrator
 from st3m.envs.observation import build_observation
+from st3m.planning.balancepath import PlannerSettings
 from st3m.sim.actions import ActionMap
 from st3m.sim.frames import rotmat
 from st3m.sim.params import VehicleParams
@@ -40,15 +32,7 @@ from st3m.sim.plant import FlightState
 from st3m.sim.ptable import SimOptions
 from st3m.sim.trim import hover_trim
 
-__all__ = ["FlightState", "Controller", "ST3MController"]
-
-
-class Controller(Protocol):
-    name: str
-
-    def reset(self, n: int) -> None: ...
-
-    def command(self, state: FlightState, targets: np.ndarray) -> np.ndarray: ...
+__all__ = ["ST3MController"]
 
 
 class ST3MController:
@@ -92,8 +76,7 @@ class ST3MController:
     # sets compared on a shared draw). Against today's PID, `st3m tune-planner --lead 0.3,0.38,0.45,0.52`
     # gives 1.621, 1.573, 1.611, 1.692: the same lead. The integrator, damping and heading sweeps were
     # not re-run against it.
-    planner_K_m = 10.0
-    planner_lead_s = 0.38
+    planner = PlannerSettings(K_m=10.0, lead_s=0.38)
     # the land detector (st3m.control.land), as the PID's. Landed, the target integrator's bias is
     # cleared: without it the 6 cm a resting vehicle sits above a ground-level target wound the bias
     # towards 3 m into the ground within a minute.
@@ -106,6 +89,7 @@ class ST3MController:
         vehicle: VehicleParams,
         policy: Callable[[np.ndarray], np.ndarray],
         options: SimOptions | None = None,
+        *,
         integral: TargetIntegral | None = DEFAULT_INTEGRAL,
         heading: HeadingFollow | None = DEFAULT_HEADING,
         dt: float = 0.01,
@@ -125,27 +109,39 @@ class ST3MController:
         self.prev_target: np.ndarray | None = None  # the targets' motion feeds both wrappers
 
     @classmethod
-    def from_onnx(cls, vehicle: VehicleParams, path: str | Path, options: SimOptions | None = None,
-                  integral: TargetIntegral | None = DEFAULT_INTEGRAL,
-                  heading: HeadingFollow | None = DEFAULT_HEADING,
-                  damping: TargetDamping | None = DEFAULT_DAMPING):  # fmt: skip
-        from st3m.control.onnx_policy import OnnxPolicy
-
+    def from_onnx(
+        cls,
+        vehicle: VehicleParams,
+        path: str | Path,
+        options: SimOptions | None = None,
+        *,
+        integral: TargetIntegral | None = DEFAULT_INTEGRAL,
+        heading: HeadingFollow | None = DEFAULT_HEADING,
+        damping: TargetDamping | None = DEFAULT_DAMPING,
+    ) -> ST3MController:
+        """The controller around an exported ONNX policy at ``path``."""
         pol = OnnxPolicy(path)
-        return cls(vehicle, pol.command, options, integral, heading, damping=damping)
+        return cls(vehicle, pol.command, options, integral=integral, heading=heading, damping=damping)
 
     @classmethod
-    def from_sb3(cls, vehicle: VehicleParams, model, options: SimOptions | None = None,
-                 integral: TargetIntegral | None = DEFAULT_INTEGRAL,
-                 heading: HeadingFollow | None = DEFAULT_HEADING,
-                 damping: TargetDamping | None = DEFAULT_DAMPING):  # fmt: skip
+    def from_sb3(
+        cls,
+        vehicle: VehicleParams,
+        model,
+        options: SimOptions | None = None,
+        *,
+        integral: TargetIntegral | None = DEFAULT_INTEGRAL,
+        heading: HeadingFollow | None = DEFAULT_HEADING,
+        damping: TargetDamping | None = DEFAULT_DAMPING,
+    ) -> ST3MController:
+        """The controller around a stable-baselines3 model (its actions mapped to commands)."""
         amap = ActionMap.from_vehicle(vehicle)
 
         def policy(obs: np.ndarray) -> np.ndarray:
             act, _ = model.predict(obs, deterministic=True)
             return amap.to_command(np.asarray(act, dtype=np.float64))
 
-        return cls(vehicle, policy, options, integral, heading, damping=damping)
+        return cls(vehicle, policy, options, integral=integral, heading=heading, damping=damping)
 
     def record(self) -> dict[str, dict[str, float] | None]:
         """What wraps the policy, for a flight's record: each wrapper's parameters, or None when off."""

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["CRASH_IMPACT_M_S", "CRASH_REASONS", "crash_codes"]
+from st3m.sim.frames import rotmat
+
+__all__ = ["CRASH_IMPACT_M_S", "CRASH_REASONS", "crash_codes", "crash_check"]
 
 CRASH_IMPACT_M_S = 2.0  # ground impact faster than this is a crash
 CRASH_REASONS = {0: "", 1: "non-finite state", 2: "inverted", 3: f"ground impact > {CRASH_IMPACT_M_S} m/s"}
@@ -23,3 +25,13 @@ def crash_codes(pos: np.ndarray, vel_ned: np.ndarray, r22: np.ndarray, gear_h: f
         inverted = finite & (r22 < 0.0)
         impact = finite & (-pos[..., 2] < gear_h + 0.05) & (vel_ned[..., 2] > CRASH_IMPACT_M_S)
     return np.where(~finite, 1, np.where(inverted, 2, np.where(impact, 3, 0)))
+
+
+def crash_check(x: np.ndarray, gear_h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Simulator states (N, 18) -> (N,) crashed now, (N,) reason code (see :data:`CRASH_REASONS`)."""
+    finite = np.isfinite(x).all(axis=1)
+    xs = np.where(finite[:, None], x, 0.0)
+    R = rotmat(xs[:, 6:10])
+    vel_ned = np.einsum("nij,nj->ni", R, xs[:, 3:6])
+    codes = np.where(finite, crash_codes(xs[:, 0:3], vel_ned, R[:, 2, 2], gear_h), 1)
+    return codes > 0, codes

@@ -1,0 +1,60 @@
+"""One factory from a controller's name to a controller: ``make_controller("pid" | "st3m", ...)``.
+
+The evaluation, the ground station, the demo, the sim-device's benchmarks
+and the tuners all build their controllers here, so ``--controller st3m``
+means the same wrapped policy everywhere.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from st3m.control.heading import DEFAULT_HEADING, HeadingFollow
+from st3m.control.interface import Controller
+from st3m.control.pid import DualLoopPID, load_gains
+from st3m.control.st3m_controller import ST3MController
+from st3m.control.target_damping import DEFAULT_DAMPING, TargetDamping
+from st3m.control.target_integral import DEFAULT_INTEGRAL, TargetIntegral
+from st3m.errors import St3mError
+from st3m.paths import EXPORT_DIR
+from st3m.sim.params import VehicleParams
+
+__all__ = ["make_controller", "DEFAULT_POLICY", "CONTROLLER_NAMES"]
+
+DEFAULT_POLICY = EXPORT_DIR / "policy.onnx"
+CONTROLLER_NAMES = ("st3m", "pid")
+
+
+def make_controller(
+    name: str,
+    vehicle: VehicleParams,
+    *,
+    policy: str | Path | None = None,
+    gains: str | Path | None = None,
+    integral: TargetIntegral | None = DEFAULT_INTEGRAL,
+    heading: HeadingFollow | None = DEFAULT_HEADING,
+    damping: TargetDamping | None = DEFAULT_DAMPING,
+) -> Controller:
+    """The controller called ``name``.
+
+    Args:
+        name: ``"pid"`` or ``"st3m"``.
+        vehicle: the airframe it flies.
+        policy: ST3M only: the ONNX policy file (default :data:`DEFAULT_POLICY`).
+        gains: PID only: the gains file (default: the committed ``control/pid_gains.toml``).
+        integral: ST3M only: the target integrator (None: off).
+        heading: ST3M only: the heading follow (None: off).
+        damping: ST3M only: the velocity damping on the target (None: off).
+    """
+    if name == "pid":
+        g, _ = load_gains(gains)
+        return DualLoopPID(vehicle, g)
+    if name == "st3m":
+        p = Path(policy) if policy is not None else DEFAULT_POLICY
+        if not p.is_file():
+            raise St3mError(
+                f"no ST3M policy at {p}: train one (`st3m train`) and export it (`st3m export`), "
+                "pass --policy FILE, or evaluate the baseline alone with --controller pid"
+            )
+        return ST3MController.from_onnx(vehicle, p, integral=integral, heading=heading, damping=damping)
+    raise St3mError(f"unknown controller {name!r}; use st3m, pid or both")
