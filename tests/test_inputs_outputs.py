@@ -88,7 +88,7 @@ def test_tune_pid_out_into_a_missing_folder_creates_it(tmp_path, capsys):
 
 def test_tune_pid_bad_out_is_refused_before_the_search(tmp_path, monkeypatch, capsys):
     (tmp_path / "file").write_text("a file, not a folder")
-    monkeypatch.setattr("st3m.control.pid_tune.tune_pid", _no_work)
+    monkeypatch.setattr("st3m.eval.tuning.pid.tune_pid", _no_work)
     rc = main(["tune-pid", "--budget", "4", "--population", "4", "--out", str(tmp_path / "file" / "g.toml")])
     assert rc == 2
     assert "cannot create the folder" in capsys.readouterr().err
@@ -108,7 +108,7 @@ def test_tune_pid_prints_the_gains_when_the_write_fails_after_the_search(tmp_pat
         dest.parent.write_text("in the way")
         return PIDGains(), rep
 
-    monkeypatch.setattr("st3m.control.pid_tune.tune_pid", search)
+    monkeypatch.setattr("st3m.eval.tuning.pid.tune_pid", search)
     rc = main(["tune-pid", "--budget", "4", "--population", "4", "--out", str(dest)])
     assert rc == 2
     cap = capsys.readouterr()

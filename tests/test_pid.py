@@ -102,7 +102,7 @@ def test_gains_file_roundtrip_and_validation(tmp_path):
 def test_tuner_compares_costs_on_the_same_draw_only(vehicle, monkeypatch):
     """Half the draws are easy for every gain set (cost - 50): the search must still keep the gains that
     are better on the draw they share, and choose among its finalists by their mean over the final draws."""
-    import st3m.control.pid_tune as T
+    import st3m.eval.tuning.pid as T
 
     def quality(kp: float) -> float:
         return abs(kp - 3.0)  # the best position gain is 3

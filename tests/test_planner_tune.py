@@ -9,7 +9,7 @@ import pytest
 
 from st3m.cli.main import main
 from st3m.control.factory import DEFAULT_POLICY
-from st3m.eval.planner_tune import TABLE2_KEYS
+from st3m.eval.tuning.planner import TABLE2_KEYS
 from st3m.planning.trajectories import ST3M_TUNING
 
 

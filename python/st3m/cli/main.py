@@ -35,6 +35,7 @@ _COMMAND_MODULES = [
     "st3m.cli.reproduce_cmd",
     "st3m.cli.tune_pid_cmd",
     "st3m.cli.tune_planner_cmd",
+    "st3m.cli.tune_sweep_cmd",
     "st3m.cli.eval_cmd",
     "st3m.cli.export_cmd",
     "st3m.cli.bench_policy_cmd",

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import shlex
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -35,8 +34,9 @@ def tune_pid(
 ) -> None:
     """Search PID gains on the tuning trajectories (not the evaluation ones); write them with provenance."""
     from st3m.control.pid import DEFAULT_GAINS_FILE, check_gains_path, gains_toml, save_gains
-    from st3m.control.pid_tune import tune_pid as run
     from st3m.errors import St3mError
+    from st3m.eval.tuning.pid import tune_pid as run
+    from st3m.eval.tuning.record import command_line, provenance
     from st3m.sim.params import load_vehicle
 
     if budget < population or population < 4 or final_draws < 1:
@@ -51,20 +51,18 @@ def tune_pid(
 
     gains, rep = run(v, budget=budget, seed=seed, population=population, randomize=not no_randomize,
                      progress=progress, final_draws=final_draws)  # fmt: skip
-    argv = " ".join(shlex.quote(a) for a in sys.argv[1:]) or "tune-pid"
-    prov = {
-        "command": f"st3m {argv}",
-        "vehicle": v.name,
-        "vehicle_sha256": v.sha256,
-        "cost": rep["cost"],
-        "budget": rep["budget"],
-        "seed": seed,
-        "population": population,
-        "final_draws": rep["final_draws"],
-        "randomize": rep["randomize"],
-        "tuning_trajectories": rep["tuning_trajectories"],
-        "wall_time_s": round(rep["wall_time_s"], 1),
-    }
+    prov = provenance(
+        command_line("st3m tune-pid"),
+        v,
+        cost=rep["cost"],
+        budget=rep["budget"],
+        seed=seed,
+        population=population,
+        final_draws=rep["final_draws"],
+        randomize=rep["randomize"],
+        tuning_trajectories=rep["tuning_trajectories"],
+        wall_time_s=round(rep["wall_time_s"], 1),
+    )
     try:
         save_gains(dest, gains, prov)
     except St3mError as exc:

@@ -33,13 +33,20 @@ def tune_planner(
     ] = "0.3,0.45,0.6,0.8,1",
     seeds: Annotated[int, typer.Option("--seeds", help="Randomised vehicles per flight.")] = 5,
     seed: Annotated[int, typer.Option("--seed", help="Base seed of the randomisation.")] = 100,
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", help="Write the results as a tuning record (TOML with provenance) here."),
+    ] = None,
     vehicle: VehicleOpt = None,
     json: JsonOpt = False,
 ) -> None:
     """Score (K, lead) pairs by the ST3M / PID ratios of Table II's measures on the tuning trajectories."""
     from st3m.control.factory import DEFAULT_POLICY
     from st3m.errors import St3mError
-    from st3m.eval.planner_tune import tune_planner as run
+    from st3m.eval.tuning.planner import planner_record
+    from st3m.eval.tuning.planner import tune_planner as run
+    from st3m.eval.tuning.record import write_record
+    from st3m.paths import check_output_path
     from st3m.sim.params import load_vehicle
 
     if seeds < 1:
@@ -50,6 +57,8 @@ def tune_planner(
     pol = policy or DEFAULT_POLICY
     if not Path(pol).is_file():
         raise St3mError(f"no ST3M policy at {pol}: pass --policy FILE or export one (st3m export)")
+    if out is not None:
+        check_output_path(out, "tuning record", "planner.toml")  # before the flights
     v = load_vehicle(vehicle)
     c = console()
 
@@ -59,6 +68,8 @@ def tune_planner(
             c.print(f"K {row['K_m']:5.1f} m  lead {row['lead_s']:4.2f} s  score {row['score']:.3f}{flag}")
 
     rep = run(v, pol, Ks, leads, seeds=seeds, seed=seed, progress=show)
+    if out is not None:
+        write_record(out, planner_record(rep, v, pol))
     if json:
         print_json(rep)
         return

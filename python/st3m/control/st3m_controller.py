@@ -55,27 +55,8 @@ class ST3MController:
     controller is called at (s).
     """
 
-    # BalancePath for the policy. K is the K the policy was trained with (the paper's 10 m; the
-    # planner's spacing is the policy's training range). The lead is chosen blind, on the tuning
-    # trajectories only (ST3M_TUNING, with the 12 m/s tune-cruise), with the integrator, the velocity
-    # damping and the heading follow on as shipped, by
-    # `st3m tune-planner --lead 0.3,0.38,0.45,0.52,0.6,0.8 --K 8,10,12` (the geometric mean of the
-    # ST3M / PID ratios of Table II's measures; lower is better):
-    #   lead (s)    0.3    0.38   0.45   0.52   0.6    0.8
-    #   K = 8 m     2.239  2.151  2.125  2.141  2.227  2.780
-    #   K = 10 m    1.839  1.783  1.826  1.917  2.083  2.478
-    #   K = 12 m    1.824  1.776  1.825  1.923  2.089  2.483
-    # At K = 10 m the best lead is 0.38 s. The rule came first: as in the paper, the planner's K is the
-    # policy's training K, and only the lead is tuned. The grid's overall best (K = 12 m, lead 0.38 s,
-    # 1.776) is therefore not taken. History: 0.45 s with the 9 m/s tuning cruise alone; 0.6 s once
-    # tune-cruise joined (the policy falls far behind at 12 m/s); 0.45 s, then 0.38 s, after the
-    # velocity damping (st3m.control.target_damping), whose shift pushes a lagging vehicle's target
-    # ahead as the lead does. The damping, integrator and heading sweeps ran at 0.45 s. The table
-    # predates the land detector below, which moves the scores by about 0.001 (1.784 at 0.38 s). Its
-    # scores are ratios to the PID of the time; the PID was re-tuned since (st3m.control.pid_tune: gain
-    # sets compared on a shared draw). Against today's PID, `st3m tune-planner --lead 0.3,0.38,0.45,0.52`
-    # gives 1.621, 1.573, 1.611, 1.692: the same lead. The integrator, damping and heading sweeps were
-    # not re-run against it.
+    # BalancePath for the policy: K is the K the policy was trained with (the paper's 10 m); the lead
+    # was chosen blind on the tuning trajectories by `st3m tune-planner` (record: docs/tuning/planner.toml).
     planner = PlannerSettings(K_m=10.0, lead_s=0.38)
     # the land detector (st3m.control.land), as the PID's. Landed, the target integrator's bias is
     # cleared: without it the 6 cm a resting vehicle sits above a ground-level target wound the bias

@@ -12,6 +12,8 @@ any tuning trajectory disqualifies the pair.
 By default only K = 10 m, the policy's training K, is flown: as in the
 paper, the planner's spacing is the policy's training range, and only the
 lead is tuned. ``--K 8,10,12,15`` shows what other spacings would give.
+``--out`` writes the grid as a tuning record (:func:`planner_record`); the
+committed one is ``docs/tuning/planner.toml``.
 """
 
 from __future__ import annotations
@@ -23,10 +25,18 @@ from typing import Any
 
 from st3m.control.factory import make_controller
 from st3m.eval.run import evaluate
+from st3m.eval.tuning.record import command_line, provenance, record_toml
 from st3m.planning.trajectories import ST3M_TUNING, builtin
 from st3m.sim.params import VehicleParams
 
-__all__ = ["tune_planner", "pid_reference", "score_on_tuning", "tuning_cells", "TABLE2_KEYS"]
+__all__ = [
+    "tune_planner",
+    "planner_record",
+    "pid_reference",
+    "score_on_tuning",
+    "tuning_cells",
+    "TABLE2_KEYS",
+]
 
 TABLE2_KEYS = ("pitch_mean_abs_deg", "pos_err_max_m", "pos_err_mean_m")
 
@@ -107,3 +117,19 @@ def tune_planner(
         "seed": seed,
         "trajectories": list(ST3M_TUNING),
     }
+
+
+def planner_record(report: dict[str, Any], vehicle: VehicleParams, policy: str | Path) -> str:
+    """A :func:`tune_planner` report as the text of a tuning record (:mod:`st3m.eval.tuning.record`)."""
+    prov = provenance(command_line("st3m tune-planner"), vehicle, policy=str(policy),
+                      seeds=report["seeds"], seed=report["seed"], trajectories=report["trajectories"])
+    rows = [{"K_m": r["K_m"], "lead_s": r["lead_s"], "score": r["score"], "crashed": r["crashed"],
+             **{n: [m[k] for k in TABLE2_KEYS] for n, m in r["per_trajectory"].items()}}
+            for r in report["grid"]]
+    best = report["best"]
+    result = {"K_m": best["K_m"], "lead_s": best["lead_s"], "best_score": best["score"],
+              "rule": "lowest score among the pairs with no crash on any tuning trajectory",
+              "measures": f"per trajectory: {', '.join(TABLE2_KEYS)}",
+              "pid": {n: [m[k] for k in TABLE2_KEYS] for n, m in report["pid"].items()}}
+    title = "BalancePath K and lead for the ST3M controller (st3m tune-planner)"
+    return record_toml(title, prov, result, rows)

@@ -17,11 +17,9 @@ Costs are compared only within a draw: the incumbent flies in every
 generation, and the generation's best on that draw (the incumbent included)
 becomes the next incumbent. Each generation's winner is a finalist; the
 finalists then fly ``final_draws`` further independent draws together, and
-the lowest mean cost over those draws is the result. (Before, a challenger
-had to beat the best cost of any earlier generation, whatever its draw, so
-the gains that won on the easiest draw, 0 ms latency and light wind, were
-kept: they held only 94 of 100 episodes of the hover acceptance, every
-failure at 30 ms latency.)
+the lowest mean cost over those draws is the result, so gains that win only
+on an easy draw (no latency, light wind) are not kept. ``st3m tune-pid``
+writes the result with its provenance to ``control/pid_gains.toml``.
 
 Cost of a gain set on one draw, averaged over the tuning trajectories::
 
@@ -39,6 +37,10 @@ from dataclasses import fields
 import numpy as np
 
 from st3m.control.pid import GAIN_BOUNDS, DualLoopPID, PIDGains
+from st3m.errors import St3mError
+from st3m.eval.sim import fly
+from st3m.flight.metrics import flight_metrics
+from st3m.planning.trajectories import TUNING
 from st3m.sim.params import VehicleParams
 
 __all__ = ["tune_pid", "gains_cost", "LOG_SCALE"]
@@ -86,8 +88,6 @@ def _costs(
     vehicle: VehicleParams, gains: list[PIDGains], trajs: list, randomize: bool, draw: int
 ) -> np.ndarray:
     """(len(gains),) costs of the gain sets flown together on one draw (every tuning trajectory)."""
-    from st3m.eval.sim import fly
-    from st3m.flight.metrics import flight_metrics
 
     mets = []
     for tr in trajs:
@@ -110,9 +110,6 @@ def tune_pid(
 ) -> tuple[PIDGains, dict]:
     """Search gains; ``budget`` = gain sets evaluated in the search, then each generation's winner flies
     ``final_draws`` more draws (see the module docstring). Returns the chosen gains and a report dict."""
-    from st3m.errors import St3mError
-    from st3m.planning.trajectories import TUNING
-
     if final_draws < 1:
         raise St3mError(f"final_draws must be >= 1, got {final_draws}")
     rng = np.random.default_rng(seed)
