@@ -46,8 +46,10 @@ test: setup sysdeps
 	$(MAKE) fuzz-smoke FUZZ_SECONDS=60
 	$(MAKE) pytest
 
+# ruff, then the layer contract of docs/ARCHITECTURE.md (pyproject.toml [tool.importlinter]).
 lint: setup
 	$(VENV)/bin/ruff check python tests
+	PYTHONPATH=python $(VENV)/bin/lint-imports --no-cache
 
 pytest: setup
 	$(PY) -m pytest

@@ -1,0 +1,1 @@
+"""The simulator: vehicle file, batched dynamics, trim, the plant (physics, randomisation, estimate)."""
