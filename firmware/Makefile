@@ -25,7 +25,8 @@ CORE_HDR  := $(wildcard $(CORE_DIR)/*.h)
 TEST_SRC  := $(sort $(wildcard test/host/test_*.c))
 FUZZ_SRC  := $(sort $(wildcard fuzz/fuzz_*.c))
 
-WARN      := -std=c99 -Wall -Wextra -Werror -pedantic -Wshadow -Wstrict-prototypes -Wconversion -Wno-sign-conversion
+include flags.mk
+WARN      := $(ST3M_CFLAGS)
 INC       := -I$(CORE_DIR) -Itest/host
 HOST_CFLAGS := $(WARN) -O2 -fPIC $(INC)
 SAN_CFLAGS  := $(WARN) -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer $(INC)
@@ -39,7 +40,7 @@ check: host-lib tests cross
 
 host-lib: $(B)/host/libst3m_core.so
 
-$(B)/host/libst3m_core.so: $(CORE_SRC) $(CORE_HDR)
+$(B)/host/libst3m_core.so: $(CORE_SRC) $(CORE_HDR) flags.mk
 	@mkdir -p $(dir $@)
 	$(CC) $(HOST_CFLAGS) -shared -o $@ $(CORE_SRC) -lm
 

@@ -15,18 +15,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from st3m.errors import St3mError
-from st3m.firmware.core import (
-    ESC_ONESHOT125,
-    FLAG_CMD_REJECTED,
-    FLAG_IMU_FAULT,
-    STATE_ARMED,
-    STATE_DISARMED,
-    STATE_FAILSAFE_DESCEND,
-    STATE_FAILSAFE_HOLD,
-    FirmwareCore,
-    default_config,
-)
+from st3m.firmware.core import ESC_ONESHOT125, FirmwareCore, default_config
 from st3m.protocol import Arm, Command, Decoder, Status, Telemetry, encode
+from st3m.protocol.messages import TELEMETRY_FLAG_CMD_REJECTED, TELEMETRY_FLAG_IMU_FAULT, VehicleState
 
 G = 9.80665
 LEVEL = ((0.0, 0.0, -G), (0.0, 0.0, 0.0))
@@ -76,7 +67,7 @@ class Rig:
     def arm(self):
         self.run(30, thr=(0.0, 0.0, 0.0))
         self.send(Arm(1))
-        assert self.tick().state == STATE_ARMED
+        assert self.tick().state == VehicleState.ARMED
         return self
 
 
@@ -86,12 +77,12 @@ class Rig:
 def test_power_on_disarmed_with_imu_fault_until_samples():
     core = FirmwareCore(now_us=0)
     o = core.update(0)
-    assert o.state == STATE_DISARMED
-    assert o.flags & FLAG_IMU_FAULT
+    assert o.state == VehicleState.DISARMED
+    assert o.flags & TELEMETRY_FLAG_IMU_FAULT
     assert o.esc_us == (ESC_MIN, ESC_MIN, ESC_MIN)
     assert o.servo_us == (servo_us(0, CFG.hover_tilt_rad), servo_us(1, CFG.hover_tilt_rad))
     core.imu(*LEVEL, 1000)
-    assert not core.update(1000).flags & FLAG_IMU_FAULT
+    assert not core.update(1000).flags & TELEMETRY_FLAG_IMU_FAULT
 
 
 @pytest.mark.parametrize(
@@ -145,13 +136,13 @@ def test_bad_command_rejected_whole(thr, tilt):
     before = r.core.counters().rejected_commands
     r.cmd(thr, tilt)
     o = r.tick()
-    assert o.flags & FLAG_CMD_REJECTED
+    assert o.flags & TELEMETRY_FLAG_CMD_REJECTED
     assert o.throttle == pytest.approx((0.3, 0.3, 0.3))  # the previous valid command stays
     assert o.tilt == pytest.approx((0.2, 0.2))
     assert r.core.counters().rejected_commands == before + 1
     r.cmd((0.4, 0.4, 0.4))
     o = r.tick()
-    assert not o.flags & FLAG_CMD_REJECTED
+    assert not o.flags & TELEMETRY_FLAG_CMD_REJECTED
     assert o.throttle == pytest.approx((0.4, 0.4, 0.4))
 
 
@@ -163,7 +154,7 @@ def test_telemetry_decodes_with_python_codec():
     for i in range(1000):
         if i % 10 == 0:
             r.cmd((0.2, 0.2, 0.2), (0.1, -0.1))
-        assert r.tick().state == STATE_ARMED
+        assert r.tick().state == VehicleState.ARMED
         rx += r.core.read_tx()  # the glue drains the queue every loop
     dec = Decoder()
     msgs = dec.feed(bytes(rx))
@@ -173,7 +164,7 @@ def test_telemetry_decodes_with_python_codec():
     assert len(tel) == 100 and len(sts) == 1
     assert all(b.time_us - a.time_us == 10_000 for a, b in zip(tel, tel[1:], strict=False))
     t = tel[-1]
-    assert t.state == STATE_ARMED and t.flags == 0
+    assert t.state == VehicleState.ARMED and t.flags == 0
     assert t.accel == pytest.approx((0.0, 0.0, -G)) and t.gyro == (0.0, 0.0, 0.0)
     assert t.quat == pytest.approx((1.0, 0.0, 0.0, 0.0))
     assert t.last_cmd_seq == (r.seq - 1) & 0xFFFF
@@ -190,17 +181,17 @@ def test_failsafe_timeline():
     r.run(100, thr=(0.6, 0.6, 0.6))
     r.cmd((0.6, 0.6, 0.6))
     t_last = r.t
-    while r.tick().state == STATE_ARMED:
+    while r.tick().state == VehicleState.ARMED:
         pass
     assert r.t - t_last == 100_000
-    assert r.out.state == STATE_FAILSAFE_HOLD
+    assert r.out.state == VehicleState.FAILSAFE_HOLD
     assert r.out.throttle == pytest.approx((HOVER,) * 3)
     assert r.out.tilt == (CFG.hover_tilt_rad, CFG.hover_tilt_rad)
     t_hold = r.t
-    while r.tick().state == STATE_FAILSAFE_HOLD:
+    while r.tick().state == VehicleState.FAILSAFE_HOLD:
         pass
     assert r.t - t_hold == 1_000_000
-    assert r.out.state == STATE_FAILSAFE_DESCEND
+    assert r.out.state == VehicleState.FAILSAFE_DESCEND
     assert r.out.throttle == pytest.approx((DESCENT,) * 3)
     # descending at 0.7 g, an impact, then still on the ground: disarmed
     for _ in range(100):
@@ -211,12 +202,12 @@ def test_failsafe_timeline():
         r.t += 1000
         r.core.imu((0.0, 0.0, -3.0 * G), (0.0, 0.0, 0.0), r.t)
         r.core.update(r.t)
-    assert r.run(200).state == STATE_FAILSAFE_DESCEND
+    assert r.run(200).state == VehicleState.FAILSAFE_DESCEND
     # still for 250 ms: the spool-down probe (st3m_fw.h: half the descent throttle for 300 ms); on the
     # gear |f| stays at g, so it ends disarmed
-    assert r.run(200).state == STATE_FAILSAFE_DESCEND
+    assert r.run(200).state == VehicleState.FAILSAFE_DESCEND
     assert r.out.throttle == pytest.approx((0.5 * DESCENT,) * 3)
-    assert r.run(300).state == STATE_DISARMED
+    assert r.run(300).state == VehicleState.DISARMED
     assert r.out.esc_us == (ESC_MIN,) * 3
 
 
@@ -224,13 +215,13 @@ def test_touchdown_probe_finds_the_vehicle_airborne():
     """Impact and stillness in the descent, but the probe's throttle cut makes |f| fall: still flying."""
     r = Rig().arm()
     r.run(1100)
-    assert r.out.state == STATE_FAILSAFE_DESCEND
+    assert r.out.state == VehicleState.FAILSAFE_DESCEND
     for g_units, ms in ((2.0, 30), (1.0, 400), (0.4, 40), (1.0, 3000)):
         for _ in range(ms):
             r.t += 1000
             r.core.imu((0.0, 0.0, -g_units * G), (0.0, 0.0, 0.0), r.t)
             out = r.core.update(r.t)
-            assert out.state == STATE_FAILSAFE_DESCEND
+            assert out.state == VehicleState.FAILSAFE_DESCEND
         if g_units == 1.0 and ms == 400:
             assert out.throttle == pytest.approx((0.5 * DESCENT,) * 3)  # probing
     assert out.throttle == pytest.approx((DESCENT,) * 3)  # the impact is forgotten: no second probe
@@ -240,14 +231,14 @@ def test_hold_levels_a_tilted_airframe():
     """Rolled right and pitched up in FAILSAFE_HOLD: right and rear rotors push harder."""
     r = Rig().arm()
     r.run(150)
-    assert r.out.state == STATE_FAILSAFE_HOLD
+    assert r.out.state == VehicleState.FAILSAFE_HOLD
     roll, pitch = 0.2, 0.1
     f = (G * math.sin(pitch), -G * math.sin(roll) * math.cos(pitch), -G * math.cos(roll) * math.cos(pitch))
     for _ in range(3000):
         r.t += 1000
         r.core.imu(f, (0.0, 0.0, 0.0), r.t)
         o = r.core.update(r.t)
-    assert o.state == STATE_FAILSAFE_HOLD or o.state == STATE_FAILSAFE_DESCEND
+    assert o.state == VehicleState.FAILSAFE_HOLD or o.state == VehicleState.FAILSAFE_DESCEND
     t1, t2, t3 = o.throttle
     assert t2 > t3  # roll right -> right rotor (2) up
     assert t1 < 0.5 * (t2 + t3)  # nose up -> front rotor (1) down
@@ -264,13 +255,53 @@ def test_bad_config_names_the_field():
         FirmwareCore(cfg)
 
 
+@pytest.mark.parametrize(
+    "name, bad",
+    [(n, 0) for n in ("link_timeout_us", "hold_us", "descend_max_us", "recovery_us", "recovery_max_gap_us",
+                      "imu_timeout_us", "telemetry_period_us", "status_period_us")]
+    + [(n, -1.0) for n in ("level_kp_roll", "level_kd_roll", "level_kp_pitch", "level_kd_pitch", "ahrs_kp",
+                           "ahrs_ki", "td_impact_m_s2")]
+    + [("td_accel_tol_m_s2", 0.0), ("td_gyro_max_rad_s", 0.0), ("policy_fallback", 2), ("esc_protocol", 9)],
+)  # fmt: skip
+def test_bad_config_names_exactly_that_field(name, bad):
+    """Neighbours of one type (hold_us, descend_max_us, ...) are told apart: the check names the field by
+    its offset in st3m_fw_config_t, not by a position the Python mirror decodes."""
+    cfg = default_config()
+    setattr(cfg, name, bad)
+    with pytest.raises(St3mError, match=rf"firmware config field {name} = "):
+        FirmwareCore(cfg)
+
+
+def test_config_mirror_is_checked_against_the_c_struct(monkeypatch):
+    import ctypes
+
+    import st3m.firmware.core as core
+
+    lib = core._lib()
+    core._check_config_mirror(lib)  # the shipped mirror matches st3m_fw.h
+    shipped = list(core.FwConfig._fields_)
+    fields = list(shipped)
+    i, j = [n for n, _ in fields].index("hold_us"), [n for n, _ in fields].index("descend_max_us")
+    fields[i], fields[j] = fields[j], fields[i]  # two u32 fields swapped: same size, same types
+    swapped = type("FwConfig", (ctypes.Structure,), {"_fields_": fields})
+    monkeypatch.setattr(core, "FwConfig", swapped)
+    with pytest.raises(St3mError, match=f"mismatch at field {i}: st3m_fw.h has hold_us"):
+        core._check_config_mirror(lib)
+    short = type("FwConfig", (ctypes.Structure,), {"_fields_": shipped[:-1]})
+    monkeypatch.setattr(core, "FwConfig", short)
+    with pytest.raises(St3mError, match="st3m_fw.h has 35 fields, FwConfig 34"):
+        core._check_config_mirror(lib)
+    monkeypatch.undo()
+    core._check_config_mirror(lib)  # restore the offset table
+
+
 def test_imu_input_validation():
     core = FirmwareCore()
     with pytest.raises(St3mError):
         core.imu((0.0, 0.0), (0.0, 0.0, 0.0), 0)
     core.imu((math.nan, 0.0, -G), (0.0, 0.0, 0.0), 1000)
     assert core.counters().imu_rejected == 1
-    assert core.update(1000).flags & FLAG_IMU_FAULT
+    assert core.update(1000).flags & TELEMETRY_FLAG_IMU_FAULT
 
 
 # ------------------------------------------------------------ property tests
@@ -308,7 +339,7 @@ def test_random_sequences_obey_the_rules(steps):
     first_valid_since_fs: int | None = None
     arm_sent = False
     prev = core.update(0)
-    assert prev.state == STATE_DISARMED
+    assert prev.state == VehicleState.DISARMED
 
     def tick(dt: int) -> None:
         nonlocal t, prev
@@ -323,34 +354,38 @@ def test_random_sequences_obey_the_rules(steps):
             assert ESC_MIN <= us <= ESC_MAX
         for k, us in enumerate(out.servo_us):
             assert CFG.servo_min_us[k] <= us <= CFG.servo_max_us[k]
-        if out.state == STATE_DISARMED or not arm_sent:
+        if out.state == VehicleState.DISARMED or not arm_sent:
             assert out.esc_us == (ESC_MIN,) * 3
         if not arm_sent:
-            assert out.state == STATE_DISARMED
-        if out.state == STATE_ARMED:
+            assert out.state == VehicleState.DISARMED
+        if out.state == VehicleState.ARMED:
             # no failsafe yet: the last valid command is less than 100 ms old
             assert last_valid_t is not None and t - last_valid_t < 100_000
             assert out.throttle == last_valid[0] and out.tilt == last_valid[1]
-        if before.state == STATE_ARMED and out.state not in (STATE_ARMED, STATE_DISARMED):
-            assert out.state == STATE_FAILSAFE_HOLD
+        if before.state == VehicleState.ARMED and out.state not in (
+            VehicleState.ARMED,
+            VehicleState.DISARMED,
+        ):
+            assert out.state == VehicleState.FAILSAFE_HOLD
             assert t - last_valid_t >= 100_000
-        if before.state in (STATE_FAILSAFE_HOLD, STATE_FAILSAFE_DESCEND) and out.state == STATE_ARMED:
+        in_fs = before.state in (VehicleState.FAILSAFE_HOLD, VehicleState.FAILSAFE_DESCEND)
+        if in_fs and out.state == VehicleState.ARMED:
             assert first_valid_since_fs is not None
             assert last_valid_t - first_valid_since_fs >= 200_000
-        if out.state == STATE_FAILSAFE_HOLD:
+        if out.state == VehicleState.FAILSAFE_HOLD:
             assert out.throttle == pytest.approx((HOVER,) * 3, abs=1e-6)
             assert out.tilt == (CFG.hover_tilt_rad,) * 2
-        if out.state == STATE_FAILSAFE_DESCEND:
+        if out.state == VehicleState.FAILSAFE_DESCEND:
             assert out.throttle == pytest.approx((DESCENT,) * 3, abs=1e-6)
             assert out.tilt == (CFG.hover_tilt_rad,) * 2
-        if out.state == STATE_DISARMED:
+        if out.state == VehicleState.DISARMED:
             assert out.throttle == (0.0, 0.0, 0.0)
             assert out.tilt == (CFG.hover_tilt_rad,) * 2
 
     for (kind, a, b), dt, quiet in steps:
         t += dt
         core.imu(*LEVEL, t)
-        in_fs_before = prev.state in (STATE_FAILSAFE_HOLD, STATE_FAILSAFE_DESCEND)
+        in_fs_before = prev.state in (VehicleState.FAILSAFE_HOLD, VehicleState.FAILSAFE_DESCEND)
         if kind in ("cmd", "idle"):
             thr, tilt = (a, b) if kind == "cmd" else ((0.0, 0.0, 0.0), (0.0, 0.0))
             core.feed(encode(Command(thr, tilt), seq & 0xFFFF), t)
@@ -380,12 +415,12 @@ def test_random_sequences_obey_the_rules(steps):
         seq += 1
         out = core.update(t)
         check(prev, out)
-        if out.state not in (STATE_FAILSAFE_HOLD, STATE_FAILSAFE_DESCEND):
+        if out.state not in (VehicleState.FAILSAFE_HOLD, VehicleState.FAILSAFE_DESCEND):
             first_valid_since_fs = None
         prev = out
         for _ in range(quiet):
             tick(1000)
-            if prev.state not in (STATE_FAILSAFE_HOLD, STATE_FAILSAFE_DESCEND):
+            if prev.state not in (VehicleState.FAILSAFE_HOLD, VehicleState.FAILSAFE_DESCEND):
                 first_valid_since_fs = None
         dec = Decoder()
         for d in dec.feed(core.read_tx()):
@@ -407,16 +442,16 @@ def test_failsafe_no_later_than_timeout_plus_one_tick(ticks, t0):
         core.update(t & 0xFFFFFFFF)
     core.feed(encode(Arm(1), 99), t & 0xFFFFFFFF)
     core.feed(encode(Command((0.3, 0.3, 0.3), (0.0, 0.0)), 100), t & 0xFFFFFFFF)
-    assert core.update(t & 0xFFFFFFFF).state == STATE_ARMED
+    assert core.update(t & 0xFFFFFFFF).state == VehicleState.ARMED
     t_last = t
     entered = None
     for dt in ticks:
         t += dt
         core.imu(*LEVEL, t & 0xFFFFFFFF)
         o = core.update(t & 0xFFFFFFFF)
-        if o.state != STATE_ARMED:
+        if o.state != VehicleState.ARMED:
             entered = t
-            assert o.state == STATE_FAILSAFE_HOLD
+            assert o.state == VehicleState.FAILSAFE_HOLD
             break
         assert t - t_last < 100_000
     if entered is not None:

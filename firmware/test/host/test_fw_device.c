@@ -180,7 +180,7 @@ static void test_timeout_hold_descend_touchdown(void)
     FW_CHECK_NEAR(out.throttle[0], ST3M_VC_HOVER_THROTTLE, 1e-6);
     FW_CHECK_NEAR(out.throttle[1], ST3M_VC_HOVER_THROTTLE, 1e-6);
     FW_CHECK_NEAR(out.tilt[0], ST3M_VC_HOVER_TILT_RAD, 0.0);
-    FW_CHECK_NEAR(out.esc_us[2], 1000.0 + 1000.0 * ST3M_VC_HOVER_THROTTLE, 1e-2);
+    FW_CHECK_NEAR(out.esc_us[2], 1000.0 + 1000.0 * (double)ST3M_VC_HOVER_THROTTLE, 1e-2);
     /* 1 s later: descend */
     run(999, 0, 0.0f);
     FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_HOLD);

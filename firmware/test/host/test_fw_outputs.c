@@ -1,6 +1,8 @@
 /* Actuator mapping at known points and at the limits; failsafe mixer signs. */
 #include <math.h>
+#include <stddef.h>
 #include <stdint.h>
+#include <string.h>
 
 #include "fw_test.h"
 #include "st3m_fw.h"
@@ -118,26 +120,39 @@ static void test_config_check(void)
     st3m_fw_default_config(&c);
     FW_CHECK_EQ_INT(st3m_fw_config_check(&c), 0);
     c.esc_max_us = 900.0f;
-    FW_CHECK_EQ_INT(st3m_fw_config_check(&c), 1);
+    FW_CHECK_EQ_INT(st3m_fw_config_check(&c), ST3M_FW_CONFIG_BAD(esc_min_us));
     FW_CHECK(!st3m_fw_init(&fw, &c, 0u));
     st3m_fw_default_config(&c);
     c.esc_protocol = 7u;
-    FW_CHECK_EQ_INT(st3m_fw_config_check(&c), 3);
+    FW_CHECK_EQ_INT(st3m_fw_config_check(&c), ST3M_FW_CONFIG_BAD(esc_protocol));
     st3m_fw_default_config(&c);
     c.servo_us_per_rad[1] = 0.0f;
-    FW_CHECK_EQ_INT(st3m_fw_config_check(&c), 5);
+    FW_CHECK_EQ_INT(st3m_fw_config_check(&c), ST3M_FW_CONFIG_BAD(servo_us_per_rad));
     st3m_fw_default_config(&c);
     c.hover_tilt_rad = 2.0f;
-    FW_CHECK_EQ_INT(st3m_fw_config_check(&c), 10);
+    FW_CHECK_EQ_INT(st3m_fw_config_check(&c), ST3M_FW_CONFIG_BAD(hover_tilt_rad));
     st3m_fw_default_config(&c);
     c.hover_throttle = NAN;
-    FW_CHECK_EQ_INT(st3m_fw_config_check(&c), 11);
+    FW_CHECK_EQ_INT(st3m_fw_config_check(&c), ST3M_FW_CONFIG_BAD(hover_throttle));
     st3m_fw_default_config(&c);
     c.link_timeout_us = 0u;
-    FW_CHECK_EQ_INT(st3m_fw_config_check(&c), 15);
+    FW_CHECK_EQ_INT(st3m_fw_config_check(&c), ST3M_FW_CONFIG_BAD(link_timeout_us));
     st3m_fw_default_config(&c);
     c.policy_fallback = 2u;
-    FW_CHECK_EQ_INT(st3m_fw_config_check(&c), 35);
+    FW_CHECK_EQ_INT(st3m_fw_config_check(&c), ST3M_FW_CONFIG_BAD(policy_fallback));
+    {   /* the field table names every field in order, each after the last */
+        const char *name = NULL;
+        size_t i = 0, off = 0, size = 0, end = 0;
+        while (st3m_fw_config_field(i, &name, &off, &size)) {
+            FW_CHECK(off >= end && size > 0u);
+            end = off + size;
+            ++i;
+        }
+        FW_CHECK_EQ_INT((int)i, 35);
+        FW_CHECK(end == sizeof(st3m_fw_config_t));
+        FW_CHECK(st3m_fw_config_field(25, &name, &off, &size));
+        FW_CHECK(strcmp(name, "td_still_us") == 0 && off == offsetof(st3m_fw_config_t, td_still_us));
+    }
     FW_CHECK(st3m_fw_init(&fw, NULL, 0u));
     FW_CHECK_EQ_INT(fw.fs.state, ST3M_STATE_DISARMED);
     FW_CHECK(st3m_fw_sizeof(ST3M_FW_SIZEOF_DEVICE) == sizeof(st3m_fw_t));

@@ -29,8 +29,8 @@ sixteen independent accumulators, each adding its inputs in order, so the
 sums are the same as before and no ``-ffast-math`` is needed.
 
 :func:`check_header` compiles it with the host gcc and clang
-(``-std=c99 -Wall -Wextra -Werror -pedantic`` plus the firmware's own
-warnings) and with ``arm-none-eabi-gcc`` for the Teensy 4 (Cortex-M7), and
+(the firmware core's flags, ``firmware/flags.mk``: ``-std=c99 -Wall -Wextra
+-Werror -pedantic`` and more) and with ``arm-none-eabi-gcc`` for the Teensy 4 (Cortex-M7), and
 reports flash (``arm-none-eabi-size``) and stack (``-fstack-usage``).
 """
 
@@ -48,6 +48,7 @@ import numpy as np
 from st3m.errors import St3mError
 from st3m.export.tanh_approx import render_tanh_c
 from st3m.export.weights import PolicyWeights, load_policy
+from st3m.firmware.cflags import core_cflags
 from st3m.sim.params import VehicleParams
 
 __all__ = [
@@ -66,20 +67,8 @@ __all__ = [
 
 HEADER_FILE = "st3m_policy.h"
 FUNCTION = "st3m_policy_forward"
-# The issue's flags plus the firmware Makefile's (the header is compiled inside st3m_fw.c).
-HOST_FLAGS = (
-    "-std=c99",
-    "-Wall",
-    "-Wextra",
-    "-Werror",
-    "-pedantic",
-    "-Wshadow",
-    "-Wstrict-prototypes",
-    "-Wmissing-prototypes",
-    "-Wconversion",
-    "-Wno-sign-conversion",
-    "-Wdouble-promotion",
-)
+# The firmware core's flags (firmware/flags.mk): the header is compiled inside st3m_fw.c.
+HOST_FLAGS = core_cflags()
 ARM_FLAGS = HOST_FLAGS + ("-mcpu=cortex-m7", "-mfpu=fpv5-d16", "-mfloat-abi=hard", "-mthumb", "-O2")
 ARM_CC = "arm-none-eabi-gcc"
 ARM_SIZE = "arm-none-eabi-size"

@@ -31,12 +31,6 @@ from st3m.sim.params import VehicleParams
 __all__ = [
     "ESC_PWM400",
     "ESC_ONESHOT125",
-    "STATE_DISARMED",
-    "STATE_ARMED",
-    "STATE_FAILSAFE_HOLD",
-    "STATE_FAILSAFE_DESCEND",
-    "FLAG_CMD_REJECTED",
-    "FLAG_IMU_FAULT",
     "FwConfig",
     "Outputs",
     "Counters",
@@ -47,12 +41,6 @@ __all__ = [
 
 ESC_PWM400 = 0
 ESC_ONESHOT125 = 1
-STATE_DISARMED = 0
-STATE_ARMED = 1
-STATE_FAILSAFE_HOLD = 2
-STATE_FAILSAFE_DESCEND = 3
-FLAG_CMD_REJECTED = 0x01
-FLAG_IMU_FAULT = 0x02
 
 _U32 = 0xFFFFFFFF
 _f = ctypes.c_float
@@ -146,8 +134,9 @@ class Outputs:
         servo_us: pulse on the right / left tilt servo pins, us.
         throttle: throttle applied to rotors 1..3, fraction 0..1.
         tilt: tilt applied to rotors 1..2 (right, left), rad.
-        state: STATE_* (the TELEMETRY state field).
-        flags: FLAG_* bits (the TELEMETRY flags field).
+        state: the TELEMETRY state field (:class:`st3m.protocol.messages.VehicleState`).
+        flags: the TELEMETRY flags field (``TELEMETRY_FLAG_*`` bits of
+            :mod:`st3m.protocol.messages`).
     """
 
     esc_us: tuple[float, float, float]
@@ -192,6 +181,7 @@ def _lib() -> ctypes.CDLL:
     if _bound is not None:
         return _bound
     lib = load_core()
+    _check_config_mirror(lib)
     lib.st3m_fw_sizeof.argtypes = [ctypes.c_int]
     lib.st3m_fw_sizeof.restype = ctypes.c_size_t
     for which, cls in ((1, FwConfig), (2, _FwOutputs), (3, _FwCounters)):
@@ -273,10 +263,53 @@ def config_from_vehicle(
     return cfg
 
 
+def _config_table(lib: ctypes.CDLL) -> list[tuple[str, int, int]]:
+    """The C core's table of ``st3m_fw_config_t`` fields: (name, offset, size) in declaration order."""
+    fn = lib.st3m_fw_config_field
+    fn.argtypes = [ctypes.c_size_t, ctypes.POINTER(ctypes.c_char_p), ctypes.POINTER(ctypes.c_size_t),
+                   ctypes.POINTER(ctypes.c_size_t)]  # fmt: skip
+    fn.restype = ctypes.c_bool
+    name, off, size = ctypes.c_char_p(), ctypes.c_size_t(), ctypes.c_size_t()
+    rows = []
+    while fn(len(rows), ctypes.byref(name), ctypes.byref(off), ctypes.byref(size)):
+        rows.append((name.value.decode("ascii"), off.value, size.value))
+    return rows
+
+
+def _mirror_rows() -> list[tuple[str, int, int]]:
+    return [(n, getattr(FwConfig, n).offset, getattr(FwConfig, n).size) for n, _ in FwConfig._fields_]
+
+
+def _check_config_mirror(lib: ctypes.CDLL) -> None:
+    """Refuse a ctypes :class:`FwConfig` that differs from ``st3m_fw_config_t`` in st3m_fw.h: every field's
+    name, offset and size, in order (two swapped fields of one type are caught by their names)."""
+    c_rows, py_rows = _config_table(lib), _mirror_rows()
+    for i, (c, py) in enumerate(zip(c_rows, py_rows, strict=False)):
+        if c != py:
+            raise St3mError(
+                f"firmware config layout mismatch at field {i}: st3m_fw.h has {c[0]} (offset {c[1]}, "
+                f"{c[2]} bytes), FwConfig has {py[0]} (offset {py[1]}, {py[2]} bytes); update FwConfig "
+                "in python/st3m/firmware/core.py to match st3m_fw_config_t"
+            )
+    if len(c_rows) != len(py_rows):
+        raise St3mError(
+            f"firmware config layout mismatch: st3m_fw.h has {len(c_rows)} fields, FwConfig "
+            f"{len(py_rows)}; update FwConfig in python/st3m/firmware/core.py to match st3m_fw_config_t"
+        )
+    global _FIELD_AT_OFFSET
+    _FIELD_AT_OFFSET = {off: name for name, off, _ in c_rows}
+
+
+_FIELD_AT_OFFSET: dict[int, str] = {}
+
+
 def _check_config(cfg: FwConfig) -> None:
     bad = _lib().st3m_fw_config_check(ctypes.byref(cfg))
     if bad:
-        name = FwConfig._fields_[bad - 1][0]
+        # the check answers ST3M_FW_CONFIG_BAD(field): the field's byte offset plus one
+        name = _FIELD_AT_OFFSET.get(bad - 1)
+        if name is None:
+            raise St3mError(f"st3m_fw_config_check returned {bad}, which names no field of st3m_fw_config_t")
         value = getattr(cfg, name)
         if isinstance(value, ctypes.Array):
             value = list(value)

@@ -45,9 +45,9 @@ from typing import Any, TextIO
 import numpy as np
 
 from st3m.errors import St3mError
-from st3m.firmware.core import STATE_DISARMED, FirmwareCore, config_from_vehicle
+from st3m.firmware.core import FirmwareCore, config_from_vehicle
 from st3m.protocol import Decoder, Telemetry, frame_len
-from st3m.protocol.messages import MessageType
+from st3m.protocol.messages import MessageType, VehicleState
 from st3m.sim.params import VehicleParams
 from st3m.sim.trim import hover_trim
 from st3m.simdevice.impair import Channel, Impairments
@@ -57,7 +57,7 @@ from st3m.simdevice.world import SimWorld
 
 __all__ = ["DeviceConfig", "SimDevice", "STATE_NAMES"]
 
-STATE_NAMES = {0: "DISARMED", 1: "ARMED", 2: "FAILSAFE_HOLD", 3: "FAILSAFE_DESCEND"}
+STATE_NAMES = {s.value: s.name for s in VehicleState}  # the state byte -> its name, for logs
 _TEL_LEN = frame_len(MessageType.TELEMETRY)  # 59 bytes on the wire
 _PHASE_US = 1000  # physics clock offset after the firmware's (see the module docstring)
 _SLIP_S = 0.05  # pacing: a wall-clock backlog larger than this is dropped, not caught up
@@ -112,7 +112,7 @@ class SimDevice:
         self.up = Channel(config.impairments, rng)
         self.down = Channel(config.impairments, rng)
         self.t_us = 0
-        self.state = STATE_DISARMED
+        self.state = VehicleState.DISARMED
         self.outputs = (0.0, 0.0, 0.0, fw_cfg.hover_tilt_rad, fw_cfg.hover_tilt_rad)
         self.cut = False
         self.last_rx_us: int | None = None  # last tick that fed link bytes to the firmware

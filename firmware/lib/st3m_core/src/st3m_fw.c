@@ -85,50 +85,105 @@ void st3m_fw_default_config(st3m_fw_config_t *c)
     c->policy_fallback = 0u;
 }
 
+/* The config's fields in declaration order: names from the field identifiers, offsets and sizes
+ * from the compiler; the host mirror (st3m.firmware.core.FwConfig) is checked against it. */
+#define ST3M_FW_FIELD_(f) {#f, offsetof(st3m_fw_config_t, f), sizeof(((st3m_fw_config_t *)0)->f)}
+static const struct {
+    const char *name;
+    size_t offset;
+    size_t size;
+} st3m_fw_config_fields_[] = {
+    ST3M_FW_FIELD_(esc_min_us),
+    ST3M_FW_FIELD_(esc_max_us),
+    ST3M_FW_FIELD_(esc_protocol),
+    ST3M_FW_FIELD_(servo_center_us),
+    ST3M_FW_FIELD_(servo_us_per_rad),
+    ST3M_FW_FIELD_(servo_min_us),
+    ST3M_FW_FIELD_(servo_max_us),
+    ST3M_FW_FIELD_(tilt_min_rad),
+    ST3M_FW_FIELD_(tilt_max_rad),
+    ST3M_FW_FIELD_(hover_tilt_rad),
+    ST3M_FW_FIELD_(hover_throttle),
+    ST3M_FW_FIELD_(descent_throttle),
+    ST3M_FW_FIELD_(arm_max_throttle),
+    ST3M_FW_FIELD_(arm_requires_imu),
+    ST3M_FW_FIELD_(link_timeout_us),
+    ST3M_FW_FIELD_(hold_us),
+    ST3M_FW_FIELD_(descend_max_us),
+    ST3M_FW_FIELD_(recovery_us),
+    ST3M_FW_FIELD_(recovery_max_gap_us),
+    ST3M_FW_FIELD_(imu_timeout_us),
+    ST3M_FW_FIELD_(telemetry_period_us),
+    ST3M_FW_FIELD_(status_period_us),
+    ST3M_FW_FIELD_(td_impact_m_s2),
+    ST3M_FW_FIELD_(td_accel_tol_m_s2),
+    ST3M_FW_FIELD_(td_gyro_max_rad_s),
+    ST3M_FW_FIELD_(td_still_us),
+    ST3M_FW_FIELD_(td_lpf_tau_s),
+    ST3M_FW_FIELD_(level_kp_roll),
+    ST3M_FW_FIELD_(level_kd_roll),
+    ST3M_FW_FIELD_(level_kp_pitch),
+    ST3M_FW_FIELD_(level_kd_pitch),
+    ST3M_FW_FIELD_(level_max_correction),
+    ST3M_FW_FIELD_(ahrs_kp),
+    ST3M_FW_FIELD_(ahrs_ki),
+    ST3M_FW_FIELD_(policy_fallback),
+};
+#undef ST3M_FW_FIELD_
+
+bool st3m_fw_config_field(size_t i, const char **name, size_t *offset, size_t *size)
+{
+    if (i >= sizeof st3m_fw_config_fields_ / sizeof st3m_fw_config_fields_[0]) return false;
+    *name = st3m_fw_config_fields_[i].name;
+    *offset = st3m_fw_config_fields_[i].offset;
+    *size = st3m_fw_config_fields_[i].size;
+    return true;
+}
+
 int st3m_fw_config_check(const st3m_fw_config_t *c)
 {
     int k;
-    if (!(st3m_fw_finite_(c->esc_min_us) && c->esc_min_us >= 500.0f && c->esc_min_us < c->esc_max_us)) return 1;
-    if (!(st3m_fw_finite_(c->esc_max_us) && c->esc_max_us <= 2500.0f)) return 2;
-    if (c->esc_protocol > (uint32_t)ST3M_ESC_ONESHOT125) return 3;
+    if (!(st3m_fw_finite_(c->esc_min_us) && c->esc_min_us >= 500.0f && c->esc_min_us < c->esc_max_us)) return ST3M_FW_CONFIG_BAD(esc_min_us);
+    if (!(st3m_fw_finite_(c->esc_max_us) && c->esc_max_us <= 2500.0f)) return ST3M_FW_CONFIG_BAD(esc_max_us);
+    if (c->esc_protocol > (uint32_t)ST3M_ESC_ONESHOT125) return ST3M_FW_CONFIG_BAD(esc_protocol);
     for (k = 0; k < 2; ++k) {
         if (!(st3m_fw_finite_(c->servo_min_us[k]) && c->servo_min_us[k] >= 500.0f &&
-              c->servo_min_us[k] < c->servo_max_us[k])) return 6;
-        if (!(st3m_fw_finite_(c->servo_max_us[k]) && c->servo_max_us[k] <= 2500.0f)) return 7;
+              c->servo_min_us[k] < c->servo_max_us[k])) return ST3M_FW_CONFIG_BAD(servo_min_us);
+        if (!(st3m_fw_finite_(c->servo_max_us[k]) && c->servo_max_us[k] <= 2500.0f)) return ST3M_FW_CONFIG_BAD(servo_max_us);
         if (!(st3m_fw_finite_(c->servo_center_us[k]) && c->servo_center_us[k] >= c->servo_min_us[k] &&
-              c->servo_center_us[k] <= c->servo_max_us[k])) return 4;
-        if (!(st3m_fw_finite_(c->servo_us_per_rad[k]) && c->servo_us_per_rad[k] != 0.0f)) return 5;
+              c->servo_center_us[k] <= c->servo_max_us[k])) return ST3M_FW_CONFIG_BAD(servo_center_us);
+        if (!(st3m_fw_finite_(c->servo_us_per_rad[k]) && c->servo_us_per_rad[k] != 0.0f)) return ST3M_FW_CONFIG_BAD(servo_us_per_rad);
     }
-    if (!(st3m_fw_finite_(c->tilt_min_rad) && c->tilt_min_rad < c->tilt_max_rad && c->tilt_min_rad >= -3.5f)) return 8;
-    if (!(st3m_fw_finite_(c->tilt_max_rad) && c->tilt_max_rad <= 3.5f)) return 9;
+    if (!(st3m_fw_finite_(c->tilt_min_rad) && c->tilt_min_rad < c->tilt_max_rad && c->tilt_min_rad >= -3.5f)) return ST3M_FW_CONFIG_BAD(tilt_min_rad);
+    if (!(st3m_fw_finite_(c->tilt_max_rad) && c->tilt_max_rad <= 3.5f)) return ST3M_FW_CONFIG_BAD(tilt_max_rad);
     if (!(st3m_fw_finite_(c->hover_tilt_rad) && c->hover_tilt_rad >= c->tilt_min_rad &&
-          c->hover_tilt_rad <= c->tilt_max_rad)) return 10;
-    if (!(st3m_fw_finite_(c->hover_throttle) && c->hover_throttle > 0.0f && c->hover_throttle < 1.0f)) return 11;
-    if (!(st3m_fw_finite_(c->descent_throttle) && c->descent_throttle >= 0.0f && c->descent_throttle < 1.0f)) return 12;
-    if (!(st3m_fw_finite_(c->arm_max_throttle) && c->arm_max_throttle >= 0.0f && c->arm_max_throttle < 1.0f)) return 13;
-    if (c->arm_requires_imu > 1u) return 14;
-    if (c->link_timeout_us == 0u) return 15;
-    if (c->hold_us == 0u) return 16;
-    if (c->descend_max_us == 0u) return 17;
-    if (c->recovery_us == 0u) return 18;
-    if (c->recovery_max_gap_us == 0u || c->recovery_max_gap_us > c->link_timeout_us) return 19;
-    if (c->imu_timeout_us == 0u) return 20;
-    if (c->telemetry_period_us == 0u) return 21;
-    if (c->status_period_us == 0u) return 22;
-    if (!(st3m_fw_finite_(c->td_impact_m_s2) && c->td_impact_m_s2 >= 0.0f)) return 23;
-    if (!(st3m_fw_finite_(c->td_accel_tol_m_s2) && c->td_accel_tol_m_s2 > 0.0f)) return 24;
-    if (!(st3m_fw_finite_(c->td_gyro_max_rad_s) && c->td_gyro_max_rad_s > 0.0f)) return 25;
-    /* 26 td_still_us: any value */
-    if (!(st3m_fw_finite_(c->td_lpf_tau_s) && c->td_lpf_tau_s >= 0.0f && c->td_lpf_tau_s <= 10.0f)) return 27;
-    if (!(st3m_fw_finite_(c->level_kp_roll) && c->level_kp_roll >= 0.0f)) return 28;
-    if (!(st3m_fw_finite_(c->level_kd_roll) && c->level_kd_roll >= 0.0f)) return 29;
-    if (!(st3m_fw_finite_(c->level_kp_pitch) && c->level_kp_pitch >= 0.0f)) return 30;
-    if (!(st3m_fw_finite_(c->level_kd_pitch) && c->level_kd_pitch >= 0.0f)) return 31;
+          c->hover_tilt_rad <= c->tilt_max_rad)) return ST3M_FW_CONFIG_BAD(hover_tilt_rad);
+    if (!(st3m_fw_finite_(c->hover_throttle) && c->hover_throttle > 0.0f && c->hover_throttle < 1.0f)) return ST3M_FW_CONFIG_BAD(hover_throttle);
+    if (!(st3m_fw_finite_(c->descent_throttle) && c->descent_throttle >= 0.0f && c->descent_throttle < 1.0f)) return ST3M_FW_CONFIG_BAD(descent_throttle);
+    if (!(st3m_fw_finite_(c->arm_max_throttle) && c->arm_max_throttle >= 0.0f && c->arm_max_throttle < 1.0f)) return ST3M_FW_CONFIG_BAD(arm_max_throttle);
+    if (c->arm_requires_imu > 1u) return ST3M_FW_CONFIG_BAD(arm_requires_imu);
+    if (c->link_timeout_us == 0u) return ST3M_FW_CONFIG_BAD(link_timeout_us);
+    if (c->hold_us == 0u) return ST3M_FW_CONFIG_BAD(hold_us);
+    if (c->descend_max_us == 0u) return ST3M_FW_CONFIG_BAD(descend_max_us);
+    if (c->recovery_us == 0u) return ST3M_FW_CONFIG_BAD(recovery_us);
+    if (c->recovery_max_gap_us == 0u || c->recovery_max_gap_us > c->link_timeout_us) return ST3M_FW_CONFIG_BAD(recovery_max_gap_us);
+    if (c->imu_timeout_us == 0u) return ST3M_FW_CONFIG_BAD(imu_timeout_us);
+    if (c->telemetry_period_us == 0u) return ST3M_FW_CONFIG_BAD(telemetry_period_us);
+    if (c->status_period_us == 0u) return ST3M_FW_CONFIG_BAD(status_period_us);
+    if (!(st3m_fw_finite_(c->td_impact_m_s2) && c->td_impact_m_s2 >= 0.0f)) return ST3M_FW_CONFIG_BAD(td_impact_m_s2);
+    if (!(st3m_fw_finite_(c->td_accel_tol_m_s2) && c->td_accel_tol_m_s2 > 0.0f)) return ST3M_FW_CONFIG_BAD(td_accel_tol_m_s2);
+    if (!(st3m_fw_finite_(c->td_gyro_max_rad_s) && c->td_gyro_max_rad_s > 0.0f)) return ST3M_FW_CONFIG_BAD(td_gyro_max_rad_s);
+    /* td_still_us: any value */
+    if (!(st3m_fw_finite_(c->td_lpf_tau_s) && c->td_lpf_tau_s >= 0.0f && c->td_lpf_tau_s <= 10.0f)) return ST3M_FW_CONFIG_BAD(td_lpf_tau_s);
+    if (!(st3m_fw_finite_(c->level_kp_roll) && c->level_kp_roll >= 0.0f)) return ST3M_FW_CONFIG_BAD(level_kp_roll);
+    if (!(st3m_fw_finite_(c->level_kd_roll) && c->level_kd_roll >= 0.0f)) return ST3M_FW_CONFIG_BAD(level_kd_roll);
+    if (!(st3m_fw_finite_(c->level_kp_pitch) && c->level_kp_pitch >= 0.0f)) return ST3M_FW_CONFIG_BAD(level_kp_pitch);
+    if (!(st3m_fw_finite_(c->level_kd_pitch) && c->level_kd_pitch >= 0.0f)) return ST3M_FW_CONFIG_BAD(level_kd_pitch);
     if (!(st3m_fw_finite_(c->level_max_correction) && c->level_max_correction >= 0.0f &&
-          c->level_max_correction <= 0.5f)) return 32;
-    if (!(st3m_fw_finite_(c->ahrs_kp) && c->ahrs_kp >= 0.0f)) return 33;
-    if (!(st3m_fw_finite_(c->ahrs_ki) && c->ahrs_ki >= 0.0f)) return 34;
-    if (c->policy_fallback > 1u) return 35;
+          c->level_max_correction <= 0.5f)) return ST3M_FW_CONFIG_BAD(level_max_correction);
+    if (!(st3m_fw_finite_(c->ahrs_kp) && c->ahrs_kp >= 0.0f)) return ST3M_FW_CONFIG_BAD(ahrs_kp);
+    if (!(st3m_fw_finite_(c->ahrs_ki) && c->ahrs_ki >= 0.0f)) return ST3M_FW_CONFIG_BAD(ahrs_ki);
+    if (c->policy_fallback > 1u) return ST3M_FW_CONFIG_BAD(policy_fallback);
     return 0;
 }
 

@@ -208,9 +208,15 @@ size_t st3m_fw_sizeof(int which);
  * the ST3M_FW_DEFAULT_* constants above. */
 void st3m_fw_default_config(st3m_fw_config_t *cfg);
 
-/* 0 if the config is usable, otherwise a positive number naming the first
- * bad field (1-based order of st3m_fw_config_t; see the host binding). */
+/* 0 if the config is usable, otherwise ST3M_FW_CONFIG_BAD(field) of the first
+ * bad field: its byte offset in st3m_fw_config_t plus one, which
+ * st3m_fw_config_field() turns back into the field's name. */
+#define ST3M_FW_CONFIG_BAD(field) ((int)offsetof(st3m_fw_config_t, field) + 1)
 int st3m_fw_config_check(const st3m_fw_config_t *cfg);
+
+/* Row i (0-based, declaration order) of st3m_fw_config_t: the field's name,
+ * byte offset and size. false past the last field. */
+bool st3m_fw_config_field(size_t i, const char **name, size_t *offset, size_t *size);
 
 /* Initialise (power-on / reset: DISARMED). Returns false and keeps the
  * defaults if cfg fails st3m_fw_config_check (NULL cfg = defaults). */

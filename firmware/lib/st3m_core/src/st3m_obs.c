@@ -21,7 +21,7 @@ void st3m_obs_build(const float quat[4], const float v_body[3], const float omeg
                     const float delta_p_ned[3], const float prev_action[5], float obs[ST3M_OBS_DIM])
 {
     /* the same expressions, in the same order, as st3m.sim.frames.rotmat */
-    const double w = quat[0], x = quat[1], y = quat[2], z = quat[3];
+    const double w = (double)quat[0], x = (double)quat[1], y = (double)quat[2], z = (double)quat[3];
     int k;
     obs[0] = (float)(1.0 - 2.0 * (y * y + z * z)); /* R[0][0] */
     obs[1] = (float)(2.0 * (x * y + w * z));       /* R[1][0] */
