@@ -1,15 +1,22 @@
-"""``st3m bench ...``: commands that print speed figures (never timed tests)."""
+"""``st3m bench ...``: commands that print speed figures (never timed tests).
+
+:func:`register` builds the group and adds every subcommand by name: ``sim``
+and ``train`` from this module, ``protocol``, ``policy`` and ``link`` from
+their own modules.
+"""
 
 from __future__ import annotations
 
 import typer
 
+from st3m.cli.bench_link_cmd import link
+from st3m.cli.bench_policy_cmd import policy
+from st3m.cli.bench_protocol_cmd import protocol
 from st3m.cli.common import JsonOpt, console, print_json
 
-bench_app = typer.Typer(help="Benchmarks that print speed figures.", no_args_is_help=True)
+__all__ = ["register", "sim", "train"]
 
 
-@bench_app.command("sim")
 def sim(json: JsonOpt = False, n: int = typer.Option(4096, help="Batch size.")) -> None:
     """Env-steps/s of the batched physics and of the single gymnasium env, one core."""
     from st3m.sim.bench import bench_sim
@@ -25,7 +32,6 @@ def sim(json: JsonOpt = False, n: int = typer.Option(4096, help="Batch size.")) 
     c.print(f"single gymnasium env              : {res['single_env_steps_per_s']:>12,.0f} steps/s")
 
 
-@bench_app.command("train")
 def train(
     json: JsonOpt = False,
     timesteps: int = typer.Option(3_000_000, help="Most hover (k = 0) training steps."),
@@ -63,4 +69,9 @@ def train(
 
 
 def register(app: typer.Typer) -> None:
-    app.add_typer(bench_app, name="bench")
+    """Add ``st3m bench`` and its subcommands to ``app``."""
+    bench = typer.Typer(help="Benchmarks that print speed figures.", no_args_is_help=True)
+    for name, command in (("sim", sim), ("train", train), ("protocol", protocol), ("policy", policy),
+                          ("link", link)):  # fmt: skip
+        bench.command(name)(command)
+    app.add_typer(bench, name="bench")

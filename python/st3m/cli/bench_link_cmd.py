@@ -9,10 +9,9 @@ from typing import Annotated
 
 import typer
 
-from st3m.cli.bench_cmd import bench_app
 from st3m.cli.common import JsonOpt, console, print_json
 
-__all__ = ["register", "bench_link"]
+__all__ = ["bench_link", "link"]
 
 GOAL_JITTER_P99_US = 1000.0
 GOAL_COMPUTE_US = 1000.0
@@ -59,7 +58,6 @@ def bench_link(
     return out
 
 
-@bench_app.command("link")
 def link(
     json: JsonOpt = False,
     controller: Annotated[
@@ -89,6 +87,3 @@ def link(
         )
     c.print("goals met" if res["meets_goals"] else "goals NOT met")
 
-
-def register(app: typer.Typer) -> None:
-    """The command is attached to ``bench_app`` on import (``st3m bench`` is registered by bench_cmd)."""

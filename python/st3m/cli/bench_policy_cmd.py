@@ -8,7 +8,6 @@ from typing import Annotated
 
 import typer
 
-from st3m.cli.bench_cmd import bench_app
 from st3m.cli.common import JsonOpt, console, print_json
 
 GOALS_US = {"c_host_us": 2.0, "onnxruntime_us": 50.0, "m7_us_at_600mhz": 25.0}
@@ -79,6 +78,3 @@ def policy(
     )
     c.print(f"  model: {res['m7_model']}")
 
-
-def register(app: typer.Typer) -> None:
-    bench_app.command("policy")(policy)

@@ -2,15 +2,11 @@
 
 from __future__ import annotations
 
-import typer
-
-from st3m.cli.bench_cmd import bench_app
 from st3m.cli.common import JsonOpt, console, print_json
 
-__all__ = ["register", "protocol"]
+__all__ = ["protocol"]
 
 
-@bench_app.command("protocol")
 def protocol(json: JsonOpt = False) -> None:
     """C parser MB/s (host build, one call over a large buffer) and Python decoder frames/s."""
     from st3m.protocol.bench import bench_protocol
@@ -27,7 +23,3 @@ def protocol(json: JsonOpt = False) -> None:
     goal_c, goal_py = res["goal_c_mb_per_s"], res["goal_python_frames_per_s"]
     c.print(f"goals: C {goal_c:,.0f} MB/s, Python {goal_py:,.0f} frames/s")
 
-
-def register(app: typer.Typer) -> None:
-    """The command is added to ``bench_app`` on import; ``bench_cmd`` adds the group to ``app``."""
-    del app

@@ -38,13 +38,10 @@ _COMMAND_MODULES = [
     "st3m.cli.tune_sweep_cmd",
     "st3m.cli.eval_cmd",
     "st3m.cli.export_cmd",
-    "st3m.cli.bench_policy_cmd",
-    "st3m.cli.bench_protocol_cmd",
     "st3m.cli.simdevice_cmd",
     "st3m.cli.link_cmd",
     "st3m.cli.demo_cmd",
     "st3m.cli.plot_cmd",
-    "st3m.cli.bench_link_cmd",
     "st3m.cli.firmware_config_cmd",
 ]
 
