@@ -30,6 +30,7 @@ from st3m.envs.task import HoverTask, TaskConfig  # noqa: E402
 from st3m.envs.vec import HoverVecEnv  # noqa: E402
 from st3m.errors import St3mError  # noqa: E402
 from st3m.export.c_header import (  # noqa: E402
+    ARM_FLAGS,
     HOST_FLAGS,
     blocked_weights,
     c_commands,
@@ -303,10 +304,7 @@ def test_firmware_core_builds_with_exported_header(exported, tmp_path, cc):
     src = FIRMWARE_DIR / "lib" / "st3m_core" / "src"
     if not (src / "st3m_fw.c").is_file():
         pytest.skip(f"firmware sources not found at {src}")
-    flags = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wshadow", "-Wstrict-prototypes",
-             "-Wconversion", "-Wno-sign-conversion", "-O2"]  # fmt: skip
-    if cc == ARM:
-        flags += ["-mcpu=cortex-m7", "-mfpu=fpv5-d16", "-mfloat-abi=hard", "-mthumb"]
+    flags = list(ARM_FLAGS) if cc == ARM else [*HOST_FLAGS, "-O2"]  # the core's flags (firmware/flags.mk)
     cmd = [cc, *flags, "-DST3M_WITH_POLICY", '-DST3M_POLICY_HEADER="st3m_policy.h"', f"-I{exported}",
            f"-I{src}", "-c", "-o", str(tmp_path / "fw.o"), str(src / "st3m_fw.c")]  # fmt: skip
     res = subprocess.run(cmd, capture_output=True, text=True)

@@ -7,13 +7,12 @@ import subprocess
 
 import pytest
 
+from st3m.firmware.cflags import core_cflags
 from st3m.firmware.config_header import HEADER_PATH, generated_args
 from st3m.paths import FIRMWARE_DIR
 
 SRC = FIRMWARE_DIR / "lib" / "st3m_core" / "src"
-WARN = (
-    "-std=c99 -Wall -Wextra -Werror -pedantic -Wshadow -Wstrict-prototypes -Wconversion -Wno-sign-conversion"
-).split()
+WARN = list(core_cflags())  # the core's flags (firmware/flags.mk)
 
 POLICY_H = """
 #ifndef POLICY_H
@@ -58,7 +57,8 @@ int main(void)
     for (i = 0; i < 150; ++i) {
         t += 1000u; st3m_fw_imu_sample(&fw, f, w, t); st3m_fw_update(&fw, t, &o);
     }
-    printf("%d %.4f %.4f %.4f %.4f\n", o.state, o.throttle[0], o.throttle[1], o.throttle[2], o.tilt[0]);
+    printf("%d %.4f %.4f %.4f %.4f\n", o.state, (double)o.throttle[0], (double)o.throttle[1],
+           (double)o.throttle[2], (double)o.tilt[0]);
     return 0;
 }
 """
