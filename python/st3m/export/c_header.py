@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from st3m.errors import St3mError
+from st3m.export.c_literal import c_float
 from st3m.export.tanh_approx import render_tanh_c
 from st3m.export.weights import PolicyWeights, load_policy
 from st3m.firmware.cflags import core_cflags
@@ -139,17 +140,6 @@ def _render_layer(k: int, n_in: int, n_out: int) -> str:
         body.append("    }\n")
     body.append("    (void)w;\n}\n\n")
     return "".join(body)
-
-
-def c_float(x: float) -> str:
-    """A float32 as a C literal that parses back to the same bits (``%.9g`` + ``f``)."""
-    x = float(np.float32(x))
-    if not np.isfinite(x):
-        raise St3mError(f"cannot write non-finite weight {x} to C; the model is broken, retrain it")
-    s = f"{x:.9g}"
-    if "e" not in s and "." not in s:
-        s += ".0"
-    return s + "f"
 
 
 def _c_string(s: str) -> str:

@@ -34,6 +34,8 @@ from typing import Any
 
 import numpy as np
 
+from st3m.export.c_literal import c_float
+
 __all__ = ["H", "N_INTERVALS", "DEGREE", "SATURATE_AT", "LINEAR_FROM", "MAX_ABS_ERROR",
            "TABLE_HEX", "table", "fit_table", "render_tanh_c", "evaluate"]  # fmt: skip
 
@@ -165,8 +167,6 @@ def render_tanh_c(prefix: str, mac: str) -> str:
 
     ``mac`` is the name of a macro ``MAC(acc, w, x)`` = ``acc + w*x`` (fused or not).
     """
-    from st3m.export.c_header import c_float
-
     rows = [", ".join(c_float(v) for v in row) for row in table()]
     body = ",\n    ".join("{" + r + "}" for r in rows)
     n, d1 = N_INTERVALS, DEGREE + 1
