@@ -8,7 +8,7 @@ PY     := $(VENV)/bin/python
 PIP    := $(PY) -m pip
 APT_PACKAGES := clang gcc-arm-none-eabi libnewlib-arm-none-eabi libclang-rt-14-dev
 
-.PHONY: setup sysdeps demo test lint pytest firmware-check fuzz-smoke fuzz clean
+.PHONY: setup sysdeps demo test test-fast lint pytest firmware-check fuzz-smoke fuzz clean
 
 FUZZ_SECONDS ?= 60
 
@@ -45,6 +45,12 @@ test: setup sysdeps
 	$(MAKE) firmware-check
 	$(MAKE) fuzz-smoke FUZZ_SECONDS=60
 	$(MAKE) pytest
+
+# The inner loop (about a minute on an idle machine): lint and the tests not marked slow (training,
+# acceptance, tuning and end-to-end flights are); the host library is built on first use.
+test-fast: setup
+	$(MAKE) lint
+	$(PY) -m pytest -m "not slow"
 
 # ruff, then the layer contract of docs/ARCHITECTURE.md (pyproject.toml [tool.importlinter]).
 lint: setup

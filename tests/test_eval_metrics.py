@@ -103,6 +103,7 @@ def _short_transition():
     return Trajectory("hop", t, pos, start_on_ground=True)
 
 
+@pytest.mark.slow
 def test_pid_flight_takes_off_and_lands(vehicle):
     log = fly(
         DualLoopPID(vehicle, load_gains()[0]), _short_transition(), vehicle, n=2, randomize=True, seed=3
@@ -155,6 +156,7 @@ def test_st3m_wrapper_builds_the_observation_and_keeps_prev_action(vehicle):
     assert np.allclose(seen[1][:, 15:20], a, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_cli_eval_json_and_plot(tmp_path, capsys):
     png = tmp_path / "fig7.png"
     rc = main(

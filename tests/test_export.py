@@ -47,6 +47,8 @@ from st3m.sim.actions import COMMAND_NAMES, COMMAND_UNITS, ActionMap  # noqa: E4
 from st3m.sim.params import DEFAULT_VEHICLE, load_vehicle  # noqa: E402
 from st3m.train.policy import policy_kwargs  # noqa: E402
 
+pytestmark = pytest.mark.slow  # trains a policy and exports it
+
 N_ROLLOUT = 10_000
 TOL = 1e-5  # the bound, per output
 ARM = "arm-none-eabi-gcc"

@@ -75,6 +75,7 @@ def snippet(tmp_path_factory):
     return d
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fma", [False, True], ids=["unfused", "fmaf"])
 def test_every_float32(snippet, fma):
     if shutil.which("gcc") is None:

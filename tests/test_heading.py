@@ -95,6 +95,7 @@ def test_bad_parameters_are_refused(field):
         HeadingFollow(**{field: float("inf")})
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not DEFAULT_POLICY.is_file(), reason="no shipped policy")
 def test_heading_follow_flies_the_turn_nose_first():
     """Through the tuning turn (180 deg, north to south) the vehicle's nose follows the motion with the
@@ -117,6 +118,7 @@ def test_heading_follow_flies_the_turn_nose_first():
     assert (np.abs(yaw_end[False]) < math.radians(15.0)).all(), np.degrees(yaw_end[False])
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not DEFAULT_POLICY.is_file(), reason="no shipped policy")
 def test_eval_json_records_the_heading_follow(capsys):
     assert DEFAULT_HEADING == HEADING_FOLLOW  # on as shipped (the sweep in st3m.control.heading)

@@ -29,6 +29,7 @@ def _no_work(*a, **k):
 
 
 # ---------------------------------------------------------------- st3m eval
+@pytest.mark.slow
 def test_eval_plot_into_a_missing_folder_creates_it(tmp_path, hover_csv, capsys):
     # before: the flight ran, then FileNotFoundError in savefig and the table was never printed
     png = tmp_path / "nodir" / "deeper" / "x.png"
@@ -74,6 +75,7 @@ def test_eval_table_prints_missing_metrics_as_a_dash(tmp_path, hover_csv, monkey
 
 
 # ---------------------------------------------------------------- st3m tune-pid
+@pytest.mark.slow
 def test_tune_pid_out_into_a_missing_folder_creates_it(tmp_path, capsys):
     # before: the whole search ran, then FileNotFoundError and the tuned gains were lost
     dest = tmp_path / "nodir" / "g.toml"

@@ -25,6 +25,8 @@ from st3m.planning.trajectories import load_trajectory
 from st3m.sim.params import load_vehicle
 from st3m.simdevice.launch import SimDeviceProcess, free_udp_port
 
+pytestmark = pytest.mark.slow  # end-to-end flights through the sim-device and the ground station
+
 TOL = 0.10  # the bound: tracking metrics within 10 % of st3m eval
 COMPARED = ("pos_err_mean_m", "pos_err_max_m", "pitch_mean_abs_deg", "pitch_max_abs_deg", "rate_rms_rad_s",
             "time_to_finish_s")  # fmt: skip

@@ -30,6 +30,8 @@ from st3m.link.session import fly_sim
 from st3m.planning.trajectories import load_trajectory
 from st3m.simdevice.launch import SimDeviceProcess, free_udp_port
 
+pytestmark = pytest.mark.slow  # end-to-end flights through the sim-device and the ground station
+
 FLY_ALT_M = 5.0  # "in the air": well above the gear and the land detector's band
 
 

@@ -13,6 +13,7 @@ from st3m.eval.tuning.planner import TABLE2_KEYS
 from st3m.planning.trajectories import ST3M_TUNING
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not DEFAULT_POLICY.is_file(), reason="no shipped policy")
 def test_score_is_the_geometric_mean_of_the_ratios(capsys):
     rc = main(["tune-planner", "--K", "10", "--lead", "0,0.6", "--seeds", "1", "--json"])

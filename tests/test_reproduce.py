@@ -20,6 +20,7 @@ def test_missing_progress_is_a_clear_error(tmp_path):
         read_progress(tmp_path / "nope")
 
 
+@pytest.mark.slow
 def test_report_from_measurements(tmp_path, vehicle):
     if not DEFAULT_POLICY.is_file():
         pytest.skip("no shipped policy")

@@ -95,6 +95,7 @@ def test_controller_shows_the_policy_the_damped_target(vehicle):
     assert np.allclose(shift, [-1.0, 0.0, -0.1], atol=1e-5)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not DEFAULT_POLICY.is_file(), reason="no shipped policy")
 def test_eval_json_records_the_damping(capsys):
     from dataclasses import asdict

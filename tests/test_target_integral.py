@@ -87,6 +87,7 @@ def test_bad_parameters_are_refused(field):
         TargetIntegral(**{field: float("nan")})
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not DEFAULT_POLICY.is_file(), reason="no shipped policy")
 def test_shipped_controller_passes_the_hover_acceptance():
     """Issue 3's acceptance: from random starts up to 2 m / 20 deg, randomisation on, reach and hold
@@ -99,6 +100,7 @@ def test_shipped_controller_passes_the_hover_acceptance():
     assert bare["successes"] < res["successes"]  # the integrator is what closes the gap
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not DEFAULT_POLICY.is_file(), reason="no shipped policy")
 def test_eval_json_says_whether_the_integrator_flew(capsys):
     import json

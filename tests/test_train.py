@@ -7,6 +7,8 @@ from st3m.train.curriculum import Curriculum, default_threshold
 
 pytest.importorskip("stable_baselines3")
 
+pytestmark = pytest.mark.slow  # training runs
+
 
 def test_threshold_is_a_fraction_of_the_perfect_episode():
     assert default_threshold(1000) == pytest.approx(0.65 * 1000 * 3.0)

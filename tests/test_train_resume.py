@@ -12,6 +12,8 @@ from st3m.sim.params import DEFAULT_VEHICLE
 
 pytest.importorskip("stable_baselines3")
 
+pytestmark = pytest.mark.slow  # training runs
+
 # a threshold every episode crosses: k rises as soon as a window of episodes started at k is full
 ALWAYS = {"threshold_fraction": -100.0, "window": 4, "k_max": 2, "max_steps": 100, "n_envs": 8, "n_steps": 64}
 

@@ -164,6 +164,7 @@ def test_to_csv_refuses_a_flag_the_csv_cannot_carry(tmp_path):
     assert not (tmp_path / "odd.csv").exists()
 
 
+@pytest.mark.slow
 def test_transition_flown_from_its_csv_scores_as_the_builtin(tmp_path):
     # before, the CSV copy started in hover at ground level instead of resting on the gear
     from st3m.control.factory import make_controller
