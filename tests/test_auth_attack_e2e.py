@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from st3m.eval.run import make_controller
+from st3m.control.factory import make_controller
 from st3m.link.loop import GroundStation, LinkConfig
 from st3m.link.port import LinkPort
 from st3m.link.session import device_summary, free_udp_port

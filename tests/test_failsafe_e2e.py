@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from st3m.eval.crash import CRASH_IMPACT_M_S
+from st3m.flight.crash import CRASH_IMPACT_M_S
 from st3m.simdevice.launch import SimDeviceProcess, free_udp_port
 
 GOAL_TOUCHDOWN_M_S = 1.5

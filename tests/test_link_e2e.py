@@ -15,13 +15,16 @@ from pathlib import Path
 
 import pytest
 
-from st3m.eval.run import DEFAULT_POLICY, evaluate, make_controller
+from st3m.control.factory import DEFAULT_POLICY, make_controller
+from st3m.eval.run import evaluate
 from st3m.link.log import read_log
 from st3m.link.loop import LinkConfig
 from st3m.link.session import fly_sim
 from st3m.planning.trajectories import load_trajectory
 from st3m.sim.params import load_vehicle
 from st3m.simdevice.launch import free_udp_port
+
+pytestmark = pytest.mark.slow  # end-to-end flights through the sim-device and the ground station
 
 TOL = 0.10  # the bound: tracking metrics within 10 % of st3m eval
 COMPARED = ("pos_err_mean_m", "pos_err_max_m", "pitch_mean_abs_deg", "pitch_max_abs_deg", "rate_rms_rad_s",
@@ -106,8 +109,7 @@ class _CountingController:
 
     def __init__(self, inner) -> None:
         self.inner, self.calls = inner, 0
-        self.name, self.dt = inner.name, inner.dt
-        self.planner_lead_s = getattr(inner, "planner_lead_s", None)
+        self.name, self.dt, self.planner = inner.name, inner.dt, inner.planner
 
     def reset(self, n: int) -> None:
         self.inner.reset(n)

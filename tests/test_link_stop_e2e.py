@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from st3m.eval.run import make_controller
+from st3m.control.factory import make_controller
 from st3m.link.land_bench import truth_touchdown
 from st3m.link.log import read_log
 from st3m.link.loop import GroundStation, LinkConfig

@@ -187,7 +187,7 @@ def hover_csv(tmp_path):
 
 
 def test_eval_log_writes_each_flight_in_the_link_format(tmp_path, hover_csv, capsys):
-    from st3m.eval.metrics import flight_metrics
+    from st3m.flight.metrics import flight_metrics
     from st3m.link.log import read_log, to_flight_log
 
     d = tmp_path / "logs"

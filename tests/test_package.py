@@ -15,9 +15,9 @@ from typer.testing import CliRunner
 
 from st3m import __version__
 from st3m.cli.main import app, main
+from st3m.control.factory import DEFAULT_POLICY, make_controller
 from st3m.control.onnx_policy import OnnxPolicy
 from st3m.errors import St3mError, St3mWarning
-from st3m.eval.run import DEFAULT_POLICY, make_controller
 from st3m.paths import PACKAGE_DIR, POLICY_DIR, REPO_ROOT, SHIPPED_POLICY
 from st3m.sim.params import DEFAULT_VEHICLE, load_vehicle
 

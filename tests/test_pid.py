@@ -8,10 +8,10 @@ import pytest
 from st3m.control.mixer import MixerGeometry, mix
 from st3m.control.pid import DEFAULT_GAINS_FILE, DualLoopPID, PIDGains, load_gains, save_gains
 from st3m.errors import St3mError
-from st3m.eval.controllers import FlightState
-from st3m.eval.sim import World
+from st3m.flight.world import World
 from st3m.sim import dynamics as D
 from st3m.sim.params import load_vehicle
+from st3m.sim.plant import FlightState
 from st3m.sim.ptable import SimOptions, build_ptable
 from st3m.sim.trim import hover_trim
 
@@ -102,7 +102,7 @@ def test_gains_file_roundtrip_and_validation(tmp_path):
 def test_tuner_compares_costs_on_the_same_draw_only(vehicle, monkeypatch):
     """Half the draws are easy for every gain set (cost - 50): the search must still keep the gains that
     are better on the draw they share, and choose among its finalists by their mean over the final draws."""
-    import st3m.control.pid_tune as T
+    import st3m.eval.tuning.pid as T
 
     def quality(kp: float) -> float:
         return abs(kp - 3.0)  # the best position gain is 3

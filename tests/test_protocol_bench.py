@@ -28,7 +28,7 @@ def test_bench_protocol_is_a_bench_subcommand(capsys):
 
 
 def test_auth_cost_known_answers():
-    from st3m.protocol.auth_bench import compressions_per_frame, m7_compress_instructions, wire_budget
+    from st3m.firmware.auth_bench import compressions_per_frame, m7_compress_instructions, wire_budget
     from st3m.protocol.messages import MessageType
 
     # signed bytes 33 (COMMAND), 14 (ARM), 61 (TELEMETRY), 41 (STATUS) -> inner blocks + 1 outer
@@ -42,7 +42,7 @@ def test_auth_cost_known_answers():
 
 
 def test_bench_auth_small_run_reports_figures():
-    from st3m.protocol.auth_bench import bench_auth
+    from st3m.firmware.auth_bench import bench_auth
 
     res = bench_auth(n_frames=500, repeat=1)
     assert res["host_rx_auth_us_per_frame"] > 0 and res["host_rx_v1_us_per_frame"] > 0

@@ -2,9 +2,9 @@ import csv
 
 import pytest
 
+from st3m.control.factory import DEFAULT_POLICY
 from st3m.errors import St3mError
 from st3m.eval.reproduce import PAPER_TABLE2, ReproConfig, read_progress, write_report
-from st3m.eval.run import DEFAULT_POLICY
 
 
 def _progress(path, rows):
@@ -20,6 +20,7 @@ def test_missing_progress_is_a_clear_error(tmp_path):
         read_progress(tmp_path / "nope")
 
 
+@pytest.mark.slow
 def test_report_from_measurements(tmp_path, vehicle):
     if not DEFAULT_POLICY.is_file():
         pytest.skip("no shipped policy")

@@ -5,10 +5,10 @@ from __future__ import annotations
 import pytest
 
 from st3m.errors import St3mError
-from st3m.firmware.core import STATE_ARMED, STATE_DISARMED
 from st3m.protocol import Arm, Command, Decoder, Telemetry, encode
 from st3m.protocol.auth import GroundAuth, Verdict
 from st3m.protocol.codec import Auth
+from st3m.protocol.messages import VehicleState
 from st3m.simdevice import DeviceConfig, LoopbackPort, SimDevice
 
 KEY = bytes(range(32))
@@ -67,10 +67,10 @@ def test_only_authenticated_commands_fly(vehicle):
     # an attacker's unauthenticated ARM, and one signed for another session: refused
     port.send(encode(Arm(1), 1) + encode(Arm(1), 2, Auth(KEY, S ^ 1, 1)))
     t, _ = _run(dev, port, t, 20, dec, g, cmd(0.0))
-    assert dev.state == STATE_DISARMED
+    assert dev.state == VehicleState.DISARMED
     port.send(encode(Arm(1), 7, g.sign()))
     t, _ = _run(dev, port, t, 20, dec, g, cmd(0.0))
-    assert dev.state == STATE_ARMED
+    assert dev.state == VehicleState.ARMED
     s = dev.summary()
     assert s["authenticated"] and s["session"] == S
     assert s["firmware"]["auth_unauthenticated"] == 1 and s["firmware"]["auth_session"] == 1

@@ -7,11 +7,10 @@ from typing import Annotated
 
 import typer
 
-from st3m.cli.bench_cmd import bench_app
 from st3m.cli.common import JsonOpt, VehicleOpt, console, print_json
 from st3m.errors import St3mError
 
-__all__ = ["register", "failsafe", "parse_altitudes"]
+__all__ = ["failsafe", "parse_altitudes"]
 
 
 def parse_altitudes(text: str) -> tuple[float, ...]:
@@ -27,7 +26,6 @@ def parse_altitudes(text: str) -> tuple[float, ...]:
     return alts
 
 
-@bench_app.command("failsafe")
 def failsafe(
     json: JsonOpt = False,
     vehicle: VehicleOpt = None,
@@ -87,7 +85,3 @@ def failsafe(
         f"vertical-speed estimate error (estimate - truth): worst {res['estimate_error_worst_m_s']:.2f} m/s"
     )
 
-
-def register(app: typer.Typer) -> None:
-    """The command is attached to ``bench_app`` on import (``st3m bench`` is registered by bench_cmd)."""
-    del app

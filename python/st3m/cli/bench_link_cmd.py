@@ -9,10 +9,9 @@ from typing import Annotated
 
 import typer
 
-from st3m.cli.bench_cmd import bench_app
 from st3m.cli.common import JsonOpt, console, print_json
 
-__all__ = ["register", "bench_link"]
+__all__ = ["bench_link", "link"]
 
 GOAL_JITTER_P99_US = 1000.0
 GOAL_COMPUTE_US = 1000.0
@@ -25,7 +24,7 @@ def bench_link(
     warmup_ticks: int = 100,
 ) -> dict:
     """Fly ``seconds`` of the transition at real time against a sim-device; returns the figures (us)."""
-    from st3m.eval.run import DEFAULT_POLICY, make_controller
+    from st3m.control.factory import DEFAULT_POLICY, make_controller
     from st3m.link.loop import LinkConfig
     from st3m.link.session import fly_sim
     from st3m.planning.trajectories import load_trajectory
@@ -34,7 +33,7 @@ def bench_link(
     veh = load_vehicle()
     if controller == "st3m" and not Path(policy or DEFAULT_POLICY).is_file():
         controller = "pid"
-    ctrl = make_controller(controller, veh, policy)
+    ctrl = make_controller(controller, veh, policy=policy)
     traj = load_trajectory("transition")
     with tempfile.TemporaryDirectory() as d:
         cfg = LinkConfig(port="", status=False, max_flight_s=seconds)
@@ -59,7 +58,6 @@ def bench_link(
     return out
 
 
-@bench_app.command("link")
 def link(
     json: JsonOpt = False,
     controller: Annotated[
@@ -89,6 +87,3 @@ def link(
         )
     c.print("goals met" if res["meets_goals"] else "goals NOT met")
 
-
-def register(app: typer.Typer) -> None:
-    """The command is attached to ``bench_app`` on import (``st3m bench`` is registered by bench_cmd)."""

@@ -2,18 +2,14 @@
 
 from __future__ import annotations
 
-import typer
-
-from st3m.cli.bench_cmd import bench_app
 from st3m.cli.common import JsonOpt, console, print_json
 
-__all__ = ["register", "protocol"]
+__all__ = ["protocol"]
 
 
-@bench_app.command("protocol")
 def protocol(json: JsonOpt = False) -> None:
     """Decoder speeds; the cost of authentication: host us/frame, Cortex-M7 cycles, the wire budget."""
-    from st3m.protocol.auth_bench import bench_auth
+    from st3m.firmware.auth_bench import bench_auth
     from st3m.protocol.bench import bench_protocol
 
     res = bench_protocol()
@@ -50,7 +46,3 @@ def protocol(json: JsonOpt = False) -> None:
         f"(limit {100 * w['limit_share']:.0f} % each way)"
     )
 
-
-def register(app: typer.Typer) -> None:
-    """The command is added to ``bench_app`` on import; ``bench_cmd`` adds the group to ``app``."""
-    del app

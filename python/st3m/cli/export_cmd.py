@@ -141,8 +141,8 @@ def readiness_warnings(src: Path, vehicle: Path | None, sb3, acceptance: bool, r
     out = [w for w in [curriculum_warning(Path(src))] if w]
     if not acceptance:
         return out
+    from st3m.control.st3m_controller import ST3MController
     from st3m.eval.acceptance import hover_acceptance
-    from st3m.eval.controllers import ST3MController
     from st3m.sim.params import load_vehicle
 
     run = Path(src) if Path(src).is_dir() else Path(src).parent

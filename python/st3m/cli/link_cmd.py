@@ -19,7 +19,7 @@ def print_metrics(results: dict[str, dict | None]) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from st3m.eval.metrics import METRIC_KEYS
+    from st3m.flight.metrics import METRIC_KEYS
 
     tab = Table(title="Table II metrics (through the link)")
     tab.add_column("metric")
@@ -95,8 +95,8 @@ def link(
     Enter to land, 'kill' + Enter to stop the motors (the vehicle falls). A trajectory that ends in
     the air holds at its last point until you type 'land' (with --yes it lands by itself).
     """
+    from st3m.control.factory import make_controller
     from st3m.errors import St3mError
-    from st3m.eval.run import make_controller
     from st3m.link import GroundStation, LinkConfig
     from st3m.link.estimator import ATTITUDE_SOURCES
     from st3m.link.prearm import PrearmLimits
@@ -117,7 +117,7 @@ def link(
 
         link_key = read_key_file(key)
     veh = load_vehicle(vehicle) if vehicle else load_vehicle()
-    ctrl = make_controller(controller, veh, policy)  # refuses a policy of another observation layout
+    ctrl = make_controller(controller, veh, policy=policy)  # refuses a policy of another observation layout
     traj = load_trajectory(trajectory)
     cfg = LinkConfig(port=port, position_source=position_source, log=log, yes=yes, baudrate=baud, tail_s=tail,
                      status=not quiet, attitude=attitude, kill_on_interrupt=kill_on_interrupt,

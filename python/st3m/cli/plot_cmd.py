@@ -23,8 +23,8 @@ def plot(
     skipped and counted; a log with nothing usable is refused.
     """
     from st3m.cli.link_cmd import print_metrics
-    from st3m.eval.metrics import flight_metrics
     from st3m.eval.plot import check_figure_path
+    from st3m.flight.metrics import flight_metrics
     from st3m.flight.plot import plot_flights
     from st3m.link.log import LogDamage, read_log, to_flight_log
 

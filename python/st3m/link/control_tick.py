@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from st3m.eval.controllers import Controller, FlightState
+from st3m.control.interface import Controller, FlightState
 from st3m.planning.balancepath import BalancePlanner
 from st3m.protocol.messages import Command
 from st3m.sim.actions import ActionMap
@@ -76,7 +76,7 @@ class ReferencePlayer:
         failsafe has held it for most of that) resets the controller instead. (A 0.1 s limit reset the
         PID mid-cruise, its feed-forward with it, whenever a loaded machine delayed a few frames.)
         """
-        dt = float(getattr(self.controller, "dt", 0.01))
+        dt = float(self.controller.dt)
         if self.ctrl_t is None or not dt > 0:
             return
         missed = int(round((t - self.ctrl_t) / dt)) - 1

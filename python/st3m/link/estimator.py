@@ -1,5 +1,5 @@
 """State estimate of the ground station: attitude and rates from TELEMETRY, position and velocity
-from the position source, as the :class:`st3m.eval.controllers.FlightState` every controller takes.
+from the position source, as the :class:`st3m.sim.plant.FlightState` every controller takes.
 
 * attitude, ``"aided"`` (the default): a complementary filter on the ground
   (:class:`AidedAttitude`) that integrates the TELEMETRY gyro and corrects the
@@ -22,9 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from st3m.eval.controllers import FlightState
 from st3m.link.position import PositionSample
 from st3m.protocol import Telemetry
+from st3m.sim.plant import FlightState
 
 __all__ = ["Estimate", "estimate", "u32_diff_us", "AidedAttitude", "ATTITUDE_SOURCES"]
 

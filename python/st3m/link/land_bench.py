@@ -6,7 +6,7 @@ device's IMU noise), asks the ground station to stop (the programmatic
 Ctrl-C) at flight time ``--at`` (18 s: mid-cruise at 12 m/s, 10 m up), and
 measures the touchdown from the device's truth log: the vertical speed of
 the first sample within 5 cm of resting on the gear (and the one before),
-as :mod:`st3m.eval.crash` judges a contact. It prints one line per seed and
+as :mod:`st3m.flight.crash` judges a contact. It prints one line per seed and
 the mean and worst, and whether every landing ended upright and DISARMED by
 the ground station (ARMED -> DISARMED, not the firmware's failsafe).
 """
@@ -112,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--controller", default="pid", help="pid or st3m")
     ap.add_argument("--trajectory", default="transition")
     args = ap.parse_args(argv)
-    from st3m.eval.run import make_controller
+    from st3m.control.factory import make_controller
     from st3m.planning.trajectories import load_trajectory
     from st3m.sim.params import load_vehicle
 

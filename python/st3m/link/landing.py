@@ -14,7 +14,7 @@ has seen the vehicle resting on its gear for ``settle_s``.
 starts in the air: the vehicle arms on the ground below the start.
 
 :class:`Touchdowns` measures the vertical speed of every ground contact
-(the same 5 cm band above the gear as :mod:`st3m.eval.crash`).
+(the same 5 cm band above the gear as :mod:`st3m.flight.crash`).
 """
 
 from __future__ import annotations
@@ -26,12 +26,12 @@ import numpy as np
 
 from st3m.control.land import LAND_HEIGHT_M
 from st3m.errors import St3mError
-from st3m.eval.crash import CRASH_IMPACT_M_S
+from st3m.flight.crash import CRASH_IMPACT_M_S
 from st3m.planning.trajectories import Trajectory, smoothstep5
 
 __all__ = ["LandConfig", "landing_trajectory", "with_takeoff", "Touchdowns", "resting"]
 
-CONTACT_BAND_M = 0.05  # m above resting on the gear: a ground contact, as st3m.eval.crash judges one
+CONTACT_BAND_M = 0.05  # m above resting on the gear: a ground contact, as st3m.flight.crash judges one
 _AIRBORNE_M = 0.3  # m above resting on the gear: off the ground (a new contact may follow)
 _REST_M_S = 0.5  # m/s: slower than this on the gear is at rest (st3m.control.land's 0.5 m/s)
 

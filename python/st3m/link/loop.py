@@ -45,9 +45,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from st3m.control.interface import Controller
+from st3m.control.st3m_controller import ST3MController
 from st3m.errors import St3mError
-from st3m.eval.controllers import Controller, ST3MController
-from st3m.eval.metrics import flight_metrics
+from st3m.flight.metrics import flight_metrics
 from st3m.link.estimator import ATTITUDE_SOURCES
 from st3m.link.guard import LinkGuard
 from st3m.link.landing import LandConfig

@@ -29,7 +29,7 @@ ARM(0) is sent only in ARM (on the ground), after a touchdown, after a crash
 on the ground, or when the operator asks for ``kill`` (``--kill-on-interrupt``
 makes Ctrl-C mean kill).
 
-In every armed phase each position sample is judged as :mod:`st3m.eval.crash`
+In every armed phase each position sample is judged as :mod:`st3m.flight.crash`
 judges a simulated one (ground impact faster than 2 m/s, inverted) and each
 ground contact's descent speed is kept (:class:`~st3m.link.landing.Touchdowns`),
 so the summary tells a crash whatever ended the flight.
@@ -44,10 +44,10 @@ from typing import Any
 
 import numpy as np
 
+from st3m.control.interface import Controller
 from st3m.control.land import LAND_HEIGHT_M
 from st3m.control.land import landed as land_detector
-from st3m.eval.controllers import Controller
-from st3m.eval.crash import CRASH_REASONS, crash_codes
+from st3m.flight.crash import CRASH_REASONS, crash_codes
 from st3m.link.control_tick import ReferencePlayer, checked_command
 from st3m.link.estimator import AidedAttitude, estimate, u32_diff_us
 from st3m.link.landing import Touchdowns, landing_trajectory, resting, with_takeoff

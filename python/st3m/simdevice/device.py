@@ -64,7 +64,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from st3m.errors import St3mError
-from st3m.firmware.core import STATE_DISARMED, FirmwareCore, config_from_vehicle
+from st3m.firmware.core import FirmwareCore, config_from_vehicle
 from st3m.protocol import Decoder, Telemetry, frame_len
 from st3m.protocol.auth import tag_verifies
 from st3m.protocol.messages import MessageType, VehicleState
@@ -152,7 +152,7 @@ class SimDevice:
         self.up = Channel(config.impairments, rng)
         self.down = Channel(config.impairments, rng)
         self.t_us = 0
-        self.state = STATE_DISARMED
+        self.state = VehicleState.DISARMED
         self.outputs = (0.0, 0.0, 0.0, fw_cfg.hover_tilt_rad, fw_cfg.hover_tilt_rad)
         self.cut = False
         self.last_rx_us: int | None = None  # last tick that fed link bytes to the firmware

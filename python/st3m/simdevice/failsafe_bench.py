@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 
 from st3m.errors import St3mError
-from st3m.eval.crash import CRASH_IMPACT_M_S
-from st3m.firmware.core import STATE_DISARMED
+from st3m.flight.crash import CRASH_IMPACT_M_S
 from st3m.protocol import Arm, Command, Decoder, Telemetry, encode
+from st3m.protocol.messages import VehicleState
 from st3m.sim.params import VehicleParams
 from st3m.sim.plant import FlightState
 from st3m.simdevice.device import DeviceConfig, SimDevice
@@ -190,7 +190,7 @@ def fly_link_loss(
                 "t": t,
                 "est": prev_est,
             }
-        if loss is not None and dev.state == STATE_DISARMED:
+        if loss is not None and dev.state == VehicleState.DISARMED:
             disarm_s = t
             break
         prev_v = v
