@@ -289,7 +289,8 @@ def test_config_mirror_is_checked_against_the_c_struct(monkeypatch):
         core._check_config_mirror(lib)
     short = type("FwConfig", (ctypes.Structure,), {"_fields_": shipped[:-1]})
     monkeypatch.setattr(core, "FwConfig", short)
-    with pytest.raises(St3mError, match="st3m_fw.h has 35 fields, FwConfig 34"):
+    n = len(shipped)
+    with pytest.raises(St3mError, match=f"st3m_fw.h has {n} fields, FwConfig {n - 1}"):
         core._check_config_mirror(lib)
     monkeypatch.undo()
     core._check_config_mirror(lib)  # restore the offset table

@@ -13,9 +13,9 @@ int main(void)
     c.esc_max_us = 2250.0f;
     FW_CHECK_EQ_INT(st3m_fw_config_check(&c), 0);
     c.esc_max_us = 2251.0f;
-    FW_CHECK_EQ_INT(st3m_fw_config_check(&c), 2);
+    FW_CHECK_EQ_INT(st3m_fw_config_check(&c), ST3M_FW_CONFIG_BAD(esc_max_us));
     c.esc_max_us = 2500.0f; /* the whole frame: refused */
-    FW_CHECK_EQ_INT(st3m_fw_config_check(&c), 2);
+    FW_CHECK_EQ_INT(st3m_fw_config_check(&c), ST3M_FW_CONFIG_BAD(esc_max_us));
     FW_CHECK(!st3m_fw_init(&fw, &c, 0u));
     FW_CHECK_NEAR(fw.cfg.esc_max_us, 2000.0f, 0.0); /* the defaults kept */
     c.esc_protocol = 1u; /* OneShot125: 2250 / 8 = 281 us of a 500 us frame */

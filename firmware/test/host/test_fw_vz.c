@@ -220,7 +220,7 @@ typedef struct {
 
 static void plant_step(plant_t *p, double throttle_mean, double dt)
 {
-    double g = ST3M_GRAVITY, t_cmd = g * (throttle_mean / p->hover) * (throttle_mean / p->hover);
+    double g = (double)ST3M_GRAVITY, t_cmd = g * (throttle_mean / p->hover) * (throttle_mean / p->hover);
     double ground = 0.0, a;
     p->thrust += (t_cmd - p->thrust) * dt / 0.03;
     if (p->h <= 0.0) {
@@ -257,7 +257,7 @@ static void device_tick(plant_t *p, int cmd, float thr)
     }
     st3m_fw_update(&fw, now, &out);
     for (k = 0; k < 4; ++k) {
-        plant_step(p, (out.throttle[0] + out.throttle[1] + out.throttle[2]) / 3.0, 0.00025);
+        plant_step(p, (double)(out.throttle[0] + out.throttle[1] + out.throttle[2]) / 3.0, 0.00025);
     }
 }
 
@@ -269,7 +269,7 @@ static void land_from(double height_m, double plant_hover, double bias)
     memset(&p, 0, sizeof p);
     p.hover = plant_hover;
     p.bias = bias;
-    p.f_z = -ST3M_GRAVITY + bias;
+    p.f_z = -(double)ST3M_GRAVITY + bias;
     now = 5000000u;
     seq = 0;
     FW_CHECK(st3m_fw_init(&fw, NULL, now));
@@ -311,9 +311,9 @@ static void land_from(double height_m, double plant_hover, double bias)
 
 static void test_device_lands_at_the_descent_rate(void)
 {
-    land_from(10.0, ST3M_VC_HOVER_THROTTLE, 0.0);
-    land_from(30.0, 1.1 * ST3M_VC_HOVER_THROTTLE, 0.15); /* 21 % heavier than the trim, a biased IMU */
-    land_from(3.0, 0.9 * ST3M_VC_HOVER_THROTTLE, -0.2);
+    land_from(10.0, (double)ST3M_VC_HOVER_THROTTLE, 0.0);
+    land_from(30.0, 1.1 * (double)ST3M_VC_HOVER_THROTTLE, 0.15); /* 21 % heavier than the trim, a biased IMU */
+    land_from(3.0, 0.9 * (double)ST3M_VC_HOVER_THROTTLE, -0.2);
 }
 
 static void test_device_without_calibration_flies_open_loop(void)
@@ -323,8 +323,8 @@ static void test_device_without_calibration_flies_open_loop(void)
     uint32_t i;
     float v_est;
     memset(&p, 0, sizeof p);
-    p.hover = ST3M_VC_HOVER_THROTTLE;
-    p.f_z = -ST3M_GRAVITY;
+    p.hover = (double)ST3M_VC_HOVER_THROTTLE;
+    p.f_z = -(double)ST3M_GRAVITY;
     now = 5000000u;
     FW_CHECK(st3m_fw_init(&fw, NULL, now));
     for (i = 0; i < 300u; ++i) {
@@ -348,8 +348,8 @@ static void test_failsafe_ahrs_gains(void)
     plant_t p;
     uint32_t i;
     memset(&p, 0, sizeof p);
-    p.hover = ST3M_VC_HOVER_THROTTLE;
-    p.f_z = -ST3M_GRAVITY;
+    p.hover = (double)ST3M_VC_HOVER_THROTTLE;
+    p.f_z = -(double)ST3M_GRAVITY;
     now = 5000000u;
     FW_CHECK(st3m_fw_init(&fw, NULL, now));
     for (i = 0; i < 300u; ++i) {

@@ -161,17 +161,17 @@ static void test_bad_values(void)
 
     st3m_params_from_config(&d, &p);
     p.esc_max_us = 2400.0f; /* no ESC low time at 400 Hz */
-    FW_CHECK_EQ_INT(st3m_params_check(&p, &d), 2);
+    FW_CHECK_EQ_INT(st3m_params_check(&p, &d), ST3M_FW_CONFIG_BAD(esc_max_us));
     image_of(&p, img);
     FW_CHECK_EQ_INT(st3m_params_load(img, sizeof img, &d, &q, &cfg), ST3M_PARAMS_BAD_VALUES);
     FW_CHECK(config_equal(&cfg, &d));
 
     st3m_params_from_config(&d, &p);
     p.servo_center_us[0] = 2200.0f; /* outside its travel */
-    FW_CHECK_EQ_INT(st3m_params_check(&p, &d), 4);
+    FW_CHECK_EQ_INT(st3m_params_check(&p, &d), ST3M_FW_CONFIG_BAD(servo_center_us));
     st3m_params_from_config(&d, &p);
     p.hover_throttle = 1.0f;
-    FW_CHECK_EQ_INT(st3m_params_check(&p, &d), 11);
+    FW_CHECK_EQ_INT(st3m_params_check(&p, &d), ST3M_FW_CONFIG_BAD(hover_throttle));
     st3m_params_from_config(&d, &p);
     p.axis_map[1] = 1; /* x twice */
     FW_CHECK_EQ_INT(st3m_params_check(&p, &d), 101);
