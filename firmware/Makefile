@@ -82,7 +82,7 @@ GLUE_SRC  := $(sort $(wildcard $(GLUE_DIR)/*.cpp))
 GLUE_HDR  := $(wildcard $(GLUE_DIR)/*.h) $(wildcard test/teensy_api/*.h)
 GLUE_DEFS := -DF_CPU=600000000L -DARDUINO=10805 -DTEENSYDUINO=159 -DCORE_TEENSY \
              -DARDUINO_TEENSY40 -D__IMXRT1062__ -DUSB_SERIAL -DLAYOUT_US_ENGLISH
-GLUE_WARN := -Wall -Wextra -Werror -Wundef
+GLUE_WARN := $(ST3M_GLUE_WARN)
 GLUE_CXXFLAGS := -std=gnu++14 -fno-exceptions -felide-constructors -fno-rtti \
              -fno-threadsafe-statics -Wno-error=narrowing -fpermissive \
              -ffunction-sections -fdata-sections -fsingle-precision-constant -nostdlib -O2 \
