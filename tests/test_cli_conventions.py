@@ -46,11 +46,12 @@ def hover_csv(tmp_path):
 
 def test_evaluate_flies_in_chunks_and_keeps_only_metrics(monkeypatch, hover_csv):
     import st3m.eval.run as run
+    from st3m.control.factory import make_controller
     from st3m.planning.trajectories import load_trajectory
     from st3m.sim.params import load_vehicle
 
     v, traj = load_vehicle(), load_trajectory(str(hover_csv))
-    pid = run.make_controller("pid", v)
+    pid = make_controller("pid", v)
     two, _ = run.evaluate([pid], traj, v, seeds=2, randomize=True, seed=3)
     monkeypatch.setattr(run, "EVAL_CHUNK", 2)
     sizes, firsts, ticks = [], [], []
