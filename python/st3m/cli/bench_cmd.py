@@ -11,7 +11,7 @@ bench_app = typer.Typer(help="Benchmarks that print speed figures.", no_args_is_
 
 @bench_app.command("sim")
 def sim(json: JsonOpt = False, n: int = typer.Option(4096, help="Batch size.")) -> None:
-    """Env-steps/s of the batched physics and of the single gymnasium env, one core."""
+    """Env-steps/s of the batched physics, the task and the single env, per CPU-second of one core."""
     from st3m.sim.bench import bench_sim
 
     res = bench_sim(n=n)
@@ -21,6 +21,8 @@ def sim(json: JsonOpt = False, n: int = typer.Option(4096, help="Batch size.")) 
     c = console()
     c.print(f"batched physics, N={n}, full model : {res['physics_full_steps_per_s']:>12,.0f} env-steps/s")
     c.print(f"batched physics, N={n}, paper model: {res['physics_paper_steps_per_s']:>12,.0f} env-steps/s")
+    c.print(f"plain reference kernel, paper model : {res['physics_paper_reference_steps_per_s']:>12,.0f} "
+            f"env-steps/s (ours at {res['physics_paper_vs_reference']:.2f}x)")  # fmt: skip
     c.print(f"batched HRM task (obs+reward), N={n}: {res['batched_task_steps_per_s']:>12,.0f} env-steps/s")
     c.print(f"single gymnasium env              : {res['single_env_steps_per_s']:>12,.0f} steps/s")
 

@@ -11,18 +11,21 @@ from st3m.errors import St3mError
 from st3m.sim import dynamics as D
 from st3m.sim.params import VehicleParams, load_vehicle
 from st3m.sim.ptable import SimOptions, build_ptable
+from st3m.sim.refkernel import paper_constants, paper_reference_step
 
 __all__ = ["bench_sim", "training_step"]
 
 
 def _rate(fn, n_items: int, min_time: float) -> float:
+    """Items/s of ``fn`` in this thread's CPU time (one core's work: the machine's other load, which
+    shares the cores, does not count against it)."""
     fn()  # warm-up (JIT compile)
     reps, t = 0, 0.0
-    t0 = time.perf_counter()
+    t0 = time.thread_time()
     while t < min_time:
         fn()
         reps += 1
-        t = time.perf_counter() - t0
+        t = time.thread_time() - t0
     return reps * n_items / t
 
 
@@ -36,10 +39,11 @@ def training_step(task: Any, action: np.ndarray) -> np.ndarray:
 
 
 def bench_sim(vehicle: VehicleParams | None = None, n: int = 4096, min_time: float = 2.0) -> dict:
-    """Env-steps/s (100 Hz control, 4 RK4 substeps = 400 Hz physics) on one core: the bare physics
-    (full and paper model), the batched HRM task as training runs it (randomisation on, finished
-    vehicles reset: :func:`training_step`, without SB3's VecEnv bookkeeping) and the single gymnasium env
-    (its defaults: randomisation off)."""
+    """Env-steps/s (100 Hz control, 4 RK4 substeps = 400 Hz physics) per second of CPU time on one
+    core: the bare physics (full and paper model; the paper model also in the plain reference kernel
+    of :mod:`st3m.sim.refkernel`, and the ratio of the two), the batched HRM task as training runs
+    it (randomisation on, finished vehicles reset: :func:`training_step`, without SB3's VecEnv
+    bookkeeping) and the single gymnasium env (its defaults: randomisation off)."""
     from st3m.envs.hover import HoverEnv
     from st3m.envs.task import HoverTask, TaskConfig
 
@@ -60,6 +64,16 @@ def bench_sim(vehicle: VehicleParams | None = None, n: int = 4096, min_time: flo
             D.step_inplace(X, cmd, P, 0.01, 4, wind, sf)
 
         out[f"physics_{name}_steps_per_s"] = _rate(phys, n, min_time)
+        if name == "paper":  # the plain kernel of the same model, on the same states and commands
+            k = paper_constants(v)
+
+            def ref(X=X, cmd=cmd, sf=sf, k=k):
+                paper_reference_step(X, cmd, k, 0.01, 4, sf)
+
+            out["physics_paper_reference_steps_per_s"] = _rate(ref, n, min_time)
+            out["physics_paper_vs_reference"] = out["physics_paper_steps_per_s"] / out[
+                "physics_paper_reference_steps_per_s"
+            ]
     # the task as training runs it: randomised airframes, latency, wind and estimate noise, and every
     # finished vehicle (crashed or timed out) reset in place
     task = HoverTask(v, n, TaskConfig(randomize=True), seed=0)

@@ -59,6 +59,7 @@ import math
 import numba as nb
 import numpy as np
 
+from st3m.sim import fastmath as FM
 from st3m.sim import ptable as T
 
 __all__ = [
@@ -77,30 +78,30 @@ CMD_DIM = 5
 _JIT = dict(cache=True, fastmath=True, error_model="numpy")
 
 
-@nb.njit(inline="always", **_JIT)
-def _rotmat(q0, q1, q2, q3, R):
-    R[0, 0] = 1 - 2 * (q2 * q2 + q3 * q3)
-    R[0, 1] = 2 * (q1 * q2 - q0 * q3)
-    R[0, 2] = 2 * (q1 * q3 + q0 * q2)
-    R[1, 0] = 2 * (q1 * q2 + q0 * q3)
-    R[1, 1] = 1 - 2 * (q1 * q1 + q3 * q3)
-    R[1, 2] = 2 * (q2 * q3 - q0 * q1)
-    R[2, 0] = 2 * (q1 * q3 - q0 * q2)
-    R[2, 1] = 2 * (q2 * q3 + q0 * q1)
-    R[2, 2] = 1 - 2 * (q1 * q1 + q2 * q2)
+# The kernel keeps every per-vehicle quantity in local scalars and tuples (the state, the RK4 stages,
+# R(q)), never in scratch arrays: a store into an array the compiler cannot prove unaliased forces it to
+# reload everything else from memory, which cost about half the kernel's time.
 
 
 @nb.njit(inline="always", **_JIT)
-def _fm(x, P, wind, R, out_fm, tr):
-    """Body-frame force (excluding gravity) and moment for one vehicle.
+def _rotmat(q0, q1, q2, q3):
+    """R(q) as a 9-tuple, row-major: v_ned = R v_body."""
+    return (
+        1 - 2 * (q2 * q2 + q3 * q3), 2 * (q1 * q2 - q0 * q3), 2 * (q1 * q3 + q0 * q2),
+        2 * (q1 * q2 + q0 * q3), 1 - 2 * (q1 * q1 + q3 * q3), 2 * (q2 * q3 - q0 * q1),
+        2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), 1 - 2 * (q1 * q1 + q2 * q2),
+    )  # fmt: skip
 
-    ``x``: state (18,), ``P``: parameter row, ``wind``: NED wind (3,),
-    ``R``: scratch (3, 3) that receives R(q), ``tr``: (sin mu_1, cos mu_1,
-    sin mu_2, cos mu_2), computed once per substep since the tilts are held.
-    Writes ``out_fm[0:3]`` = F, ``out_fm[3:6]`` = M.
+
+@nb.njit(inline="always", **_JIT)
+def _fm(x, act, P, wind, R, F):
+    """Body-frame force (excluding gravity) and moment for one vehicle, as a 6-tuple (F, M).
+
+    ``x``: rigid-body state 13-tuple (0:13 of the state vector), ``act``: (Omega_1, Omega_2, Omega_3,
+    sin mu_1, cos mu_1, sin mu_2, cos mu_2) (the actuators, held within a substep), ``P``: parameter
+    row (tuple), ``wind``: NED wind 3-tuple, ``R``: R(q) 9-tuple (row-major), ``F``: the model
+    switches (:func:`_flags`).
     """
-    q0, q1, q2, q3 = x[6], x[7], x[8], x[9]
-    _rotmat(q0, q1, q2, q3, R)
     u, v, w = x[3], x[4], x[5]
     p, q, r = x[10], x[11], x[12]
     kf = P[T.C_K_F]
@@ -108,17 +109,12 @@ def _fm(x, P, wind, R, out_fm, tr):
     l1 = P[T.C_L1]
     l2 = P[T.C_L2]
     l3 = P[T.C_L3]
-    w1 = x[13]
-    w2 = x[14]
-    w3 = x[15]
+    w1, w2, w3 = act[0], act[1], act[2]
+    s1m, c1m, s2m, c2m = act[3], act[4], act[5], act[6]
     t1 = kf * w1 * w1
     t2 = kf * w2 * w2
     t3 = kf * w3 * w3
-    s1m = tr[0]
-    c1m = tr[1]
-    s2m = tr[2]
-    c2m = tr[3]
-    if P[T.C_F_PAPER] > 0.5:
+    if F[6]:
         # the paper's equations, rotor 2 tilted by mu_1 and rotor 3 by mu_2
         fx = t2 * s1m + t3 * s2m
         fy = 0.0
@@ -140,7 +136,7 @@ def _fm(x, P, wind, R, out_fm, tr):
         r3 = -P[T.C_SPIN3] * km * w3 * w3
         mx += r2 * s1m + r3 * s2m
         mz += -(r1 + r2 * c1m + r3 * c2m)
-    if P[T.C_F_GYRO] > 0.5:
+    if F[5]:
         # h = J_r sum s_i Omega_i d_i ; M -= omega x h
         jr = P[T.C_J_ROTOR]
         a1 = jr * P[T.C_SPIN1] * w1
@@ -152,47 +148,55 @@ def _fm(x, P, wind, R, out_fm, tr):
         mx -= q * hz - r * hy
         my -= r * hx - p * hz
         mz -= p * hy - q * hx
-    # air-relative velocity in the body frame: v - R^T wind
-    ua = u - (R[0, 0] * wind[0] + R[1, 0] * wind[1] + R[2, 0] * wind[2])
-    va = v - (R[0, 1] * wind[0] + R[1, 1] * wind[1] + R[2, 1] * wind[2])
-    wa = w - (R[0, 2] * wind[0] + R[1, 2] * wind[1] + R[2, 2] * wind[2])
-    rho = P[T.C_RHO]
-    if P[T.C_F_DRAG] > 0.5:
-        fx -= 0.5 * rho * P[T.C_CDA_X] * abs(ua) * ua
-        fy -= 0.5 * rho * P[T.C_CDA_Y] * abs(va) * va
-        fz -= 0.5 * rho * P[T.C_CDA_Z] * abs(wa) * wa
-    if P[T.C_F_WING] > 0.5:
-        vxz2 = ua * ua + wa * wa
-        vxz = math.sqrt(vxz2)
-        if vxz > 1e-3:
-            alpha = math.atan2(wa, ua)
-            qbar_s = 0.5 * rho * vxz2 * P[T.C_WING_S]
-            # lift: linear below stall, flat plate above, blended smoothly
-            # stall blend: logistic in |alpha| around alpha_stall, width 1/50 rad
-            sig = 1.0 / (1.0 + math.exp(-50.0 * (abs(alpha) - P[T.C_ALPHA_STALL])))
-            sa = wa / vxz
-            ca = ua / vxz
-            cl_lin = P[T.C_CL0] + P[T.C_CL_ALPHA] * alpha
-            cl = (1.0 - sig) * cl_lin + sig * 2.0 * sa * abs(sa) * ca
-            cd = P[T.C_CD0] + (1.0 - sig) * P[T.C_K_IND] * cl_lin * cl_lin + sig * P[T.C_CD_FP] * sa * sa
-            lift = qbar_s * cl
-            drag = qbar_s * cd
-            # drag opposes (ua, wa); lift is perpendicular, (wa, -ua) / |.|
-            fax = (-drag * ua + lift * wa) / vxz
-            faz = (-drag * wa - lift * ua) / vxz
-            fx += fax
-            fz += faz
-            my += -P[T.C_X_AC] * faz
-        vair = math.sqrt(vxz2 + va * va)
-        if vair > 1e-3:
-            k = 0.25 * rho * vair * P[T.C_WING_S]
-            c = P[T.C_CHORD]
-            b = P[T.C_SPAN]
-            mx += k * b * b * P[T.C_CL_P] * p
-            my += k * c * c * P[T.C_CM_Q] * q
-            mz += k * b * b * P[T.C_CN_R] * r
+    if F[2] or F[3]:
+        # air-relative velocity in the body frame: v - R^T wind
+        ua = u - (R[0] * wind[0] + R[3] * wind[1] + R[6] * wind[2])
+        va = v - (R[1] * wind[0] + R[4] * wind[1] + R[7] * wind[2])
+        wa = w - (R[2] * wind[0] + R[5] * wind[1] + R[8] * wind[2])
+        rho = P[T.C_RHO]
+        if F[2]:
+            fx -= 0.5 * rho * P[T.C_CDA_X] * abs(ua) * ua
+            fy -= 0.5 * rho * P[T.C_CDA_Y] * abs(va) * va
+            fz -= 0.5 * rho * P[T.C_CDA_Z] * abs(wa) * wa
+        if F[3]:
+            vxz2 = ua * ua + wa * wa
+            vxz = math.sqrt(vxz2)
+            if vxz > 1e-3:
+                alpha = FM.atan2(wa, ua)
+                qbar_s = 0.5 * rho * vxz2 * P[T.C_WING_S]
+                # lift: linear below stall, flat plate above, blended smoothly
+                # stall blend: logistic in |alpha| around alpha_stall, width 1/50 rad (beyond 40 widths
+                # from the stall it is 0 or 1 to double precision: no exp)
+                zs = -50.0 * (abs(alpha) - P[T.C_ALPHA_STALL])
+                if zs > 40.0:
+                    sig = 0.0
+                elif zs < -40.0:
+                    sig = 1.0
+                else:
+                    sig = 1.0 / (1.0 + math.exp(zs))
+                sa = wa / vxz
+                ca = ua / vxz
+                cl_lin = P[T.C_CL0] + P[T.C_CL_ALPHA] * alpha
+                cl = (1.0 - sig) * cl_lin + sig * 2.0 * sa * abs(sa) * ca
+                cd = P[T.C_CD0] + (1.0 - sig) * P[T.C_K_IND] * cl_lin * cl_lin + sig * P[T.C_CD_FP] * sa * sa
+                lift = qbar_s * cl
+                drag = qbar_s * cd
+                # drag opposes (ua, wa); lift is perpendicular, (wa, -ua) / |.|
+                fax = (-drag * ua + lift * wa) / vxz
+                faz = (-drag * wa - lift * ua) / vxz
+                fx += fax
+                fz += faz
+                my += -P[T.C_X_AC] * faz
+            vair = math.sqrt(vxz2 + va * va)
+            if vair > 1e-3:
+                k = 0.25 * rho * vair * P[T.C_WING_S]
+                c = P[T.C_CHORD]
+                b = P[T.C_SPAN]
+                mx += k * b * b * P[T.C_CL_P] * p
+                my += k * c * c * P[T.C_CM_Q] * q
+                mz += k * b * b * P[T.C_CN_R] * r
     # no contact point can reach the ground when the CG is higher than the airframe is large
-    if P[T.C_F_GROUND] > 0.5 and x[2] + l1 + l2 + l3 + P[T.C_GEAR_H] > 0.0:
+    if F[4] and x[2] + l1 + l2 + l3 + P[T.C_GEAR_H] > 0.0:
         h = P[T.C_GEAR_H]
         kg = P[T.C_K_GROUND]
         cg = P[T.C_C_GROUND]
@@ -206,16 +210,16 @@ def _fm(x, P, wind, R, out_fm, tr):
             else:
                 rx, ry = -l2, -l3
             rz = h
-            zc = pz + R[2, 0] * rx + R[2, 1] * ry + R[2, 2] * rz
+            zc = pz + R[6] * rx + R[7] * ry + R[8] * rz
             if zc <= 0.0:
                 continue
             # contact point velocity: v + omega x r (body), to NED
             cvx = u + q * rz - r * ry
             cvy = v + r * rx - p * rz
             cvz = w + p * ry - q * rx
-            ex = R[0, 0] * cvx + R[0, 1] * cvy + R[0, 2] * cvz
-            ey = R[1, 0] * cvx + R[1, 1] * cvy + R[1, 2] * cvz
-            ez = R[2, 0] * cvx + R[2, 1] * cvy + R[2, 2] * cvz
+            ex = R[0] * cvx + R[1] * cvy + R[2] * cvz
+            ey = R[3] * cvx + R[4] * cvy + R[5] * cvz
+            ez = R[6] * cvx + R[7] * cvy + R[8] * cvz
             fn = kg * zc + cg * ez
             if fn <= 0.0:
                 continue
@@ -231,143 +235,204 @@ def _fm(x, P, wind, R, out_fm, tr):
                 gy = -ft * ey / vt
             gz = -fn
             # NED force -> body
-            bx = R[0, 0] * gx + R[1, 0] * gy + R[2, 0] * gz
-            by = R[0, 1] * gx + R[1, 1] * gy + R[2, 1] * gz
-            bz = R[0, 2] * gx + R[1, 2] * gy + R[2, 2] * gz
+            bx = R[0] * gx + R[3] * gy + R[6] * gz
+            by = R[1] * gx + R[4] * gy + R[7] * gz
+            bz = R[2] * gx + R[5] * gy + R[8] * gz
             fx += bx
             fy += by
             fz += bz
             mx += ry * bz - rz * by
             my += rz * bx - rx * bz
             mz += rx * by - ry * bx
-    out_fm[0] = fx
-    out_fm[1] = fy
-    out_fm[2] = fz
-    out_fm[3] = mx
-    out_fm[4] = my
-    out_fm[5] = mz
+    return (fx, fy, fz, mx, my, mz)
 
 
 @nb.njit(inline="always", **_JIT)
-def _tilt_trig(x, tr):
-    tr[0] = math.sin(x[16])
-    tr[1] = math.cos(x[16])
-    tr[2] = math.sin(x[17])
-    tr[3] = math.cos(x[17])
-
-
-@nb.njit(inline="always", **_JIT)
-def _deriv(x, P, wind, R, fm, dx, tr):
-    """Time derivative of the rigid-body part (0:13) of the state; fm receives F, M."""
-    _fm(x, P, wind, R, fm, tr)
+def _deriv(x, act, P, wind, F):
+    """Time derivative (13-tuple) of the rigid-body part (0:13) of the state, and F, M (6-tuple)."""
+    u, v, w = x[3], x[4], x[5]
+    q0, q1, q2, q3 = x[6], x[7], x[8], x[9]
+    p, q, r = x[10], x[11], x[12]
+    R = _rotmat(q0, q1, q2, q3)
+    fm = _fm(x, act, P, wind, R, F)
     m = P[T.C_MASS]
     g = P[T.C_G]
     ixx = P[T.C_IXX]
     iyy = P[T.C_IYY]
     izz = P[T.C_IZZ]
-    u, v, w = x[3], x[4], x[5]
-    p, q, r = x[10], x[11], x[12]
-    q0, q1, q2, q3 = x[6], x[7], x[8], x[9]
-    # dp/dt = R v
-    dx[0] = R[0, 0] * u + R[0, 1] * v + R[0, 2] * w
-    dx[1] = R[1, 0] * u + R[1, 1] * v + R[1, 2] * w
-    dx[2] = R[2, 0] * u + R[2, 1] * v + R[2, 2] * w
-    # dv/dt = F/m + R^T (0,0,g) - omega x v
-    dx[3] = fm[0] / m + R[2, 0] * g - (q * w - r * v)
-    dx[4] = fm[1] / m + R[2, 1] * g - (r * u - p * w)
-    dx[5] = fm[2] / m + R[2, 2] * g - (p * v - q * u)
-    # dq/dt = 1/2 q (x) (0, omega)
-    dx[6] = 0.5 * (-q1 * p - q2 * q - q3 * r)
-    dx[7] = 0.5 * (q0 * p + q2 * r - q3 * q)
-    dx[8] = 0.5 * (q0 * q - q1 * r + q3 * p)
-    dx[9] = 0.5 * (q0 * r + q1 * q - q2 * p)
-    # Euler's equations (principal axes)
-    dx[10] = (fm[3] - (izz - iyy) * q * r) / ixx
-    dx[11] = (fm[4] - (ixx - izz) * p * r) / iyy
-    dx[12] = (fm[5] - (iyy - ixx) * p * q) / izz
+    dx = (
+        # dp/dt = R v
+        R[0] * u + R[1] * v + R[2] * w,
+        R[3] * u + R[4] * v + R[5] * w,
+        R[6] * u + R[7] * v + R[8] * w,
+        # dv/dt = F/m + R^T (0,0,g) - omega x v
+        fm[0] / m + R[6] * g - (q * w - r * v),
+        fm[1] / m + R[7] * g - (r * u - p * w),
+        fm[2] / m + R[8] * g - (p * v - q * u),
+        # dq/dt = 1/2 q (x) (0, omega)
+        0.5 * (-q1 * p - q2 * q - q3 * r),
+        0.5 * (q0 * p + q2 * r - q3 * q),
+        0.5 * (q0 * q - q1 * r + q3 * p),
+        0.5 * (q0 * r + q1 * q - q2 * p),
+        # Euler's equations (principal axes)
+        (fm[3] - (izz - iyy) * q * r) / ixx,
+        (fm[4] - (ixx - izz) * p * r) / iyy,
+        (fm[5] - (iyy - ixx) * p * q) / izz,
+    )
+    return dx, fm
 
 
-@nb.njit(**_JIT)
-def _step_one(x, cmd, P, wind, dt, n_sub, sf, k1, k2, k3, k4, xt, R, fm, tr):
+@nb.njit(inline="always", **_JIT)
+def _axpy(x, h, k):
+    """x + h k for 13-tuples."""
+    return (
+        x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3], x[4] + h * k[4],
+        x[5] + h * k[5], x[6] + h * k[6], x[7] + h * k[7], x[8] + h * k[8], x[9] + h * k[9],
+        x[10] + h * k[10], x[11] + h * k[11], x[12] + h * k[12],
+    )  # fmt: skip
+
+
+@nb.njit(inline="always", **_JIT)
+def _rk4_sum(x, h6, k1, k2, k3, k4):
+    """x + h/6 (k1 + 2 k2 + 2 k3 + k4) for 13-tuples, ``h6`` = h / 6."""
+    return (
+        x[0] + h6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+        x[1] + h6 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+        x[2] + h6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+        x[3] + h6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+        x[4] + h6 * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+        x[5] + h6 * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+        x[6] + h6 * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
+        x[7] + h6 * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
+        x[8] + h6 * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
+        x[9] + h6 * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9]),
+        x[10] + h6 * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
+        x[11] + h6 * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11]),
+        x[12] + h6 * (k1[12] + 2.0 * k2[12] + 2.0 * k3[12] + k4[12]),
+    )
+
+
+@nb.njit(inline="always", **_JIT)
+def _load13(X, i):
+    return (X[i, 0], X[i, 1], X[i, 2], X[i, 3], X[i, 4], X[i, 5], X[i, 6], X[i, 7], X[i, 8], X[i, 9],
+            X[i, 10], X[i, 11], X[i, 12])  # fmt: skip
+
+
+@nb.njit(inline="always", **_JIT)
+def _row(P, i):
+    """Row ``i`` of the parameter table as a tuple (the kernel reads its constants from registers)."""
+    return (
+        P[i, 0], P[i, 1], P[i, 2], P[i, 3], P[i, 4], P[i, 5], P[i, 6], P[i, 7], P[i, 8], P[i, 9],
+        P[i, 10], P[i, 11], P[i, 12], P[i, 13], P[i, 14], P[i, 15], P[i, 16], P[i, 17], P[i, 18],
+        P[i, 19], P[i, 20], P[i, 21], P[i, 22], P[i, 23], P[i, 24], P[i, 25], P[i, 26], P[i, 27],
+        P[i, 28], P[i, 29], P[i, 30], P[i, 31], P[i, 32], P[i, 33], P[i, 34], P[i, 35], P[i, 36],
+        P[i, 37], P[i, 38], P[i, 39], P[i, 40], P[i, 41], P[i, 42], P[i, 43], P[i, 44], P[i, 45],
+        P[i, 46],
+    )  # fmt: skip
+
+
+@nb.njit(inline="always", **_JIT)
+def _act(w1, w2, w3, mu1, mu2):
+    return (w1, w2, w3, math.sin(mu1), math.cos(mu1), math.sin(mu2), math.cos(mu2))
+
+
+@nb.njit(inline="always", **_JIT)
+def step_one(X, CMD, PT, WIND, SF, i, dt, n_sub, F):
+    """Advance vehicle ``i``: its state row ``X[i]`` (of (N, 18)) in place by ``dt`` under ``CMD[i]``
+    (of (N, 5)), parameters ``PT[i]`` and wind ``WIND[i]``; writes the specific force at the end of
+    the step into ``SF[i]`` (of (N, 3)); ``F``: the row's model switches (:func:`_flags`).
+
+    The one step of the physics: the batched :func:`step_inplace` and the fused task kernel inline
+    it. It takes whole arrays and an index, not row views: a view per vehicle costs reference
+    counting."""
+    P = _row(PT, i)
     h = dt / n_sub
+    h6 = h / 6.0
     omax = P[T.C_OMEGA_MAX]
-    lag = P[T.C_F_MOTOR_LAG] > 0.5
-    servo = P[T.C_F_SERVO] > 0.5
-    alpha_m = 1.0 - math.exp(-h / P[T.C_TAU_MOTOR])
+    lag = F[0]
+    servo = F[1]
     dmu = P[T.C_SERVO_RATE] * h
     mu_lo = P[T.C_MU_MIN]
     mu_hi = P[T.C_MU_MAX]
+    wd = (WIND[i, 0], WIND[i, 1], WIND[i, 2])
+    x = _load13(X, i)
+    w1, w2, w3, mu1, mu2 = X[i, 13], X[i, 14], X[i, 15], X[i, 16], X[i, 17]
+    t1, t2, t3 = CMD[i, 0] * omax, CMD[i, 1] * omax, CMD[i, 2] * omax
+    m1, m2 = CMD[i, 3], CMD[i, 4]
+    alpha_m = 1.0
+    if lag:
+        alpha_m = 1.0 - math.exp(-h / P[T.C_TAU_MOTOR])
+    if servo:
+        m1 = min(max(m1, mu_lo), mu_hi)
+        m2 = min(max(m2, mu_lo), mu_hi)
+    act = (0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0)
+    mu1_c, mu2_c = np.nan, np.nan  # the tilts act's sin and cos are of
     for _s in range(n_sub):
         # actuators: advance once per substep, hold during RK4
-        for i in range(3):
-            tgt = cmd[i] * omax
-            if lag:
-                x[13 + i] += (tgt - x[13 + i]) * alpha_m
-            else:
-                x[13 + i] = tgt
-        for i in range(2):
-            tgt = cmd[3 + i]
-            if servo:
-                if tgt < mu_lo:
-                    tgt = mu_lo
-                elif tgt > mu_hi:
-                    tgt = mu_hi
-                d = tgt - x[16 + i]
-                if d > dmu:
-                    d = dmu
-                elif d < -dmu:
-                    d = -dmu
-                x[16 + i] += d
-            else:
-                x[16 + i] = tgt
-        for j in range(13, 18):
-            xt[j] = x[j]
-        _tilt_trig(x, tr)
-        _deriv(x, P, wind, R, fm, k1, tr)
-        for j in range(13):
-            xt[j] = x[j] + 0.5 * h * k1[j]
-        _deriv(xt, P, wind, R, fm, k2, tr)
-        for j in range(13):
-            xt[j] = x[j] + 0.5 * h * k2[j]
-        _deriv(xt, P, wind, R, fm, k3, tr)
-        for j in range(13):
-            xt[j] = x[j] + h * k3[j]
-        _deriv(xt, P, wind, R, fm, k4, tr)
-        for j in range(13):
-            x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        if lag:
+            w1 += (t1 - w1) * alpha_m
+            w2 += (t2 - w2) * alpha_m
+            w3 += (t3 - w3) * alpha_m
+        else:
+            w1, w2, w3 = t1, t2, t3
+        if servo:
+            mu1 += min(max(m1 - mu1, -dmu), dmu)
+            mu2 += min(max(m2 - mu2, -dmu), dmu)
+        else:
+            mu1, mu2 = m1, m2
+        if mu1 == mu1_c and mu2 == mu2_c:  # tilts held (at their command): the same sin, cos
+            act = (w1, w2, w3, act[3], act[4], act[5], act[6])
+        else:
+            act = _act(w1, w2, w3, mu1, mu2)
+            mu1_c, mu2_c = mu1, mu2
+        k1, _ = _deriv(x, act, P, wd, F)
+        k2, _ = _deriv(_axpy(x, 0.5 * h, k1), act, P, wd, F)
+        k3, _ = _deriv(_axpy(x, 0.5 * h, k2), act, P, wd, F)
+        k4, _ = _deriv(_axpy(x, h, k3), act, P, wd, F)
+        x = _rk4_sum(x, h6, k1, k2, k3, k4)
         n = math.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
-        for j in range(6, 10):
-            x[j] /= n
-    # specific force at the end of the step
-    _fm(x, P, wind, R, fm, tr)
+        x = (x[0], x[1], x[2], x[3], x[4], x[5], x[6] / n, x[7] / n, x[8] / n, x[9] / n, x[10], x[11], x[12])
+    # specific force at the end of the step (the actuators of the last substep)
+    fm = _fm(x, act, P, wd, _rotmat(x[6], x[7], x[8], x[9]), F)
     m = P[T.C_MASS]
-    sf[0] = fm[0] / m
-    sf[1] = fm[1] / m
-    sf[2] = fm[2] / m
+    SF[i, 0] = fm[0] / m
+    SF[i, 1] = fm[1] / m
+    SF[i, 2] = fm[2] / m
+    X[i, 0], X[i, 1], X[i, 2], X[i, 3], X[i, 4], X[i, 5] = x[0], x[1], x[2], x[3], x[4], x[5]
+    X[i, 6], X[i, 7], X[i, 8], X[i, 9] = x[6], x[7], x[8], x[9]
+    X[i, 10], X[i, 11], X[i, 12] = x[10], x[11], x[12]
+    X[i, 13], X[i, 14], X[i, 15], X[i, 16], X[i, 17] = w1, w2, w3, mu1, mu2
+
+
+@nb.njit(inline="always", **_JIT)
+def _flags(PT, i):
+    """The model switches of row ``i``: (motor lag, servo, drag, wing, ground, gyroscopic, paper)."""
+    return (PT[i, T.C_F_MOTOR_LAG] > 0.5, PT[i, T.C_F_SERVO] > 0.5, PT[i, T.C_F_DRAG] > 0.5,
+            PT[i, T.C_F_WING] > 0.5, PT[i, T.C_F_GROUND] > 0.5, PT[i, T.C_F_GYRO] > 0.5,
+            PT[i, T.C_F_PAPER] > 0.5)  # fmt: skip
+
+
+@nb.njit(inline="always", **_JIT)
+def step_row(X, CMD, PT, WIND, SF, i, dt, n_sub):
+    """:func:`step_one` for row ``i`` with the row's own model switches."""
+    step_one(X, CMD, PT, WIND, SF, i, dt, n_sub, _flags(PT, i))
 
 
 @nb.njit(**_JIT)
 def _step_batch(X, CMD, P, WIND, dt, n_sub, SF):
-    n = X.shape[0]
-    k1 = np.empty(13)
-    k2 = np.empty(13)
-    k3 = np.empty(13)
-    k4 = np.empty(13)
-    xt = np.empty(STATE_DIM)
-    R = np.empty((3, 3))
-    fm = np.empty(6)
-    tr = np.empty(4)
-    for i in range(n):
-        _step_one(X[i], CMD[i], P[i], WIND[i], dt, n_sub, SF[i], k1, k2, k3, k4, xt, R, fm, tr)
+    for i in range(X.shape[0]):
+        step_row(X, CMD, P, WIND, SF, i, dt, n_sub)
 
 
 @nb.njit(**_JIT)
 def _deriv_batch(X, P, WIND, DX, FM):
-    R = np.empty((3, 3))
-    tr = np.empty(4)
     for i in range(X.shape[0]):
-        _tilt_trig(X[i], tr)
-        _deriv(X[i], P[i], WIND[i], R, FM[i], DX[i], tr)
+        act = _act(X[i, 13], X[i, 14], X[i, 15], X[i, 16], X[i, 17])
+        dx, fm = _deriv(_load13(X, i), act, _row(P, i), (WIND[i, 0], WIND[i, 1], WIND[i, 2]), _flags(P, i))
+        for j in range(13):
+            DX[i, j] = dx[j]
+        for j in range(6):
+            FM[i, j] = fm[j]
 
 
 def _check(state: np.ndarray, ptable: np.ndarray, wind: np.ndarray | None):
