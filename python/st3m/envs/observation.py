@@ -27,7 +27,10 @@ curriculum's range of 10 m.
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
+
+from st3m.sim import fastmath as FM
 
 __all__ = [
     "OBS_DIM",
@@ -72,10 +75,21 @@ def build_observation(
     n = rotmat.shape[0]
     if out is None:
         out = np.empty((n, OBS_DIM), dtype=np.float32)
-    out[:, 0:3] = rotmat[:, :, 0]
-    out[:, 3:6] = rotmat[:, :, 2]
-    out[:, 6:9] = 0.25 * softclip(v_body, V_CLIP)
-    out[:, 9:12] = softclip(omega_body, W_CLIP)
-    out[:, 12:15] = 0.25 * softclip(delta_p, DP_CLIP)
-    out[:, 15:20] = prev_action
+    f = np.ascontiguousarray
+    _build(f(rotmat, dtype=np.float64), f(v_body, dtype=np.float64), f(omega_body, dtype=np.float64),
+           f(delta_p, dtype=np.float64), f(prev_action, dtype=np.float64), out)  # fmt: skip
     return out
+
+
+@nb.njit(cache=True, fastmath=True)
+def _build(R, v, w, dp, prev, out):
+    """The layout of the module docstring, row by row (compiled: one pass, no temporaries)."""
+    for i in range(R.shape[0]):
+        for j in range(3):
+            out[i, j] = R[i, j, 0]
+            out[i, 3 + j] = R[i, j, 2]
+            out[i, 6 + j] = 0.25 * V_CLIP * FM.tanh(v[i, j] / V_CLIP)
+            out[i, 9 + j] = W_CLIP * FM.tanh(w[i, j] / W_CLIP)
+            out[i, 12 + j] = 0.25 * DP_CLIP * FM.tanh(dp[i, j] / DP_CLIP)
+        for j in range(5):
+            out[i, 15 + j] = prev[i, j]

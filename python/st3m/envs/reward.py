@@ -32,6 +32,8 @@ import math
 import numba as nb
 import numpy as np
 
+from st3m.sim import fastmath as FM
+
 __all__ = ["hover_reward", "W_V", "W_OMEGA", "REACH_RADIUS", "CRASH_PENALTY", "MAX_STEP_REWARD"]
 
 W_V = 0.2
@@ -45,7 +47,7 @@ PRECISION_RADIUS = 0.2  # m
 MAX_STEP_REWARD = 2.0 + APPROACH_WEIGHT + PRECISION_WEIGHT
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, fastmath=True)
 def hover_reward(up: np.ndarray, v_body: np.ndarray, omega: np.ndarray, delta_p: np.ndarray) -> np.ndarray:
     """(N,), (N, 3), (N, 3), (N, 3) -> (N,) step rewards (compiled; the module docstring's formula)."""
     n = up.shape[0]
@@ -55,8 +57,8 @@ def hover_reward(up: np.ndarray, v_body: np.ndarray, omega: np.ndarray, delta_p:
         r_v = 0.0
         r_w = 0.0
         for j in range(3):
-            r_v += math.tanh(v_body[i, j] / 5.0) ** 2
-            r_w += math.tanh(omega[i, j] / 2.0) ** 2
+            r_v += FM.tanh(v_body[i, j] / 5.0) ** 2
+            r_w += FM.tanh(omega[i, j] / 2.0) ** 2
         r = math.exp(-d / REACH_RADIUS) + APPROACH_WEIGHT * (1.0 - min(d, APPROACH_RANGE) / APPROACH_RANGE)
         r += PRECISION_WEIGHT * math.exp(-d / PRECISION_RADIUS)
         r += up[i] - W_OMEGA * r_w / 3.0

@@ -215,7 +215,7 @@ class HoverTask:
                 if fly.size:  # already moving north at the cruise speed (body-frame velocity)
                     Rf = rotmat(self.plant.state[fly, 6:10])
                     self.plant.state[fly, 3:6] += self.cruise_speed[fly, None] * Rf[:, 0, :]
-        self._observe()
+            self._observe(idx=None if m == self.n else idx)  # the others keep the step's observation
         return self.obs
 
     # ------------------------------------------------------------------ step
@@ -270,15 +270,20 @@ class HoverTask:
         return self.obs, rew.astype(np.float32), crashed, truncated, info
 
     # ------------------------------------------------------------------ observe
-    def _observe(self, R: np.ndarray | None = None) -> None:
-        """Observations from the plant's estimate (truth, or noisy when randomising)."""
+    def _observe(self, R: np.ndarray | None = None, idx: np.ndarray | None = None) -> None:
+        """Observations of vehicles ``idx`` (all when None) from the plant's estimate (truth, or noisy
+        when randomising); ``R``: the true attitudes' matrices of all, when already computed."""
+        tgt, prev = (self.target, self.prev_action) if idx is None else (self.target[idx], self.prev_action[idx])
         if self.randomize:
-            est = self.plant.estimate()
+            est = self.plant.estimate(idx)
             R = rotmat(est.quat)
-            v, w, dp = est.vel_body, est.omega, self.target - est.pos
+            v, w, dp = est.vel_body, est.omega, tgt - est.pos
         else:
-            x = self.plant.state
-            if R is None:
+            x = self.plant.state if idx is None else self.plant.state[idx]
+            if R is None or idx is not None:
                 R = rotmat(x[:, 6:10])
-            v, w, dp = x[:, 3:6], x[:, 10:13], self.target - x[:, 0:3]
-        build_observation(R, v, w, dp, self.prev_action, out=self.obs)
+            v, w, dp = x[:, 3:6], x[:, 10:13], tgt - x[:, 0:3]
+        if idx is None:
+            build_observation(R, v, w, dp, prev, out=self.obs)
+        else:
+            self.obs[idx] = build_observation(R, v, w, dp, prev)

@@ -118,16 +118,18 @@ class Plant:
             self.wind = self.wind_mean + a_g * (self.wind - self.wind_mean) + noise
         D.step_inplace(self.state, applied, self.ptable, self.dt, self.n_sub, self.wind, self.sf)
 
-    def estimate(self) -> FlightState:
-        """The state estimate a controller sees: the truth, or with noise and biases when randomising."""
-        x = self.state
+    def estimate(self, idx: np.ndarray | None = None) -> FlightState:
+        """The state estimate a controller sees, of vehicles ``idx`` (all when None): the truth, or
+        with noise and biases when randomising."""
+        x = self.state if idx is None else self.state[idx]
         if not self.randomize:
             return FlightState.from_state(x.copy())
-        r, rng, n = self.rnd, self.rng, self.n
+        r, rng, n = self.rnd, self.rng, x.shape[0]
+        vb, rb = (self.vel_bias, self.rate_bias) if idx is None else (self.vel_bias[idx], self.rate_bias[idx])
         dq = np.concatenate([np.ones((n, 1)), 0.5 * rng.normal(size=(n, 3)) * r.attitude_noise_rad], 1)
         return FlightState(
             pos=x[:, 0:3] + rng.normal(size=(n, 3)) * r.position_noise_m,
-            vel_body=x[:, 3:6] + self.vel_bias + rng.normal(size=(n, 3)) * r.velocity_noise_m_s,
+            vel_body=x[:, 3:6] + vb + rng.normal(size=(n, 3)) * r.velocity_noise_m_s,
             quat=quat_mul(x[:, 6:10], quat_normalize(dq)),
-            omega=x[:, 10:13] + self.rate_bias + rng.normal(size=(n, 3)) * r.rate_noise_rad_s,
+            omega=x[:, 10:13] + rb + rng.normal(size=(n, 3)) * r.rate_noise_rad_s,
         )
