@@ -273,7 +273,9 @@ class HoverTask:
     def _observe(self, R: np.ndarray | None = None, idx: np.ndarray | None = None) -> None:
         """Observations of vehicles ``idx`` (all when None) from the plant's estimate (truth, or noisy
         when randomising); ``R``: the true attitudes' matrices of all, when already computed."""
-        tgt, prev = (self.target, self.prev_action) if idx is None else (self.target[idx], self.prev_action[idx])
+        tgt, prev = self.target, self.prev_action
+        if idx is not None:
+            tgt, prev = tgt[idx], prev[idx]
         if self.randomize:
             est = self.plant.estimate(idx)
             R = rotmat(est.quat)
