@@ -289,14 +289,23 @@ def test_a_check_that_passes_stops_training_early(tmp_path):
     assert 2048 <= meta["timesteps_done"] <= 2048 + cfg.n_envs
 
 
-def test_bench_train_reports_its_checks():
-    from st3m.train.bench import bench_train
+def test_bench_train_reports_its_checks(made_envs):
+    from st3m.train.bench import FIRST_WAVE, bench_train
+    from st3m.train.run import TrainConfig
 
-    r = bench_train(timesteps=2048, n_envs=8, check_every=1024)
-    assert [c["timesteps"] for c in r["checks"]] == [1024, 2048]
-    assert all(0 <= c["successes"] <= 100 and c["train_wall_s"] > 0 for c in r["checks"])
-    assert r["steps_per_s"] > 0 and r["timesteps"] == 2048
-    assert (r["passed_at_timesteps"] is None) == (not any(c["passed"] for c in r["checks"]))
+    r = bench_train(timesteps=2048, n_envs=8, n_steps=64, check_every=1024)
+    for run in (r, r["baseline"]):
+        assert [c["timesteps"] for c in run["checks"]] == [1024, 2048]
+        assert all(0 <= c["successes"] <= 100 and c["train_wall_s"] > 0 for c in run["checks"])
+        assert run["steps_per_s"] > 0 and run["timesteps"] == 2048
+        assert (run["passed_at_timesteps"] is None) == (not any(c["passed"] for c in run["checks"]))
+    assert r["baseline_steps_per_s"] == r["baseline"]["steps_per_s"]
+    assert r["speedup"] == r["steps_per_s"] / r["baseline_steps_per_s"]
+    # the baseline ran the first wave's settings (the caller's overrides on top), the default run today's
+    assert r["baseline"]["config"]["n_epochs"] == FIRST_WAVE["n_epochs"]
+    assert r["baseline"]["config"]["batch_size"] == FIRST_WAVE["batch_size"]
+    assert r["config"]["n_epochs"] == TrainConfig().n_epochs
+    assert [e.num_envs for e in made_envs] == [8, 8]
 
 
 def test_ppo_sees_the_scaled_reward_and_the_logs_the_raw_one():

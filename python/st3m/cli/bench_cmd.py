@@ -36,6 +36,7 @@ def train(
     reward_scale: float = typer.Option(
         None, help="PPO's reward scale (default: st3m train's); 1.0 measures training on the raw reward."
     ),
+    baseline: bool = typer.Option(True, help="Also time the first wave's settings, right after."),
 ) -> None:
     """Hover training until the policy first passes the hover acceptance: wall time, steps, steps/s."""
     from st3m.errors import St3mError
@@ -44,16 +45,25 @@ def train(
     if timesteps < 1 or check_every < 1:
         raise St3mError("--timesteps and --check-every must be >= 1")
     extra = {} if reward_scale is None else {"reward_scale": reward_scale}
-    r = bench_train(timesteps=timesteps, seed=seed, check_every=check_every, **extra)
+    r = bench_train(timesteps=timesteps, seed=seed, check_every=check_every, baseline=baseline, **extra)
     if json:
         print_json(r)
         return
     c = console()
+    _print_run(c, "default", r)
+    if baseline:
+        _print_run(c, "first wave", r["baseline"])
+        c.print(f"default / first wave: {r['speedup']:.2f}x the steps/s")
+
+
+def _print_run(c, name: str, r: dict) -> None:
+    c.print(f"[bold]{name}[/bold]")
     for ch in r["checks"]:
         c.print(f"  {ch['timesteps']:>10,} steps  {ch['train_wall_s']:6.1f} s  acceptance "
                 f"{ch['successes']:3d}/100  crashed {ch['crashed']}")  # fmt: skip
     c.print(
-        f"hover training: {r['timesteps']:,} steps in {r['wall_s']:.1f} s = {r['steps_per_s']:,.0f} steps/s "
+        f"hover training ({name}): {r['timesteps']:,} steps in {r['wall_s']:.1f} s = "
+        f"{r['steps_per_s']:,.0f} steps/s "
         f"({r['n_envs']} vehicles, PPO, {r['torch_threads']} torch thread(s), reward scale "
         f"{r['config']['reward_scale']}, {r['config']['tanh_kernel']} tanh; acceptance runs not counted)"
     )

@@ -28,7 +28,9 @@ def train_command(
     ] = 12_000_000,
     seed: Annotated[int, typer.Option("--seed")] = 0,
     out: Annotated[Path, typer.Option("--out", help="Run folder.")] = Path("runs/st3m"),
-    n_envs: Annotated[int, typer.Option("--n-envs", help="Vehicles simulated in parallel.")] = 128,
+    n_envs: Annotated[
+        int | None, typer.Option("--n-envs", help="Vehicles simulated in parallel (default: TrainConfig's).")
+    ] = None,
     no_randomize: Annotated[
         bool, typer.Option("--no-randomize", help="Turn domain randomisation off.")
     ] = False,
@@ -85,7 +87,7 @@ def train_command(
         direct=direct,
         timesteps=timesteps,
         seed=seed,
-        n_envs=n_envs,
+        **({} if n_envs is None else {"n_envs": n_envs}),
         randomize=not no_randomize,
     )
     try:

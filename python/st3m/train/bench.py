@@ -19,8 +19,34 @@ from pathlib import Path
 __all__ = ["bench_train"]
 
 
-def bench_train(timesteps: int = 3_000_000, seed: int = 0, check_every: int = 100_000, **overrides) -> dict:
-    """``overrides``: :class:`st3m.train.run.TrainConfig` fields (``n_epochs=5``, ...); else as shipped."""
+# The first wave's training settings (what `st3m train` ran before the throughput work); timed beside
+# the current defaults so the speed-up is measured on the same machine in the same run.
+FIRST_WAVE = {"n_envs": 128, "n_steps": 64, "batch_size": 2048, "n_epochs": 10, "learning_rate": 5e-4,
+              "learning_rate_final": 5e-5, "torch_threads": 1}  # fmt: skip
+
+
+def bench_train(timesteps: int = 3_000_000, seed: int = 0, check_every: int = 100_000,
+                baseline: bool = True, **overrides) -> dict:  # fmt: skip
+    """Time hover training with the current defaults (with ``overrides``: TrainConfig fields) and,
+    when ``baseline``, with :data:`FIRST_WAVE` (the same overrides on top) right after it.
+
+    Returns the default run's figures at the top level (``steps_per_s``, ``passed_at_timesteps``,
+    ``passed_at_wall_s``, ``checks``, ...), the baseline's as ``baseline_steps_per_s``,
+    ``baseline_passed_at_timesteps``, ``baseline_passed_at_wall_s`` and ``baseline`` (its whole record),
+    and ``speedup`` (steps/s over the baseline's).
+    """
+    out = _bench_one(timesteps, seed, check_every, overrides)
+    if baseline:
+        base = _bench_one(timesteps, seed, check_every, {**FIRST_WAVE, **overrides})
+        out.update({"baseline_steps_per_s": base["steps_per_s"],
+                    "baseline_passed_at_timesteps": base["passed_at_timesteps"],
+                    "baseline_passed_at_wall_s": base["passed_at_wall_s"],
+                    "speedup": out["steps_per_s"] / base["steps_per_s"], "baseline": base})  # fmt: skip
+    return out
+
+
+def _bench_one(timesteps: int, seed: int, check_every: int, overrides: dict) -> dict:
+    """One hover training run with acceptance checks (the module docstring)."""
     from st3m.eval.acceptance import hover_acceptance
     from st3m.eval.controllers import ST3MController
     from st3m.sim.params import load_vehicle
