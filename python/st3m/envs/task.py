@@ -234,7 +234,7 @@ class HoverTask:
                 "actions must be finite numbers in [-1, 1]: the policy has diverged (NaN weights or "
                 "observations), so restart training from a sound checkpoint or lower the learning rate"
             )
-        a = np.clip(a, -1.0, 1.0)
+        a = np.minimum(np.maximum(a, -1.0), 1.0)
         self.plant.step(self.amap.to_command(a))
         self.prev_action = a
         self.steps += 1

@@ -19,6 +19,7 @@ throttle is 0.5 and the hover tilt 0 deg, so a = 0 is close to hover.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -42,15 +43,15 @@ class ActionMap:
     def from_vehicle(cls, vehicle: VehicleParams) -> ActionMap:
         return cls(mu_min=vehicle.servo.mu_min, mu_max=vehicle.servo.mu_max)
 
-    @property
+    @cached_property  # (computed once: the env maps an action each step)
     def scale(self) -> np.ndarray:
         half = 0.5 * (self.mu_max - self.mu_min)
-        return np.array([0.5, 0.5, 0.5, half, half])
+        return _frozen([0.5, 0.5, 0.5, half, half])
 
-    @property
+    @cached_property
     def offset(self) -> np.ndarray:
         mid = 0.5 * (self.mu_max + self.mu_min)
-        return np.array([0.5, 0.5, 0.5, mid, mid])
+        return _frozen([0.5, 0.5, 0.5, mid, mid])
 
     @property
     def command_low(self) -> np.ndarray:
@@ -62,8 +63,16 @@ class ActionMap:
 
     def to_command(self, action: np.ndarray) -> np.ndarray:
         """(…, 5) actions -> (…, 5) commands; actions are clipped to [-1, 1] first."""
-        return self.offset + self.scale * np.clip(action, -1.0, 1.0)
+        # minimum/maximum: np.clip's dispatch costs more than the arithmetic on a (1, 5) action
+        return self.offset + self.scale * np.minimum(np.maximum(action, -1.0), 1.0)
 
     def to_action(self, command: np.ndarray) -> np.ndarray:
         """Inverse map (…, 5) commands -> actions (clipped to [-1, 1])."""
         return np.clip((np.asarray(command) - self.offset) / self.scale, -1.0, 1.0)
+
+
+def _frozen(values: list[float]) -> np.ndarray:
+    """A read-only float64 array (the cached scale and offset are shared by every caller)."""
+    a = np.array(values, dtype=np.float64)
+    a.setflags(write=False)
+    return a
