@@ -19,7 +19,7 @@ __all__ = ["register", "sim", "train"]
 
 
 def sim(json: JsonOpt = False, n: int = typer.Option(4096, help="Batch size.")) -> None:
-    """Env-steps/s of the batched physics and of the single gymnasium env, one core."""
+    """Env-steps/s of the batched physics, the task and the single env, per CPU-second of one core."""
     from st3m.sim.bench import bench_sim
 
     res = bench_sim(n=n)
@@ -29,6 +29,8 @@ def sim(json: JsonOpt = False, n: int = typer.Option(4096, help="Batch size.")) 
     c = console()
     c.print(f"batched physics, N={n}, full model : {res['physics_full_steps_per_s']:>12,.0f} env-steps/s")
     c.print(f"batched physics, N={n}, paper model: {res['physics_paper_steps_per_s']:>12,.0f} env-steps/s")
+    c.print(f"plain reference kernel, paper model : {res['physics_paper_reference_steps_per_s']:>12,.0f} "
+            f"env-steps/s (ours at {res['physics_paper_vs_reference']:.2f}x)")  # fmt: skip
     c.print(f"batched HRM task (obs+reward), N={n}: {res['batched_task_steps_per_s']:>12,.0f} env-steps/s")
     c.print(f"single gymnasium env              : {res['single_env_steps_per_s']:>12,.0f} steps/s")
 
@@ -41,6 +43,7 @@ def train(
     reward_scale: float = typer.Option(
         None, help="PPO's reward scale (default: st3m train's); 1.0 measures training on the raw reward."
     ),
+    baseline: bool = typer.Option(True, help="Also time the first wave's settings, right after."),
 ) -> None:
     """Hover training until the policy first passes the hover acceptance: wall time, steps, steps/s."""
     from st3m.errors import St3mError
@@ -49,16 +52,25 @@ def train(
     if timesteps < 1 or check_every < 1:
         raise St3mError("--timesteps and --check-every must be >= 1")
     extra = {} if reward_scale is None else {"reward_scale": reward_scale}
-    r = bench_train(timesteps=timesteps, seed=seed, check_every=check_every, **extra)
+    r = bench_train(timesteps=timesteps, seed=seed, check_every=check_every, baseline=baseline, **extra)
     if json:
         print_json(r)
         return
     c = console()
+    _print_run(c, "default", r)
+    if baseline:
+        _print_run(c, "first wave", r["baseline"])
+        c.print(f"default / first wave: {r['speedup']:.2f}x the steps/s")
+
+
+def _print_run(c, name: str, r: dict) -> None:
+    c.print(f"[bold]{name}[/bold]")
     for ch in r["checks"]:
         c.print(f"  {ch['timesteps']:>10,} steps  {ch['train_wall_s']:6.1f} s  acceptance "
                 f"{ch['successes']:3d}/100  crashed {ch['crashed']}")  # fmt: skip
     c.print(
-        f"hover training: {r['timesteps']:,} steps in {r['wall_s']:.1f} s = {r['steps_per_s']:,.0f} steps/s "
+        f"hover training ({name}): {r['timesteps']:,} steps in {r['wall_s']:.1f} s = "
+        f"{r['steps_per_s']:,.0f} steps/s "
         f"({r['n_envs']} vehicles, PPO, {r['torch_threads']} torch thread(s), reward scale "
         f"{r['config']['reward_scale']}, {r['config']['tanh_kernel']} tanh; acceptance runs not counted)"
     )
