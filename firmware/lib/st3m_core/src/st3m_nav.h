@@ -1,0 +1,196 @@
+/* st3m_nav: inertial navigation filter, IMU + delayed position/velocity.
+ *
+ * An error-state Kalman filter (Sola 2017, "Quaternion kinematics for the
+ * error-state Kalman filter", sections 5 and 6; local angle error). Nominal
+ * state: position and velocity NED (m, m/s), attitude q = (w, x, y, z)
+ * body FRD -> NED (as st3m_ahrs), accelerometer bias (m/s^2) and gyro bias
+ * (rad/s), both body frame. Error state (15): dp, dv, dtheta, dba, dbg, with
+ * its covariance P (row-major 15 x 15) reported to the caller.
+ *
+ * Delayed fusion: a delayed-time horizon, as PX4 EKF2 does. The IMU is
+ * integrated at its own rate (st3m_nav_predict, 1 kHz on the Teensy) into
+ * delta-angle / delta-velocity slots of ST3M_NAV_SLOT_US (10 ms, coning and
+ * sculling handled by rotating each sample into the slot's start frame), and
+ * each slot is pushed into a ring of ST3M_NAV_BUF_SLOTS. The filter proper
+ * (nominal state and P) lives ST3M_NAV_HORIZON_US (200 ms) behind the
+ * newest IMU sample: it pops the oldest slot, predicts with it, and fuses
+ * every queued measurement whose true time it has reached, so a 100 ms-old
+ * GPS fix is fused against the state of 100 ms ago, not the current one.
+ * The residual (at most one slot) is removed with the state's own velocity.
+ * The current state (st3m_nav_output) is the delayed nominal state replayed
+ * through the buffered slots, nominal only (no covariance), 20 slots of a
+ * quaternion product: cheap, exact to the filter, and no second filter.
+ * Why not a state buffer and replay of P: a 15 x 15 float P is 900 bytes, so
+ * a buffer of P over 300 ms is tens of kB; a raw 1 kHz IMU ring of 300 ms is
+ * 7.2 kB; 32 slots of 10 ms are 1 kB. A measurement older than the horizon
+ * (plus one slot) is dropped and counted (n_late).
+ *
+ * Gating: the whole 3-D innovation y with S = H P H' + R is tested against
+ * a chi-square bound (3 DOF, ST3M_NAV_GATE_NIS, 16.27 is p = 0.001); a
+ * rejected sample is counted (n_rej_pos / n_rej_vel) and not fused. The
+ * last NIS (accepted or not) is kept for the consistency test.
+ *
+ * Numerical safety: P is symmetrised after every step, its diagonal clamped
+ * to [ST3M_NAV_VAR_MIN, the block's maximum]; the biases are clamped; any
+ * non-finite input is refused (n_bad_input); a non-finite state or P after a
+ * step resets the filter (n_resets) and it re-aligns.
+ *
+ * Alignment: the first slot's specific force gives roll and pitch (the
+ * vehicle is taken to be still), yaw is cfg.yaw0_rad with cfg.sigma_yaw0;
+ * the position is unknown (pos_valid false) until the first position
+ * sample, which sets it (its sigma becomes the position's). The velocity
+ * starts at 0 with cfg.sigma_vel0.
+ *
+ * Clock: the filter's own clock t_us advances by dt at each st3m_nav_predict
+ * (u32, wraps like micros()). A measurement's age is now_us - t_meas_us in
+ * the caller's clock, and the caller's now_us is taken to be the time of
+ * its newest IMU sample. Gravity is +ST3M_GRAVITY along NED down.
+ *
+ * No heap, no globals; sizes and gates can be overridden with -D.
+ */
+#ifndef ST3M_NAV_H
+#define ST3M_NAV_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "st3m_ahrs.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define ST3M_NAV_N 15 /* error-state size: dp, dv, dtheta, dba, dbg */
+
+#ifndef ST3M_NAV_SLOT_US
+#define ST3M_NAV_SLOT_US 10000u     /* IMU slot (covariance prediction period), us */
+#endif
+#ifndef ST3M_NAV_HORIZON_US
+#define ST3M_NAV_HORIZON_US 200000u /* delayed horizon behind the newest IMU sample, us */
+#endif
+#ifndef ST3M_NAV_BUF_SLOTS
+#define ST3M_NAV_BUF_SLOTS 32       /* ring of slots, >= HORIZON / SLOT + 2 */
+#endif
+#ifndef ST3M_NAV_MEAS_QUEUE
+#define ST3M_NAV_MEAS_QUEUE 8       /* queued position/velocity samples */
+#endif
+#ifndef ST3M_NAV_GATE_NIS
+#define ST3M_NAV_GATE_NIS 16.27f    /* chi-square, 3 DOF, p = 0.001 */
+#endif
+#ifndef ST3M_NAV_VAR_MIN
+#define ST3M_NAV_VAR_MIN 1e-12f     /* floor of every variance */
+#endif
+#ifndef ST3M_NAV_DT_MAX_S
+#define ST3M_NAV_DT_MAX_S 0.05f     /* a longer IMU gap is clamped */
+#endif
+
+/* Noise and initial uncertainty (all 1-sigma). */
+typedef struct {
+    float acc_noise;      /* accelerometer white noise, m/s^2/sqrt(Hz) */
+    float gyro_noise;     /* gyro white noise, rad/s/sqrt(Hz) */
+    float acc_bias_rw;    /* accelerometer bias random walk, m/s^3/sqrt(Hz) */
+    float gyro_bias_rw;   /* gyro bias random walk, rad/s^2/sqrt(Hz) */
+    float sigma_vel0;     /* initial velocity, m/s */
+    float sigma_tilt0;    /* initial roll and pitch, rad */
+    float sigma_yaw0;     /* initial yaw, rad */
+    float sigma_acc_bias0;  /* initial accelerometer bias, m/s^2 */
+    float sigma_gyro_bias0; /* initial gyro bias, rad/s */
+    float acc_bias_max;   /* clamp of the accelerometer bias estimate, m/s^2 */
+    float gyro_bias_max;  /* clamp of the gyro bias estimate, rad/s */
+    float yaw0_rad;       /* initial yaw */
+    float gate_nis;       /* chi-square bound, 3 DOF (0: ST3M_NAV_GATE_NIS) */
+} st3m_nav_config_t;
+
+typedef struct {
+    float dang[3]; /* delta angle over the slot, rad (body, slot start frame) */
+    float dvel[3]; /* delta velocity (specific force), m/s, slot start frame */
+    float dt;      /* slot length, s */
+} st3m_nav_slot_t;
+
+typedef struct {
+    uint8_t kind;      /* 0 position, 1 velocity */
+    float z[3];        /* NED, m or m/s */
+    float var[3];      /* per-axis variance */
+    uint32_t t_us;     /* true time of the sample, the filter's clock */
+} st3m_nav_meas_t;
+
+typedef struct {
+    float p[3], v[3], q[4]; /* NED m, m/s; body -> NED */
+} st3m_nav_output_t;
+
+typedef struct {
+    st3m_nav_config_t cfg;
+    /* delayed-horizon filter */
+    float p[3];
+    float v[3];
+    float q[4];
+    float ba[3];
+    float bg[3];
+    float P[ST3M_NAV_N * ST3M_NAV_N];
+    uint32_t t_us;       /* filter clock at the newest IMU sample */
+    uint32_t t_del_us;   /* filter clock of the delayed state */
+    bool aligned;        /* attitude initialised from the first slot */
+    bool pos_valid;      /* a position sample has been fused */
+    /* IMU slot being accumulated */
+    st3m_nav_slot_t acc;
+    float acc_q[4];      /* rotation of the slot so far (slot start -> now) */
+    uint32_t acc_us;     /* its length, us */
+    /* ring of complete slots, oldest at head */
+    st3m_nav_slot_t ring[ST3M_NAV_BUF_SLOTS];
+    uint32_t ring_end_us[ST3M_NAV_BUF_SLOTS];
+    int ring_head;
+    int ring_count;
+    st3m_nav_meas_t queue[ST3M_NAV_MEAS_QUEUE];
+    int queue_count;
+    /* diagnostics */
+    float nis_pos;       /* NIS of the last position sample (3 DOF) */
+    float nis_vel;       /* ... and velocity sample */
+    uint32_t n_fused_pos, n_fused_vel;
+    uint32_t n_rej_pos, n_rej_vel; /* gated out */
+    uint32_t n_late;     /* older than the horizon, dropped */
+    uint32_t n_full;     /* queue full, dropped */
+    uint32_t n_bad_input;
+    uint32_t n_resets;   /* non-finite state or P: filter reset */
+} st3m_nav_t;
+
+/* Defaults matching the MPU-6050 class IMU of st3m_vehicle_config.h. */
+void st3m_nav_default_config(st3m_nav_config_t *cfg);
+
+void st3m_nav_init(st3m_nav_t *nav, const st3m_nav_config_t *cfg);
+
+/* One IMU sample: accel (specific force) m/s^2 and gyro rad/s, body FRD,
+ * dt in s since the previous sample (clamped to 0..ST3M_NAV_DT_MAX_S).
+ * Runs the delayed filter whenever a slot leaves the horizon. Returns false
+ * (nothing changed) on non-finite input. */
+bool st3m_nav_predict(st3m_nav_t *nav, const float accel_frd[3], const float gyro_frd[3], float dt);
+
+/* A position sample, NED m, with per-axis 1-sigma (m), measured at
+ * t_meas_us, given now_us (both the caller's u32 clock). Queued and fused
+ * when the horizon reaches it. Returns false if refused: non-finite, sigma
+ * <= 0, older than the horizon, or the queue is full (each counted). */
+bool st3m_nav_fuse_pos(st3m_nav_t *nav, const float pos_ned[3], const float sigma[3],
+                       uint32_t t_meas_us, uint32_t now_us);
+
+/* The same for a velocity sample, NED m/s. */
+bool st3m_nav_fuse_vel(st3m_nav_t *nav, const float vel_ned[3], const float sigma[3],
+                       uint32_t t_meas_us, uint32_t now_us);
+
+/* The state at the newest IMU sample: the delayed state replayed through
+ * the buffered slots. */
+void st3m_nav_output(const st3m_nav_t *nav, st3m_nav_output_t *out);
+
+/* The delayed state as 16 floats: p[3], v[3], q[4], ba[3], bg[3]. */
+void st3m_nav_get_state(const st3m_nav_t *nav, float x[16]);
+
+/* Diagnostics as 10 floats: nis_pos, nis_vel, then the counters n_fused_pos,
+ * n_fused_vel, n_rej_pos, n_rej_vel, n_late, n_full, n_bad_input, n_resets. */
+void st3m_nav_get_diag(const st3m_nav_t *nav, float d[10]);
+
+/* sizeof(st3m_nav_t): host bindings allocate it as opaque bytes. */
+uint32_t st3m_nav_sizeof(void);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* ST3M_NAV_H */
