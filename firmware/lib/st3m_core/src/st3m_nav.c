@@ -628,6 +628,11 @@ void st3m_nav_get_diag(const st3m_nav_t *nav, float d[10])
     d[9] = (float)nav->n_resets;
 }
 
+void st3m_nav_get_cov(const st3m_nav_t *nav, float P[ST3M_NAV_N * ST3M_NAV_N])
+{
+    memcpy(P, nav->P, sizeof nav->P);
+}
+
 uint32_t st3m_nav_sizeof(void)
 {
     return (uint32_t)sizeof(st3m_nav_t);

@@ -186,6 +186,9 @@ void st3m_nav_get_state(const st3m_nav_t *nav, float x[16]);
  * n_fused_vel, n_rej_pos, n_rej_vel, n_late, n_full, n_bad_input, n_resets. */
 void st3m_nav_get_diag(const st3m_nav_t *nav, float d[10]);
 
+/* The covariance P of the delayed state, row-major 15 x 15. */
+void st3m_nav_get_cov(const st3m_nav_t *nav, float P[ST3M_NAV_N * ST3M_NAV_N]);
+
 /* sizeof(st3m_nav_t): host bindings allocate it as opaque bytes. */
 uint32_t st3m_nav_sizeof(void);
 

@@ -1,0 +1,91 @@
+"""st3m_nav (C, through the host library) against its float64 reference (st3m.nav.reference)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from st3m.errors import St3mError
+from st3m.nav.cbind import CNav, c_default_config
+from st3m.nav.reference import NavConfig, NavReference
+from st3m.nav.synth import imu_samples, kinematic_truth
+from st3m.planning.trajectories import builtin
+from st3m.sim.params import Imu
+
+# C (float32) vs reference (float64) on the recorded run below, 12 s with the
+# take-off and the hover: the tolerances are float32 rounding accumulated
+# over 1200 slots, not algorithm differences (which show as metres/degrees).
+TOL_POS_M = 5e-3
+TOL_VEL_M_S = 2e-3
+TOL_QUAT = 2e-4
+TOL_BIAS = 2e-3
+
+
+def _recorded_run(seconds=12.0, seed=3):
+    truth = kinematic_truth(builtin("transition"), t_end=seconds)
+    imu = Imu(accel_noise_m_s2=0.05, gyro_noise_rad_s=0.005, accel_bias_m_s2=0.1, gyro_bias_rad_s=0.01)
+    rng = np.random.default_rng(seed)
+    accel, gyro, _, _ = imu_samples(truth, imu, rng)
+    events = []  # (k, kind, z, sigma, t_meas_us, now_us): 10 Hz, 100 ms old, 0.1 m / 0.05 m/s noise
+    for k in range(len(truth.t)):
+        now_us = (k + 1) * 1000
+        if now_us % 100_000 == 0 and now_us > 100_000:
+            km = k - 100
+            tm = (km + 1) * 1000
+            events.append((k, 0, truth.pos[km] + rng.normal(size=3) * 0.1, [0.1, 0.1, 0.15], tm, now_us))
+            events.append((k, 1, truth.vel[km] + rng.normal(size=3) * 0.05, [0.1] * 3, tm, now_us))
+    events.append((5000, 0, truth.pos[4900] + [30.0, 0.0, 0.0], [0.1, 0.1, 0.15], 4901_000, 5001_000))
+    return truth, accel, gyro, events
+
+
+def _fly(nav, accel, gyro, events, record_every=500):
+    by_k = {}
+    for e in events:
+        by_k.setdefault(e[0], []).append(e)
+    states = []
+    for k in range(len(accel)):
+        nav.predict(accel[k], gyro[k], 0.001)
+        for _, kind, z, s, tm, now in by_k.get(k, []):
+            (nav.fuse_pos if kind == 0 else nav.fuse_vel)(z, s, tm, now)
+        if k % record_every == record_every - 1:
+            states.append((nav.state(), nav.output()))
+    return states
+
+
+def test_default_configs_agree():
+    c = c_default_config()
+    r = NavConfig()
+    for name in r.__dataclass_fields__:
+        assert getattr(c, name) == pytest.approx(getattr(r, name), rel=1e-6), name
+
+
+def test_c_and_reference_agree_on_recorded_run():
+    truth, accel, gyro, events = _recorded_run()
+    cfg = c_default_config()
+    c_nav, r_nav = CNav(cfg), NavReference(cfg)
+    sc = _fly(c_nav, accel, gyro, events)
+    sr = _fly(r_nav, accel, gyro, events)
+    for (xc, oc), (xr, orr) in zip(sc, sr, strict=True):
+        np.testing.assert_allclose(xc[0:3], xr[0:3], atol=TOL_POS_M)
+        np.testing.assert_allclose(xc[3:6], xr[3:6], atol=TOL_VEL_M_S)
+        np.testing.assert_allclose(xc[6:10], xr[6:10], atol=TOL_QUAT)
+        np.testing.assert_allclose(xc[10:16], xr[10:16], atol=TOL_BIAS)
+        np.testing.assert_allclose(oc[0], orr[0], atol=TOL_POS_M)
+    d = c_nav.diag()
+    assert d["rej_pos"] == r_nav.counts["rej_pos"] >= 1  # the 30 m outlier
+    assert d["fused_pos"] == r_nav.counts["fused_pos"]
+    assert d["fused_vel"] == r_nav.counts["fused_vel"]
+    assert d["late"] == 0 and d["resets"] == 0
+    np.testing.assert_allclose(c_nav.covariance(), r_nav.P, atol=1e-5, rtol=1e-3)
+    # and the filter is right, not only consistent with itself
+    p, _, _ = c_nav.output()
+    assert np.linalg.norm(p - truth.pos[-1]) < 0.3
+
+
+def test_reference_refuses_bad_config_and_input():
+    with pytest.raises(St3mError, match="acc_noise"):
+        NavConfig(acc_noise=0.0)
+    r = NavReference()
+    assert not r.predict([np.nan, 0, 0], [0, 0, 0], 0.001)
+    assert not r.fuse_pos([0, 0, 0], [0.0, 1, 1], 0, 0)
+    assert r.counts["bad_input"] == 2
