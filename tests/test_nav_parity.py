@@ -14,11 +14,12 @@ from st3m.sim.params import Imu
 
 # C (float32) vs reference (float64) on the recorded run below, 12 s with the
 # take-off and the hover: the tolerances are float32 rounding accumulated
-# over 1200 slots, not algorithm differences (which show as metres/degrees).
-TOL_POS_M = 5e-3
-TOL_VEL_M_S = 2e-3
-TOL_QUAT = 2e-4
-TOL_BIAS = 2e-3
+# over 1200 slots (measured: 3e-6 m, 6e-6 in q); an algorithm difference shows as
+# metres and degrees (a flipped sign in one Jacobian block: 330 m).
+TOL_POS_M = 1e-4
+TOL_VEL_M_S = 1e-4
+TOL_QUAT = 1e-4
+TOL_BIAS = 1e-4
 
 
 def _recorded_run(seconds=12.0, seed=3):

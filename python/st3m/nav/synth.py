@@ -106,7 +106,7 @@ def kinematic_truth(traj, rate_hz: float = 1000.0, yaw_rad: float = 0.0, t_end: 
     return Truth(t, pos, vel, acc, q, f_body, w, rate_hz)
 
 
-def imu_samples(truth: Truth, imu: Imu, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def imu_samples(truth: Truth, imu: Imu, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
     """(accel, gyro, accel_bias, gyro_bias): the truth read by the vehicle file's IMU."""
     scale = np.sqrt(truth.rate_hz / 100.0)
     ba = rng.normal(size=3) * imu.accel_bias_m_s2
