@@ -45,6 +45,7 @@ _COMMAND_MODULES = [
     "st3m.cli.plot_cmd",
     "st3m.cli.bench_link_cmd",
     "st3m.cli.bench_failsafe_cmd",
+    "st3m.cli.bench_nav_cmd",
     "st3m.cli.firmware_config_cmd",
 ]
 

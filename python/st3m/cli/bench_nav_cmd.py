@@ -1,0 +1,153 @@
+"""``st3m bench nav``: the navigation filter's estimation errors on each position-source preset.
+
+The ``transition`` reference is flown kinematically (:mod:`st3m.nav.synth`:
+the truth is the integral of the reference's acceleration, the attitude a
+multirotor needs for it), read by the vehicle file's IMU at 1 kHz, and its
+position and velocity impaired by each preset
+(:mod:`st3m.simdevice.source_quality`). The C filter (``st3m_nav`` from the
+host library) predicts with every IMU sample and is given each source sample
+when it arrives, with its true measurement time and the preset's σ. Errors
+are those of the filter's current output against the truth, every 10 ms,
+from ``--skip`` seconds on; NIS is that of every position sample the filter
+tested, against the 95 % two-sided bounds of a mean of chi-square(3) values.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated
+
+import numpy as np
+import typer
+
+from st3m.cli.bench_cmd import bench_app
+from st3m.cli.common import JsonOpt, console, print_json
+
+__all__ = ["register", "bench_nav", "chi2_mean_bounds"]
+
+
+def chi2_mean_bounds(dof: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95 % two-sided bounds of the mean of n chi-square(dof) values (Wilson-Hilferty)."""
+    if n <= 0:
+        return (math.nan, math.nan)
+    k = dof * n
+    c = 2.0 / (9.0 * k)
+    lo = k * (1.0 - c - z * math.sqrt(c)) ** 3 / n
+    hi = k * (1.0 - c + z * math.sqrt(c)) ** 3 / n
+    return (lo, hi)
+
+
+def _fly_preset(truth, accel, gyro, quality, seed, skip_s):
+    from st3m.nav.cbind import CNav
+    from st3m.simdevice.source_quality import impair_source
+
+    nav = CNav()
+    samples = impair_source(truth.t, truth.pos, truth.vel, quality, seed=seed + 1000)
+    k_arr = [int(math.ceil(s.t_arrival_s * 1000.0 - 1e-6)) - 1 for s in samples]
+    nis: list[float] = []
+    seen = 0
+    ep, ev, ea = [], [], []
+    j = 0
+    K = len(truth.t) - 1
+    for k in range(K):
+        nav.predict(accel[k], gyro[k], 0.001)
+        now_us = (k + 1) * 1000
+        while j < len(samples) and k_arr[j] <= k:
+            s = samples[j]
+            tm = int(round(s.t_meas_s * 1e6))
+            sp = (s.sigma_h_m, s.sigma_h_m, s.sigma_v_m)
+            nav.fuse_pos(s.pos_ned, sp, tm, now_us)
+            nav.fuse_vel(s.vel_ned, (s.sigma_vel_m_s,) * 3, tm, now_us)
+            j += 1
+        if k % 10 == 9:
+            d = nav.diag()
+            tested = d["fused_pos"] + d["rej_pos"]
+            if tested > seen:
+                if seen > 0:  # the first sample sets the position, no NIS
+                    nis.append(d["nis_pos"])
+                seen = tested
+            if (k + 1) * 0.001 >= skip_s:
+                p, v, q = nav.output()
+                qt = truth.q[k + 1]
+                ep.append(np.sum((p - truth.pos[k + 1]) ** 2))
+                ev.append(np.sum((v - truth.vel[k + 1]) ** 2))
+                dot = min(1.0, abs(float(np.dot(q, qt))))
+                ea.append(2.0 * math.acos(dot))
+    d = nav.diag()
+    ea_deg = np.degrees(np.array(ea))
+    return {
+        "pos_rms_m": float(np.sqrt(np.mean(ep))),
+        "vel_rms_m_s": float(np.sqrt(np.mean(ev))),
+        "att_rms_deg": float(np.sqrt(np.mean(ea_deg**2))),
+        "att_max_deg": float(ea_deg.max()),
+        "nis_mean": float(np.mean(nis)) if nis else math.nan,
+        "nis_n": len(nis),
+        "samples": len(samples),
+        "rejected_pos": d["rej_pos"],
+        "rejected_vel": d["rej_vel"],
+        "late": d["late"],
+        "resets": d["resets"],
+    }
+
+
+def bench_nav(presets: list[str], seeds: int = 1, trajectory: str = "transition", skip_s: float = 2.0) -> dict:
+    """Per preset: RMS errors and NIS consistency, averaged over ``seeds`` seeds (see module docstring)."""
+    from st3m.errors import St3mError
+    from st3m.nav.synth import imu_samples, kinematic_truth
+    from st3m.planning.trajectories import load_trajectory
+    from st3m.sim.params import load_vehicle
+    from st3m.simdevice.source_quality import preset
+
+    if seeds < 1:
+        raise St3mError(f"--seeds must be >= 1, got {seeds}")
+    qualities = [preset(p) for p in presets]
+    veh = load_vehicle()
+    truth = kinematic_truth(load_trajectory(trajectory))
+    out = {"trajectory": trajectory, "imu_rate_hz": 1000, "skip_s": skip_s, "seeds": seeds,
+           "imu": {k: getattr(veh.imu, k) for k in veh.imu.__dataclass_fields__}, "presets": {}}
+    for q in qualities:
+        runs = []
+        for seed in range(seeds):
+            accel, gyro, _, _ = imu_samples(truth, veh.imu, np.random.default_rng(seed))
+            runs.append(_fly_preset(truth, accel, gyro, q, seed, skip_s))
+        agg = {k: float(np.mean([r[k] for r in runs])) for k in runs[0]}
+        agg["att_max_deg"] = float(max(r["att_max_deg"] for r in runs))
+        n = int(sum(r["nis_n"] for r in runs))
+        lo, hi = chi2_mean_bounds(3, n)
+        nis_all = float(np.sum([r["nis_mean"] * r["nis_n"] for r in runs]) / n) if n else math.nan
+        agg.update(nis_mean=nis_all, nis_n=n, nis_bounds_95=[lo, hi], nis_consistent=bool(lo <= nis_all <= hi),
+                   source={k: getattr(q, k) for k in q.__dataclass_fields__})
+        agg["per_seed"] = runs
+        out["presets"][q.name] = agg
+    return out
+
+
+@bench_app.command("nav")
+def nav(
+    json: JsonOpt = False,
+    preset_names: Annotated[
+        list[str] | None, typer.Option("--preset", help="Source preset (repeatable): gps, rtk, mocap.")
+    ] = None,
+    seeds: Annotated[int, typer.Option("--seeds", help="Seeds per preset (IMU noise and source).")] = 1,
+    trajectory: Annotated[str, typer.Option("--trajectory", help="Reference flown kinematically.")] = "transition",
+) -> None:
+    """The C navigation filter on each position-source preset: RMS errors and NIS consistency."""
+    res = bench_nav(preset_names or ["gps", "rtk", "mocap"], seeds=seeds, trajectory=trajectory)
+    if json:
+        print_json(res)
+        return
+    c = console()
+    c.print(f"st3m bench nav: {res['trajectory']} flown kinematically, IMU 1 kHz (vehicle [imu]), "
+            f"{res['seeds']} seed(s), errors from t = {res['skip_s']:.0f} s")  # fmt: skip
+    c.print(f"{'preset':8s} {'pos RMS m':>10s} {'vel RMS m/s':>12s} {'att RMS deg':>12s} {'att max deg':>12s} "
+            f"{'mean NIS':>9s} {'95% bounds':>14s}  rejected pos/vel")  # fmt: skip
+    for name, r in res["presets"].items():
+        lo, hi = r["nis_bounds_95"]
+        flag = "ok" if r["nis_consistent"] else "INCONSISTENT"
+        c.print(f"{name:8s} {r['pos_rms_m']:10.3f} {r['vel_rms_m_s']:12.3f} {r['att_rms_deg']:12.2f} "
+                f"{r['att_max_deg']:12.2f} {r['nis_mean']:9.2f} [{lo:5.2f}, {hi:5.2f}] {flag:12s} "
+                f"{r['rejected_pos']:.0f}/{r['rejected_vel']:.0f}")  # fmt: skip
+
+
+def register(app: typer.Typer) -> None:
+    """The command is attached to ``bench_app`` on import (``st3m bench`` is registered by bench_cmd)."""
