@@ -46,7 +46,7 @@ def _fly_preset(truth, accel, gyro, quality, seed, skip_s):
     k_arr = [int(math.ceil(s.t_arrival_s * 1000.0 - 1e-6)) - 1 for s in samples]
     nis: list[float] = []
     seen = 0
-    ep, ev, ea = [], [], []
+    ep, ev, ea, te = [], [], [], []
     j = 0
     K = len(truth.t) - 1
     for k in range(K):
@@ -73,6 +73,7 @@ def _fly_preset(truth, accel, gyro, quality, seed, skip_s):
                 ev.append(np.sum((v - truth.vel[k + 1]) ** 2))
                 dot = min(1.0, abs(float(np.dot(q, qt))))
                 ea.append(2.0 * math.acos(dot))
+                te.append((k + 1) * 0.001)
     d = nav.diag()
     ea_deg = np.degrees(np.array(ea))
     return {
@@ -80,6 +81,7 @@ def _fly_preset(truth, accel, gyro, quality, seed, skip_s):
         "vel_rms_m_s": float(np.sqrt(np.mean(ev))),
         "att_rms_deg": float(np.sqrt(np.mean(ea_deg**2))),
         "att_max_deg": float(ea_deg.max()),
+        "att_max_at_s": float(te[int(np.argmax(ea_deg))]),
         "nis_mean": float(np.mean(nis)) if nis else math.nan,
         "nis_n": len(nis),
         "samples": len(samples),
@@ -90,7 +92,8 @@ def _fly_preset(truth, accel, gyro, quality, seed, skip_s):
     }
 
 
-def bench_nav(presets: list[str], seeds: int = 1, trajectory: str = "transition", skip_s: float = 2.0) -> dict:
+def bench_nav(presets: list[str], seeds: int = 1, trajectory: str = "transition",
+              skip_s: float = 2.0) -> dict:
     """Per preset: RMS errors and NIS consistency, averaged over ``seeds`` seeds (see module docstring)."""
     from st3m.errors import St3mError
     from st3m.nav.synth import imu_samples, kinematic_truth
@@ -115,7 +118,8 @@ def bench_nav(presets: list[str], seeds: int = 1, trajectory: str = "transition"
         n = int(sum(r["nis_n"] for r in runs))
         lo, hi = chi2_mean_bounds(3, n)
         nis_all = float(np.sum([r["nis_mean"] * r["nis_n"] for r in runs]) / n) if n else math.nan
-        agg.update(nis_mean=nis_all, nis_n=n, nis_bounds_95=[lo, hi], nis_consistent=bool(lo <= nis_all <= hi),
+        agg.update(nis_mean=nis_all, nis_n=n, nis_bounds_95=[lo, hi],
+                   nis_consistent=bool(lo <= nis_all <= hi),
                    source={k: getattr(q, k) for k in q.__dataclass_fields__})
         agg["per_seed"] = runs
         out["presets"][q.name] = agg
@@ -129,7 +133,9 @@ def nav(
         list[str] | None, typer.Option("--preset", help="Source preset (repeatable): gps, rtk, mocap.")
     ] = None,
     seeds: Annotated[int, typer.Option("--seeds", help="Seeds per preset (IMU noise and source).")] = 1,
-    trajectory: Annotated[str, typer.Option("--trajectory", help="Reference flown kinematically.")] = "transition",
+    trajectory: Annotated[
+        str, typer.Option("--trajectory", help="Reference flown kinematically.")
+    ] = "transition",
 ) -> None:
     """The C navigation filter on each position-source preset: RMS errors and NIS consistency."""
     res = bench_nav(preset_names or ["gps", "rtk", "mocap"], seeds=seeds, trajectory=trajectory)
@@ -139,7 +145,8 @@ def nav(
     c = console()
     c.print(f"st3m bench nav: {res['trajectory']} flown kinematically, IMU 1 kHz (vehicle [imu]), "
             f"{res['seeds']} seed(s), errors from t = {res['skip_s']:.0f} s")  # fmt: skip
-    c.print(f"{'preset':8s} {'pos RMS m':>10s} {'vel RMS m/s':>12s} {'att RMS deg':>12s} {'att max deg':>12s} "
+    c.print(f"{'preset':8s} {'pos RMS m':>10s} {'vel RMS m/s':>12s} {'att RMS deg':>12s} "
+            f"{'att max deg':>12s} "
             f"{'mean NIS':>9s} {'95% bounds':>14s}  rejected pos/vel")  # fmt: skip
     for name, r in res["presets"].items():
         lo, hi = r["nis_bounds_95"]
