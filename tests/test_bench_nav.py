@@ -26,3 +26,4 @@ def test_mocap_bench_tracks_the_truth():
     r = bench_nav(["mocap"])["presets"]["mocap"]
     assert r["pos_rms_m"] < 0.02
     assert r["resets"] == 0 and r["late"] == 0
+    assert r["tilt_rms_deg"] < 1.0 and r["tilt_rms_deg"] <= r["att_rms_deg"]

@@ -37,6 +37,17 @@ def chi2_mean_bounds(dof: int, n: int, z: float = 1.959964) -> tuple[float, floa
     return (lo, hi)
 
 
+def _down(q) -> np.ndarray:
+    """Body z axis in NED of q = (w, x, y, z)."""
+    w, x, y, z = q
+    return np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+
+
+def _yaw(q) -> float:
+    w, x, y, z = q
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
 def _fly_preset(truth, accel, gyro, quality, seed, skip_s):
     from st3m.nav.cbind import CNav
     from st3m.simdevice.source_quality import impair_source
@@ -46,7 +57,7 @@ def _fly_preset(truth, accel, gyro, quality, seed, skip_s):
     k_arr = [int(math.ceil(s.t_arrival_s * 1000.0 - 1e-6)) - 1 for s in samples]
     nis: list[float] = []
     seen = 0
-    ep, ev, ea, te = [], [], [], []
+    ep, ev, ea, te, et, ey = [], [], [], [], [], []
     j = 0
     K = len(truth.t) - 1
     for k in range(K):
@@ -74,6 +85,9 @@ def _fly_preset(truth, accel, gyro, quality, seed, skip_s):
                 dot = min(1.0, abs(float(np.dot(q, qt))))
                 ea.append(2.0 * math.acos(dot))
                 te.append((k + 1) * 0.001)
+                zb, zt = _down(q), _down(qt)  # tilt: angle between the body z axes
+                et.append(math.acos(max(-1.0, min(1.0, float(np.dot(zb, zt))))))
+                ey.append(abs((_yaw(q) - _yaw(qt) + math.pi) % (2 * math.pi) - math.pi))
     d = nav.diag()
     ea_deg = np.degrees(np.array(ea))
     return {
@@ -82,6 +96,9 @@ def _fly_preset(truth, accel, gyro, quality, seed, skip_s):
         "att_rms_deg": float(np.sqrt(np.mean(ea_deg**2))),
         "att_max_deg": float(ea_deg.max()),
         "att_max_at_s": float(te[int(np.argmax(ea_deg))]),
+        "tilt_rms_deg": float(np.degrees(np.sqrt(np.mean(np.square(et))))),
+        "tilt_max_deg": float(np.degrees(np.max(et))),
+        "yaw_rms_deg": float(np.degrees(np.sqrt(np.mean(np.square(ey))))),
         "nis_mean": float(np.mean(nis)) if nis else math.nan,
         "nis_n": len(nis),
         "samples": len(samples),
@@ -115,6 +132,7 @@ def bench_nav(presets: list[str], seeds: int = 1, trajectory: str = "transition"
             runs.append(_fly_preset(truth, accel, gyro, q, seed, skip_s))
         agg = {k: float(np.mean([r[k] for r in runs])) for k in runs[0]}
         agg["att_max_deg"] = float(max(r["att_max_deg"] for r in runs))
+        agg["tilt_max_deg"] = float(max(r["tilt_max_deg"] for r in runs))
         n = int(sum(r["nis_n"] for r in runs))
         lo, hi = chi2_mean_bounds(3, n)
         nis_all = float(np.sum([r["nis_mean"] * r["nis_n"] for r in runs]) / n) if n else math.nan
@@ -146,13 +164,14 @@ def nav(
     c.print(f"st3m bench nav: {res['trajectory']} flown kinematically, IMU 1 kHz (vehicle [imu]), "
             f"{res['seeds']} seed(s), errors from t = {res['skip_s']:.0f} s")  # fmt: skip
     c.print(f"{'preset':8s} {'pos RMS m':>10s} {'vel RMS m/s':>12s} {'att RMS deg':>12s} "
-            f"{'att max deg':>12s} "
+            f"{'att max deg':>12s} {'tilt RMS/max':>13s} {'yaw RMS':>8s} "
             f"{'mean NIS':>9s} {'95% bounds':>14s}  rejected pos/vel")  # fmt: skip
     for name, r in res["presets"].items():
         lo, hi = r["nis_bounds_95"]
         flag = "ok" if r["nis_consistent"] else "INCONSISTENT"
         c.print(f"{name:8s} {r['pos_rms_m']:10.3f} {r['vel_rms_m_s']:12.3f} {r['att_rms_deg']:12.2f} "
-                f"{r['att_max_deg']:12.2f} {r['nis_mean']:9.2f} [{lo:5.2f}, {hi:5.2f}] {flag:12s} "
+                f"{r['att_max_deg']:12.2f} {r['tilt_rms_deg']:6.2f}/{r['tilt_max_deg']:6.2f} "
+                f"{r['yaw_rms_deg']:8.2f} {r['nis_mean']:9.2f} [{lo:5.2f}, {hi:5.2f}] {flag:12s} "
                 f"{r['rejected_pos']:.0f}/{r['rejected_vel']:.0f}")  # fmt: skip
 
 
