@@ -54,7 +54,7 @@ test-fast: setup
 
 # ruff, then the layer contract of docs/ARCHITECTURE.md (pyproject.toml [tool.importlinter]).
 lint: setup
-	$(VENV)/bin/ruff check python tests
+	$(VENV)/bin/ruff check python tests protocol/tools
 	PYTHONPATH=python $(VENV)/bin/lint-imports --no-cache
 
 pytest: setup

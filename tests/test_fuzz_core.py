@@ -11,11 +11,11 @@ import shutil
 import struct
 import subprocess
 
+import protocol_vectors as V
 import pytest
+from core_seeds import Script, core_seed_files
 
 from st3m.paths import FIRMWARE_DIR
-from st3m.protocol import vectors as V
-from st3m.protocol.core_seeds import Script, core_seed_files
 
 SRC = FIRMWARE_DIR / "lib" / "st3m_core" / "src"
 WARN = (

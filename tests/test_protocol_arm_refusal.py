@@ -8,6 +8,7 @@ station's decoder reads the reason from the telemetry, and
 from __future__ import annotations
 
 import pytest
+from protocol_vectors import load_vectors, message_from_fields
 
 from st3m.firmware.core import FirmwareCore
 from st3m.protocol import (
@@ -20,7 +21,6 @@ from st3m.protocol import (
     encode,
 )
 from st3m.protocol.messages import Arm, Command
-from st3m.protocol.vectors import load_vectors, message_from_fields
 
 G = 9.80665
 

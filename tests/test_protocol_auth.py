@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from protocol_vectors import TEST_KEY, load_vectors, message_from_fields
 
 from st3m.errors import St3mError
 from st3m.protocol import cobs
@@ -13,7 +14,6 @@ from st3m.protocol.c_codec import CParser, c_encode, c_hmac_sha256
 from st3m.protocol.codec import Auth, Decoded, Decoder, auth_tag, encode
 from st3m.protocol.keys import key_id
 from st3m.protocol.messages import Arm, Command, Telemetry
-from st3m.protocol.vectors import TEST_KEY, load_vectors, message_from_fields
 
 AUTH = load_vectors()["auth"]
 GOOD = {g["name"]: g for g in AUTH["good"]}

@@ -9,6 +9,7 @@ import random
 import struct
 import zlib
 
+import protocol_vectors as V
 import pytest
 
 from st3m.protocol import (
@@ -23,7 +24,6 @@ from st3m.protocol import (
     frame_body,
     frame_len,
 )
-from st3m.protocol import vectors as V
 
 c_codec = pytest.importorskip("st3m.protocol.c_codec")
 

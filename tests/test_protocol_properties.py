@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 
+import protocol_vectors as V
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -23,7 +24,6 @@ from st3m.protocol import (
     encode,
     f32_from_bits,
 )
-from st3m.protocol import vectors as V
 
 u8 = st.integers(0, 0xFF)
 u16 = st.integers(0, 0xFFFF)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import struct
 
+import protocol_vectors as V
 import pytest
 
 from st3m.protocol import (
@@ -22,7 +23,6 @@ from st3m.protocol import (
     f32_bits,
     frame_len,
 )
-from st3m.protocol import vectors as V
 
 VEC = V.load_vectors()
 GOOD = {g["name"]: g for g in VEC["good"]}

@@ -31,7 +31,7 @@
  *              instead POLICY: 5 field bytes, the policy's output from now on
  *              (op bit 4: its observation builder fails)
  * Every event ends as a loop tick does: st3m_fw_update(now), then up to the
- * link's budget of st3m_fw_tx bytes are read. python/st3m/protocol/core_seeds.py
+ * link's budget of st3m_fw_tx bytes are read. protocol/tools/core_seeds.py
  * writes seeds in this format (firmware/fuzz/seeds_fuzz_core/).
  *
  * The invariants (the tag printed before abort() names the one that failed):

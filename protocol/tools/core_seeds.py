@@ -10,7 +10,7 @@ scenarios reach what plain mutation finds slowly: link loss through HOLD and
 DESCEND, recovery, rejected frames in failsafe, the u32 clock wrap, a slow
 link that fills the transmit queue, every kind of IMU sample.
 
-``python -m st3m.protocol.vectors`` writes them to
+``python protocol/tools/protocol_vectors.py`` writes them to
 ``firmware/fuzz/seeds_fuzz_core/`` (and ``--check`` finds them stale).
 """
 
