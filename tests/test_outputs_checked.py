@@ -156,3 +156,12 @@ def test_export_force_replaces_both(run_dir, tmp_path, capsys):
     assert (out / "policy.onnx").stat().st_size > 10_000
     assert "st3m_policy_forward" in (out / "st3m_policy.h").read_text()
     assert sorted(p.name for p in out.iterdir()) == ["policy.onnx", "st3m_policy.h"]
+
+
+@pytest.mark.parametrize("option", ["--truth-log", "--pty-link"])
+def test_sim_device_outputs_under_a_file(option, blocker, monkeypatch, capsys):
+    monkeypatch.setattr("st3m.simdevice.SimDevice", _no_work)
+    monkeypatch.setattr("st3m.simdevice.PtyPort", _no_work)
+    assert main(["sim-device", "--duration", "1", option, str(blocker / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "afile is a file, not a folder" in err and "Traceback" not in err

@@ -122,6 +122,7 @@ def sim_device(
     client is the link at a time (the first to connect; others are closed at
     once); clients may come and go in any order.
     """
+    from st3m.paths import check_output_path
     from st3m.planning.trajectories import load_trajectory
     from st3m.sim.params import load_vehicle
     from st3m.simdevice import (
@@ -146,6 +147,10 @@ def sim_device(
         raise St3mError(f"--tcp takes a TCP port in 0-65535 (0 = a free one), got {tcp}")
     if side_channel:
         parse_udp_url(side_channel)  # refused before any port is opened
+    if truth_log:
+        check_output_path(truth_log, "truth log", "truth.jsonl")
+    if pty_link:
+        check_output_path(pty_link, "pty link", "st3m-pty")
     ls = (spd != 1.0) if lockstep is None else lockstep
     if math.isinf(spd):
         ls = True

@@ -12,20 +12,65 @@ from __future__ import annotations
 import contextlib
 import os
 import select
+import stat
 
 from st3m.errors import St3mError
 
-__all__ = ["LinkPort", "PortLost"]
+__all__ = ["LinkPort", "PortLost", "port_problem"]
 
 
 class PortLost(St3mError):
     """The port went away (read or write failed); reopen it with :meth:`LinkPort.try_open`."""
 
 
+def port_problem(url: str) -> str | None:
+    """Why ``url`` can never be a link port, or None if it may be one (now or once it appears).
+
+    Refused at once rather than retried: a folder, a regular file, a device that is not a
+    terminal (``/dev/null``), and a ``socket://`` URL without ``host:PORT``. A path that does not
+    exist yet is not a problem: a pty or a Bluetooth device may appear later.
+    """
+    if url.startswith("socket://"):
+        host, sep, port = url[len("socket://") :].partition(":")
+        if not host or not sep or not port.isdigit() or not 0 < int(port) < 65536:
+            return f"{url} is not socket://HOST:PORT (for example socket://127.0.0.1:5760)"
+        return None
+    if "://" in url:
+        return None  # another pyserial URL handler (loop://, rfc2217://, ...): pyserial judges it
+    try:
+        st = os.stat(url)
+    except OSError:
+        return None
+    if stat.S_ISDIR(st.st_mode):
+        return f"{url} is a folder, not a serial port"
+    if stat.S_ISREG(st.st_mode):
+        return f"{url} is a regular file, not a serial port"
+    if stat.S_ISCHR(st.st_mode):
+        try:
+            fd = os.open(url, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        except OSError:
+            return None  # busy or not ours yet: try_open says why, and retries
+        try:
+            if not os.isatty(fd):
+                return f"{url} is a device but not a serial port (not a terminal)"
+        finally:
+            os.close(fd)
+    return None
+
+
 class LinkPort:
-    """A pyserial port opened by URL (``baudrate`` matters only for real UARTs)."""
+    """A pyserial port opened by URL (``baudrate`` matters only for real UARTs).
+
+    Raises :class:`St3mError` at once for a URL that can never work (:func:`port_problem`).
+    """
 
     def __init__(self, url: str, baudrate: int = 115200) -> None:
+        why = port_problem(url)
+        if why is not None:
+            raise St3mError(
+                f"cannot use {why}. Give the pty from `st3m sim-device`, a serial device "
+                "(/dev/ttyACM0, /dev/rfcomm0) or socket://HOST:PORT"
+            )
         self.url = url
         self.baudrate = baudrate
         self._ser = None
