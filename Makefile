@@ -52,9 +52,11 @@ test-fast: setup
 	$(MAKE) lint
 	$(PY) -m pytest -m "not slow"
 
-# ruff, then the layer contract of docs/ARCHITECTURE.md (pyproject.toml [tool.importlinter]).
+# ruff (lint and format), then the layer contract of docs/ARCHITECTURE.md (pyproject.toml
+# [tool.importlinter]).
 lint: setup
 	$(VENV)/bin/ruff check python tests protocol/tools
+	$(VENV)/bin/ruff format --check python tests protocol/tools
 	PYTHONPATH=python $(VENV)/bin/lint-imports --no-cache
 
 pytest: setup

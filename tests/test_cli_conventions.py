@@ -63,7 +63,13 @@ def test_evaluate_flies_in_chunks_and_keeps_only_metrics(monkeypatch, hover_csv)
 
     monkeypatch.setattr(run, "fly", fly)
     res, logs = run.evaluate(
-        [pid], traj, v, seeds=5, randomize=True, seed=3, progress=lambda d, t: ticks.append((d, t)),
+        [pid],
+        traj,
+        v,
+        seeds=5,
+        randomize=True,
+        seed=3,
+        progress=lambda d, t: ticks.append((d, t)),
         on_flight=lambda log, first: firsts.append((first, log.pos.shape[1])),
     )
     assert sizes == [2, 2, 1]  # never more vehicles at once than a chunk

@@ -41,8 +41,10 @@ def test_script_bytes_follow_fuzz_core_format():
     assert bytes(s.data[5:]) == (
         bytes([1, 1])  # ARM(1)
         + bytes([0, 0, 0, 0, 100, 100])  # COMMAND: idle throttles, tilts mid-travel
-        + bytes([5]) + struct.pack("<H", 1234)  # STEP in us
-        + bytes([5 | 8]) + struct.pack("<H", 62_500)  # STEP in 32 us units: 2 s
+        + bytes([5])
+        + struct.pack("<H", 1234)  # STEP in us
+        + bytes([5 | 8])
+        + struct.pack("<H", 62_500)  # STEP in 32 us units: 2 s
         + bytes([6 | 8, 255, 10])  # 256 TICKS with IMU, COMMAND every 10
         + bytes([4, 4])  # IMU frozen
     )

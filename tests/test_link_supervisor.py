@@ -94,7 +94,14 @@ class Rig:
         return out
 
     def tel(
-        self, state=None, pos=None, vel=None, dt_us=10_000, age=0.01, sample=True, quat=(1.0, 0, 0, 0),
+        self,
+        state=None,
+        pos=None,
+        vel=None,
+        dt_us=10_000,
+        age=0.01,
+        sample=True,
+        quat=(1.0, 0, 0, 0),
         flags=0,
     ):
         self.t_us += dt_us

@@ -38,8 +38,18 @@ def test_the_wheel_carries_the_shipped_policy(tmp_path):
         shutil.copy(REPO_ROOT / f, src / f)
     shutil.copytree(REPO_ROOT / "python", src / "python", ignore=shutil.ignore_patterns("__pycache__"))
     r = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w",
-         str(tmp_path / "wheel"), str(src)],  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(tmp_path / "wheel"),
+            str(src),
+        ],  # fmt: skip
         capture_output=True,
         text=True,
     )
@@ -61,8 +71,17 @@ def _help(*cmd: str) -> str:
 
 
 @pytest.mark.parametrize(
-    "cmd", [("export",), ("eval",), ("demo",), ("link",), ("reproduce",), ("bench", "policy"),
-            ("tune-planner",), ("bench", "link")],  # fmt: skip
+    "cmd",
+    [
+        ("export",),
+        ("eval",),
+        ("demo",),
+        ("link",),
+        ("reproduce",),
+        ("bench", "policy"),
+        ("tune-planner",),
+        ("bench", "link"),
+    ],  # fmt: skip
 )
 def test_help_never_names_the_checkout(cmd):
     # before: `st3m export --help` showed [default: /path/of/the/install/export]

@@ -164,7 +164,17 @@ def core_seed_files(vectors: dict[str, Any]) -> dict[str, bytes]:
     no_imu = Script(oneshot=True, no_imu_to_arm=True)
     seeds["scenario_oneshot_no_imu_to_arm"] = no_imu.command().arm().command(full).fly(50)
     seeds["scenario_arm_refused"] = (
-        Script().command(_HOVER).arm().imu().arm().command().step_us(150_000).arm().command().step_us(30_000).arm()
+        Script()
+        .command(_HOVER)
+        .arm()
+        .imu()
+        .arm()
+        .command()
+        .step_us(150_000)
+        .arm()
+        .command()
+        .step_us(30_000)
+        .arm()
     )
     nan_fields = bytes([110, 251, 110, 100, 100])
     seeds["scenario_policy_fallback"] = (
@@ -181,8 +191,14 @@ def core_seed_files(vectors: dict[str, Any]) -> dict[str, bytes]:
         .fly(30, cmd_every=0)
     )
     imu = Script().armed()
-    for mode, payload in ((1, bytes([40, 200, 7, 3, 250, 128])), (2, b"\x04"), (3, b"\x06\x05"), (4, b""),
-                          (5, struct.pack("<6f", 0.1, 0.2, -9.7, 0.01, 0.0, -0.01)), (6, b"\x10\xf0\x05")):
+    for mode, payload in (
+        (1, bytes([40, 200, 7, 3, 250, 128])),
+        (2, b"\x04"),
+        (3, b"\x06\x05"),
+        (4, b""),
+        (5, struct.pack("<6f", 0.1, 0.2, -9.7, 0.01, 0.0, -0.01)),
+        (6, b"\x10\xf0\x05"),
+    ):
         imu.imu(mode, payload).ticks(2, imu=False)
     seeds["scenario_imu_kinds"] = imu.fly(30, imu=False).imu(4, b"").ticks(30, imu=False)
     cuts = Script().armed()

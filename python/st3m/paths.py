@@ -79,9 +79,7 @@ def check_output_dir(path: str | Path, what: str, create: bool = True) -> Path:
         try:
             p.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise St3mError(
-                f"cannot create the {what} {p}: {_why(exc, p)}; choose another path"
-            ) from None
+            raise St3mError(f"cannot create the {what} {p}: {_why(exc, p)}; choose another path") from None
         base = p
     else:
         base = p

@@ -84,4 +84,3 @@ def failsafe(
     c.print(
         f"vertical-speed estimate error (estimate - truth): worst {res['estimate_error_worst_m_s']:.2f} m/s"
     )
-

@@ -86,4 +86,3 @@ def link(
             f"compute {k:10s} p50 {v['p50']:8.1f} us   p99 {v['p99']:8.1f} us   max {v['max']:8.1f} us{goal}"
         )
     c.print("goals met" if res["meets_goals"] else "goals NOT met")
-

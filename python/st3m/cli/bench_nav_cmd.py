@@ -108,8 +108,9 @@ def _fly_preset(truth, accel, gyro, quality, seed, skip_s):
     }
 
 
-def bench_nav(presets: list[str], seeds: int = 1, trajectory: str = "transition",
-              skip_s: float = 2.0) -> dict:
+def bench_nav(
+    presets: list[str], seeds: int = 1, trajectory: str = "transition", skip_s: float = 2.0
+) -> dict:
     """Per preset: RMS errors and NIS consistency, averaged over ``seeds`` seeds (see module docstring)."""
     from st3m.errors import St3mError
     from st3m.nav.synth import imu_samples, kinematic_truth
@@ -122,8 +123,14 @@ def bench_nav(presets: list[str], seeds: int = 1, trajectory: str = "transition"
     qualities = [preset(p) for p in presets]
     veh = load_vehicle()
     truth = kinematic_truth(load_trajectory(trajectory))
-    out = {"trajectory": trajectory, "imu_rate_hz": 1000, "skip_s": skip_s, "seeds": seeds,
-           "imu": {k: getattr(veh.imu, k) for k in veh.imu.__dataclass_fields__}, "presets": {}}
+    out = {
+        "trajectory": trajectory,
+        "imu_rate_hz": 1000,
+        "skip_s": skip_s,
+        "seeds": seeds,
+        "imu": {k: getattr(veh.imu, k) for k in veh.imu.__dataclass_fields__},
+        "presets": {},
+    }
     for q in qualities:
         runs = []
         for seed in range(seeds):
@@ -135,9 +142,13 @@ def bench_nav(presets: list[str], seeds: int = 1, trajectory: str = "transition"
         n = int(sum(r["nis_n"] for r in runs))
         lo, hi = chi2_mean_bounds(3, n)
         nis_all = float(np.sum([r["nis_mean"] * r["nis_n"] for r in runs]) / n) if n else math.nan
-        agg.update(nis_mean=nis_all, nis_n=n, nis_bounds_95=[lo, hi],
-                   nis_consistent=bool(lo <= nis_all <= hi),
-                   source={k: getattr(q, k) for k in q.__dataclass_fields__})
+        agg.update(
+            nis_mean=nis_all,
+            nis_n=n,
+            nis_bounds_95=[lo, hi],
+            nis_consistent=bool(lo <= nis_all <= hi),
+            source={k: getattr(q, k) for k in q.__dataclass_fields__},
+        )
         agg["per_seed"] = runs
         out["presets"][q.name] = agg
     return out
@@ -171,4 +182,3 @@ def nav(
                 f"{r['att_max_deg']:12.2f} {r['tilt_rms_deg']:6.2f}/{r['tilt_max_deg']:6.2f} "
                 f"{r['yaw_rms_deg']:8.2f} {r['nis_mean']:9.2f} [{lo:5.2f}, {hi:5.2f}] {flag:12s} "
                 f"{r['rejected_pos']:.0f}/{r['rejected_vel']:.0f}")  # fmt: skip
-

@@ -21,7 +21,8 @@ def policy(
     policy_file: Annotated[
         Path | None,
         typer.Option(
-            "--policy", help="An exported policy.onnx to time (default: the one shipped with st3m).",
+            "--policy",
+            help="An exported policy.onnx to time (default: the one shipped with st3m).",
             show_default=False,
         ),
     ] = None,
@@ -73,4 +74,3 @@ def policy(
         f"(<= {res['m7_tanh_cycles_per_call']}/call), other {res['m7_other_cycles']}"
     )
     c.print(f"  model: {res['m7_model']}")
-

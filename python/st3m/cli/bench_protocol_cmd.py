@@ -45,4 +45,3 @@ def protocol(json: JsonOpt = False) -> None:
         f"down {w['down_bytes_per_s']:.0f} B/s = {100 * w['down_share']:.1f} % "
         f"(limit {100 * w['limit_share']:.0f} % each way)"
     )
-

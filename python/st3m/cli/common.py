@@ -18,7 +18,8 @@ VehicleOpt = Annotated[
 PolicyOpt = Annotated[
     Path | None,
     typer.Option(
-        "--policy", help="ONNX policy (default: the one shipped with st3m, st3m/data/policy.onnx).",
+        "--policy",
+        help="ONNX policy (default: the one shipped with st3m, st3m/data/policy.onnx).",
         show_default=False,
     ),
 ]

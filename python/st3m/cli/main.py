@@ -19,6 +19,7 @@ from st3m.errors import St3mError, St3mWarning
 
 __all__ = ["app", "main"]
 
+
 def _flags_take_no_value() -> None:
     """Show on/off flags as flags: typer's rich help prints a type for every option, ``--yes <bool>``
     and even ``--help <bool>``, as if they took a value. One place for every command (and --help)."""

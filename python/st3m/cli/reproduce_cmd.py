@@ -20,8 +20,11 @@ TRAIN_RECIPE_DIRECT = TRAIN_RECIPE.replace("--out runs/st3m", "--direct --out ru
 def reproduce(
     policy: Annotated[
         Path | None,
-        typer.Option("--policy", help="ONNX policy to evaluate (default: the one shipped with st3m).",
-                     show_default=False),
+        typer.Option(
+            "--policy",
+            help="ONNX policy to evaluate (default: the one shipped with st3m).",
+            show_default=False,
+        ),
     ] = None,
     progressive: Annotated[
         Path, typer.Option("--progressive", help="Run folder of the progressive training (Fig. 6).")
@@ -60,8 +63,11 @@ def reproduce(
         console().print(f"[yellow]{direct}/progress.csv not found: Fig. 6 shows the progressive run only[/]")
         direct = None
     cfg = ReproConfig(policy=policy, progressive_run=progressive, direct_run=direct, seeds=seeds, seed=seed)
-    cmd = "st3m reproduce" + (f" --policy {given}" if given else "") + f" --progressive {progressive}" + (
-        f" --direct {direct}" if direct else ""
+    cmd = (
+        "st3m reproduce"
+        + (f" --policy {given}" if given else "")
+        + f" --progressive {progressive}"
+        + (f" --direct {direct}" if direct else "")
     )
     path = write_report(load_vehicle(vehicle), cfg, out, cmd)
     console().print(f"wrote {path}")

@@ -39,9 +39,20 @@ def tune_sweep(
     def show(row: dict) -> None:
         if not json:
             held = [f"held {row['held']}/100"] if "held" in row else []
-            cells = tuning_cells({"score": row["score"], "per_trajectory": {
-                k: dict(zip(("pitch_mean_abs_deg", "pos_err_max_m", "pos_err_mean_m"), row[k], strict=True))
-                for k in row if isinstance(row[k], list)}})
+            cells = tuning_cells(
+                {
+                    "score": row["score"],
+                    "per_trajectory": {
+                        k: dict(
+                            zip(
+                                ("pitch_mean_abs_deg", "pos_err_max_m", "pos_err_mean_m"), row[k], strict=True
+                            )
+                        )
+                        for k in row
+                        if isinstance(row[k], list)
+                    },
+                }
+            )
             c.print(" | ".join([row["config"], *held, *cells]))
 
     rows = run_sweep(sweep, v, policy, progress=show)

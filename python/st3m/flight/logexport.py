@@ -143,42 +143,80 @@ _POSE = _obj("foxglove.Pose", "A position and orientation",
 
 SCHEMAS: dict[str, dict[str, Any]] = {
     "foxglove.FrameTransform": _obj(
-        "foxglove.FrameTransform", "A transform between two reference frames in 3D space",
-        {"timestamp": _time("Timestamp of transform"), "parent_frame_id": {"type": "string"},
-         "child_frame_id": {"type": "string"}, "translation": _VECTOR3, "rotation": _QUATERNION},
+        "foxglove.FrameTransform",
+        "A transform between two reference frames in 3D space",
+        {
+            "timestamp": _time("Timestamp of transform"),
+            "parent_frame_id": {"type": "string"},
+            "child_frame_id": {"type": "string"},
+            "translation": _VECTOR3,
+            "rotation": _QUATERNION,
+        },
     ),
     "foxglove.PoseInFrame": _obj(
-        "foxglove.PoseInFrame", "A timestamped pose for an object or reference frame in 3D space",
+        "foxglove.PoseInFrame",
+        "A timestamped pose for an object or reference frame in 3D space",
         {"timestamp": _time("Timestamp of pose"), "frame_id": {"type": "string"}, "pose": _POSE},
     ),
     "foxglove.PosesInFrame": _obj(
-        "foxglove.PosesInFrame", "An array of timestamped poses for an object or reference frame in 3D space",
-        {"timestamp": _time("Timestamp of pose"), "frame_id": {"type": "string"},
-         "poses": {"type": "array", "items": _POSE}},
+        "foxglove.PosesInFrame",
+        "An array of timestamped poses for an object or reference frame in 3D space",
+        {
+            "timestamp": _time("Timestamp of pose"),
+            "frame_id": {"type": "string"},
+            "poses": {"type": "array", "items": _POSE},
+        },
     ),
     "foxglove.Log": _obj(
-        "foxglove.Log", "A log message",
-        {"timestamp": _time("Timestamp of log message"),
-         "level": {"oneOf": [{"title": t, "const": i} for i, t in
-                             enumerate(("UNKNOWN", "DEBUG", "INFO", "WARNING", "ERROR", "FATAL"))]},
-         "message": {"type": "string"}, "name": {"type": "string"}, "file": {"type": "string"},
-         "line": {"type": "integer", "minimum": 0}},
+        "foxglove.Log",
+        "A log message",
+        {
+            "timestamp": _time("Timestamp of log message"),
+            "level": {
+                "oneOf": [
+                    {"title": t, "const": i}
+                    for i, t in enumerate(("UNKNOWN", "DEBUG", "INFO", "WARNING", "ERROR", "FATAL"))
+                ]
+            },
+            "message": {"type": "string"},
+            "name": {"type": "string"},
+            "file": {"type": "string"},
+            "line": {"type": "integer", "minimum": 0},
+        },
     ),
     "st3m.State": _obj(
-        "st3m.State", "The vehicle's estimate at a control tick (NED m, m/s; deg; rad/s)",
-        {"t": {"type": "number"}, "altitude_m": {"type": "number"}, "err_m": {"type": "number"},
-         **{k: _obj("", "", _nums(_XYZ)) for k in ("pos_m", "vel_m_s", "target_m", "ref_m")},
-         "euler_deg": _obj("", "roll, pitch, yaw", _nums(("roll", "pitch", "yaw"))),
-         "omega_rad_s": _obj("", "body rates", _nums("pqr"))},
+        "st3m.State",
+        "The vehicle's estimate at a control tick (NED m, m/s; deg; rad/s)",
+        {
+            "t": {"type": "number"},
+            "altitude_m": {"type": "number"},
+            "err_m": {"type": "number"},
+            **{k: _obj("", "", _nums(_XYZ)) for k in ("pos_m", "vel_m_s", "target_m", "ref_m")},
+            "euler_deg": _obj("", "roll, pitch, yaw", _nums(("roll", "pitch", "yaw"))),
+            "omega_rad_s": _obj("", "body rates", _nums("pqr")),
+        },
     ),
     "st3m.Command": _obj(
-        "st3m.Command", "The actuator command of a control tick (fractions 0..1; rad and deg)",
-        {"cmd_seq": {"type": "integer"},
-         **_nums(("throttle_1", "throttle_2", "throttle_3", "tilt_1_rad", "tilt_2_rad", "tilt_1_deg",
-                  "tilt_2_deg"))},
+        "st3m.Command",
+        "The actuator command of a control tick (fractions 0..1; rad and deg)",
+        {
+            "cmd_seq": {"type": "integer"},
+            **_nums(
+                (
+                    "throttle_1",
+                    "throttle_2",
+                    "throttle_3",
+                    "tilt_1_rad",
+                    "tilt_2_rad",
+                    "tilt_1_deg",
+                    "tilt_2_deg",
+                )
+            ),
+        },
     ),
     "st3m.LinkStatus": _obj(
-        "st3m.LinkStatus", "The device's STATUS counters (cumulative) and battery",
+        "st3m.LinkStatus",
+        "The device's STATUS counters (cumulative) and battery",
         {**_nums(LINK_COUNTERS), "frames_ok_per_s": {"type": "number", "description": "per s of t_us"}},
     ),
 }

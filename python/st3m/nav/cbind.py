@@ -77,12 +77,18 @@ class CNav:
         return bool(self._lib.st3m_nav_predict(self._buf, _F3(*accel_frd), _F3(*gyro_frd), dt))
 
     def fuse_pos(self, pos_ned, sigma, t_meas_us: int, now_us: int) -> bool:
-        return bool(self._lib.st3m_nav_fuse_pos(self._buf, _F3(*pos_ned), _F3(*sigma),
-                                                 int(t_meas_us) % 2**32, int(now_us) % 2**32))
+        return bool(
+            self._lib.st3m_nav_fuse_pos(
+                self._buf, _F3(*pos_ned), _F3(*sigma), int(t_meas_us) % 2**32, int(now_us) % 2**32
+            )
+        )
 
     def fuse_vel(self, vel_ned, sigma, t_meas_us: int, now_us: int) -> bool:
-        return bool(self._lib.st3m_nav_fuse_vel(self._buf, _F3(*vel_ned), _F3(*sigma),
-                                                 int(t_meas_us) % 2**32, int(now_us) % 2**32))
+        return bool(
+            self._lib.st3m_nav_fuse_vel(
+                self._buf, _F3(*vel_ned), _F3(*sigma), int(t_meas_us) % 2**32, int(now_us) % 2**32
+            )
+        )
 
     def state(self) -> np.ndarray:
         """The delayed state as 16 numbers: p, v, q, ba, bg."""

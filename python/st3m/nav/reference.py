@@ -58,8 +58,15 @@ class NavConfig:
     gate_nis: float = GATE_NIS
 
     def __post_init__(self):
-        for name in ("acc_noise", "gyro_noise", "sigma_vel0", "sigma_tilt0", "sigma_yaw0",
-                     "sigma_acc_bias0", "sigma_gyro_bias0"):
+        for name in (
+            "acc_noise",
+            "gyro_noise",
+            "sigma_vel0",
+            "sigma_tilt0",
+            "sigma_yaw0",
+            "sigma_acc_bias0",
+            "sigma_gyro_bias0",
+        ):
             if not getattr(self, name) > 0:
                 raise St3mError(f"NavConfig.{name} must be > 0 (got {getattr(self, name)})")
 
@@ -70,12 +77,14 @@ class NavConfig:
 def _qmul(a, b):
     w1, x1, y1, z1 = a
     w2, x2, y2, z2 = b
-    return np.array([
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    ])
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
 
 
 def _qnorm(q):
@@ -103,11 +112,13 @@ def _qlog(q):
 
 def _qrot(q):
     w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def _skew(a):
@@ -118,12 +129,16 @@ def _quat_from_euler(roll, pitch, yaw):
     cr, sr = np.cos(0.5 * roll), np.sin(0.5 * roll)
     cp, sp = np.cos(0.5 * pitch), np.sin(0.5 * pitch)
     cy, sy = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
-    return _qnorm(np.array([
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    ]))
+    return _qnorm(
+        np.array(
+            [
+                cr * cp * cy + sr * sp * sy,
+                sr * cp * cy - cr * sp * sy,
+                cr * sp * cy + sr * cp * sy,
+                cr * cp * sy - sr * sp * cy,
+            ]
+        )
+    )
 
 
 @dataclass
@@ -139,8 +154,9 @@ class NavReference:
     def __init__(self, cfg: NavConfig | None = None):
         self.cfg = cfg or NavConfig()
         self.t_us = 0
-        self.counts = dict(fused_pos=0, fused_vel=0, rej_pos=0, rej_vel=0, late=0, full=0,
-                           bad_input=0, resets=0)
+        self.counts = dict(
+            fused_pos=0, fused_vel=0, rej_pos=0, rej_vel=0, late=0, full=0, bad_input=0, resets=0
+        )
         self.nis_pos = 0.0
         self.nis_vel = 0.0
         self._reset()
@@ -152,10 +168,16 @@ class NavReference:
         self.q = np.array([1.0, 0.0, 0.0, 0.0])
         self.ba = np.zeros(3)
         self.bg = np.zeros(3)
-        d = np.concatenate([
-            [1e4] * 3, [c.sigma_vel0**2] * 3, [c.sigma_tilt0**2] * 2, [c.sigma_yaw0**2],
-            [c.sigma_acc_bias0**2] * 3, [c.sigma_gyro_bias0**2] * 3,
-        ])
+        d = np.concatenate(
+            [
+                [1e4] * 3,
+                [c.sigma_vel0**2] * 3,
+                [c.sigma_tilt0**2] * 2,
+                [c.sigma_yaw0**2],
+                [c.sigma_acc_bias0**2] * 3,
+                [c.sigma_gyro_bias0**2] * 3,
+            ]
+        )
         self.P = np.diag(d)
         self.aligned = False
         self.pos_valid = False
@@ -203,14 +225,17 @@ class NavReference:
         dac = s.dang - self.bg * T
         R = _qrot(self.q)
         F = np.eye(N)
-        F[IP:IP + 3, IV:IV + 3] = T * np.eye(3)
-        F[IV:IV + 3, IT:IT + 3] = -R @ _skew(dvc)
-        F[IV:IV + 3, IBA:IBA + 3] = -R * T
-        F[IT:IT + 3, IT:IT + 3] = np.eye(3) - _skew(dac)
-        F[IT:IT + 3, IBG:IBG + 3] = -T * np.eye(3)
+        F[IP : IP + 3, IV : IV + 3] = T * np.eye(3)
+        F[IV : IV + 3, IT : IT + 3] = -R @ _skew(dvc)
+        F[IV : IV + 3, IBA : IBA + 3] = -R * T
+        F[IT : IT + 3, IT : IT + 3] = np.eye(3) - _skew(dac)
+        F[IT : IT + 3, IBG : IBG + 3] = -T * np.eye(3)
         c = self.cfg
-        Q = np.diag(np.repeat([0.0, c.acc_noise**2 * T, c.gyro_noise**2 * T,
-                               c.acc_bias_rw**2 * T, c.gyro_bias_rw**2 * T], 3))
+        Q = np.diag(
+            np.repeat(
+                [0.0, c.acc_noise**2 * T, c.gyro_noise**2 * T, c.acc_bias_rw**2 * T, c.gyro_bias_rw**2 * T], 3
+            )
+        )
         self.P = F @ self.P @ F.T + Q
         self.p, self.v, self.q = self._nominal(self.p, self.v, self.q, self.ba, self.bg, s)
         self.t_del_us += int(T * 1e6 + 0.5)
@@ -237,19 +262,19 @@ class NavReference:
         if kind == 0:
             if not self.pos_valid:
                 self.p = z + self.v * dtm
-                self.P[IP:IP + 3, :] = 0.0
-                self.P[:, IP:IP + 3] = 0.0
-                self.P[IP:IP + 3, IP:IP + 3] = np.diag(var)
+                self.P[IP : IP + 3, :] = 0.0
+                self.P[:, IP : IP + 3] = 0.0
+                self.P[IP : IP + 3, IP : IP + 3] = np.diag(var)
                 self.pos_valid = True
                 self.counts["fused_pos"] += 1
                 self.nis_pos = 0.0
                 return
             y = z - (self.p - self.v * dtm)
-            H[:, IP:IP + 3] = np.eye(3)
-            H[:, IV:IV + 3] = -dtm * np.eye(3)
+            H[:, IP : IP + 3] = np.eye(3)
+            H[:, IV : IV + 3] = -dtm * np.eye(3)
         else:
             y = z - self.v
-            H[:, IV:IV + 3] = np.eye(3)
+            H[:, IV : IV + 3] = np.eye(3)
         S = H @ self.P @ H.T + np.diag(var)
         det = float(np.linalg.det(S))
         if not (det > 0) or not np.isfinite(det):
@@ -264,11 +289,11 @@ class NavReference:
         K = self.P @ H.T @ Si
         dx = K @ y
         self.P = self.P - K @ (H @ self.P)
-        self.p = self.p + dx[IP:IP + 3]
-        self.v = self.v + dx[IV:IV + 3]
-        self.ba = self.ba + dx[IBA:IBA + 3]
-        self.bg = self.bg + dx[IBG:IBG + 3]
-        self.q = _qnorm(_qmul(self.q, _qexp(dx[IT:IT + 3])))
+        self.p = self.p + dx[IP : IP + 3]
+        self.v = self.v + dx[IV : IV + 3]
+        self.ba = self.ba + dx[IBA : IBA + 3]
+        self.bg = self.bg + dx[IBG : IBG + 3]
+        self.q = _qnorm(_qmul(self.q, _qexp(dx[IT : IT + 3])))
         self._cov_fix()
         self.counts[f"fused_{name}"] += 1
 

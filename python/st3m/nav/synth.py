@@ -60,12 +60,15 @@ def _quat_conj_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """conj(a) * b, row-wise."""
     w1, x1, y1, z1 = a[:, 0], -a[:, 1], -a[:, 2], -a[:, 3]
     w2, x2, y2, z2 = b.T
-    return np.stack([
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    ], axis=1)
+    return np.stack(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ],
+        axis=1,
+    )
 
 
 def kinematic_truth(traj, rate_hz: float = 1000.0, yaw_rad: float = 0.0, t_end: float | None = None) -> Truth:

@@ -71,9 +71,9 @@ def bench_sim(vehicle: VehicleParams | None = None, n: int = 4096, min_time: flo
                 paper_reference_step(X, cmd, k, 0.01, 4, sf)
 
             out["physics_paper_reference_steps_per_s"] = _rate(ref, n, min_time)
-            out["physics_paper_vs_reference"] = out["physics_paper_steps_per_s"] / out[
-                "physics_paper_reference_steps_per_s"
-            ]
+            out["physics_paper_vs_reference"] = (
+                out["physics_paper_steps_per_s"] / out["physics_paper_reference_steps_per_s"]
+            )
     # the task as training runs it: randomised airframes, latency, wind and estimate noise, and every
     # finished vehicle (crashed or timed out) reset in place
     task = HoverTask(v, n, TaskConfig(randomize=True), seed=0)

@@ -121,5 +121,3 @@ def paper_reference_step(X, CMD, k, dt, n_sub, SF):
         SF[i, 0] = (t2 * s1 + t3 * s2) / k[0]
         SF[i, 1] = 0.0
         SF[i, 2] = -(t2 * c1 + t3 * c2 + t1) / k[0]
-
-

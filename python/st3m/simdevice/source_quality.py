@@ -52,14 +52,23 @@ class SourceQuality:
     def __post_init__(self) -> None:
         if not 0.5 <= self.rate_hz <= 1000.0:
             raise St3mError(f"source {self.name!r}: rate_hz must be 0.5-1000, got {self.rate_hz}")
-        for f in ("delay_s", "sigma_h_m", "sigma_v_m", "corr_time_s", "sigma_vel_m_s",
-                  "dropout_rate_hz", "dropout_mean_s"):
+        for f in (
+            "delay_s",
+            "sigma_h_m",
+            "sigma_v_m",
+            "corr_time_s",
+            "sigma_vel_m_s",
+            "dropout_rate_hz",
+            "dropout_mean_s",
+        ):
             v = getattr(self, f)
             if not (np.isfinite(v) and v >= 0):
                 raise St3mError(f"source {self.name!r}: {f} must be finite and >= 0, got {v}")
         if self.delay_s > 0.18:
-            raise St3mError(f"source {self.name!r}: delay_s {self.delay_s} exceeds the filter's 200 ms "
-                            "horizon minus one slot (0.19 s)")
+            raise St3mError(
+                f"source {self.name!r}: delay_s {self.delay_s} exceeds the filter's 200 ms "
+                "horizon minus one slot (0.19 s)"
+            )
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,14 +86,41 @@ class SourceSample:
 
 PRESETS: dict[str, SourceQuality] = {
     # u-blox M8-class receiver with SBAS at 10 Hz; sigma and correlation as in issue 22's relay
-    "gps": SourceQuality("gps", rate_hz=10.0, delay_s=0.10, sigma_h_m=0.5, sigma_v_m=0.8,
-                         corr_time_s=5.0, sigma_vel_m_s=0.1, dropout_rate_hz=0.02, dropout_mean_s=1.0),
+    "gps": SourceQuality(
+        "gps",
+        rate_hz=10.0,
+        delay_s=0.10,
+        sigma_h_m=0.5,
+        sigma_v_m=0.8,
+        corr_time_s=5.0,
+        sigma_vel_m_s=0.1,
+        dropout_rate_hz=0.02,
+        dropout_mean_s=1.0,
+    ),
     # u-blox ZED-F9P RTK fixed: 0.01 m + 1 ppm CEP horizontal, 0.01 m + 1 ppm R50 vertical
-    "rtk": SourceQuality("rtk", rate_hz=10.0, delay_s=0.05, sigma_h_m=0.015, sigma_v_m=0.02,
-                         corr_time_s=10.0, sigma_vel_m_s=0.05, dropout_rate_hz=0.01, dropout_mean_s=0.5),
+    "rtk": SourceQuality(
+        "rtk",
+        rate_hz=10.0,
+        delay_s=0.05,
+        sigma_h_m=0.015,
+        sigma_v_m=0.02,
+        corr_time_s=10.0,
+        sigma_vel_m_s=0.05,
+        dropout_rate_hz=0.01,
+        dropout_mean_s=0.5,
+    ),
     # optical motion capture (OptiTrack/Vicon class) at 120 Hz, 5 mm, occasional occlusion
-    "mocap": SourceQuality("mocap", rate_hz=120.0, delay_s=0.01, sigma_h_m=0.005, sigma_v_m=0.005,
-                           corr_time_s=0.0, sigma_vel_m_s=0.02, dropout_rate_hz=0.1, dropout_mean_s=0.2),
+    "mocap": SourceQuality(
+        "mocap",
+        rate_hz=120.0,
+        delay_s=0.01,
+        sigma_h_m=0.005,
+        sigma_v_m=0.005,
+        corr_time_s=0.0,
+        sigma_vel_m_s=0.02,
+        dropout_rate_hz=0.1,
+        dropout_mean_s=0.2,
+    ),
 }
 
 
@@ -97,8 +133,9 @@ def preset(name: str) -> SourceQuality:
         raise St3mError(f"unknown position-source preset {name!r}; choose one of {choices}") from None
 
 
-def impair_source(t: np.ndarray, pos: np.ndarray, vel: np.ndarray, quality: SourceQuality,
-                  seed: int) -> list[SourceSample]:
+def impair_source(
+    t: np.ndarray, pos: np.ndarray, vel: np.ndarray, quality: SourceQuality, seed: int
+) -> list[SourceSample]:
     """The samples a ``quality`` source delivers from the truth (t (K,) s, pos/vel (K, 3) NED).
 
     Samples are taken at multiples of 1/rate_hz from t[0] (truth linearly
@@ -129,6 +166,15 @@ def impair_source(t: np.ndarray, pos: np.ndarray, vel: np.ndarray, quality: Sour
         if q.dropout_rate_hz > 0 and rng.random() < q.dropout_rate_hz * period:
             drop_left = rng.exponential(q.dropout_mean_s) - period
             continue
-        out.append(SourceSample(float(tk), float(tk + q.delay_s), p_true + e, v_true + v_noise,
-                                q.sigma_h_m, q.sigma_v_m, q.sigma_vel_m_s))
+        out.append(
+            SourceSample(
+                float(tk),
+                float(tk + q.delay_s),
+                p_true + e,
+                v_true + v_noise,
+                q.sigma_h_m,
+                q.sigma_v_m,
+                q.sigma_vel_m_s,
+            )
+        )
     return out

@@ -121,15 +121,32 @@ def tune_planner(
 
 def planner_record(report: dict[str, Any], vehicle: VehicleParams, policy: str | Path) -> str:
     """A :func:`tune_planner` report as the text of a tuning record (:mod:`st3m.eval.tuning.record`)."""
-    prov = provenance(command_line("st3m tune-planner"), vehicle, policy=str(policy),
-                      seeds=report["seeds"], seed=report["seed"], trajectories=report["trajectories"])
-    rows = [{"K_m": r["K_m"], "lead_s": r["lead_s"], "score": r["score"], "crashed": r["crashed"],
-             **{n: [m[k] for k in TABLE2_KEYS] for n, m in r["per_trajectory"].items()}}
-            for r in report["grid"]]
+    prov = provenance(
+        command_line("st3m tune-planner"),
+        vehicle,
+        policy=str(policy),
+        seeds=report["seeds"],
+        seed=report["seed"],
+        trajectories=report["trajectories"],
+    )
+    rows = [
+        {
+            "K_m": r["K_m"],
+            "lead_s": r["lead_s"],
+            "score": r["score"],
+            "crashed": r["crashed"],
+            **{n: [m[k] for k in TABLE2_KEYS] for n, m in r["per_trajectory"].items()},
+        }
+        for r in report["grid"]
+    ]
     best = report["best"]
-    result = {"K_m": best["K_m"], "lead_s": best["lead_s"], "best_score": best["score"],
-              "rule": "lowest score among the pairs with no crash on any tuning trajectory",
-              "measures": f"per trajectory: {', '.join(TABLE2_KEYS)}",
-              "pid": {n: [m[k] for k in TABLE2_KEYS] for n, m in report["pid"].items()}}
+    result = {
+        "K_m": best["K_m"],
+        "lead_s": best["lead_s"],
+        "best_score": best["score"],
+        "rule": "lowest score among the pairs with no crash on any tuning trajectory",
+        "measures": f"per trajectory: {', '.join(TABLE2_KEYS)}",
+        "pid": {n: [m[k] for k in TABLE2_KEYS] for n, m in report["pid"].items()},
+    }
     title = "BalancePath K and lead for the ST3M controller (st3m tune-planner)"
     return record_toml(title, prov, result, rows)

@@ -21,8 +21,16 @@ from st3m.errors import St3mError
 from st3m.paths import REPO_ROOT, check_output_path
 from st3m.sim.params import VehicleParams
 
-__all__ = ["RECORDS_DIR", "provenance", "command_line", "git_commit", "record_toml", "write_record",
-           "read_record", "toml_value"]
+__all__ = [
+    "RECORDS_DIR",
+    "provenance",
+    "command_line",
+    "git_commit",
+    "record_toml",
+    "write_record",
+    "read_record",
+    "toml_value",
+]
 
 RECORDS_DIR = REPO_ROOT / "docs" / "tuning"
 
@@ -30,10 +38,20 @@ RECORDS_DIR = REPO_ROOT / "docs" / "tuning"
 def git_commit(root: Path = REPO_ROOT) -> str:
     """The checkout's commit (``"<hash>-dirty"`` with uncommitted changes), or ``"unknown"`` outside git."""
     try:
-        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
-                              text=True, check=True, timeout=10).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, check=True, timeout=10).stdout.strip()
+        head = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=10,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=10,
+        ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return f"{head}-dirty" if dirty else head

@@ -51,26 +51,64 @@ SWEEPS: dict[str, Sweep] = {
     "heading": Sweep(
         "heading",
         "heading",
-        (None, *(HeadingFollow(s, r) for s, r in ((2.0, 0.5), (2.0, 1.0), (3.0, 0.5), (3.0, 1.0),
-                                                  (3.0, 2.0), (2.0, 2.0)))),
+        (
+            None,
+            *(
+                HeadingFollow(s, r)
+                for s, r in ((2.0, 0.5), (2.0, 1.0), (3.0, 0.5), (3.0, 1.0), (3.0, 2.0), (2.0, 2.0))
+            ),
+        ),
         acceptance=False,
     ),
     "damping": Sweep(
         "damping",
         "damping",
-        (None, *(TargetDamping(h, v) for h, v in ((0.2, 0.0), (0.6, 0.0), (1.0, 0.0), (1.5, 0.0), (2.0, 0.0),
-                                                  (3.0, 0.0), (0.0, 0.3), (1.5, 0.3), (1.5, 0.6), (1.5, 1.0),
-                                                  (1.5, 1.5), (1.5, 2.5))),
-         TargetDamping(1.5, 0.0, 4.0)),
+        (
+            None,
+            *(
+                TargetDamping(h, v)
+                for h, v in (
+                    (0.2, 0.0),
+                    (0.6, 0.0),
+                    (1.0, 0.0),
+                    (1.5, 0.0),
+                    (2.0, 0.0),
+                    (3.0, 0.0),
+                    (0.0, 0.3),
+                    (1.5, 0.3),
+                    (1.5, 0.6),
+                    (1.5, 1.0),
+                    (1.5, 1.5),
+                    (1.5, 2.5),
+                )
+            ),
+            TargetDamping(1.5, 0.0, 4.0),
+        ),
         acceptance=True,
     ),
     "integral": Sweep(
         "integral",
         "integral",
-        (None, *(replace(_INTEGRAL, gain_per_s=g, error_clip_m=e)
-                 for g, e in ((0.2, 1.0), (0.3, 1.0), (0.4, 1.0), (0.5, 1.0), (0.3, 2.0), (0.4, 2.0),
-                              (0.4, 3.0), (0.5, 2.0))),
-         *(replace(_INTEGRAL, gain_per_s=0.4, error_clip_m=2.0, still_speed_m_s=s) for s in (0.2, 1.0, 1e9))),
+        (
+            None,
+            *(
+                replace(_INTEGRAL, gain_per_s=g, error_clip_m=e)
+                for g, e in (
+                    (0.2, 1.0),
+                    (0.3, 1.0),
+                    (0.4, 1.0),
+                    (0.5, 1.0),
+                    (0.3, 2.0),
+                    (0.4, 2.0),
+                    (0.4, 3.0),
+                    (0.5, 2.0),
+                )
+            ),
+            *(
+                replace(_INTEGRAL, gain_per_s=0.4, error_clip_m=2.0, still_speed_m_s=s)
+                for s in (0.2, 1.0, 1e9)
+            ),
+        ),
         acceptance=True,
     ),
 }
