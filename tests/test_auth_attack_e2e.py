@@ -73,7 +73,7 @@ def _fly(tmp: Path, key: bytes, vehicle, tap: _Tap, attack=None):
         try:
             cfg = LinkConfig(port=dev.pty, position_source=udp, yes=True, status=False, key=key,
                              log=tmp / f"flight{time.monotonic_ns()}.jsonl")  # fmt: skip
-            ctrl = make_controller("pid", vehicle, None)
+            ctrl = make_controller("pid", vehicle)
             gs = GroundStation(cfg, vehicle, ctrl, load_trajectory("transition"))
             res = gs.run()
         finally:
