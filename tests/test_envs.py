@@ -214,3 +214,12 @@ def test_vec_env_refuses_a_non_finite_action(vehicle):
     a[1, 3] = np.nan
     with pytest.raises(St3mError, match=r"vehicle\(s\) \[1\]"):
         env.step(a)
+
+
+def test_observation_of_a_nan_state_is_nan_not_an_exception():
+    """A diverged vehicle's NaN state reaches the observation as NaN (as the numpy builder did)."""
+    from st3m.envs.observation import build_observation
+
+    rot, zero, prev = np.tile(np.eye(3), (2, 1, 1)), np.zeros((2, 3)), np.zeros((2, 5))
+    obs = build_observation(rot, zero, np.full((2, 3), np.nan), zero, prev)
+    assert np.isnan(obs[:, 9:12]).all() and np.isfinite(obs[:, :9]).all()

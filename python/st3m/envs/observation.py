@@ -81,7 +81,7 @@ def build_observation(
     return out
 
 
-@nb.njit(cache=True, fastmath=True)
+@nb.njit(cache=True, error_model="numpy")  # NaN in, NaN out (as numpy), never an exception
 def _build(R, v, w, dp, prev, out):
     """The layout of the module docstring, row by row (compiled: one pass, no temporaries)."""
     for i in range(R.shape[0]):

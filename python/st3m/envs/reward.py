@@ -47,7 +47,7 @@ PRECISION_RADIUS = 0.2  # m
 MAX_STEP_REWARD = 2.0 + APPROACH_WEIGHT + PRECISION_WEIGHT
 
 
-@nb.njit(cache=True, fastmath=True)
+@nb.njit(cache=True, error_model="numpy")  # NaN in, NaN out (as numpy), never an exception
 def hover_reward(up: np.ndarray, v_body: np.ndarray, omega: np.ndarray, delta_p: np.ndarray) -> np.ndarray:
     """(N,), (N, 3), (N, 3), (N, 3) -> (N,) step rewards (compiled; the module docstring's formula)."""
     n = up.shape[0]
