@@ -3,7 +3,6 @@
 #include <math.h>
 
 static int st3m_finite3_(const float v[3]);
-static void st3m_quat_normalise_(float q[4]);
 static float st3m_fade_(float x, float full, float zero);
 static float st3m_clampf_(float x, float lim);
 
@@ -14,7 +13,7 @@ static int st3m_finite3_(const float v[3])
     return isfinite(v[0]) && isfinite(v[1]) && isfinite(v[2]);
 }
 
-static void st3m_quat_normalise_(float q[4])
+void st3m_quat_normalise(float q[4])
 {
     float n = sqrtf(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
     if (!(n > 1e-6f) || !isfinite(n)) {
@@ -76,7 +75,7 @@ void st3m_quat_from_euler(float roll, float pitch, float yaw, float q[4])
     q[1] = sr * cp * cy - cr * sp * sy;
     q[2] = cr * sp * cy + sr * cp * sy;
     q[3] = cr * cp * sy - sr * sp * cy;
-    st3m_quat_normalise_(q);
+    st3m_quat_normalise(q);
 }
 
 void st3m_ahrs_euler(const st3m_ahrs_t *a, float *roll, float *pitch, float *yaw)
@@ -224,6 +223,6 @@ bool st3m_ahrs_update(st3m_ahrs_t *a, const float accel[3], const float gyro[3],
     q[1] += 0.5f * dt * (qw * w[0] + qy * w[2] - qz * w[1]);
     q[2] += 0.5f * dt * (qw * w[1] - qx * w[2] + qz * w[0]);
     q[3] += 0.5f * dt * (qw * w[2] + qx * w[1] - qy * w[0]);
-    st3m_quat_normalise_(q);
+    st3m_quat_normalise(q);
     return true;
 }

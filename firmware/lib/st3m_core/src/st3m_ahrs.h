@@ -132,6 +132,9 @@ void st3m_ahrs_euler(const st3m_ahrs_t *a, float *roll, float *pitch, float *yaw
 /* Quaternion (w, x, y, z) from Z-Y-X Euler angles (rad). */
 void st3m_quat_from_euler(float roll, float pitch, float yaw, float q[4]);
 
+/* Scale q (w, x, y, z) to unit length; a zero, tiny or non-finite q becomes the identity. */
+void st3m_quat_normalise(float q[4]);
+
 #ifdef __cplusplus
 }
 #endif

@@ -1,5 +1,7 @@
 #include "st3m_nav.h"
 
+#include "st3m_ahrs.h"
+
 #include <math.h>
 #include <string.h>
 
@@ -10,7 +12,6 @@
 #define IBA_ 9
 #define IBG_ 12
 
-static void st3m_nav_qnorm_(float q[4]);
 static void st3m_nav_qmul_(const float a[4], const float b[4], float out[4]);
 static void st3m_nav_qexp_(const float th[3], float q[4]);
 static void st3m_nav_qlog_(const float q[4], float th[3]);
@@ -27,26 +28,6 @@ static void st3m_nav_fuse_due_(st3m_nav_t *nav);
 static void st3m_nav_update_(st3m_nav_t *nav, const st3m_nav_meas_t *m);
 static bool st3m_nav_queue_(st3m_nav_t *nav, uint8_t kind, const float z[3], const float sigma[3],
                             uint32_t t_meas_us, uint32_t now_us);
-
-static void st3m_nav_qnorm_(float q[4])
-{
-    float n = sqrtf(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
-    if (!(n > 1e-6f) || !isfinite(n)) {
-        q[0] = 1.0f;
-        q[1] = q[2] = q[3] = 0.0f;
-        return;
-    }
-    q[0] /= n;
-    q[1] /= n;
-    q[2] /= n;
-    q[3] /= n;
-    if (q[0] < 0.0f) {
-        q[0] = -q[0];
-        q[1] = -q[1];
-        q[2] = -q[2];
-        q[3] = -q[3];
-    }
-}
 
 static void st3m_nav_qmul_(const float a[4], const float b[4], float out[4])
 {
@@ -73,7 +54,7 @@ static void st3m_nav_qexp_(const float th[3], float q[4])
     q[1] = k * th[0];
     q[2] = k * th[1];
     q[3] = k * th[2];
-    st3m_nav_qnorm_(q);
+    st3m_quat_normalise(q);
 }
 
 /* unit quaternion (w >= 0) -> rotation vector */
@@ -238,7 +219,7 @@ static void st3m_nav_nominal_(float p[3], float v[3], float q[4], const float ba
     }
     st3m_nav_qexp_(dac, dq);
     st3m_nav_qmul_(q, dq, q);
-    st3m_nav_qnorm_(q);
+    st3m_quat_normalise(q);
 }
 
 /* the delayed filter: one slot of prediction, then the measurements now due */
@@ -459,7 +440,7 @@ static void st3m_nav_update_(st3m_nav_t *nav, const st3m_nav_meas_t *m)
         }
         st3m_nav_qexp_(&dx[IT_], dq);
         st3m_nav_qmul_(nav->q, dq, nav->q);
-        st3m_nav_qnorm_(nav->q);
+        st3m_quat_normalise(nav->q);
     }
     st3m_nav_cov_fix_(nav);
     if (m->kind == 0) {
@@ -501,7 +482,7 @@ bool st3m_nav_predict(st3m_nav_t *nav, const float accel_frd[3], const float gyr
     }
     st3m_nav_qexp_(th, dq);
     st3m_nav_qmul_(nav->acc_q, dq, nav->acc_q);
-    st3m_nav_qnorm_(nav->acc_q);
+    st3m_quat_normalise(nav->acc_q);
     nav->acc.dt += dt;
     nav->acc_us += dt_us;
     nav->t_us += dt_us;
