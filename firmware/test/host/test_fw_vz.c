@@ -4,6 +4,7 @@
 #include <math.h>
 #include <string.h>
 
+#include "fw_link.h"
 #include "fw_test.h"
 #include "st3m_fw.h"
 #include "st3m_vehicle_config.h"
@@ -178,32 +179,9 @@ static st3m_fw_outputs_t out;
 static uint32_t now;
 static uint16_t seq;
 
-static void send_msg(const st3m_msg_t *m)
-{
-    uint8_t frame[ST3M_PROTO_MAX_FRAME];
-    size_t n = st3m_encode(m, frame, sizeof frame);
-    st3m_fw_rx(&fw, frame, n, now);
-}
+static void send_cmd(float t) { fw_link_command(&fw, &seq, t, now); }
 
-static void send_cmd(float t)
-{
-    st3m_msg_t m;
-    memset(&m, 0, sizeof m);
-    m.type = ST3M_MSG_COMMAND;
-    m.seq = seq++;
-    m.u.command.throttle[0] = m.u.command.throttle[1] = m.u.command.throttle[2] = t;
-    send_msg(&m);
-}
-
-static void send_arm(uint8_t a)
-{
-    st3m_msg_t m;
-    memset(&m, 0, sizeof m);
-    m.type = ST3M_MSG_ARM;
-    m.seq = seq++;
-    m.u.arm.arm = a;
-    send_msg(&m);
-}
+static void send_arm(uint8_t a) { fw_link_arm(&fw, &seq, a, now); }
 
 /* A level vehicle that moves only vertically: thrust = m g (mean throttle / plant hover)^2, first-order
  * motor lag of 30 ms, a gear spring-damper on the ground, an accelerometer bias. NED, z down. */
