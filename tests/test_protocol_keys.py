@@ -111,7 +111,7 @@ class _UsbOfCore:
 
 def test_provision_over_usb_sets_the_key_and_checks_the_id():
     from st3m.firmware.core import PORT_RADIO, PORT_USB, FirmwareCore
-    from st3m.link.provision import provision
+    from st3m.link.provision import clear, provision
 
     core = FirmwareCore()
     core.auth_begin(7, None)
@@ -120,7 +120,12 @@ def test_provision_over_usb_sets_the_key_and_checks_the_id():
     image = core.take_key_image()
     assert image is not None and image[:4] == b"S3MK" and image[8:40] == TEST_KEY
 
+    clear(_UsbOfCore(core, PORT_USB), timeout_s=1.0)
+    assert core.key_info()[0] is False
+
     radio = FirmwareCore()  # the radio port never takes KEY_SET: no answer, a clear error
     with pytest.raises(St3mError, match="only on its USB"):
         provision(_UsbOfCore(radio, PORT_RADIO), TEST_KEY, timeout_s=0.3)
     assert radio.key_info()[0] is False and radio.counters().key_refused >= 1
+    with pytest.raises(St3mError, match="KEY_CLEAR is taken only on its USB"):
+        clear(_UsbOfCore(radio, PORT_RADIO), timeout_s=0.3)

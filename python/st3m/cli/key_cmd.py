@@ -1,4 +1,4 @@
-"""``st3m key``: make a link key, print its id, provision a vehicle over USB."""
+"""``st3m key``: make a link key, print its id, provision a vehicle over USB or clear its key."""
 
 from __future__ import annotations
 
@@ -50,6 +50,24 @@ def provision_cmd(
     finally:
         p.close()
     typer.echo(f"provisioned: the vehicle on {port} holds key {got}")
+
+
+@key_app.command("clear")
+def clear_cmd(
+    port: Annotated[str, typer.Option("--port", help="The vehicle's USB serial port, e.g. /dev/ttyACM0.")],
+    timeout: Annotated[float, typer.Option("--timeout", help="Wait this long for the answer, s.")] = 3.0,
+) -> None:
+    """Erase the vehicle's key (KEY_CLEAR over USB, disarmed): its link is unauthenticated again."""
+    from st3m.link.port import LinkPort
+    from st3m.link.provision import clear
+
+    p = LinkPort(port)
+    p.open()
+    try:
+        clear(p, timeout_s=timeout, where=f" on {port}")
+    finally:
+        p.close()
+    typer.echo(f"cleared: the vehicle on {port} holds no key; its link is unauthenticated")
 
 
 def register(app: typer.Typer) -> None:

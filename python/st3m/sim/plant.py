@@ -1,7 +1,7 @@
 """The plant: N simulated vehicles and what the world does to them.
 
 One class for the training task (:class:`st3m.envs.task.HoverTask`), the
-evaluation flights (:class:`st3m.eval.sim.World`) and the sim-device, so the
+evaluation flights (:class:`st3m.flight.world.World`) and the sim-device, so the
 policy is trained, judged and flown on the same world:
 
 * the physics: :func:`st3m.sim.dynamics.step_inplace` at 100 Hz control /
