@@ -69,6 +69,9 @@ class Rig:
         self.gear = vehicle.geometry.gear_height_m
         self.ctrl = controller or Hover(vehicle)
         cfg.setdefault("yes", True)
+        # the rig puts the vehicle on each target with a still IMU: the raw path, not the navigation
+        # filter (which trusts its IMU; tests/test_link_navstate.py feeds it a consistent one)
+        cfg.setdefault("attitude", "onboard")
         self.sup = Supervisor(
             SupervisorConfig(**cfg), vehicle, self.ctrl, traj or _traj(False), BalanceConfig(lead_s=0.0)
         )

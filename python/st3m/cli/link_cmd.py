@@ -58,8 +58,9 @@ def link(
         str,
         typer.Option(
             "--attitude",
-            help="aided: the ground station's filter, aided by the position source's velocity "
-            "(docs/position-source.md); onboard: the vehicle's own estimate (TELEMETRY quat).",
+            help="aided: the navigation filter st3m_nav on the TELEMETRY IMU and the position "
+            "samples at their measurement time (docs/position-source.md); onboard: the vehicle's "
+            "own attitude (TELEMETRY quat) and the newest sample as it is.",
         ),
     ] = "aided",
     kill_on_interrupt: Annotated[

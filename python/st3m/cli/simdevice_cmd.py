@@ -58,6 +58,14 @@ def sim_device(
             "--side-channel", help="Publish true position/velocity (NED, 100 Hz) to udp://127.0.0.1:PORT."
         ),
     ] = None,
+    source: Annotated[
+        str,
+        typer.Option(
+            "--source",
+            help="What the side channel sends: truth, or the truth impaired like gps, rtk or mocap "
+            "(seeded by --seed; docs/position-source.md, 'Source quality presets').",
+        ),
+    ] = "truth",
     latency_ms: Annotated[
         float, typer.Option("--latency-ms", help="One-way latency, ms of simulation time.")
     ] = 0.0,
@@ -145,6 +153,16 @@ def sim_device(
         _check_time("--duration", duration, allow_zero=False)
     if tcp is not None and not 0 <= tcp <= 65535:
         raise St3mError(f"--tcp takes a TCP port in 0-65535 (0 = a free one), got {tcp}")
+    from st3m.simdevice.source_quality import SOURCES
+    from st3m.simdevice.source_quality import preset as source_preset
+
+    if source not in SOURCES:
+        raise St3mError(f"--source is one of {', '.join(SOURCES)}, got {source!r}")
+    quality = None if source == "truth" else source_preset(source)
+    if quality is not None and not side_channel:
+        raise St3mError(
+            f"--source {source} impairs the side channel: give --side-channel udp://HOST:PORT too"
+        )
     if side_channel:
         parse_udp_url(side_channel)  # refused before any port is opened
     if truth_log:
@@ -174,21 +192,26 @@ def sim_device(
     ports = [PtyPort(pty_link)]
     if tcp is not None:
         ports.append(TcpPort(tcp))
-    side = SideChannel(side_channel) if side_channel else None
+    side = SideChannel(side_channel, quality, seed + 7919) if side_channel else None
 
     def say(msg: str) -> None:
         print(f"sim-device: {msg}", flush=True)
 
     dev = SimDevice(veh, cfg, ports, side, truth_log, start=tuple(traj.start), announce=say)
     ready = {"pty": ports[0].path, "pty_link": str(pty_link) if pty_link else None,
-             "tcp": ports[1].url if tcp is not None else None, "side_channel": side_channel,
+             "tcp": ports[1].url if tcp is not None else None, "side_channel": side_channel, "source": source,
              "speed": "max" if math.isinf(spd) else spd, "lockstep": ls,
              "authenticated": link_key is not None}  # fmt: skip
     say(f"pty {ports[0].path}" + (f" (link {pty_link})" if pty_link else ""))
     if tcp is not None:
         say(f"tcp {ports[1].url}")
     if side_channel:
-        say(f"side channel {side_channel} (position/velocity NED, 100 Hz, docs/position-source.md)")
+        what = (
+            "truth, 100 Hz"
+            if quality is None
+            else f"{source}: {quality.rate_hz:g} Hz, {quality.delay_s * 1e3:g} ms"
+        )
+        say(f"side channel {side_channel} (position/velocity NED, {what}, docs/position-source.md)")
     if -dev.start_requested[2] > 0.05:  # the trajectory begins in the air
         say(f"trajectory {traj.name!r} starts {-dev.start_requested[2]:.1f} m up: the vehicle waits on the "
             "ground below its start, disarmed; the ground station takes off from there")  # fmt: skip

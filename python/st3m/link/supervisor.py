@@ -49,8 +49,9 @@ from st3m.control.land import LAND_HEIGHT_M
 from st3m.control.land import landed as land_detector
 from st3m.flight.crash import CRASH_REASONS, crash_codes
 from st3m.link.control_tick import ReferencePlayer, checked_command
-from st3m.link.estimator import AidedAttitude, estimate, u32_diff_us
+from st3m.link.estimator import estimate, u32_diff_us
 from st3m.link.landing import Touchdowns, landing_trajectory, resting, with_takeoff
+from st3m.link.navstate import GroundNav
 from st3m.link.phases import Event, Frame, Operator, Output, Phase, SupervisorConfig, state_name
 from st3m.link.position import PositionSample
 from st3m.link.prearm import Refusal, prearm_reasons
@@ -116,7 +117,7 @@ class Supervisor:
         mu = float(np.mean(hover_trim(vehicle).mu))
         self.idle = Command((0.0, 0.0, 0.0), (mu, mu))
         self.perf_ns = perf_ns
-        self.aided = AidedAttitude() if config.attitude == "aided" else None
+        self.nav = GroundNav() if config.attitude == "aided" else None  # the estimate: st3m_nav
         self.phase = Phase.WAIT
         self.reason = "finished"  # why the flight ends (when it ends normally)
         self.seq = 0
@@ -184,6 +185,8 @@ class Supervisor:
         if prev is not None and prev != tel.state:
             out.records.append(("event", {"what": "vehicle_state", "msg": state_name(tel.state)}))
         self.resends = 0
+        if self.nav is not None:
+            self.nav.update(tel, sample, sample_age_s)
         self._out = out
         self._handlers[self.phase](seq, tel, sample, sample_age_s)
         self.vrefusal = tel.arm_refusal
@@ -377,6 +380,13 @@ class Supervisor:
                 return None
         return sample
 
+    def _estimate(self, tel: Telemetry, sample: PositionSample | None, age_s: float):
+        """The navigation filter's estimate (``aided``), or the fresh sample's with the on-board attitude."""
+        if self.nav is not None:
+            return self.nav.estimate(tel)
+        fresh = self._fresh(tel, sample, age_s)
+        return estimate(tel, fresh) if fresh is not None else None
+
     def _battery(self) -> int | None:
         return self.last_status.battery_mv if self.last_status is not None else None
 
@@ -445,8 +455,6 @@ class Supervisor:
             self.t0_us = tel.time_us
             self.controller.reset(1)
             self.player.restart()
-            if self.aided is not None:
-                self.aided.reset()
             self._event(
                 "armed",
                 f"ARMED; flying {self.traj.name} with {getattr(self.controller, 'name', '')}"
@@ -561,8 +569,7 @@ class Supervisor:
         """Estimate, target, controller, COMMAND and the tick record -> (t, estimate, done) or None."""
         t_a = self.perf_ns()
         t = self._flight_time(tel)
-        fresh = self._fresh(tel, sample, age_s)
-        est = estimate(tel, fresh, self.aided) if fresh is not None else None
+        est = self._estimate(tel, sample, age_s)
         t_b = self.perf_ns()
         if est is None:
             self.counters["stale_position"] += 1
@@ -736,8 +743,7 @@ class Supervisor:
         if self.t0_us is None:
             return
         t = self._flight_time(tel)
-        fresh = self._fresh(tel, sample, age_s)
-        est = estimate(tel, fresh, self.aided) if fresh is not None else None
+        est = self._estimate(tel, sample, age_s)
         if est is not None:
             self._observe(t, seq, tel, est, None, False, None, None)
 

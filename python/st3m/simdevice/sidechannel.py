@@ -12,6 +12,14 @@ format a motion-capture or GPS bridge sends to ``st3m link --position-source``::
 ``t_us`` is the sample time on the vehicle's clock (the one TELEMETRY
 ``time_us`` reports), so the ground station can align the sample with the
 telemetry frame; ``clock`` says so.
+
+With a :class:`~st3m.simdevice.source_quality.SourceQuality`
+(``st3m sim-device --source gps|rtk|mocap``) the truth is impaired like that
+source (rate, delay, correlated error, dropouts; seeded): each sample is sent
+when it *arrives*, with ``t_us`` its measurement time, and carries the
+accuracy fields ``sigma_h_m``, ``sigma_v_m``, ``sigma_vel_m_s`` and its age
+``age_ms``. Without one (``--source truth``) the truth goes out at 100 Hz
+without accuracy fields.
 """
 
 from __future__ import annotations
@@ -21,6 +29,7 @@ import socket
 from urllib.parse import urlparse
 
 from st3m.errors import St3mError
+from st3m.simdevice.source_quality import SourceImpairer, SourceQuality
 
 __all__ = ["SideChannel", "parse_udp_url", "encode_sample"]
 
@@ -39,26 +48,35 @@ def parse_udp_url(spec: str) -> tuple[str, int]:
     return u.hostname, int(port)
 
 
-def encode_sample(seq: int, t_us: int, pos, vel) -> bytes:
-    """One position sample v1 datagram."""
-    return json.dumps(
-        {
-            "v": 1,
-            "seq": seq,
-            "t_us": int(t_us) & 0xFFFFFFFF,
-            "clock": "vehicle",
-            "pos_ned": [round(float(x), 6) for x in pos],
-            "vel_ned": [round(float(x), 6) for x in vel],
-        },
-        separators=(",", ":"),
-    ).encode()
+def encode_sample(
+    seq: int, t_us: int, pos, vel, accuracy: tuple[float, float, float, float] | None = None
+) -> bytes:
+    """One position sample v1 datagram; ``accuracy`` = (sigma_h m, sigma_v m, sigma_vel m/s, age ms)."""
+    d = {
+        "v": 1,
+        "seq": seq,
+        "t_us": int(t_us) & 0xFFFFFFFF,
+        "clock": "vehicle",
+        "pos_ned": [round(float(x), 6) for x in pos],
+        "vel_ned": [round(float(x), 6) for x in vel],
+    }
+    if accuracy is not None:
+        for name, x in zip(("sigma_h_m", "sigma_v_m", "sigma_vel_m_s", "age_ms"), accuracy, strict=True):
+            d[name] = round(float(x), 6)
+    return json.dumps(d, separators=(",", ":")).encode()
 
 
 class SideChannel:
-    """Sends position samples to ``udp://HOST:PORT`` (nobody listening is fine)."""
+    """Sends position samples to ``udp://HOST:PORT`` (nobody listening is fine).
 
-    def __init__(self, spec: str) -> None:
+    ``quality``: impair the truth like that source, seeded with ``seed``
+    (module docstring); None sends the truth.
+    """
+
+    def __init__(self, spec: str, quality: SourceQuality | None = None, seed: int = 0) -> None:
         self.spec = spec
+        self.quality = quality
+        self._imp = SourceImpairer(quality, seed) if quality is not None else None
         self.addr = parse_udp_url(spec)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.setblocking(False)
@@ -67,7 +85,17 @@ class SideChannel:
         self.errors = 0
 
     def publish(self, t_us: int, pos, vel) -> None:
-        data = encode_sample(self.seq, t_us, pos, vel)
+        """The truth at ``t_us`` (vehicle clock): sent, or the impaired samples that have arrived by then."""
+        if self._imp is None:
+            self._send(encode_sample(self.seq, t_us, pos, vel))
+            return
+        t = t_us * 1e-6
+        for s in self._imp.push(t, pos, vel):
+            age_ms = (t - s.t_meas_s) * 1e3
+            acc = (s.sigma_h_m, s.sigma_v_m, s.sigma_vel_m_s, age_ms)
+            self._send(encode_sample(self.seq, int(round(s.t_meas_s * 1e6)), s.pos_ned, s.vel_ned, acc))
+
+    def _send(self, data: bytes) -> None:
         self.seq += 1
         try:
             self._sock.sendto(data, self.addr)

@@ -15,6 +15,11 @@ one starts at each sample with probability ``dropout_rate_hz / rate_hz``,
 and lasts an exponential time of mean ``dropout_mean_s``; no sample is
 delivered during it (the error process keeps running). A sample measured at
 ``t_meas`` arrives at ``t_meas + delay_s``.
+
+:class:`SourceImpairer` is the same process fed one truth point at a time
+(the sim-device's side channel, ``st3m sim-device --source``); it draws the
+same random numbers in the same order, so :func:`impair_source` is it run
+over the arrays.
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ import numpy as np
 
 from st3m.errors import St3mError
 
-__all__ = ["SourceQuality", "SourceSample", "PRESETS", "preset", "impair_source"]
+__all__ = ["SourceQuality", "SourceSample", "SourceImpairer", "PRESETS", "SOURCES", "preset", "impair_source"]
 
 
 @dataclass(frozen=True)
@@ -133,48 +138,98 @@ def preset(name: str) -> SourceQuality:
         raise St3mError(f"unknown position-source preset {name!r}; choose one of {choices}") from None
 
 
+SOURCES = ("truth", *PRESETS)  # what ``st3m sim-device --source`` takes: the truth or a preset
+
+
+class SourceImpairer:
+    """A ``quality`` source fed the truth one point at a time (see the module docstring).
+
+    :meth:`push` takes the truth at ``t`` (s, increasing) and returns the
+    samples that have *arrived* by ``t``, oldest first: measured at multiples
+    of 1/rate_hz from the first point's time (truth linearly interpolated
+    between pushed points), delivered ``delay_s`` later, with dropouts.
+    """
+
+    def __init__(self, quality: SourceQuality, seed: int) -> None:
+        self.q = quality
+        self.rng = np.random.default_rng(seed)
+        self.period = 1.0 / quality.rate_hz
+        self.sig = np.array([quality.sigma_h_m, quality.sigma_h_m, quality.sigma_v_m])
+        tau = quality.corr_time_s
+        self.phi = float(np.exp(-self.period / tau)) if tau > 0 else 0.0
+        self.e = self.rng.normal(size=3) * self.sig
+        self.drop_left = 0.0
+        self.k = 0  # index of the next measurement time
+        self.t0: float | None = None
+        self.prev: tuple[float, np.ndarray, np.ndarray] | None = None
+        self.pending: list[SourceSample] = []
+
+    def _measure(self, tk: float, p_true: np.ndarray, v_true: np.ndarray) -> None:
+        q, rng = self.q, self.rng
+        self.e = self.phi * self.e + np.sqrt(1.0 - self.phi * self.phi) * self.sig * rng.normal(size=3)
+        v_noise = rng.normal(size=3) * q.sigma_vel_m_s
+        if self.drop_left > 0.0:
+            self.drop_left -= self.period
+            return
+        if q.dropout_rate_hz > 0 and rng.random() < q.dropout_rate_hz * self.period:
+            self.drop_left = rng.exponential(q.dropout_mean_s) - self.period
+            return
+        self.pending.append(
+            SourceSample(float(tk), float(tk + q.delay_s), p_true + self.e, v_true + v_noise,
+                         q.sigma_h_m, q.sigma_v_m, q.sigma_vel_m_s)
+        )  # fmt: skip
+
+    def measure(self, t: float, pos, vel) -> None:
+        """Take the truth at ``t`` (s): every measurement time up to ``t`` is sampled (none delivered yet)."""
+        pos = np.asarray(pos, dtype=float)
+        vel = np.asarray(vel, dtype=float)
+        if self.t0 is None:
+            self.t0 = float(t)
+        elif t <= self.prev[0]:
+            raise St3mError(f"source impairer: truth times must increase, got {t} after {self.prev[0]}")
+        while True:
+            tk = self.t0 + self.k * self.period
+            if tk > t + 1e-9:
+                break
+            if self.prev is None or tk >= t:
+                p_k, v_k = pos, vel
+            else:
+                ta, pa, va = self.prev
+                w = (tk - ta) / (t - ta)
+                p_k, v_k = pa + w * (pos - pa), va + w * (vel - va)
+            self._measure(tk, p_k, v_k)
+            self.k += 1
+        self.prev = (float(t), pos, vel)
+
+    def deliver(self, t: float) -> list[SourceSample]:
+        """The samples that have arrived by ``t`` (s), oldest first, removed from the queue."""
+        n = 0
+        while n < len(self.pending) and self.pending[n].t_arrival_s <= t + 1e-9:
+            n += 1
+        out, self.pending = self.pending[:n], self.pending[n:]
+        return out
+
+    def push(self, t: float, pos, vel) -> list[SourceSample]:
+        """:meth:`measure` then :meth:`deliver` at ``t``."""
+        self.measure(t, pos, vel)
+        return self.deliver(t)
+
+
 def impair_source(
     t: np.ndarray, pos: np.ndarray, vel: np.ndarray, quality: SourceQuality, seed: int
 ) -> list[SourceSample]:
     """The samples a ``quality`` source delivers from the truth (t (K,) s, pos/vel (K, 3) NED).
 
     Samples are taken at multiples of 1/rate_hz from t[0] (truth linearly
-    interpolated); same inputs and seed, same samples.
+    interpolated); same inputs and seed, same samples (and the same as a
+    :class:`SourceImpairer` pushed the same points).
     """
     t = np.asarray(t, dtype=float)
     pos = np.asarray(pos, dtype=float)
     vel = np.asarray(vel, dtype=float)
     if t.ndim != 1 or pos.shape != (len(t), 3) or vel.shape != (len(t), 3) or len(t) < 2:
         raise St3mError("impair_source needs t (K,) and pos, vel (K, 3) with K >= 2")
-    q = quality
-    rng = np.random.default_rng(seed)
-    period = 1.0 / q.rate_hz
-    ts = np.arange(t[0], t[-1] + 1e-9, period)
-    sig = np.array([q.sigma_h_m, q.sigma_h_m, q.sigma_v_m])
-    phi = float(np.exp(-period / q.corr_time_s)) if q.corr_time_s > 0 else 0.0
-    e = rng.normal(size=3) * sig
-    out: list[SourceSample] = []
-    drop_left = 0.0
-    for tk in ts:
-        p_true = np.array([np.interp(tk, t, pos[:, i]) for i in range(3)])
-        v_true = np.array([np.interp(tk, t, vel[:, i]) for i in range(3)])
-        e = phi * e + np.sqrt(1.0 - phi * phi) * sig * rng.normal(size=3)
-        v_noise = rng.normal(size=3) * q.sigma_vel_m_s
-        if drop_left > 0.0:
-            drop_left -= period
-            continue
-        if q.dropout_rate_hz > 0 and rng.random() < q.dropout_rate_hz * period:
-            drop_left = rng.exponential(q.dropout_mean_s) - period
-            continue
-        out.append(
-            SourceSample(
-                float(tk),
-                float(tk + q.delay_s),
-                p_true + e,
-                v_true + v_noise,
-                q.sigma_h_m,
-                q.sigma_v_m,
-                q.sigma_vel_m_s,
-            )
-        )
-    return out
+    imp = SourceImpairer(quality, seed)
+    for k in range(len(t)):
+        imp.measure(float(t[k]), pos[k], vel[k])
+    return imp.pending

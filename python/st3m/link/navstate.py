@@ -1,0 +1,179 @@
+"""The ground station's navigation filter: ``st3m_nav`` (the C core, host library) on TELEMETRY and positions.
+
+:class:`GroundNav` predicts the C filter (:class:`st3m.nav.cbind.CNav`) with
+every TELEMETRY frame's IMU (accelerometer and gyro, 100 Hz, dt from the
+frames' vehicle clock) and fuses each new position sample's position and
+velocity at its true measurement time: its ``t_us`` when it carries the
+vehicle clock, else the TELEMETRY instant less the sample's wall age since
+it arrived and the age its source reported (``age_ms``). Each sample is
+fused with the accuracy it reports (:meth:`PositionSample.sigmas`). The
+estimate it gives the controllers is the filter's current state (position,
+velocity, attitude) and the gyro less the filter's gyro bias: attitude aiding
+uses the accelerometer against the filter's velocity model, never a
+differentiated velocity.
+
+The estimate is valid while the filter is aligned, has a position, and has
+fused a position sample measured at most ``coast_s`` ago (it dead-reckons on
+the IMU through a dropout that long). :meth:`GroundNav.accuracy` reports the
+filter's own 1-sigma errors (from its covariance) and the source's reported
+accuracy, for the pre-arm checks, the status line and the log.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from st3m.errors import St3mError
+from st3m.link.estimator import Estimate, u32_diff_us
+from st3m.link.position import PositionSample
+from st3m.protocol import Telemetry
+from st3m.sim.plant import FlightState
+
+__all__ = ["GroundNav", "NavAccuracy"]
+
+_DT_MAX_S = 0.1  # a longer telemetry gap restarts the prediction clock (the filter clamps dt itself)
+
+
+@dataclass(frozen=True, slots=True)
+class NavAccuracy:
+    """What the filter knows of itself and of its source (1-sigma; m, m/s, deg).
+
+    ``pos_h_m`` / ``pos_v_m``: the filter's position error, horizontal (per
+    axis, the larger) and vertical; ``vel_m_s`` velocity (per axis, the
+    largest); ``tilt_deg`` roll/pitch (the larger); ``source_h_m`` /
+    ``source_v_m`` / ``source_vel_m_s``: the newest sample's reported
+    accuracy; ``fused`` position samples fused, ``rejected`` gated out,
+    ``since_fix_s`` vehicle seconds since the newest fused sample's
+    measurement (inf: none).
+    """
+
+    pos_h_m: float
+    pos_v_m: float
+    vel_m_s: float
+    tilt_deg: float
+    source_h_m: float
+    source_v_m: float
+    source_vel_m_s: float
+    fused: int
+    rejected: int
+    since_fix_s: float
+
+    def as_dict(self) -> dict[str, float | int]:
+        return {k: (round(v, 4) if isinstance(v, float) and math.isfinite(v) else v)
+                for k, v in ((f, getattr(self, f)) for f in self.__slots__)}  # fmt: skip
+
+
+def _yaw(q) -> float:
+    w, x, y, z = q
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+class GroundNav:
+    """``st3m_nav`` fed from TELEMETRY and position samples (see the module docstring).
+
+    ``coast_s``: vehicle seconds the estimate stays valid after the newest
+    fused position sample's measurement time.
+    """
+
+    def __init__(self, coast_s: float = 3.0) -> None:
+        if not (math.isfinite(coast_s) and coast_s > 0):
+            raise St3mError(f"navigation coast time must be a finite number of seconds > 0, got {coast_s!r}")
+        self.coast_s = coast_s
+        self.nav = None
+        self._t_us: int | None = None
+        self._last_key: tuple | None = None
+        self._fix_t_us: int | None = None  # measurement time (vehicle clock) of the newest fused position
+        self._sample: PositionSample | None = None
+        self.fed = 0  # position samples handed to the filter
+        self.refused = 0  # ... refused by it (too old for its horizon, queue full)
+
+    def _start(self, tel: Telemetry) -> None:
+        from st3m.nav.cbind import CNav, c_default_config
+
+        self.nav = CNav(c_default_config().with_(yaw0_rad=_yaw(tel.quat)))
+
+    def update(self, tel: Telemetry, sample: PositionSample | None, sample_age_s: float) -> None:
+        """One TELEMETRY frame and the newest position sample (its wall age since arrival, s)."""
+        if not (all(map(math.isfinite, tel.accel)) and all(map(math.isfinite, tel.gyro))):
+            return
+        if self.nav is None:
+            q = tel.quat
+            if not all(map(math.isfinite, q)) or sum(x * x for x in q) < 0.25:
+                return
+            self._start(tel)
+            self._t_us = tel.time_us
+        dt = u32_diff_us(tel.time_us, self._t_us) * 1e-6
+        self._t_us = tel.time_us
+        if 0.0 < dt <= _DT_MAX_S:
+            self.nav.predict(tel.accel, tel.gyro, dt)
+        if sample is None:
+            return
+        key = (sample.seq, sample.t_us, sample.received)
+        if key == self._last_key:
+            return
+        self._last_key = key
+        self._sample = sample
+        if sample.vehicle_clock and sample.t_us is not None:
+            t_meas = sample.t_us
+        else:
+            age_us = (max(sample_age_s, 0.0) + sample.age_s) * 1e6
+            t_meas = (tel.time_us - int(round(age_us))) & 0xFFFFFFFF
+        sh, sv, svel = sample.sigmas()
+        self.fed += 1
+        ok = self.nav.fuse_pos(sample.pos, (sh, sh, sv), t_meas, tel.time_us)
+        self.nav.fuse_vel(sample.vel, (svel, svel, svel), t_meas, tel.time_us)
+        if not ok:
+            self.refused += 1
+        elif self._fix_t_us is None or u32_diff_us(t_meas, self._fix_t_us) > 0:
+            self._fix_t_us = t_meas
+
+    def since_fix_s(self, tel: Telemetry) -> float:
+        """Vehicle seconds from the newest fused position's measurement to ``tel`` (inf: none yet)."""
+        if self._fix_t_us is None:
+            return math.inf
+        return u32_diff_us(tel.time_us, self._fix_t_us) * 1e-6
+
+    def estimate(self, tel: Telemetry) -> Estimate | None:
+        """The filter's state at ``tel`` as an :class:`Estimate`, None while it is not valid."""
+        if self.nav is None or not self.since_fix_s(tel) <= self.coast_s:
+            return None
+        p, v, q = self.nav.output()
+        if not (np.isfinite(p).all() and np.isfinite(v).all() and np.isfinite(q).all()):
+            return None
+        q = q / np.linalg.norm(q)
+        w, x, y, z = q
+        R = np.array([
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ])  # fmt: skip
+        bg = self.nav.state()[13:16]
+        omega = np.asarray(tel.gyro, dtype=np.float64) - bg
+        st = FlightState(pos=p[None, :], vel_body=(R.T @ v)[None, :], quat=q[None, :], omega=omega[None, :])
+        lag = 0
+        if self._sample is not None and self._sample.vehicle_clock and self._sample.t_us is not None:
+            lag = u32_diff_us(tel.time_us, self._sample.t_us)
+        return Estimate(st, v.copy(), R, lag)
+
+    def accuracy(self, tel: Telemetry) -> NavAccuracy | None:
+        """The filter's and the source's accuracy now (None before the first TELEMETRY frame)."""
+        if self.nav is None:
+            return None
+        sd = np.sqrt(np.maximum(np.diag(self.nav.covariance()), 0.0))
+        d = self.nav.diag()
+        src = self._sample.sigmas() if self._sample is not None else (math.inf,) * 3
+        return NavAccuracy(
+            pos_h_m=float(max(sd[0], sd[1])),
+            pos_v_m=float(sd[2]),
+            vel_m_s=float(max(sd[3:6])),
+            tilt_deg=float(math.degrees(max(sd[6], sd[7]))),
+            source_h_m=float(src[0]),
+            source_v_m=float(src[1]),
+            source_vel_m_s=float(src[2]),
+            fused=int(d["fused_pos"]),
+            rejected=int(d["rej_pos"]),
+            since_fix_s=self.since_fix_s(tel),
+        )
