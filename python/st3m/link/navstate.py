@@ -61,9 +61,13 @@ class NavAccuracy:
     rejected: int
     since_fix_s: float
 
-    def as_dict(self) -> dict[str, float | int]:
-        return {k: (round(v, 4) if isinstance(v, float) and math.isfinite(v) else v)
-                for k, v in ((f, getattr(self, f)) for f in self.__slots__)}  # fmt: skip
+    def as_dict(self) -> dict[str, float | int | None]:
+        """For the flight log: floats rounded to 0.1 mm, non-finite ones None."""
+        out: dict[str, float | int | None] = {}
+        for f in self.__slots__:
+            v = getattr(self, f)
+            out[f] = v if isinstance(v, int) else (round(v, 4) if math.isfinite(v) else None)
+        return out
 
 
 def _yaw(q) -> float:

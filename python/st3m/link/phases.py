@@ -13,6 +13,7 @@ from typing import Any
 
 from st3m.link.landing import LandConfig
 from st3m.link.prearm import PrearmLimits
+from st3m.link.prearm_nav import NavLimits
 from st3m.protocol.messages import Message, VehicleState
 
 __all__ = ["Phase", "Operator", "Frame", "Event", "Output", "SupervisorConfig", "state_name"]
@@ -99,3 +100,4 @@ class SupervisorConfig:
     prearm: PrearmLimits = field(default_factory=PrearmLimits)
     landing: LandConfig = field(default_factory=LandConfig)
     position_source: str = "the position source"
+    nav: NavLimits = field(default_factory=NavLimits)  # pre-arm limits of the navigation filter (aided)

@@ -55,6 +55,7 @@ from st3m.link.navstate import GroundNav
 from st3m.link.phases import Event, Frame, Operator, Output, Phase, SupervisorConfig, state_name
 from st3m.link.position import PositionSample
 from st3m.link.prearm import Refusal, prearm_reasons
+from st3m.link.prearm_nav import accuracy_text, nav_reasons
 from st3m.planning.balancepath import BalanceConfig, BalancePlanner
 from st3m.planning.trajectories import Trajectory
 from st3m.protocol.codec import ErrorKind
@@ -118,6 +119,7 @@ class Supervisor:
         self.idle = Command((0.0, 0.0, 0.0), (mu, mu))
         self.perf_ns = perf_ns
         self.nav = GroundNav() if config.attitude == "aided" else None  # the estimate: st3m_nav
+        self.nav_text = ""  # the status line's accuracy part (aided)
         self.phase = Phase.WAIT
         self.reason = "finished"  # why the flight ends (when it ends normally)
         self.seq = 0
@@ -187,6 +189,11 @@ class Supervisor:
         self.resends = 0
         if self.nav is not None:
             self.nav.update(tel, sample, sample_age_s)
+            if self.counters["telemetry"] % 100 == 1:  # the filter's and the source's accuracy, 1 Hz
+                acc = self.nav.accuracy(tel)
+                if acc is not None:
+                    self.nav_text = accuracy_text(acc)
+                    out.records.append(("nav", {"t_us": tel.time_us, **acc.as_dict()}))
         self._out = out
         self._handlers[self.phase](seq, tel, sample, sample_age_s)
         self.vrefusal = tel.arm_refusal
@@ -333,7 +340,7 @@ class Supervisor:
         """The status line's phase part: what the vehicle is doing and what the operator may do."""
         p = self.phase
         vs = state_name(self.vstate)
-        head = f"{p.name} t={self.flight_t:6.2f}s {vs}"
+        head = f"{p.name} t={self.flight_t:6.2f}s {vs}" + (f" {self.nav_text}" if self.nav_text else "")
         if p is Phase.WAIT:
             why = self.refusals[0].reason if self.refusals else ""
             return f"{head} pre-arm {self.healthy}/{self.cfg.healthy_frames} {why}"
@@ -415,6 +422,8 @@ class Supervisor:
             self.cfg.prearm,
             self.cfg.position_source,
         )
+        if self.nav is not None:
+            self.refusals += nav_reasons(self.nav.accuracy(tel), self.cfg.nav, self.cfg.position_source)
         keys = tuple(r.key for r in self.refusals)
         if keys != self._refusal_keys:
             self._refusal_keys = keys

@@ -1,0 +1,180 @@
+"""The ground station's navigation filter (st3m_nav through the host library) on TELEMETRY and samples."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from st3m.errors import St3mError
+from st3m.link.navstate import GroundNav
+from st3m.link.position import PositionSample
+from st3m.protocol import Telemetry
+
+G = 9.80665
+
+
+def _tel(t_us: int, accel=(0.0, 0.0, -G), gyro=(0.0, 0.0, 0.0)) -> Telemetry:
+    return Telemetry(t_us, accel, gyro, (1.0, 0.0, 0.0, 0.0), 0, 0, 0)
+
+
+def _cruise(nav: GroundNav, seconds: float, v_n: float, *, clock: bool, age_ms: float, use_age: bool = True):
+    """North at v_n m/s from the start (within the filter's initial velocity sigma), level; 10 Hz samples measured age_ms before they reach the ground station."""
+    err = []
+    last = None
+    for k in range(int(seconds * 100)):
+        t_us = 1_000_000 + k * 10_000
+        tel = _tel(t_us)
+        t = k * 0.01
+        if k % 10 == 0 and k * 10 >= age_ms:  # a sample measured age_ms ago arrives now
+            tm = t - age_ms * 1e-3
+            last = PositionSample(
+                k,
+                int(round(1_000_000 + tm * 1e6)) if clock else None,
+                clock,
+                np.array([v_n * tm, 0.0, -1.0]),
+                np.array([v_n, 0.0, 0.0]),
+                float(k),
+                0.02,
+                0.02,
+                0.05,
+                age_ms * 1e-3 if use_age else 0.0,
+            )
+        nav.update(tel, last, 0.0)
+        est = nav.estimate(tel)
+        if est is not None and t > seconds - 2.0:
+            err.append(float(np.linalg.norm(est.state.pos[0] - [v_n * t, 0.0, -1.0])))
+    return np.array(err), nav
+
+
+@pytest.mark.parametrize("clock", [True, False])
+def test_old_samples_are_fused_at_their_measurement_time(clock):
+    err, nav = _cruise(GroundNav(), 8.0, 1.5, clock=clock, age_ms=100.0)
+    assert len(err) > 150
+    assert err.max() < 0.03, err.max()  # 0.15 m of lag if the age were ignored
+    acc = nav.accuracy(_tel(1_000_000 + 800 * 10_000))
+    assert acc.fused > 60 and acc.rejected == 0 and acc.pos_h_m < 0.05 and acc.source_h_m == 0.02
+
+
+def test_ignoring_the_age_lags_by_speed_times_age():
+    err, _ = _cruise(GroundNav(), 8.0, 1.5, clock=False, age_ms=100.0, use_age=False)
+    assert err.mean() > 0.1  # the mutation the test above guards against
+
+
+def test_estimate_is_none_before_a_fix_and_after_the_coast_time():
+    nav = GroundNav(coast_s=0.5)
+    tel = _tel(1_000_000)
+    nav.update(tel, None, math.inf)
+    assert nav.estimate(tel) is None and nav.accuracy(tel).since_fix_s == math.inf
+    s = PositionSample(1, 1_000_000, True, np.array([0.0, 0.0, -1.0]), np.zeros(3), 0.0)
+    for k in range(1, 100):
+        nav.update(_tel(1_000_000 + k * 10_000), s, 0.0)  # the same sample: fused once
+    assert nav.fed == 1
+    assert nav.estimate(_tel(1_000_000 + 40 * 10_000)) is not None
+    assert nav.estimate(_tel(1_000_000 + 60 * 10_000)) is None  # 0.6 s after the fix, coast 0.5 s
+
+
+def test_attitude_comes_from_the_filter_with_the_gyro_bias_removed():
+    nav = GroundNav()
+    bias = 0.02
+    s = None
+    for k in range(3000):  # 30 s at rest, a roll gyro bias of 0.02 rad/s (observable through the tilt)
+        t_us = 1_000_000 + k * 10_000
+        if k % 10 == 0:
+            s = PositionSample(
+                k, t_us, True, np.array([0.0, 0.0, -1.0]), np.zeros(3), float(k), 0.02, 0.02, 0.05
+            )
+        tel = _tel(t_us, gyro=(bias, 0.0, 0.0))
+        nav.update(tel, s, 0.0)
+    est = nav.estimate(tel)
+    assert abs(est.state.omega[0, 0]) < 0.2 * bias  # the filter learnt the bias
+    assert abs(est.rotmat[2, 2] - 1.0) < 1e-3  # and stays level (integrating it: 34 deg in 30 s)
+
+
+def test_bad_coast_time_refused():
+    with pytest.raises(St3mError, match="coast time"):
+        GroundNav(coast_s=0.0)
+
+
+# ---------------------------------------------------------------------------- pre-arm honesty
+
+from st3m.link.navstate import NavAccuracy  # noqa: E402
+from st3m.link.prearm_nav import NavLimits, accuracy_text, nav_reasons  # noqa: E402
+
+GOOD = NavAccuracy(0.07, 0.1, 0.04, 1.7, 0.5, 0.8, 0.1, 50, 0, 0.1)
+
+
+def test_a_converged_filter_on_a_gps_may_arm():
+    assert nav_reasons(GOOD) == []
+    assert accuracy_text(GOOD) == "nav 0.07/0.10 m src 0.50/0.80 m"
+    assert accuracy_text(None) == "nav -"
+
+
+@pytest.mark.parametrize(
+    "change, key, says",
+    [
+        ({"fused": 5}, "nav_converging", "5/20 position samples fused"),
+        ({"since_fix_s": 2.0}, "nav_converging", "no position fused for 2.0 s"),
+        ({"since_fix_s": math.inf}, "nav_converging", "no position fused for inf s"),
+        ({"tilt_deg": 5.0}, "nav_converging", "tilt sigma 5.0 deg > 3 deg"),
+        ({"pos_h_m": 0.9}, "nav_converging", "position sigma 0.90 m > 0.5 m"),
+        ({"vel_m_s": math.nan}, "nav_converging", "velocity sigma nan"),
+        ({"source_h_m": 2.5}, "source_accuracy", "horizontal sigma of 2.50 m (limit 1 m"),
+        ({"source_v_m": 3.0}, "source_accuracy", "vertical sigma of 3.00 m (limit 1.6 m"),
+        ({"source_vel_m_s": 1.0}, "source_accuracy", "velocity sigma of 1.00 m/s"),
+    ],
+)
+def test_each_failed_navigation_check_is_one_line_with_its_figure(change, key, says):
+    import dataclasses
+
+    r = nav_reasons(dataclasses.replace(GOOD, **change), NavLimits(), "udp://x")
+    assert [x.key for x in r] == [key], r
+    assert says in r[0].reason and "\n" not in r[0].reason
+
+
+def test_no_filter_output_and_bad_limits():
+    assert [r.key for r in nav_reasons(None)] == ["nav_converging"]
+    with pytest.raises(St3mError, match="max_source_h_m"):
+        NavLimits(max_source_h_m=-1.0)
+    with pytest.raises(St3mError, match="min_fused"):
+        NavLimits(min_fused=0)
+
+
+def _supervise(sigma_h: float, frames: int):
+    """The supervisor with the filter (aided), a vehicle at rest on its gear, 10 Hz samples of sigma_h."""
+    from st3m.control.factory import make_controller
+    from st3m.link.phases import Phase, SupervisorConfig
+    from st3m.link.supervisor import Supervisor
+    from st3m.planning.balancepath import BalanceConfig
+    from st3m.planning.trajectories import load_trajectory
+    from st3m.sim.params import load_vehicle
+
+    veh = load_vehicle()
+    gear = veh.geometry.gear_height_m
+    sup = Supervisor(SupervisorConfig(yes=True), veh, make_controller("pid", veh), load_trajectory("transition"),
+                     BalanceConfig(lead_s=0.0))  # fmt: skip
+    s = None
+    events = []
+    for k in range(frames):
+        t_us = 1_000_000 + k * 10_000
+        if k % 10 == 0:
+            s = PositionSample(
+                k, t_us, True, np.array([0.0, 0.0, -gear]), np.zeros(3), 0.0, sigma_h, 0.8, 0.1
+            )
+        out = sup.on_telemetry(
+            k, Telemetry(t_us, (0.0, 0.0, -G), (0.0, 0.0, 0.0), (1.0, 0, 0, 0), 0, 0, 0), s, 0.0
+        )
+        events += [e.msg for e in out.events]
+        if sup.phase is not Phase.WAIT:
+            return sup, k, events
+    return sup, None, events
+
+
+def test_the_supervisor_waits_for_convergence_and_refuses_a_poor_source():
+    sup, k, events = _supervise(0.5, 1000)
+    assert k is not None and 200 <= k <= 800, (k, events)  # 20 samples at 10 Hz, then 20 healthy frames
+    assert any("navigation filter has not converged" in e for e in events)
+    assert "nav " in sup.status_text() and "src 0.50/0.80 m" in sup.status_text()
+    sup, k, events = _supervise(2.0, 1000)
+    assert k is None and any("horizontal sigma of 2.00 m" in e for e in events), events
