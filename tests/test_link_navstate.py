@@ -20,7 +20,10 @@ def _tel(t_us: int, accel=(0.0, 0.0, -G), gyro=(0.0, 0.0, 0.0)) -> Telemetry:
 
 
 def _cruise(nav: GroundNav, seconds: float, v_n: float, *, clock: bool, age_ms: float, use_age: bool = True):
-    """North at v_n m/s from the start (within the filter's initial velocity sigma), level; 10 Hz samples measured age_ms before they reach the ground station."""
+    """North at v_n m/s from the start (within the filter's initial velocity sigma), level.
+
+    10 Hz samples, each measured age_ms before it reaches the ground station.
+    """
     err = []
     last = None
     for k in range(int(seconds * 100)):
@@ -152,8 +155,10 @@ def _supervise(sigma_h: float, frames: int):
 
     veh = load_vehicle()
     gear = veh.geometry.gear_height_m
-    sup = Supervisor(SupervisorConfig(yes=True), veh, make_controller("pid", veh), load_trajectory("transition"),
-                     BalanceConfig(lead_s=0.0))  # fmt: skip
+    traj = load_trajectory("transition")
+    sup = Supervisor(
+        SupervisorConfig(yes=True), veh, make_controller("pid", veh), traj, BalanceConfig(lead_s=0.0)
+    )
     s = None
     events = []
     for k in range(frames):
