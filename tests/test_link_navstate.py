@@ -57,7 +57,7 @@ def test_old_samples_are_fused_at_their_measurement_time(clock):
     assert len(err) > 150
     assert err.max() < 0.03, err.max()  # 0.15 m of lag if the age were ignored
     acc = nav.accuracy(_tel(1_000_000 + 800 * 10_000))
-    assert acc.fused > 60 and acc.rejected == 0 and acc.pos_h_m < 0.05 and acc.source_h_m == 0.02
+    assert acc.fused > 50 and acc.rejected == 0 and acc.pos_h_m < 0.05 and acc.source_h_m == 0.02
 
 
 def test_ignoring_the_age_lags_by_speed_times_age():
@@ -66,7 +66,7 @@ def test_ignoring_the_age_lags_by_speed_times_age():
 
 
 def test_estimate_is_none_before_a_fix_and_after_the_coast_time():
-    nav = GroundNav(coast_s=0.5)
+    nav = GroundNav(coast_s=0.5, calib_s=0.0)
     tel = _tel(1_000_000)
     nav.update(tel, None, math.inf)
     assert nav.estimate(tel) is None and nav.accuracy(tel).since_fix_s == math.inf
@@ -179,7 +179,38 @@ def _supervise(sigma_h: float, frames: int):
 def test_the_supervisor_waits_for_convergence_and_refuses_a_poor_source():
     sup, k, events = _supervise(0.5, 1000)
     assert k is not None and 200 <= k <= 800, (k, events)  # 20 samples at 10 Hz, then 20 healthy frames
-    assert any("navigation filter has not converged" in e for e in events)
+    assert any("the navigation filter has not started" in e for e in events)
     assert "nav " in sup.status_text() and "src 0.50/0.80 m" in sup.status_text()
     sup, k, events = _supervise(2.0, 1000)
     assert k is None and any("horizontal sigma of 2.00 m" in e for e in events), events
+
+
+def _hover_yaw_error(nav: GroundNav, bias_z: float, seconds: float) -> float:
+    """Rest for `seconds` with a yaw-rate bias; the yaw error (deg) of the estimate at the end."""
+    s = None
+    for k in range(int(seconds * 100)):
+        t_us = 1_000_000 + k * 10_000
+        if k % 10 == 0:
+            s = PositionSample(
+                k, t_us, True, np.array([0.0, 0.0, -1.0]), np.zeros(3), float(k), 0.5, 0.8, 0.1
+            )
+        tel = _tel(t_us, gyro=(0.0, 0.0, bias_z))
+        nav.update(tel, s, 0.0)
+    R = nav.estimate(tel).rotmat
+    return math.degrees(abs(math.atan2(R[1, 0], R[0, 0])))
+
+
+def test_rest_calibration_removes_the_unobservable_yaw_rate_bias():
+    cal = GroundNav()
+    assert _hover_yaw_error(cal, 0.01, 12.0) < 0.1
+    assert cal.calibrated and cal.gyro_offset[2] == pytest.approx(0.01)
+    raw = GroundNav(calib_s=0.0, calib_max_s=0.0)  # the mutation: no calibration
+    assert _hover_yaw_error(raw, 0.01, 12.0) > 5.0  # 0.01 rad/s for 12 s: 6.9 deg
+
+
+def test_a_vehicle_never_still_starts_uncalibrated_after_the_limit():
+    nav = GroundNav(calib_s=0.5, calib_max_s=1.0)
+    for k in range(150):
+        nav.update(_tel(1_000_000 + k * 10_000, gyro=(0.3, 0.0, 0.0)), None, math.inf)
+    assert nav.nav is not None and not nav.calibrated and not nav.gyro_offset.any()
+    assert [r.key for r in nav_reasons(GroundNav().accuracy(_tel(0)))] == ["nav_converging"]

@@ -12,6 +12,15 @@ velocity, attitude) and the gyro less the filter's gyro bias: attitude aiding
 uses the accelerometer against the filter's velocity model, never a
 differentiated velocity.
 
+Gyro rest calibration: the vehicle rests before it may arm, so the filter
+starts only after ``calib_s`` of still TELEMETRY (every frame's gyro below
+0.05 rad/s per axis and the specific force within 0.5 m/s^2 of g), and the
+mean gyro of that window is taken off every gyro sample. The yaw-rate bias is
+unobservable in a hover (nothing measures heading), so without this the yaw
+drifts at the bias (0.01 rad/s is 6 deg in 10 s) until the flight accelerates.
+A vehicle that is not still for ``calib_max_s`` starts uncalibrated;
+``calib_s = 0`` starts at once without a calibration.
+
 The estimate is valid while the filter is aligned, has a position, and has
 fused a position sample measured at most ``coast_s`` ago (it dead-reckons on
 the IMU through a dropout that long). :meth:`GroundNav.accuracy` reports the
@@ -34,6 +43,7 @@ from st3m.sim.plant import FlightState
 
 __all__ = ["GroundNav", "NavAccuracy"]
 
+_G = 9.80665
 _DT_MAX_S = 0.1  # a longer telemetry gap restarts the prediction clock (the filter clamps dt itself)
 
 
@@ -82,10 +92,23 @@ class GroundNav:
     fused position sample's measurement time.
     """
 
-    def __init__(self, coast_s: float = 3.0) -> None:
+    def __init__(self, coast_s: float = 3.0, calib_s: float = 2.0, calib_max_s: float = 10.0) -> None:
         if not (math.isfinite(coast_s) and coast_s > 0):
             raise St3mError(f"navigation coast time must be a finite number of seconds > 0, got {coast_s!r}")
+        if not (
+            math.isfinite(calib_s) and calib_s >= 0 and math.isfinite(calib_max_s) and calib_max_s >= calib_s
+        ):
+            raise St3mError(
+                "gyro calibration needs 0 <= calib_s <= calib_max_s (finite, s), "
+                f"got {calib_s!r}, {calib_max_s!r}"
+            )
         self.coast_s = coast_s
+        self.calib_s, self.calib_max_s = calib_s, calib_max_s
+        self.gyro_offset = np.zeros(3)  # rad/s, the rest calibration (taken off every gyro sample)
+        self.calibrated = False
+        self._still: list[tuple[float, float, float]] = []
+        self._t_first: int | None = None
+        self._still_t0 = 0
         self.nav = None
         self._t_us: int | None = None
         self._last_key: tuple | None = None
@@ -105,14 +128,15 @@ class GroundNav:
             return
         if self.nav is None:
             q = tel.quat
-            if not all(map(math.isfinite, q)) or sum(x * x for x in q) < 0.25:
+            if not all(map(math.isfinite, q)) or sum(x * x for x in q) < 0.25 or not self._calibrate(tel):
                 return
             self._start(tel)
             self._t_us = tel.time_us
         dt = u32_diff_us(tel.time_us, self._t_us) * 1e-6
         self._t_us = tel.time_us
         if 0.0 < dt <= _DT_MAX_S:
-            self.nav.predict(tel.accel, tel.gyro, dt)
+            g = self.gyro_offset
+            self.nav.predict(tel.accel, (tel.gyro[0] - g[0], tel.gyro[1] - g[1], tel.gyro[2] - g[2]), dt)
         if sample is None:
             return
         key = (sample.seq, sample.t_us, sample.received)
@@ -133,6 +157,25 @@ class GroundNav:
             self.refused += 1
         elif self._fix_t_us is None or u32_diff_us(t_meas, self._fix_t_us) > 0:
             self._fix_t_us = t_meas
+
+    def _calibrate(self, tel: Telemetry) -> bool:
+        """Collect still frames; True once the filter may start (calibrated, or given up; calib_s 0: none)."""
+        if self.calib_s == 0.0:
+            return True
+        if self._t_first is None:
+            self._t_first = tel.time_us
+        f = math.sqrt(sum(a * a for a in tel.accel))
+        if max(abs(x) for x in tel.gyro) < 0.05 and abs(f - _G) < 0.5:
+            if not self._still:
+                self._still_t0 = tel.time_us
+            self._still.append(tuple(tel.gyro))
+            if u32_diff_us(tel.time_us, self._still_t0) * 1e-6 >= self.calib_s:
+                self.gyro_offset = np.mean(np.array(self._still), axis=0)
+                self.calibrated = True
+                return True
+        else:
+            self._still = []
+        return u32_diff_us(tel.time_us, self._t_first) * 1e-6 >= self.calib_max_s
 
     def since_fix_s(self, tel: Telemetry) -> float:
         """Vehicle seconds from the newest fused position's measurement to ``tel`` (inf: none yet)."""
@@ -155,7 +198,7 @@ class GroundNav:
             [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
         ])  # fmt: skip
         bg = self.nav.state()[13:16]
-        omega = np.asarray(tel.gyro, dtype=np.float64) - bg
+        omega = np.asarray(tel.gyro, dtype=np.float64) - self.gyro_offset - bg
         st = FlightState(pos=p[None, :], vel_body=(R.T @ v)[None, :], quat=q[None, :], omega=omega[None, :])
         lag = 0
         if self._sample is not None and self._sample.vehicle_clock and self._sample.t_us is not None:

@@ -67,7 +67,13 @@ def nav_reasons(
     """Every failed navigation check (module docstring); empty when the filter may be flown on."""
     lim = limits or NavLimits()
     if acc is None:
-        return [Refusal("nav_converging", "the navigation filter has no TELEMETRY yet")]
+        return [
+            Refusal(
+                "nav_converging",
+                "the navigation filter has not started (it first calibrates the gyro on 2 s of "
+                "still TELEMETRY): keep the vehicle still",
+            )
+        ]
     out: list[Refusal] = []
     src_bad = [
         (name, got, top)
