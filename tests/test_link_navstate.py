@@ -214,3 +214,23 @@ def test_a_vehicle_never_still_starts_uncalibrated_after_the_limit():
         nav.update(_tel(1_000_000 + k * 10_000, gyro=(0.3, 0.0, 0.0)), None, math.inf)
     assert nav.nav is not None and not nav.calibrated and not nav.gyro_offset.any()
     assert [r.key for r in nav_reasons(GroundNav().accuracy(_tel(0)))] == ["nav_converging"]
+
+
+def test_lost_telemetry_frames_are_predicted_through():
+    """1 m/s north, every other run of 9 frames lost: the estimate keeps up with the vehicle clock."""
+    nav = GroundNav(calib_s=0.0)
+    errs = []
+    s = None
+    for k in range(1000):
+        t_us = 1_000_000 + k * 10_000
+        t = k * 0.01
+        if k % 10 == 0:
+            s = PositionSample(k, t_us, True, np.array([1.0 * t, 0.0, -1.0]), np.array([1.0, 0, 0]), float(k),
+                               0.02, 0.02, 0.05)  # fmt: skip
+        if k > 300 and (k // 10) % 2 == 1 and k % 10 != 0:  # 90 ms gaps
+            continue
+        nav.update(_tel(t_us), s, 0.0)
+        est = nav.estimate(_tel(t_us))
+        if est is not None and k > 500:
+            errs.append(abs(est.state.pos[0, 0] - t))
+    assert max(errs) < 0.03, max(errs)  # skipping the gaps would lag by 1 m/s x 90 ms per gap

@@ -44,7 +44,8 @@ from st3m.sim.plant import FlightState
 __all__ = ["GroundNav", "NavAccuracy"]
 
 _G = 9.80665
-_DT_MAX_S = 0.1  # a longer telemetry gap restarts the prediction clock (the filter clamps dt itself)
+_GAP_MAX_S = 1.0  # a longer telemetry gap is predicted as this long (the estimate coasts at most coast_s)
+_STEP_S = 0.0105  # lost frames: the gap is predicted in steps of at most about one 10 ms slot
 
 
 @dataclass(frozen=True, slots=True)
@@ -134,9 +135,15 @@ class GroundNav:
             self._t_us = tel.time_us
         dt = u32_diff_us(tel.time_us, self._t_us) * 1e-6
         self._t_us = tel.time_us
-        if 0.0 < dt <= _DT_MAX_S:
+        if dt > 0.0:
+            # lost TELEMETRY frames: the gap is predicted with the newest IMU sample (held), in slot-sized
+            # steps, so the state keeps up with the vehicle clock (the filter clamps a single dt to 50 ms)
+            dt = min(dt, _GAP_MAX_S)
+            n = max(1, math.ceil(dt / _STEP_S))
             g = self.gyro_offset
-            self.nav.predict(tel.accel, (tel.gyro[0] - g[0], tel.gyro[1] - g[1], tel.gyro[2] - g[2]), dt)
+            w = (tel.gyro[0] - g[0], tel.gyro[1] - g[1], tel.gyro[2] - g[2])
+            for _ in range(n):
+                self.nav.predict(tel.accel, w, dt / n)
         if sample is None:
             return
         key = (sample.seq, sample.t_us, sample.received)
