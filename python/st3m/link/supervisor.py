@@ -49,11 +49,13 @@ from st3m.control.land import LAND_HEIGHT_M
 from st3m.control.land import landed as land_detector
 from st3m.flight.crash import CRASH_REASONS, crash_codes
 from st3m.link.control_tick import ReferencePlayer, checked_command
-from st3m.link.estimator import AidedAttitude, estimate, u32_diff_us
+from st3m.link.estimator import estimate, u32_diff_us
 from st3m.link.landing import Touchdowns, landing_trajectory, resting, with_takeoff
+from st3m.link.navstate import GroundNav
 from st3m.link.phases import Event, Frame, Operator, Output, Phase, SupervisorConfig, state_name
 from st3m.link.position import PositionSample
 from st3m.link.prearm import Refusal, prearm_reasons
+from st3m.link.prearm_nav import accuracy_text, nav_reasons
 from st3m.planning.balancepath import BalanceConfig, BalancePlanner
 from st3m.planning.trajectories import Trajectory
 from st3m.protocol.codec import ErrorKind
@@ -116,7 +118,8 @@ class Supervisor:
         mu = float(np.mean(hover_trim(vehicle).mu))
         self.idle = Command((0.0, 0.0, 0.0), (mu, mu))
         self.perf_ns = perf_ns
-        self.aided = AidedAttitude() if config.attitude == "aided" else None
+        self.nav = GroundNav() if config.attitude == "aided" else None  # the estimate: st3m_nav
+        self.nav_text = ""  # the status line's accuracy part (aided)
         self.phase = Phase.WAIT
         self.reason = "finished"  # why the flight ends (when it ends normally)
         self.seq = 0
@@ -184,6 +187,13 @@ class Supervisor:
         if prev is not None and prev != tel.state:
             out.records.append(("event", {"what": "vehicle_state", "msg": state_name(tel.state)}))
         self.resends = 0
+        if self.nav is not None:
+            self.nav.update(tel, sample, sample_age_s)
+            if self.counters["telemetry"] % 100 == 1:  # the filter's and the source's accuracy, 1 Hz
+                acc = self.nav.accuracy(tel)
+                if acc is not None:
+                    self.nav_text = accuracy_text(acc)
+                    out.records.append(("nav", {"t_us": tel.time_us, **acc.as_dict()}))
         self._out = out
         self._handlers[self.phase](seq, tel, sample, sample_age_s)
         self.vrefusal = tel.arm_refusal
@@ -330,7 +340,7 @@ class Supervisor:
         """The status line's phase part: what the vehicle is doing and what the operator may do."""
         p = self.phase
         vs = state_name(self.vstate)
-        head = f"{p.name} t={self.flight_t:6.2f}s {vs}"
+        head = f"{p.name} t={self.flight_t:6.2f}s {vs}" + (f" {self.nav_text}" if self.nav_text else "")
         if p is Phase.WAIT:
             why = self.refusals[0].reason if self.refusals else ""
             return f"{head} pre-arm {self.healthy}/{self.cfg.healthy_frames} {why}"
@@ -377,6 +387,13 @@ class Supervisor:
                 return None
         return sample
 
+    def _estimate(self, tel: Telemetry, sample: PositionSample | None, age_s: float):
+        """The navigation filter's estimate (``aided``), or the fresh sample's with the on-board attitude."""
+        if self.nav is not None:
+            return self.nav.estimate(tel)
+        fresh = self._fresh(tel, sample, age_s)
+        return estimate(tel, fresh) if fresh is not None else None
+
     def _battery(self) -> int | None:
         return self.last_status.battery_mv if self.last_status is not None else None
 
@@ -405,6 +422,8 @@ class Supervisor:
             self.cfg.prearm,
             self.cfg.position_source,
         )
+        if self.nav is not None:
+            self.refusals += nav_reasons(self.nav.accuracy(tel), self.cfg.nav, self.cfg.position_source)
         keys = tuple(r.key for r in self.refusals)
         if keys != self._refusal_keys:
             self._refusal_keys = keys
@@ -445,8 +464,6 @@ class Supervisor:
             self.t0_us = tel.time_us
             self.controller.reset(1)
             self.player.restart()
-            if self.aided is not None:
-                self.aided.reset()
             self._event(
                 "armed",
                 f"ARMED; flying {self.traj.name} with {getattr(self.controller, 'name', '')}"
@@ -561,8 +578,7 @@ class Supervisor:
         """Estimate, target, controller, COMMAND and the tick record -> (t, estimate, done) or None."""
         t_a = self.perf_ns()
         t = self._flight_time(tel)
-        fresh = self._fresh(tel, sample, age_s)
-        est = estimate(tel, fresh, self.aided) if fresh is not None else None
+        est = self._estimate(tel, sample, age_s)
         t_b = self.perf_ns()
         if est is None:
             self.counters["stale_position"] += 1
@@ -736,8 +752,7 @@ class Supervisor:
         if self.t0_us is None:
             return
         t = self._flight_time(tel)
-        fresh = self._fresh(tel, sample, age_s)
-        est = estimate(tel, fresh, self.aided) if fresh is not None else None
+        est = self._estimate(tel, sample, age_s)
         if est is not None:
             self._observe(t, seq, tel, est, None, False, None, None)
 
