@@ -61,9 +61,24 @@ def sim_device(
     latency_ms: Annotated[
         float, typer.Option("--latency-ms", help="One-way latency, ms of simulation time.")
     ] = 0.0,
+    jitter_ms: Annotated[
+        float,
+        typer.Option(
+            "--jitter-ms", help="Mean extra one-way delay (exponential, FIFO), ms; a radio's jitter."
+        ),
+    ] = 0.0,
     drop: Annotated[
         float, typer.Option("--drop", help="Probability that a frame is lost (each direction).")
     ] = 0.0,
+    burst_loss: Annotated[
+        float,
+        typer.Option(
+            "--burst-loss", help="Mean share of frames lost in bursts (Gilbert-Elliott, each direction)."
+        ),
+    ] = 0.0,
+    burst_len: Annotated[
+        float, typer.Option("--burst-len", help="Mean length of a loss burst, frames (>= 1).")
+    ] = 4.0,
     corrupt: Annotated[
         float, typer.Option("--corrupt", help="Probability that a byte is corrupted (each direction).")
     ] = 0.0,
@@ -137,6 +152,7 @@ def sim_device(
 
     spd = parse_speed(speed)
     _check_time("--latency-ms", latency_ms, allow_zero=True)
+    _check_time("--jitter-ms", jitter_ms, allow_zero=True)
     if cut_at is not None:
         _check_time("--cut-at", cut_at, allow_zero=True)
     if cut_for is not None:
@@ -160,6 +176,9 @@ def sim_device(
         latency_us=int(round(latency_ms * 1000)),
         drop=drop,
         corrupt=corrupt,
+        jitter_us=int(round(jitter_ms * 1000)),
+        burst_loss=burst_loss,
+        burst_len=burst_len,
         cut_at_us=None if cut_at is None else int(round(cut_at * 1e6)),
         cut_for_us=None if cut_for is None else int(round(cut_for * 1e6)),
     )

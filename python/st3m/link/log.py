@@ -19,11 +19,15 @@ tick       one control tick: t (flight time, s), tel_seq, t_us, pos, vel (NED),
            us (estimate/policy/encode compute, us)
 cmd        any other frame sent: seq, type (command/arm), values, why
            (idle, resend, arm, disarm)
+link       every 100 TELEMETRY frames: t_us, rtt_ms (median round trip, vehicle clock),
+           rtt_jitter_ms (its std), rtt_max_ms, rtt_samples, unacked (share of commands
+           never acknowledged), down_loss (share of TELEMETRY missing); st3m.link.rtt
 event      what, msg: link lost/reopened, armed, failsafe, finished, controller_failed, ...;
            an internal_error event also holds the traceback
 end        reason, error (the message of an error exit, else null), phase, metrics,
            touchdown_m_s (hardest ground contact, m/s down), touchdowns, crash
-           (the first crash's reason, "" none), counters, stats - last line,
+           (the first crash's reason, "" none), counters, stats, link (as the link
+           record) - last line,
            written on every exit
 =========  =====================================================================
 

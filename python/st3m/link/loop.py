@@ -96,6 +96,7 @@ class LinkConfig:
     landing: LandConfig = field(default_factory=LandConfig)
     console: bool = False  # read 'land' / 'kill' from stdin (a terminal)
     key: bytes | None = None  # the link key (SPEC.md section 8): authenticated frames only
+    predict: bool = False  # ground mode with delay compensation (st3m.link.predictor)
 
 
 @dataclass
@@ -109,6 +110,7 @@ class LinkResult:
     stats_obj: LoopStats | None = None
     touchdown_m_s: float | None = None  # hardest ground contact's descent speed
     crash: str | None = None  # the first crash's reason ("" none)
+    link: dict[str, Any] | None = None  # the round trip, jitter and loss (st3m.link.rtt.RttFigures.record)
 
     @property
     def ok(self) -> bool:
@@ -146,6 +148,10 @@ class GroundStation:
             prearm=config.prearm, landing=config.landing, position_source=config.position_source,
         )  # fmt: skip
         self.sup = Supervisor(scfg, vehicle, controller, trajectory, bal)
+        if config.predict:
+            from st3m.link.predictor import SmithPredictor
+
+            self.sup.predictor = SmithPredictor(vehicle)
         self.traj = self.sup.traj
         self.planner = self.sup.player.planner  # the trajectory's schedule (the landing gets its own)
         self.port = LinkPort(config.port, config.baudrate)
@@ -204,6 +210,7 @@ class GroundStation:
             "planner_duration": self.planner.L.duration,
             "lead_s": self.planner.L.config.lead_s,
             "attitude": self.cfg.attitude,
+            "predict": self.cfg.predict,
         }
         if isinstance(self.controller, ST3MController):  # what wraps the policy, for the flight's record
             meta.update(self.controller.record())
@@ -254,13 +261,15 @@ class GroundStation:
                 crash=crash,
                 counters=self.counters,
                 stats=self.stats.summary(),
+                link=self.sup.rtt.figures().record(),
             )
             self.log.close()
             self.status.close()
         if error is not None:
             raise error from bug
         return LinkResult(reason, metrics, dict(self.counters), self.stats.summary(), self.cfg.log,
-                          self.events, self.stats, self.sup.touchdown_m_s, crash)  # fmt: skip
+                          self.events, self.stats, self.sup.touchdown_m_s, crash,
+                          self.sup.rtt.figures().record())  # fmt: skip
 
     # ------------------------------------------------------------------ operator
     def _install_signals(self) -> Callable[[], None]:
@@ -546,7 +555,8 @@ class GroundStation:
         txt = (
             f"{self.sup.status_text()} | loop {self.stats.rate_hz:6.1f} Hz "
             f"jitter p99 {self.stats.recent_jitter_p99_ms():.2f} ms | rx {c['telemetry']} tel "
-            f"{c['rx_crc_errors']} crc {c['rx_framing_errors']} frm | {dev} | "
+            f"{c['rx_crc_errors']} crc {c['rx_framing_errors']} frm | {self.sup.rtt.figures().text()} | "
+            f"{dev} | "
             f"{getattr(self.controller, 'name', '')}"
         )
         self.status.show(txt)

@@ -3,7 +3,10 @@
 On a terminal one line is redrawn four times a second::
 
     FLY t=12.3s ARMED | loop 100.0 Hz jitter p99 0.21 ms | link 100 tel/s, rx err 0 crc 0 frm |
-    vehicle: 1021 ok 0 crc 0 frm 0 rej | pos err 0.42 m | st3m
+    rtt 62 ms +-8 (max 90) | loss up 1.2% down 4.9% | vehicle: 1021 ok 0 crc 0 frm 0 rej |
+    pos err 0.42 m | st3m
+
+(the round trip, its jitter and the loss: :mod:`st3m.link.rtt`, measured by the supervisor).
 
 Elsewhere (a pipe, a test) events are printed as lines and the status every
 five seconds. Events (link lost, armed, ...) are always printed.

@@ -54,6 +54,8 @@ from st3m.link.landing import Touchdowns, landing_trajectory, resting, with_take
 from st3m.link.phases import Event, Frame, Operator, Output, Phase, SupervisorConfig, state_name
 from st3m.link.position import PositionSample
 from st3m.link.prearm import Refusal, prearm_reasons
+from st3m.link.predictor import SmithPredictor
+from st3m.link.rtt import RttMeter
 from st3m.planning.balancepath import BalanceConfig, BalancePlanner
 from st3m.planning.trajectories import Trajectory
 from st3m.protocol.codec import ErrorKind
@@ -79,6 +81,7 @@ BAD_TICKS_MAX = 50  # 0.5 s of invalid controller output at 100 Hz: the controll
 ARM_RESEND_FRAMES = 10  # ARM(1) every 10th frame while arming
 DISARM_FRAMES = 50  # ARM(0) frames (0.5 s) without DISARMED before giving up
 WATCH_REST_S = 10.0  # after a kill: watch the fall this long (vehicle time) at most
+RTT_RECORD_FRAMES = 100  # a "link" record (round trip, jitter, loss) every 100 TELEMETRY frames
 _AIR_M = 0.5  # m above resting on the gear: "in the air" for the crash and end decisions
 
 
@@ -120,6 +123,9 @@ class Supervisor:
         self.phase = Phase.WAIT
         self.reason = "finished"  # why the flight ends (when it ends normally)
         self.seq = 0
+        self.rtt = RttMeter()  # the link's round trip, jitter and loss (st3m.link.rtt)
+        self._tel_t_us: int | None = None  # the TELEMETRY instant the frames being sent answer
+        self.predictor: SmithPredictor | None = None  # delay compensation (st3m.link.predictor), or none
         self.vstate: int | None = None
         self.healthy = 0
         self.refusals: list[Refusal] = []
@@ -180,6 +186,10 @@ class Supervisor:
         """One TELEMETRY frame, with the newest position sample (None: none) and its wall age (s)."""
         out = Output()
         self.counters["telemetry"] += 1
+        self.rtt.telemetry(seq, tel.time_us, tel.last_cmd_seq)
+        self._tel_t_us = tel.time_us
+        if self.counters["telemetry"] % RTT_RECORD_FRAMES == 0:
+            out.records.append(("link", {"t_us": tel.time_us, **self.rtt.figures().record()}))
         prev, self.vstate = self.vstate, tel.state
         if prev is not None and prev != tel.state:
             out.records.append(("event", {"what": "vehicle_state", "msg": state_name(tel.state)}))
@@ -193,6 +203,8 @@ class Supervisor:
     def on_status(self, seq: int, st: Status) -> Output:
         out = Output()
         self.counters["status"] += 1
+        self.rtt.downlink(seq)
+        self.rtt.status(st.frames_ok)
         self.last_status = st
         out.records.append(
             (
@@ -352,8 +364,13 @@ class Supervisor:
         """``msg`` with the next sequence number (counted when it is a COMMAND)."""
         seq = self.seq
         self.seq = (self.seq + 1) & 0xFFFF
+        self.rtt.frame_out()
         if isinstance(msg, Command):
             self.counters["commands_sent"] += 1
+            if self._tel_t_us is not None:
+                self.rtt.sent(seq, self._tel_t_us)
+                if self.predictor is not None:
+                    self.predictor.sent(self._tel_t_us, (*msg.throttle, *msg.tilt))
         return Frame(seq, msg, why)
 
     def _send(self, msg: Message, why: str | None = None) -> int:
@@ -570,7 +587,11 @@ class Supervisor:
                 self._event("stale_position", "no fresh position sample (or bad attitude): not commanding")
             return None
         n0 = self.player.caught_up
-        cmd, tgt, done = self.player.step(t, est.state)
+        state, t_ctrl = est.state, t
+        if self.predictor is not None:  # the state (and the reference) one link delay ahead
+            h_us = self.predictor.set_rtt(self.rtt.horizon_us())
+            state, t_ctrl = self.predictor.predict(est.state, tel.time_us), t + h_us * 1e-6
+        cmd, tgt, done = self.player.step(t_ctrl, state)
         self.counters["caught_up_ticks"] += self.player.caught_up - n0
         t_c = self.perf_ns()
         msg = checked_command(cmd, self.amap)

@@ -278,7 +278,7 @@ class SimDevice:
             if not cut:
                 for fate in self.down.push(tx, t_us):
                     if fate.length == self._tel_len and not fate.dropped and fate.corrupted == 0:
-                        self._await.append(t_us + imp.latency_us)
+                        self._await.append(fate.due_us)
         if not cut:
             self._write_ports(self.down.pop_due(t_us))
             while self._await and self._await[0] <= t_us:

@@ -1,10 +1,14 @@
-"""Link impairments of the sim-device: latency, frame drops, byte corruption and a cut.
+"""Link impairments of the sim-device: latency with jitter, frame drops (independent and in
+bursts), byte corruption and a cut.
 
 Each direction of the link is a :class:`Channel`. Bytes are split into frames
 at the 0x00 delimiter (a frame is its COBS run plus the delimiter); each frame
-is dropped with probability ``drop``, then each of its bytes is corrupted
-(XOR with a random non-zero byte) with probability ``corrupt``, and what is
-left is delivered ``latency_us`` of simulation time later. A cut is not done
+is lost in a burst (the two-state chain of :mod:`st3m.simdevice.radio`, mean
+loss ``burst_loss``, mean burst ``burst_len`` frames) or dropped on its own
+with probability ``drop``, then each of its bytes is corrupted (XOR with a
+random non-zero byte) with probability ``corrupt``, and what is left is
+delivered ``latency_us`` plus an exponential jitter of mean ``jitter_us`` of
+simulation time later, never before the frame in front of it (a FIFO). A cut is not done
 here: the device closes its ports for the cut (the port vanishes, as when a
 Bluetooth link drops) and :meth:`Channel.clear` loses the bytes in flight.
 """
@@ -17,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from st3m.errors import St3mError
+from st3m.simdevice.radio import BurstState, GilbertElliott, Jitter, delivery_time
 
 __all__ = ["Impairments", "Channel", "FrameFate"]
 
@@ -39,10 +44,13 @@ class Impairments:
     corrupt: float = 0.0
     cut_at_us: int | None = None
     cut_for_us: int | None = None
+    jitter_us: int = 0  # mean of the exponential extra delay, us (st3m.simdevice.radio.Jitter)
+    burst_loss: float = 0.0  # mean share of frames lost in bursts (st3m.simdevice.radio.GilbertElliott)
+    burst_len: float = 4.0  # mean burst length, frames
 
     def __post_init__(self) -> None:
-        if self.latency_us < 0:
-            raise St3mError(f"--latency-ms must be >= 0, got {self.latency_us / 1000}")
+        Jitter(self.latency_us, self.jitter_us)  # checks both
+        GilbertElliott.from_mean(self.burst_loss, self.burst_len)  # checks both
         for name in ("drop", "corrupt"):
             p = getattr(self, name)
             if not 0.0 <= p < 1.0:
@@ -51,6 +59,14 @@ class Impairments:
             raise St3mError("--cut-for needs --cut-at")
         if self.cut_for_us is not None and self.cut_for_us <= 0:
             raise St3mError("--cut-for must be > 0 s")
+
+    @property
+    def delay(self) -> Jitter:
+        return Jitter(self.latency_us, self.jitter_us)
+
+    @property
+    def bursts(self) -> GilbertElliott:
+        return GilbertElliott.from_mean(self.burst_loss, self.burst_len)
 
     def cut(self, t_us: int) -> bool:
         """Whether the link is cut at simulation time ``t_us``."""
@@ -67,6 +83,7 @@ class FrameFate:
     dropped: bool
     corrupted: int  # number of corrupted bytes
     delimiter_intact: bool  # the frame still ends with its 0x00 (the receiver sees it end)
+    due_us: int | None = None  # when it is delivered (None: dropped)
 
 
 class Channel:
@@ -77,6 +94,9 @@ class Channel:
         self.rng = rng
         self._pending = b""
         self._queue: deque[tuple[int, bytes]] = deque()
+        self._delay = imp.delay
+        self._burst = BurstState(imp.bursts, rng)
+        self._last_due: int | None = None
         self.frames = 0
         self.frames_dropped = 0
         self.frames_corrupted = 0
@@ -107,7 +127,8 @@ class Channel:
     def _frame(self, frame: bytes, t_us: int) -> FrameFate:
         self.frames += 1
         imp = self.imp
-        if imp.drop > 0.0 and self.rng.random() < imp.drop:
+        in_burst = self._burst.lost()
+        if in_burst or (imp.drop > 0.0 and self.rng.random() < imp.drop):
             self.frames_dropped += 1
             self.bytes_lost += len(frame)
             return FrameFate(len(frame), True, 0, False)
@@ -121,8 +142,10 @@ class Channel:
                 frame = arr.tobytes()
                 self.frames_corrupted += 1
                 self.bytes_corrupted += n_bad
-        self._queue.append((t_us + imp.latency_us, frame))
-        return FrameFate(len(frame), False, n_bad, frame[-1:] == b"\x00")
+        due = delivery_time(t_us, self._delay.delay_us(self.rng), self._last_due)
+        self._last_due = due
+        self._queue.append((due, frame))
+        return FrameFate(len(frame), False, n_bad, frame[-1:] == b"\x00", due)
 
     def pop_due(self, t_us: int) -> bytes:
         """All bytes whose delivery time is at or before ``t_us``."""
@@ -139,6 +162,7 @@ class Channel:
         self.bytes_lost += len(self._pending) + sum(len(b) for _, b in self._queue)
         self._pending = b""
         self._queue.clear()
+        self._last_due = None
 
     def counters(self) -> dict[str, int]:
         return {
