@@ -1,4 +1,6 @@
-"""``st3m bench link``: the ground station's loop jitter and per-tick compute at 100 Hz real time."""
+"""``st3m bench link``: the ground station's loop jitter and per-tick compute at 100 Hz real time;
+with ``--sweep-latency``, the largest round trip each controller and mode survives
+(:mod:`st3m.link.latency_sweep`)."""
 
 from __future__ import annotations
 
@@ -58,8 +60,80 @@ def bench_link(
     return out
 
 
+def _print_sweep(res: dict) -> None:
+    c = console()
+    r = res["radio"]
+    c.print(
+        f"st3m bench link --sweep-latency: {', '.join(res['trajectories'])}, seeds {res['seeds']}; radio: "
+        f"jitter {r['jitter_ms']:g} ms, {100 * r['burst_loss']:g}% burst loss "
+        f"({r['burst_len']:g}-frame bursts), "
+        f"{100 * r['corrupt']:g}% byte corruption, each direction"
+    )
+    for row, s in zip(res["rows"], res["summary"], strict=True):
+        head = f"{s['controller']:5s} {s['mode']:17s}"
+        mx = "none" if s["max_rtt_ms"] is None else f"{s['max_rtt_ms']:g} ms"
+        fail = s["first_failure"]
+        why = f"; fails at {fail['rtt_ms']:g} ms: {'; '.join(fail['why'])}" if fail else ""
+        c.print(f"{head} largest round trip held: {mx}{why}")
+        for cell in row["cells"]:
+            figs = "  ".join(
+                f"{t} mean {v['pos_err_mean_m']:.2f} max {v['pos_err_max_m']:.2f} m "
+                f"(rtt {v['rtt_measured_ms']:.0f})"
+                for t, v in cell["trajectories"].items()
+            )
+            c.print(f"    rtt {cell['rtt_ms']:5g} ms {'ok    ' if cell['ok'] else 'FAILED'} {figs}")
+        for t, v in s["trajectories"].items():
+            ratio = "-" if v["ratio"] is None else f"{v['ratio']:.2f}x"
+            c.print(
+                f"    {t}: zero-latency mean error {v['ref_pos_err_mean_m']:.2f} m; at the largest: {ratio}"
+            )
+
+
+def sweep_latency(
+    controllers: str, modes: str, rtts: str, seeds: int, jitter_ms: float, burst_loss: float,
+    corrupt: float, workers: int, trajectories: str = "transition,climb-turn",
+) -> dict:  # fmt: skip
+    """The sweep of :mod:`st3m.link.latency_sweep` over the parsed options."""
+    from st3m.control.factory import CONTROLLER_NAMES
+    from st3m.errors import St3mError
+    from st3m.link.latency_sweep import Radio, parse_modes, summarise, sweep
+
+    ctrls = [c.strip() for c in controllers.split(",") if c.strip()]
+    for c in ctrls:
+        if c not in CONTROLLER_NAMES:
+            raise St3mError(f"unknown controller {c!r}: choose from {', '.join(CONTROLLER_NAMES)}")
+    try:
+        grid = [float(x) for x in rtts.split(",") if x.strip()]
+    except ValueError as exc:
+        raise St3mError(
+            f"--rtt-ms takes comma-separated round trips in ms, e.g. 0,40,80,100,120: {exc}"
+        ) from None
+    if seeds < 1 or workers < 1:
+        raise St3mError("--seeds and --workers must be >= 1")
+    radio = Radio(0.0, jitter_ms, burst_loss, 4.0, corrupt)
+    trajs = [t.strip() for t in trajectories.split(",") if t.strip()]
+    rows = sweep(ctrls, parse_modes(modes), trajs, grid, list(range(seeds)), radio, workers,
+                 progress=lambda m: console().print(m))  # fmt: skip
+    return {"radio": {**radio.__dict__}, "trajectories": trajs, "seeds": seeds, "rows": rows,
+            "summary": summarise(rows)}  # fmt: skip
+
+
 def link(
     json: JsonOpt = False,
+    sweep: Annotated[
+        bool,
+        typer.Option("--sweep-latency", help="The largest round trip each controller and mode survives."),
+    ] = False,
+    controllers: Annotated[str, typer.Option("--controllers", help="Sweep: controllers.")] = "pid,st3m",
+    modes: Annotated[
+        str, typer.Option("--modes", help="Sweep: modes (ground, ground+predictor).")
+    ] = "ground,ground+predictor",
+    rtts: Annotated[str, typer.Option("--rtt-ms", help="Sweep: round trips, ms.")] = "0,40,80,100,120",
+    seeds: Annotated[int, typer.Option("--seeds", help="Sweep: seeds per flight.")] = 1,
+    jitter_ms: Annotated[float, typer.Option("--jitter-ms", help="Sweep: round-trip jitter, ms.")] = 20.0,
+    burst_loss: Annotated[float, typer.Option("--burst-loss", help="Sweep: burst loss share.")] = 0.05,
+    corrupt: Annotated[float, typer.Option("--corrupt", help="Sweep: byte corruption probability.")] = 0.01,
+    workers: Annotated[int, typer.Option("--workers", help="Sweep: flights at once.")] = 2,
     controller: Annotated[
         str, typer.Option("--controller", help="st3m (the shipped policy, or --policy) or pid.")
     ] = "st3m",
@@ -68,7 +142,19 @@ def link(
         float, typer.Option("--seconds", help="Flight time to measure, s (real time).")
     ] = 20.0,
 ) -> None:
-    """At 100 Hz real time against the sim-device: loop jitter (p50, p99) and per-tick compute."""
+    """At 100 Hz real time against the sim-device: loop jitter (p50, p99) and per-tick compute.
+
+    With --sweep-latency: for each controller and mode, the largest round trip at which the
+    transition and the climb-turn still finish without a crash through a radio-like link
+    (jitter, burst loss, corruption), and the tracking there against the zero-latency figure.
+    """
+    if sweep:
+        res = sweep_latency(controllers, modes, rtts, seeds, jitter_ms, burst_loss, corrupt, workers)
+        if json:
+            print_json(res)
+        else:
+            _print_sweep(res)
+        return
     res = bench_link(controller, policy, seconds)
     if json:
         print_json(res)

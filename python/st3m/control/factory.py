@@ -12,8 +12,9 @@ from pathlib import Path
 
 from st3m.control.heading import DEFAULT_HEADING, HeadingFollow
 from st3m.control.interface import Controller
+from st3m.control.latency import latency_from_run_config, latency_from_toml
 from st3m.control.onnx_policy import OnnxPolicy
-from st3m.control.pid import DualLoopPID, load_gains
+from st3m.control.pid import DEFAULT_GAINS_FILE, DualLoopPID, load_gains
 from st3m.control.st3m_controller import ST3MController
 from st3m.control.target_damping import DEFAULT_DAMPING, TargetDamping
 from st3m.control.target_integral import DEFAULT_INTEGRAL, TargetIntegral
@@ -50,7 +51,9 @@ def make_controller(
     """
     if name == "pid":
         g, _ = load_gains(gains)
-        return DualLoopPID(vehicle, g)
+        pid = DualLoopPID(vehicle, g)
+        pid.latency = latency_from_toml(gains if gains is not None else DEFAULT_GAINS_FILE)
+        return pid
     if name == "st3m":
         p = Path(policy) if policy is not None else DEFAULT_POLICY
         if not p.is_file():
@@ -61,5 +64,7 @@ def make_controller(
         why = OnnxPolicy(p).vehicle_mismatch(vehicle)  # warn, not refuse: a tweaked file may be meant
         if why:
             warnings.warn(why, St3mWarning, stacklevel=2)
-        return ST3MController.from_onnx(vehicle, p, integral=integral, heading=heading, damping=damping)
+        ctrl = ST3MController.from_onnx(vehicle, p, integral=integral, heading=heading, damping=damping)
+        ctrl.latency = latency_from_run_config(p)
+        return ctrl
     raise St3mError(f"unknown controller {name!r}; use st3m, pid or both")

@@ -26,6 +26,12 @@ Checks (limits in :class:`PrearmLimits`):
   force within ``max_accel_dev_m_s2`` of g;
 * battery: at least ``min_battery_mv`` when the vehicle reports one (STATUS
   ``battery_mv`` > 0; 0 means not measured).
+
+:func:`link_reasons` adds the link's check: once ``min_rtt_samples`` round
+trips are measured (:mod:`st3m.link.rtt`), the median must not exceed the
+largest round trip the controller holds in the chosen mode (its
+:class:`~st3m.control.latency.LatencyRange`, read from its gains file or
+run_config.json). A controller without a latency range is not checked.
 """
 
 from __future__ import annotations
@@ -35,12 +41,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from st3m.control.latency import LatencyRange
 from st3m.errors import St3mError
 from st3m.link.estimator import u32_diff_us
 from st3m.link.position import PositionSample
 from st3m.protocol.messages import TELEMETRY_FLAG_IMU_FAULT, Telemetry
 
-__all__ = ["PrearmLimits", "Refusal", "prearm_reasons", "arm_point"]
+__all__ = ["PrearmLimits", "Refusal", "prearm_reasons", "link_reasons", "arm_point"]
 
 G = 9.80665
 
@@ -58,6 +65,8 @@ class PrearmLimits:
     start_radius_m: float = 1.0  # from where the trajectory starts on the ground
     max_speed_m_s: float = 0.3  # position source's speed
     min_battery_mv: int = 10_500  # when reported (3S at 3.5 V per cell)
+    min_rtt_samples: int = 10  # round trips measured before the link's check decides
+    check_latency: bool = True  # False: benchmarks that probe how much round trip a controller holds
 
     def __post_init__(self) -> None:
         for name in (
@@ -233,3 +242,44 @@ def prearm_reasons(
             )
         )
     return out
+
+
+def link_reasons(
+    rtt_ms: float,
+    rtt_jitter_ms: float,
+    rtt_samples: int,
+    latency: LatencyRange | None,
+    mode: str,
+    controller: str,
+    limits: PrearmLimits | None = None,
+) -> list[Refusal]:
+    """The link's pre-arm check (module docstring): [] or one :class:`Refusal` saying what holds it.
+
+    ``rtt_ms`` / ``rtt_jitter_ms`` the measured median round trip and its jitter, ms, over
+    ``rtt_samples`` samples; ``latency`` the controller's range (None: not checked); ``mode``
+    the mode flown (``ground``, ``ground+predictor``); ``controller`` its name, for the reason.
+    """
+    lim = limits or PrearmLimits()
+    if not lim.check_latency or latency is None:
+        return []
+    if rtt_samples < lim.min_rtt_samples or not math.isfinite(rtt_ms):
+        return []
+    held = latency.holds(mode)
+    if held is not None and rtt_ms <= held:
+        return []
+    best = latency.best_mode()
+    if best is not None and best[0] != mode and rtt_ms <= best[1]:
+        fix = f"fly mode {best[0]} (holds {best[1]:g} ms)"
+        if best[0] == "ground+predictor":
+            fix = f"fly with the delay predictor, --predict (holds {best[1]:g} ms)"
+    else:
+        fix = "shorten the link (a closer radio, a higher air rate) or fly a controller that holds it"
+    what = "nothing measured" if held is None else f"{held:g} ms"
+    return [
+        Refusal(
+            "link_latency",
+            f"the link's round trip is {rtt_ms:.0f} ms (jitter {rtt_jitter_ms:.0f} ms), "
+            f"more than {controller} "
+            f"holds in {mode} mode ({what}, {latency.source or 'its latency table'}): {fix}",
+        )
+    ]

@@ -1,12 +1,13 @@
 """Delay compensation for the ground mode: a Smith-predictor-style estimator.
 
-Through a link whose round trip is ``R`` the ground station computes, at the
-TELEMETRY instant ``T``, a command that reaches the motors only about
-``R - dt`` later (``dt`` = one telemetry period: the one-step delay the
-controllers were tuned and trained with, the 10 ms a zero-latency link
-measures, :mod:`st3m.link.rtt`). Meanwhile the commands already in flight act
-on the vehicle. The predictor therefore hands the controller the state at
-``T + H``, ``H = R - dt`` (the *horizon*), instead of the state at ``T``:
+Through a link whose round trip is ``R`` (:mod:`st3m.link.rtt`: from the
+TELEMETRY instant a command answers to the first TELEMETRY that shows it
+applied) the ground station computes, at the TELEMETRY instant ``T``, a
+command that starts acting on the vehicle at ``T + R``; the controllers were
+tuned and trained with it acting at once (``st3m eval``). Meanwhile the
+commands already in flight act on the vehicle. The predictor therefore hands
+the controller the state at ``T + H``, ``H = R`` in whole control periods
+(the *horizon*), instead of the state at ``T``:
 
 1. the actuators' state at ``T`` (rotor speeds, tilts) is rebuilt by running
    the vehicle model over the ``warmup_s`` before ``T`` under the commands
@@ -60,10 +61,10 @@ class PredictorConfig:
 
 
 def horizon_us(rtt_us: int | None, dt_us: int, max_us: int) -> int:
-    """The prediction horizon for a measured round trip: ``rtt - dt`` in whole periods, 0..max."""
-    if rtt_us is None or rtt_us <= dt_us:
+    """The prediction horizon for a measured round trip: the round trip in whole periods, 0..max."""
+    if rtt_us is None or rtt_us <= 0:
         return 0
-    steps = int(round((rtt_us - dt_us) / dt_us))
+    steps = int(round(rtt_us / dt_us))
     return min(steps * dt_us, max_us // dt_us * dt_us)
 
 
@@ -79,6 +80,7 @@ class SmithPredictor:
         self._last_raw: int | None = None
         self._offset = 0
         self.horizon_us = 0
+        self._set = False  # the first measured round trip sets the horizon at once
         self._x = np.zeros((1, D.STATE_DIM))
         self._u = np.zeros((1, D.CMD_DIM))
 
@@ -88,7 +90,6 @@ class SmithPredictor:
         self._cmd.clear()
         self._last_raw = None
         self._offset = 0
-        self.horizon_us = 0
 
     def _unwrap(self, t_us: int) -> int:
         t = t_us & 0xFFFFFFFF
@@ -100,8 +101,9 @@ class SmithPredictor:
     def set_rtt(self, rtt_us: int | None) -> int:
         """Follow the measured round trip (with hysteresis); returns the horizon in use, us."""
         h = horizon_us(rtt_us, self._dt_us, int(self.cfg.max_horizon_s * 1e6))
-        if abs(h - self.horizon_us) >= self.cfg.hysteresis_s * 1e6:
+        if not self._set or abs(h - self.horizon_us) >= self.cfg.hysteresis_s * 1e6:
             self.horizon_us = h
+            self._set = rtt_us is not None
         return self.horizon_us
 
     def sent(self, answers_t_us: int, command: np.ndarray) -> None:

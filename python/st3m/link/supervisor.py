@@ -53,7 +53,7 @@ from st3m.link.estimator import AidedAttitude, estimate, u32_diff_us
 from st3m.link.landing import Touchdowns, landing_trajectory, resting, with_takeoff
 from st3m.link.phases import Event, Frame, Operator, Output, Phase, SupervisorConfig, state_name
 from st3m.link.position import PositionSample
-from st3m.link.prearm import Refusal, prearm_reasons
+from st3m.link.prearm import Refusal, link_reasons, prearm_reasons
 from st3m.link.predictor import SmithPredictor
 from st3m.link.rtt import RttMeter
 from st3m.planning.balancepath import BalanceConfig, BalancePlanner
@@ -422,6 +422,11 @@ class Supervisor:
             self.cfg.prearm,
             self.cfg.position_source,
         )
+        f = self.rtt.figures()
+        mode = "ground+predictor" if self.predictor is not None else "ground"
+        lat = getattr(self.controller, "latency", None)
+        name = getattr(self.controller, "name", "the controller")
+        self.refusals += link_reasons(f.rtt_ms, f.jitter_ms, f.samples, lat, mode, name, self.cfg.prearm)
         keys = tuple(r.key for r in self.refusals)
         if keys != self._refusal_keys:
             self._refusal_keys = keys

@@ -1,0 +1,216 @@
+"""How much round trip each controller and mode survives: flights through the sim-device's radio.
+
+For every controller, mode and round trip of a grid (ascending), every
+trajectory is flown once per seed through a sim-device whose link looks like
+a radio (:mod:`st3m.simdevice.radio`): each direction gets a base latency of
+``(rtt - jitter) / 2``, an exponential jitter of mean ``jitter / 2`` (so the
+mean round trip, excluding the 10 ms telemetry period, is ``rtt`` and the
+jitter adds ``jitter`` on average), bursty loss and byte corruption. The
+largest round trip a controller and mode holds is the last grid point before
+the first one where any flight crashed or did not finish. The reference is
+the same flights over a clean, zero-latency link.
+
+A :class:`Mode` names how the loop is closed: ``ground`` (the ground station
+computes the commands from the delayed telemetry), ``ground+predictor`` (the
+same, with :mod:`st3m.link.predictor`). Other modes (``onboard``) add a
+value to :data:`MODES` and what :func:`fly_one` does with it.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from st3m.errors import St3mError
+
+__all__ = ["Radio", "Mode", "MODES", "parse_modes", "fly_one", "sweep", "summarise"]
+
+
+@dataclass(frozen=True)
+class Radio:
+    """The link of one condition: round trip, jitter (ms), loss and corruption (per direction)."""
+
+    rtt_ms: float = 0.0
+    jitter_ms: float = 20.0
+    burst_loss: float = 0.05  # mean share of frames lost in bursts
+    burst_len: float = 4.0  # frames
+    corrupt: float = 0.01  # per byte
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.rtt_ms) and self.rtt_ms >= 0):
+            raise St3mError(f"round trip must be >= 0 ms, got {self.rtt_ms}")
+        if not (math.isfinite(self.jitter_ms) and self.jitter_ms >= 0):
+            raise St3mError(f"--jitter-ms must be >= 0, got {self.jitter_ms}")
+
+    @property
+    def clean(self) -> bool:
+        return self.rtt_ms == 0 and self.jitter_ms == 0 and self.burst_loss == 0 and self.corrupt == 0
+
+    def device_args(self) -> list[str]:
+        """The sim-device options of this link (module docstring)."""
+        jit = min(self.jitter_ms, self.rtt_ms)  # the jitter cannot make the mean round trip negative
+        args = ["--latency-ms", f"{(self.rtt_ms - jit) / 2:g}", "--jitter-ms", f"{jit / 2:g}"]
+        if self.burst_loss > 0:
+            args += ["--burst-loss", f"{self.burst_loss:g}", "--burst-len", f"{self.burst_len:g}"]
+        if self.corrupt > 0:
+            args += ["--corrupt", f"{self.corrupt:g}"]
+        return args
+
+
+@dataclass(frozen=True)
+class Mode:
+    """How the loop is closed (module docstring)."""
+
+    name: str
+    predict: bool = False
+
+
+MODES = {"ground": Mode("ground"), "ground+predictor": Mode("ground+predictor", predict=True)}
+
+
+def parse_modes(text: str) -> list[Mode]:
+    """``"ground,ground+predictor"`` -> modes; an unknown one is refused with the known ones."""
+    out = []
+    for name in (s.strip() for s in text.split(",") if s.strip()):
+        if name not in MODES:
+            hint = " (on-board mode is not in this build yet)" if name == "onboard" else ""
+            raise St3mError(f"unknown mode {name!r}{hint}: choose from {', '.join(MODES)}")
+        out.append(MODES[name])
+    if not out:
+        raise St3mError(f"no mode given: choose from {', '.join(MODES)}")
+    return out
+
+
+def fly_one(controller: str, mode: str, trajectory: str, radio: Radio, seed: int) -> dict[str, Any]:
+    """One flight through the sim-device -> its record (finished, crash, tracking, measured link)."""
+    from st3m.control.factory import make_controller
+    from st3m.link.loop import LinkConfig
+    from st3m.link.prearm import PrearmLimits
+    from st3m.link.session import fly_sim
+    from st3m.planning.trajectories import load_trajectory
+    from st3m.sim.params import load_vehicle
+
+    m = MODES[mode]
+    veh = load_vehicle()
+    ctrl = make_controller(controller, veh)
+    traj = load_trajectory(trajectory)
+    cfg = LinkConfig(port="", status=False, predict=m.predict, prearm=PrearmLimits(check_latency=False))
+    args = [] if radio.clean else radio.device_args()
+    with tempfile.TemporaryDirectory() as d:
+        res, _ = fly_sim(ctrl, traj, veh, Path(d), seed=seed, device_args=args, link=cfg, tag="sweep")
+    met = res.metrics or {}
+    return {
+        "controller": controller,
+        "mode": mode,
+        "trajectory": trajectory,
+        "seed": seed,
+        "radio": asdict(radio),
+        "reason": res.reason,
+        "crash": res.crash or "",
+        "ok": res.reason == "finished" and not res.crash,
+        "pos_err_mean_m": met.get("pos_err_mean_m"),
+        "pos_err_max_m": met.get("pos_err_max_m"),
+        "link": res.link,
+    }
+
+
+def _run(jobs: list[tuple], workers: int) -> list[dict[str, Any]]:
+    if workers <= 1:
+        return [fly_one(*j) for j in jobs]
+    with ProcessPoolExecutor(max_workers=workers) as ex:
+        return list(ex.map(fly_one, *zip(*jobs, strict=True)))
+
+
+def _mean(xs: list[float | None]) -> float:
+    v = [x for x in xs if x is not None]
+    return float(sum(v) / len(v)) if v else math.nan
+
+
+def _cell(flights: list[dict[str, Any]]) -> dict[str, Any]:
+    """One (controller, mode, round trip): did every flight finish without a crash, and its tracking."""
+    by_traj: dict[str, dict[str, float]] = {}
+    for t in sorted({f["trajectory"] for f in flights}):
+        fs = [f for f in flights if f["trajectory"] == t]
+        by_traj[t] = {
+            "pos_err_mean_m": _mean([f["pos_err_mean_m"] for f in fs]),
+            "pos_err_max_m": max((f["pos_err_max_m"] or math.nan) for f in fs),
+            "rtt_measured_ms": _mean([(f["link"] or {}).get("rtt_ms") for f in fs]),
+        }
+    return {
+        "ok": all(f["ok"] for f in flights),
+        "failed": [
+            f"{f['trajectory']} seed {f['seed']}: {f['crash'] or f['reason']}" for f in flights if not f["ok"]
+        ],
+        "trajectories": by_traj,
+    }
+
+
+def sweep(
+    controllers: list[str],
+    modes: list[Mode],
+    trajectories: list[str],
+    rtts_ms: list[float],
+    seeds: list[int],
+    radio: Radio,
+    workers: int = 1,
+    progress: Callable[[str], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Per controller and mode: the reference (clean link) and each round trip, ascending, until the
+    first failing one -> rows of :func:`summarise`'s input."""
+    rows = []
+    for c in controllers:
+        for m in modes:
+            ref_jobs = [
+                (c, m.name, t, Radio(0, 0, 0, radio.burst_len, 0), s) for t in trajectories for s in seeds
+            ]
+            ref = _cell(_run(ref_jobs, workers))
+            cells = []
+            for r in sorted(rtts_ms):
+                rad = Radio(r, radio.jitter_ms, radio.burst_loss, radio.burst_len, radio.corrupt)
+                cell = _cell(_run([(c, m.name, t, rad, s) for t in trajectories for s in seeds], workers))
+                cell["rtt_ms"] = r
+                cells.append(cell)
+                if progress:
+                    verdict = "ok" if cell["ok"] else "FAILED " + "; ".join(cell["failed"])
+                    progress(f"{c} {m.name} rtt {r:g} ms: {verdict}")
+                if not cell["ok"]:
+                    break
+            rows.append({"controller": c, "mode": m.name, "reference": ref, "cells": cells})
+    return rows
+
+
+def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per controller and mode: the largest round trip held, its tracking and the ratio to the reference."""
+    out = []
+    for row in rows:
+        held = [c for c in row["cells"] if c["ok"]]
+        best = held[-1] if held else None
+        ref = row["reference"]["trajectories"]
+        res = {
+            "controller": row["controller"],
+            "mode": row["mode"],
+            "max_rtt_ms": best["rtt_ms"] if best else None,
+            "first_failure": next(
+                ({"rtt_ms": c["rtt_ms"], "why": c["failed"]} for c in row["cells"] if not c["ok"]), None
+            ),
+            "reference_ok": row["reference"]["ok"],
+            "trajectories": {},
+        }
+        for t, rf in ref.items():
+            at = best["trajectories"].get(t) if best else None
+            res["trajectories"][t] = {
+                "ref_pos_err_mean_m": rf["pos_err_mean_m"],
+                "pos_err_mean_m": at["pos_err_mean_m"] if at else None,
+                "pos_err_max_m": at["pos_err_max_m"] if at else None,
+                "rtt_measured_ms": at["rtt_measured_ms"] if at else None,
+                "ratio": (at["pos_err_mean_m"] / rf["pos_err_mean_m"])
+                if at and rf["pos_err_mean_m"]
+                else None,
+            }
+        out.append(res)
+    return out
