@@ -29,6 +29,12 @@ def tune_pid(
     no_randomize: Annotated[
         bool, typer.Option("--no-randomize", help="Tune without domain randomisation.")
     ] = False,
+    max_latency_ms: Annotated[
+        int,
+        typer.Option(
+            "--max-latency-ms", help="Command delays drawn 0..this, ms (10 ms steps): the round trip."
+        ),
+    ] = 30,
     vehicle: VehicleOpt = None,
     json: JsonOpt = False,
 ) -> None:
@@ -50,7 +56,7 @@ def tune_pid(
             c.print(f"generation {g}/{n}: best cost {best:.3f}, median {med:.3f}")
 
     gains, rep = run(v, budget=budget, seed=seed, population=population, randomize=not no_randomize,
-                     progress=progress, final_draws=final_draws)  # fmt: skip
+                     progress=progress, final_draws=final_draws, max_latency_ms=max_latency_ms)  # fmt: skip
     prov = provenance(
         command_line("st3m tune-pid"),
         v,
@@ -60,14 +66,17 @@ def tune_pid(
         population=population,
         final_draws=rep["final_draws"],
         randomize=rep["randomize"],
+        max_latency_ms=max_latency_ms,
         tuning_trajectories=rep["tuning_trajectories"],
         wall_time_s=round(rep["wall_time_s"], 1),
     )
+    # the round trips it was tuned for; what it holds is measured by `st3m bench link --sweep-latency`
+    latency = {"trained_round_trip_ms": [0, max_latency_ms] if not no_randomize else [0, 0]}
     try:
-        save_gains(dest, gains, prov)
+        save_gains(dest, gains, prov, latency)
     except St3mError as exc:
         # the search is done: never lose it. The gains go to stdout, ready to save as a file.
-        sys.stdout.write(gains_toml(gains, prov))
+        sys.stdout.write(gains_toml(gains, prov, latency))
         sys.stdout.flush()
         raise St3mError(f"{exc}; the tuned gains file is printed on stdout instead") from None
     if json:

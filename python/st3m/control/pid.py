@@ -155,19 +155,22 @@ def check_gains_path(path: str | Path) -> Path:
     return check_output_path(path, "gains file", "pid_gains.toml")
 
 
-def save_gains(path: str | Path, gains: PIDGains, provenance: dict[str, Any]) -> None:
+def save_gains(
+    path: str | Path, gains: PIDGains, provenance: dict[str, Any], latency: dict[str, Any] | None = None
+) -> None:
     """Write a gains file (its folder is created); ``provenance`` (strings and numbers) goes in
-    ``[provenance]``. A path that cannot be written is a :class:`St3mError`."""
+    ``[provenance]``, ``latency`` in ``[latency]`` (:mod:`st3m.control.latency`). A path that
+    cannot be written is a :class:`St3mError`."""
     p = check_gains_path(path)
     try:
-        p.write_text(gains_toml(gains, provenance))
+        p.write_text(gains_toml(gains, provenance, latency))
     except OSError as exc:
         raise St3mError(
             f"cannot write the gains file {p}: {exc.strerror or exc}; choose another --out"
         ) from None
 
 
-def gains_toml(gains: PIDGains, provenance: dict[str, Any]) -> str:
+def gains_toml(gains: PIDGains, provenance: dict[str, Any], latency: dict[str, Any] | None = None) -> str:
     """The text of a gains file, as :func:`save_gains` writes it."""
 
     def val(v: Any) -> str:
@@ -184,6 +187,12 @@ def gains_toml(gains: PIDGains, provenance: dict[str, Any]) -> str:
     lines += [f"{k} = {val(v)}" for k, v in provenance.items()]
     lines += ["", "[gains]"]
     lines += [f"{k} = {v!r}" for k, v in gains.to_dict().items()]
+    if latency:
+        lines += ["", "[latency]"]
+        lines += [f"{k} = {val(v)}" for k, v in latency.items() if not isinstance(v, dict)]
+        for k, v in latency.items():
+            if isinstance(v, dict):
+                lines += ["", f"[latency.{k}]"] + [f'"{m}" = {val(x)}' for m, x in v.items()]
     return "\n".join(lines) + "\n"
 
 

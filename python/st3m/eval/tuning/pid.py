@@ -42,6 +42,7 @@ from st3m.eval.sim import fly
 from st3m.flight.metrics import flight_metrics
 from st3m.planning.trajectories import TUNING
 from st3m.sim.params import VehicleParams
+from st3m.sim.randomization import Randomization
 
 __all__ = ["tune_pid", "gains_cost", "LOG_SCALE"]
 
@@ -85,7 +86,12 @@ def gains_cost(metrics_per_traj: list[list[dict]], durations: list[float]) -> np
 
 
 def _costs(
-    vehicle: VehicleParams, gains: list[PIDGains], trajs: list, randomize: bool, draw: int
+    vehicle: VehicleParams,
+    gains: list[PIDGains],
+    trajs: list,
+    randomize: bool,
+    draw: int,
+    randomization: Randomization | None = None,
 ) -> np.ndarray:
     """(len(gains),) costs of the gain sets flown together on one draw (every tuning trajectory)."""
 
@@ -93,7 +99,7 @@ def _costs(
     for tr in trajs:
         pid = DualLoopPID(vehicle, gains)
         log = fly(pid, tr, vehicle, n=len(gains), randomize=randomize, seed=draw, tail_s=8.0,
-                  common_draw=True)  # fmt: skip
+                  common_draw=True, randomization=randomization)  # fmt: skip
         mets.append(flight_metrics(log))
     return gains_cost(mets, [t.duration for t in trajs])
 
@@ -107,11 +113,17 @@ def tune_pid(
     randomize: bool = True,
     progress: Callable[[int, int, float, float], None] | None = None,
     final_draws: int = 8,
+    max_latency_ms: int = 30,
 ) -> tuple[PIDGains, dict]:
     """Search gains; ``budget`` = gain sets evaluated in the search, then each generation's winner flies
     ``final_draws`` more draws (see the module docstring). Returns the chosen gains and a report dict."""
     if final_draws < 1:
         raise St3mError(f"final_draws must be >= 1, got {final_draws}")
+    if max_latency_ms < 0 or max_latency_ms % 10:
+        raise St3mError(
+            f"--max-latency-ms must be a multiple of the 10 ms control period >= 0, got {max_latency_ms}"
+        )
+    rnd = Randomization(max_latency_steps=max_latency_ms // 10)
     rng = np.random.default_rng(seed)
     trajs = [f() for f in TUNING.values()]
     dim = len(_NAMES)
@@ -131,7 +143,7 @@ def tune_pid(
         gains = [_from_unit(u) for u in U]
         U = np.array([_to_unit(g) for g in gains])
         draw = int(rng.integers(0, 2**31 - 1))
-        cost = _costs(vehicle, gains, trajs, randomize, draw)
+        cost = _costs(vehicle, gains, trajs, randomize, draw, rnd)
         order = np.argsort(cost, kind="stable")  # a tie keeps the incumbent (index 0)
         best_u = U[order[0]].copy()  # compared on the same draw only
         if not any(np.array_equal(best_u, f) for f in finalists):
@@ -149,7 +161,7 @@ def tune_pid(
     # the finalists on further draws, together: the lowest mean cost wins (a tie: the earliest)
     fin_gains = [_from_unit(u) for u in finalists]
     draws = [int(rng.integers(0, 2**31 - 1)) for _ in range(final_draws)]
-    fin_cost = np.mean([_costs(vehicle, fin_gains, trajs, randomize, d) for d in draws], axis=0)
+    fin_cost = np.mean([_costs(vehicle, fin_gains, trajs, randomize, d, rnd) for d in draws], axis=0)
     pick = int(np.argmin(fin_cost))
     report = {
         "budget": n_gen * population,
@@ -157,6 +169,7 @@ def tune_pid(
         "generations": n_gen,
         "seed": seed,
         "randomize": randomize,
+        "max_latency_ms": max_latency_ms,
         "tuning_trajectories": list(TUNING),
         "cost": float(fin_cost[pick]),  # mean over the final draws
         "final_draws": final_draws,
