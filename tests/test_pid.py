@@ -109,7 +109,7 @@ def test_tuner_compares_costs_on_the_same_draw_only(vehicle, monkeypatch):
 
     calls = []
 
-    def fake_costs(vehicle, gains, trajs, randomize, draw):
+    def fake_costs(vehicle, gains, trajs, randomize, draw, randomization=None):
         kps = [g.pos_xy_kp for g in gains]
         calls.append(kps)
         return np.array([quality(k) for k in kps]) - (50.0 if draw % 2 else 0.0)

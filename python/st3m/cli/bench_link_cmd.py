@@ -5,6 +5,7 @@ with ``--sweep-latency``, the largest round trip each controller and mode surviv
 from __future__ import annotations
 
 import math
+import sys
 import tempfile
 from pathlib import Path
 from typing import Annotated
@@ -113,7 +114,7 @@ def sweep_latency(
     radio = Radio(0.0, jitter_ms, burst_loss, 4.0, corrupt)
     trajs = [t.strip() for t in trajectories.split(",") if t.strip()]
     rows = sweep(ctrls, parse_modes(modes), trajs, grid, list(range(seeds)), radio, workers,
-                 progress=lambda m: console().print(m))  # fmt: skip
+                 progress=lambda m: print(f"sweep: {m}", file=sys.stderr, flush=True))  # fmt: skip
     return {"radio": {**radio.__dict__}, "trajectories": trajs, "seeds": seeds, "rows": rows,
             "summary": summarise(rows)}  # fmt: skip
 

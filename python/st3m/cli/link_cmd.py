@@ -62,6 +62,14 @@ def link(
             "(docs/position-source.md); onboard: the vehicle's own estimate (TELEMETRY quat).",
         ),
     ] = "aided",
+    predict: Annotated[
+        bool,
+        typer.Option(
+            "--predict",
+            help="Ground mode with delay compensation: the controller sees the state predicted one "
+            "measured round trip ahead (docs/radio-link.md).",
+        ),
+    ] = False,
     kill_on_interrupt: Annotated[
         bool,
         typer.Option(
@@ -123,7 +131,7 @@ def link(
                      status=not quiet, attitude=attitude, kill_on_interrupt=kill_on_interrupt,
                      prearm=PrearmLimits(start_radius_m=start_radius,
                                          min_battery_mv=round(min_battery * 1000)),
-                     console=sys.stdin.isatty(), key=link_key)  # fmt: skip
+                     console=sys.stdin.isatty(), key=link_key, predict=predict)  # fmt: skip
 
     def ask() -> bool:
         return typer.confirm(

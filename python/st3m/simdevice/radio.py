@@ -8,13 +8,10 @@ applies per frame, each direction on its own:
   radio never delivers early; it delivers late when it retries, buffers a
   packet or waits for its slot, so the tail is one-sided). A serial link is a
   FIFO: a frame is never delivered before the one in front of it, so a late
-  frame holds up the next ones (:func:`delivery_time`). Bluetooth SPP (an
-  HC-05 / RN-42 class module) shows 15-40 ms of one-way latency with
-  10-30 ms of variation from the baseband's poll interval and its
-  retransmissions; a SiK 433/915 MHz telemetry radio (the 3DR / RFD900
-  firmware, TDM with a default 64 kbit/s air rate) shows 20-80 ms one way,
-  with its TDM frame (tens of ms) as the jitter. Sources in
-  ``docs/radio-link.md``.
+  frame holds up the next ones (:func:`delivery_time`). A Bluetooth SPP
+  module adds some 25-40 ms to the first packet of each direction and more
+  when it retransmits; a SiK telemetry radio's frames wait for their side's
+  time-division window. Sources in ``docs/radio-link.md``.
 * :class:`GilbertElliott` - the classic two-state burst-loss channel: a
   *good* state that loses a frame with probability ``loss_good`` and a *bad*
   state (a fade, interference, the module re-pairing its piconet) that loses
@@ -23,8 +20,8 @@ applies per frame, each direction on its own:
   ``1 / p_bg`` frames on average (geometric), the long-run share of frames in
   it is ``p_gb / (p_gb + p_bg)``. :meth:`GilbertElliott.from_mean` builds the
   chain from the figures one quotes: a mean loss and a mean burst length.
-  Both radios above lose frames in bursts when the link fades (the SiK's
-  own statistics report runs of lost packets, not independent ones).
+  Both radios lose frames in runs when the link fades (the vehicle turning
+  its antenna away, interference).
 
 Both take a :class:`numpy.random.Generator`: the same seed gives the same
 delays and losses.
