@@ -63,6 +63,14 @@ def link(
             "own attitude (TELEMETRY quat) and the newest sample as it is.",
         ),
     ] = "aided",
+    predict: Annotated[
+        bool,
+        typer.Option(
+            "--predict",
+            help="Ground mode with delay compensation: the controller sees the state predicted one "
+            "measured round trip ahead (docs/radio-link.md).",
+        ),
+    ] = False,
     kill_on_interrupt: Annotated[
         bool,
         typer.Option(
@@ -124,7 +132,7 @@ def link(
                      status=not quiet, attitude=attitude, kill_on_interrupt=kill_on_interrupt,
                      prearm=PrearmLimits(start_radius_m=start_radius,
                                          min_battery_mv=round(min_battery * 1000)),
-                     console=sys.stdin.isatty(), key=link_key)  # fmt: skip
+                     console=sys.stdin.isatty(), key=link_key, predict=predict)  # fmt: skip
 
     def ask() -> bool:
         return typer.confirm(
