@@ -17,6 +17,9 @@ tick       one control tick: t (flight time, s), tel_seq, t_us, pos, vel (NED),
            (throttle x3, tilt x2), state, phase (fly, hold, land; watch and disarm
            ticks have cmd and target null: observed, not commanded),
            us (estimate/policy/encode compute, us)
+nav        each second with ``--attitude aided``: t_us and the navigation filter's accuracy
+           (st3m.link.navstate.NavAccuracy: pos_h_m, pos_v_m, vel_m_s, tilt_deg, source_h_m,
+           source_v_m, source_vel_m_s, fused, rejected, since_fix_s; 1-sigma)
 cmd        any other frame sent: seq, type (command/arm), values, why
            (idle, resend, arm, disarm)
 event      what, msg: link lost/reopened, armed, failsafe, finished, controller_failed, ...;
