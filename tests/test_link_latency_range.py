@@ -136,7 +136,9 @@ def _wait_phase(delay_frames: int, frames: int = 40):
 
     v = load_vehicle()
     traj = Trajectory("hop", np.arange(3) * 3.0, np.array([(0, 0, 0), (0, 0, -3), (0, 0, 0)], float), True)
-    sup = Supervisor(SupervisorConfig(yes=True), v, _Hover(v, RANGE), traj, BalanceConfig(lead_s=0.0))
+    sup = Supervisor(
+        SupervisorConfig(yes=True, attitude="onboard"), v, _Hover(v, RANGE), traj, BalanceConfig(lead_s=0.0)
+    )
     gear = v.geometry.gear_height_m
     sent: list[int] = []
     for k in range(frames):
