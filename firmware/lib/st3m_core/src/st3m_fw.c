@@ -4,6 +4,7 @@
 #include <string.h>
 
 #include "st3m_keystore.h"
+#include "st3m_setup.h"
 #include "st3m_vehicle_config.h"
 
 #if defined(ST3M_WITH_POLICY)
@@ -411,8 +412,6 @@ static void st3m_fw_count_verdict_(st3m_fw_t *fw, st3m_auth_verdict_t v)
 static void st3m_fw_key_msg_(st3m_fw_t *fw, int port, const st3m_msg_t *msg)
 {
     st3m_msg_t info;
-    uint8_t frame[ST3M_FRAME_SIZE_KEY_INFO];
-    size_t n;
     if (port != ST3M_FW_PORT_USB || msg->flags != 0u || fw->fs.state != ST3M_STATE_DISARMED) {
         fw->counters.key_refused++;
         return;
@@ -428,16 +427,25 @@ static void st3m_fw_key_msg_(st3m_fw_t *fw, int port, const st3m_msg_t *msg)
     fw->counters.keys_changed++;
     memset(&info, 0, sizeof info);
     info.type = ST3M_MSG_KEY_INFO;
-    info.seq = fw->tx_seq++;
     memcpy(info.u.key_info.key_id, fw->auth.key_id, 4u);
     info.u.key_info.key_set = fw->auth.key_set;
-    n = st3m_encode(&info, frame, sizeof frame);
-    if (n != 0u && n <= sizeof fw->usb_tx - fw->usb_tx_len) {
-        memcpy(fw->usb_tx + fw->usb_tx_len, frame, n);
-        fw->usb_tx_len += n;
-    } else {
+    (void)st3m_fw_queue_usb(fw, &info);
+}
+
+bool st3m_fw_queue_usb(st3m_fw_t *fw, const st3m_msg_t *msg)
+{
+    uint8_t frame[ST3M_PROTO_MAX_FRAME];
+    st3m_msg_t m = *msg;
+    size_t n;
+    m.seq = fw->tx_seq++;
+    n = st3m_encode(&m, frame, sizeof frame);
+    if (n == 0u || n > sizeof fw->usb_tx - fw->usb_tx_len) {
         fw->counters.tx_dropped++;
+        return false;
     }
+    memcpy(fw->usb_tx + fw->usb_tx_len, frame, n);
+    fw->usb_tx_len += n;
+    return true;
 }
 
 /* One parsed frame from a port: the authentication rule, then the handler. */
@@ -456,6 +464,8 @@ static void st3m_fw_receive_(st3m_fw_t *fw, int port, const st3m_msg_t *msg, uin
             return; /* never applied: no output, flag or link-loss timer changes */
         }
         st3m_fw_handle_(fw, msg, now_us);
+    } else if (msg->type >= 0x10u && msg->type <= 0x1Fu && fw->setup != NULL) {
+        st3m_setup_on_msg(fw->setup, fw, port, msg, now_us); /* setup: USB only, DISARMED only */
     }
     /* TELEMETRY / STATUS / KEY_INFO travel the other way: a vehicle ignores them. */
 }
@@ -624,7 +634,8 @@ static void st3m_fw_send_status_(st3m_fw_t *fw, uint32_t now_us)
     m.u.status.battery_mv = fw->battery_mv;
     m.u.status.auth_rejected = fw->counters.auth_unauthenticated + fw->counters.auth_no_key +
                                fw->counters.auth_bad_tag + fw->counters.auth_session +
-                               fw->counters.auth_replay + fw->counters.key_refused;
+                               fw->counters.auth_replay + fw->counters.key_refused +
+                               (fw->setup != NULL ? fw->setup->counters.refused_port : 0u);
     st3m_fw_queue_(fw, &m);
     fw->counters.status_sent++;
 }
@@ -798,6 +809,9 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
     out->flags = fw->flags;
     out->reserved = 0u;
 
+    if (fw->setup != NULL) {
+        st3m_setup_on_update(fw->setup, fw, (uint8_t)s, now_us, out); /* a bench output test, DISARMED only */
+    }
     if (st3m_fw_due_(now_us, &fw->last_telem_us, fw->cfg.telemetry_period_us)) {
         st3m_fw_send_telemetry_(fw, now_us);
     }

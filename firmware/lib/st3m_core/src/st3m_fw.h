@@ -48,7 +48,7 @@ extern "C" {
 #define ST3M_FW_TX_BUFFER 1024
 #endif
 #define ST3M_FW_MAX_OBS 128
-#define ST3M_FW_USB_TX_BUFFER 64   /* answers on the USB port (KEY_INFO) */
+#define ST3M_FW_USB_TX_BUFFER 128  /* answers on the USB port (KEY_INFO, PARAM_VALUE, SETUP_ACK) */
 
 /* Where received bytes came from: KEY_SET / KEY_CLEAR are taken only from USB. */
 enum { ST3M_FW_PORT_RADIO = 0, ST3M_FW_PORT_USB = 1, ST3M_FW_N_PORTS = 2 };
@@ -99,6 +99,8 @@ enum { ST3M_FW_PORT_RADIO = 0, ST3M_FW_PORT_USB = 1, ST3M_FW_N_PORTS = 2 };
  * +-2000 deg/s) are rejected as corrupt, like non-finite ones. */
 #define ST3M_FW_IMU_ACCEL_MAX_M_S2 313.8f
 #define ST3M_FW_IMU_GYRO_MAX_RAD_S 70.0f
+
+struct st3m_setup; /* st3m_setup.h: parameters and bench outputs over USB */
 
 /* Configuration: plain data (the host binding mirrors it with ctypes). */
 typedef struct {
@@ -246,6 +248,7 @@ typedef struct {
     size_t usb_tx_len;
     uint8_t key_dirty;           /* 1: the key changed since st3m_fw_take_key_image */
     uint8_t key_pending[ST3M_AUTH_KEY_SIZE]; /* the key to store (zeros when cleared) */
+    struct st3m_setup *setup;    /* NULL: setup frames are ignored (st3m_setup_attach) */
 } st3m_fw_t;
 
 /* Which sizeof st3m_fw_sizeof() reports (for the host binding's layout check). */
@@ -302,6 +305,9 @@ void st3m_fw_rx(st3m_fw_t *fw, const uint8_t *data, size_t len, uint32_t now_us)
 /* Move up to cap queued bytes for a port into buf: ST3M_FW_PORT_RADIO is the
  * link queue (st3m_fw_tx), ST3M_FW_PORT_USB the KEY_INFO answers. */
 size_t st3m_fw_tx_port(st3m_fw_t *fw, int port, uint8_t *buf, size_t cap);
+
+/* Queue an answer on the USB port; false (counted in tx_dropped) when it does not fit. */
+bool st3m_fw_queue_usb(st3m_fw_t *fw, const st3m_msg_t *msg);
 
 /* After a KEY_SET / KEY_CLEAR: true once, with the 44-byte image to store
  * (st3m_keystore.h) in image; false when nothing changed. */

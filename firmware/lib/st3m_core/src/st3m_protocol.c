@@ -17,6 +17,8 @@ typedef char st3m_check_max_encoded[(ST3M_PROTO_MAX_ENCODED == 74u) ? 1 : -1];
 typedef char st3m_check_len_fits[(ST3M_PROTO_MAX_ENCODED <= 255u) ? 1 : -1];
 typedef char st3m_check_cobs_bound[(ST3M_COBS_MAX_ENCODED(ST3M_PROTO_MAX_BODY) == ST3M_PROTO_MAX_ENCODED) ? 1 : -1];
 typedef char st3m_check_float[(sizeof(float) == 4u) ? 1 : -1];
+/* Every setup payload fits the longest (TELEMETRY): the v1 size limits hold. */
+typedef char st3m_check_setup_fits[(ST3M_PAYLOAD_PARAM_VALUE <= ST3M_PAYLOAD_TELEMETRY) ? 1 : -1];
 
 #define ST3M_MIN_BODY (ST3M_PROTO_HEADER_SIZE + ST3M_PROTO_CRC_SIZE)
 
@@ -99,6 +101,12 @@ int st3m_type_known(uint8_t type)
     case ST3M_MSG_TELEMETRY:
     case ST3M_MSG_STATUS:
     case ST3M_MSG_KEY_INFO:
+    case ST3M_MSG_PARAM_GET:
+    case ST3M_MSG_PARAM_SET:
+    case ST3M_MSG_PARAM_SAVE:
+    case ST3M_MSG_OUTPUT_TEST:
+    case ST3M_MSG_PARAM_VALUE:
+    case ST3M_MSG_SETUP_ACK:
         return 1;
     default:
         return 0;
@@ -120,7 +128,17 @@ size_t st3m_payload_size(uint8_t type)
         return ST3M_PAYLOAD_STATUS;
     case ST3M_MSG_KEY_INFO:
         return ST3M_PAYLOAD_KEY_INFO;
-    default: /* KEY_CLEAR has no payload; unknown types have none either */
+    case ST3M_MSG_PARAM_GET:
+        return ST3M_PAYLOAD_PARAM_GET;
+    case ST3M_MSG_PARAM_SET:
+        return ST3M_PAYLOAD_PARAM_SET;
+    case ST3M_MSG_OUTPUT_TEST:
+        return ST3M_PAYLOAD_OUTPUT_TEST;
+    case ST3M_MSG_PARAM_VALUE:
+        return ST3M_PAYLOAD_PARAM_VALUE;
+    case ST3M_MSG_SETUP_ACK:
+        return ST3M_PAYLOAD_SETUP_ACK;
+    default: /* KEY_CLEAR and PARAM_SAVE have no payload; unknown types have none either */
         return 0u;
     }
 }
@@ -161,6 +179,39 @@ static size_t encode_signed_part(const st3m_msg_t *msg, uint8_t *body)
         memcpy(b, msg->u.key_info.key_id, 4u);
         b[4] = msg->u.key_info.key_set;
         b += ST3M_PAYLOAD_KEY_INFO;
+        break;
+    case ST3M_MSG_PARAM_GET:
+        b = put_u16(b, msg->u.param_get.index);
+        break;
+    case ST3M_MSG_PARAM_SET:
+        b = put_u16(b, msg->u.param_set.index);
+        b = put_f32s(b, &msg->u.param_set.value, 1u);
+        break;
+    case ST3M_MSG_PARAM_SAVE:
+        break;
+    case ST3M_MSG_OUTPUT_TEST:
+        *b++ = msg->u.output_test.mask;
+        b = put_f32s(b, &msg->u.output_test.value, 1u);
+        b = put_u16(b, msg->u.output_test.duration_ms);
+        break;
+    case ST3M_MSG_PARAM_VALUE: {
+        const st3m_param_value_t *v = &msg->u.param_value;
+        b = put_u16(b, v->index);
+        b = put_u16(b, v->count);
+        b = put_f32s(b, &v->value, 1u);
+        *b++ = v->result;
+        *b++ = v->load_status;
+        *b++ = v->unsaved;
+        *b++ = v->reserved;
+        memcpy(b, v->name, ST3M_PARAM_NAME_SIZE);
+        b += ST3M_PARAM_NAME_SIZE;
+        break;
+    }
+    case ST3M_MSG_SETUP_ACK:
+        *b++ = msg->u.setup_ack.request_type;
+        *b++ = msg->u.setup_ack.result;
+        b = put_u16(b, msg->u.setup_ack.request_seq);
+        *b++ = msg->u.setup_ack.load_status;
         break;
     case ST3M_MSG_TELEMETRY: {
         const st3m_telemetry_t *t = &msg->u.telemetry;
@@ -285,6 +336,38 @@ static void decode_payload(const uint8_t *pl, uint8_t type, st3m_msg_t *m)
     case ST3M_MSG_KEY_INFO:
         memcpy(m->u.key_info.key_id, pl, 4u);
         m->u.key_info.key_set = pl[4];
+        break;
+    case ST3M_MSG_PARAM_GET:
+        m->u.param_get.index = get_u16(pl);
+        break;
+    case ST3M_MSG_PARAM_SET:
+        m->u.param_set.index = get_u16(pl);
+        m->u.param_set.value = get_f32(pl + 2);
+        break;
+    case ST3M_MSG_PARAM_SAVE:
+        break;
+    case ST3M_MSG_OUTPUT_TEST:
+        m->u.output_test.mask = pl[0];
+        m->u.output_test.value = get_f32(pl + 1);
+        m->u.output_test.duration_ms = get_u16(pl + 5);
+        break;
+    case ST3M_MSG_PARAM_VALUE: {
+        st3m_param_value_t *v = &m->u.param_value;
+        v->index = get_u16(pl);
+        v->count = get_u16(pl + 2);
+        v->value = get_f32(pl + 4);
+        v->result = pl[8];
+        v->load_status = pl[9];
+        v->unsaved = pl[10];
+        v->reserved = pl[11];
+        memcpy(v->name, pl + 12, ST3M_PARAM_NAME_SIZE);
+        break;
+    }
+    case ST3M_MSG_SETUP_ACK:
+        m->u.setup_ack.request_type = pl[0];
+        m->u.setup_ack.result = pl[1];
+        m->u.setup_ack.request_seq = get_u16(pl + 2);
+        m->u.setup_ack.load_status = pl[4];
         break;
     case ST3M_MSG_TELEMETRY: {
         st3m_telemetry_t *t = &m->u.telemetry;

@@ -43,6 +43,14 @@ extern "C" {
 #define ST3M_PAYLOAD_TELEMETRY 48u
 #define ST3M_PAYLOAD_STATUS 28u
 #define ST3M_PAYLOAD_KEY_INFO 5u
+/* Setup over USB (SPEC.md "Setup messages"): parameters and bench outputs. */
+#define ST3M_PAYLOAD_PARAM_GET 2u
+#define ST3M_PAYLOAD_PARAM_SET 6u
+#define ST3M_PAYLOAD_PARAM_SAVE 0u
+#define ST3M_PAYLOAD_OUTPUT_TEST 7u
+#define ST3M_PAYLOAD_PARAM_VALUE 32u
+#define ST3M_PAYLOAD_SETUP_ACK 5u
+#define ST3M_PARAM_NAME_SIZE 20u    /* PARAM_VALUE.name: ASCII, NUL-padded */
 
 #define ST3M_FLAG_AUTH_TAG 0x01u    /* flags bit 0: session, counter and tag follow the payload */
 #define ST3M_PROTO_AUTH_SIZE 16u    /* session u32, counter u32, tag */
@@ -63,6 +71,12 @@ extern "C" {
 #define ST3M_FRAME_SIZE_TELEMETRY 59u
 #define ST3M_FRAME_SIZE_STATUS 39u
 #define ST3M_FRAME_SIZE_KEY_INFO 16u
+#define ST3M_FRAME_SIZE_PARAM_GET 13u
+#define ST3M_FRAME_SIZE_PARAM_SET 17u
+#define ST3M_FRAME_SIZE_PARAM_SAVE 11u
+#define ST3M_FRAME_SIZE_OUTPUT_TEST 18u
+#define ST3M_FRAME_SIZE_PARAM_VALUE 43u
+#define ST3M_FRAME_SIZE_SETUP_ACK 16u
 
 /* TELEMETRY.state and TELEMETRY.flags values. */
 enum {
@@ -93,10 +107,31 @@ enum {
     ST3M_MSG_ARM = 0x02,
     ST3M_MSG_KEY_SET = 0x03,
     ST3M_MSG_KEY_CLEAR = 0x04,
+    ST3M_MSG_PARAM_GET = 0x10,
+    ST3M_MSG_PARAM_SET = 0x11,
+    ST3M_MSG_PARAM_SAVE = 0x12,
+    ST3M_MSG_OUTPUT_TEST = 0x13,
     ST3M_MSG_TELEMETRY = 0x81,
     ST3M_MSG_STATUS = 0x82,
-    ST3M_MSG_KEY_INFO = 0x83
+    ST3M_MSG_KEY_INFO = 0x83,
+    ST3M_MSG_PARAM_VALUE = 0x90,
+    ST3M_MSG_SETUP_ACK = 0x91
 };
+
+/* PARAM_VALUE.result and SETUP_ACK.result. */
+enum {
+    ST3M_SETUP_OK = 0,
+    ST3M_SETUP_REFUSED_ARMED = 1,   /* the vehicle is not DISARMED */
+    ST3M_SETUP_UNKNOWN_PARAM = 2,   /* no parameter with that index */
+    ST3M_SETUP_OUT_OF_RANGE = 3,    /* the value fails the parameter / config check: nothing changed */
+    ST3M_SETUP_STORE_FAILED = 4,    /* the storage did not take the image */
+    ST3M_SETUP_BAD_REQUEST = 5,     /* OUTPUT_TEST: bad mask, value or duration */
+    ST3M_SETUP_NO_STORE = 6         /* PARAM_SAVE on a device without storage */
+};
+/* OUTPUT_TEST.mask bits: ESCs 1..3, tilt servos 1..2. */
+#define ST3M_OUTPUT_TEST_ESC_MASK 0x07u
+#define ST3M_OUTPUT_TEST_SERVO_MASK 0x18u
+#define ST3M_OUTPUT_TEST_MAX_MS 5000u
 
 typedef struct {
     float throttle[3]; /* rotors 1..3, fraction of full throttle, nominally 0..1 */
@@ -132,6 +167,39 @@ typedef struct {
     uint8_t key_set;   /* 1 a key is set, 0 none */
 } st3m_key_info_t;
 
+typedef struct {
+    uint16_t index;    /* parameter index, 0-based */
+} st3m_param_get_t;
+
+typedef struct {
+    uint16_t index;
+    float value;       /* in the parameter's unit (integers as floats) */
+} st3m_param_set_t;
+
+typedef struct {
+    uint8_t mask;          /* ST3M_OUTPUT_TEST_*_MASK bits, 0 = stop */
+    float value;           /* ESCs: throttle 0..1; servos: pulse us 500..2500 */
+    uint16_t duration_ms;  /* 1..ST3M_OUTPUT_TEST_MAX_MS, then the outputs return to idle */
+} st3m_output_test_t;
+
+typedef struct {
+    uint16_t index;
+    uint16_t count;        /* parameters the vehicle has */
+    float value;           /* its value now */
+    uint8_t result;        /* ST3M_SETUP_* */
+    uint8_t load_status;   /* st3m_params_status_t of the stored image (0 ok) */
+    uint8_t unsaved;       /* 1: the parameters differ from the stored image */
+    uint8_t reserved;      /* 0 */
+    char name[ST3M_PARAM_NAME_SIZE];
+} st3m_param_value_t;
+
+typedef struct {
+    uint8_t request_type;  /* the type answered (PARAM_SAVE, OUTPUT_TEST) */
+    uint8_t result;        /* ST3M_SETUP_* */
+    uint16_t request_seq;  /* its seq */
+    uint8_t load_status;   /* as in PARAM_VALUE */
+} st3m_setup_ack_t;
+
 /* The authenticated part of a frame (valid when flags has ST3M_FLAG_AUTH_TAG). */
 typedef struct {
     uint32_t session;                 /* the device's boot session S */
@@ -150,6 +218,11 @@ typedef struct {
         st3m_status_t status;
         st3m_key_set_t key_set;
         st3m_key_info_t key_info;
+        st3m_param_get_t param_get;
+        st3m_param_set_t param_set;
+        st3m_output_test_t output_test;
+        st3m_param_value_t param_value;
+        st3m_setup_ack_t setup_ack;
     } u;
     st3m_auth_trailer_t auth; /* zeros unless flags has ST3M_FLAG_AUTH_TAG */
 } st3m_msg_t;
