@@ -56,6 +56,12 @@ def test_sizes_match_the_spec():
         "TELEMETRY": 59,
         "STATUS": 39,
         "KEY_INFO": 16,
+        "PARAM_GET": 13,
+        "PARAM_SET": 17,
+        "PARAM_SAVE": 11,
+        "OUTPUT_TEST": 18,
+        "PARAM_VALUE": 43,
+        "SETUP_ACK": 16,
     }
     assert s["frame_authenticated"]["COMMAND"] == 47 and s["frame_authenticated"]["TELEMETRY"] == 75
     assert {t.name: frame_len(t) for t in MessageType} == s["frame"]
@@ -163,7 +169,10 @@ def test_bad_vector_catalogue_is_complete():
     names = set(STREAMS)
     for t in MessageType:  # each wrong length of each type (KEY_CLEAR has no payload to shorten)
         assert f"length_{t.name.lower()}_long" in names
-        assert f"length_{t.name.lower()}_short" in names or t == MessageType.KEY_CLEAR
+        assert f"length_{t.name.lower()}_short" in names or t in (
+            MessageType.KEY_CLEAR,
+            MessageType.PARAM_SAVE,
+        )
     assert STREAMS["truncated_end_of_stream"]["events"] == []
     assert STREAMS["oversize_1000"]["counters"]["oversize_errors"] == 1
     assert len(STREAMS["split_telemetry_bytewise"]["chunks"]) == 59

@@ -72,6 +72,12 @@ from st3m.protocol.messages import (
     KeySet,
     Message,
     MessageType,
+    OutputTest,
+    ParamGet,
+    ParamSave,
+    ParamSet,
+    ParamValue,
+    SetupAck,
     Status,
     Telemetry,
 )
@@ -104,9 +110,16 @@ _CLASSES: dict[str, type] = {
     "KEY_SET": KeySet,
     "KEY_CLEAR": KeyClear,
     "KEY_INFO": KeyInfo,
+    "PARAM_GET": ParamGet,
+    "PARAM_SET": ParamSet,
+    "PARAM_SAVE": ParamSave,
+    "OUTPUT_TEST": OutputTest,
+    "PARAM_VALUE": ParamValue,
+    "SETUP_ACK": SetupAck,
 }
 _FLOAT_FIELDS = {"throttle", "tilt", "accel", "gyro", "quat"}
-_BYTES_FIELDS = {"key", "key_id"}
+_SCALAR_FLOAT_FIELDS = {"value"}
+_BYTES_FIELDS = {"key", "key_id", "name"}
 TEST_KEY = bytes(range(32))
 """The auth vectors' key: bytes 0x00..0x1f."""
 TEST_SESSION = 0x5E55_10A7
@@ -147,6 +160,8 @@ def _fields_json(msg: Message) -> dict[str, Any]:
         v = getattr(msg, f.name)
         if f.name in _FLOAT_FIELDS:
             out[f.name] = [_float_json(x) for x in v]
+        elif f.name in _SCALAR_FLOAT_FIELDS:
+            out[f.name] = _float_json(v)
         elif f.name in _BYTES_FIELDS:
             out[f.name] = bytes(v).hex()
         else:
@@ -160,6 +175,8 @@ def message_from_fields(type_name: str, fields: dict[str, Any]) -> Message:
     for name, v in fields.items():
         if name in _FLOAT_FIELDS:
             kwargs[name] = tuple(_F(int(x["bits"], 16)) for x in v)
+        elif name in _SCALAR_FLOAT_FIELDS:
+            kwargs[name] = _F(int(v["bits"], 16))
         elif name in _BYTES_FIELDS:
             kwargs[name] = bytes.fromhex(v)
         else:
@@ -178,6 +195,8 @@ def message_words(msg: Message) -> list[int]:
         v = getattr(msg, f.name)
         if f.name in _FLOAT_FIELDS:
             words.extend(f32_bits(x) for x in v)
+        elif f.name in _SCALAR_FLOAT_FIELDS:
+            words.append(f32_bits(v))
         elif f.name in _BYTES_FIELDS:
             words.extend(bytes(v))
         else:
@@ -304,6 +323,44 @@ def _good_messages() -> list[tuple[str, int, Message, str]]:
         ("key_clear", 22, KeyClear(), "KEY_CLEAR: no payload, a 9-byte body"),
         ("key_info_set", 23, KeyInfo(bytes.fromhex(key_id(TEST_KEY)), 1), "KEY_INFO: the test key's id"),
         ("key_info_none", 24, KeyInfo(bytes(4), 0), "KEY_INFO: no key set"),
+        ("param_get_0", 30, ParamGet(0), "PARAM_GET of parameter 0"),
+        ("param_get_ffff", 31, ParamGet(0xFFFF), "PARAM_GET of an index no vehicle has"),
+        ("param_set_esc_max", 32, ParamSet(1, 1900.0), "PARAM_SET esc_max_us 1900"),
+        ("param_set_nan", 33, ParamSet(17, nan_neg), "PARAM_SET with a NaN payload (the vehicle refuses it)"),
+        ("param_save", 34, ParamSave(), "PARAM_SAVE: no payload, a 9-byte body"),
+        (
+            "output_test_escs",
+            35,
+            OutputTest(0x07, 1.0, 3000),
+            "OUTPUT_TEST: all ESCs at full throttle for 3 s",
+        ),
+        ("output_test_servo", 36, OutputTest(0x08, 1700.0, 500), "OUTPUT_TEST: servo 1 at 1700 us for 0.5 s"),
+        ("output_test_stop", 37, OutputTest(0, 0.0, 0), "OUTPUT_TEST: stop (mask 0), all zero"),
+        (
+            "param_value_esc_max",
+            38,
+            ParamValue(1, 20, 1900.0, 0, 0, 1, 0, b"esc_max_us".ljust(20, b"\0")),
+            "PARAM_VALUE: esc_max_us 1900, unsaved",
+        ),
+        (
+            "param_value_unknown",
+            39,
+            ParamValue(0xFFFF, 20, 0.0, 2, 5, 0, 0, bytes(20)),
+            "PARAM_VALUE: unknown index, the stored image had a bad CRC",
+        ),
+        (
+            "param_value_long_name",
+            40,
+            ParamValue(4, 20, -318.31, 3, 0, 0, 0, b"servo_us_per_rad_1".ljust(20, b"\0")),
+            "PARAM_VALUE: an 18-character name, refused (out of range)",
+        ),
+        ("setup_ack_save", 41, SetupAck(0x12, 0, 34, 0), "SETUP_ACK of a PARAM_SAVE: stored"),
+        (
+            "setup_ack_refused",
+            42,
+            SetupAck(0x13, 1, 0xFFFF, 3),
+            "SETUP_ACK of an OUTPUT_TEST: refused, armed",
+        ),
     ]
 
 
@@ -718,6 +775,12 @@ def encode_default(t: MessageType) -> bytes:
         MessageType.KEY_SET: KeySet(bytes(32)),
         MessageType.KEY_CLEAR: KeyClear(),
         MessageType.KEY_INFO: KeyInfo(bytes(4), 0),
+        MessageType.PARAM_GET: ParamGet(0),
+        MessageType.PARAM_SET: ParamSet(0, 0.0),
+        MessageType.PARAM_SAVE: ParamSave(),
+        MessageType.OUTPUT_TEST: OutputTest(0, 0.0, 0),
+        MessageType.PARAM_VALUE: ParamValue(0, 0, 0.0, 0, 0, 0, 0, bytes(20)),
+        MessageType.SETUP_ACK: SetupAck(0, 0, 0, 0),
     }[t]
     return encode(msg, 0)
 

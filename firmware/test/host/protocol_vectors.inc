@@ -188,8 +188,78 @@ static const st3m_vec_good_t st3m_vec_good[] = {
      16u,
      {0x03, 0x01, 0x83, 0x02, 0x18, 0x01, 0x01, 0x01, 0x01, 0x01, 0x05, 0x6b,
       0xed, 0xa1, 0x07, 0x00}},
+    {"param_get_0", 0x10u, 30u, 1u,
+     {0x00000000u},
+     13u,
+     {0x03, 0x01, 0x10, 0x02, 0x1e, 0x01, 0x01, 0x05, 0xfd, 0xf6, 0x0b, 0x88,
+      0x00}},
+    {"param_get_ffff", 0x10u, 31u, 1u,
+     {0x0000ffffu},
+     13u,
+     {0x03, 0x01, 0x10, 0x02, 0x1f, 0x07, 0xff, 0xff, 0x67, 0x83, 0x91, 0x8e,
+      0x00}},
+    {"param_set_esc_max", 0x11u, 32u, 2u,
+     {0x00000001u, 0x44ed8000u},
+     17u,
+     {0x03, 0x01, 0x11, 0x02, 0x20, 0x02, 0x01, 0x01, 0x08, 0x80, 0xed, 0x44,
+      0xa1, 0x26, 0x1b, 0x2b, 0x00}},
+    {"param_set_nan", 0x11u, 33u, 2u,
+     {0x00000011u, 0xffc00001u},
+     17u,
+     {0x03, 0x01, 0x11, 0x02, 0x21, 0x02, 0x11, 0x02, 0x01, 0x07, 0xc0, 0xff,
+      0xaa, 0x68, 0x77, 0xc1, 0x00}},
+    {"param_save", 0x12u, 34u, 0u,
+     {0},
+     11u,
+     {0x03, 0x01, 0x12, 0x02, 0x22, 0x05, 0x99, 0x07, 0xe0, 0xa6, 0x00}},
+    {"output_test_escs", 0x13u, 35u, 3u,
+     {0x00000007u, 0x3f800000u, 0x00000bb8u},
+     18u,
+     {0x03, 0x01, 0x13, 0x02, 0x23, 0x02, 0x07, 0x01, 0x09, 0x80, 0x3f, 0xb8,
+      0x0b, 0x8c, 0x41, 0x1f, 0xd0, 0x00}},
+    {"output_test_servo", 0x13u, 36u, 3u,
+     {0x00000008u, 0x44d48000u, 0x000001f4u},
+     18u,
+     {0x03, 0x01, 0x13, 0x02, 0x24, 0x02, 0x08, 0x0a, 0x80, 0xd4, 0x44, 0xf4,
+      0x01, 0x6d, 0x1a, 0x02, 0x53, 0x00}},
+    {"output_test_stop", 0x13u, 37u, 3u,
+     {0x00000000u, 0x00000000u, 0x00000000u},
+     18u,
+     {0x03, 0x01, 0x13, 0x02, 0x25, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
+      0x05, 0x26, 0xef, 0x02, 0x1f, 0x00}},
+    {"param_value_esc_max", 0x90u, 38u, 27u,
+     {0x00000001u, 0x00000014u, 0x44ed8000u, 0x00000000u, 0x00000000u, 0x00000001u, 0x00000000u, 0x00000065u, 0x00000073u, 0x00000063u, 0x0000005fu, 0x0000006du, 0x00000061u, 0x00000078u, 0x0000005fu, 0x00000075u, 0x00000073u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u},
+     43u,
+     {0x03, 0x01, 0x90, 0x02, 0x26, 0x02, 0x01, 0x02, 0x14, 0x01, 0x04, 0x80,
+      0xed, 0x44, 0x01, 0x02, 0x01, 0x0b, 0x65, 0x73, 0x63, 0x5f, 0x6d, 0x61,
+      0x78, 0x5f, 0x75, 0x73, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
+      0x01, 0x05, 0x77, 0x87, 0x7a, 0x33, 0x00}},
+    {"param_value_unknown", 0x90u, 39u, 27u,
+     {0x0000ffffu, 0x00000014u, 0x00000000u, 0x00000002u, 0x00000005u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000000u},
+     43u,
+     {0x03, 0x01, 0x90, 0x02, 0x27, 0x04, 0xff, 0xff, 0x14, 0x01, 0x01, 0x01,
+      0x01, 0x03, 0x02, 0x05, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
+      0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
+      0x01, 0x05, 0xf3, 0xef, 0xa1, 0x11, 0x00}},
+    {"param_value_long_name", 0x90u, 40u, 27u,
+     {0x00000004u, 0x00000014u, 0xc39f27aeu, 0x00000003u, 0x00000000u, 0x00000000u, 0x00000000u, 0x00000073u, 0x00000065u, 0x00000072u, 0x00000076u, 0x0000006fu, 0x0000005fu, 0x00000075u, 0x00000073u, 0x0000005fu, 0x00000070u, 0x00000065u, 0x00000072u, 0x0000005fu, 0x00000072u, 0x00000061u, 0x00000064u, 0x0000005fu, 0x00000031u, 0x00000000u, 0x00000000u},
+     43u,
+     {0x03, 0x01, 0x90, 0x02, 0x28, 0x02, 0x04, 0x02, 0x14, 0x06, 0xae, 0x27,
+      0x9f, 0xc3, 0x03, 0x01, 0x01, 0x13, 0x73, 0x65, 0x72, 0x76, 0x6f, 0x5f,
+      0x75, 0x73, 0x5f, 0x70, 0x65, 0x72, 0x5f, 0x72, 0x61, 0x64, 0x5f, 0x31,
+      0x01, 0x05, 0x16, 0x35, 0xc1, 0x6b, 0x00}},
+    {"setup_ack_save", 0x91u, 41u, 4u,
+     {0x00000012u, 0x00000000u, 0x00000022u, 0x00000000u},
+     16u,
+     {0x03, 0x01, 0x91, 0x02, 0x29, 0x02, 0x12, 0x02, 0x22, 0x01, 0x05, 0x16,
+      0x7f, 0x6a, 0xaa, 0x00}},
+    {"setup_ack_refused", 0x91u, 42u, 4u,
+     {0x00000013u, 0x00000001u, 0x0000ffffu, 0x00000003u},
+     16u,
+     {0x03, 0x01, 0x91, 0x02, 0x2a, 0x0a, 0x13, 0x01, 0xff, 0xff, 0x03, 0xf5,
+      0x21, 0x22, 0x91, 0x00}},
 };
-#define ST3M_VEC_N_GOOD 26u
+#define ST3M_VEC_N_GOOD 39u
 
 /* all_good_back_to_back: every good frame once, in one chunk */
 static const uint8_t st3m_vec_stream_0_data[] = {
@@ -264,7 +334,31 @@ static const uint8_t st3m_vec_stream_0_data[] = {
     0x03, 0x01, 0x04, 0x02, 0x16, 0x05, 0x2d, 0xfc, 0xb8, 0x68, 0x00, 0x03,
     0x01, 0x83, 0x02, 0x17, 0x0a, 0x63, 0x0d, 0xcd, 0x29, 0x01, 0xac, 0xe2,
     0x27, 0x77, 0x00, 0x03, 0x01, 0x83, 0x02, 0x18, 0x01, 0x01, 0x01, 0x01,
-    0x01, 0x05, 0x6b, 0xed, 0xa1, 0x07, 0x00};
+    0x01, 0x05, 0x6b, 0xed, 0xa1, 0x07, 0x00, 0x03, 0x01, 0x10, 0x02, 0x1e,
+    0x01, 0x01, 0x05, 0xfd, 0xf6, 0x0b, 0x88, 0x00, 0x03, 0x01, 0x10, 0x02,
+    0x1f, 0x07, 0xff, 0xff, 0x67, 0x83, 0x91, 0x8e, 0x00, 0x03, 0x01, 0x11,
+    0x02, 0x20, 0x02, 0x01, 0x01, 0x08, 0x80, 0xed, 0x44, 0xa1, 0x26, 0x1b,
+    0x2b, 0x00, 0x03, 0x01, 0x11, 0x02, 0x21, 0x02, 0x11, 0x02, 0x01, 0x07,
+    0xc0, 0xff, 0xaa, 0x68, 0x77, 0xc1, 0x00, 0x03, 0x01, 0x12, 0x02, 0x22,
+    0x05, 0x99, 0x07, 0xe0, 0xa6, 0x00, 0x03, 0x01, 0x13, 0x02, 0x23, 0x02,
+    0x07, 0x01, 0x09, 0x80, 0x3f, 0xb8, 0x0b, 0x8c, 0x41, 0x1f, 0xd0, 0x00,
+    0x03, 0x01, 0x13, 0x02, 0x24, 0x02, 0x08, 0x0a, 0x80, 0xd4, 0x44, 0xf4,
+    0x01, 0x6d, 0x1a, 0x02, 0x53, 0x00, 0x03, 0x01, 0x13, 0x02, 0x25, 0x01,
+    0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x05, 0x26, 0xef, 0x02, 0x1f, 0x00,
+    0x03, 0x01, 0x90, 0x02, 0x26, 0x02, 0x01, 0x02, 0x14, 0x01, 0x04, 0x80,
+    0xed, 0x44, 0x01, 0x02, 0x01, 0x0b, 0x65, 0x73, 0x63, 0x5f, 0x6d, 0x61,
+    0x78, 0x5f, 0x75, 0x73, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
+    0x01, 0x05, 0x77, 0x87, 0x7a, 0x33, 0x00, 0x03, 0x01, 0x90, 0x02, 0x27,
+    0x04, 0xff, 0xff, 0x14, 0x01, 0x01, 0x01, 0x01, 0x03, 0x02, 0x05, 0x01,
+    0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
+    0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x05, 0xf3, 0xef, 0xa1,
+    0x11, 0x00, 0x03, 0x01, 0x90, 0x02, 0x28, 0x02, 0x04, 0x02, 0x14, 0x06,
+    0xae, 0x27, 0x9f, 0xc3, 0x03, 0x01, 0x01, 0x13, 0x73, 0x65, 0x72, 0x76,
+    0x6f, 0x5f, 0x75, 0x73, 0x5f, 0x70, 0x65, 0x72, 0x5f, 0x72, 0x61, 0x64,
+    0x5f, 0x31, 0x01, 0x05, 0x16, 0x35, 0xc1, 0x6b, 0x00, 0x03, 0x01, 0x91,
+    0x02, 0x29, 0x02, 0x12, 0x02, 0x22, 0x01, 0x05, 0x16, 0x7f, 0x6a, 0xaa,
+    0x00, 0x03, 0x01, 0x91, 0x02, 0x2a, 0x0a, 0x13, 0x01, 0xff, 0xff, 0x03,
+    0xf5, 0x21, 0x22, 0x91, 0x00};
 static const st3m_vec_event_t st3m_vec_stream_0_events[] = {
     {30u, ST3M_PARSE_MESSAGE, 0},
     {61u, ST3M_PARSE_MESSAGE, 1},
@@ -292,6 +386,19 @@ static const st3m_vec_event_t st3m_vec_stream_0_events[] = {
     {826u, ST3M_PARSE_MESSAGE, 23},
     {842u, ST3M_PARSE_MESSAGE, 24},
     {858u, ST3M_PARSE_MESSAGE, 25},
+    {871u, ST3M_PARSE_MESSAGE, 26},
+    {884u, ST3M_PARSE_MESSAGE, 27},
+    {901u, ST3M_PARSE_MESSAGE, 28},
+    {918u, ST3M_PARSE_MESSAGE, 29},
+    {929u, ST3M_PARSE_MESSAGE, 30},
+    {947u, ST3M_PARSE_MESSAGE, 31},
+    {965u, ST3M_PARSE_MESSAGE, 32},
+    {983u, ST3M_PARSE_MESSAGE, 33},
+    {1026u, ST3M_PARSE_MESSAGE, 34},
+    {1069u, ST3M_PARSE_MESSAGE, 35},
+    {1112u, ST3M_PARSE_MESSAGE, 36},
+    {1128u, ST3M_PARSE_MESSAGE, 37},
+    {1144u, ST3M_PARSE_MESSAGE, 38},
 };
 /* two_frames_back_to_back: COMMAND then TELEMETRY, no gap */
 static const uint8_t st3m_vec_stream_1_data[] = {
@@ -436,231 +543,310 @@ static const uint8_t st3m_vec_stream_16_data[] = {
 static const st3m_vec_event_t st3m_vec_stream_16_events[] = {
     {11u, ST3M_PARSE_ERR_LENGTH, -1},
 };
-/* length_telemetry_short: TELEMETRY with a 47-byte payload (needs 48), CRC correct */
+/* length_param_get_short: PARAM_GET with a 1-byte payload (needs 2), CRC correct */
 static const uint8_t st3m_vec_stream_17_data[] = {
+    0x03, 0x01, 0x10, 0x02, 0x09, 0x06, 0x01, 0x9d, 0xee, 0xa8, 0x62, 0x00};
+static const st3m_vec_event_t st3m_vec_stream_17_events[] = {
+    {11u, ST3M_PARSE_ERR_LENGTH, -1},
+};
+/* length_param_get_long: PARAM_GET with a 3-byte payload (needs 2), CRC correct */
+static const uint8_t st3m_vec_stream_18_data[] = {
+    0x03, 0x01, 0x10, 0x02, 0x09, 0x08, 0x01, 0x02, 0x03, 0x47, 0x78, 0xbb,
+    0x69, 0x00};
+static const st3m_vec_event_t st3m_vec_stream_18_events[] = {
+    {13u, ST3M_PARSE_ERR_LENGTH, -1},
+};
+/* length_param_set_short: PARAM_SET with a 5-byte payload (needs 6), CRC correct */
+static const uint8_t st3m_vec_stream_19_data[] = {
+    0x03, 0x01, 0x11, 0x02, 0x09, 0x0a, 0x01, 0x02, 0x03, 0x04, 0x05, 0x40,
+    0x7e, 0x42, 0xa3, 0x00};
+static const st3m_vec_event_t st3m_vec_stream_19_events[] = {
+    {15u, ST3M_PARSE_ERR_LENGTH, -1},
+};
+/* length_param_set_long: PARAM_SET with a 7-byte payload (needs 6), CRC correct */
+static const uint8_t st3m_vec_stream_20_data[] = {
+    0x03, 0x01, 0x11, 0x02, 0x09, 0x0c, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06,
+    0x07, 0xa6, 0x90, 0x23, 0xce, 0x00};
+static const st3m_vec_event_t st3m_vec_stream_20_events[] = {
+    {17u, ST3M_PARSE_ERR_LENGTH, -1},
+};
+/* length_param_save_long: PARAM_SAVE with a 1-byte payload (needs 0), CRC correct */
+static const uint8_t st3m_vec_stream_21_data[] = {
+    0x03, 0x01, 0x12, 0x02, 0x09, 0x06, 0x01, 0xfd, 0xbd, 0x68, 0x18, 0x00};
+static const st3m_vec_event_t st3m_vec_stream_21_events[] = {
+    {11u, ST3M_PARSE_ERR_LENGTH, -1},
+};
+/* length_output_test_short: OUTPUT_TEST with a 6-byte payload (needs 7), CRC correct */
+static const uint8_t st3m_vec_stream_22_data[] = {
+    0x03, 0x01, 0x13, 0x02, 0x09, 0x0b, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06,
+    0x6b, 0x99, 0xeb, 0x49, 0x00};
+static const st3m_vec_event_t st3m_vec_stream_22_events[] = {
+    {16u, ST3M_PARSE_ERR_LENGTH, -1},
+};
+/* length_output_test_long: OUTPUT_TEST with a 8-byte payload (needs 7), CRC correct */
+static const uint8_t st3m_vec_stream_23_data[] = {
+    0x03, 0x01, 0x13, 0x02, 0x09, 0x0d, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06,
+    0x07, 0x08, 0x6d, 0xdc, 0x99, 0x0f, 0x00};
+static const st3m_vec_event_t st3m_vec_stream_23_events[] = {
+    {18u, ST3M_PARSE_ERR_LENGTH, -1},
+};
+/* length_telemetry_short: TELEMETRY with a 47-byte payload (needs 48), CRC correct */
+static const uint8_t st3m_vec_stream_24_data[] = {
     0x03, 0x01, 0x81, 0x02, 0x09, 0x34, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06,
     0x07, 0x08, 0x09, 0x0a, 0x0b, 0x0c, 0x0d, 0x0e, 0x0f, 0x10, 0x11, 0x12,
     0x13, 0x14, 0x15, 0x16, 0x17, 0x18, 0x19, 0x1a, 0x1b, 0x1c, 0x1d, 0x1e,
     0x1f, 0x20, 0x21, 0x22, 0x23, 0x24, 0x25, 0x26, 0x27, 0x28, 0x29, 0x2a,
     0x2b, 0x2c, 0x2d, 0x2e, 0x2f, 0x1f, 0xdf, 0x6e, 0x19, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_17_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_24_events[] = {
     {57u, ST3M_PARSE_ERR_LENGTH, -1},
 };
 /* length_telemetry_long: TELEMETRY with a 49-byte payload (needs 48), CRC correct */
-static const uint8_t st3m_vec_stream_18_data[] = {
+static const uint8_t st3m_vec_stream_25_data[] = {
     0x03, 0x01, 0x81, 0x02, 0x09, 0x36, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06,
     0x07, 0x08, 0x09, 0x0a, 0x0b, 0x0c, 0x0d, 0x0e, 0x0f, 0x10, 0x11, 0x12,
     0x13, 0x14, 0x15, 0x16, 0x17, 0x18, 0x19, 0x1a, 0x1b, 0x1c, 0x1d, 0x1e,
     0x1f, 0x20, 0x21, 0x22, 0x23, 0x24, 0x25, 0x26, 0x27, 0x28, 0x29, 0x2a,
     0x2b, 0x2c, 0x2d, 0x2e, 0x2f, 0x30, 0x31, 0x83, 0xfc, 0x77, 0x14, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_18_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_25_events[] = {
     {59u, ST3M_PARSE_ERR_LENGTH, -1},
 };
 /* length_status_short: STATUS with a 27-byte payload (needs 28), CRC correct */
-static const uint8_t st3m_vec_stream_19_data[] = {
+static const uint8_t st3m_vec_stream_26_data[] = {
     0x03, 0x01, 0x82, 0x02, 0x09, 0x20, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06,
     0x07, 0x08, 0x09, 0x0a, 0x0b, 0x0c, 0x0d, 0x0e, 0x0f, 0x10, 0x11, 0x12,
     0x13, 0x14, 0x15, 0x16, 0x17, 0x18, 0x19, 0x1a, 0x1b, 0x13, 0x93, 0x8c,
     0x71, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_19_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_26_events[] = {
     {37u, ST3M_PARSE_ERR_LENGTH, -1},
 };
 /* length_status_long: STATUS with a 29-byte payload (needs 28), CRC correct */
-static const uint8_t st3m_vec_stream_20_data[] = {
+static const uint8_t st3m_vec_stream_27_data[] = {
     0x03, 0x01, 0x82, 0x02, 0x09, 0x22, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06,
     0x07, 0x08, 0x09, 0x0a, 0x0b, 0x0c, 0x0d, 0x0e, 0x0f, 0x10, 0x11, 0x12,
     0x13, 0x14, 0x15, 0x16, 0x17, 0x18, 0x19, 0x1a, 0x1b, 0x1c, 0x1d, 0x9b,
     0xd1, 0x41, 0xcc, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_20_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_27_events[] = {
     {39u, ST3M_PARSE_ERR_LENGTH, -1},
 };
 /* length_key_info_short: KEY_INFO with a 4-byte payload (needs 5), CRC correct */
-static const uint8_t st3m_vec_stream_21_data[] = {
+static const uint8_t st3m_vec_stream_28_data[] = {
     0x03, 0x01, 0x83, 0x02, 0x09, 0x09, 0x01, 0x02, 0x03, 0x04, 0xcd, 0xf7,
     0xb1, 0x9c, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_21_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_28_events[] = {
     {14u, ST3M_PARSE_ERR_LENGTH, -1},
 };
 /* length_key_info_long: KEY_INFO with a 6-byte payload (needs 5), CRC correct */
-static const uint8_t st3m_vec_stream_22_data[] = {
+static const uint8_t st3m_vec_stream_29_data[] = {
     0x03, 0x01, 0x83, 0x02, 0x09, 0x0b, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06,
     0x82, 0x11, 0x40, 0x88, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_22_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_29_events[] = {
+    {16u, ST3M_PARSE_ERR_LENGTH, -1},
+};
+/* length_param_value_short: PARAM_VALUE with a 31-byte payload (needs 32), CRC correct */
+static const uint8_t st3m_vec_stream_30_data[] = {
+    0x03, 0x01, 0x90, 0x02, 0x09, 0x24, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06,
+    0x07, 0x08, 0x09, 0x0a, 0x0b, 0x0c, 0x0d, 0x0e, 0x0f, 0x10, 0x11, 0x12,
+    0x13, 0x14, 0x15, 0x16, 0x17, 0x18, 0x19, 0x1a, 0x1b, 0x1c, 0x1d, 0x1e,
+    0x1f, 0x9d, 0x30, 0x46, 0x70, 0x00};
+static const st3m_vec_event_t st3m_vec_stream_30_events[] = {
+    {41u, ST3M_PARSE_ERR_LENGTH, -1},
+};
+/* length_param_value_long: PARAM_VALUE with a 33-byte payload (needs 32), CRC correct */
+static const uint8_t st3m_vec_stream_31_data[] = {
+    0x03, 0x01, 0x90, 0x02, 0x09, 0x26, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06,
+    0x07, 0x08, 0x09, 0x0a, 0x0b, 0x0c, 0x0d, 0x0e, 0x0f, 0x10, 0x11, 0x12,
+    0x13, 0x14, 0x15, 0x16, 0x17, 0x18, 0x19, 0x1a, 0x1b, 0x1c, 0x1d, 0x1e,
+    0x1f, 0x20, 0x21, 0xbe, 0x92, 0x02, 0x7a, 0x00};
+static const st3m_vec_event_t st3m_vec_stream_31_events[] = {
+    {43u, ST3M_PARSE_ERR_LENGTH, -1},
+};
+/* length_setup_ack_short: SETUP_ACK with a 4-byte payload (needs 5), CRC correct */
+static const uint8_t st3m_vec_stream_32_data[] = {
+    0x03, 0x01, 0x91, 0x02, 0x09, 0x09, 0x01, 0x02, 0x03, 0x04, 0x9b, 0xc1,
+    0x2f, 0xa2, 0x00};
+static const st3m_vec_event_t st3m_vec_stream_32_events[] = {
+    {14u, ST3M_PARSE_ERR_LENGTH, -1},
+};
+/* length_setup_ack_long: SETUP_ACK with a 6-byte payload (needs 5), CRC correct */
+static const uint8_t st3m_vec_stream_33_data[] = {
+    0x03, 0x01, 0x91, 0x02, 0x09, 0x0b, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06,
+    0x57, 0x40, 0x1b, 0xab, 0x00};
+static const st3m_vec_event_t st3m_vec_stream_33_events[] = {
     {16u, ST3M_PARSE_ERR_LENGTH, -1},
 };
 /* length_empty_body: run 0x01 decodes to an empty body */
-static const uint8_t st3m_vec_stream_23_data[] = {
+static const uint8_t st3m_vec_stream_34_data[] = {
     0x01, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_23_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_34_events[] = {
     {1u, ST3M_PARSE_ERR_LENGTH, -1},
 };
 /* length_runt_8_bytes: 8-byte body: shorter than header + CRC */
-static const uint8_t st3m_vec_stream_24_data[] = {
+static const uint8_t st3m_vec_stream_35_data[] = {
     0x09, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x07, 0x08, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_24_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_35_events[] = {
     {9u, ST3M_PARSE_ERR_LENGTH, -1},
 };
 /* length_header_and_crc_only: 9-byte body, COMMAND with no payload */
-static const uint8_t st3m_vec_stream_25_data[] = {
+static const uint8_t st3m_vec_stream_36_data[] = {
     0x03, 0x01, 0x01, 0x02, 0x01, 0x05, 0x89, 0x88, 0xe5, 0x5a, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_25_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_36_events[] = {
     {10u, ST3M_PARSE_ERR_LENGTH, -1},
 };
 /* type_unknown_00: type 0x00, 20-byte payload, CRC correct */
-static const uint8_t st3m_vec_stream_26_data[] = {
+static const uint8_t st3m_vec_stream_37_data[] = {
     0x02, 0x01, 0x01, 0x02, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x05, 0x41, 0xfa, 0x6c, 0x5b, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_26_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_37_events[] = {
     {30u, ST3M_PARSE_ERR_TYPE, -1},
 };
 /* type_unknown_05: type 0x05, 20-byte payload, CRC correct */
-static const uint8_t st3m_vec_stream_27_data[] = {
+static const uint8_t st3m_vec_stream_38_data[] = {
     0x03, 0x01, 0x05, 0x02, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x05, 0x39, 0x01, 0x4f, 0xb3, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_27_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_38_events[] = {
     {30u, ST3M_PARSE_ERR_TYPE, -1},
 };
 /* type_unknown_80: type 0x80, 20-byte payload, CRC correct */
-static const uint8_t st3m_vec_stream_28_data[] = {
+static const uint8_t st3m_vec_stream_39_data[] = {
     0x03, 0x01, 0x80, 0x02, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x05, 0x2b, 0x0f, 0xd5, 0x16, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_28_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_39_events[] = {
     {30u, ST3M_PARSE_ERR_TYPE, -1},
 };
 /* type_unknown_84: type 0x84, 20-byte payload, CRC correct */
-static const uint8_t st3m_vec_stream_29_data[] = {
+static const uint8_t st3m_vec_stream_40_data[] = {
     0x03, 0x01, 0x84, 0x02, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x05, 0x74, 0x91, 0xd3, 0x7f, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_29_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_40_events[] = {
     {30u, ST3M_PARSE_ERR_TYPE, -1},
 };
 /* type_unknown_ff: type 0xff, 20-byte payload, CRC correct */
-static const uint8_t st3m_vec_stream_30_data[] = {
+static const uint8_t st3m_vec_stream_41_data[] = {
     0x03, 0x01, 0xff, 0x02, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x05, 0x10, 0x7f, 0xa1, 0x52, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_30_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_41_events[] = {
     {30u, ST3M_PARSE_ERR_TYPE, -1},
 };
 /* version_0: version 0, otherwise a good COMMAND */
-static const uint8_t st3m_vec_stream_31_data[] = {
+static const uint8_t st3m_vec_stream_42_data[] = {
     0x01, 0x02, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x05, 0x77, 0xfe, 0xfe, 0xfd, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_31_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_42_events[] = {
     {30u, ST3M_PARSE_ERR_VERSION, -1},
 };
 /* version_2: version 2, otherwise a good COMMAND */
-static const uint8_t st3m_vec_stream_32_data[] = {
+static const uint8_t st3m_vec_stream_43_data[] = {
     0x03, 0x02, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x05, 0x2a, 0xd8, 0x98, 0x6d, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_32_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_43_events[] = {
     {30u, ST3M_PARSE_ERR_VERSION, -1},
 };
 /* version_255: version 255, otherwise a good COMMAND */
-static const uint8_t st3m_vec_stream_33_data[] = {
+static const uint8_t st3m_vec_stream_44_data[] = {
     0x03, 0xff, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x05, 0x90, 0x52, 0x9b, 0xe1, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_33_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_44_events[] = {
     {30u, ST3M_PARSE_ERR_VERSION, -1},
 };
 /* flags_02: flags 0x02 set, otherwise a good COMMAND (with a 16-byte trailer when bit 0 is set) */
-static const uint8_t st3m_vec_stream_34_data[] = {
+static const uint8_t st3m_vec_stream_45_data[] = {
     0x05, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x05, 0x90, 0xbd, 0xe3, 0xb5, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_34_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_45_events[] = {
     {30u, ST3M_PARSE_ERR_FLAGS, -1},
 };
 /* flags_03: flags 0x03 set, otherwise a good COMMAND (with a 16-byte trailer when bit 0 is set) */
-static const uint8_t st3m_vec_stream_35_data[] = {
+static const uint8_t st3m_vec_stream_46_data[] = {
     0x05, 0x01, 0x01, 0x03, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x05, 0xcb, 0x8e, 0x35, 0xaf, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_35_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_46_events[] = {
     {46u, ST3M_PARSE_ERR_FLAGS, -1},
 };
 /* flags_80: flags 0x80 set, otherwise a good COMMAND (with a 16-byte trailer when bit 0 is set) */
-static const uint8_t st3m_vec_stream_36_data[] = {
+static const uint8_t st3m_vec_stream_47_data[] = {
     0x05, 0x01, 0x01, 0x80, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x05, 0x19, 0x5c, 0xe1, 0x53, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_36_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_47_events[] = {
     {30u, ST3M_PARSE_ERR_FLAGS, -1},
 };
 /* flags_auth_without_trailer: AUTH flag on a v1-sized COMMAND (no session, counter, tag): length */
-static const uint8_t st3m_vec_stream_37_data[] = {
+static const uint8_t st3m_vec_stream_48_data[] = {
     0x05, 0x01, 0x01, 0x01, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x05, 0xad, 0x84, 0x06, 0xc3, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_37_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_48_events[] = {
     {30u, ST3M_PARSE_ERR_LENGTH, -1},
 };
 /* flags_auth_tag_only: AUTH flag with only an 8-byte tag after the payload: length */
-static const uint8_t st3m_vec_stream_38_data[] = {
+static const uint8_t st3m_vec_stream_49_data[] = {
     0x05, 0x01, 0x01, 0x01, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x0d, 0xa0, 0xa1, 0xa2, 0xa3, 0xa4, 0xa5, 0xa6, 0xa7, 0xcb, 0xc4,
     0x48, 0xd5, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_38_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_49_events[] = {
     {38u, ST3M_PARSE_ERR_LENGTH, -1},
 };
 /* cobs_code_past_end: code 0x05 with only 2 bytes after it */
-static const uint8_t st3m_vec_stream_39_data[] = {
+static const uint8_t st3m_vec_stream_50_data[] = {
     0x05, 0x11, 0x22, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_39_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_50_events[] = {
     {3u, ST3M_PARSE_ERR_COBS, -1},
 };
 /* cobs_last_code_past_end: a good frame whose last code byte overruns by one */
-static const uint8_t st3m_vec_stream_40_data[] = {
+static const uint8_t st3m_vec_stream_51_data[] = {
     0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x06, 0x79, 0x6e, 0x75, 0x58, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_40_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_51_events[] = {
     {30u, ST3M_PARSE_ERR_COBS, -1},
 };
 /* cobs_code_ff_in_short_run: code 0xFF needs 254 data bytes */
-static const uint8_t st3m_vec_stream_41_data[] = {
+static const uint8_t st3m_vec_stream_52_data[] = {
     0xff, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x07, 0x08, 0x09, 0x0a, 0x0b,
     0x0c, 0x0d, 0x0e, 0x0f, 0x10, 0x11, 0x12, 0x13, 0x14, 0x15, 0x16, 0x17,
     0x18, 0x19, 0x1a, 0x1b, 0x1c, 0x1d, 0x1e, 0x1f, 0x20, 0x21, 0x22, 0x23,
     0x24, 0x25, 0x26, 0x27, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_41_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_52_events[] = {
     {40u, ST3M_PARSE_ERR_COBS, -1},
 };
 /* delimiter_inside_frame: a 0x00 injected mid-frame splits it into two bad runs */
-static const uint8_t st3m_vec_stream_42_data[] = {
+static const uint8_t st3m_vec_stream_53_data[] = {
     0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x00, 0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x05, 0x79, 0x6e, 0x75, 0x58, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_42_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_53_events[] = {
     {12u, ST3M_PARSE_ERR_COBS, -1},
     {31u, ST3M_PARSE_ERR_CRC, -1},
 };
 /* truncated_end_of_stream: a frame cut off, no delimiter: nothing to report yet */
-static const uint8_t st3m_vec_stream_43_data[] = {
+static const uint8_t st3m_vec_stream_54_data[] = {
     0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01};
 /* truncated_then_delimiter: last 5 bytes lost, then the delimiter, then a good frame */
-static const uint8_t st3m_vec_stream_44_data[] = {
+static const uint8_t st3m_vec_stream_55_data[] = {
     0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x00, 0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f,
     0xcd, 0xcc, 0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x05, 0x79, 0x6e, 0x75, 0x58, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_44_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_55_events[] = {
     {25u, ST3M_PARSE_ERR_CRC, -1},
     {56u, ST3M_PARSE_MESSAGE, 0},
 };
 /* truncated_merges_with_next: a frame lost its tail and delimiter: it merges with the next frame, the one after is good */
-static const uint8_t st3m_vec_stream_45_data[] = {
+static const uint8_t st3m_vec_stream_56_data[] = {
     0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c,
     0x3f, 0xcd, 0xcc, 0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01,
@@ -670,12 +856,12 @@ static const uint8_t st3m_vec_stream_45_data[] = {
     0x6f, 0x12, 0x03, 0xbb, 0x6f, 0x12, 0x03, 0x3a, 0x05, 0xf6, 0x7f, 0x3f,
     0x01, 0x01, 0x01, 0x05, 0x56, 0xf8, 0x8e, 0x3c, 0x01, 0x01, 0x01, 0x04,
     0xd1, 0x04, 0x01, 0x05, 0xbd, 0xab, 0xd4, 0xc0, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_45_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_56_events[] = {
     {45u, ST3M_PARSE_ERR_CRC, -1},
     {104u, ST3M_PARSE_MESSAGE, 14},
 };
 /* max_run_74_not_oversize: 74 bytes 0x01: as long as a frame may be, judged (not oversize) */
-static const uint8_t st3m_vec_stream_46_data[] = {
+static const uint8_t st3m_vec_stream_57_data[] = {
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
@@ -685,12 +871,12 @@ static const uint8_t st3m_vec_stream_46_data[] = {
     0x01, 0x01, 0x00, 0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c,
     0x3f, 0xcd, 0xcc, 0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x05, 0x79, 0x6e, 0x75, 0x58, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_46_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_57_events[] = {
     {74u, ST3M_PARSE_ERR_CRC, -1},
     {105u, ST3M_PARSE_MESSAGE, 0},
 };
 /* oversize_75: 75 non-zero bytes: oversize, then a good frame */
-static const uint8_t st3m_vec_stream_47_data[] = {
+static const uint8_t st3m_vec_stream_58_data[] = {
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
@@ -700,12 +886,12 @@ static const uint8_t st3m_vec_stream_47_data[] = {
     0x01, 0x01, 0x01, 0x00, 0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc,
     0x0c, 0x3f, 0xcd, 0xcc, 0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x05, 0x79, 0x6e, 0x75, 0x58, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_47_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_58_events[] = {
     {74u, ST3M_PARSE_ERR_OVERSIZE, -1},
     {106u, ST3M_PARSE_MESSAGE, 0},
 };
 /* oversize_1000: 1000 non-zero bytes count once */
-static const uint8_t st3m_vec_stream_48_data[] = {
+static const uint8_t st3m_vec_stream_59_data[] = {
     0xe6, 0x61, 0x4f, 0x68, 0x5c, 0x87, 0x1f, 0x69, 0xa0, 0x98, 0xb9, 0x87,
     0xf1, 0x35, 0x96, 0xcb, 0x52, 0x8d, 0x3c, 0x7b, 0x39, 0x60, 0x44, 0xd3,
     0x06, 0xb9, 0x16, 0x7c, 0x8d, 0xd3, 0xfd, 0x10, 0x3f, 0x04, 0x62, 0x51,
@@ -792,12 +978,12 @@ static const uint8_t st3m_vec_stream_48_data[] = {
     0xc3, 0x18, 0x06, 0x52, 0x00, 0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd,
     0xcc, 0x0c, 0x3f, 0xcd, 0xcc, 0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x05, 0x79, 0x6e, 0x75, 0x58, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_48_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_59_events[] = {
     {74u, ST3M_PARSE_ERR_OVERSIZE, -1},
     {1031u, ST3M_PARSE_MESSAGE, 0},
 };
 /* oversize_across_chunks: a long run spread over chunks */
-static const uint8_t st3m_vec_stream_49_data[] = {
+static const uint8_t st3m_vec_stream_60_data[] = {
     0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33,
     0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33,
     0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33,
@@ -808,12 +994,12 @@ static const uint8_t st3m_vec_stream_49_data[] = {
     0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc, 0x0c, 0x3f, 0x9a,
     0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x05, 0x79,
     0x6e, 0x75, 0x58, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_49_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_60_events[] = {
     {74u, ST3M_PARSE_ERR_OVERSIZE, -1},
     {111u, ST3M_PARSE_MESSAGE, 0},
 };
 /* oversize_no_delimiter: a long run with no end yet counts at once */
-static const uint8_t st3m_vec_stream_50_data[] = {
+static const uint8_t st3m_vec_stream_61_data[] = {
     0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55,
     0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55,
     0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55,
@@ -822,21 +1008,21 @@ static const uint8_t st3m_vec_stream_50_data[] = {
     0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55,
     0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55,
     0x55, 0x55, 0x55, 0x55, 0x55, 0x55};
-static const st3m_vec_event_t st3m_vec_stream_50_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_61_events[] = {
     {74u, ST3M_PARSE_ERR_OVERSIZE, -1},
 };
 /* garbage_mid_frame_start: receiver starts mid-frame: a tail, then a good frame */
-static const uint8_t st3m_vec_stream_51_data[] = {
+static const uint8_t st3m_vec_stream_62_data[] = {
     0x01, 0x01, 0x01, 0x04, 0xd1, 0x04, 0x01, 0x05, 0xbd, 0xab, 0xd4, 0xc0,
     0x00, 0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd,
     0xcc, 0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x05, 0x79, 0x6e, 0x75, 0x58, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_51_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_62_events[] = {
     {12u, ST3M_PARSE_ERR_CRC, -1},
     {43u, ST3M_PARSE_MESSAGE, 0},
 };
 /* garbage_random_with_zeros: 48 random bytes (zeros among them), then a 0x00 and a good frame */
-static const uint8_t st3m_vec_stream_52_data[] = {
+static const uint8_t st3m_vec_stream_63_data[] = {
     0x85, 0xbc, 0xcd, 0xb6, 0x47, 0x00, 0x00, 0xbc, 0x22, 0xa0, 0xaa, 0xb1,
     0xdb, 0x78, 0xb7, 0x65, 0x8b, 0x89, 0x97, 0x00, 0x7c, 0xdb, 0x54, 0xef,
     0x30, 0x2f, 0x2b, 0x14, 0x02, 0x34, 0xac, 0x31, 0x9a, 0x00, 0xe3, 0x84,
@@ -844,7 +1030,7 @@ static const uint8_t st3m_vec_stream_52_data[] = {
     0x00, 0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd,
     0xcc, 0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x05, 0x79, 0x6e, 0x75, 0x58, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_52_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_63_events[] = {
     {5u, ST3M_PARSE_ERR_COBS, -1},
     {19u, ST3M_PARSE_ERR_COBS, -1},
     {33u, ST3M_PARSE_ERR_COBS, -1},
@@ -852,18 +1038,18 @@ static const st3m_vec_event_t st3m_vec_stream_52_events[] = {
     {79u, ST3M_PARSE_MESSAGE, 0},
 };
 /* garbage_ascii: a text banner before the first frame */
-static const uint8_t st3m_vec_stream_53_data[] = {
+static const uint8_t st3m_vec_stream_64_data[] = {
     0x73, 0x74, 0x33, 0x6d, 0x20, 0x62, 0x6f, 0x6f, 0x74, 0x20, 0x76, 0x31,
     0x0d, 0x0a, 0x00, 0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c,
     0x3f, 0xcd, 0xcc, 0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x05, 0x79, 0x6e, 0x75, 0x58, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_53_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_64_events[] = {
     {14u, ST3M_PARSE_ERR_COBS, -1},
     {45u, ST3M_PARSE_MESSAGE, 0},
 };
 
 static const st3m_vec_stream_t st3m_vec_streams[] = {
-    {"all_good_back_to_back", st3m_vec_stream_0_data, sizeof st3m_vec_stream_0_data, st3m_vec_stream_0_events, 26u, {26u, 0u, 0u, 0u, 0u, 0u, 0u, 0u}},
+    {"all_good_back_to_back", st3m_vec_stream_0_data, sizeof st3m_vec_stream_0_data, st3m_vec_stream_0_events, 39u, {39u, 0u, 0u, 0u, 0u, 0u, 0u, 0u}},
     {"two_frames_back_to_back", st3m_vec_stream_1_data, sizeof st3m_vec_stream_1_data, st3m_vec_stream_1_events, 2u, {2u, 0u, 0u, 0u, 0u, 0u, 0u, 0u}},
     {"leading_and_repeated_delimiters", st3m_vec_stream_2_data, sizeof st3m_vec_stream_2_data, st3m_vec_stream_2_events, 1u, {1u, 0u, 0u, 0u, 0u, 0u, 0u, 0u}},
     {"split_command_4_chunks", st3m_vec_stream_3_data, sizeof st3m_vec_stream_3_data, st3m_vec_stream_3_events, 1u, {1u, 0u, 0u, 0u, 0u, 0u, 0u, 0u}},
@@ -880,45 +1066,56 @@ static const st3m_vec_stream_t st3m_vec_streams[] = {
     {"length_key_set_short", st3m_vec_stream_14_data, sizeof st3m_vec_stream_14_data, st3m_vec_stream_14_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
     {"length_key_set_long", st3m_vec_stream_15_data, sizeof st3m_vec_stream_15_data, st3m_vec_stream_15_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
     {"length_key_clear_long", st3m_vec_stream_16_data, sizeof st3m_vec_stream_16_data, st3m_vec_stream_16_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
-    {"length_telemetry_short", st3m_vec_stream_17_data, sizeof st3m_vec_stream_17_data, st3m_vec_stream_17_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
-    {"length_telemetry_long", st3m_vec_stream_18_data, sizeof st3m_vec_stream_18_data, st3m_vec_stream_18_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
-    {"length_status_short", st3m_vec_stream_19_data, sizeof st3m_vec_stream_19_data, st3m_vec_stream_19_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
-    {"length_status_long", st3m_vec_stream_20_data, sizeof st3m_vec_stream_20_data, st3m_vec_stream_20_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
-    {"length_key_info_short", st3m_vec_stream_21_data, sizeof st3m_vec_stream_21_data, st3m_vec_stream_21_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
-    {"length_key_info_long", st3m_vec_stream_22_data, sizeof st3m_vec_stream_22_data, st3m_vec_stream_22_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
-    {"length_empty_body", st3m_vec_stream_23_data, sizeof st3m_vec_stream_23_data, st3m_vec_stream_23_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
-    {"length_runt_8_bytes", st3m_vec_stream_24_data, sizeof st3m_vec_stream_24_data, st3m_vec_stream_24_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
-    {"length_header_and_crc_only", st3m_vec_stream_25_data, sizeof st3m_vec_stream_25_data, st3m_vec_stream_25_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
-    {"type_unknown_00", st3m_vec_stream_26_data, sizeof st3m_vec_stream_26_data, st3m_vec_stream_26_events, 1u, {0u, 0u, 0u, 1u, 0u, 0u, 0u, 0u}},
-    {"type_unknown_05", st3m_vec_stream_27_data, sizeof st3m_vec_stream_27_data, st3m_vec_stream_27_events, 1u, {0u, 0u, 0u, 1u, 0u, 0u, 0u, 0u}},
-    {"type_unknown_80", st3m_vec_stream_28_data, sizeof st3m_vec_stream_28_data, st3m_vec_stream_28_events, 1u, {0u, 0u, 0u, 1u, 0u, 0u, 0u, 0u}},
-    {"type_unknown_84", st3m_vec_stream_29_data, sizeof st3m_vec_stream_29_data, st3m_vec_stream_29_events, 1u, {0u, 0u, 0u, 1u, 0u, 0u, 0u, 0u}},
-    {"type_unknown_ff", st3m_vec_stream_30_data, sizeof st3m_vec_stream_30_data, st3m_vec_stream_30_events, 1u, {0u, 0u, 0u, 1u, 0u, 0u, 0u, 0u}},
-    {"version_0", st3m_vec_stream_31_data, sizeof st3m_vec_stream_31_data, st3m_vec_stream_31_events, 1u, {0u, 0u, 0u, 0u, 1u, 0u, 0u, 0u}},
-    {"version_2", st3m_vec_stream_32_data, sizeof st3m_vec_stream_32_data, st3m_vec_stream_32_events, 1u, {0u, 0u, 0u, 0u, 1u, 0u, 0u, 0u}},
-    {"version_255", st3m_vec_stream_33_data, sizeof st3m_vec_stream_33_data, st3m_vec_stream_33_events, 1u, {0u, 0u, 0u, 0u, 1u, 0u, 0u, 0u}},
-    {"flags_02", st3m_vec_stream_34_data, sizeof st3m_vec_stream_34_data, st3m_vec_stream_34_events, 1u, {0u, 0u, 0u, 0u, 0u, 1u, 0u, 0u}},
-    {"flags_03", st3m_vec_stream_35_data, sizeof st3m_vec_stream_35_data, st3m_vec_stream_35_events, 1u, {0u, 0u, 0u, 0u, 0u, 1u, 0u, 0u}},
-    {"flags_80", st3m_vec_stream_36_data, sizeof st3m_vec_stream_36_data, st3m_vec_stream_36_events, 1u, {0u, 0u, 0u, 0u, 0u, 1u, 0u, 0u}},
-    {"flags_auth_without_trailer", st3m_vec_stream_37_data, sizeof st3m_vec_stream_37_data, st3m_vec_stream_37_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
-    {"flags_auth_tag_only", st3m_vec_stream_38_data, sizeof st3m_vec_stream_38_data, st3m_vec_stream_38_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
-    {"cobs_code_past_end", st3m_vec_stream_39_data, sizeof st3m_vec_stream_39_data, st3m_vec_stream_39_events, 1u, {0u, 0u, 0u, 0u, 0u, 0u, 1u, 0u}},
-    {"cobs_last_code_past_end", st3m_vec_stream_40_data, sizeof st3m_vec_stream_40_data, st3m_vec_stream_40_events, 1u, {0u, 0u, 0u, 0u, 0u, 0u, 1u, 0u}},
-    {"cobs_code_ff_in_short_run", st3m_vec_stream_41_data, sizeof st3m_vec_stream_41_data, st3m_vec_stream_41_events, 1u, {0u, 0u, 0u, 0u, 0u, 0u, 1u, 0u}},
-    {"delimiter_inside_frame", st3m_vec_stream_42_data, sizeof st3m_vec_stream_42_data, st3m_vec_stream_42_events, 2u, {0u, 1u, 0u, 0u, 0u, 0u, 1u, 0u}},
-    {"truncated_end_of_stream", st3m_vec_stream_43_data, sizeof st3m_vec_stream_43_data, NULL, 0u, {0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u}},
-    {"truncated_then_delimiter", st3m_vec_stream_44_data, sizeof st3m_vec_stream_44_data, st3m_vec_stream_44_events, 2u, {1u, 1u, 0u, 0u, 0u, 0u, 0u, 0u}},
-    {"truncated_merges_with_next", st3m_vec_stream_45_data, sizeof st3m_vec_stream_45_data, st3m_vec_stream_45_events, 2u, {1u, 1u, 0u, 0u, 0u, 0u, 0u, 0u}},
-    {"max_run_74_not_oversize", st3m_vec_stream_46_data, sizeof st3m_vec_stream_46_data, st3m_vec_stream_46_events, 2u, {1u, 1u, 0u, 0u, 0u, 0u, 0u, 0u}},
-    {"oversize_75", st3m_vec_stream_47_data, sizeof st3m_vec_stream_47_data, st3m_vec_stream_47_events, 2u, {1u, 0u, 0u, 0u, 0u, 0u, 0u, 1u}},
-    {"oversize_1000", st3m_vec_stream_48_data, sizeof st3m_vec_stream_48_data, st3m_vec_stream_48_events, 2u, {1u, 0u, 0u, 0u, 0u, 0u, 0u, 1u}},
-    {"oversize_across_chunks", st3m_vec_stream_49_data, sizeof st3m_vec_stream_49_data, st3m_vec_stream_49_events, 2u, {1u, 0u, 0u, 0u, 0u, 0u, 0u, 1u}},
-    {"oversize_no_delimiter", st3m_vec_stream_50_data, sizeof st3m_vec_stream_50_data, st3m_vec_stream_50_events, 1u, {0u, 0u, 0u, 0u, 0u, 0u, 0u, 1u}},
-    {"garbage_mid_frame_start", st3m_vec_stream_51_data, sizeof st3m_vec_stream_51_data, st3m_vec_stream_51_events, 2u, {1u, 1u, 0u, 0u, 0u, 0u, 0u, 0u}},
-    {"garbage_random_with_zeros", st3m_vec_stream_52_data, sizeof st3m_vec_stream_52_data, st3m_vec_stream_52_events, 5u, {1u, 0u, 0u, 0u, 0u, 0u, 4u, 0u}},
-    {"garbage_ascii", st3m_vec_stream_53_data, sizeof st3m_vec_stream_53_data, st3m_vec_stream_53_events, 2u, {1u, 0u, 0u, 0u, 0u, 0u, 1u, 0u}},
+    {"length_param_get_short", st3m_vec_stream_17_data, sizeof st3m_vec_stream_17_data, st3m_vec_stream_17_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"length_param_get_long", st3m_vec_stream_18_data, sizeof st3m_vec_stream_18_data, st3m_vec_stream_18_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"length_param_set_short", st3m_vec_stream_19_data, sizeof st3m_vec_stream_19_data, st3m_vec_stream_19_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"length_param_set_long", st3m_vec_stream_20_data, sizeof st3m_vec_stream_20_data, st3m_vec_stream_20_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"length_param_save_long", st3m_vec_stream_21_data, sizeof st3m_vec_stream_21_data, st3m_vec_stream_21_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"length_output_test_short", st3m_vec_stream_22_data, sizeof st3m_vec_stream_22_data, st3m_vec_stream_22_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"length_output_test_long", st3m_vec_stream_23_data, sizeof st3m_vec_stream_23_data, st3m_vec_stream_23_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"length_telemetry_short", st3m_vec_stream_24_data, sizeof st3m_vec_stream_24_data, st3m_vec_stream_24_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"length_telemetry_long", st3m_vec_stream_25_data, sizeof st3m_vec_stream_25_data, st3m_vec_stream_25_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"length_status_short", st3m_vec_stream_26_data, sizeof st3m_vec_stream_26_data, st3m_vec_stream_26_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"length_status_long", st3m_vec_stream_27_data, sizeof st3m_vec_stream_27_data, st3m_vec_stream_27_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"length_key_info_short", st3m_vec_stream_28_data, sizeof st3m_vec_stream_28_data, st3m_vec_stream_28_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"length_key_info_long", st3m_vec_stream_29_data, sizeof st3m_vec_stream_29_data, st3m_vec_stream_29_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"length_param_value_short", st3m_vec_stream_30_data, sizeof st3m_vec_stream_30_data, st3m_vec_stream_30_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"length_param_value_long", st3m_vec_stream_31_data, sizeof st3m_vec_stream_31_data, st3m_vec_stream_31_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"length_setup_ack_short", st3m_vec_stream_32_data, sizeof st3m_vec_stream_32_data, st3m_vec_stream_32_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"length_setup_ack_long", st3m_vec_stream_33_data, sizeof st3m_vec_stream_33_data, st3m_vec_stream_33_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"length_empty_body", st3m_vec_stream_34_data, sizeof st3m_vec_stream_34_data, st3m_vec_stream_34_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"length_runt_8_bytes", st3m_vec_stream_35_data, sizeof st3m_vec_stream_35_data, st3m_vec_stream_35_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"length_header_and_crc_only", st3m_vec_stream_36_data, sizeof st3m_vec_stream_36_data, st3m_vec_stream_36_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"type_unknown_00", st3m_vec_stream_37_data, sizeof st3m_vec_stream_37_data, st3m_vec_stream_37_events, 1u, {0u, 0u, 0u, 1u, 0u, 0u, 0u, 0u}},
+    {"type_unknown_05", st3m_vec_stream_38_data, sizeof st3m_vec_stream_38_data, st3m_vec_stream_38_events, 1u, {0u, 0u, 0u, 1u, 0u, 0u, 0u, 0u}},
+    {"type_unknown_80", st3m_vec_stream_39_data, sizeof st3m_vec_stream_39_data, st3m_vec_stream_39_events, 1u, {0u, 0u, 0u, 1u, 0u, 0u, 0u, 0u}},
+    {"type_unknown_84", st3m_vec_stream_40_data, sizeof st3m_vec_stream_40_data, st3m_vec_stream_40_events, 1u, {0u, 0u, 0u, 1u, 0u, 0u, 0u, 0u}},
+    {"type_unknown_ff", st3m_vec_stream_41_data, sizeof st3m_vec_stream_41_data, st3m_vec_stream_41_events, 1u, {0u, 0u, 0u, 1u, 0u, 0u, 0u, 0u}},
+    {"version_0", st3m_vec_stream_42_data, sizeof st3m_vec_stream_42_data, st3m_vec_stream_42_events, 1u, {0u, 0u, 0u, 0u, 1u, 0u, 0u, 0u}},
+    {"version_2", st3m_vec_stream_43_data, sizeof st3m_vec_stream_43_data, st3m_vec_stream_43_events, 1u, {0u, 0u, 0u, 0u, 1u, 0u, 0u, 0u}},
+    {"version_255", st3m_vec_stream_44_data, sizeof st3m_vec_stream_44_data, st3m_vec_stream_44_events, 1u, {0u, 0u, 0u, 0u, 1u, 0u, 0u, 0u}},
+    {"flags_02", st3m_vec_stream_45_data, sizeof st3m_vec_stream_45_data, st3m_vec_stream_45_events, 1u, {0u, 0u, 0u, 0u, 0u, 1u, 0u, 0u}},
+    {"flags_03", st3m_vec_stream_46_data, sizeof st3m_vec_stream_46_data, st3m_vec_stream_46_events, 1u, {0u, 0u, 0u, 0u, 0u, 1u, 0u, 0u}},
+    {"flags_80", st3m_vec_stream_47_data, sizeof st3m_vec_stream_47_data, st3m_vec_stream_47_events, 1u, {0u, 0u, 0u, 0u, 0u, 1u, 0u, 0u}},
+    {"flags_auth_without_trailer", st3m_vec_stream_48_data, sizeof st3m_vec_stream_48_data, st3m_vec_stream_48_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"flags_auth_tag_only", st3m_vec_stream_49_data, sizeof st3m_vec_stream_49_data, st3m_vec_stream_49_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"cobs_code_past_end", st3m_vec_stream_50_data, sizeof st3m_vec_stream_50_data, st3m_vec_stream_50_events, 1u, {0u, 0u, 0u, 0u, 0u, 0u, 1u, 0u}},
+    {"cobs_last_code_past_end", st3m_vec_stream_51_data, sizeof st3m_vec_stream_51_data, st3m_vec_stream_51_events, 1u, {0u, 0u, 0u, 0u, 0u, 0u, 1u, 0u}},
+    {"cobs_code_ff_in_short_run", st3m_vec_stream_52_data, sizeof st3m_vec_stream_52_data, st3m_vec_stream_52_events, 1u, {0u, 0u, 0u, 0u, 0u, 0u, 1u, 0u}},
+    {"delimiter_inside_frame", st3m_vec_stream_53_data, sizeof st3m_vec_stream_53_data, st3m_vec_stream_53_events, 2u, {0u, 1u, 0u, 0u, 0u, 0u, 1u, 0u}},
+    {"truncated_end_of_stream", st3m_vec_stream_54_data, sizeof st3m_vec_stream_54_data, NULL, 0u, {0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u}},
+    {"truncated_then_delimiter", st3m_vec_stream_55_data, sizeof st3m_vec_stream_55_data, st3m_vec_stream_55_events, 2u, {1u, 1u, 0u, 0u, 0u, 0u, 0u, 0u}},
+    {"truncated_merges_with_next", st3m_vec_stream_56_data, sizeof st3m_vec_stream_56_data, st3m_vec_stream_56_events, 2u, {1u, 1u, 0u, 0u, 0u, 0u, 0u, 0u}},
+    {"max_run_74_not_oversize", st3m_vec_stream_57_data, sizeof st3m_vec_stream_57_data, st3m_vec_stream_57_events, 2u, {1u, 1u, 0u, 0u, 0u, 0u, 0u, 0u}},
+    {"oversize_75", st3m_vec_stream_58_data, sizeof st3m_vec_stream_58_data, st3m_vec_stream_58_events, 2u, {1u, 0u, 0u, 0u, 0u, 0u, 0u, 1u}},
+    {"oversize_1000", st3m_vec_stream_59_data, sizeof st3m_vec_stream_59_data, st3m_vec_stream_59_events, 2u, {1u, 0u, 0u, 0u, 0u, 0u, 0u, 1u}},
+    {"oversize_across_chunks", st3m_vec_stream_60_data, sizeof st3m_vec_stream_60_data, st3m_vec_stream_60_events, 2u, {1u, 0u, 0u, 0u, 0u, 0u, 0u, 1u}},
+    {"oversize_no_delimiter", st3m_vec_stream_61_data, sizeof st3m_vec_stream_61_data, st3m_vec_stream_61_events, 1u, {0u, 0u, 0u, 0u, 0u, 0u, 0u, 1u}},
+    {"garbage_mid_frame_start", st3m_vec_stream_62_data, sizeof st3m_vec_stream_62_data, st3m_vec_stream_62_events, 2u, {1u, 1u, 0u, 0u, 0u, 0u, 0u, 0u}},
+    {"garbage_random_with_zeros", st3m_vec_stream_63_data, sizeof st3m_vec_stream_63_data, st3m_vec_stream_63_events, 5u, {1u, 0u, 0u, 0u, 0u, 0u, 4u, 0u}},
+    {"garbage_ascii", st3m_vec_stream_64_data, sizeof st3m_vec_stream_64_data, st3m_vec_stream_64_events, 2u, {1u, 0u, 0u, 0u, 0u, 0u, 1u, 0u}},
 };
-#define ST3M_VEC_N_STREAMS 54u
+#define ST3M_VEC_N_STREAMS 65u
 
 /* ---- auth: test key, session, authenticated good frames, device-rule streams ---- */
 static const uint8_t st3m_vec_auth_key[32] = {

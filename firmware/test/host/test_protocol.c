@@ -76,7 +76,35 @@ static size_t msg_words(const st3m_msg_t *m, uint32_t *w)
         for (i = 0; i < 4u; i++) w[n++] = m->u.key_info.key_id[i];
         w[n++] = m->u.key_info.key_set;
         break;
-    default: /* KEY_CLEAR: no fields */
+    case ST3M_MSG_PARAM_GET:
+        w[n++] = m->u.param_get.index;
+        break;
+    case ST3M_MSG_PARAM_SET:
+        w[n++] = m->u.param_set.index;
+        w[n++] = f32_bits(m->u.param_set.value);
+        break;
+    case ST3M_MSG_OUTPUT_TEST:
+        w[n++] = m->u.output_test.mask;
+        w[n++] = f32_bits(m->u.output_test.value);
+        w[n++] = m->u.output_test.duration_ms;
+        break;
+    case ST3M_MSG_PARAM_VALUE:
+        w[n++] = m->u.param_value.index;
+        w[n++] = m->u.param_value.count;
+        w[n++] = f32_bits(m->u.param_value.value);
+        w[n++] = m->u.param_value.result;
+        w[n++] = m->u.param_value.load_status;
+        w[n++] = m->u.param_value.unsaved;
+        w[n++] = m->u.param_value.reserved;
+        for (i = 0; i < ST3M_PARAM_NAME_SIZE; i++) w[n++] = (uint8_t)m->u.param_value.name[i];
+        break;
+    case ST3M_MSG_SETUP_ACK:
+        w[n++] = m->u.setup_ack.request_type;
+        w[n++] = m->u.setup_ack.result;
+        w[n++] = m->u.setup_ack.request_seq;
+        w[n++] = m->u.setup_ack.load_status;
+        break;
+    default: /* KEY_CLEAR, PARAM_SAVE: no fields */
         break;
     }
     return n;
@@ -115,6 +143,35 @@ static void msg_from_vector(const st3m_vec_good_t *g, st3m_msg_t *m)
         m->u.key_info.key_set = (uint8_t)w[4];
         break;
     case ST3M_MSG_KEY_CLEAR:
+    case ST3M_MSG_PARAM_SAVE:
+        break;
+    case ST3M_MSG_PARAM_GET:
+        m->u.param_get.index = (uint16_t)w[0];
+        break;
+    case ST3M_MSG_PARAM_SET:
+        m->u.param_set.index = (uint16_t)w[0];
+        m->u.param_set.value = f32_of(w[1]);
+        break;
+    case ST3M_MSG_OUTPUT_TEST:
+        m->u.output_test.mask = (uint8_t)w[0];
+        m->u.output_test.value = f32_of(w[1]);
+        m->u.output_test.duration_ms = (uint16_t)w[2];
+        break;
+    case ST3M_MSG_PARAM_VALUE:
+        m->u.param_value.index = (uint16_t)w[0];
+        m->u.param_value.count = (uint16_t)w[1];
+        m->u.param_value.value = f32_of(w[2]);
+        m->u.param_value.result = (uint8_t)w[3];
+        m->u.param_value.load_status = (uint8_t)w[4];
+        m->u.param_value.unsaved = (uint8_t)w[5];
+        m->u.param_value.reserved = (uint8_t)w[6];
+        for (i = 0; i < ST3M_PARAM_NAME_SIZE; i++) m->u.param_value.name[i] = (char)w[7u + i];
+        break;
+    case ST3M_MSG_SETUP_ACK:
+        m->u.setup_ack.request_type = (uint8_t)w[0];
+        m->u.setup_ack.result = (uint8_t)w[1];
+        m->u.setup_ack.request_seq = (uint16_t)w[2];
+        m->u.setup_ack.load_status = (uint8_t)w[3];
         break;
     default:
         m->u.status.time_us = w[0];
@@ -282,6 +339,14 @@ static void test_sizes(void)
     PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_KEY_SET), 32u);
     PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_KEY_CLEAR), 0u);
     PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_KEY_INFO), 5u);
+    PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_PARAM_GET), ST3M_FRAME_SIZE_PARAM_GET);
+    PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_PARAM_SET), ST3M_FRAME_SIZE_PARAM_SET);
+    PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_PARAM_SAVE), ST3M_FRAME_SIZE_PARAM_SAVE);
+    PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_OUTPUT_TEST), ST3M_FRAME_SIZE_OUTPUT_TEST);
+    PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_PARAM_VALUE), ST3M_FRAME_SIZE_PARAM_VALUE);
+    PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_SETUP_ACK), ST3M_FRAME_SIZE_SETUP_ACK);
+    PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_PARAM_VALUE), 32u);
+    PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_PARAM_SAVE), 0u);
     PT_CHECK_EQ("sizes", st3m_type_known(ST3M_MSG_KEY_CLEAR), 1u);
     PT_CHECK_EQ("sizes", st3m_type_known(0x05u), 0u);
     PT_CHECK_EQ("sizes", st3m_payload_size(0x00u), 0u);
@@ -564,8 +629,11 @@ static void test_oversize_boundary(void)
 /* Random messages of every type with random bits: encode, parse, same words. */
 static void test_random_roundtrip(void)
 {
-    static const uint8_t types[7] = {ST3M_MSG_COMMAND,   ST3M_MSG_ARM,    ST3M_MSG_TELEMETRY, ST3M_MSG_STATUS,
-                                     ST3M_MSG_KEY_SET,   ST3M_MSG_KEY_CLEAR, ST3M_MSG_KEY_INFO};
+    static const uint8_t types[13] = {ST3M_MSG_COMMAND,     ST3M_MSG_ARM,         ST3M_MSG_TELEMETRY,
+                                      ST3M_MSG_STATUS,      ST3M_MSG_KEY_SET,     ST3M_MSG_KEY_CLEAR,
+                                      ST3M_MSG_KEY_INFO,    ST3M_MSG_PARAM_GET,   ST3M_MSG_PARAM_SET,
+                                      ST3M_MSG_PARAM_SAVE,  ST3M_MSG_OUTPUT_TEST, ST3M_MSG_PARAM_VALUE,
+                                      ST3M_MSG_SETUP_ACK};
     uint32_t x = 0x12345678u;
     size_t it, i;
     st3m_parser_t p;
@@ -582,9 +650,9 @@ static void test_random_roundtrip(void)
         }
         memset(&m, 0, sizeof m);
         memcpy(&m.u, raw, sizeof raw);
-        m.type = types[it % 7u];
+        m.type = types[it % 13u];
         m.seq = (uint16_t)(x >> 8);
-        if ((it / 7u) % 2u == 1u) { /* every other round authenticated, with random trailer */
+        if ((it / 13u) % 2u == 1u) { /* every other round authenticated, with random trailer */
             m.flags = ST3M_FLAG_AUTH_TAG;
             memcpy(&m.auth, raw, sizeof m.auth);
         }

@@ -31,6 +31,12 @@ from st3m.protocol.messages import (
     KeySet,
     Message,
     MessageType,
+    OutputTest,
+    ParamGet,
+    ParamSave,
+    ParamSet,
+    ParamValue,
+    SetupAck,
     Status,
     Telemetry,
 )
@@ -91,6 +97,40 @@ class _KeyInfo(Structure):
     _fields_ = [("key_id", c_uint8 * 4), ("key_set", c_uint8)]
 
 
+class _ParamGet(Structure):
+    _fields_ = [("index", c_uint16)]
+
+
+class _ParamSet(Structure):
+    _fields_ = [("index", c_uint16), ("value", c_uint32)]
+
+
+class _OutputTest(Structure):
+    _fields_ = [("mask", c_uint8), ("value", c_uint32), ("duration_ms", c_uint16)]
+
+
+class _ParamValue(Structure):
+    _fields_ = [
+        ("index", c_uint16),
+        ("count", c_uint16),
+        ("value", c_uint32),
+        ("result", c_uint8),
+        ("load_status", c_uint8),
+        ("unsaved", c_uint8),
+        ("reserved", c_uint8),
+        ("name", c_uint8 * 20),
+    ]
+
+
+class _SetupAck(Structure):
+    _fields_ = [
+        ("request_type", c_uint8),
+        ("result", c_uint8),
+        ("request_seq", c_uint16),
+        ("load_status", c_uint8),
+    ]
+
+
 class _AuthTrailer(Structure):
     _fields_ = [("session", c_uint32), ("counter", c_uint32), ("tag", c_uint8 * TAG_LEN)]
 
@@ -103,6 +143,11 @@ class _U(Union):
         ("status", _Status),
         ("key_set", _KeySet),
         ("key_info", _KeyInfo),
+        ("param_get", _ParamGet),
+        ("param_set", _ParamSet),
+        ("output_test", _OutputTest),
+        ("param_value", _ParamValue),
+        ("setup_ack", _SetupAck),
     ]
 
 
@@ -222,6 +267,30 @@ def _message(m: _Msg) -> Message:
         return KeyClear()
     if m.type == MessageType.KEY_INFO:
         return KeyInfo(bytes(u.key_info.key_id), u.key_info.key_set)
+    if m.type == MessageType.PARAM_GET:
+        return ParamGet(u.param_get.index)
+    if m.type == MessageType.PARAM_SET:
+        return ParamSet(u.param_set.index, f32_from_bits(u.param_set.value))
+    if m.type == MessageType.PARAM_SAVE:
+        return ParamSave()
+    if m.type == MessageType.OUTPUT_TEST:
+        t = u.output_test
+        return OutputTest(t.mask, f32_from_bits(t.value), t.duration_ms)
+    if m.type == MessageType.PARAM_VALUE:
+        v = u.param_value
+        return ParamValue(
+            v.index,
+            v.count,
+            f32_from_bits(v.value),
+            v.result,
+            v.load_status,
+            v.unsaved,
+            v.reserved,
+            bytes(v.name),
+        )
+    if m.type == MessageType.SETUP_ACK:
+        a = u.setup_ack
+        return SetupAck(a.request_type, a.result, a.request_seq, a.load_status)
     raise St3mError(f"C parser returned a message of unknown type {m.type:#04x}")
 
 
@@ -317,6 +386,31 @@ def c_encode(msg: Message, seq: int, buf_size: int = 96, auth: Auth | None = Non
     elif isinstance(msg, KeyInfo):
         m.u.key_info.key_id[:] = list(msg.key_id)
         m.u.key_info.key_set = msg.key_set
+    elif isinstance(msg, ParamGet):
+        m.u.param_get.index = msg.index
+    elif isinstance(msg, ParamSet):
+        m.u.param_set.index, m.u.param_set.value = msg.index, f32_bits(msg.value)
+    elif isinstance(msg, OutputTest):
+        t = m.u.output_test
+        t.mask, t.value, t.duration_ms = msg.mask, f32_bits(msg.value), msg.duration_ms
+    elif isinstance(msg, ParamValue):
+        v = m.u.param_value
+        v.index, v.count, v.value = msg.index, msg.count, f32_bits(msg.value)
+        v.result, v.load_status, v.unsaved, v.reserved = (
+            msg.result,
+            msg.load_status,
+            msg.unsaved,
+            msg.reserved,
+        )
+        v.name[:] = list(bytes(msg.name).ljust(20, b"\0"))
+    elif isinstance(msg, SetupAck):
+        a = m.u.setup_ack
+        a.request_type, a.result, a.request_seq, a.load_status = (
+            msg.request_type,
+            msg.result,
+            msg.request_seq,
+            msg.load_status,
+        )
     if auth is None:
         return _encode_msg(m, buf_size)
     m.auth.session, m.auth.counter = auth.session, auth.counter

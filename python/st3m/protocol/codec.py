@@ -42,6 +42,12 @@ from st3m.protocol.messages import (
     KeySet,
     Message,
     MessageType,
+    OutputTest,
+    ParamGet,
+    ParamSave,
+    ParamSet,
+    ParamValue,
+    SetupAck,
     Status,
     Telemetry,
 )
@@ -92,6 +98,12 @@ PAYLOAD_LEN: dict[int, int] = {
     MessageType.TELEMETRY: 48,
     MessageType.STATUS: 28,
     MessageType.KEY_INFO: 5,
+    MessageType.PARAM_GET: 2,
+    MessageType.PARAM_SET: 6,
+    MessageType.PARAM_SAVE: 0,
+    MessageType.OUTPUT_TEST: 7,
+    MessageType.PARAM_VALUE: 32,
+    MessageType.SETUP_ACK: 5,
 }
 """Payload size in bytes, by message type."""
 MAX_BODY_LEN = HEADER_LEN + max(PAYLOAD_LEN.values()) + AUTH_TRAILER_LEN + CRC_LEN
@@ -226,6 +238,12 @@ def _flat_key_info(m: KeyInfo) -> tuple:
     return (bytes(m.key_id), m.key_set)
 
 
+def _flat_param_value(m: ParamValue) -> tuple:
+    if not isinstance(m.name, bytes | bytearray) or len(m.name) > 20:
+        raise St3mError("ParamValue.name must be at most 20 bytes (ASCII)")
+    return (m.index, m.count, m.value, m.result, m.load_status, m.unsaved, m.reserved, bytes(m.name))
+
+
 _LAYOUTS = (
     _Layout(
         MessageType.COMMAND,
@@ -283,6 +301,54 @@ _LAYOUTS = (
         _flat_key_info,
         lambda f: KeyInfo(f[0], f[1]),
     ),
+    _Layout(
+        MessageType.PARAM_GET,
+        struct.Struct("<H"),
+        struct.Struct("<H"),
+        slice(0, 0),
+        lambda m: (m.index,),
+        lambda f: ParamGet(f[0]),
+    ),
+    _Layout(
+        MessageType.PARAM_SET,
+        struct.Struct("<Hf"),
+        struct.Struct("<HI"),
+        slice(1, 2),
+        lambda m: (m.index, m.value),
+        lambda f: ParamSet(f[0], f[1]),
+    ),
+    _Layout(
+        MessageType.PARAM_SAVE,
+        struct.Struct("<"),
+        struct.Struct("<"),
+        slice(0, 0),
+        lambda m: (),
+        lambda f: ParamSave(),
+    ),
+    _Layout(
+        MessageType.OUTPUT_TEST,
+        struct.Struct("<BfH"),
+        struct.Struct("<BIH"),
+        slice(1, 2),
+        lambda m: (m.mask, m.value, m.duration_ms),
+        lambda f: OutputTest(f[0], f[1], f[2]),
+    ),
+    _Layout(
+        MessageType.PARAM_VALUE,
+        struct.Struct("<HHf4B20s"),
+        struct.Struct("<HHI4B20s"),
+        slice(2, 3),
+        _flat_param_value,
+        lambda f: ParamValue(*f),
+    ),
+    _Layout(
+        MessageType.SETUP_ACK,
+        struct.Struct("<BBHB"),
+        struct.Struct("<BBHB"),
+        slice(0, 0),
+        lambda m: (m.request_type, m.result, m.request_seq, m.load_status),
+        lambda f: SetupAck(*f),
+    ),
 )
 _BY_TYPE: dict[int, _Layout] = {lay.type.value: lay for lay in _LAYOUTS}
 _BY_CLASS: dict[type, _Layout] = {
@@ -293,6 +359,12 @@ _BY_CLASS: dict[type, _Layout] = {
     KeySet: _BY_TYPE[MessageType.KEY_SET],
     KeyClear: _BY_TYPE[MessageType.KEY_CLEAR],
     KeyInfo: _BY_TYPE[MessageType.KEY_INFO],
+    ParamGet: _BY_TYPE[MessageType.PARAM_GET],
+    ParamSet: _BY_TYPE[MessageType.PARAM_SET],
+    ParamSave: _BY_TYPE[MessageType.PARAM_SAVE],
+    OutputTest: _BY_TYPE[MessageType.OUTPUT_TEST],
+    ParamValue: _BY_TYPE[MessageType.PARAM_VALUE],
+    SetupAck: _BY_TYPE[MessageType.SETUP_ACK],
 }
 assert all(_BY_TYPE[t].payload.size == n for t, n in PAYLOAD_LEN.items())
 

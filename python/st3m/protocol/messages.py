@@ -26,6 +26,17 @@ __all__ = [
     "KeySet",
     "KeyClear",
     "KeyInfo",
+    "ParamGet",
+    "ParamSet",
+    "ParamSave",
+    "OutputTest",
+    "ParamValue",
+    "SetupAck",
+    "SetupResult",
+    "OUTPUT_TEST_ESC_MASK",
+    "OUTPUT_TEST_SERVO_MASK",
+    "OUTPUT_TEST_MAX_MS",
+    "PARAM_NAME_LEN",
     "Message",
     "VehicleState",
     "TELEMETRY_FLAG_CMD_REJECTED",
@@ -44,9 +55,15 @@ class MessageType(IntEnum):
     ARM = 0x02
     KEY_SET = 0x03
     KEY_CLEAR = 0x04
+    PARAM_GET = 0x10
+    PARAM_SET = 0x11
+    PARAM_SAVE = 0x12
+    OUTPUT_TEST = 0x13
     TELEMETRY = 0x81
     STATUS = 0x82
     KEY_INFO = 0x83
+    PARAM_VALUE = 0x90
+    SETUP_ACK = 0x91
 
 
 class VehicleState(IntEnum):
@@ -235,5 +252,151 @@ class KeyInfo:
     key_set: int
 
 
-Message = Command | Arm | Telemetry | Status | KeySet | KeyClear | KeyInfo
+class SetupResult(IntEnum):
+    """:attr:`ParamValue.result` and :attr:`SetupAck.result` (``ST3M_SETUP_*``)."""
+
+    OK = 0
+    REFUSED_ARMED = 1  # the vehicle is not DISARMED
+    UNKNOWN_PARAM = 2  # no parameter with that index
+    OUT_OF_RANGE = 3  # the value fails the parameter / config check: nothing changed
+    STORE_FAILED = 4  # the storage did not take the image
+    BAD_REQUEST = 5  # OUTPUT_TEST: bad mask, value or duration
+    NO_STORE = 6  # PARAM_SAVE on a device without storage
+
+
+OUTPUT_TEST_ESC_MASK = 0x07
+""":attr:`OutputTest.mask` bits 0..2: ESCs 1..3."""
+OUTPUT_TEST_SERVO_MASK = 0x18
+""":attr:`OutputTest.mask` bits 3..4: tilt servos 1..2."""
+OUTPUT_TEST_MAX_MS = 5000
+"""Longest :attr:`OutputTest.duration_ms` the vehicle takes."""
+PARAM_NAME_LEN = 20
+"""Bytes of :attr:`ParamValue.name` (ASCII, NUL-padded)."""
+
+
+@dataclass(frozen=True, slots=True)
+class ParamGet:
+    """PARAM_GET (0x10), ground -> vehicle over USB only, while disarmed; 2-byte payload.
+
+    Attributes:
+        index: u16, the parameter's index (0-based); answered with :class:`ParamValue`.
+    """
+
+    TYPE: ClassVar[MessageType] = MessageType.PARAM_GET
+    index: int
+
+
+@dataclass(frozen=True, slots=True)
+class ParamSet:
+    """PARAM_SET (0x11), ground -> vehicle over USB only, while disarmed; 6-byte payload.
+
+    Attributes:
+        index: u16, the parameter's index.
+        value: f32, the new value in the parameter's unit (integers as floats).
+            A value that fails the vehicle's check changes nothing; the
+            :class:`ParamValue` answer says which.
+    """
+
+    TYPE: ClassVar[MessageType] = MessageType.PARAM_SET
+    index: int
+    value: float
+
+
+@dataclass(frozen=True, slots=True)
+class ParamSave:
+    """PARAM_SAVE (0x12), ground -> vehicle over USB only, while disarmed; empty payload.
+
+    The vehicle writes its parameters to its storage (EEPROM) and answers with :class:`SetupAck`.
+    """
+
+    TYPE: ClassVar[MessageType] = MessageType.PARAM_SAVE
+
+
+@dataclass(frozen=True, slots=True)
+class OutputTest:
+    """OUTPUT_TEST (0x13), ground -> vehicle over USB only, while disarmed; 7-byte payload.
+
+    Drives outputs directly for a bounded time (props off): the motor test
+    and the ESC range calibration. Answered with :class:`SetupAck`.
+
+    Attributes:
+        mask: u8, outputs to drive: bits 0..2 ESCs 1..3, bits 3..4 tilt servos
+            1..2 (ESCs and servos not together); 0 stops a running test.
+        value: f32, ESCs: throttle fraction 0..1 (through the ESC range);
+            servos: pulse width 500..2500 us.
+        duration_ms: u16, 1..5000 ms; then the outputs return to idle by themselves.
+    """
+
+    TYPE: ClassVar[MessageType] = MessageType.OUTPUT_TEST
+    mask: int
+    value: float
+    duration_ms: int
+
+
+@dataclass(frozen=True, slots=True)
+class ParamValue:
+    """PARAM_VALUE (0x90), vehicle -> ground over USB, the answer to PARAM_GET / PARAM_SET; 32-byte payload.
+
+    Attributes:
+        index: u16, the parameter asked about.
+        count: u16, how many parameters the vehicle has.
+        value: f32, its value now (after the set, or unchanged when refused).
+        result: u8, a :class:`SetupResult`.
+        load_status: u8, how the stored image loaded at power-on (0 ok, 1 blank,
+            2 bad magic, 3 other version, 4 bad length, 5 bad CRC, 6 bad
+            values: the vehicle runs on its compiled defaults); 0 after a save.
+        unsaved: u8, 1 when the parameters differ from the stored ones.
+        reserved: u8, 0.
+        name: 20 bytes, the parameter's name, ASCII, NUL-padded (empty for an unknown index).
+    """
+
+    TYPE: ClassVar[MessageType] = MessageType.PARAM_VALUE
+    index: int
+    count: int
+    value: float
+    result: int
+    load_status: int
+    unsaved: int
+    reserved: int
+    name: bytes
+
+    @property
+    def name_str(self) -> str:
+        """:attr:`name` without its padding."""
+        return bytes(self.name).split(b"\0", 1)[0].decode("ascii", "replace")
+
+
+@dataclass(frozen=True, slots=True)
+class SetupAck:
+    """SETUP_ACK (0x91), vehicle -> ground over USB, the answer to PARAM_SAVE / OUTPUT_TEST; 5-byte payload.
+
+    Attributes:
+        request_type: u8, the type answered.
+        result: u8, a :class:`SetupResult`.
+        request_seq: u16, the request's seq.
+        load_status: u8, as in :class:`ParamValue`.
+    """
+
+    TYPE: ClassVar[MessageType] = MessageType.SETUP_ACK
+    request_type: int
+    result: int
+    request_seq: int
+    load_status: int
+
+
+Message = (
+    Command
+    | Arm
+    | Telemetry
+    | Status
+    | KeySet
+    | KeyClear
+    | KeyInfo
+    | ParamGet
+    | ParamSet
+    | ParamSave
+    | OutputTest
+    | ParamValue
+    | SetupAck
+)
 """Any st3m message."""
