@@ -64,6 +64,7 @@ _COMMAND_MODULES = [
     "st3m.cli.plot_cmd",
     "st3m.cli.firmware_config_cmd",
     "st3m.cli.key_cmd",
+    "st3m.cli.setup_cmd",
     "st3m.cli.log_cmd",
 ]
 

@@ -49,6 +49,16 @@ def sim_device(
     pty_link: Annotated[
         Path | None, typer.Option("--pty-link", help="Stable symlink to the pty (kept across cuts).")
     ] = None,
+    usb_pty_link: Annotated[
+        Path | None,
+        typer.Option(
+            "--usb-pty-link", help="Stable symlink to the USB pty (setup and keys: st3m setup, st3m key)."
+        ),
+    ] = None,
+    eeprom: Annotated[
+        Path | None,
+        typer.Option("--eeprom", help="The vehicle's stored parameters (a file; created on the first save)."),
+    ] = None,
     tcp: Annotated[
         int | None, typer.Option("--tcp", help="Also listen on 127.0.0.1:PORT (0 = a free port).")
     ] = None,
@@ -151,6 +161,10 @@ def sim_device(
         check_output_path(truth_log, "truth log", "truth.jsonl")
     if pty_link:
         check_output_path(pty_link, "pty link", "st3m-pty")
+    if usb_pty_link:
+        check_output_path(usb_pty_link, "USB pty link", "st3m-usb")
+    if eeprom is not None and eeprom.is_dir():
+        raise St3mError(f"--eeprom takes a file, got the directory {eeprom}")
     ls = (spd != 1.0) if lockstep is None else lockstep
     if math.isinf(spd):
         ls = True
@@ -170,23 +184,28 @@ def sim_device(
         link_key = read_key_file(key)
     cfg = DeviceConfig(speed=spd, lockstep=ls, impairments=imp, seed=seed, duration_s=duration,
                        imu_noise=not ideal_imu, randomize=randomize, key=link_key,
-                       session=session)  # fmt: skip
+                       session=session, eeprom=eeprom)  # fmt: skip
     ports = [PtyPort(pty_link)]
     if tcp is not None:
         ports.append(TcpPort(tcp))
     side = SideChannel(side_channel) if side_channel else None
+    usb = PtyPort(usb_pty_link)
 
     def say(msg: str) -> None:
         print(f"sim-device: {msg}", flush=True)
 
-    dev = SimDevice(veh, cfg, ports, side, truth_log, start=tuple(traj.start), announce=say)
+    dev = SimDevice(veh, cfg, ports, side, truth_log, start=tuple(traj.start), announce=say, usb=usb)
     ready = {"pty": ports[0].path, "pty_link": str(pty_link) if pty_link else None,
              "tcp": ports[1].url if tcp is not None else None, "side_channel": side_channel,
              "speed": "max" if math.isinf(spd) else spd, "lockstep": ls,
-             "authenticated": link_key is not None}  # fmt: skip
+             "authenticated": link_key is not None, "usb": usb.url,
+             "params": dev.params_loaded.status_name}  # fmt: skip
     say(f"pty {ports[0].path}" + (f" (link {pty_link})" if pty_link else ""))
     if tcp is not None:
         say(f"tcp {ports[1].url}")
+    say(f"usb {usb.url} (setup and keys only: st3m setup --port, st3m key provision --port); "
+        f"stored parameters: {dev.params_loaded.status_name}"
+        + ("" if dev.params_loaded.status == 0 else " (running on the defaults)"))  # fmt: skip
     if side_channel:
         say(f"side channel {side_channel} (position/velocity NED, 100 Hz, docs/position-source.md)")
     if -dev.start_requested[2] > 0.05:  # the trajectory begins in the air

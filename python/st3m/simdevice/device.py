@@ -26,6 +26,14 @@ random source (``DeviceConfig.session`` fixes it, for tests), signs its
 TELEMETRY and STATUS, and applies only COMMAND and ARM frames that verify,
 carry S and a fresh counter. Without a key it speaks protocol v1.
 
+USB: ``usb`` is a second port, the vehicle's USB serial (a pty): its bytes
+go to the firmware's USB parser (``PORT_USB``) with no impairment and no
+cut, and the answers to setup and key frames (KEY_INFO, PARAM_VALUE,
+SETUP_ACK) go back on it only. The parameters are stored in
+``DeviceConfig.eeprom`` (a file; memory when None): loaded at power-on
+(``st3m.firmware.setup.load_params``, a bad image gives the defaults and says
+so in every answer) and written on PARAM_SAVE.
+
 Clients: see :mod:`st3m.simdevice.transport` (one TCP client is the link at
 a time, the first to connect; the others are closed at once). Clients that
 connect and leave in any order never stop the device: the port descriptors
@@ -64,7 +72,8 @@ from typing import Any, TextIO
 import numpy as np
 
 from st3m.errors import St3mError
-from st3m.firmware.core import FirmwareCore, config_from_vehicle
+from st3m.firmware.core import PORT_USB, FirmwareCore, config_from_vehicle
+from st3m.firmware.setup import CoreSetup, Eeprom, load_params
 from st3m.protocol import Decoder, Telemetry, frame_len
 from st3m.protocol.auth import tag_verifies
 from st3m.protocol.messages import MessageType, VehicleState
@@ -107,6 +116,7 @@ class DeviceConfig:
     randomize: bool = False  # the world's airframe and wind from the training randomisation (SimWorld)
     key: bytes | None = None  # the link key (32 bytes): the device acts as provisioned with it
     session: int | None = None  # boot session S (non-zero u32); None: drawn from the OS's random source
+    eeprom: Path | None = None  # the stored parameter image (a file); None: in memory, lost at exit
 
     def __post_init__(self) -> None:
         if self.key is not None and len(self.key) != 32:
@@ -131,6 +141,7 @@ class SimDevice:
         truth_log: str | Path | None = None,
         start: tuple[float, float, float] = (0.0, 0.0, 0.0),
         announce: Callable[[str], None] | None = None,
+        usb: Port | None = None,
     ) -> None:
         self.vehicle = vehicle
         self.cfg = config
@@ -139,7 +150,13 @@ class SimDevice:
         self.announce = announce or (lambda msg: None)
         trim = hover_trim(vehicle)
         fw_cfg = config_from_vehicle(vehicle, float(np.mean(trim.throttle)), float(np.mean(trim.mu)))
+        self.eeprom = Eeprom(config.eeprom)
+        self.params_loaded = load_params(self.eeprom.read(), fw_cfg)
+        fw_cfg = self.params_loaded.config
         self.core = FirmwareCore(fw_cfg, 0)
+        self.setup = CoreSetup(self.core, self.params_loaded, self.eeprom)
+        self.usb = usb
+        self._usb_rx = bytearray()
         self.session = config.session if config.session is not None else secrets.randbelow(0xFFFFFFFF) + 1
         self.core.auth_begin(self.session, config.key)
         self._tel_len = frame_len(MessageType.TELEMETRY, auth=config.key is not None)
@@ -189,7 +206,8 @@ class SimDevice:
 
     # ------------------------------------------------------------------ ports
     def _fds(self) -> list[int]:
-        return [fd for p in self.ports for fd in p.filenos()]
+        usb = self.usb.filenos() if self.usb is not None else []
+        return [fd for p in self.ports for fd in p.filenos()] + usb
 
     def _read_ports(self, t_us: int) -> bool:
         """Read every port into the uplink; True if a frame delimiter arrived.
@@ -199,6 +217,8 @@ class SimDevice:
         sender's bytes do not make the device run ahead of the station.
         """
         got_delim = False
+        if self.usb is not None:
+            self._usb_rx += self.usb.read()  # fed at the next tick; not a ground-station answer
         for i, p in enumerate(self.ports):
             data = p.read()
             if data:
@@ -249,6 +269,9 @@ class SimDevice:
         if not cut:
             self._read_ports(t_us)
         core = self.core
+        if self.usb is not None and self._usb_rx:
+            core.feed(bytes(self._usb_rx), t_us, PORT_USB)
+            self._usb_rx.clear()
         rx = self.up.pop_due(t_us)
         if rx:
             core.feed(rx, t_us)
@@ -263,6 +286,9 @@ class SimDevice:
             self._event("state", state=new, previous=old, last_rx_us=self.last_rx_us)
             self.state = out.state
         answer = False
+        usb_tx = core.read_usb_tx()
+        if usb_tx and self.usb is not None:
+            self.usb.write(usb_tx)
         tx = core.read_tx()
         if tx:
             has_tel = False
@@ -323,7 +349,7 @@ class SimDevice:
         (or was refused) since the last call has closed its socket, and a stale
         descriptor in ``select`` fails with EBADF.
         """
-        fds = [] if self.cut else self._fds()
+        fds = (self.usb.filenos() if self.usb is not None else []) if self.cut else self._fds()
         if not fds:
             time.sleep(min(seconds, 0.01))
             return False
@@ -414,6 +440,8 @@ class SimDevice:
     def close(self) -> None:
         for p in self.ports:
             p.close()
+        if self.usb is not None:
+            self.usb.close()
         if self.side is not None:
             self.side.close()
         if self._log is not None:

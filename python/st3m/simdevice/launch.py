@@ -65,6 +65,11 @@ class SimDeviceProcess:
     def pty(self) -> str:
         return str(self.ready.get("pty_link") or self.ready["pty"])
 
+    @property
+    def usb(self) -> str:
+        """The USB pty (setup and key frames)."""
+        return str(self.ready["usb"])
+
     def alive(self) -> bool:
         return self.proc.poll() is None
 

@@ -114,6 +114,11 @@ bool st3m_setup_param_put(st3m_params_t *p, size_t i, float value)
 
 const st3m_params_t *st3m_setup_params(const st3m_setup_t *setup) { return &setup->params; }
 
+size_t st3m_setup_sizeof(int which)
+{
+    return which == 0 ? sizeof(st3m_setup_t) : which == 1 ? sizeof(st3m_params_t) : 0u;
+}
+
 bool st3m_setup_test_active(const st3m_setup_t *setup) { return setup->test_mask != 0u; }
 
 /* The calibration in p, live in fw (DISARMED only): config, ESC and servo maps, hover throttle. */

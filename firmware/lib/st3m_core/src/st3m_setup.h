@@ -98,6 +98,9 @@ void st3m_setup_on_msg(st3m_setup_t *setup, st3m_fw_t *fw, int port, const st3m_
  * pulses while a test runs and the state is DISARMED; ends it otherwise. */
 void st3m_setup_on_update(st3m_setup_t *setup, const st3m_fw_t *fw, uint8_t state, uint32_t now_us,
                           st3m_fw_outputs_t *out);
+/* sizeof st3m_setup_t (which 0) and st3m_params_t (which 1), for the host binding; 0 otherwise. */
+size_t st3m_setup_sizeof(int which);
+
 /* Whether a bench output test is running (as of the last update). */
 bool st3m_setup_test_active(const st3m_setup_t *setup);
 
