@@ -29,6 +29,7 @@
 #include "st3m_imu_health.h"
 #include "st3m_keystore.h"
 #include "st3m_params.h"
+#include "st3m_setup.h"
 #include "st3m_tick.h"
 #include "trng.h"
 #if defined(ST3M_WITH_POLICY)
@@ -40,8 +41,9 @@ namespace {
 st3m_fw_t g_fw;                 // the device (glue-owned; the core has no globals)
 st3m_imu_health_t g_imu;        // IMU bring-up, fault handling, gyro bias
 st3m_tick_t g_tick;             // the 1 kHz schedule and its overrun count
-st3m_params_t g_params;         // calibration from EEPROM (or the compiled defaults)
+st3m_params_t g_params;         // calibration from EEPROM (or the compiled defaults), at power-on
 st3m_params_status_t g_params_status = ST3M_PARAMS_BLANK; // why not, if the defaults
+st3m_setup_t g_setup;           // parameters and bench outputs over USB (live calibration)
 #if defined(ST3M_WITH_POLICY)
 st3m_obs_onboard_t g_onboard;   // velocity / position estimate for the policy: none (zeros)
 #endif
@@ -126,7 +128,7 @@ void imu_tick(uint32_t now)
     mpu6050_do(ST3M_MPU6050_ADDR, op, st3m_imu_health_chip(&g_imu), &io);
     if (op == ST3M_IMU_OP_READ && io.ok) {
         float a[3], w[3];
-        st3m_params_map_imu(&g_params, io.accel, io.gyro, a, w); // chip -> body FRD, accel calibration
+        st3m_params_map_imu(st3m_setup_params(&g_setup), io.accel, io.gyro, a, w); // chip -> body FRD, accel cal
         for (int k = 0; k < 3; ++k) {
             io.accel[k] = a[k];
             io.gyro[k] = w[k];
@@ -185,6 +187,21 @@ void link_tx(uint32_t now)
 #endif
 }
 
+// PARAM_SAVE (st3m_setup.h, DISARMED only): the parameter image to EEPROM, read back to check it.
+// Teensy 4's EEPROM is emulated in flash; a write may take milliseconds, well inside the watchdog.
+bool params_store(const uint8_t *image, size_t len, uint32_t now_us, void *ctx)
+{
+    (void)now_us;
+    (void)ctx;
+    uint8_t back[ST3M_PARAMS_IMAGE_SIZE];
+    if (len != sizeof back) {
+        return false;
+    }
+    eeprom_write_block(image, reinterpret_cast<void *>(ST3M_PARAMS_EEPROM_ADDR), static_cast<uint32_t>(len));
+    eeprom_read_block(back, reinterpret_cast<const void *>(ST3M_PARAMS_EEPROM_ADDR), static_cast<uint32_t>(len));
+    return memcmp(back, image, len) == 0;
+}
+
 // A changed key goes to EEPROM (with its CRC); KEY_INFO answers go out on USB.
 void key_store_and_answer()
 {
@@ -232,6 +249,8 @@ void device_init()
     const bool have_key = st3m_keystore_unpack(key_image, sizeof key_image, key) == ST3M_KEYSTORE_KEY;
     st3m_fw_auth_begin(&g_fw, st3m_trng_session(), have_key ? key : nullptr);
     memset(key, 0, sizeof key);
+    // Setup over USB: the load status goes to the ground in every PARAM_VALUE / SETUP_ACK.
+    st3m_setup_attach(&g_setup, &g_fw, &g_params, g_params_status, params_store, nullptr);
 #if defined(ST3M_WITH_POLICY)
     st3m_obs_onboard_init(&g_onboard);
     st3m_fw_set_policy(&g_fw, st3m_obs_fw_fn, g_fw.policy_fn, &g_onboard);
