@@ -52,6 +52,7 @@ _COMMAND_MODULES = [
     "st3m.cli.trim_cmd",
     "st3m.cli.bench_cmd",
     "st3m.cli.train_cmd",
+    "st3m.cli.sweep_cmd",
     "st3m.cli.reproduce_cmd",
     "st3m.cli.tune_pid_cmd",
     "st3m.cli.tune_planner_cmd",
