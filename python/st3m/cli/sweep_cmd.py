@@ -127,8 +127,10 @@ def sweep_command(
     rep = run_sweep(out, name, space, settings, address=address, resume=resume, progress=show)
     if json:
         print_json(rep)
-        return
-    _table(c, rep)
+    else:
+        _table(c, rep)
+    if any(r["status"] != "finished" for r in rep["trials"]):
+        raise typer.Exit(1)
 
 
 def _table(c, rep: dict) -> None:
@@ -136,12 +138,13 @@ def _table(c, rep: dict) -> None:
 
     best = rep["best"]
     t = Table(title=f"sweep {rep['experiment']} (tuning score: lower is better)")
+    heads = {"timesteps": "steps", "train_wall_s": "wall s", "steps_per_s": "steps/s"}
     cols = [*rep["varied"], "score", "crashed", "timesteps", "k", "train_wall_s", "steps_per_s", "status"]
-    t.add_column("trial")
+    t.add_column("trial", no_wrap=True)
     for col in cols:
-        t.add_column(col, justify="right")
+        t.add_column(heads.get(col, col), justify="right", no_wrap=True)
     for r in rep["trials"]:
-        mark = " *" if best is not None and r["trial_id"] == best["trial_id"] else ""
+        mark = "*" if best is not None and r["trial_id"] == best["trial_id"] else ""
         t.add_row(r["trial_id"] + mark, *[_fmt(r.get(col)) for col in cols])
     c.print(t)
     exp = Path(rep["experiment"])
@@ -149,8 +152,12 @@ def _table(c, rep: dict) -> None:
         f"results: {exp / 'results.csv'}, {exp / 'results.json'}; "
         f"TensorBoard: tensorboard --logdir {exp / 'runs'}"
     )
+    left = [r["trial_id"] for r in rep["trials"] if r["status"] != "finished"]
+    if left:
+        c.print(f"{len(left)} trial(s) not finished; finish them: st3m sweep --resume --out {exp.parent} "
+                f"--name {exp.name}")  # fmt: skip
     if best is None:
-        c.print("no trial finished (see results.json for the errors)")
+        c.print("no trial finished (results.json holds the errors)")
         return
     crash = "" if best["crashed"] == 0 else f", {best['crashed']} crashed: no trial flew the tuning set whole"
     c.print(f"best (*): {best['trial_id']}, tuning score {best['score']:.3f}{crash}; "

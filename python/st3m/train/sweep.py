@@ -321,6 +321,12 @@ def run_sweep(
                     f"Tune cannot restore {exp} (no tuner.pkl); start a new sweep with another --name"
                 )
             tuner = tune.Tuner.restore(str(exp), fn, resume_unfinished=True, restart_errored=True)
+            # the restored progress callback lost its printer in the pickle; Tune has no public way
+            # to pass callbacks to a restore, so give it back (without: the trials run, unprinted)
+            run_config = getattr(getattr(tuner, "_local_tuner", None), "get_run_config", lambda: None)()
+            for cb in getattr(run_config, "callbacks", None) or []:
+                if hasattr(cb, "progress"):
+                    cb.progress = progress
         else:
             search_alg = None
             if settings.search == "optuna":
