@@ -143,6 +143,7 @@ def test_a_tiny_two_trial_local_sweep(tmp_path, capsys):
         == 0
     )
     assert (tmp_path / "x" / "policy.onnx").is_file()
+    capsys.readouterr()
     # resuming a finished sweep keeps its trials and trains nothing again
     mtimes = {r["trial_id"]: (exp / "runs" / r["trial_id"] / "final_model.zip").stat().st_mtime for r in rows}
     assert main(["sweep", "--resume", "--out", str(tmp_path), "--name", "tiny", "--json"]) == 0
