@@ -138,14 +138,19 @@ def _table(c, rep: dict) -> None:
 
     best = rep["best"]
     t = Table(title=f"sweep {rep['experiment']} (tuning score: lower is better)")
-    heads = {"timesteps": "steps", "train_wall_s": "wall s", "steps_per_s": "steps/s"}
-    cols = [*rep["varied"], "score", "crashed", "timesteps", "k", "train_wall_s", "steps_per_s", "status"]
-    t.add_column("trial", no_wrap=True)
-    for col in cols:
-        t.add_column(heads.get(col, col), justify="right", no_wrap=True)
+    # k and steps/s are in results.csv; the table keeps to what chooses a trial (80 columns for a few
+    # varied fields). Cells are never cut: a narrow terminal wraps the headers instead.
+    heads = {"timesteps": "steps", "train_wall_s": "wall s", "crashed": "crash"}
+    cols = [*rep["varied"], "score", "crashed", "timesteps", "train_wall_s", "status"]
+    rows = []
     for r in rep["trials"]:
         mark = "*" if best is not None and r["trial_id"] == best["trial_id"] else ""
-        t.add_row(r["trial_id"] + mark, *[_fmt(r.get(col)) for col in cols])
+        rows.append([r["trial_id"] + mark, *[_fmt(r.get(col)) for col in cols]])
+    for i, col in enumerate(["trial", *cols]):
+        width = max([len(row[i]) for row in rows], default=1)
+        t.add_column(heads.get(col, col), justify="left" if i == 0 else "right", min_width=width)
+    for row in rows:
+        t.add_row(*row)
     c.print(t)
     exp = Path(rep["experiment"])
     c.print(

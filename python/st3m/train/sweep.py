@@ -19,7 +19,9 @@ Layout of ``OUT/NAME/`` (Tune's experiment folder):
 * ``results.csv``, ``results.json`` - one row per trial, and the best one
 
 Runs locally on every core (Ray starts and stops with the sweep) unless ``address`` names a running
-Ray cluster (``"auto"`` or ``host:port``; OUT must then be storage every node can write). After an
+Ray cluster (``"auto"`` or ``host:port``; OUT must then be storage every node can write). On a
+cluster the trials run the driver's st3m package, shipped with the job (its dependencies must be
+installed on the nodes); numba compiles it afresh there, minutes per new worker. After an
 interrupt, :func:`run_sweep` with ``resume`` restores the experiment (Tune's restore): finished
 trials are kept, and an unfinished one continues from its run's ``checkpoints/latest.zip``.
 """
@@ -212,7 +214,7 @@ def _rows(results, varied: list[str]) -> list[dict[str, Any]]:
     rows = []
     for r in results:
         m = r.metrics or {}
-        row = {n: r.config.get(n) for n in varied}
+        row = {n: (r.config or {}).get(n) for n in varied}
         row.update({k: m.get(k) for k in RESULT_KEYS})
         row["trial_id"] = m.get("trial_id") or Path(r.path).name
         row["status"] = "error" if r.error else ("finished" if m.get("policy") else "unfinished")
@@ -306,8 +308,14 @@ def run_sweep(
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
     started = not ray.is_initialized()
     if started:
+        # on a cluster, the trials run this st3m (the package is shipped with the job; its
+        # dependencies must be installed on the nodes)
+        import st3m
+
+        env = None if address is None else {"py_modules": [str(Path(st3m.__file__).parent)],
+                                             "excludes": ["__pycache__"]}  # fmt: skip
         ray.init(address=address, include_dashboard=False, logging_level="ERROR", log_to_driver=False,
-                 configure_logging=True)  # fmt: skip
+                 configure_logging=True, runtime_env=env)  # fmt: skip
     try:
         fn = tune.with_resources(
             tune.with_parameters(
@@ -347,7 +355,9 @@ def run_sweep(
             ray.shutdown()
     varied = space.varied()
     rows = _rows(results, varied)
-    rows.sort(key=lambda r: (r["status"] != "finished", r["score"] if r["score"] is not None else math.inf))
+    # finished first, then those that flew the whole tuning set, each by score (tune-planner's rule)
+    rows.sort(key=lambda r: (r["status"] != "finished", (r["crashed"] or 0) != 0,
+                             r["score"] if r["score"] is not None else math.inf))  # fmt: skip
     summary = {"experiment": str(exp), "varied": varied, "best": best_row(rows),
                "settings": asdict(settings), "space": asdict(space)}  # fmt: skip
     _write_results(exp, rows, varied, summary)
