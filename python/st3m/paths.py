@@ -9,7 +9,7 @@ from pathlib import Path
 from st3m.errors import St3mError
 
 __all__ = ["PACKAGE_DIR", "REPO_ROOT", "FIRMWARE_DIR", "PROTOCOL_DIR", "POLICY_DIR", "SHIPPED_POLICY",
-           "VEHICLES_DIR", "check_output_path", "check_output_dir"]  # fmt: skip
+           "SHIPPED_TRACK_POLICY", "VEHICLES_DIR", "check_output_path", "check_output_dir"]  # fmt: skip
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 VEHICLES_DIR = PACKAGE_DIR / "vehicles"
@@ -17,6 +17,8 @@ VEHICLES_DIR = PACKAGE_DIR / "vehicles"
 # `pip install st3m` flies it; defaults never point into the checkout an install was made from.
 POLICY_DIR = PACKAGE_DIR / "data"
 SHIPPED_POLICY = POLICY_DIR / "policy.onnx"
+# the tracking policy (--controller track, observation v2) and its run's config, beside it
+SHIPPED_TRACK_POLICY = POLICY_DIR / "track_policy.onnx"
 # The C firmware core and the protocol vectors are read from the checkout (the firmware
 # build, the sim-device's host library and the tests need the repository).
 REPO_ROOT = PACKAGE_DIR.parents[1]

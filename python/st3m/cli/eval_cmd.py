@@ -15,9 +15,26 @@ from st3m.control.heading import DEFAULT_HEADING, HEADING_FOLLOW
 
 def eval_(
     controller: Annotated[
-        str | None, typer.Option("--controller", help="st3m, pid or both (default: both if a policy exists).")
+        str | None,
+        typer.Option(
+            "--controller",
+            help="st3m, pid, track, both (= st3m,pid) or a comma list such as pid,st3m,track "
+            "(default: both if a policy exists; --suite: pid,st3m,track).",
+        ),
     ] = None,
     policy: PolicyOpt = None,
+    track_policy: Annotated[
+        Path | None,
+        typer.Option("--track-policy", help="ONNX track policy (default: st3m/data/track_policy.onnx)."),
+    ] = None,
+    suite: Annotated[
+        bool,
+        typer.Option(
+            "--suite",
+            help="Fly the held-out evaluation suite (st3m.eval.suite) and print one "
+            "table per trajectory with the ratios to the PID.",
+        ),
+    ] = False,
     trajectory: Annotated[
         str, typer.Option("--trajectory", help="transition, steps, climb-turn or a CSV file t,x,y,z.")
     ] = "transition",
@@ -75,12 +92,14 @@ def eval_(
         check_figure_path(plot)
     v = load_vehicle(vehicle)
     c = console()
+    if controller is None and suite:
+        controller = "pid,st3m,track"
     if controller is None:
         have = (policy or DEFAULT_POLICY).is_file()
         controller = "both" if have else "pid"
         if not have and not json:
             c.print(f"[yellow]no policy at {policy or DEFAULT_POLICY}: evaluating the PID only[/]")
-    names = ["st3m", "pid"] if controller == "both" else [controller]
+    names = controller_names(controller)
     from st3m.control.target_damping import DEFAULT_DAMPING
     from st3m.control.target_integral import DEFAULT_INTEGRAL
 
@@ -88,7 +107,20 @@ def eval_(
     damping = None if no_damping else DEFAULT_DAMPING
     follow = (DEFAULT_HEADING or HEADING_FOLLOW) if heading else None
     wrap = {"integral": integral, "heading": follow, "damping": damping}
-    ctrls = [make_controller(n, v, policy=policy, gains=gains, **wrap) for n in names]
+    ctrls = [make_controller(n, v, policy=track_policy if n == "track" else policy, gains=gains, **wrap)
+             for n in names]  # fmt: skip
+    if suite:
+        from st3m.cli.suite_table import print_suite
+        from st3m.eval.suite import run_suite
+
+        with flight_progress(f"suite: {' + '.join(names)}, {seeds} seed(s)") as tick:
+            out = run_suite(ctrls, v, seeds=seeds, randomize=randomize, seed=seed,
+                            progress=lambda name, d, t: tick(d, t))  # fmt: skip
+        if json:
+            print_json({"suite": out, "seeds": seeds, "randomize": randomize, "seed": seed})
+        else:
+            print_suite(out, seeds, randomize)
+        return
     if acceptance:
         from st3m.eval.acceptance import hover_acceptance
 
@@ -123,6 +155,19 @@ def eval_(
         plot_fig7(logs, plot)
         if not json:
             c.print(f"plot written to {plot}")
+
+
+def controller_names(spec: str) -> list[str]:
+    """``--controller``: a name, ``both`` (st3m, pid) or a comma list -> the names, checked."""
+    from st3m.control.factory import CONTROLLER_NAMES
+    from st3m.errors import St3mError
+
+    names = ["st3m", "pid"] if spec == "both" else [x.strip() for x in spec.split(",") if x.strip()]
+    bad = [x for x in names if x not in CONTROLLER_NAMES]
+    if bad or not names or len(set(names)) != len(names):
+        raise St3mError(f"--controller {spec!r}: give distinct names among {', '.join(CONTROLLER_NAMES)} "
+                        "(comma-separated, e.g. pid,st3m,track) or both")  # fmt: skip
+    return names
 
 
 def eval_log_name(controller: str, trajectory: str, i: int, seeds: int) -> str:

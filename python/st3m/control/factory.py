@@ -17,14 +17,16 @@ from st3m.control.pid import DualLoopPID, load_gains
 from st3m.control.st3m_controller import ST3MController
 from st3m.control.target_damping import DEFAULT_DAMPING, TargetDamping
 from st3m.control.target_integral import DEFAULT_INTEGRAL, TargetIntegral
+from st3m.control.track import TrackController
 from st3m.errors import St3mError, St3mWarning
-from st3m.paths import SHIPPED_POLICY
+from st3m.paths import SHIPPED_POLICY, SHIPPED_TRACK_POLICY
 from st3m.sim.params import VehicleParams
 
-__all__ = ["make_controller", "DEFAULT_POLICY", "CONTROLLER_NAMES"]
+__all__ = ["make_controller", "DEFAULT_POLICY", "DEFAULT_TRACK_POLICY", "CONTROLLER_NAMES"]
 
 DEFAULT_POLICY = SHIPPED_POLICY  # package data: the installed policy, wherever st3m is run from
-CONTROLLER_NAMES = ("st3m", "pid")
+DEFAULT_TRACK_POLICY = SHIPPED_TRACK_POLICY  # package data: the tracking policy (observation v2)
+CONTROLLER_NAMES = ("st3m", "pid", "track")
 
 
 def make_controller(
@@ -40,9 +42,10 @@ def make_controller(
     """The controller called ``name``.
 
     Args:
-        name: ``"pid"`` or ``"st3m"``.
+        name: ``"pid"``, ``"st3m"`` or ``"track"``.
         vehicle: the airframe it flies.
-        policy: ST3M only: the ONNX policy file (default :data:`DEFAULT_POLICY`).
+        policy: ST3M and track: the ONNX policy file (default :data:`DEFAULT_POLICY`, for track
+            :data:`DEFAULT_TRACK_POLICY`).
         gains: PID only: the gains file (default: the committed ``control/pid_gains.toml``).
         integral: ST3M only: the target integrator (None: off).
         heading: ST3M only: the heading follow (None: off).
@@ -62,4 +65,15 @@ def make_controller(
         if why:
             warnings.warn(why, St3mWarning, stacklevel=2)
         return ST3MController.from_onnx(vehicle, p, integral=integral, heading=heading, damping=damping)
-    raise St3mError(f"unknown controller {name!r}; use st3m, pid or both")
+    if name == "track":
+        p = Path(policy) if policy is not None else DEFAULT_TRACK_POLICY
+        if not p.is_file():
+            raise St3mError(
+                f"no track policy at {p}: train one (`st3m train --task track`) and export it "
+                "(`st3m export --onnx --model RUN`), or pass --policy FILE"
+            )
+        why = OnnxPolicy(p, expected_layout=None).vehicle_mismatch(vehicle)
+        if why:
+            warnings.warn(why, St3mWarning, stacklevel=2)
+        return TrackController.from_onnx(vehicle, p)
+    raise St3mError(f"unknown controller {name!r}; use st3m, pid, track or both")

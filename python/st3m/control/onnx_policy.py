@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from st3m.envs.observation import OBS_DIM, OBS_LAYOUT
+from st3m.envs.observation import OBS2_DIM, OBS2_LAYOUT, OBS_DIM, OBS_LAYOUT
 from st3m.errors import St3mError
 from st3m.sim.actions import COMMAND_NAMES
 from st3m.sim.params import VehicleParams
@@ -68,15 +68,16 @@ class OnnxPolicy:
             )
         inputs = self._sess.get_inputs()
         outputs = [o.name for o in self._sess.get_outputs()]
-        if len(inputs) != 1 or inputs[0].shape[-1] != OBS_DIM or "command" not in outputs:
+        dim = OBS2_DIM if layout == OBS2_LAYOUT else OBS_DIM  # the layout fixes the width
+        if len(inputs) != 1 or inputs[0].shape[-1] != dim or "command" not in outputs:
             raise St3mError(
                 f"{self.path} has inputs {[i.name for i in inputs]} / outputs {outputs}; expected one "
-                f"(N, {OBS_DIM}) input and a 'command' output (re-export with `st3m export --onnx`)"
+                f"(N, {dim}) input and a 'command' output (re-export with `st3m export --onnx`)"
             )
         self._input = inputs[0].name
         self._outputs = ["command"] + (["action"] if "action" in outputs else [])
         self.obs_layout = layout
-        self.obs_dim = OBS_DIM
+        self.obs_dim = dim
         self.act_dim = len(COMMAND_NAMES)
 
     # --- metadata
@@ -122,9 +123,9 @@ class OnnxPolicy:
         single = x.ndim == 1
         if single:
             x = x[None, :]
-        if x.ndim != 2 or x.shape[1] != OBS_DIM:
+        if x.ndim != 2 or x.shape[1] != self.obs_dim:
             raise St3mError(
-                f"observation has shape {np.shape(obs)}, expected ({OBS_DIM},) or (N, {OBS_DIM}) "
+                f"observation has shape {np.shape(obs)}, expected ({self.obs_dim},) or (N, {self.obs_dim}) "
                 f"(layout {self.obs_layout}); build it with st3m.envs.observation.build_observation"
             )
         return np.ascontiguousarray(x, dtype=np.float32), single

@@ -16,6 +16,7 @@ from st3m.flight.metrics import flight_metrics, summarize
 from st3m.planning.balancepath import config_for
 from st3m.planning.trajectories import Trajectory
 from st3m.sim.params import VehicleParams
+from st3m.sim.randomization import Randomization
 
 __all__ = ["evaluate", "EVAL_CHUNK", "chunk_seed"]
 
@@ -41,6 +42,7 @@ def evaluate(
     lead_s: float | None = None,
     progress: Callable[[float, int], None] | None = None,
     on_flight: Callable[[FlightLog, int], None] | None = None,
+    randomization: Randomization | None = None,
 ) -> tuple[dict[str, Any], list[FlightLog]]:
     """Fly each controller with ``seeds`` vehicles; returns ``({name: summary + per_seed}, logs)``.
 
@@ -71,7 +73,7 @@ def evaluate(
                     progress(base + n * k / steps, total)
 
             log = fly(c, trajectory, vehicle, n=n, randomize=randomize, seed=chunk_seed(seed, j),
-                      balance=cfg, progress=tick)  # fmt: skip
+                      balance=cfg, progress=tick, randomization=randomization)  # fmt: skip
             per.extend(flight_metrics(log))
             if on_flight is not None:
                 on_flight(log, first)

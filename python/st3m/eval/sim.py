@@ -31,6 +31,7 @@ from st3m.planning.trajectories import Trajectory
 from st3m.sim.frames import euler_from_quat, rotmat
 from st3m.sim.params import VehicleParams
 from st3m.sim.ptable import SimOptions
+from st3m.sim.randomization import Randomization
 
 __all__ = ["fly"]
 
@@ -47,6 +48,7 @@ def fly(
     options: SimOptions | None = None,
     common_draw: bool = False,
     progress: Callable[[int, int], None] | None = None,
+    randomization: Randomization | None = None,
 ) -> FlightLog:
     """Fly ``controller`` through ``trajectory`` with ``n`` vehicles (seeds); returns the log.
 
@@ -54,9 +56,10 @@ def fly(
     (:attr:`~st3m.control.interface.Controller.planner`; the PID: lead 0). The flight lasts the
     planned path's duration plus ``tail_s`` (time to finish is detected within it). Vehicles that
     crash are frozen. ``progress(k, T)``, when given, is called every 100 steps
-    and at the end (steps flown, steps in all).
+    and at the end (steps flown, steps in all). ``randomization`` replaces the default
+    :class:`~st3m.sim.randomization.Randomization` (e.g. stronger gusts) when randomising.
     """
-    world = World(vehicle, n, randomize, seed, options, common_draw=common_draw)
+    world = World(vehicle, n, randomize, seed, options, randomization, common_draw=common_draw)
     world.place(trajectory.start, trajectory.start_on_ground)
     if balance is None:
         balance = config_for(controller)
