@@ -27,10 +27,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from st3m.control.interface import Controller
-from st3m.eval.run import evaluate
 import numpy as np
 
+from st3m.control.interface import Controller
+from st3m.eval.run import evaluate
 from st3m.planning.trajectories import Trajectory, _Builder, builtin, smoothstep5
 from st3m.sim.params import VehicleParams
 from st3m.sim.randomization import Randomization
@@ -147,9 +147,15 @@ def meets_goals(r: dict[str, Any], ratio: dict[str, float | None]) -> bool:
     return ok and r["n_crashed"] == 0
 
 
-def run_suite(controllers: list[Controller], vehicle: VehicleParams, seeds: int = 5, randomize: bool = False,
-              seed: int = 0, names: list[str] | None = None,
-              progress: Callable[[str, float, int], None] | None = None) -> dict[str, dict[str, Any]]:  # fmt: skip
+def run_suite(
+    controllers: list[Controller],
+    vehicle: VehicleParams,
+    seeds: int = 5,
+    randomize: bool = False,
+    seed: int = 0,
+    names: list[str] | None = None,
+    progress: Callable[[str, float, int], None] | None = None,
+) -> dict[str, dict[str, Any]]:
     """Fly every controller through every suite trajectory (``names``: a subset); returns
     ``{trajectory: {controller: summary}}``."""
     out: dict[str, dict[str, Any]] = {}
@@ -160,7 +166,8 @@ def run_suite(controllers: list[Controller], vehicle: VehicleParams, seeds: int 
             if progress is not None:
                 progress(tname, done, total)
 
-        res, _ = evaluate(controllers, e.make(), vehicle, seeds=seeds, randomize=randomize or e.always_randomize,
-                          seed=seed, progress=tick, randomization=e.randomization)  # fmt: skip
+        rnd = randomize or e.always_randomize
+        res, _ = evaluate(controllers, e.make(), vehicle, seeds=seeds, randomize=rnd, seed=seed, progress=tick,
+                          randomization=e.randomization)  # fmt: skip
         out[tname] = {k: {kk: vv for kk, vv in v.items() if kk != "per_seed"} for k, v in res.items()}
     return out
