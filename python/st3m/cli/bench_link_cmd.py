@@ -61,7 +61,7 @@ def bench_link(
 def link(
     json: JsonOpt = False,
     controller: Annotated[
-        str, typer.Option("--controller", help="st3m (the shipped policy, or --policy) or pid.")
+        str, typer.Option("--controller", help="st3m (the shipped policy, or --policy), pid or track.")
     ] = "st3m",
     policy: Annotated[Path | None, typer.Option("--policy", help="ONNX policy.")] = None,
     seconds: Annotated[

@@ -1,4 +1,4 @@
-"""``st3m demo``: sim-device + ground station, ST3M and PID through the real protocol, Table II and a plot."""
+"""``st3m demo``: sim-device + ground station; ST3M, PID and track through the real protocol; a plot."""
 
 from __future__ import annotations
 
@@ -33,14 +33,15 @@ def demo(
         ),
     ] = True,
 ) -> None:
-    """Fly ST3M and the PID through sim-device + link (the real protocol); print Table II, save the plot.
+    """Fly ST3M, the PID and track through sim-device + link (the real protocol); print Table II side by
+    side, save the plot.
 
     The link is authenticated by default (SPEC.md section 8): a fresh random key
     for this run, never written outside a private temporary folder.
     """
     from st3m.cli.link_cmd import print_metrics
     from st3m.cli.simdevice_cmd import parse_speed
-    from st3m.control.factory import DEFAULT_POLICY, make_controller
+    from st3m.control.factory import DEFAULT_POLICY, DEFAULT_TRACK_POLICY, make_controller
     from st3m.eval.plot import plot_fig7
     from st3m.link.log import read_log, to_flight_log
     from st3m.link.loop import LinkConfig
@@ -49,7 +50,7 @@ def demo(
     from st3m.sim.params import load_vehicle
 
     check_output_dir(out, "demo folder")
-    for name in ("demo.png", "demo-st3m.jsonl", "demo-pid.jsonl"):  # replaced on each run
+    for name in ("demo.png", "demo-st3m.jsonl", "demo-pid.jsonl", "demo-track.jsonl"):  # replaced each run
         check_output_path(out / name, "demo output")
     veh = load_vehicle(vehicle) if vehicle else load_vehicle()
     traj = load_trajectory(trajectory)
@@ -63,6 +64,8 @@ def demo(
             err=True,
         )
         names = ["pid"]
+    if DEFAULT_TRACK_POLICY.is_file():
+        names.append("track")
     spd = parse_speed(speed)
     key = None
     if auth:
@@ -74,7 +77,7 @@ def demo(
         typer.echo("demo: unauthenticated link (protocol v1)")
     results, logs = {}, []
     for name in names:
-        ctrl = make_controller(name, veh, policy=pol)
+        ctrl = make_controller(name, veh, policy=pol if name == "st3m" else None)
         typer.echo(f"demo: flying {traj.name} with {name} through sim-device + link (speed {speed}) ...")
         t0 = time.monotonic()
         res, dev = fly_sim(ctrl, traj, veh, out, speed=spd, seed=seed,

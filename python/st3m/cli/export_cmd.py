@@ -149,10 +149,14 @@ def readiness_warnings(src: Path, vehicle: Path | None, sb3, acceptance: bool, r
     vpath = vehicle if vehicle is not None else (run / "vehicle.toml" if (run / "vehicle.toml").is_file()
                                                  else None)  # fmt: skip
     veh = load_vehicle(vpath)
+    from st3m.control.track import TrackController
+    from st3m.envs.observation import OBS2_DIM
+
+    cls = TrackController if int(sb3.policy.observation_space.shape[0]) == OBS2_DIM else ST3MController
     if "onnx" in res:
-        ctrl = ST3MController.from_onnx(veh, res["onnx"]["path"])
+        ctrl = cls.from_onnx(veh, res["onnx"]["path"])
     else:
-        ctrl = ST3MController.from_sb3(veh, sb3)
+        ctrl = cls.from_sb3(veh, sb3)
     acc = hover_acceptance(ctrl, veh)
     res["acceptance"] = {k: acc[k] for k in ("episodes", "successes", "passed", "crashed")}
     if not acc["passed"]:

@@ -39,7 +39,9 @@ def link(
         str, typer.Option("--port", help="pyserial port: /dev/ttyACM0, a pty path, socket://HOST:PORT.")
     ],
     policy: PolicyOpt = None,
-    controller: Annotated[str, typer.Option("--controller", help="st3m (the ONNX policy) or pid.")] = "st3m",
+    controller: Annotated[
+        str, typer.Option("--controller", help="st3m (the ONNX policy), pid or track (the tracking policy).")
+    ] = "st3m",
     trajectory: Annotated[
         str,
         typer.Option("--trajectory", help="Built-in name (transition, steps, climb-turn) or a CSV t,x,y,z."),
@@ -103,8 +105,8 @@ def link(
     from st3m.planning.trajectories import load_trajectory
     from st3m.sim.params import load_vehicle
 
-    if controller not in ("st3m", "pid"):
-        raise St3mError(f"--controller is st3m or pid, got {controller!r}")
+    if controller not in ("st3m", "pid", "track"):
+        raise St3mError(f"--controller is st3m, pid or track, got {controller!r}")
     if attitude not in ATTITUDE_SOURCES:
         raise St3mError(f"--attitude is {' or '.join(ATTITUDE_SOURCES)}, got {attitude!r}")
     if not (start_radius > 0 and start_radius < float("inf")):

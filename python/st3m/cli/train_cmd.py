@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from st3m.cli.common import VehicleOpt, console
+from st3m.errors import St3mError
 from st3m.paths import check_output_dir
 from st3m.sim.params import DEFAULT_VEHICLE
 
@@ -26,9 +27,12 @@ def train_command(
     timesteps: Annotated[
         int,
         typer.Option(
-            "--timesteps", min=1, help="Environment steps to train (resumed: on top of the checkpoint's)."
+            "--timesteps",
+            min=0,
+            help="Environment steps to train (resumed: on top of the checkpoint's; "
+            "0: the task's default, hover 12 M, track 4 M).",
         ),
-    ] = 12_000_000,
+    ] = 0,
     seed: Annotated[int, typer.Option("--seed")] = 0,
     out: Annotated[Path, typer.Option("--out", help="Run folder.")] = Path("runs/st3m"),
     n_envs: Annotated[
@@ -74,12 +78,27 @@ def train_command(
         ),
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    task: Annotated[
+        str,
+        typer.Option(
+            "--task",
+            help="hover (the paper's HRM, the ST3M policy) or track (the tracking policy, "
+            "st3m.train.track; --timesteps then defaults to its recipe's 4 M).",
+        ),
+    ] = "hover",
 ) -> None:
-    """Train the hover policy with HRM and the progressive curriculum k = 0 -> K."""
+    """Train the hover policy with HRM and the progressive curriculum k = 0 -> K (or, with --task track,
+    the tracking policy on random references with the envelope curriculum)."""
     from st3m.train.resume import resumed_defaults
     from st3m.train.run import quick_config, train
 
     check_output_dir(out, "run folder", create=False)  # nothing is created when it is refused
+    if task not in ("hover", "track"):
+        raise St3mError(f"--task is hover or track, got {task!r}")
+    if task == "track":
+        _train_track(vehicle, direct, timesteps, seed, out, n_envs, no_randomize, quiet,
+                     resume=resume, reward_scale=reward_scale)  # fmt: skip
+        return
 
     given = {"reward_scale": reward_scale, "cruise_max_steps": cruise_max_steps, "k_max": k_max,
              "tanh_kernel": tanh_kernel, "vehicle": None if vehicle is None else str(vehicle)}  # fmt: skip
@@ -91,7 +110,7 @@ def train_command(
     cfg = quick_config(
         **{"vehicle": str(DEFAULT_VEHICLE), **kept, **{k: v for k, v in given.items() if v is not None}},
         direct=direct,
-        timesteps=timesteps,
+        timesteps=timesteps or 12_000_000,
         seed=seed,
         **({} if n_envs is None else {"n_envs": n_envs}),
         randomize=not no_randomize,
@@ -104,6 +123,25 @@ def train_command(
             console().print(f"interrupted; the latest checkpoint is {ck} (continue: st3m train --out {out} "
                             f"--resume {ck})")  # fmt: skip
         raise typer.Abort() from None
+    console().print(f"saved {final}  (export it: st3m export --onnx --c --model {out})")
+
+
+def _train_track(vehicle, direct, timesteps, seed, out, n_envs, no_randomize, quiet, *, resume,
+                 reward_scale) -> None:  # fmt: skip
+    from st3m.train.track import track_config, train_track
+
+    if resume is not None:
+        raise St3mError("--resume is for --task hover; a track run trains from scratch")
+    kw = {"direct": direct, "seed": seed, "randomize": not no_randomize}
+    if timesteps:
+        kw["timesteps"] = timesteps
+    if n_envs is not None:
+        kw["n_envs"] = n_envs
+    if reward_scale is not None:
+        kw["reward_scale"] = reward_scale
+    if vehicle is not None:
+        kw["vehicle"] = str(vehicle)
+    final = train_track(track_config(**kw), out, show_progress=not quiet)
     console().print(f"saved {final}  (export it: st3m export --onnx --c --model {out})")
 
 

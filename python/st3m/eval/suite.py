@@ -167,7 +167,7 @@ def run_suite(
                 progress(tname, done, total)
 
         rnd = randomize or e.always_randomize
-        res, _ = evaluate(controllers, e.make(), vehicle, seeds=seeds, randomize=rnd, seed=seed, progress=tick,
-                          randomization=e.randomization)  # fmt: skip
+        res, _ = evaluate(controllers, e.make(), vehicle, seeds=seeds, randomize=rnd, seed=seed,
+                          progress=tick, randomization=e.randomization)  # fmt: skip
         out[tname] = {k: {kk: vv for kk, vv in v.items() if kk != "per_seed"} for k, v in res.items()}
     return out

@@ -320,7 +320,7 @@ def verify_header(header: str | Path, pw: PolicyWeights, obs: np.ndarray | None 
     if cc is None:
         raise St3mError("no C compiler (gcc or clang) on PATH to check the header with; install gcc "
                         "(make sysdeps) or pass check=False")  # fmt: skip
-    x = check_observations() if obs is None else np.asarray(obs, np.float32)
+    x = check_observations(dim=pw.obs_dim) if obs is None else np.asarray(obs, np.float32)
     want = pw.command(x)
     fma = _fma_flags()
     builds = [("", [])] + ([(" " + " ".join(fma), fma)] if fma else [])

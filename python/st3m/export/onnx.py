@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from st3m.envs.observation import OBS_HIGH, OBS_LOW
+from st3m.envs.observation import OBS2_DIM, OBS2_HIGH, OBS2_LOW, OBS_HIGH, OBS_LOW
 from st3m.errors import St3mError
 from st3m.export.weights import PolicyWeights, load_policy, reference_command
 from st3m.sim.actions import COMMAND_NAMES, ActionMap
@@ -148,10 +148,12 @@ def weights_from_onnx(path: str | Path) -> PolicyWeights:
     return PolicyWeights(tuple(ws), tuple(bs), ActionMap(mu_min=low[3], mu_max=high[3]), meta)
 
 
-def check_observations(n_random: int = 2000, seed: int = 0) -> np.ndarray:
-    """(M, 20) float32: edge cases (zeros, the observation box corners, far outside it) + random points."""
+def check_observations(n_random: int = 2000, seed: int = 0, dim: int = 20) -> np.ndarray:
+    """(M, dim) float32: edge cases (zeros, the observation box corners, far outside it) + random points
+    (``dim`` 20: observation v1, 32: v2)."""
     rng = np.random.default_rng(seed)
-    lo, hi = OBS_LOW.astype(np.float64), OBS_HIGH.astype(np.float64)
+    lo, hi = (OBS2_LOW, OBS2_HIGH) if dim == OBS2_DIM else (OBS_LOW, OBS_HIGH)
+    lo, hi = lo.astype(np.float64), hi.astype(np.float64)
     edge = [
         np.zeros_like(lo),
         lo,
@@ -171,8 +173,8 @@ def verify_onnx(path: Path, model: Any, pw: PolicyWeights, obs: np.ndarray | Non
     """Max abs difference between onnxruntime on ``path`` and the PyTorch policy on ``obs``."""
     from st3m.control.onnx_policy import OnnxPolicy
 
-    obs = check_observations() if obs is None else np.asarray(obs, np.float32)
-    got = OnnxPolicy(path).command(obs)
+    obs = check_observations(dim=pw.obs_dim) if obs is None else np.asarray(obs, np.float32)
+    got = OnnxPolicy(path, expected_layout=None).command(obs)
     want = reference_command(model, pw.action_map, obs)
     return float(np.max(np.abs(got.astype(np.float64) - want)))
 

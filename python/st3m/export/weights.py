@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 import st3m
-from st3m.envs.observation import OBS_DIM, OBS_LAYOUT
+from st3m.envs.observation import OBS2_DIM, OBS2_LAYOUT, OBS_DIM, OBS_LAYOUT
 from st3m.errors import St3mError
 from st3m.sim.actions import ACTION_NAMES, COMMAND_NAMES, COMMAND_UNITS, ActionMap
 from st3m.sim.params import VehicleParams, load_vehicle
@@ -208,6 +208,10 @@ def _resolve(
     return load_sb3_model(zip_path), v, rid, version
 
 
+# observation width -> layout: v1 (the paper's, ST3M) or v2 (the track policy's)
+LAYOUTS = {OBS_DIM: OBS_LAYOUT, OBS2_DIM: OBS2_LAYOUT}
+
+
 def _check_supported(model: Any) -> None:
     import torch
     from gymnasium import spaces
@@ -231,9 +235,14 @@ def _check_supported(model: Any) -> None:
             "export supports 'MlpPolicy' (FlattenExtractor) only"
         )
     obs_space, act_space = pol.observation_space, pol.action_space
-    if not isinstance(obs_space, spaces.Box) or obs_space.shape != (OBS_DIM,):
+    if (
+        not isinstance(obs_space, spaces.Box)
+        or len(obs_space.shape) != 1
+        or obs_space.shape[0] not in LAYOUTS
+    ):
         raise St3mError(
-            f"policy observation space is {obs_space}, expected Box of shape ({OBS_DIM},) (st3m obs layout)"
+            f"policy observation space is {obs_space}, expected Box of shape ({OBS_DIM},) (st3m obs "
+            f"layout v1) or ({OBS2_DIM},) (v2, the track policy)"
         )
     if not isinstance(act_space, spaces.Box) or act_space.shape != (ACT_DIM,):
         raise St3mError(f"policy action space is {act_space}, expected Box of shape ({ACT_DIM},)")
@@ -268,7 +277,8 @@ def load_policy(
     pol = model.policy
     linears = [m for m in pol.mlp_extractor.policy_net if hasattr(m, "weight")] + [pol.action_net]
     ws, bs = [], []
-    prev = OBS_DIM
+    dim = int(pol.observation_space.shape[0])
+    prev = dim
     for k, lin in enumerate(linears):
         w = lin.weight.detach().cpu().numpy().astype(np.float32)
         b = (
@@ -285,8 +295,8 @@ def load_policy(
         prev = w.shape[0]
     amap = ActionMap.from_vehicle(v)
     meta = {
-        "st3m.obs_layout": OBS_LAYOUT,
-        "st3m.obs_dim": str(OBS_DIM),
+        "st3m.obs_layout": LAYOUTS[dim],
+        "st3m.obs_dim": str(dim),
         "st3m.action_names": ",".join(ACTION_NAMES),
         "st3m.command_names": ",".join(COMMAND_NAMES),
         "st3m.command_units": ",".join(COMMAND_UNITS),

@@ -6,7 +6,8 @@ over the last ``window`` episodes started at the current level, the mean trackin
 speed, acceleration and turn rate). ``direct`` trains at level 1 from the start.
 
 The run folder holds ``config.json`` (the :class:`TrackTrainConfig`, vehicle hash, the curriculum
-history, wall and CPU seconds), ``vehicle.toml``, ``progress.csv`` and ``final_model.zip``;
+history, wall and CPU seconds), ``vehicle.toml``, ``progress.csv``, ``checkpoints/latest.zip``
+(every ``checkpoint_every`` steps) and ``final_model.zip``;
 ``st3m export --model RUN`` writes the ONNX and C of the track policy from it.
 """
 
@@ -38,7 +39,7 @@ class TrackTrainConfig:
     vehicle: str = str(DEFAULT_VEHICLE)
     task: str = TASK_NAME
     direct: bool = False
-    timesteps: int = 6_000_000
+    timesteps: int = 4_000_000
     seed: int = 0
     n_envs: int = 128
     n_steps: int = 64
@@ -59,6 +60,7 @@ class TrackTrainConfig:
     reward_scale: float = 0.1
     hidden: tuple[int, ...] = (64, 64)
     critic_hidden: tuple[int, ...] = (128, 128)
+    checkpoint_every: int = 500_000  # steps between checkpoints/latest.zip saves (0: none)
 
 
 def train_track(cfg: TrackTrainConfig, out: str | Path, show_progress: bool = True) -> Path:
@@ -112,6 +114,7 @@ def train_track(cfg: TrackTrainConfig, out: str | Path, show_progress: bool = Tr
         def __init__(self) -> None:
             super().__init__()
             self.eps: list[tuple[float, bool]] = []
+            self.saves = 0
             self.all: list[tuple[float, float, bool]] = []
             self.f = open(run / "progress.csv", "w", newline="")  # noqa: SIM115
             self.w = csv.writer(self.f)
@@ -128,6 +131,11 @@ def train_track(cfg: TrackTrainConfig, out: str | Path, show_progress: bool = Tr
             return True
 
         def _on_rollout_end(self) -> None:
+            if cfg.checkpoint_every > 0 and self.num_timesteps // cfg.checkpoint_every > self.saves:
+                self.saves = self.num_timesteps // cfg.checkpoint_every
+                (run / "checkpoints").mkdir(exist_ok=True)
+                self.model.save(run / "checkpoints" / "latest.zip")
+                write("training")
             last = self.all[-cfg.window :]
             ret = float(np.mean([a[0] for a in last])) if last else float("nan")
             dist = float(np.mean([a[1] for a in last])) if last else float("nan")
