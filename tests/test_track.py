@@ -140,13 +140,13 @@ def test_references_are_feasible(kind):
         a = np.diff(v, axis=0) / 0.01
         speed = np.linalg.norm(v[:, :2], axis=1)
         assert speed.max() <= env.v_max_m_s + 0.1
-        assert np.abs(v[:, 2]).max() <= max(env.climb_max_m_s, env.vertical_max_m_s) + 0.1
+        assert np.abs(v[:, 2]).max() <= env.climb_max_m_s + 0.1
         assert np.linalg.norm(a, axis=1).max() <= env.a_max_m_s2 + env.a_lat_max_m_s2 + 0.5
         assert -pos[:, 2].min() >= 0.3 - 1e-9  # never below the ground
         if kind == FLY:
             assert np.linalg.norm(v[0] - v0) < 0.5  # a flying start moves as v0 says
-        if kind == LANDING:
-            assert pos[-1, 2] == pytest.approx(-0.3)
+        if kind == LANDING:  # descends towards the ground (it may not touch down within the episode)
+            assert -pos[-1, 2] < -pos[0, 2] and -pos[-1, 2] >= 0.3 - 1e-9
         if kind == TAKEOFF:
             assert pos[0, 2] == pytest.approx(-0.3) and -pos[-1, 2] > 1.0
 
@@ -209,3 +209,49 @@ def test_controller_names_and_missing_track_policy(tmp_path):
             controller_names(bad)
     with pytest.raises(St3mError, match="no track policy"):
         make_controller("track", load_vehicle(), policy=tmp_path / "none.onnx")
+
+
+def test_track_controller_refuses_a_v1_policy_and_flies_the_shipped_one():
+    from st3m.control.factory import make_controller
+    from st3m.paths import SHIPPED_POLICY, SHIPPED_TRACK_POLICY
+    from st3m.sim.params import load_vehicle
+    from st3m.sim.plant import FlightState
+
+    veh = load_vehicle()
+    with pytest.raises(St3mError, match="observation layout"):
+        make_controller("track", veh, policy=SHIPPED_POLICY)  # the ST3M policy is observation v1
+    ctrl = make_controller("track", veh)
+    assert ctrl.name == "track" and ctrl.planner.lead_s == 0.0
+    from st3m.control.onnx_policy import OnnxPolicy
+
+    assert OnnxPolicy(SHIPPED_TRACK_POLICY, expected_layout=None).obs_layout == OBS2_LAYOUT
+    # first tick: the memory starts at the target, at rest, heading the vehicle's own
+    psi = 0.8
+    q = quat_from_euler(np.zeros(2), np.zeros(2), np.full(2, psi))
+    st = FlightState(np.array([[0, 0, -10.0], [5, 5, -10.0]]), np.zeros((2, 3)), q, np.zeros((2, 3)))
+    cmd = ctrl.command(st, np.array([[0, 0, -10.0], [5, 5, -10.0]]))
+    assert cmd.shape == (2, 5) and np.isfinite(cmd).all()
+    assert ctrl.mem.psi == pytest.approx([psi, psi]) and ctrl.mem.v == pytest.approx(np.zeros((2, 3)))
+    # resting on the ground at a ground target: motors idle (the land detector)
+    gear = veh.geometry.gear_height_m
+    ctrl.reset(1)
+    st = FlightState(np.array([[0, 0, -gear]]), np.zeros((1, 3)), q[:1], np.zeros((1, 3)))
+    for _ in range(3):
+        cmd = ctrl.command(st, np.array([[0, 0, 0.0]]))
+    assert cmd[0, 0:3] == pytest.approx([0.0, 0.0, 0.0])
+
+
+@pytest.mark.slow
+def test_shipped_track_policy_holds_a_hover():
+    from st3m.control.factory import make_controller
+    from st3m.eval.sim import fly
+    from st3m.flight.metrics import flight_metrics
+    from st3m.planning.trajectories import _Builder
+    from st3m.sim.params import load_vehicle
+
+    veh = load_vehicle()
+    b = _Builder((0.0, 0.0, -10.0))
+    b.hold(8.0)
+    log = fly(make_controller("track", veh), b.build("hover"), veh, n=3, randomize=True, tail_s=2.0)
+    for m in flight_metrics(log):
+        assert not m["crashed"] and m["pos_err_mean_m"] < 0.3

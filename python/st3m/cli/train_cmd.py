@@ -30,7 +30,7 @@ def train_command(
             "--timesteps",
             min=0,
             help="Environment steps to train (resumed: on top of the checkpoint's; "
-            "0: the task's default, hover 12 M, track 4 M).",
+            "0: the task's default, hover 12 M, track 5 M).",
         ),
     ] = 0,
     seed: Annotated[int, typer.Option("--seed")] = 0,
@@ -83,7 +83,7 @@ def train_command(
         typer.Option(
             "--task",
             help="hover (the paper's HRM, the ST3M policy) or track (the tracking policy, "
-            "st3m.train.track; --timesteps then defaults to its recipe's 4 M).",
+            "st3m.train.track; --timesteps then defaults to its recipe's 5 M).",
         ),
     ] = "hover",
 ) -> None:

@@ -8,9 +8,8 @@
   acceleration (1 .. ``a_max``, jerk-limited), a yaw rate (turns and, from one segment to the next,
   S-bends) capped by the lateral acceleration ``a_lat_max`` and a climb or descent rate
   (``+-climb_max``); any initial heading; a share starts already moving;
-* ``TAKEOFF`` - from the ground (gear height) up to 5-15 m at up to ``vertical_max``, then a hold;
-* ``LANDING`` - from a hover at 5-15 m to the ground at a new point up to 15 m away (the touchdown
-  always within the episode, 2 s before its end).
+* ``TAKEOFF`` - from the ground (gear height) up to 5-15 m at up to ``climb_max``, then a hold;
+* ``LANDING`` - from a hover at 5-15 m to the ground at a new point up to 15 m away.
 
 The envelope is an :class:`Envelope`; :func:`envelope_at` is the curriculum's (level 0 .. 1:
 0 gentle, 1 the full 16 m/s, 3.75 m/s^2, +-3 m/s flight envelope). Everything is seeded by the
@@ -43,8 +42,7 @@ class Envelope:
     a_max_m_s2: float = 3.75
     a_lat_max_m_s2: float = 4.0  # turns: speed * yaw rate
     yaw_rate_max_rad_s: float = 0.6
-    climb_max_m_s: float = 3.0  # climbs and descents in flight
-    vertical_max_m_s: float = 4.0  # peak vertical speed of take-offs and landings
+    climb_max_m_s: float = 3.0
     hover_k_m: float = 5.0  # HRM jump range per axis
     start_offset_m: float = 1.0  # the vehicle starts within this of the reference
 
@@ -66,7 +64,6 @@ def envelope_at(level: float, full: Envelope = FULL_ENVELOPE) -> Envelope:
         a_lat_max_m_s2=lerp(1.0, full.a_lat_max_m_s2),
         yaw_rate_max_rad_s=lerp(0.2, full.yaw_rate_max_rad_s),
         climb_max_m_s=lerp(0.5, full.climb_max_m_s),
-        vertical_max_m_s=lerp(1.0, full.vertical_max_m_s),
         hover_k_m=lerp(1.0, full.hover_k_m),
         start_offset_m=lerp(0.3, full.start_offset_m),
     )
@@ -85,18 +82,26 @@ def draw_reference(rng: np.random.Generator, kind: int, env: Envelope, steps: in
     if kind == HOVER:
         _hover(pos, start, u, env.hover_k_m, int(round(4.0 / dt)))
         return pos, psi0, np.zeros(3)
-    if kind in (TAKEOFF, LANDING):  # quintic rest-to-rest moves that end within the episode
-        t0 = rng.uniform(0.5, 2.0)
-        avail = steps * dt - t0 - 2.0  # s, the move ends 2 s before the episode does
-        rate = rng.uniform(0.4, 1.0) * env.vertical_max_m_s  # peak vertical speed (1.875 x the mean)
-        h = min(rng.uniform(5.0, 15.0), rate * avail / 1.875)
-        r = rng.uniform(0.0, 15.0) if kind == LANDING else 0.0
-        dur = min(max(h / rate, r / 4.0, 2.0) * 1.875, avail)
-        ang = rng.uniform(-math.pi, math.pi)
-        ground = np.array([start[0], start[1], -gear_height_m])
-        air = ground + np.array([r * math.cos(ang), r * math.sin(ang), -h])
-        a, b = (ground, air) if kind == TAKEOFF else (air, ground)
-        _move(pos, a, b, t0 / dt, dur / dt)
+    if kind == TAKEOFF:
+        start[2] = -gear_height_m
+        top = rng.uniform(5.0, 15.0)
+        rate = rng.uniform(0.5, 1.0) * env.climb_max_m_s
+        _move(
+            pos,
+            start,
+            start + np.array([0.0, 0.0, -top]),
+            rng.uniform(0.5, 2.0) / dt,
+            max(top / rate * 1.875, 1.0) / dt,
+        )  # a quintic's peak rate is 1.875 x its mean
+        return pos, psi0, np.zeros(3)
+    if kind == LANDING:
+        alt = rng.uniform(5.0, 15.0)
+        start[2] = -alt
+        r, ang = rng.uniform(0.0, 15.0), rng.uniform(-math.pi, math.pi)
+        end = start + np.array([r * math.cos(ang), r * math.sin(ang), alt - gear_height_m])
+        rate = rng.uniform(0.4, 1.0) * max(env.climb_max_m_s, 1.0)
+        dur = max(alt / rate, r / 4.0, 2.0) * 1.875
+        _move(pos, start, end, rng.uniform(0.5, 2.0) / dt, dur / dt)
         return pos, psi0, np.zeros(3)
     flying = rng.uniform() < 0.3
     s0 = rng.uniform(0.0, env.v_max_m_s) if flying else 0.0

@@ -39,7 +39,7 @@ class TrackTrainConfig:
     vehicle: str = str(DEFAULT_VEHICLE)
     task: str = TASK_NAME
     direct: bool = False
-    timesteps: int = 4_000_000
+    timesteps: int = 5_000_000
     seed: int = 0
     n_envs: int = 128
     n_steps: int = 64
