@@ -255,3 +255,15 @@ def test_shipped_track_policy_holds_a_hover():
     log = fly(make_controller("track", veh), b.build("hover"), veh, n=3, randomize=True, tail_s=2.0)
     for m in flight_metrics(log):
         assert not m["crashed"] and m["pos_err_mean_m"] < 0.3
+
+
+def test_suite_rows_render_ratios_and_verdicts():
+    from st3m.eval.track_report import suite_rows
+
+    base = {"pos_err_mean_m": 1.0, "pos_err_max_m": 2.0, "pitch_mean_abs_deg": 4.0, "rate_rms_rad_s": 0.5,
+            "n_crashed": 0, "n_seeds": 5}  # fmt: skip
+    good = {**base, "pos_err_mean_m": 0.5}
+    rows = suite_rows({"hover": {"pid": base, "track": good, "st3m": {**base, "n_crashed": 1}}})
+    assert rows[2].startswith("| hover | pid | 1.000 (1.00x)") and rows[2].endswith("| 0/5 | - |")
+    assert "0.500 (0.50x)" in rows[3] and rows[3].endswith("| met |")
+    assert rows[4].endswith("| 1/5 | **missed** |")  # a crash misses whatever the ratios

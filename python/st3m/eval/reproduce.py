@@ -393,6 +393,12 @@ def write_report(vehicle: VehicleParams, cfg: ReproConfig, out_dir: Path, comman
         "  it reaches this table.",
         "",
     ]
+    from st3m.paths import SHIPPED_TRACK_POLICY
+
+    if SHIPPED_TRACK_POLICY.is_file():  # the second learned controller, beyond the paper
+        from st3m.eval.track_report import track_section
+
+        lines += track_section(vehicle, cfg.seeds, cfg.seed)
     path = out_dir / "reproduction.md"
     path.write_text("\n".join(lines))
     return path
