@@ -40,5 +40,6 @@ def test_report_from_measurements(tmp_path, vehicle):
     assert "Progressive training ends higher (900 against 300" in text
     assert "## Hover acceptance" in text and "| ST3M, bare policy |" in text  # both rows, measured
     assert "/100 |" in text
+    assert "## Beyond the paper: the track controller" in text and "| suite-figure-eight | track |" in text
     for fig in ("fig6_training.png", "fig7_transition.png", "fig8_k_tradeoff.png"):
         assert (tmp_path / "docs" / "figures" / fig).stat().st_size > 1000
