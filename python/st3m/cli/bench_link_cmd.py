@@ -136,7 +136,7 @@ def link(
     corrupt: Annotated[float, typer.Option("--corrupt", help="Sweep: byte corruption probability.")] = 0.01,
     workers: Annotated[int, typer.Option("--workers", help="Sweep: flights at once.")] = 2,
     controller: Annotated[
-        str, typer.Option("--controller", help="st3m (the shipped policy, or --policy) or pid.")
+        str, typer.Option("--controller", help="st3m (the shipped policy, or --policy), pid or track.")
     ] = "st3m",
     policy: Annotated[Path | None, typer.Option("--policy", help="ONNX policy.")] = None,
     seconds: Annotated[

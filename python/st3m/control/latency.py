@@ -77,8 +77,14 @@ def latency_from_toml(path: str | Path) -> LatencyRange | None:
 
 
 def latency_from_run_config(policy: str | Path) -> LatencyRange | None:
-    """The ``"latency"`` object of the ``run_config.json`` beside ``policy`` (None: no file or no key)."""
-    p = Path(policy).with_name("run_config.json")
+    """The ``"latency"`` object of the run config beside ``policy`` (None: no file or no key).
+
+    The run config of ``NAME_policy.onnx`` is ``NAME_run_config.json`` (the package's
+    ``track_policy.onnx``), else ``run_config.json`` (an export folder, the ST3M policy).
+    """
+    policy = Path(policy)
+    prefix = policy.name[: -len("policy.onnx")] if policy.name.endswith("_policy.onnx") else ""
+    p = policy.with_name(f"{prefix}run_config.json")
     if not p.is_file():
         return None
     try:

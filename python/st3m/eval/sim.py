@@ -56,7 +56,8 @@ def fly(
     (:attr:`~st3m.control.interface.Controller.planner`; the PID: lead 0). The flight lasts the
     planned path's duration plus ``tail_s`` (time to finish is detected within it). Vehicles that
     crash are frozen. ``progress(k, T)``, when given, is called every 100 steps
-    and at the end (steps flown, steps in all).
+    and at the end (steps flown, steps in all). ``randomization`` replaces the default
+    :class:`~st3m.sim.randomization.Randomization` (e.g. stronger gusts) when randomising.
     """
     world = World(vehicle, n, randomize, seed, options, randomization, common_draw=common_draw)
     world.place(trajectory.start, trajectory.start_on_ground)
