@@ -234,3 +234,24 @@ def test_lost_telemetry_frames_are_predicted_through():
         if est is not None and k > 500:
             errs.append(abs(est.state.pos[0, 0] - t))
     assert max(errs) < 0.03, max(errs)  # skipping the gaps would lag by 1 m/s x 90 ms per gap
+
+
+def test_a_filter_that_gates_out_every_sample_goes_stale():
+    """The source jumps 30 m and stays there: every sample is rejected, the estimate ends after coast_s."""
+    nav = GroundNav(coast_s=1.0, calib_s=0.0)
+    s = None
+    valid = []
+    for k in range(600):
+        t_us = 1_000_000 + k * 10_000
+        if k % 10 == 0:
+            north = 0.0 if k < 300 else 30.0
+            s = PositionSample(
+                k, t_us, True, np.array([north, 0.0, -1.0]), np.zeros(3), float(k), 0.05, 0.05, 0.1
+            )
+        nav.update(_tel(t_us), s, 0.0)
+        valid.append(nav.estimate(_tel(t_us)) is not None)
+    acc = nav.accuracy(_tel(1_000_000 + 599 * 10_000))
+    assert acc.rejected > 20 and all(valid[50:300])
+    # the last accepted sample was measured at 2.9 s: valid until 3.9 s, stale after
+    assert valid[385] and not any(valid[395:])
+    assert acc.since_fix_s == pytest.approx(6.0 - 0.01 - 2.9, abs=0.02)

@@ -22,7 +22,8 @@ A vehicle that is not still for ``calib_max_s`` starts uncalibrated;
 ``calib_s = 0`` starts at once without a calibration.
 
 The estimate is valid while the filter is aligned, has a position, and has
-fused a position sample measured at most ``coast_s`` ago (it dead-reckons on
+accepted (fused, not gated out) a position sample measured at most
+``coast_s`` ago (it dead-reckons on
 the IMU through a dropout that long). :meth:`GroundNav.accuracy` reports the
 filter's own 1-sigma errors (from its covariance) and the source's reported
 accuracy, for the pre-arm checks, the status line and the log.
@@ -113,7 +114,10 @@ class GroundNav:
         self.nav = None
         self._t_us: int | None = None
         self._last_key: tuple | None = None
-        self._fix_t_us: int | None = None  # measurement time (vehicle clock) of the newest fused position
+        self._fix_t_us: int | None = None  # measurement time (vehicle clock) of the newest accepted position
+        self._queued: list[int] = []  # measurement times of positions queued in the filter, oldest first
+        self._n_fused = 0
+        self._n_rej = 0
         self._sample: PositionSample | None = None
         self.fed = 0  # position samples handed to the filter
         self.refused = 0  # ... refused by it (too old for its horizon, queue full)
@@ -144,6 +148,7 @@ class GroundNav:
             w = (tel.gyro[0] - g[0], tel.gyro[1] - g[1], tel.gyro[2] - g[2])
             for _ in range(n):
                 self.nav.predict(tel.accel, w, dt / n)
+            self._decided()
         if sample is None:
             return
         key = (sample.seq, sample.t_us, sample.received)
@@ -162,8 +167,22 @@ class GroundNav:
         self.nav.fuse_vel(sample.vel, (svel, svel, svel), t_meas, tel.time_us)
         if not ok:
             self.refused += 1
-        elif self._fix_t_us is None or u32_diff_us(t_meas, self._fix_t_us) > 0:
-            self._fix_t_us = t_meas
+        else:
+            self._queued.append(t_meas)
+        self._decided()
+
+    def _decided(self) -> None:
+        """Follow the filter's verdicts: the newest position it *accepted* (not gated out) is the fix."""
+        d = self.nav.diag()
+        fused, rej = d["fused_pos"], d["rej_pos"]
+        n_f, n_r = fused - self._n_fused, rej - self._n_rej
+        self._n_fused, self._n_rej = fused, rej
+        done = self._queued[: n_f + n_r]
+        del self._queued[: n_f + n_r]
+        if n_f > 0 and done:
+            t = done[-1]  # verdicts of one frame: taken as the newest accepted
+            if self._fix_t_us is None or u32_diff_us(t, self._fix_t_us) > 0:
+                self._fix_t_us = t
 
     def _calibrate(self, tel: Telemetry) -> bool:
         """Collect still frames; True once the filter may start (calibrated, or given up; calib_s 0: none)."""
@@ -185,7 +204,12 @@ class GroundNav:
         return u32_diff_us(tel.time_us, self._t_first) * 1e-6 >= self.calib_max_s
 
     def since_fix_s(self, tel: Telemetry) -> float:
-        """Vehicle seconds from the newest fused position's measurement to ``tel`` (inf: none yet)."""
+        """Vehicle seconds from the newest accepted position's measurement to ``tel`` (inf: none yet).
+
+        Accepted: fused, not gated out; a filter that rejects every sample (it
+        has diverged from its source) goes stale after ``coast_s`` like one
+        that gets none, and the ground station stops commanding.
+        """
         if self._fix_t_us is None:
             return math.inf
         return u32_diff_us(tel.time_us, self._fix_t_us) * 1e-6
