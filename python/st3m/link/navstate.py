@@ -91,10 +91,15 @@ class GroundNav:
     """``st3m_nav`` fed from TELEMETRY and position samples (see the module docstring).
 
     ``coast_s``: vehicle seconds the estimate stays valid after the newest
-    fused position sample's measurement time.
+    accepted position sample's measurement time (5 s, as PX4 EKF2's
+    ``EKF2_NOAID_TOUT``: the gps preset's dropouts are exponential with a 1 s
+    mean, and one of 4.4 s was seen in ``st3m bench source``; stopping the
+    commands sends the vehicle into its failsafe hold mid-flight, worse than
+    5 s of dead reckoning on an estimated-bias IMU).
+    ``calib_s`` / ``calib_max_s``: the gyro rest calibration (module docstring), s.
     """
 
-    def __init__(self, coast_s: float = 3.0, calib_s: float = 2.0, calib_max_s: float = 10.0) -> None:
+    def __init__(self, coast_s: float = 5.0, calib_s: float = 2.0, calib_max_s: float = 10.0) -> None:
         if not (math.isfinite(coast_s) and coast_s > 0):
             raise St3mError(f"navigation coast time must be a finite number of seconds > 0, got {coast_s!r}")
         if not (
