@@ -25,14 +25,14 @@ def train_command(
         bool, typer.Option("--direct", help="Train at k = K from the start (no curriculum).")
     ] = False,
     timesteps: Annotated[
-        int,
+        int | None,
         typer.Option(
             "--timesteps",
-            min=0,
+            min=1,
             help="Environment steps to train (resumed: on top of the checkpoint's; "
-            "0: the task's default, hover 12 M, track 5 M).",
+            "default: the task's, hover 12 M, track 5 M).",
         ),
-    ] = 0,
+    ] = None,
     seed: Annotated[int, typer.Option("--seed")] = 0,
     out: Annotated[Path, typer.Option("--out", help="Run folder.")] = Path("runs/st3m"),
     n_envs: Annotated[
@@ -110,7 +110,7 @@ def train_command(
     cfg = quick_config(
         **{"vehicle": str(DEFAULT_VEHICLE), **kept, **{k: v for k, v in given.items() if v is not None}},
         direct=direct,
-        timesteps=timesteps or 12_000_000,
+        timesteps=12_000_000 if timesteps is None else timesteps,
         seed=seed,
         **({} if n_envs is None else {"n_envs": n_envs}),
         randomize=not no_randomize,
@@ -133,7 +133,7 @@ def _train_track(vehicle, direct, timesteps, seed, out, n_envs, no_randomize, qu
     if resume is not None:
         raise St3mError("--resume is for --task hover; a track run trains from scratch")
     kw = {"direct": direct, "seed": seed, "randomize": not no_randomize}
-    if timesteps:
+    if timesteps is not None:
         kw["timesteps"] = timesteps
     if n_envs is not None:
         kw["n_envs"] = n_envs
