@@ -172,10 +172,10 @@ def test_encode_keeps_out_of_range_values_for_the_firmware_to_judge():
         (cobs.encode(_body(version=2)), ErrorKind.VERSION),
         (cobs.encode(_body(flags=2)), ErrorKind.FLAGS),
         (cobs.encode(_body(flags=1)), ErrorKind.LENGTH),  # AUTH without its 16-byte trailer
-        (cobs.encode(_body(mtype=0x05)), ErrorKind.TYPE),
+        (cobs.encode(_body(mtype=0x06)), ErrorKind.TYPE),
         (cobs.encode(_body(payload=bytes(19))), ErrorKind.LENGTH),
         (cobs.encode(_body(mtype=0x81, payload=bytes(20))), ErrorKind.LENGTH),
-        (b"\x01" * 75, ErrorKind.OVERSIZE),
+        (b"\x01" * 107, ErrorKind.OVERSIZE),
     ],
 )
 def test_decode_frame_kinds(run, kind):
@@ -186,10 +186,10 @@ def test_decode_frame_kinds(run, kind):
     "body, kind",
     [
         # CRC before everything else: a corrupt frame is a CRC error whatever its header says
-        (_body(version=2, flags=2, mtype=0x05, payload=bytes(3), crc=1), ErrorKind.CRC),
-        (_body(version=2, flags=2, mtype=0x05, payload=bytes(3)), ErrorKind.VERSION),
-        (_body(flags=2, mtype=0x05, payload=bytes(3)), ErrorKind.FLAGS),
-        (_body(mtype=0x05, payload=bytes(3)), ErrorKind.TYPE),
+        (_body(version=2, flags=2, mtype=0x06, payload=bytes(3), crc=1), ErrorKind.CRC),
+        (_body(version=2, flags=2, mtype=0x06, payload=bytes(3)), ErrorKind.VERSION),
+        (_body(flags=2, mtype=0x06, payload=bytes(3)), ErrorKind.FLAGS),
+        (_body(mtype=0x06, payload=bytes(3)), ErrorKind.TYPE),
     ],
 )
 def test_fault_order_is_crc_version_flags_type_length(body, kind):
@@ -226,7 +226,7 @@ def test_decoder_counts_each_kind_and_recovers():
         + frame_body(_body(mtype=0xFF))
         + frame_body(_body(payload=bytes(21)))
         + b"\x07\x01\x00"
-        + b"\x22" * 100
+        + b"\x22" * 130
         + b"\x00"
         + frame
     )
@@ -260,7 +260,7 @@ def test_decoder_memory_is_bounded_and_oversize_counts_once():
     dec = Decoder()
     for _ in range(1000):
         assert dec.feed(b"\x11" * 1000) == []
-        assert len(dec._pending) <= 74
+        assert len(dec._pending) <= 106
     assert dec.counters.oversize_errors == 1
     assert dec.feed(b"\x00" + encode(CMD, 1)) == [Decoded(1, CMD)]
     assert dec.counters.oversize_errors == 1

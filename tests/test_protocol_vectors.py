@@ -46,18 +46,20 @@ def test_derived_files_are_fresh():
 
 def test_sizes_match_the_spec():
     s = VEC["sizes"]
-    assert (s["max_body"], s["max_encoded_run"], s["max_frame"]) == (73, 74, 75)
-    assert (MAX_BODY_LEN, MAX_ENCODED_LEN, MAX_FRAME_LEN) == (73, 74, 75)
+    assert (s["max_body"], s["max_encoded_run"], s["max_frame"]) == (105, 106, 107)
+    assert (MAX_BODY_LEN, MAX_ENCODED_LEN, MAX_FRAME_LEN) == (105, 106, 107)
     assert s["frame"] == {
         "COMMAND": 31,
         "ARM": 12,
         "KEY_SET": 43,
         "KEY_CLEAR": 11,
+        "NAV_UPLINK": 91,
         "TELEMETRY": 59,
         "STATUS": 39,
         "KEY_INFO": 16,
     }
     assert s["frame_authenticated"]["COMMAND"] == 47 and s["frame_authenticated"]["TELEMETRY"] == 75
+    assert s["frame_authenticated"]["NAV_UPLINK"] == 107
     assert {t.name: frame_len(t) for t in MessageType} == s["frame"]
 
 

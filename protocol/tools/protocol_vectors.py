@@ -72,6 +72,7 @@ from st3m.protocol.messages import (
     KeySet,
     Message,
     MessageType,
+    NavUplink,
     Status,
     Telemetry,
 )
@@ -99,13 +100,15 @@ CORE_SEEDS_DIR = FIRMWARE_DIR / "fuzz" / _CORE_SEEDS_DIR_NAME
 _CLASSES: dict[str, type] = {
     "COMMAND": Command,
     "ARM": Arm,
+    "NAV_UPLINK": NavUplink,
     "TELEMETRY": Telemetry,
     "STATUS": Status,
     "KEY_SET": KeySet,
     "KEY_CLEAR": KeyClear,
     "KEY_INFO": KeyInfo,
 }
-_FLOAT_FIELDS = {"throttle", "tilt", "accel", "gyro", "quat"}
+_FLOAT_FIELDS = {"throttle", "tilt", "accel", "gyro", "quat", "pos", "vel", "ref_pos", "ref_vel", "ref_acc"}
+_SCALAR_FLOAT_FIELDS = {"pos_sigma", "vel_sigma", "ref_yaw"}
 _BYTES_FIELDS = {"key", "key_id"}
 TEST_KEY = bytes(range(32))
 """The auth vectors' key: bytes 0x00..0x1f."""
@@ -147,6 +150,8 @@ def _fields_json(msg: Message) -> dict[str, Any]:
         v = getattr(msg, f.name)
         if f.name in _FLOAT_FIELDS:
             out[f.name] = [_float_json(x) for x in v]
+        elif f.name in _SCALAR_FLOAT_FIELDS:
+            out[f.name] = _float_json(v)
         elif f.name in _BYTES_FIELDS:
             out[f.name] = bytes(v).hex()
         else:
@@ -160,6 +165,8 @@ def message_from_fields(type_name: str, fields: dict[str, Any]) -> Message:
     for name, v in fields.items():
         if name in _FLOAT_FIELDS:
             kwargs[name] = tuple(_F(int(x["bits"], 16)) for x in v)
+        elif name in _SCALAR_FLOAT_FIELDS:
+            kwargs[name] = _F(int(v["bits"], 16))
         elif name in _BYTES_FIELDS:
             kwargs[name] = bytes.fromhex(v)
         else:
@@ -178,6 +185,8 @@ def message_words(msg: Message) -> list[int]:
         v = getattr(msg, f.name)
         if f.name in _FLOAT_FIELDS:
             words.extend(f32_bits(x) for x in v)
+        elif f.name in _SCALAR_FLOAT_FIELDS:
+            words.append(f32_bits(v))
         elif f.name in _BYTES_FIELDS:
             words.extend(bytes(v))
         else:
@@ -234,6 +243,40 @@ def _good_messages() -> list[tuple[str, int, Message, str]]:
             8,
             Command((-1.0, 2.0, 1e30), (100.0, -3.5)),
             "out of range values are the firmware's to reject, the codec reports them",
+        ),
+        (
+            "nav_uplink_hover",
+            30,
+            NavUplink(
+                8_120_000,
+                8_120_000,
+                (0.01, -0.002, -9.98),
+                (0.12, 0.0, -0.05),
+                0.02,
+                0.05,
+                (0.0, 0.0, -10.0),
+                (0.0, 0.0, 0.0),
+                (0.0, 0.0, 0.0),
+                0.0,
+            ),
+            "on-board mode: a mocap sample and the hover target at 10 m",
+        ),
+        (
+            "nav_uplink_cruise_nan",
+            0xFFFF,
+            NavUplink(
+                0xFFFFFFFF,
+                0x00000100,
+                (120.5, -3.25, -30.0),
+                (12.0, 0.5, -0.25),
+                0.7,
+                nan_q,
+                (125.0, -3.0, -30.0),
+                (12.0, 0.5, 0.0),
+                (0.5, -0.1, 0.0),
+                pi_4,
+            ),
+            "clock wrap, a NaN sigma (the firmware refuses it; the codec reports it)",
         ),
         ("arm_arm", 10, Arm(1), "arm"),
         ("arm_disarm", 11, Arm(0), "disarm"),
@@ -713,6 +756,7 @@ def encode_default(t: MessageType) -> bytes:
     msg = {
         MessageType.COMMAND: Command((0.0,) * 3, (0.0,) * 2),
         MessageType.ARM: Arm(0),
+        MessageType.NAV_UPLINK: NavUplink(0, 0, (0.0,) * 3, (0.0,) * 3, 0.0, 0.0, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3, 0.0),
         MessageType.TELEMETRY: Telemetry(0, (0.0,) * 3, (0.0,) * 3, (0.0,) * 4, 0, 0, 0),
         MessageType.STATUS: Status(0, 0, 0, 0, 0, 0, 0, 0),
         MessageType.KEY_SET: KeySet(bytes(32)),

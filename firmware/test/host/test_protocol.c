@@ -50,6 +50,20 @@ static size_t msg_words(const st3m_msg_t *m, uint32_t *w)
     case ST3M_MSG_ARM:
         w[n++] = m->u.arm.arm;
         break;
+    case ST3M_MSG_NAV_UPLINK: {
+        const st3m_nav_uplink_t *u = &m->u.nav_uplink;
+        w[n++] = u->t_meas_us;
+        w[n++] = u->t_ref_us;
+        for (i = 0; i < 3u; i++) w[n++] = f32_bits(u->pos[i]);
+        for (i = 0; i < 3u; i++) w[n++] = f32_bits(u->vel[i]);
+        w[n++] = f32_bits(u->pos_sigma);
+        w[n++] = f32_bits(u->vel_sigma);
+        for (i = 0; i < 3u; i++) w[n++] = f32_bits(u->ref_pos[i]);
+        for (i = 0; i < 3u; i++) w[n++] = f32_bits(u->ref_vel[i]);
+        for (i = 0; i < 3u; i++) w[n++] = f32_bits(u->ref_acc[i]);
+        w[n++] = f32_bits(u->ref_yaw);
+        break;
+    }
     case ST3M_MSG_TELEMETRY:
         w[n++] = m->u.telemetry.time_us;
         for (i = 0; i < 3u; i++) w[n++] = f32_bits(m->u.telemetry.accel[i]);
@@ -98,6 +112,20 @@ static void msg_from_vector(const st3m_vec_good_t *g, st3m_msg_t *m)
     case ST3M_MSG_ARM:
         m->u.arm.arm = (uint8_t)w[0];
         break;
+    case ST3M_MSG_NAV_UPLINK: {
+        st3m_nav_uplink_t *u = &m->u.nav_uplink;
+        u->t_meas_us = w[0];
+        u->t_ref_us = w[1];
+        for (i = 0; i < 3u; i++) u->pos[i] = f32_of(w[2u + i]);
+        for (i = 0; i < 3u; i++) u->vel[i] = f32_of(w[5u + i]);
+        u->pos_sigma = f32_of(w[8]);
+        u->vel_sigma = f32_of(w[9]);
+        for (i = 0; i < 3u; i++) u->ref_pos[i] = f32_of(w[10u + i]);
+        for (i = 0; i < 3u; i++) u->ref_vel[i] = f32_of(w[13u + i]);
+        for (i = 0; i < 3u; i++) u->ref_acc[i] = f32_of(w[16u + i]);
+        u->ref_yaw = f32_of(w[19]);
+        break;
+    }
     case ST3M_MSG_TELEMETRY:
         m->u.telemetry.time_us = w[0];
         for (i = 0; i < 3u; i++) m->u.telemetry.accel[i] = f32_of(w[1u + i]);
@@ -264,9 +292,11 @@ static void test_cobs(void)
 
 static void test_sizes(void)
 {
-    PT_CHECK_EQ("sizes", ST3M_PROTO_MAX_BODY, 73u);
-    PT_CHECK_EQ("sizes", ST3M_PROTO_MAX_ENCODED, 74u);
-    PT_CHECK_EQ("sizes", ST3M_PROTO_MAX_FRAME, 75u);
+    PT_CHECK_EQ("sizes", ST3M_PROTO_MAX_BODY, 105u);
+    PT_CHECK_EQ("sizes", ST3M_PROTO_MAX_ENCODED, 106u);
+    PT_CHECK_EQ("sizes", ST3M_PROTO_MAX_FRAME, 107u);
+    PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_NAV_UPLINK), ST3M_FRAME_SIZE_NAV_UPLINK);
+    PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_NAV_UPLINK), 80u);
     PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_COMMAND), ST3M_FRAME_SIZE_COMMAND);
     PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_ARM), ST3M_FRAME_SIZE_ARM);
     PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_TELEMETRY), ST3M_FRAME_SIZE_TELEMETRY);
@@ -274,7 +304,7 @@ static void test_sizes(void)
     PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_KEY_SET), ST3M_FRAME_SIZE_KEY_SET);
     PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_KEY_CLEAR), ST3M_FRAME_SIZE_KEY_CLEAR);
     PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_KEY_INFO), ST3M_FRAME_SIZE_KEY_INFO);
-    PT_CHECK_EQ("sizes", st3m_frame_size(0x05u), 0u);
+    PT_CHECK_EQ("sizes", st3m_frame_size(0x06u), 0u);
     PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_COMMAND), 20u);
     PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_ARM), 1u);
     PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_TELEMETRY), 48u);
@@ -283,7 +313,7 @@ static void test_sizes(void)
     PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_KEY_CLEAR), 0u);
     PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_KEY_INFO), 5u);
     PT_CHECK_EQ("sizes", st3m_type_known(ST3M_MSG_KEY_CLEAR), 1u);
-    PT_CHECK_EQ("sizes", st3m_type_known(0x05u), 0u);
+    PT_CHECK_EQ("sizes", st3m_type_known(0x06u), 0u);
     PT_CHECK_EQ("sizes", st3m_payload_size(0x00u), 0u);
     PT_CHECK_EQ("sizes", st3m_payload_size(0xFFu), 0u);
 }
@@ -564,8 +594,8 @@ static void test_oversize_boundary(void)
 /* Random messages of every type with random bits: encode, parse, same words. */
 static void test_random_roundtrip(void)
 {
-    static const uint8_t types[7] = {ST3M_MSG_COMMAND,   ST3M_MSG_ARM,    ST3M_MSG_TELEMETRY, ST3M_MSG_STATUS,
-                                     ST3M_MSG_KEY_SET,   ST3M_MSG_KEY_CLEAR, ST3M_MSG_KEY_INFO};
+    static const uint8_t types[8] = {ST3M_MSG_COMMAND, ST3M_MSG_ARM,       ST3M_MSG_TELEMETRY, ST3M_MSG_STATUS,
+                                     ST3M_MSG_KEY_SET, ST3M_MSG_KEY_CLEAR, ST3M_MSG_KEY_INFO,  ST3M_MSG_NAV_UPLINK};
     uint32_t x = 0x12345678u;
     size_t it, i;
     st3m_parser_t p;
@@ -582,9 +612,9 @@ static void test_random_roundtrip(void)
         }
         memset(&m, 0, sizeof m);
         memcpy(&m.u, raw, sizeof raw);
-        m.type = types[it % 7u];
+        m.type = types[it % 8u];
         m.seq = (uint16_t)(x >> 8);
-        if ((it / 7u) % 2u == 1u) { /* every other round authenticated, with random trailer */
+        if ((it / 8u) % 2u == 1u) { /* every other round authenticated, with random trailer */
             m.flags = ST3M_FLAG_AUTH_TAG;
             memcpy(&m.auth, raw, sizeof m.auth);
         }

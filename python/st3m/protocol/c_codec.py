@@ -31,6 +31,7 @@ from st3m.protocol.messages import (
     KeySet,
     Message,
     MessageType,
+    NavUplink,
     Status,
     Telemetry,
 )
@@ -56,6 +57,21 @@ class _Command(Structure):
 
 class _Arm(Structure):
     _fields_ = [("arm", c_uint8)]
+
+
+class _NavUplink(Structure):
+    _fields_ = [
+        ("t_meas_us", c_uint32),
+        ("t_ref_us", c_uint32),
+        ("pos", c_uint32 * 3),
+        ("vel", c_uint32 * 3),
+        ("pos_sigma", c_uint32),
+        ("vel_sigma", c_uint32),
+        ("ref_pos", c_uint32 * 3),
+        ("ref_vel", c_uint32 * 3),
+        ("ref_acc", c_uint32 * 3),
+        ("ref_yaw", c_uint32),
+    ]
 
 
 class _Telemetry(Structure):
@@ -99,6 +115,7 @@ class _U(Union):
     _fields_ = [
         ("command", _Command),
         ("arm", _Arm),
+        ("nav_uplink", _NavUplink),
         ("telemetry", _Telemetry),
         ("status", _Status),
         ("key_set", _KeySet),
@@ -193,6 +210,20 @@ def _message(m: _Msg) -> Message:
         return Command(_floats(u.command.throttle), _floats(u.command.tilt))  # type: ignore[arg-type]
     if m.type == MessageType.ARM:
         return Arm(u.arm.arm)
+    if m.type == MessageType.NAV_UPLINK:
+        n = u.nav_uplink
+        return NavUplink(
+            n.t_meas_us,
+            n.t_ref_us,
+            _floats(n.pos),  # type: ignore[arg-type]
+            _floats(n.vel),  # type: ignore[arg-type]
+            f32_from_bits(n.pos_sigma),
+            f32_from_bits(n.vel_sigma),
+            _floats(n.ref_pos),  # type: ignore[arg-type]
+            _floats(n.ref_vel),  # type: ignore[arg-type]
+            _floats(n.ref_acc),  # type: ignore[arg-type]
+            f32_from_bits(n.ref_yaw),
+        )
     if m.type == MessageType.TELEMETRY:
         t = u.telemetry
         return Telemetry(
@@ -231,7 +262,7 @@ def _decoded(m: _Msg) -> Decoded:
     # The C parser reports the trailer; the bytes the tag covers are rebuilt by
     # the C encoder (the codec is exact), so a Python verifier can judge them.
     a = m.auth
-    raw = _encode_msg(m, 128)
+    raw = _encode_msg(m, 160)
     from st3m.protocol import cobs
 
     body = cobs.decode(raw[:-1]) if raw else None
@@ -284,7 +315,7 @@ def _encode_msg(m: _Msg, buf_size: int) -> bytes:
     return buf.raw[:n]
 
 
-def c_encode(msg: Message, seq: int, buf_size: int = 96, auth: Auth | None = None) -> bytes:
+def c_encode(msg: Message, seq: int, buf_size: int = 128, auth: Auth | None = None) -> bytes:
     """Encode with the C encoder (``st3m_encode``); ``b""`` when it returns 0.
 
     With ``auth`` the frame is authenticated: the C side writes session and
@@ -301,6 +332,13 @@ def c_encode(msg: Message, seq: int, buf_size: int = 96, auth: Auth | None = Non
         m.u.command.tilt[:] = [f32_bits(x) for x in msg.tilt]
     elif isinstance(msg, Arm):
         m.u.arm.arm = msg.arm
+    elif isinstance(msg, NavUplink):
+        n = m.u.nav_uplink
+        n.t_meas_us, n.t_ref_us = msg.t_meas_us, msg.t_ref_us
+        for name in ("pos", "vel", "ref_pos", "ref_vel", "ref_acc"):
+            getattr(n, name)[:] = [f32_bits(x) for x in getattr(msg, name)]
+        n.pos_sigma, n.vel_sigma = f32_bits(msg.pos_sigma), f32_bits(msg.vel_sigma)
+        n.ref_yaw = f32_bits(msg.ref_yaw)
     elif isinstance(msg, Telemetry):
         t = m.u.telemetry
         t.time_us = msg.time_us

@@ -42,6 +42,7 @@ from st3m.protocol.messages import (
     KeySet,
     Message,
     MessageType,
+    NavUplink,
     Status,
     Telemetry,
 )
@@ -89,17 +90,18 @@ PAYLOAD_LEN: dict[int, int] = {
     MessageType.ARM: 1,
     MessageType.KEY_SET: 32,
     MessageType.KEY_CLEAR: 0,
+    MessageType.NAV_UPLINK: 80,
     MessageType.TELEMETRY: 48,
     MessageType.STATUS: 28,
     MessageType.KEY_INFO: 5,
 }
 """Payload size in bytes, by message type."""
 MAX_BODY_LEN = HEADER_LEN + max(PAYLOAD_LEN.values()) + AUTH_TRAILER_LEN + CRC_LEN
-"""73 bytes: the authenticated TELEMETRY body."""
+"""105 bytes: the authenticated NAV_UPLINK body."""
 MAX_ENCODED_LEN = cobs.max_encoded_len(MAX_BODY_LEN)
-"""74 bytes: the longest valid run between delimiters; a longer run is oversize."""
+"""106 bytes: the longest valid run between delimiters; a longer run is oversize."""
 MAX_FRAME_LEN = MAX_ENCODED_LEN + 1
-"""75 bytes: the longest frame on the wire, delimiter included."""
+"""107 bytes: the longest frame on the wire, delimiter included."""
 
 _MIN_BODY_LEN = HEADER_LEN + CRC_LEN
 _HEADER = struct.Struct("<BBBH")
@@ -189,6 +191,25 @@ def _flat_command(m: Command) -> tuple:
     return (*_need("Command.throttle", m.throttle, 3), *_need("Command.tilt", m.tilt, 2))
 
 
+def _flat_nav_uplink(m: NavUplink) -> tuple:
+    return (
+        m.t_meas_us,
+        m.t_ref_us,
+        *_need("NavUplink.pos", m.pos, 3),
+        *_need("NavUplink.vel", m.vel, 3),
+        m.pos_sigma,
+        m.vel_sigma,
+        *_need("NavUplink.ref_pos", m.ref_pos, 3),
+        *_need("NavUplink.ref_vel", m.ref_vel, 3),
+        *_need("NavUplink.ref_acc", m.ref_acc, 3),
+        m.ref_yaw,
+    )
+
+
+def _build_nav_uplink(f: tuple) -> NavUplink:
+    return NavUplink(f[0], f[1], f[2:5], f[5:8], f[8], f[9], f[10:13], f[13:16], f[16:19], f[19])
+
+
 def _flat_telemetry(m: Telemetry) -> tuple:
     return (
         m.time_us,
@@ -244,6 +265,14 @@ _LAYOUTS = (
         lambda f: Arm(f[0]),
     ),
     _Layout(
+        MessageType.NAV_UPLINK,
+        struct.Struct("<2I18f"),
+        struct.Struct("<2I18I"),
+        slice(2, 20),
+        _flat_nav_uplink,
+        _build_nav_uplink,
+    ),
+    _Layout(
         MessageType.TELEMETRY,
         struct.Struct("<I10fHBB"),
         struct.Struct("<I10IHBB"),
@@ -288,6 +317,7 @@ _BY_TYPE: dict[int, _Layout] = {lay.type.value: lay for lay in _LAYOUTS}
 _BY_CLASS: dict[type, _Layout] = {
     Command: _BY_TYPE[MessageType.COMMAND],
     Arm: _BY_TYPE[MessageType.ARM],
+    NavUplink: _BY_TYPE[MessageType.NAV_UPLINK],
     Telemetry: _BY_TYPE[MessageType.TELEMETRY],
     Status: _BY_TYPE[MessageType.STATUS],
     KeySet: _BY_TYPE[MessageType.KEY_SET],

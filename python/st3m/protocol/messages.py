@@ -21,6 +21,7 @@ __all__ = [
     "MessageType",
     "Command",
     "Arm",
+    "NavUplink",
     "Telemetry",
     "Status",
     "KeySet",
@@ -44,6 +45,7 @@ class MessageType(IntEnum):
     ARM = 0x02
     KEY_SET = 0x03
     KEY_CLEAR = 0x04
+    NAV_UPLINK = 0x05
     TELEMETRY = 0x81
     STATUS = 0x82
     KEY_INFO = 0x83
@@ -235,5 +237,39 @@ class KeyInfo:
     key_set: int
 
 
-Message = Command | Arm | Telemetry | Status | KeySet | KeyClear | KeyInfo
+@dataclass(frozen=True, slots=True)
+class NavUplink:
+    """NAV_UPLINK (0x05), ground -> vehicle in on-board mode, at the position source's rate; 80-byte payload.
+
+    What the on-board policy needs and the IMU cannot give (``protocol/SPEC.md``, "NAV_UPLINK").
+    Times are the vehicle's clock (TELEMETRY ``time_us``), u32 us.
+
+    Attributes:
+        t_meas_us: when the position source measured ``pos`` and ``vel`` (vehicle clock), u32.
+        t_ref_us: the vehicle time the reference is for, u32; the vehicle extrapolates it to
+            its own time with ``ref_vel`` and ``ref_acc`` (the preview).
+        pos: position estimate NED (m), 3 x f32.
+        vel: velocity estimate NED (m/s), 3 x f32.
+        pos_sigma: 1-sigma of each position axis (m), f32 > 0.
+        vel_sigma: 1-sigma of each velocity axis (m/s), f32 > 0.
+        ref_pos: the target the on-board policy chases at ``t_ref_us`` (m NED), 3 x f32.
+        ref_vel: the target's velocity (m/s NED), 3 x f32.
+        ref_acc: the target's acceleration (m/s^2 NED), 3 x f32.
+        ref_yaw: the heading frame the policy sees the world in (rad, about NED down), f32.
+    """
+
+    TYPE: ClassVar[MessageType] = MessageType.NAV_UPLINK
+    t_meas_us: int
+    t_ref_us: int
+    pos: tuple[float, float, float]
+    vel: tuple[float, float, float]
+    pos_sigma: float
+    vel_sigma: float
+    ref_pos: tuple[float, float, float]
+    ref_vel: tuple[float, float, float]
+    ref_acc: tuple[float, float, float]
+    ref_yaw: float
+
+
+Message = Command | Arm | NavUplink | Telemetry | Status | KeySet | KeyClear | KeyInfo
 """Any st3m message."""

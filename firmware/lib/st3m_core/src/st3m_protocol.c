@@ -13,7 +13,7 @@
 #include "st3m_crc32.h"
 
 /* Compile-time checks (C99 has no static_assert). */
-typedef char st3m_check_max_encoded[(ST3M_PROTO_MAX_ENCODED == 74u) ? 1 : -1];
+typedef char st3m_check_max_encoded[(ST3M_PROTO_MAX_ENCODED == 106u) ? 1 : -1];
 typedef char st3m_check_len_fits[(ST3M_PROTO_MAX_ENCODED <= 255u) ? 1 : -1];
 typedef char st3m_check_cobs_bound[(ST3M_COBS_MAX_ENCODED(ST3M_PROTO_MAX_BODY) == ST3M_PROTO_MAX_ENCODED) ? 1 : -1];
 typedef char st3m_check_float[(sizeof(float) == 4u) ? 1 : -1];
@@ -96,6 +96,7 @@ int st3m_type_known(uint8_t type)
     case ST3M_MSG_ARM:
     case ST3M_MSG_KEY_SET:
     case ST3M_MSG_KEY_CLEAR:
+    case ST3M_MSG_NAV_UPLINK:
     case ST3M_MSG_TELEMETRY:
     case ST3M_MSG_STATUS:
     case ST3M_MSG_KEY_INFO:
@@ -114,6 +115,8 @@ size_t st3m_payload_size(uint8_t type)
         return ST3M_PAYLOAD_ARM;
     case ST3M_MSG_KEY_SET:
         return ST3M_PAYLOAD_KEY_SET;
+    case ST3M_MSG_NAV_UPLINK:
+        return ST3M_PAYLOAD_NAV_UPLINK;
     case ST3M_MSG_TELEMETRY:
         return ST3M_PAYLOAD_TELEMETRY;
     case ST3M_MSG_STATUS:
@@ -157,6 +160,20 @@ static size_t encode_signed_part(const st3m_msg_t *msg, uint8_t *body)
         break;
     case ST3M_MSG_KEY_CLEAR:
         break;
+    case ST3M_MSG_NAV_UPLINK: {
+        const st3m_nav_uplink_t *n = &msg->u.nav_uplink;
+        b = put_u32(b, n->t_meas_us);
+        b = put_u32(b, n->t_ref_us);
+        b = put_f32s(b, n->pos, 3u);
+        b = put_f32s(b, n->vel, 3u);
+        b = put_f32s(b, &n->pos_sigma, 1u);
+        b = put_f32s(b, &n->vel_sigma, 1u);
+        b = put_f32s(b, n->ref_pos, 3u);
+        b = put_f32s(b, n->ref_vel, 3u);
+        b = put_f32s(b, n->ref_acc, 3u);
+        b = put_f32s(b, &n->ref_yaw, 1u);
+        break;
+    }
     case ST3M_MSG_KEY_INFO:
         memcpy(b, msg->u.key_info.key_id, 4u);
         b[4] = msg->u.key_info.key_set;
@@ -282,6 +299,20 @@ static void decode_payload(const uint8_t *pl, uint8_t type, st3m_msg_t *m)
         break;
     case ST3M_MSG_KEY_CLEAR:
         break;
+    case ST3M_MSG_NAV_UPLINK: {
+        st3m_nav_uplink_t *n = &m->u.nav_uplink;
+        n->t_meas_us = get_u32(pl);
+        n->t_ref_us = get_u32(pl + 4);
+        get_f32s(pl + 8, n->pos, 3u);
+        get_f32s(pl + 20, n->vel, 3u);
+        get_f32s(pl + 32, &n->pos_sigma, 1u);
+        get_f32s(pl + 36, &n->vel_sigma, 1u);
+        get_f32s(pl + 40, n->ref_pos, 3u);
+        get_f32s(pl + 52, n->ref_vel, 3u);
+        get_f32s(pl + 64, n->ref_acc, 3u);
+        get_f32s(pl + 76, &n->ref_yaw, 1u);
+        break;
+    }
     case ST3M_MSG_KEY_INFO:
         memcpy(m->u.key_info.key_id, pl, 4u);
         m->u.key_info.key_set = pl[4];

@@ -40,6 +40,7 @@ extern "C" {
 #define ST3M_PAYLOAD_ARM 1u
 #define ST3M_PAYLOAD_KEY_SET 32u
 #define ST3M_PAYLOAD_KEY_CLEAR 0u
+#define ST3M_PAYLOAD_NAV_UPLINK 80u
 #define ST3M_PAYLOAD_TELEMETRY 48u
 #define ST3M_PAYLOAD_STATUS 28u
 #define ST3M_PAYLOAD_KEY_INFO 5u
@@ -48,11 +49,12 @@ extern "C" {
 #define ST3M_PROTO_AUTH_SIZE 16u    /* session u32, counter u32, tag */
 #define ST3M_PROTO_TAG_SIZE 8u
 
-/* Body = header + payload + [auth] + CRC; encoded = body + 1 (COBS, bodies < 254). */
+/* Body = header + payload + [auth] + CRC; encoded = body + 1 (COBS, bodies < 254).
+ * The longest payload is NAV_UPLINK's (80 bytes). */
 #define ST3M_PROTO_MAX_BODY \
-    (ST3M_PROTO_HEADER_SIZE + ST3M_PAYLOAD_TELEMETRY + ST3M_PROTO_AUTH_SIZE + ST3M_PROTO_CRC_SIZE)
-#define ST3M_PROTO_MAX_ENCODED (ST3M_PROTO_MAX_BODY + 1u) /* 74: longest valid run */
-#define ST3M_PROTO_MAX_FRAME (ST3M_PROTO_MAX_ENCODED + 1u) /* 75: with the 0x00 */
+    (ST3M_PROTO_HEADER_SIZE + ST3M_PAYLOAD_NAV_UPLINK + ST3M_PROTO_AUTH_SIZE + ST3M_PROTO_CRC_SIZE)
+#define ST3M_PROTO_MAX_ENCODED (ST3M_PROTO_MAX_BODY + 1u) /* 106: longest valid run */
+#define ST3M_PROTO_MAX_FRAME (ST3M_PROTO_MAX_ENCODED + 1u) /* 107: with the 0x00 */
 
 /* Whole unauthenticated frames on the wire, delimiter included; an
  * authenticated frame is ST3M_PROTO_AUTH_SIZE (16) bytes longer. */
@@ -60,6 +62,7 @@ extern "C" {
 #define ST3M_FRAME_SIZE_ARM 12u
 #define ST3M_FRAME_SIZE_KEY_SET 43u
 #define ST3M_FRAME_SIZE_KEY_CLEAR 11u
+#define ST3M_FRAME_SIZE_NAV_UPLINK 91u
 #define ST3M_FRAME_SIZE_TELEMETRY 59u
 #define ST3M_FRAME_SIZE_STATUS 39u
 #define ST3M_FRAME_SIZE_KEY_INFO 16u
@@ -93,6 +96,7 @@ enum {
     ST3M_MSG_ARM = 0x02,
     ST3M_MSG_KEY_SET = 0x03,
     ST3M_MSG_KEY_CLEAR = 0x04,
+    ST3M_MSG_NAV_UPLINK = 0x05,
     ST3M_MSG_TELEMETRY = 0x81,
     ST3M_MSG_STATUS = 0x82,
     ST3M_MSG_KEY_INFO = 0x83
@@ -106,6 +110,20 @@ typedef struct {
 typedef struct {
     uint8_t arm; /* 1 arm, 0 disarm (others decoded as sent) */
 } st3m_arm_t;
+
+/* NAV_UPLINK (on-board mode, SPEC.md): the position source's estimate and the reference. */
+typedef struct {
+    uint32_t t_meas_us; /* vehicle clock when pos / vel were measured, us */
+    uint32_t t_ref_us;  /* vehicle clock the reference is for, us */
+    float pos[3];       /* NED, m */
+    float vel[3];       /* NED, m/s */
+    float pos_sigma;    /* 1-sigma per axis, m */
+    float vel_sigma;    /* 1-sigma per axis, m/s */
+    float ref_pos[3];   /* target at t_ref_us, NED m */
+    float ref_vel[3];   /* its velocity, NED m/s */
+    float ref_acc[3];   /* its acceleration, NED m/s^2 */
+    float ref_yaw;      /* heading frame the policy sees, rad */
+} st3m_nav_uplink_t;
 
 typedef struct {
     uint32_t time_us;      /* vehicle clock, us */
@@ -146,6 +164,7 @@ typedef struct {
     union {
         st3m_command_t command;
         st3m_arm_t arm;
+        st3m_nav_uplink_t nav_uplink;
         st3m_telemetry_t telemetry;
         st3m_status_t status;
         st3m_key_set_t key_set;
