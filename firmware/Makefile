@@ -4,6 +4,9 @@
 #
 #   make check        host library + host tests (+ASan/UBSan) + Cortex-M7 cross-compile + glue
 #   make host-lib     build/host/libst3m_core.so (loaded by Python: st3m.firmware.hostlib)
+#   make host-lib-policy  build/host/libst3m_core_policy.so: the same with ST3M_WITH_POLICY and
+#                     the shipped policy (../python/st3m/data/st3m_policy.h), for the sim-device's
+#                     on-board mode
 #   make tests        build and run every test/host/test_*.c
 #   make cross        arm-none-eabi-gcc objects for the Teensy 4.0 (Cortex-M7), with size
 #   make glue         compile teensy/*.cpp against test/teensy_api (declarations of the
@@ -45,7 +48,7 @@ ARM_CFLAGS  := $(WARN) -mcpu=cortex-m7 -mfpu=fpv5-d16 -mfloat-abi=hard -mthumb -
 
 B := build
 
-.PHONY: check host-lib tests cross glue fuzz-smoke fuzz fuzz-breaks fuzz-core-stats clean
+.PHONY: check host-lib host-lib-policy tests cross glue fuzz-smoke fuzz fuzz-breaks fuzz-core-stats clean
 
 check: host-lib tests cross glue
 
@@ -54,6 +57,13 @@ host-lib: $(B)/host/libst3m_core.so
 $(B)/host/libst3m_core.so: $(CORE_SRC) $(CORE_HDR) flags.mk
 	@mkdir -p $(dir $@)
 	$(CC) $(HOST_CFLAGS) -shared -o $@ $(CORE_SRC) -lm
+
+POLICY_HDR := ../python/st3m/data/st3m_policy.h
+host-lib-policy: $(B)/host/libst3m_core_policy.so
+
+$(B)/host/libst3m_core_policy.so: $(CORE_SRC) $(CORE_HDR) flags.mk $(POLICY_HDR)
+	@mkdir -p $(dir $@)
+	$(CC) $(HOST_CFLAGS) -DST3M_WITH_POLICY -I$(dir $(POLICY_HDR)) -shared -o $@ $(CORE_SRC) -lm
 
 tests: $(CORE_SRC) $(CORE_HDR) $(TEST_SRC)
 	@mkdir -p $(B)/test

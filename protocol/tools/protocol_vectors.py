@@ -756,7 +756,9 @@ def encode_default(t: MessageType) -> bytes:
     msg = {
         MessageType.COMMAND: Command((0.0,) * 3, (0.0,) * 2),
         MessageType.ARM: Arm(0),
-        MessageType.NAV_UPLINK: NavUplink(0, 0, (0.0,) * 3, (0.0,) * 3, 0.0, 0.0, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3, 0.0),
+        MessageType.NAV_UPLINK: NavUplink(
+            0, 0, (0.0,) * 3, (0.0,) * 3, 0.0, 0.0, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3, 0.0
+        ),
         MessageType.TELEMETRY: Telemetry(0, (0.0,) * 3, (0.0,) * 3, (0.0,) * 4, 0, 0, 0),
         MessageType.STATUS: Status(0, 0, 0, 0, 0, 0, 0, 0),
         MessageType.KEY_SET: KeySet(bytes(32)),

@@ -148,7 +148,7 @@ static void test_config_check(void)
             end = off + size;
             ++i;
         }
-        FW_CHECK_EQ_INT((int)i, 38);
+        FW_CHECK_EQ_INT((int)i, 41);
         FW_CHECK(end == sizeof(st3m_fw_config_t));
         FW_CHECK(st3m_fw_config_field(25, &name, &off, &size));
         FW_CHECK(strcmp(name, "td_still_us") == 0 && off == offsetof(st3m_fw_config_t, td_still_us));

@@ -78,6 +78,16 @@ def link(
         float,
         typer.Option("--min-battery", help="Pre-arm: least battery voltage, V (when reported; 0: none)."),
     ] = 10.5,
+    mode: Annotated[
+        str,
+        typer.Option(
+            "--mode",
+            help="onboard: the exported policy flies on the vehicle at 100 Hz, the ground station "
+            "uplinks position and reference (NAV_UPLINK; the vehicle's firmware must carry the policy); "
+            "ground: the ground station computes every COMMAND. auto (default): onboard for st3m, "
+            "ground for pid (it has no on-board version).",
+        ),
+    ] = "auto",
     key: Annotated[
         Path | None,
         typer.Option(
@@ -119,11 +129,14 @@ def link(
     veh = load_vehicle(vehicle) if vehicle else load_vehicle()
     ctrl = make_controller(controller, veh, policy=policy)  # refuses a policy of another observation layout
     traj = load_trajectory(trajectory)
+    from st3m.link.onboard import check_mode, default_mode
+
+    link_mode = check_mode(default_mode(ctrl) if mode == "auto" else mode, ctrl)
     cfg = LinkConfig(port=port, position_source=position_source, log=log, yes=yes, baudrate=baud, tail_s=tail,
                      status=not quiet, attitude=attitude, kill_on_interrupt=kill_on_interrupt,
                      prearm=PrearmLimits(start_radius_m=start_radius,
                                          min_battery_mv=round(min_battery * 1000)),
-                     console=sys.stdin.isatty(), key=link_key)  # fmt: skip
+                     console=sys.stdin.isatty(), key=link_key, mode=link_mode)  # fmt: skip
 
     def ask() -> bool:
         return typer.confirm(

@@ -95,6 +95,9 @@ class FwConfig(ctypes.Structure):
         ("descent_rate_m_s", _f),
         ("vz_kp", _f),
         ("vz_ki", _f),
+        ("onboard_damp_h_s", _f),
+        ("onboard_damp_v_s", _f),
+        ("onboard_damp_max_m", _f),
     ]
 
 
@@ -130,6 +133,8 @@ _FW_COUNTER_FIELDS = (
     "key_refused",
     "keys_changed",
     "usb_frames_ok",
+    "uplinks_ok",
+    "uplinks_rejected",
 )
 
 
@@ -194,6 +199,8 @@ class Counters:
     key_refused: int
     keys_changed: int
     usb_frames_ok: int
+    uplinks_ok: int
+    uplinks_rejected: int
 
     @property
     def auth_rejected(self) -> int:
@@ -208,16 +215,17 @@ class Counters:
         ) & _U32
 
 
-_bound: ctypes.CDLL | None = None
+_bound: dict[bool, ctypes.CDLL] = {}
 _DEVICE_SIZE = 0
 
 
-def _lib() -> ctypes.CDLL:
-    """The host core with argument types declared and struct layouts checked."""
-    global _bound, _DEVICE_SIZE
-    if _bound is not None:
-        return _bound
-    lib = load_core()
+def _lib(policy: bool = False) -> ctypes.CDLL:
+    """The host core (``policy``: its build with the shipped policy) with argument types declared
+    and struct layouts checked."""
+    global _DEVICE_SIZE
+    if policy in _bound:
+        return _bound[policy]
+    lib = load_core(policy)
     _check_config_mirror(lib)
     lib.st3m_fw_sizeof.argtypes = [ctypes.c_int]
     lib.st3m_fw_sizeof.restype = ctypes.c_size_t
@@ -248,13 +256,15 @@ def _lib() -> ctypes.CDLL:
         "st3m_fw_get_counters": ([vp, ctypes.POINTER(_FwCounters)], None),
         "st3m_fw_get_quat": ([vp, ctypes.POINTER(_f)], None),
         "st3m_fw_get_vz": ([vp, ctypes.POINTER(_f)], ctypes.c_bool),
+        "st3m_fw_onboard_available": ([vp], ctypes.c_bool),
+        "st3m_fw_onboard_active": ([vp], ctypes.c_bool),
     }
     for name, (args, res) in sigs.items():
         fn = getattr(lib, name)
         fn.argtypes = args
         fn.restype = res
     _DEVICE_SIZE = int(size)
-    _bound = lib
+    _bound[policy] = lib
     return lib
 
 
@@ -378,10 +388,13 @@ class FirmwareCore:
         config: a :class:`FwConfig` (default: :func:`default_config`). An
             invalid config raises :class:`St3mError` naming the field.
         now_us: the clock at power-on, us.
+        policy: run the core built with the shipped exported policy (``ST3M_WITH_POLICY``,
+            ``make -C firmware host-lib-policy``): the link-loss fallback and the on-board
+            mode (NAV_UPLINK) can then fly it.
     """
 
-    def __init__(self, config: FwConfig | None = None, now_us: int = 0) -> None:
-        lib = _lib()
+    def __init__(self, config: FwConfig | None = None, now_us: int = 0, *, policy: bool = False) -> None:
+        lib = _lib(policy)
         self._lib = lib
         cfg = default_config() if config is None else config
         _check_config(cfg)
@@ -478,6 +491,14 @@ class FirmwareCore:
         v = _f()
         ok = self._lib.st3m_fw_get_vz(self._dev, ctypes.byref(v))
         return float(v.value), bool(ok)
+
+    def onboard_available(self) -> bool:
+        """Whether this core can fly the on-board mode (a policy and the st3m-obs-v1 builder are set)."""
+        return bool(self._lib.st3m_fw_onboard_available(self._dev))
+
+    def onboard_active(self) -> bool:
+        """Whether the on-board mode is selected (the last valid COMMAND / NAV_UPLINK was an uplink)."""
+        return bool(self._lib.st3m_fw_onboard_active(self._dev))
 
     def quat(self) -> tuple[float, float, float, float]:
         """Attitude estimate (w, x, y, z), body to NED."""

@@ -19,27 +19,32 @@ from st3m.paths import FIRMWARE_DIR
 __all__ = ["load_core", "core_library_path"]
 
 _lock = threading.Lock()
-_lib: ctypes.CDLL | None = None
+_libs: dict[bool, ctypes.CDLL] = {}
 
 
-def core_library_path():
-    return FIRMWARE_DIR / "build" / "host" / "libst3m_core.so"
+def core_library_path(policy: bool = False):
+    """The host library; with ``policy`` the build with ``ST3M_WITH_POLICY`` and the shipped policy."""
+    return FIRMWARE_DIR / "build" / "host" / ("libst3m_core_policy.so" if policy else "libst3m_core.so")
 
 
-def load_core() -> ctypes.CDLL:
-    """Build (if sources changed) and load the host firmware core, once per process."""
-    global _lib
+def load_core(policy: bool = False) -> ctypes.CDLL:
+    """Build (if sources changed) and load the host firmware core, once per process.
+
+    ``policy``: the core built with ``ST3M_WITH_POLICY`` around the shipped exported policy
+    (``python/st3m/data/st3m_policy.h``), as the Teensy's policy build: what the sim-device's
+    on-board mode flies. A separate library, so both can be loaded in one process.
+    """
     with _lock:
-        if _lib is not None:
-            return _lib
+        if policy in _libs:
+            return _libs[policy]
         if not (FIRMWARE_DIR / "Makefile").is_file():
             raise St3mError(f"firmware sources not found at {FIRMWARE_DIR}; install st3m from a checkout")
         if shutil.which("make") is None or shutil.which("cc") is None:
             raise St3mError("building the firmware core needs `make` and a C compiler (`cc`) on PATH")
-        res = subprocess.run(
-            ["make", "-s", "-C", str(FIRMWARE_DIR), "host-lib"], capture_output=True, text=True
-        )
+        target = "host-lib-policy" if policy else "host-lib"
+        res = subprocess.run(["make", "-s", "-C", str(FIRMWARE_DIR), target], capture_output=True, text=True)
         if res.returncode != 0:
             raise St3mError(f"building the firmware core failed:\n{res.stdout}{res.stderr}")
-        _lib = ctypes.CDLL(str(core_library_path()))
-        return _lib
+        lib = ctypes.CDLL(str(core_library_path(policy)))
+        _libs[policy] = lib
+        return lib

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from st3m.protocol.auth import GroundAuth, Verdict
 from st3m.protocol.codec import Auth, Decoded
 from st3m.protocol.keys import key_id
-from st3m.protocol.messages import Command, Message, Telemetry
+from st3m.protocol.messages import Command, Message, NavUplink, Telemetry
 
 __all__ = ["GuardEvent", "LinkGuard"]
 
@@ -131,8 +131,9 @@ class LinkGuard:
 
     # ------------------------------------------------------------------ sending
     def sign(self, msg: Message, seq: int) -> Auth | None:
-        """The authentication of an outgoing frame (None: send it as v1); remembers COMMAND seqs."""
-        if isinstance(msg, Command):
+        """The authentication of an outgoing frame (None: send it as v1); remembers the seqs of
+        COMMANDs and NAV_UPLINKs (TELEMETRY acknowledges both)."""
+        if isinstance(msg, Command | NavUplink):
             self._sent.append(seq)
             self._sent_set[seq] = self._sent_set.get(seq, 0) + 1
             if len(self._sent) > _SENT_MEMORY:

@@ -53,6 +53,7 @@ from st3m.link.estimator import ATTITUDE_SOURCES
 from st3m.link.guard import LinkGuard
 from st3m.link.landing import LandConfig
 from st3m.link.log import LOG_VERSION, LogWriter, to_flight_log
+from st3m.link.onboard import OnboardSupervisor, check_mode
 from st3m.link.port import LinkPort, PortLost
 from st3m.link.position import UdpPositionSource, check_position_source, open_position_source
 from st3m.link.prearm import PrearmLimits
@@ -96,6 +97,7 @@ class LinkConfig:
     landing: LandConfig = field(default_factory=LandConfig)
     console: bool = False  # read 'land' / 'kill' from stdin (a terminal)
     key: bytes | None = None  # the link key (SPEC.md section 8): authenticated frames only
+    mode: str = "ground"  # or "onboard": NAV_UPLINKs, the policy flies on the vehicle (st3m.link.onboard)
 
 
 @dataclass
@@ -145,7 +147,10 @@ class GroundStation:
             land_at_end=config.yes if config.land_at_end is None else config.land_at_end,
             prearm=config.prearm, landing=config.landing, position_source=config.position_source,
         )  # fmt: skip
-        self.sup = Supervisor(scfg, vehicle, controller, trajectory, bal)
+        if check_mode(config.mode, controller) == "onboard":
+            self.sup: Supervisor = OnboardSupervisor(scfg, vehicle, controller, trajectory, bal)
+        else:
+            self.sup = Supervisor(scfg, vehicle, controller, trajectory, bal)
         self.traj = self.sup.traj
         self.planner = self.sup.player.planner  # the trajectory's schedule (the landing gets its own)
         self.port = LinkPort(config.port, config.baudrate)
@@ -204,6 +209,7 @@ class GroundStation:
             "planner_duration": self.planner.L.duration,
             "lead_s": self.planner.L.config.lead_s,
             "attitude": self.cfg.attitude,
+            "mode": self.cfg.mode,
         }
         if isinstance(self.controller, ST3MController):  # what wraps the policy, for the flight's record
             meta.update(self.controller.record())
@@ -311,8 +317,8 @@ class GroundStation:
                     lost = exc
             if f.why is not None:
                 m = f.msg
-                vals = [*m.throttle, *m.tilt] if isinstance(m, Command) else [m.arm]
-                kind = "command" if isinstance(m, Command) else "arm"
+                vals = [*m.throttle, *m.tilt] if isinstance(m, Command) else [getattr(m, "arm", None)]
+                kind = "command" if isinstance(m, Command) else type(m).__name__.lower()
                 extra = {} if lost is None else {"sent": False}
                 self.log.write("cmd", seq=f.seq, type=kind, values=vals, why=f.why, **extra)
         try:

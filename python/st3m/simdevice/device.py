@@ -107,6 +107,7 @@ class DeviceConfig:
     randomize: bool = False  # the world's airframe and wind from the training randomisation (SimWorld)
     key: bytes | None = None  # the link key (32 bytes): the device acts as provisioned with it
     session: int | None = None  # boot session S (non-zero u32); None: drawn from the OS's random source
+    policy: bool = True  # the core built with the shipped policy: it can fly the on-board mode (NAV_UPLINK)
 
     def __post_init__(self) -> None:
         if self.key is not None and len(self.key) != 32:
@@ -139,7 +140,7 @@ class SimDevice:
         self.announce = announce or (lambda msg: None)
         trim = hover_trim(vehicle)
         fw_cfg = config_from_vehicle(vehicle, float(np.mean(trim.throttle)), float(np.mean(trim.mu)))
-        self.core = FirmwareCore(fw_cfg, 0)
+        self.core = FirmwareCore(fw_cfg, 0, policy=config.policy)
         self.session = config.session if config.session is not None else secrets.randbelow(0xFFFFFFFF) + 1
         self.core.auth_begin(self.session, config.key)
         self._tel_len = frame_len(MessageType.TELEMETRY, auth=config.key is not None)

@@ -4,6 +4,7 @@
 #include <string.h>
 
 #include "st3m_keystore.h"
+#include "st3m_obs.h"
 #include "st3m_vehicle_config.h"
 
 #if defined(ST3M_WITH_POLICY)
@@ -11,7 +12,6 @@
 #define ST3M_POLICY_HEADER "st3m_policy.h"
 #endif
 #include ST3M_POLICY_HEADER
-#include "st3m_obs.h"
 static void st3m_fw_policy_adapter_(const float *obs, float *act);
 static void st3m_fw_policy_adapter_(const float *obs, float *act) { (void)st3m_policy_forward(obs, act); }
 #endif
@@ -26,7 +26,9 @@ static void st3m_fw_receive_(st3m_fw_t *fw, int port, const st3m_msg_t *msg, uin
 static void st3m_fw_key_msg_(st3m_fw_t *fw, int port, const st3m_msg_t *msg);
 static void st3m_fw_count_verdict_(st3m_fw_t *fw, st3m_auth_verdict_t v);
 static void st3m_fw_set_refusal_(st3m_fw_t *fw, uint8_t why);
-static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, float throttle[3], float tilt[2]);
+static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, const float quat[4], void *obs_ctx, float throttle[3],
+                            float tilt[2]);
+static bool st3m_fw_onboard_(st3m_fw_t *fw, uint32_t now_us, bool imu_ok, float throttle[3], float tilt[2]);
 static void st3m_fw_send_telemetry_(st3m_fw_t *fw, uint32_t now_us);
 static void st3m_fw_send_status_(st3m_fw_t *fw, uint32_t now_us);
 static float st3m_fw_vz_throttle_(st3m_fw_t *fw, bool imu_ok, float v_set, float open_loop, uint32_t now_us);
@@ -92,6 +94,9 @@ void st3m_fw_default_config(st3m_fw_config_t *c)
     c->descent_rate_m_s = ST3M_VC_DESCENT_RATE_M_S;
     c->vz_kp = ST3M_VC_VZ_KP;
     c->vz_ki = ST3M_VC_VZ_KI;
+    c->onboard_damp_h_s = 1.5f; /* st3m.control.target_damping.DEFAULT_DAMPING */
+    c->onboard_damp_v_s = 1.5f;
+    c->onboard_damp_max_m = 2.0f;
 }
 
 /* The config's fields in declaration order: names from the field identifiers, offsets and sizes
@@ -140,6 +145,9 @@ static const struct {
     ST3M_FW_FIELD_(descent_rate_m_s),
     ST3M_FW_FIELD_(vz_kp),
     ST3M_FW_FIELD_(vz_ki),
+    ST3M_FW_FIELD_(onboard_damp_h_s),
+    ST3M_FW_FIELD_(onboard_damp_v_s),
+    ST3M_FW_FIELD_(onboard_damp_max_m),
 };
 #undef ST3M_FW_FIELD_
 
@@ -199,6 +207,9 @@ int st3m_fw_config_check(const st3m_fw_config_t *c)
     if (!(st3m_fw_finite_(c->descent_rate_m_s) && c->descent_rate_m_s > 0.0f && c->descent_rate_m_s <= 5.0f)) return ST3M_FW_CONFIG_BAD(descent_rate_m_s);
     if (!(st3m_fw_finite_(c->vz_kp) && c->vz_kp >= 0.0f && c->vz_kp <= 1.0f)) return ST3M_FW_CONFIG_BAD(vz_kp);
     if (!(st3m_fw_finite_(c->vz_ki) && c->vz_ki >= 0.0f && c->vz_ki <= 1.0f)) return ST3M_FW_CONFIG_BAD(vz_ki);
+    if (!(st3m_fw_finite_(c->onboard_damp_h_s) && c->onboard_damp_h_s >= 0.0f && c->onboard_damp_h_s <= 10.0f)) return ST3M_FW_CONFIG_BAD(onboard_damp_h_s);
+    if (!(st3m_fw_finite_(c->onboard_damp_v_s) && c->onboard_damp_v_s >= 0.0f && c->onboard_damp_v_s <= 10.0f)) return ST3M_FW_CONFIG_BAD(onboard_damp_v_s);
+    if (!(st3m_fw_finite_(c->onboard_damp_max_m) && c->onboard_damp_max_m >= 0.0f && c->onboard_damp_max_m <= 20.0f)) return ST3M_FW_CONFIG_BAD(onboard_damp_max_m);
     return 0;
 }
 
@@ -275,6 +286,7 @@ bool st3m_fw_init(st3m_fw_t *fw, const st3m_fw_config_t *cfg, uint32_t now_us)
     fw->last_applied[3] = fw->last_applied[4] = fw->cfg.hover_tilt_rad;
     st3m_auth_init(&fw->auth, 1u);
     st3m_parser_init(&fw->usb_parser);
+    st3m_onboard_init(&fw->onboard);
 #if defined(ST3M_WITH_POLICY)
     fw->policy_fn = st3m_fw_policy_adapter_;
 #if defined(ST3M_POLICY_OBS_DIM) && ST3M_POLICY_OBS_DIM == ST3M_OBS_DIM
@@ -324,6 +336,7 @@ static void st3m_fw_handle_(st3m_fw_t *fw, const st3m_msg_t *msg, uint32_t now_u
             fw->last_cmd_seq = msg->seq;
             fw->flags = (uint8_t)(fw->flags & ~ST3M_TLM_FLAG_CMD_REJECTED);
             fw->counters.commands_ok++;
+            fw->onboard.active = false; /* COMMANDs fly: ground mode */
             st3m_failsafe_on_valid_command(&fw->fs, now_us);
         } else {
             fw->flags = (uint8_t)(fw->flags | ST3M_TLM_FLAG_CMD_REJECTED);
@@ -335,6 +348,24 @@ static void st3m_fw_handle_(st3m_fw_t *fw, const st3m_msg_t *msg, uint32_t now_u
 #if defined(ST3M_FUZZ_BREAK_DESCEND) /* test-only: a rejected COMMAND restarts the hold */
             if (fw->fs.state == ST3M_STATE_FAILSAFE_HOLD) fw->fs.state_since_us = now_us;
 #endif
+        }
+    } else if (msg->type == ST3M_MSG_NAV_UPLINK) {
+        /* on-board mode: refused like a bad COMMAND when this build cannot fly it */
+        if (st3m_fw_onboard_available(fw) && st3m_onboard_uplink(&fw->onboard, &msg->u.nav_uplink)) {
+            if (!fw->onboard.active) {
+                fw->onboard.active = true;
+                fw->onboard.policy_ran = false;
+            }
+            fw->last_cmd_seq = msg->seq; /* TELEMETRY acknowledges the uplink as it does a COMMAND */
+            fw->flags = (uint8_t)(fw->flags & ~ST3M_TLM_FLAG_CMD_REJECTED);
+            st3m_failsafe_on_valid_command(&fw->fs, now_us);
+        } else {
+            if (!st3m_fw_onboard_available(fw)) {
+                fw->onboard.uplinks_rejected++;
+            }
+            fw->flags = (uint8_t)(fw->flags | ST3M_TLM_FLAG_CMD_REJECTED);
+            fw->counters.rejected_commands++;
+            st3m_failsafe_on_rejected_command(&fw->fs);
         }
     } else if (msg->type == ST3M_MSG_ARM) {
         bool may_arm = true;
@@ -446,7 +477,7 @@ static void st3m_fw_receive_(st3m_fw_t *fw, int port, const st3m_msg_t *msg, uin
     const st3m_parser_t *p = port == ST3M_FW_PORT_USB ? &fw->usb_parser : &fw->parser;
     if (msg->type == ST3M_MSG_KEY_SET || msg->type == ST3M_MSG_KEY_CLEAR) {
         st3m_fw_key_msg_(fw, port, msg);
-    } else if (msg->type == ST3M_MSG_COMMAND || msg->type == ST3M_MSG_ARM) {
+    } else if (msg->type == ST3M_MSG_COMMAND || msg->type == ST3M_MSG_ARM || msg->type == ST3M_MSG_NAV_UPLINK) {
         size_t len;
         const uint8_t *body = st3m_parser_body(p, &len);
         const st3m_auth_verdict_t v =
@@ -539,6 +570,7 @@ void st3m_fw_imu_sample(st3m_fw_t *fw, const float accel[3], const float gyro[3]
     }
     fw->imu_us = now_us;
     fw->have_imu = true;
+    st3m_onboard_imu(&fw->onboard, accel, gyro, now_us);
 }
 
 void st3m_fw_set_health(st3m_fw_t *fw, uint32_t loop_overruns, uint16_t battery_mv)
@@ -640,7 +672,9 @@ static float st3m_fw_vz_throttle_(st3m_fw_t *fw, bool imu_ok, float v_set, float
     return st3m_vzc_step(&fw->vzc, v_set, fw->vz.v_m_s, dt > 0.05f ? 0.05f : dt);
 }
 
-static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, float throttle[3], float tilt[2])
+/* The policy once: the observation of quat (the attitude it sees) and obs_ctx, its output validated. */
+static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, const float quat[4], void *obs_ctx, float throttle[3],
+                            float tilt[2])
 {
     st3m_fw_obs_input_t in;
     float obs[ST3M_FW_MAX_OBS];
@@ -649,13 +683,13 @@ static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, float throttle[3], f
     size_t n;
     int k;
 
-    if (!fw->cfg.policy_fallback || fw->obs_fn == NULL || fw->policy_fn == NULL) {
+    if (fw->obs_fn == NULL || fw->policy_fn == NULL) {
         return false;
     }
     in.now_us = now_us;
     in.since_link_loss_us = (uint32_t)(now_us - fw->link_lost_us);
     for (k = 0; k < 4; ++k) {
-        in.quat[k] = fw->ahrs.q[k];
+        in.quat[k] = quat[k];
     }
     for (k = 0; k < 3; ++k) {
         in.gyro[k] = fw->gyro[k];
@@ -668,7 +702,7 @@ static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, float throttle[3], f
     in.hover_tilt_rad = fw->cfg.hover_tilt_rad;
     in.tilt_min_rad = fw->cfg.tilt_min_rad;
     in.tilt_max_rad = fw->cfg.tilt_max_rad;
-    n = fw->obs_fn(&in, obs, ST3M_FW_MAX_OBS, fw->obs_ctx);
+    n = fw->obs_fn(&in, obs, ST3M_FW_MAX_OBS, obs_ctx);
 #if defined(ST3M_POLICY_OBS_DIM)
     if (n != (size_t)(ST3M_POLICY_OBS_DIM)) {
         n = 0u;
@@ -696,6 +730,62 @@ static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, float throttle[3], f
     }
     tilt[0] = c.tilt[0];
     tilt[1] = c.tilt[1];
+    return true;
+}
+
+bool st3m_fw_onboard_available(const st3m_fw_t *fw)
+{
+    return fw->policy_fn != NULL && fw->obs_fn == st3m_obs_fw_fn;
+}
+
+bool st3m_fw_onboard_active(const st3m_fw_t *fw) { return fw->onboard.active; }
+
+/* ARMED in on-board mode: the policy at 100 Hz on the filter's state, its output held
+ * in between. Before the filter has a position and the policy has run, the idle output
+ * (zero throttle: still on the ground); false (the caller levels and holds height, as
+ * in FAILSAFE_HOLD) when the policy flew and then cannot (IMU or filter lost). */
+static bool st3m_fw_onboard_(st3m_fw_t *fw, uint32_t now_us, bool imu_ok, float throttle[3], float tilt[2])
+{
+    st3m_onboard_t *ob = &fw->onboard;
+    int k;
+    if (!imu_ok || !st3m_onboard_ready(ob)) {
+        if (ob->policy_ran) {
+            return false;
+        }
+        throttle[0] = throttle[1] = throttle[2] = 0.0f;
+        tilt[0] = tilt[1] = fw->cfg.hover_tilt_rad;
+        return true;
+    }
+    if (st3m_onboard_policy_due(ob, now_us)) {
+        st3m_obs_onboard_t oc;
+        st3m_onboard_damping_t d;
+        float q[4];
+        float out[5];
+        d.gain_h_s = fw->cfg.onboard_damp_h_s;
+        d.gain_v_s = fw->cfg.onboard_damp_v_s;
+        d.shift_max_m = fw->cfg.onboard_damp_max_m;
+        st3m_onboard_observe(ob, now_us, &d, q, oc.v_body, oc.delta_p_ned);
+        if (st3m_fw_policy_(fw, now_us, q, &oc, throttle, tilt)) {
+            for (k = 0; k < 3; ++k) {
+                out[k] = throttle[k];
+            }
+            out[3] = tilt[0];
+            out[4] = tilt[1];
+            st3m_onboard_mark_ran(ob, now_us, out);
+            return true;
+        }
+        if (!ob->policy_ran) {
+            throttle[0] = throttle[1] = throttle[2] = 0.0f;
+            tilt[0] = tilt[1] = fw->cfg.hover_tilt_rad;
+            return true;
+        }
+        /* a rejected output: hold the last good one (counted in policy_rejected) */
+    }
+    for (k = 0; k < 3; ++k) {
+        throttle[k] = ob->held[k];
+    }
+    tilt[0] = ob->held[3];
+    tilt[1] = ob->held[4];
     return true;
 }
 
@@ -745,6 +835,13 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
     st3m_ahrs_euler(&fw->ahrs, &roll, &pitch, &yaw);
     switch (s) {
     case ST3M_STATE_ARMED:
+        if (fw->onboard.active) {
+            if (!st3m_fw_onboard_(fw, now_us, imu_ok, throttle, tilt)) {
+                st3m_level_mix(&fw->gains, st3m_fw_vz_throttle_(fw, imu_ok, 0.0f, fw->cfg.hover_throttle, now_us),
+                               roll, pitch, fw->gyro, imu_ok, throttle);
+            }
+            break;
+        }
         for (k = 0; k < 3; ++k) {
             throttle[k] = fw->cmd.throttle[k];
         }
@@ -756,7 +853,8 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
 #if defined(ST3M_FUZZ_BREAK_POLICY) /* test-only: the policy flies on a stale IMU too */
         imu_ok = true;
 #endif
-        if (!imu_ok || !st3m_fw_policy_(fw, now_us, throttle, tilt)) {
+        if (!imu_ok || !fw->cfg.policy_fallback ||
+            !st3m_fw_policy_(fw, now_us, fw->ahrs.q, fw->obs_ctx, throttle, tilt)) {
             tilt[0] = tilt[1] = fw->cfg.hover_tilt_rad;
             st3m_level_mix(&fw->gains, st3m_fw_vz_throttle_(fw, imu_ok, 0.0f, fw->cfg.hover_throttle, now_us),
                            roll, pitch, fw->gyro, imu_ok, throttle);
@@ -780,6 +878,9 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
     }
 
     fw->vz_last_us = now_us;
+    if (s != ST3M_STATE_ARMED) {
+        fw->onboard.policy_ran = false; /* the on-board policy starts afresh when ARMED again */
+    }
 
     for (k = 0; k < 3; ++k) {
         out->throttle[k] = st3m_clampf(throttle[k], 0.0f, 1.0f);
@@ -826,6 +927,8 @@ void st3m_fw_get_counters(const st3m_fw_t *fw, st3m_fw_counters_t *out)
     *out = fw->counters;
     out->parser = fw->parser.counters;
     out->usb_frames_ok = fw->usb_parser.counters.frames_ok;
+    out->uplinks_ok = fw->onboard.uplinks_ok;
+    out->uplinks_rejected = fw->onboard.uplinks_rejected;
     out->framing_errors = st3m_parser_framing_errors(&fw->parser);
 }
 

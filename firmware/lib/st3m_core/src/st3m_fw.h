@@ -14,6 +14,11 @@
  *     st3m_fw_update(&fw, now, &out);        -> write out.esc_us / servo_us
  *     n = st3m_fw_tx(&fw, buf, sizeof buf);  -> send n bytes
  *
+ * On-board mode: NAV_UPLINK frames instead of COMMANDs select it; the policy
+ * flies ARMED at 100 Hz on the navigation filter's state (st3m_onboard.h,
+ * SPEC.md section 9). An uplink refreshes the link timer as a COMMAND does,
+ * so a stale estimate is link loss: the same failsafe.
+ *
  * Compile-time options (define before building the core):
  *     ST3M_WITH_POLICY     link the exported policy header: init sets the policy
  *                          hook to st3m_policy_forward() and, when the header's
@@ -36,6 +41,7 @@
 #include "st3m_auth.h"
 #include "st3m_failsafe.h"
 #include "st3m_level.h"
+#include "st3m_onboard.h"
 #include "st3m_outputs.h"
 #include "st3m_protocol.h"
 #include "st3m_vz.h"
@@ -148,6 +154,10 @@ typedef struct {
     float descent_rate_m_s;         /* FAILSAFE_DESCEND sink rate, m/s (> 0) */
     float vz_kp;                    /* throttle per m/s of vertical speed error (0 = open loop) */
     float vz_ki;                    /* throttle per m of integrated error */
+    /* on-board mode (st3m_onboard.h): target damping with the on-board velocity */
+    float onboard_damp_h_s;         /* s, target shift per m/s of N/E velocity error (0 = off) */
+    float onboard_damp_v_s;         /* s, the same for down */
+    float onboard_damp_max_m;       /* m, the largest shift per axis */
 } st3m_fw_config_t;
 
 /* What the policy's observation builder is given (the C mirror of the env's
@@ -204,6 +214,8 @@ typedef struct {
     uint32_t key_refused;          /* KEY_SET / KEY_CLEAR off USB, while armed, or flagged */
     uint32_t keys_changed;         /* KEY_SET / KEY_CLEAR accepted */
     uint32_t usb_frames_ok;        /* frames the USB port's parser accepted */
+    uint32_t uplinks_ok;           /* NAV_UPLINK frames applied (on-board mode) */
+    uint32_t uplinks_rejected;     /* NAV_UPLINK frames refused: bad values or no on-board policy */
 } st3m_fw_counters_t;
 
 typedef struct {
@@ -246,6 +258,7 @@ typedef struct {
     size_t usb_tx_len;
     uint8_t key_dirty;           /* 1: the key changed since st3m_fw_take_key_image */
     uint8_t key_pending[ST3M_AUTH_KEY_SIZE]; /* the key to store (zeros when cleared) */
+    st3m_onboard_t onboard;      /* on-board mode: navigation filter, reference, policy hold */
 } st3m_fw_t;
 
 /* Which sizeof st3m_fw_sizeof() reports (for the host binding's layout check). */
@@ -337,6 +350,12 @@ bool st3m_fw_get_vz(const st3m_fw_t *fw, float *v_m_s);
  * or position estimate); pass your own obs_ctx (a st3m_obs_onboard_t) to feed
  * one. Used only when cfg.policy_fallback is set and both are present. */
 void st3m_fw_set_policy(st3m_fw_t *fw, st3m_obs_fn obs, st3m_policy_fn policy, void *obs_ctx);
+
+/* On-board mode (SPEC.md section 9): whether this build can fly it (a policy hook
+ * and the st3m-obs-v1 observation builder st3m_obs_fw_fn are set), and whether
+ * it is selected (the last valid COMMAND / NAV_UPLINK was an uplink). */
+bool st3m_fw_onboard_available(const st3m_fw_t *fw);
+bool st3m_fw_onboard_active(const st3m_fw_t *fw);
 
 /* Command validation used for COMMAND frames and policy outputs: every value
  * finite, throttles in 0..1, tilts in [tilt_min_rad, tilt_max_rad]. */

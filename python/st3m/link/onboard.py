@@ -1,0 +1,188 @@
+"""On-board mode of the ground station: NAV_UPLINKs instead of COMMANDs (``protocol/SPEC.md`` section 9).
+
+In on-board mode the exported policy flies on the vehicle, at 100 Hz, on the
+vehicle's own state estimate (``firmware/lib/st3m_core/src/st3m_onboard.h``);
+the ground station sends what that estimate and the policy need and the IMU
+cannot give: the position source's position and velocity with their
+vehicle-clock measurement time, and the reference. Its stabilising loop no
+longer runs through the radio, so the round trip delays only the reference
+and the position fixes (which the vehicle fuses at their true time).
+
+:class:`OnboardSupervisor` is the :class:`~st3m.link.supervisor.Supervisor`
+with one difference: every COMMAND it would send becomes a NAV_UPLINK built
+from the same TELEMETRY frame's fresh position sample (no fresh sample: the
+COMMAND is sent, which also returns the vehicle to ground mode). Everything
+else is the supervisor's: the pre-arm checks, arming, the phases, landing on
+Ctrl-C (the landing trajectory becomes the uplinked reference), DISARM, the
+crash judgement. The ST3M controller still runs on the ground each tick: its
+wrappers keep their state (the target integrator's bias, the heading frame)
+and give the reference:
+
+* ``ref_pos``: the BalancePath target plus the target integrator's bias (the
+  integrator is slow, so the ground's delayed view of the vehicle is enough);
+* ``ref_vel``, ``ref_acc``: the raw target's motion, differenced over the
+  vehicle clock (the preview the vehicle extrapolates with, and the velocity
+  the on-board target damping compares with the vehicle's own velocity);
+* ``ref_yaw``: the heading frame (:mod:`st3m.control.heading`).
+
+The COMMAND the ground controller computes is discarded (the tick records
+still show it). Only the ST3M controller has an on-board version: the PID's
+is not built (``firmware/README.md``, "On-board mode").
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from st3m.control.interface import Controller
+from st3m.control.st3m_controller import ST3MController
+from st3m.errors import St3mError
+from st3m.link.estimator import u32_diff_us
+from st3m.link.phases import Phase
+from st3m.link.position import PositionSample
+from st3m.link.supervisor import Supervisor
+from st3m.protocol.messages import TELEMETRY_FLAG_CMD_REJECTED, Command, Message, NavUplink, Telemetry
+
+__all__ = ["LINK_MODES", "OnboardConfig", "OnboardSupervisor", "check_mode", "default_mode"]
+
+LINK_MODES = ("onboard", "ground")
+_COMMANDING = (Phase.FLY, Phase.HOLD, Phase.LAND)
+_REFUSED_FRAMES = 30  # WAIT frames with every uplink refused: the vehicle cannot fly on board
+_ACC_MAX = 20.0  # m/s^2, the preview's acceleration is clipped to this (a BalancePath target never nears it)
+
+
+@dataclass(frozen=True)
+class OnboardConfig:
+    """What the uplink says of the position source's accuracy (1-sigma per axis)."""
+
+    pos_sigma_m: float = 0.02  # the sim-device's side channel is the truth: mocap-like
+    vel_sigma_m_s: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("pos_sigma_m", "vel_sigma_m_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0 < v <= 100):
+                raise St3mError(f"OnboardConfig.{name} must be in (0, 100], got {v!r}")
+
+
+def default_mode(controller: Controller) -> str:
+    """``onboard`` for a controller with an on-board version (ST3M), else ``ground``."""
+    return "onboard" if isinstance(controller, ST3MController) else "ground"
+
+
+def check_mode(mode: str, controller: Controller) -> str:
+    """The mode, refused with a one-line fix when unknown or when the controller cannot fly it."""
+    if mode not in LINK_MODES:
+        raise St3mError(f"--mode must be one of {', '.join(LINK_MODES)}, got {mode!r}")
+    if mode == "onboard" and not isinstance(controller, ST3MController):
+        name = getattr(controller, "name", type(controller).__name__)
+        raise St3mError(
+            f"the {name} controller has no on-board version (only the exported ST3M policy runs on "
+            "the vehicle; firmware/README.md, 'On-board mode'): use --mode ground"
+        )
+    return mode
+
+
+class OnboardSupervisor(Supervisor):
+    """The supervisor sending NAV_UPLINKs where it would send COMMANDs (see the module docstring)."""
+
+    def __init__(self, *args, onboard: OnboardConfig | None = None, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        check_mode("onboard", self.controller)
+        self.onboard = onboard or OnboardConfig()
+        self._tel: Telemetry | None = None
+        self._sample: PositionSample | None = None
+        self._prev: tuple[int, np.ndarray, np.ndarray] | None = None  # (t_us, raw target, its velocity)
+        self._refused = 0
+        self.counters.update(uplinks_sent=0, uplink_fallback_commands=0)
+
+    # ------------------------------------------------------------------ inputs
+    def on_telemetry(self, seq: int, tel: Telemetry, sample: PositionSample | None, sample_age_s: float):
+        self._tel = tel
+        self._sample = self._fresh(tel, sample, sample_age_s)
+        self._sample_age_s = sample_age_s
+        out = super().on_telemetry(seq, tel, sample, sample_age_s)
+        self._refusal_check(tel, out)
+        return out
+
+    def _refusal_check(self, tel: Telemetry, out) -> None:
+        """Before arming, a vehicle that refuses every uplink cannot fly on board: say so and stop."""
+        if self.phase not in (Phase.WAIT, Phase.CONFIRM) or self.counters["uplinks_sent"] == 0:
+            return
+        self._refused = self._refused + 1 if tel.flags & TELEMETRY_FLAG_CMD_REJECTED else 0
+        if self._refused >= _REFUSED_FRAMES:
+            self._to(Phase.DONE)
+            out.done = "error"
+            out.error = (
+                "the vehicle refuses NAV_UPLINK frames: its firmware cannot fly the on-board mode "
+                "(build it with ST3M_WITH_POLICY and the exported policy, firmware/README.md) "
+                "or rejects the values; use --mode ground"
+            )
+
+    # ------------------------------------------------------------------ sending
+    def _send(self, msg: Message, why: str | None = None) -> int:
+        if isinstance(msg, Command):
+            up = self._uplink()
+            if up is not None:
+                self.counters["uplinks_sent"] += 1
+                return super()._send(up, None)
+            self.counters["uplink_fallback_commands"] += 1
+        return super()._send(msg, why)
+
+    def _uplink(self) -> NavUplink | None:
+        """The NAV_UPLINK for this TELEMETRY frame, or None without a fresh sample."""
+        tel, s = self._tel, self._sample
+        if tel is None or s is None:
+            return None
+        if s.vehicle_clock and s.t_us is not None:
+            t_meas = s.t_us
+        else:  # no vehicle clock: its age on the ground, from this frame's time (the downlink delay unseen)
+            t_meas = (tel.time_us - int(round(self._sample_age_s * 1e6))) & 0xFFFFFFFF
+        ref, vel, acc, yaw = self._reference(tel, s)
+        return NavUplink(
+            t_meas & 0xFFFFFFFF,
+            tel.time_us & 0xFFFFFFFF,
+            _f3(s.pos),
+            _f3(s.vel),
+            self.onboard.pos_sigma_m,
+            self.onboard.vel_sigma_m_s,
+            _f3(ref),
+            _f3(vel),
+            _f3(acc),
+            float(yaw),
+        )
+
+    def _reference(self, tel: Telemetry, s: PositionSample):
+        """(ref_pos, ref_vel, ref_acc, ref_yaw) at this frame's vehicle time."""
+        ctl = self.controller
+        raw = getattr(ctl, "prev_target", None)
+        if self.phase not in _COMMANDING or raw is None or self.last_target is None:
+            self._prev = None
+            return s.pos, np.zeros(3), np.zeros(3), 0.0  # on the ground, not flying: hold where it is
+        raw = np.asarray(raw, dtype=np.float64).reshape(-1, 3)[0].copy()
+        vel = np.zeros(3)
+        acc = np.zeros(3)
+        if self._prev is not None:
+            dt = u32_diff_us(tel.time_us, self._prev[0]) * 1e-6
+            if dt > 0:
+                vel = (raw - self._prev[1]) / dt
+                acc = np.clip((vel - self._prev[2]) / dt, -_ACC_MAX, _ACC_MAX)
+        self._prev = (tel.time_us, raw, vel)
+        bias = np.zeros(3)
+        integ = getattr(ctl, "integrator", None)
+        if integ is not None and integ.bias.shape[0] == 1:
+            bias = integ.bias[0]
+        head = getattr(ctl, "heading_ref", None)
+        yaw = float(head.psi[0]) if head is not None and head.psi.shape[0] == 1 else 0.0
+        ref = raw + bias
+        if not (np.isfinite(ref).all() and np.isfinite(vel).all() and np.isfinite(acc).all()):
+            return s.pos, np.zeros(3), np.zeros(3), 0.0
+        return ref, vel, acc, yaw
+
+
+def _f3(v) -> tuple[float, float, float]:
+    a = np.asarray(v, dtype=np.float64).reshape(3)
+    return (float(a[0]), float(a[1]), float(a[2]))
