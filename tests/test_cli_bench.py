@@ -14,7 +14,7 @@ def _bench_commands(app: typer.Typer) -> list[str]:
 
 
 def test_register_adds_every_bench_subcommand_to_each_app():
-    names = ["failsafe", "link", "nav", "policy", "protocol", "sim", "train"]
+    names = ["failsafe", "link", "nav", "onboard", "policy", "protocol", "sim", "train"]
     for _ in range(2):  # a fresh app each time gets the whole group: no state shared through imports
         app = typer.Typer()
         app.command("noop")(lambda: None)
@@ -25,4 +25,5 @@ def test_register_adds_every_bench_subcommand_to_each_app():
 def test_the_st3m_app_has_the_bench_group():
     from st3m.cli.main import app
 
-    assert _bench_commands(app) == ["failsafe", "link", "nav", "policy", "protocol", "sim", "train"]
+    want = ["failsafe", "link", "nav", "onboard", "policy", "protocol", "sim", "train"]
+    assert _bench_commands(app) == want

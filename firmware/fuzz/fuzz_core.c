@@ -378,7 +378,8 @@ static void rx_byte(uint8_t byte)
     want.parser = H.link.counters; /* each byte reaches the core's parser exactly once */
     want.framing_errors = st3m_parser_framing_errors(&H.link);
 
-    if (r == ST3M_PARSE_MESSAGE && (msg.type == ST3M_MSG_COMMAND || msg.type == ST3M_MSG_ARM) &&
+    if (r == ST3M_PARSE_MESSAGE &&
+        (msg.type == ST3M_MSG_COMMAND || msg.type == ST3M_MSG_ARM || msg.type == ST3M_MSG_NAV_UPLINK) &&
         (msg.flags & ST3M_FLAG_AUTH_TAG) != 0u) {
         /* no key is set in this harness (protocol v1): an authenticated frame is unverifiable,
          * refused and counted once as such, and changes nothing */
@@ -388,6 +389,15 @@ static void rx_byte(uint8_t byte)
         /* key provisioning travels on USB only; the harness feeds the radio port */
         INVARIANT("arming", s1 == s0);
         want.key_refused++;
+    } else if (r == ST3M_PARSE_MESSAGE && msg.type == ST3M_MSG_NAV_UPLINK) {
+        /* the harness's policy hooks are not the st3m-obs-v1 builder: this core cannot fly the
+         * on-board mode, so an uplink is refused like a bad COMMAND (and never keeps the link up) */
+        INVARIANT("arming", s1 == s0);
+        INVARIANT("onboard", !st3m_fw_onboard_active(&H.fw));
+        want.rejected_commands++;
+        want.uplinks_rejected++;
+        H.streak = false;
+        H.rejected_flag = true;
     } else if (r == ST3M_PARSE_MESSAGE && msg.type == ST3M_MSG_COMMAND) {
         INVARIANT("arming", s1 == s0);
         if (model_cmd_valid(&msg.u.command)) {

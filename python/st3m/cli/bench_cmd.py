@@ -12,6 +12,7 @@ import typer
 from st3m.cli.bench_failsafe_cmd import failsafe
 from st3m.cli.bench_link_cmd import link
 from st3m.cli.bench_nav_cmd import nav
+from st3m.cli.bench_onboard_cmd import onboard
 from st3m.cli.bench_policy_cmd import policy
 from st3m.cli.bench_protocol_cmd import protocol
 from st3m.cli.common import JsonOpt, console, print_json
@@ -86,6 +87,7 @@ def register(app: typer.Typer) -> None:
     """Add ``st3m bench`` and its subcommands to ``app``."""
     bench = typer.Typer(help="Benchmarks that print speed figures.", no_args_is_help=True)
     for name, command in (("sim", sim), ("train", train), ("protocol", protocol), ("policy", policy),
-                          ("link", link), ("failsafe", failsafe), ("nav", nav)):  # fmt: skip
+                          ("link", link), ("failsafe", failsafe), ("nav", nav),
+                          ("onboard", onboard)):  # fmt: skip
         bench.command(name)(command)
     app.add_typer(bench, name="bench")
