@@ -50,7 +50,7 @@ __all__ = ["LINK_MODES", "OnboardConfig", "OnboardSupervisor", "check_mode", "de
 
 LINK_MODES = ("onboard", "ground")
 _COMMANDING = (Phase.FLY, Phase.HOLD, Phase.LAND)
-_REFUSED_FRAMES = 30  # WAIT frames with every uplink refused: the vehicle cannot fly on board
+_REFUSED_FRAMES = 10  # pre-flight frames with every uplink refused: the vehicle cannot fly on board
 _ACC_MAX = 20.0  # m/s^2, the preview's acceleration is clipped to this (a BalancePath target never nears it)
 
 
@@ -110,7 +110,7 @@ class OnboardSupervisor(Supervisor):
 
     def _refusal_check(self, tel: Telemetry, out) -> None:
         """Before arming, a vehicle that refuses every uplink cannot fly on board: say so and stop."""
-        if self.phase not in (Phase.WAIT, Phase.CONFIRM) or self.counters["uplinks_sent"] == 0:
+        if self.phase not in (Phase.WAIT, Phase.CONFIRM, Phase.ARM) or self.counters["uplinks_sent"] == 0:
             return
         self._refused = self._refused + 1 if tel.flags & TELEMETRY_FLAG_CMD_REJECTED else 0
         if self._refused >= _REFUSED_FRAMES:

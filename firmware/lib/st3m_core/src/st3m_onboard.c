@@ -155,3 +155,5 @@ void st3m_onboard_mark_ran(st3m_onboard_t *ob, uint32_t now_us, const float out[
         ob->held[k] = out[k];
     }
 }
+
+uint32_t st3m_onboard_sizeof(void) { return (uint32_t)sizeof(st3m_onboard_t); }

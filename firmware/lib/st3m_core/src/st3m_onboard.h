@@ -97,6 +97,9 @@ void st3m_onboard_observe(const st3m_onboard_t *ob, uint32_t now_us, const st3m_
 bool st3m_onboard_policy_due(const st3m_onboard_t *ob, uint32_t now_us);
 void st3m_onboard_mark_ran(st3m_onboard_t *ob, uint32_t now_us, const float out[5]);
 
+/* sizeof(st3m_onboard_t): host bindings allocate it as opaque bytes (its filter comes first). */
+uint32_t st3m_onboard_sizeof(void);
+
 #ifdef __cplusplus
 }
 #endif
