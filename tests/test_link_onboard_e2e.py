@@ -1,0 +1,47 @@
+"""On-board mode end to end: the sim-device runs the core with the shipped policy, the ground uplinks.
+
+The flight is ``st3m link --mode onboard`` against ``st3m sim-device --latency-ms 150``
+(300 ms round trip, far beyond what the ground mode survives: the issue's table); it
+must finish the transition without a crash, the vehicle must never have been sent a
+COMMAND, and the device must have flown in ARMED (not in its failsafe).
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from st3m.cli.bench_onboard_cmd import bench_onboard
+from st3m.control.factory import make_controller
+from st3m.errors import St3mError
+from st3m.link.loop import LinkConfig
+from st3m.link.session import fly_sim
+from st3m.planning.trajectories import load_trajectory
+from st3m.sim.params import load_vehicle
+
+
+def test_bench_onboard_refuses_bad_input():
+    with pytest.raises(St3mError, match="--seeds"):
+        bench_onboard(["transition"], [150.0], 0)
+    with pytest.raises(St3mError, match="one-way milliseconds"):
+        bench_onboard(["transition"], [-1.0], 1)
+
+
+@pytest.mark.slow
+def test_onboard_transition_at_300_ms_round_trip(tmp_path):
+    veh = load_vehicle()
+    ctrl = make_controller("st3m", veh)
+    cfg = LinkConfig(port="", status=False, mode="onboard")
+    res, dev = fly_sim(ctrl, load_trajectory("transition"), veh, tmp_path, link=cfg, tag="onboard",
+                       device_args=["--latency-ms", "150"])  # fmt: skip
+    assert res.reason == "finished", res.events
+    assert not res.crash and not res.metrics["crashed"]
+    assert res.counters["commands_sent"] == 0 and res.counters["uplinks_sent"] > 3000
+    assert res.metrics["pos_err_mean_m"] < 2.0
+    recs = [json.loads(line) for line in (tmp_path / "onboard.truth.jsonl").open()]
+    states = [r["state"] for r in recs if r.get("k") == "event" and r.get("what") == "state"]
+    assert states == ["ARMED", "DISARMED"], states  # never in the failsafe: the uplinks kept it on board
+    assert (
+        dev is not None and dev["firmware"]["commands_ok"] == 0 and dev["firmware"]["rejected_commands"] == 0
+    )
