@@ -66,6 +66,7 @@ from st3m.protocol.messages import (
     ArmRefusal,
     Command,
     Message,
+    NavUplink,
     Status,
     Telemetry,
     VehicleState,
@@ -371,17 +372,25 @@ class Supervisor:
 
     # ------------------------------------------------------------------ helpers
     def frame(self, msg: Message, why: str | None) -> Frame:
-        """``msg`` with the next sequence number (counted when it is a COMMAND)."""
+        """``msg`` with the next sequence number (counted when it is a COMMAND).
+
+        COMMAND and NAV_UPLINK seqs are timed for the round trip: TELEMETRY's
+        ``last_cmd_seq`` acknowledges either.
+        """
         seq = self.seq
         self.seq = (self.seq + 1) & 0xFFFF
         self.rtt.frame_out()
+        if isinstance(msg, (Command, NavUplink)) and self._tel_t_us is not None:
+            self.rtt.sent(seq, self._tel_t_us)
         if isinstance(msg, Command):
             self.counters["commands_sent"] += 1
-            if self._tel_t_us is not None:
-                self.rtt.sent(seq, self._tel_t_us)
-                if self.predictor is not None:
-                    self.predictor.sent(self._tel_t_us, (*msg.throttle, *msg.tilt))
+            if self._tel_t_us is not None and self.predictor is not None:
+                self.predictor.sent(self._tel_t_us, (*msg.throttle, *msg.tilt))
         return Frame(seq, msg, why)
+
+    def mode_name(self) -> str:
+        """The mode flown, as the controllers' latency tables name it (st3m.control.latency)."""
+        return "ground+predictor" if self.predictor is not None else "ground"
 
     def _send(self, msg: Message, why: str | None = None) -> int:
         f = self.frame(msg, why)
@@ -442,7 +451,7 @@ class Supervisor:
         if self.nav is not None:
             self.refusals += nav_reasons(self.nav.accuracy(tel), self.cfg.nav, self.cfg.position_source)
         f = self.rtt.figures()
-        mode = "ground+predictor" if self.predictor is not None else "ground"
+        mode = self.mode_name()
         lat = getattr(self.controller, "latency", None)
         name = getattr(self.controller, "name", "the controller")
         self.refusals += link_reasons(f.rtt_ms, f.jitter_ms, f.samples, lat, mode, name, self.cfg.prearm)

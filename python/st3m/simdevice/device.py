@@ -117,6 +117,7 @@ class DeviceConfig:
     key: bytes | None = None  # the link key (32 bytes): the device acts as provisioned with it
     session: int | None = None  # boot session S (non-zero u32); None: drawn from the OS's random source
     eeprom: Path | None = None  # the stored parameter image (a file); None: in memory, lost at exit
+    policy: bool = True  # the core built with the shipped policy: it can fly the on-board mode (NAV_UPLINK)
 
     def __post_init__(self) -> None:
         if self.key is not None and len(self.key) != 32:
@@ -153,7 +154,7 @@ class SimDevice:
         self.eeprom = Eeprom(config.eeprom)
         self.params_loaded = load_params(self.eeprom.read(), fw_cfg)
         fw_cfg = self.params_loaded.config
-        self.core = FirmwareCore(fw_cfg, 0)
+        self.core = FirmwareCore(fw_cfg, 0, policy=config.policy)
         self.setup = CoreSetup(self.core, self.params_loaded, self.eeprom)
         self.usb = usb
         self._usb_rx = bytearray()
