@@ -102,7 +102,7 @@ def fly_one(controller: str, mode: str, trajectory: str, radio: Radio, seed: int
     cfg = LinkConfig(port="", status=False, predict=m.predict, prearm=PrearmLimits(check_latency=False))
     args = [] if radio.clean else radio.device_args()
     with tempfile.TemporaryDirectory() as d:
-        res, _ = fly_sim(ctrl, traj, veh, Path(d), seed=seed, device_args=args, link=cfg, tag="sweep")
+        res, dev = fly_sim(ctrl, traj, veh, Path(d), seed=seed, device_args=args, link=cfg, tag="sweep")
     met = res.metrics or {}
     return {
         "controller": controller,
@@ -116,6 +116,9 @@ def fly_one(controller: str, mode: str, trajectory: str, radio: Radio, seed: int
         "pos_err_mean_m": met.get("pos_err_mean_m"),
         "pos_err_max_m": met.get("pos_err_max_m"),
         "link": res.link,
+        # lockstep time-outs: the ground station did not answer within 0.5 s wall (a loaded machine),
+        # so the device ran on at real time and the link's delay grew beyond the impairments'
+        "lockstep_timeouts": (dev or {}).get("lockstep_timeouts"),
     }
 
 
