@@ -85,8 +85,9 @@ def test_radio_device_args() -> None:
 def test_modes() -> None:
     assert [m.name for m in parse_modes("ground, ground+predictor")] == ["ground", "ground+predictor"]
     assert parse_modes("ground+predictor")[0].predict
-    with pytest.raises(St3mError, match="on-board"):
-        parse_modes("onboard")
+    assert parse_modes("onboard")[0].link_mode == "onboard" and not parse_modes("onboard")[0].predict
+    with pytest.raises(St3mError, match="choose from"):
+        parse_modes("sideways")
     with pytest.raises(St3mError):
         parse_modes("")
 
@@ -167,3 +168,11 @@ def test_supervisor_arms_on_a_fast_link() -> None:
     sup = _wait_phase(2)
     assert sup.rtt.figures().rtt_ms == pytest.approx(20.0)
     assert sup.phase is Phase.ARM
+
+
+def test_sweep_skips_controllers_without_an_onboard_version() -> None:
+    from st3m.link.latency_sweep import sweep
+
+    said: list[str] = []
+    rows = sweep(["pid"], parse_modes("onboard"), ["transition"], [100.0], [0], Radio(), progress=said.append)
+    assert rows == [] and said == ["pid onboard: skipped (no on-board version)"]

@@ -127,7 +127,7 @@ def link(
     ] = False,
     controllers: Annotated[str, typer.Option("--controllers", help="Sweep: controllers.")] = "pid,st3m",
     modes: Annotated[
-        str, typer.Option("--modes", help="Sweep: modes (ground, ground+predictor).")
+        str, typer.Option("--modes", help="Sweep: modes (ground, ground+predictor, onboard: st3m only).")
     ] = "ground,ground+predictor",
     rtts: Annotated[str, typer.Option("--rtt-ms", help="Sweep: round trips, ms.")] = "0,40,80,100,120",
     seeds: Annotated[int, typer.Option("--seeds", help="Sweep: seeds per flight.")] = 1,

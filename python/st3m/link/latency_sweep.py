@@ -12,8 +12,9 @@ the same flights over a clean, zero-latency link.
 
 A :class:`Mode` names how the loop is closed: ``ground`` (the ground station
 computes the commands from the delayed telemetry), ``ground+predictor`` (the
-same, with :mod:`st3m.link.predictor`). Other modes (``onboard``) add a
-value to :data:`MODES` and what :func:`fly_one` does with it.
+same, with :mod:`st3m.link.predictor`), ``onboard`` (the exported policy flies
+on the vehicle from NAV_UPLINKs, :mod:`st3m.link.onboard`; only controllers
+with an on-board version, the others are skipped for it).
 """
 
 from __future__ import annotations
@@ -68,9 +69,18 @@ class Mode:
 
     name: str
     predict: bool = False
+    link_mode: str = "ground"  # LinkConfig.mode: "ground" (COMMANDs) or "onboard" (NAV_UPLINKs)
 
 
-MODES = {"ground": Mode("ground"), "ground+predictor": Mode("ground+predictor", predict=True)}
+MODES = {
+    "ground": Mode("ground"),
+    "ground+predictor": Mode("ground+predictor", predict=True),
+    "onboard": Mode("onboard", link_mode="onboard"),
+}
+
+
+ONBOARD_CONTROLLERS = ("st3m",)
+"""Controllers with an on-board version (:func:`st3m.link.onboard.check_mode`)."""
 
 
 def parse_modes(text: str) -> list[Mode]:
@@ -78,8 +88,7 @@ def parse_modes(text: str) -> list[Mode]:
     out = []
     for name in (s.strip() for s in text.split(",") if s.strip()):
         if name not in MODES:
-            hint = " (on-board mode is not in this build yet)" if name == "onboard" else ""
-            raise St3mError(f"unknown mode {name!r}{hint}: choose from {', '.join(MODES)}")
+            raise St3mError(f"unknown mode {name!r}: choose from {', '.join(MODES)}")
         out.append(MODES[name])
     if not out:
         raise St3mError(f"no mode given: choose from {', '.join(MODES)}")
@@ -99,7 +108,8 @@ def fly_one(controller: str, mode: str, trajectory: str, radio: Radio, seed: int
     veh = load_vehicle()
     ctrl = make_controller(controller, veh)
     traj = load_trajectory(trajectory)
-    cfg = LinkConfig(port="", status=False, predict=m.predict, prearm=PrearmLimits(check_latency=False))
+    cfg = LinkConfig(port="", status=False, predict=m.predict, mode=m.link_mode,
+                     prearm=PrearmLimits(check_latency=False))  # fmt: skip
     args = [] if radio.clean else radio.device_args()
     with tempfile.TemporaryDirectory() as d:
         res, dev = fly_sim(ctrl, traj, veh, Path(d), seed=seed, device_args=args, link=cfg, tag="sweep")
@@ -168,6 +178,10 @@ def sweep(
     rows = []
     for c in controllers:
         for m in modes:
+            if m.link_mode == "onboard" and c not in ONBOARD_CONTROLLERS:
+                if progress:
+                    progress(f"{c} {m.name}: skipped (no on-board version)")
+                continue
             ref_jobs = [
                 (c, m.name, t, Radio(0, 0, 0, radio.burst_len, 0), s) for t in trajectories for s in seeds
             ]
