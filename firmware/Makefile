@@ -54,16 +54,18 @@ check: host-lib tests cross glue
 
 host-lib: $(B)/host/libst3m_core.so
 
+# Written to a temporary name and renamed: a process loading the library never sees a half-written file.
 $(B)/host/libst3m_core.so: $(CORE_SRC) $(CORE_HDR) flags.mk
 	@mkdir -p $(dir $@)
-	$(CC) $(HOST_CFLAGS) -shared -o $@ $(CORE_SRC) -lm
+	$(CC) $(HOST_CFLAGS) -shared -o $@.tmp.$$$$ $(CORE_SRC) -lm && mv -f $@.tmp.$$$$ $@
 
 POLICY_HDR := ../python/st3m/data/st3m_policy.h
 host-lib-policy: $(B)/host/libst3m_core_policy.so
 
 $(B)/host/libst3m_core_policy.so: $(CORE_SRC) $(CORE_HDR) flags.mk $(POLICY_HDR)
 	@mkdir -p $(dir $@)
-	$(CC) $(HOST_CFLAGS) -DST3M_WITH_POLICY -I$(dir $(POLICY_HDR)) -shared -o $@ $(CORE_SRC) -lm
+	$(CC) $(HOST_CFLAGS) -DST3M_WITH_POLICY -I$(dir $(POLICY_HDR)) -shared -o $@.tmp.$$$$ $(CORE_SRC) -lm && \
+	  mv -f $@.tmp.$$$$ $@
 
 tests: $(CORE_SRC) $(CORE_HDR) $(TEST_SRC)
 	@mkdir -p $(B)/test

@@ -21,6 +21,7 @@ from st3m.control.heading import yaw_frame
 from st3m.control.target_damping import DEFAULT_DAMPING, damped_targets
 from st3m.envs.observation import build_observation
 from st3m.firmware.hostlib import load_core
+from st3m.nav.cbind import NavOutput  # the one ctypes type for st3m_nav_output_t: argtypes are per library
 from st3m.sim.frames import rotmat
 
 _f = ctypes.c_float
@@ -46,10 +47,6 @@ class NavUplink(ctypes.Structure):  # st3m_nav_uplink_t
 
 class Damping(ctypes.Structure):  # st3m_onboard_damping_t
     _fields_ = [("gain_h_s", _f), ("gain_v_s", _f), ("shift_max_m", _f)]
-
-
-class NavOutput(ctypes.Structure):  # st3m_nav_output_t
-    _fields_ = [("p", _f * 3), ("v", _f * 3), ("q", _f * 4)]
 
 
 @pytest.fixture(scope="module")

@@ -9,6 +9,7 @@ through :func:`load_core`, so there is one host build.
 from __future__ import annotations
 
 import ctypes
+import fcntl
 import shutil
 import subprocess
 import threading
@@ -42,7 +43,13 @@ def load_core(policy: bool = False) -> ctypes.CDLL:
         if shutil.which("make") is None or shutil.which("cc") is None:
             raise St3mError("building the firmware core needs `make` and a C compiler (`cc`) on PATH")
         target = "host-lib-policy" if policy else "host-lib"
-        res = subprocess.run(["make", "-s", "-C", str(FIRMWARE_DIR), target], capture_output=True, text=True)
+        # one build at a time across processes (pytest and its sim-device children start together)
+        lock_path = FIRMWARE_DIR / "build" / "host" / ".build.lock"
+        lock_path.parent.mkdir(parents=True, exist_ok=True)
+        with lock_path.open("w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            cmd = ["make", "-s", "-C", str(FIRMWARE_DIR), target]
+            res = subprocess.run(cmd, capture_output=True, text=True)
         if res.returncode != 0:
             raise St3mError(f"building the firmware core failed:\n{res.stdout}{res.stderr}")
         lib = ctypes.CDLL(str(core_library_path(policy)))

@@ -17,7 +17,7 @@ import numpy as np
 from st3m.firmware.hostlib import load_core
 from st3m.nav.reference import NavConfig
 
-__all__ = ["CNav", "c_default_config"]
+__all__ = ["CNav", "NavOutput", "c_default_config"]
 
 _F3 = ctypes.c_float * 3
 _DIAG_NAMES = ("fused_pos", "fused_vel", "rej_pos", "rej_vel", "late", "full", "bad_input", "resets")
@@ -27,7 +27,9 @@ class _Config(ctypes.Structure):
     _fields_ = [(f.name, ctypes.c_float) for f in fields(NavConfig)]
 
 
-class _Output(ctypes.Structure):
+class NavOutput(ctypes.Structure):
+    """st3m_nav_output_t; shared by every binding of st3m_nav_output (ctypes argtypes are per library)."""
+
     _fields_ = [("p", ctypes.c_float * 3), ("v", ctypes.c_float * 3), ("q", ctypes.c_float * 4)]
 
 
@@ -47,7 +49,7 @@ def _lib() -> ctypes.CDLL:
             fn = getattr(lib, name)
             fn.argtypes = [ctypes.c_void_p, _F3, _F3, ctypes.c_uint32, ctypes.c_uint32]
             fn.restype = ctypes.c_bool
-        lib.st3m_nav_output.argtypes = [ctypes.c_void_p, ctypes.POINTER(_Output)]
+        lib.st3m_nav_output.argtypes = [ctypes.c_void_p, ctypes.POINTER(NavOutput)]
         lib.st3m_nav_get_state.argtypes = [ctypes.c_void_p, ctypes.c_float * 16]
         lib.st3m_nav_get_cov.argtypes = [ctypes.c_void_p, ctypes.c_float * 225]
         lib.st3m_nav_get_diag.argtypes = [ctypes.c_void_p, ctypes.c_float * 10]
@@ -98,7 +100,7 @@ class CNav:
 
     def output(self):
         """(p, v, q) at the newest IMU sample."""
-        o = _Output()
+        o = NavOutput()
         self._lib.st3m_nav_output(self._buf, ctypes.byref(o))
         return np.array(o.p, dtype=float), np.array(o.v, dtype=float), np.array(o.q, dtype=float)
 
