@@ -103,6 +103,14 @@ def test_mode_choice_and_refusals(vehicle):
         OnboardConfig(pos_sigma_m=0.0)
 
 
+def test_the_delay_predictor_is_refused_on_board(vehicle, tmp_path):
+    from st3m.link.loop import GroundStation, LinkConfig
+
+    cfg = LinkConfig(port=str(tmp_path / "no-port"), mode="onboard", predict=True)
+    with pytest.raises(St3mError, match="drop --predict or fly --mode ground"):
+        GroundStation(cfg, vehicle, _st3m(vehicle), _traj())
+
+
 def test_uplinks_replace_commands_before_and_during_the_flight(vehicle):
     r = Rig(vehicle)
     out = r.tel(D)

@@ -150,6 +150,9 @@ class GroundStation:
             prearm=config.prearm, landing=config.landing, position_source=config.position_source,
         )  # fmt: skip
         if check_mode(config.mode, controller) == "onboard":
+            if config.predict:
+                raise St3mError("--predict compensates the delay of ground mode; on board the vehicle "
+                                "closes its own loop: drop --predict or fly --mode ground")  # fmt: skip
             self.sup: Supervisor = OnboardSupervisor(scfg, vehicle, controller, trajectory, bal)
         else:
             self.sup = Supervisor(scfg, vehicle, controller, trajectory, bal)
