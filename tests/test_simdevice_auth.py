@@ -85,3 +85,14 @@ def test_session_is_random_by_default_and_checked(vehicle):
         DeviceConfig(key=b"short")
     with pytest.raises(St3mError, match="non-zero"):
         DeviceConfig(key=KEY, session=0)
+
+
+def test_only_a_fresh_authenticated_frame_releases_the_lockstep(vehicle):
+    dev, _ = _device(vehicle)
+    cmd = Command((0.0, 0.0, 0.0), (0.0, 0.0))
+    frame = encode(cmd, 1, Auth(KEY, S, 9))
+    assert dev._answers(0, frame) is True
+    assert dev._answers(1, frame) is False  # the same frame again (a replay, from any port)
+    assert dev._answers(0, encode(cmd, 2, Auth(KEY, S, 8))) is False  # an older counter
+    assert dev._answers(0, encode(cmd, 3, Auth(bytes(32), S, 10))) is False  # another key
+    assert dev._answers(0, encode(cmd, 4, Auth(KEY, S, 10))) is True

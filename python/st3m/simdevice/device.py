@@ -180,6 +180,7 @@ class SimDevice:
         self._await: deque[int] = deque()
         self._own = Decoder()  # reads the device's own TELEMETRY (before impairment) for the truth log
         self._lock_dec: dict[int, Decoder] = {}  # per port: the frames that release the lockstep
+        self._lock_counter = 0  # the newest counter of a frame that released it (replays never do)
         self._last_tel: Telemetry | None = None
         self._log: TextIO | None = None
         self._log_path = Path(truth_log) if truth_log else None
@@ -213,9 +214,10 @@ class SimDevice:
     def _read_ports(self, t_us: int) -> bool:
         """Read every port into the uplink; True if a frame delimiter arrived.
 
-        With a key, only a frame that verifies with it for this session counts
-        as the ground station's answer (the lockstep's release): a second
-        sender's bytes do not make the device run ahead of the station.
+        With a key, only a frame that verifies with it for this session, with a
+        counter newer than any before, counts as the ground station's answer
+        (the lockstep's release): a second sender's bytes, replays included,
+        do not make the device run ahead of the station.
         """
         got_delim = False
         if self.usb is not None:
@@ -235,10 +237,14 @@ class SimDevice:
         if self.cfg.key is None:
             return True
         dec = self._lock_dec.setdefault(port, Decoder())
-        return any(
-            d.auth is not None and d.auth.session == self.session and tag_verifies(self.cfg.key, d)
-            for d in dec.feed(data)
-        )
+        fresh = False
+        for d in dec.feed(data):
+            if d.auth is None or d.auth.session != self.session or not tag_verifies(self.cfg.key, d):
+                continue
+            if d.auth.counter > self._lock_counter:  # a replayed frame (an old counter) is no answer
+                self._lock_counter = d.auth.counter
+                fresh = True
+        return fresh
 
     def _write_ports(self, data: bytes) -> None:
         if data:
