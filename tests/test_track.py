@@ -197,6 +197,34 @@ def test_suite_is_six_held_out_trajectories_and_ratios():
     assert meets_goals(res["track"], ratios(res)["track"])
 
 
+def test_tuning_set_is_the_tuning_trajectories_and_excludes_the_suite():
+    from st3m.eval.suite import SUITE, TUNING_SET
+    from st3m.planning.trajectories import ST3M_TUNING
+
+    assert list(TUNING_SET) == list(ST3M_TUNING) and not set(TUNING_SET) & set(SUITE)
+    assert TUNING_SET["tune-turn"].make().name == "tune-turn"
+
+
+def test_eval_suite_and_tuning_set_are_exclusive():
+    from typer.testing import CliRunner
+
+    from st3m.cli.main import app
+
+    r = CliRunner().invoke(app, ["eval", "--suite", "--tuning-set", "--controller", "pid"])
+    assert r.exit_code != 0 and "exclusive" in (r.output + str(r.exception))
+
+
+def test_suite_table_counts_goals_met_per_controller(capsys):
+    from st3m.cli.suite_table import print_suite
+
+    base = {"pos_err_mean_m": 1.0, "pos_err_max_m": 2.0, "pitch_mean_abs_deg": 4.0, "rate_rms_rad_s": 0.5,
+            "n_crashed": 0, "n_seeds": 5}  # fmt: skip
+    out = {"a": {"pid": base, "track": {**base, "pos_err_mean_m": 0.5}},
+           "b": {"pid": base, "track": {**base, "pos_err_mean_m": 0.9}}}  # fmt: skip
+    print_suite(out, 5, True)
+    assert "track: goals met on 1 of 2 trajectories" in capsys.readouterr().out
+
+
 def test_controller_names_and_missing_track_policy(tmp_path):
     from st3m.cli.eval_cmd import controller_names
     from st3m.control.factory import make_controller

@@ -11,6 +11,7 @@ import typer
 
 from st3m.cli.common import JsonOpt, PolicyOpt, VehicleOpt, console, print_json
 from st3m.control.heading import DEFAULT_HEADING, HEADING_FOLLOW
+from st3m.errors import St3mError
 
 
 def eval_(
@@ -33,6 +34,14 @@ def eval_(
             "--suite",
             help="Fly the held-out evaluation suite (st3m.eval.suite) and print one "
             "table per trajectory with the ratios to the PID.",
+        ),
+    ] = False,
+    tuning_set: Annotated[
+        bool,
+        typer.Option(
+            "--tuning-set",
+            help="As --suite, but over the tuning trajectories (tune-transition, tune-steps, "
+            "tune-turn, tune-cruise): for choosing among training seeds or recipes, never for judging.",
         ),
     ] = False,
     trajectory: Annotated[
@@ -92,7 +101,9 @@ def eval_(
         check_figure_path(plot)
     v = load_vehicle(vehicle)
     c = console()
-    if controller is None and suite:
+    if suite and tuning_set:
+        raise St3mError("--suite and --tuning-set are exclusive: the suite judges, the tuning set chooses")
+    if controller is None and (suite or tuning_set):
         controller = "pid,st3m,track"
     if controller is None:
         have = (policy or DEFAULT_POLICY).is_file()
@@ -109,15 +120,18 @@ def eval_(
     wrap = {"integral": integral, "heading": follow, "damping": damping}
     ctrls = [make_controller(n, v, policy=track_policy if n == "track" else policy, gains=gains, **wrap)
              for n in names]  # fmt: skip
-    if suite:
+    if suite or tuning_set:
         from st3m.cli.suite_table import print_suite
-        from st3m.eval.suite import run_suite
+        from st3m.eval.suite import SUITE, TUNING_SET, run_suite
 
-        with flight_progress(f"suite: {' + '.join(names)}, {seeds} seed(s)") as tick:
+        what = "suite" if suite else "tuning set"
+        with flight_progress(f"{what}: {' + '.join(names)}, {seeds} seed(s)") as tick:
             out = run_suite(ctrls, v, seeds=seeds, randomize=randomize, seed=seed,
-                            progress=lambda name, d, t: tick(d, t))  # fmt: skip
+                            progress=lambda name, d, t: tick(d, t),
+                            entries=SUITE if suite else TUNING_SET)  # fmt: skip
         if json:
-            print_json({"suite": out, "seeds": seeds, "randomize": randomize, "seed": seed})
+            print_json({"suite" if suite else "tuning_set": out, "seeds": seeds, "randomize": randomize,
+                        "seed": seed})  # fmt: skip
         else:
             print_suite(out, seeds, randomize)
         return
@@ -160,7 +174,6 @@ def eval_(
 def controller_names(spec: str) -> list[str]:
     """``--controller``: a name, ``both`` (st3m, pid) or a comma list -> the names, checked."""
     from st3m.control.factory import CONTROLLER_NAMES
-    from st3m.errors import St3mError
 
     names = ["st3m", "pid"] if spec == "both" else [x.strip() for x in spec.split(",") if x.strip()]
     bad = [x for x in names if x not in CONTROLLER_NAMES]

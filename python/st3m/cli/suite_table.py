@@ -26,6 +26,7 @@ def print_suite(out: dict[str, dict[str, Any]], seeds: int, randomize: bool) -> 
     from st3m.eval.suite import meets_goals, ratios
 
     c = console()
+    met: dict[str, int] = {}
     for tname, res in out.items():
         rat = ratios(res)
         tab = Table(title=f"{tname}: {seeds} seed(s), randomisation {'on' if randomize else 'off'}",
@@ -36,6 +37,8 @@ def print_suite(out: dict[str, dict[str, Any]], seeds: int, randomize: bool) -> 
         for name, r in res.items():
             q = rat[name]
             goal = "-" if name == "pid" or "pid" not in res else ("met" if meets_goals(r, q) else "MISSED")
+            if goal != "-":
+                met[name] = met.get(name, 0) + (goal == "met")
             tab.add_row(name, _f(r["pos_err_mean_m"], 3) + _r(q["pos_err_mean_m"]),
                         _f(r["pos_err_max_m"], 3) + _r(q["pos_err_max_m"]),
                         _f(r["pitch_mean_abs_deg"], 2) + _r(q["pitch_mean_abs_deg"]),
@@ -44,3 +47,5 @@ def print_suite(out: dict[str, dict[str, Any]], seeds: int, randomize: bool) -> 
         c.print(tab)
     c.print("goals (ratio to the PID): mean err <= 0.8x, max err <= 1.0x, mean pitch <= 1.0x, "
             "rate RMS <= 1.0x, no crash")  # fmt: skip
+    for name, n in met.items():
+        c.print(f"{name}: goals met on {n} of {len(out)} trajectories")

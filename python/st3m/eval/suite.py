@@ -16,6 +16,10 @@ suite-landing                 from a hover at 12 m to the ground 30 m away
 suite-gusty-hover             30 s hover in 6 m/s wind with 2.5 m/s gusts (tau 1 s)
 ============================  =================================================================
 
+:data:`TUNING_SET` holds the tuning trajectories (``ST3M_TUNING``) in the same form, so that
+``st3m eval --tuning-set`` can compare training seeds or recipes with the same table and verdicts
+without ever looking at the suite.
+
 The goals (issue 17) a controller is judged against, per trajectory and as ratios to the PID:
 mean position error <= 0.8x, max <= 1.0x, mean |pitch| <= 1.0x, attitude-rate RMS <= 1.0x, no crash.
 """
@@ -31,11 +35,11 @@ import numpy as np
 
 from st3m.control.interface import Controller
 from st3m.eval.run import evaluate
-from st3m.planning.trajectories import Trajectory, _Builder, builtin, smoothstep5
+from st3m.planning.trajectories import ST3M_TUNING, Trajectory, _Builder, builtin, smoothstep5
 from st3m.sim.params import VehicleParams
 from st3m.sim.randomization import Randomization
 
-__all__ = ["SUITE", "SuiteEntry", "run_suite", "ratios", "GOALS", "meets_goals"]
+__all__ = ["SUITE", "TUNING_SET", "SuiteEntry", "run_suite", "ratios", "GOALS", "meets_goals"]
 
 
 @dataclass(frozen=True)
@@ -123,6 +127,9 @@ SUITE: dict[str, SuiteEntry] = {
     "suite-gusty-hover": SuiteEntry(_gusty_hover, GUSTS, always_randomize=True),
 }
 
+# The tuning trajectories, for choosing among seeds and recipes (never for judging).
+TUNING_SET: dict[str, SuiteEntry] = {name: SuiteEntry(make) for name, make in ST3M_TUNING.items()}
+
 # key, goal ratio to the PID (<=)
 GOALS = (("pos_err_mean_m", 0.8), ("pos_err_max_m", 1.0), ("pitch_mean_abs_deg", 1.0),
          ("rate_rms_rad_s", 1.0))  # fmt: skip
@@ -155,12 +162,14 @@ def run_suite(
     seed: int = 0,
     names: list[str] | None = None,
     progress: Callable[[str, float, int], None] | None = None,
+    entries: dict[str, SuiteEntry] | None = None,
 ) -> dict[str, dict[str, Any]]:
-    """Fly every controller through every suite trajectory (``names``: a subset); returns
-    ``{trajectory: {controller: summary}}``."""
+    """Fly every controller through every trajectory of ``entries`` (default :data:`SUITE`;
+    ``names``: a subset); returns ``{trajectory: {controller: summary}}``."""
+    entries = SUITE if entries is None else entries
     out: dict[str, dict[str, Any]] = {}
-    for tname in names or list(SUITE):
-        e = SUITE[tname]
+    for tname in names or list(entries):
+        e = entries[tname]
 
         def tick(done: float, total: int, tname: str = tname) -> None:
             if progress is not None:
