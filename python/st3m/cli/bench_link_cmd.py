@@ -5,6 +5,7 @@ with ``--sweep-latency``, the largest round trip each controller and mode surviv
 from __future__ import annotations
 
 import math
+import os
 import sys
 import tempfile
 from pathlib import Path
@@ -49,6 +50,8 @@ def bench_link(
         "reason": res.reason,
         "jitter_us": s["jitter_us"],
         "compute_us": {k: s[f"{k}_us"] for k in ("decode", "estimate", "policy", "encode", "total")},
+        "cpu_us": {k: s[f"cpu_{k}_us"] for k in ("policy", "control")},
+        "load_avg": _load_avg(),
         "goals": {"jitter_p99_us": GOAL_JITTER_P99_US, "compute_us": GOAL_COMPUTE_US},
         "device_lockstep": False,
         "device_summary": dev,
@@ -59,6 +62,14 @@ def bench_link(
         else False
     )
     return out
+
+
+def _load_avg() -> list[float] | None:
+    """The 1, 5 and 15 minute load averages at the end of the flight (None where the OS has none)."""
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except (AttributeError, OSError):
+        return None
 
 
 def _print_sweep(res: dict) -> None:
@@ -169,7 +180,15 @@ def link(
             f"   (goal p99 <= {GOAL_JITTER_P99_US:.0f} us)")  # fmt: skip
     for k, v in res["compute_us"].items():
         goal = f"   (goal <= {GOAL_COMPUTE_US:.0f} us)" if k == "total" else ""
-        c.print(
-            f"compute {k:10s} p50 {v['p50']:8.1f} us   p99 {v['p99']:8.1f} us   max {v['max']:8.1f} us{goal}"
-        )
+        c.print(f"compute {k:10s} p50 {v['p50']:8.1f} us   p99 {v['p99']:8.1f} us   max {v['max']:8.1f} us"
+                f"   min {v['min']:8.1f} us{goal}")  # fmt: skip
+    # CPU time of the ground station's thread over the same ticks: what the tick costs, whatever else
+    # the machine runs (wall time on a shared machine adds the time others held the core)
+    for k, v in res["cpu_us"].items():
+        what = "policy" if k == "policy" else "est+pol+enc"
+        c.print(f"cpu     {what:10s} p50 {v['p50']:8.1f} us   p99 {v['p99']:8.1f} us   max {v['max']:8.1f} us"
+                f"   min {v['min']:8.1f} us")  # fmt: skip
+    la = res["load_avg"]
+    if la is not None:
+        c.print(f"load average {la[0]:.2f} {la[1]:.2f} {la[2]:.2f} (1, 5, 15 min) at the end")
     c.print("goals met" if res["meets_goals"] else "goals NOT met")

@@ -494,7 +494,7 @@ class GroundStation:
         timing0 = self.sup.timing
         out = self.sup.on_telemetry(seq, tel, sample, age)
         if self.sup.timing is not None and self.sup.timing is not timing0:
-            self.stats.tick(decode_us, *self.sup.timing)
+            self.stats.tick(decode_us, *self.sup.timing, cpu=self.sup.cpu_timing)
         self._apply(out)
         if self.status.due():
             self._show()

@@ -38,6 +38,9 @@ class LoopStats:
             "encode": [],
             "total": [],
         }
+        # the same ticks' CPU time of this thread (not inflated by preemption on a busy machine):
+        # the controller stage, and the whole control tick (estimate + policy + encode)
+        self.cpu_us: dict[str, list[float]] = {"policy": [], "control": []}
         self.speed = 1.0
 
     def arrival(self, wall: float, t_us: int) -> None:
@@ -54,7 +57,12 @@ class LoopStats:
                 self.jitter_us.append(abs((wall - w_prev) - dt_v / self.speed) * 1e6)
         a.append((wall, t_us))
 
-    def tick(self, decode: float, est: float, policy: float, encode: float) -> None:
+    def tick(self, decode: float, est: float, policy: float, encode: float,
+             cpu: tuple[float, float] | None = None) -> None:  # fmt: skip
+        """One control tick's wall us per stage; ``cpu``: its CPU us (policy, control) when measured."""
+        if cpu is not None:
+            self.cpu_us["policy"].append(cpu[0])
+            self.cpu_us["control"].append(cpu[1])
         c = self.compute_us
         c["decode"].append(decode)
         c["estimate"].append(est)
@@ -74,20 +82,24 @@ class LoopStats:
         return float(np.percentile(j, 99)) / 1000 if j else 0.0
 
     def summary(self, skip: int = 0) -> dict[str, Any]:
-        """p50/p99/max of jitter and of each compute stage, us (skipping the first ``skip`` samples)."""
+        """min/p50/p99/max of jitter, of each compute stage (wall) and of the CPU time (``cpu_*``), us
+        (skipping the first ``skip`` samples)."""
 
         def pct(v: list[float]) -> dict[str, float]:
             x = np.asarray(v[skip:] if len(v) > skip else v, dtype=np.float64)
             if x.size == 0:
-                return {"p50": float("nan"), "p99": float("nan"), "max": float("nan"), "n": 0}
+                return {"min": float("nan"), "p50": float("nan"), "p99": float("nan"), "max": float("nan"),
+                        "n": 0}  # fmt: skip
             return {
+                "min": float(x.min()),
                 "p50": float(np.percentile(x, 50)),
                 "p99": float(np.percentile(x, 99)),
                 "max": float(x.max()),
                 "n": int(x.size),
             }
 
-        return {"jitter_us": pct(self.jitter_us), **{f"{k}_us": pct(v) for k, v in self.compute_us.items()}}
+        return {"jitter_us": pct(self.jitter_us), **{f"{k}_us": pct(v) for k, v in self.compute_us.items()},
+                **{f"cpu_{k}_us": pct(v) for k, v in self.cpu_us.items()}}  # fmt: skip
 
 
 class StatusLine:

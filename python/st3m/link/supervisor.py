@@ -98,8 +98,9 @@ class Supervisor:
     ``trajectory`` gets a climb from the ground in front when it starts in the
     air (:func:`~st3m.link.landing.with_takeoff`); it and the landing are played
     through BalancePath with ``balance`` (the controller's lead). ``perf_ns``
-    is read only to measure the compute of each stage (for the loop
-    statistics); it decides nothing.
+    (wall) and ``cpu_ns`` (this thread's CPU time, which a busy machine's
+    preemption does not inflate) are read only to measure the compute of each
+    stage (for the loop statistics); they decide nothing.
     """
 
     def __init__(
@@ -110,6 +111,7 @@ class Supervisor:
         trajectory: Trajectory,
         balance: BalanceConfig,
         perf_ns: Callable[[], int] = time.perf_counter_ns,
+        cpu_ns: Callable[[], int] = time.thread_time_ns,
     ) -> None:
         self.cfg = config
         self.vehicle = vehicle
@@ -122,6 +124,7 @@ class Supervisor:
         mu = float(np.mean(hover_trim(vehicle).mu))
         self.idle = Command((0.0, 0.0, 0.0), (mu, mu))
         self.perf_ns = perf_ns
+        self.cpu_ns = cpu_ns
         self.nav = GroundNav() if config.attitude == "aided" else None  # the estimate: st3m_nav
         self.nav_text = ""  # the status line's accuracy part (aided)
         self.phase = Phase.WAIT
@@ -158,6 +161,7 @@ class Supervisor:
         self.crash: tuple[float, str] | None = None  # (flight time, reason) of the first crash
         self._failsafe_reported = False
         self.timing: tuple[float, float, float] | None = None  # estimate, policy, encode us of the last tick
+        self.cpu_timing: tuple[float, float] | None = None  # CPU us of the last tick: policy, all three
         self.counters = {
             "telemetry": 0,
             "status": 0,
@@ -607,10 +611,10 @@ class Supervisor:
 
     def _control(self, seq: int, tel: Telemetry, sample, age_s: float):
         """Estimate, target, controller, COMMAND and the tick record -> (t, estimate, done) or None."""
-        t_a = self.perf_ns()
+        c_a, t_a = self.cpu_ns(), self.perf_ns()
         t = self._flight_time(tel)
         est = self._estimate(tel, sample, age_s)
-        t_b = self.perf_ns()
+        t_b, c_b = self.perf_ns(), self.cpu_ns()
         if est is None:
             self.counters["stale_position"] += 1
             if self.counters["stale_position"] % 50 == 1:
@@ -623,7 +627,7 @@ class Supervisor:
             state, t_ctrl = self.predictor.predict(est.state, tel.time_us), t + h_us * 1e-6
         cmd, tgt, done = self.player.step(t_ctrl, state)
         self.counters["caught_up_ticks"] += self.player.caught_up - n0
-        t_c = self.perf_ns()
+        t_c, c_c = self.perf_ns(), self.cpu_ns()
         msg = checked_command(cmd, self.amap)
         if msg is not None:
             self.bad_ticks = 0
@@ -644,8 +648,9 @@ class Supervisor:
         cmd_seq = self._send(msg)
         self.last_cmd = msg
         self.last_target = tgt.copy()
-        t_d = self.perf_ns()
+        t_d, c_d = self.perf_ns(), self.cpu_ns()
         self.timing = ((t_b - t_a) / 1000, (t_c - t_b) / 1000, (t_d - t_c) / 1000)
+        self.cpu_timing = ((c_c - c_b) / 1000, (c_d - c_a) / 1000)
         if self._observe(t, seq, tel, est, tgt, done, cmd_seq, msg):
             return None
         return t, est, bool(done)
