@@ -10,6 +10,9 @@ be removed, and integrating it would wind the controller up into the ground.
 
 from __future__ import annotations
 
+import math
+
+import numba as nb
 import numpy as np
 
 __all__ = ["LAND_HEIGHT_M", "landed"]
@@ -24,6 +27,21 @@ def landed(
     land_height_m: float = LAND_HEIGHT_M,
 ) -> np.ndarray:  # fmt: skip
     """(N, 3) targets and positions (m), vehicle and target velocities (m/s), all NED -> (N,) landed."""
-    gear = gear_height_m + land_height_m
-    slow = np.linalg.norm(v_ned, axis=1) < _SLOW_M_S
-    return (-targets[:, 2] <= gear) & (-pos[:, 2] <= gear) & slow & (target_vel[:, 2] >= -_CLIMB_M_S)
+    f = np.ascontiguousarray
+    t, p = f(targets, dtype=np.float64), f(pos, dtype=np.float64)
+    v, tv = f(v_ned, dtype=np.float64), f(target_vel, dtype=np.float64)
+    if not t.shape == p.shape == v.shape == tv.shape:  # rows broadcast as numpy would
+        shape = np.broadcast_shapes(t.shape, p.shape, v.shape, tv.shape)
+        t, p, v, tv = (f(np.broadcast_to(a, shape)) for a in (t, p, v, tv))
+    out = np.empty(p.shape[0], dtype=np.bool_)
+    _landed(t, p, v, tv, float(gear_height_m + land_height_m), out)  # compiled: the rule below, per row
+    return out
+
+
+@nb.njit(cache=True)
+def _landed(t, p, v, tv, gear, out):
+    for i in range(p.shape[0]):
+        speed = math.sqrt(v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2])  # as np.linalg.norm
+        out[i] = (
+            (-t[i, 2] <= gear) and (-p[i, 2] <= gear) and (speed < _SLOW_M_S) and (tv[i, 2] >= -_CLIMB_M_S)
+        )

@@ -6,6 +6,12 @@ on; :class:`OnnxPolicy` refuses a model whose layout differs from the one the
 caller will feed it (by default :data:`st3m.envs.observation.OBS_LAYOUT`,
 what :func:`build_observation` produces) and a model whose outputs are not the
 st3m command.
+
+A small batch (up to :data:`FAST_MAX_BATCH` vehicles: the ground station flies one) runs the same
+weights in the compiled kernel of :mod:`st3m.control.onnx_mlp` instead of an onnxruntime session
+call, which costs more than the arithmetic; the kernel is used only when the file is the graph
+``st3m export`` writes and the two agree within :data:`~st3m.control.onnx_mlp.PARITY_TOL` on probe
+observations at load (:attr:`OnnxPolicy.engine` says which one runs).
 """
 
 from __future__ import annotations
@@ -14,12 +20,16 @@ from pathlib import Path
 
 import numpy as np
 
-from st3m.envs.observation import OBS2_DIM, OBS2_LAYOUT, OBS_DIM, OBS_LAYOUT
+from st3m.control.onnx_mlp import PARITY_TOL, MlpWeights, mlp_forward, read_mlp
+from st3m.envs.observation import OBS2_DIM, OBS2_HIGH, OBS2_LAYOUT, OBS_DIM, OBS_HIGH, OBS_LAYOUT
 from st3m.errors import St3mError
 from st3m.sim.actions import COMMAND_NAMES
 from st3m.sim.params import VehicleParams
 
-__all__ = ["OnnxPolicy"]
+__all__ = ["OnnxPolicy", "FAST_MAX_BATCH"]
+
+FAST_MAX_BATCH = 8  # vehicles: up to this batch the compiled kernel runs, above it onnxruntime
+_PROBES = 512  # random observations the kernel must match onnxruntime on at load
 
 
 class OnnxPolicy:
@@ -79,6 +89,24 @@ class OnnxPolicy:
         self.obs_layout = layout
         self.obs_dim = dim
         self.act_dim = len(COMMAND_NAMES)
+        self._mlp = self._checked_mlp(OBS2_HIGH if layout == OBS2_LAYOUT else OBS_HIGH)
+        self.engine = "numba" if self._mlp is not None else "onnxruntime"
+
+    def _checked_mlp(self, bound: np.ndarray) -> MlpWeights | None:
+        """The file's MLP for the kernel when it is the exported graph and agrees with onnxruntime
+        within PARITY_TOL on random observations a little beyond the layout's bounds (else None)."""
+        mlp = read_mlp(self.path)
+        if mlp is None or mlp.obs_dim != self.obs_dim or mlp.act_dim != self.act_dim:
+            return None
+        rng = np.random.default_rng(0)
+        x = (rng.uniform(-1.2, 1.2, (_PROBES, self.obs_dim)) * bound).astype(np.float32)
+        x[0] = 0.0
+        want = self._sess.run(self._outputs, {self._input: x})
+        got = mlp_forward(mlp, x)
+        for w, g in zip(want, got, strict=False):
+            if not np.abs(g.astype(np.float64) - w).max() <= PARITY_TOL:
+                return None
+        return mlp
 
     # --- metadata
     @property
@@ -119,7 +147,7 @@ class OnnxPolicy:
 
     # --- inference
     def _check(self, obs: np.ndarray) -> tuple[np.ndarray, bool]:
-        x = np.asarray(obs)
+        x = obs if isinstance(obs, np.ndarray) else np.asarray(obs)
         single = x.ndim == 1
         if single:
             x = x[None, :]
@@ -130,10 +158,19 @@ class OnnxPolicy:
             )
         return np.ascontiguousarray(x, dtype=np.float32), single
 
+    def _run(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self._mlp is not None and x.shape[0] <= FAST_MAX_BATCH:
+            return mlp_forward(self._mlp, x)
+        cmd, act = self._sess.run(["command", "action"], {self._input: x})
+        return cmd, act
+
     def command(self, obs: np.ndarray) -> np.ndarray:
         """(N, 20) -> (N, 5) float32 commands; a single (20,) observation gives (5,)."""
         x, single = self._check(obs)
-        out = self._sess.run(["command"], {self._input: x})[0]
+        if self._mlp is not None and x.shape[0] <= FAST_MAX_BATCH:
+            out = mlp_forward(self._mlp, x)[0]
+        else:
+            out = self._sess.run(["command"], {self._input: x})[0]
         return out[0] if single else out
 
     def act(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -141,7 +178,7 @@ class OnnxPolicy:
         if "action" not in self._outputs:
             raise St3mError(f"{self.path} has no 'action' output; re-export it with `st3m export --onnx`")
         x, single = self._check(obs)
-        cmd, act = self._sess.run(self._outputs, {self._input: x})
+        cmd, act = self._run(x)
         return (cmd[0], act[0]) if single else (cmd, act)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:

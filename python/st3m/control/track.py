@@ -85,7 +85,9 @@ class TrackController:
         n = state.pos.shape[0]
         if self.prev_action.shape[0] != n:
             self.reset(n)
-        tgt = np.broadcast_to(np.asarray(targets, dtype=np.float64), (n, 3))
+        tgt = targets
+        if not (isinstance(tgt, np.ndarray) and tgt.dtype == np.float64 and tgt.shape == (n, 3)):
+            tgt = np.broadcast_to(np.asarray(targets, dtype=np.float64), (n, 3))
         R = rotmat(state.quat)
         if not self.started:  # the first target: at rest, heading the vehicle's own
             self.mem.reset(slice(None), tgt, np.arctan2(R[:, 1, 0], R[:, 0, 0]))
@@ -93,7 +95,7 @@ class TrackController:
         track_update(self.mem, tgt, state.pos, self.dt)
         obs = build_observation_track(R, state.vel_body, state.omega, state.pos, self.mem, self.prev_action)
         cmd = np.asarray(self.policy(obs), dtype=np.float64).reshape(n, 5)
-        cmd = np.clip(cmd, self.amap.command_low, self.amap.command_high)
+        cmd = np.minimum(np.maximum(cmd, self.amap.command_low), self.amap.command_high)  # = np.clip, cheaper
         self.prev_action = self.amap.to_action(cmd)
         v_ned = np.einsum("nij,nj->ni", R, state.vel_body)
         landed = land_detector(tgt, state.pos, v_ned, self.mem.v, self.gear_height_m, self.land_height_m)

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from st3m.control.onnx_mlp import PARITY_TOL as RUN_PARITY_TOL
 from st3m.envs.observation import OBS2_DIM, OBS2_HIGH, OBS2_LOW, OBS_HIGH, OBS_LOW
 from st3m.errors import St3mError
 from st3m.export.weights import PolicyWeights, load_policy, reference_command
@@ -40,7 +41,7 @@ __all__ = ["ONNX_FILE", "PARITY_TOL", "build_onnx_model", "export_onnx", "verify
            "weights_from_onnx"]  # fmt: skip
 
 ONNX_FILE = "policy.onnx"
-PARITY_TOL = 1e-5  # max abs difference on any command, any observation
+PARITY_TOL = RUN_PARITY_TOL  # max abs difference on any command, any observation (one value: onnx_mlp)
 MIN_OPSET = 17
 INPUT_NAME = "obs"
 OUTPUT_NAME = "command"

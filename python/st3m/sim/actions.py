@@ -53,13 +53,13 @@ class ActionMap:
         mid = 0.5 * (self.mu_max + self.mu_min)
         return _frozen([0.5, 0.5, 0.5, mid, mid])
 
-    @property
+    @cached_property  # read-only, shared (the ground station clips a command with them each tick)
     def command_low(self) -> np.ndarray:
-        return np.array([0.0, 0.0, 0.0, self.mu_min, self.mu_min])
+        return _frozen([0.0, 0.0, 0.0, self.mu_min, self.mu_min])
 
-    @property
+    @cached_property
     def command_high(self) -> np.ndarray:
-        return np.array([1.0, 1.0, 1.0, self.mu_max, self.mu_max])
+        return _frozen([1.0, 1.0, 1.0, self.mu_max, self.mu_max])
 
     def to_command(self, action: np.ndarray) -> np.ndarray:
         """(…, 5) actions -> (…, 5) commands; actions are clipped to [-1, 1] first."""
@@ -68,7 +68,7 @@ class ActionMap:
 
     def to_action(self, command: np.ndarray) -> np.ndarray:
         """Inverse map (…, 5) commands -> actions (clipped to [-1, 1])."""
-        return np.clip((np.asarray(command) - self.offset) / self.scale, -1.0, 1.0)
+        return np.minimum(np.maximum((np.asarray(command) - self.offset) / self.scale, -1.0), 1.0)
 
 
 def _frozen(values: list[float]) -> np.ndarray:
