@@ -59,9 +59,11 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Protocol
 
+import numba as nb
 import numpy as np
 
 from st3m.errors import St3mError
+from st3m.planning.interp import _interp3, interp3
 from st3m.planning.trajectories import Trajectory
 from st3m.sim.params import G
 
@@ -282,8 +284,7 @@ class BalancePlanner:
 
     def at(self, tau: np.ndarray) -> np.ndarray:
         """(...,) schedule times -> (..., 3) targets, linear between consecutive L_j."""
-        tau = np.asarray(tau, dtype=np.float64)
-        return np.stack([np.interp(tau, self.L.tau, self.L.pos[:, i]) for i in range(3)], axis=-1)
+        return interp3(tau, self.L.tau, self.L.pos)  # = np.interp per axis, in one compiled call
 
     def target(self, t: float, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         pos = np.asarray(position, dtype=np.float64)
@@ -296,15 +297,35 @@ class BalancePlanner:
         dt = max(0.0, float(t) - float(self._t_last))
         self._t_last = float(t)
         if dt > 0:
-            d = np.linalg.norm(self.at(self.clock) - p, axis=1)
-            lo = self.gate * self.K
-            rate = np.clip((self.K - d) / max(self.K - lo, 1e-9), 0.0, 1.0)
-            self.clock = np.minimum(self.clock + rate * dt, self.L.duration)
+            # per vehicle: d = |L(clock) - p|, rate = clip((K - d) / (K - gate K), 0, 1),
+            # clock = min(clock + rate dt, duration) (compiled: numpy's arithmetic, one call)
+            p = np.ascontiguousarray(p)
+            den = max(self.K - self.gate * self.K, 1e-9)
+            self.clock = _advance(self.clock, self.L.tau, self.L.pos, p, self.K, den, dt, self.L.duration)
         tgt = self.at(self.clock)
         fin = self.clock >= self.L.duration
         if single:
             return tgt[0], fin[0]
         return tgt, fin
+
+
+@nb.njit(cache=True)
+def _advance(clock, tau, pos, p, K, den, dt, duration):
+    """The schedule clocks after ``dt`` s (see :meth:`BalancePlanner.target`); NaN stays NaN."""
+    at = np.empty((clock.shape[0], 3))
+    _interp3(clock, tau, pos, at)
+    out = np.empty_like(clock)
+    for i in range(clock.shape[0]):
+        e0, e1, e2 = at[i, 0] - p[i, 0], at[i, 1] - p[i, 1], at[i, 2] - p[i, 2]
+        d = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)  # as np.linalg.norm
+        rate = (K - d) / den
+        if rate < 0.0:
+            rate = 0.0
+        elif rate > 1.0:
+            rate = 1.0
+        c = clock[i] + rate * dt
+        out[i] = duration if c > duration else c
+    return out
 
 
 @dataclass(frozen=True)

@@ -69,6 +69,7 @@ from pathlib import Path
 import numpy as np
 
 from st3m.errors import St3mError
+from st3m.planning.interp import interp3
 
 __all__ = [
     "Trajectory",
@@ -124,8 +125,7 @@ class Trajectory:
 
     def at(self, t: np.ndarray | float) -> np.ndarray:
         """Positions (..., 3) at times ``t`` (...), linear interpolation, held outside [0, duration]."""
-        tt = np.asarray(t, dtype=np.float64)
-        return np.stack([np.interp(tt, self.t, self.pos[:, i]) for i in range(3)], axis=-1)
+        return interp3(t, self.t, self.pos)  # = np.interp per axis, in one compiled call
 
     def velocity(self, t: np.ndarray | float) -> np.ndarray:
         """Velocities (..., 3) m/s NED at times ``t``: central differences of the samples, interpolated."""
