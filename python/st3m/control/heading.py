@@ -23,8 +23,10 @@ the tuning trajectories by ``st3m tune-sweep heading``; the record is
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from st3m.errors import St3mError
@@ -66,26 +68,51 @@ class HeadingReference:
 
     def __call__(self, target_vel: np.ndarray) -> np.ndarray:
         """(N, 3) the hover targets' velocities (m/s, NED) -> (N,) psi."""
-        v = np.asarray(target_vel, dtype=np.float64)
+        v = np.ascontiguousarray(target_vel, dtype=np.float64)
         if self.psi.shape[0] != v.shape[0]:
             self.reset(v.shape[0])
-        speed = np.hypot(v[:, 0], v[:, 1])
-        want = np.arctan2(v[:, 1], v[:, 0])
-        turn = np.angle(np.exp(1j * (want - self.psi)))  # the short way round, in (-pi, pi]
-        lim = self.cfg.yaw_rate_rad_s * self.dt
-        follow = np.isfinite(speed) & (speed > self.cfg.speed_on_m_s)
-        turned = np.angle(np.exp(1j * (self.psi + np.clip(turn, -lim, lim))))
-        self.psi = np.where(follow, turned, self.psi)
-        return self.psi
+        psi = np.empty_like(self.psi)
+        _follow(v, self.psi, self.cfg.speed_on_m_s, self.cfg.yaw_rate_rad_s * self.dt, psi)
+        self.psi = psi
+        return psi
+
+
+@nb.njit(cache=True)
+def _wrap(x):
+    """The angle of exp(i x), in (-pi, pi] (as ``np.angle(np.exp(1j * x))``)."""
+    return math.atan2(math.sin(x), math.cos(x))
+
+
+@nb.njit(cache=True)
+def _follow(v, psi, speed_on, lim, out):
+    """One tick of the rule of the module docstring per vehicle (compiled)."""
+    for i in range(v.shape[0]):
+        speed = math.hypot(v[i, 0], v[i, 1])
+        if math.isfinite(speed) and speed > speed_on:
+            turn = _wrap(math.atan2(v[i, 1], v[i, 0]) - psi[i])  # the short way round
+            out[i] = _wrap(psi[i] + min(max(turn, -lim), lim))
+        else:
+            out[i] = psi[i]
 
 
 def yaw_frame(psi: np.ndarray, R: np.ndarray, delta_p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(N,), (N, 3, 3) body -> NED, (N, 3) NED -> the same seen from the frame turned by psi about z."""
-    c, s = np.cos(psi), np.sin(psi)
-    rt = np.zeros((psi.shape[0], 3, 3))  # Rz(psi)^T
-    rt[:, 0, 0] = c
-    rt[:, 0, 1] = s
-    rt[:, 1, 0] = -s
-    rt[:, 1, 1] = c
-    rt[:, 2, 2] = 1.0
-    return np.einsum("nij,njk->nik", rt, R), np.einsum("nij,nj->ni", rt, delta_p)
+    f = np.ascontiguousarray
+    Rf, dp = f(R, dtype=np.float64), f(delta_p, dtype=np.float64)
+    R2, dp2 = np.empty(Rf.shape), np.empty(dp.shape)
+    _yaw(f(psi, dtype=np.float64), Rf, dp, R2, dp2)
+    return R2, dp2
+
+
+@nb.njit(cache=True)
+def _yaw(psi, R, dp, R2, dp2):
+    """Rz(psi)^T R and Rz(psi)^T delta_p per vehicle (compiled; Rz^T = [[c, s, 0], [-s, c, 0], [0, 0, 1]])."""
+    for i in range(psi.shape[0]):
+        c, s = math.cos(psi[i]), math.sin(psi[i])
+        for k in range(3):
+            R2[i, 0, k] = c * R[i, 0, k] + s * R[i, 1, k]
+            R2[i, 1, k] = -s * R[i, 0, k] + c * R[i, 1, k]
+            R2[i, 2, k] = R[i, 2, k]
+        dp2[i, 0] = c * dp[i, 0] + s * dp[i, 1]
+        dp2[i, 1] = -s * dp[i, 0] + c * dp[i, 1]
+        dp2[i, 2] = dp[i, 2]

@@ -151,7 +151,9 @@ class ST3MController:
         n = state.pos.shape[0]
         if self.prev_action.shape[0] != n:
             self.reset(n)
-        raw = np.broadcast_to(np.asarray(targets, dtype=np.float64), (n, 3))
+        raw = targets
+        if not (isinstance(raw, np.ndarray) and raw.dtype == np.float64 and raw.shape == (n, 3)):
+            raw = np.broadcast_to(np.asarray(targets, dtype=np.float64), (n, 3))
         # the targets' velocity from the last tick (none known on the first)
         vel = np.zeros((n, 3)) if self.prev_target is None else (raw - self.prev_target) / self.dt
         self.prev_target = raw.copy()
@@ -171,6 +173,6 @@ class ST3MController:
             R, dp = yaw_frame(self.heading_ref(vel), R, dp)
         obs = build_observation(R, state.vel_body, state.omega, dp, self.prev_action)
         cmd = np.asarray(self.policy(obs), dtype=np.float64).reshape(n, 5)
-        cmd = np.clip(cmd, self.amap.command_low, self.amap.command_high)
+        cmd = np.minimum(np.maximum(cmd, self.amap.command_low), self.amap.command_high)  # = np.clip, cheaper
         self.prev_action = self.amap.to_action(cmd)
         return cmd

@@ -25,8 +25,10 @@ the record is ``docs/tuning/damping.toml`` (see ``docs/tuning.md``).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from st3m.errors import St3mError
@@ -58,8 +60,22 @@ def damped_targets(
     """(N, 3) targets (m), vehicle velocities and target velocities (m/s, all NED) -> (N, 3) the
     targets shifted by ``clip(k_d (target_vel - vel), +-shift_max)``. A non-finite velocity shifts
     nothing on its axis (a bad estimate never throws the target)."""
-    t = np.asarray(targets, dtype=np.float64)
-    err = np.asarray(target_vel, dtype=np.float64) - np.asarray(vel, dtype=np.float64)
-    gain = np.array([config.gain_h_s, config.gain_h_s, config.gain_v_s])
-    shift = np.clip(np.where(np.isfinite(err), gain * err, 0.0), -config.shift_max_m, config.shift_max_m)
-    return t + shift
+    f = np.ascontiguousarray
+    t, v, tv = f(targets, dtype=np.float64), f(vel, dtype=np.float64), f(target_vel, dtype=np.float64)
+    shape = t.shape
+    if not t.shape == v.shape == tv.shape or t.ndim != 2:  # rows broadcast as numpy would
+        shape = np.broadcast_shapes(t.shape, v.shape, tv.shape)
+        t, v, tv = (f(np.broadcast_to(a, shape).reshape(-1, 3)) for a in (t, v, tv))
+    out = np.empty(t.shape)
+    _damp(t, v, tv, config.gain_h_s, config.gain_v_s, config.shift_max_m, out)
+    return out.reshape(shape)
+
+
+@nb.njit(cache=True)
+def _damp(t, v, tv, gain_h, gain_v, s_max, out):
+    """``t + clip(k_d (tv - v), +-s_max)`` per element, 0 where the error is not finite (compiled)."""
+    for i in range(t.shape[0]):
+        for j in range(3):
+            err = tv[i, j] - v[i, j]
+            x = (gain_v if j == 2 else gain_h) * err if math.isfinite(err) else 0.0
+            out[i, j] = t[i, j] + min(max(x, -s_max), s_max)

@@ -32,8 +32,10 @@ integral``; the record is ``docs/tuning/integral.toml`` (see ``docs/tuning.md``)
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from st3m.errors import St3mError
@@ -76,15 +78,34 @@ class TargetIntegrator:
     def __call__(self, targets: np.ndarray, pos: np.ndarray, target_vel: np.ndarray) -> np.ndarray:
         """(N, 3) targets, positions (m, NED) and the targets' velocities (m/s, NED) -> (N, 3) the
         targets to give the policy."""
-        p = np.asarray(pos, dtype=np.float64)
+        p = np.ascontiguousarray(pos, dtype=np.float64)
         n = p.shape[0]
-        t = np.broadcast_to(np.asarray(targets, dtype=np.float64), (n, 3))
+        t, tv = _rows(targets, n), _rows(target_vel, n)
         if self.bias.shape[0] != n:
             self.reset(n)
         c = self.cfg
-        moving = np.abs(np.asarray(target_vel, dtype=np.float64)) > c.still_speed_m_s
-        e = t - p
-        ok = np.isfinite(e) & ~moving  # a bad estimate never poisons the bias
-        step = c.gain_per_s * self.dt * np.clip(np.where(ok, e, 0.0), -c.error_clip_m, c.error_clip_m)
-        self.bias = np.clip(self.bias + step, -c.bias_max_m, c.bias_max_m)
-        return t + self.bias
+        out = np.empty((n, 3))
+        _integrate(t, p, tv, self.bias, c.gain_per_s * self.dt, c.still_speed_m_s, c.error_clip_m,
+                   c.bias_max_m, out)  # fmt: skip
+        return out
+
+
+def _rows(x: np.ndarray, n: int) -> np.ndarray:
+    """``x`` as contiguous float64 (n, 3), broadcast when it is not already (the common case is)."""
+    if isinstance(x, np.ndarray) and x.dtype == np.float64 and x.shape == (n, 3) and x.flags.c_contiguous:
+        return x
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=np.float64), (n, 3)))
+
+
+@nb.njit(cache=True)
+def _integrate(t, p, tv, bias, gain_dt, still, e_max, b_max, out):
+    """The rule of the module docstring per element (compiled; bias updated in place)."""
+    for i in range(t.shape[0]):
+        for j in range(3):
+            e = t[i, j] - p[i, j]
+            # integrate only a finite error on an axis the target holds still along (|NaN| > x is False)
+            ok = math.isfinite(e) and not abs(tv[i, j]) > still
+            x = min(max(e, -e_max), e_max) if ok else 0.0
+            b = bias[i, j] + gain_dt * x
+            bias[i, j] = min(max(b, -b_max), b_max)
+            out[i, j] = t[i, j] + bias[i, j]
