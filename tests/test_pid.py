@@ -125,3 +125,31 @@ def test_tuner_compares_costs_on_the_same_draw_only(vehicle, monkeypatch):
     assert rep["chosen_finalist"] == best and g.pos_xy_kp == pytest.approx(final[0][best])
     assert rep["cost"] == pytest.approx(min(rep["finalist_costs"]))
     assert all(any(k == pytest.approx(w) for k in final[0]) for w in winners)  # every winner is a finalist
+
+
+def test_batch_equals_each_vehicle_alone(vehicle):
+    """The compiled step indexes each vehicle's own gains and state: a batch of six with six gain
+    sets gives what six single-vehicle controllers give, over steps that keep the integrators busy."""
+    from dataclasses import replace
+
+    from st3m.sim.frames import quat_from_euler
+
+    rng = np.random.default_rng(0)
+    n = 6
+    gl = [
+        replace(PIDGains(), pos_xy_kp=1.0 + 0.3 * i, att_rp_kp=40.0 + 5 * i, vel_ff=0.1 * i) for i in range(n)
+    ]
+    batch = DualLoopPID(vehicle, gl)
+    alone = [DualLoopPID(vehicle, g) for g in gl]
+    for _ in range(60):
+        q = quat_from_euler(rng.normal(0, 0.3, n), rng.normal(0, 0.3, n), rng.uniform(-3, 3, n))
+        st = FlightState(
+            rng.normal(0, 3, (n, 3)) - [0, 0, 2], rng.normal(0, 4, (n, 3)), q, rng.normal(0, 1, (n, 3))
+        )
+        tgt = rng.normal(0, 3, (n, 3)) - [0, 0, 2]
+        got = batch.command(st, tgt)
+        for i, pid in enumerate(alone):
+            one = FlightState(
+                st.pos[i : i + 1], st.vel_body[i : i + 1], st.quat[i : i + 1], st.omega[i : i + 1]
+            )
+            np.testing.assert_allclose(got[i], pid.command(one, tgt[i : i + 1])[0], rtol=0, atol=1e-12)

@@ -29,11 +29,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from st3m.sim.params import VehicleParams
 
-__all__ = ["MixerGeometry", "mix"]
+__all__ = ["MixerGeometry", "mix", "mix_row", "geo_array"]
 
 
 @dataclass(frozen=True)
@@ -66,35 +67,69 @@ class MixerGeometry:
 
 def mix(thrust_n: np.ndarray, gamma: np.ndarray, moments: np.ndarray, geo: MixerGeometry) -> np.ndarray:
     """(N,) N, (N,) rad, (N, 3) N m -> (N, 5) commands (throttle 0..1 x3, tilt rad x2)."""
-    T = np.asarray(thrust_n, dtype=np.float64)
-    g = np.asarray(gamma, dtype=np.float64)
-    M = np.asarray(moments, dtype=np.float64)
-    l1, l2, l3, c = geo.l1_m, geo.l2_m, geo.l3_m, geo.c_m
-    s1, s2, s3 = geo.spin
+    T = np.ascontiguousarray(thrust_n, dtype=np.float64).reshape(-1)
+    g = np.ascontiguousarray(np.broadcast_to(np.asarray(gamma, dtype=np.float64), T.shape))
+    M = np.ascontiguousarray(np.broadcast_to(np.asarray(moments, dtype=np.float64), (T.shape[0], 3)))
+    out = np.empty((T.shape[0], 5))
+    _mix(T, g, M, geo_array(geo), out)
+    return out
+
+
+@nb.njit(cache=True)
+def _mix(T, g, M, geo, out):
+    for i in range(T.shape[0]):
+        mix_row(T[i], g[i], M[i, 0], M[i, 1], M[i, 2], geo, out[i])
+
+
+def geo_array(geo: MixerGeometry) -> np.ndarray:
+    """The geometry as the kernel's float64 array: l1, l2, l3, c, s1, s2, s3, t_max, mu_min, mu_max,
+    max_delta."""
+    t_max = geo.k_f * geo.omega_max_rad_s**2
+    return np.array([geo.l1_m, geo.l2_m, geo.l3_m, geo.c_m, *map(float, geo.spin), t_max, geo.mu_min,
+                     geo.mu_max, geo.max_delta_rad])  # fmt: skip
+
+
+@nb.njit(cache=True)
+def _clip(x, lo, hi):
+    """np.clip of one float (NaN stays NaN)."""
+    return lo if x < lo else (hi if x > hi else x)
+
+
+@nb.njit(cache=True)
+def _max(x, lo):
+    """np.maximum of one float and a bound (NaN stays NaN)."""
+    return lo if x < lo else x
+
+
+@nb.njit(cache=True)
+def mix_row(T, g, mx, my, mz, geo, out):
+    """One vehicle of :func:`mix` (compiled; the PID's kernel calls it): writes out[0:5]."""
+    l1, l2, l3, c = geo[0], geo[1], geo[2], geo[3]
+    s1, s2, s3 = geo[4], geo[5], geo[6]
     h, q = 0.5 * (s2 - s3), 0.5 * (s2 + s3)
-    fx = T * np.sin(g)
-    fu = T * np.cos(g)
-    t1 = np.maximum((l2 * fu + M[:, 1]) / (l1 + l2), 0.0)
-    cz = np.maximum((l1 * fu - M[:, 1]) / (l1 + l2), 1e-3 * np.abs(fx) + 1e-6)  # S cos mu > 0
-    S = np.hypot(cz, fx)
-    mu = np.arctan2(fx, cz)
-    sm, cm = np.sin(mu), np.cos(mu)
+    fx = T * math.sin(g)
+    fu = T * math.cos(g)
+    t1 = _max((l2 * fu + my) / (l1 + l2), 0.0)
+    cz = _max((l1 * fu - my) / (l1 + l2), 1e-3 * abs(fx) + 1e-6)  # S cos mu > 0
+    S = math.hypot(cz, fx)
+    mu = math.atan2(fx, cz)
+    sm, cm = math.sin(mu), math.cos(mu)
     a11 = -l3 * cm - c * h * sm
     a12 = (l3 * sm - c * h * cm) * S
     a21 = -l3 * sm + c * h * cm
     a22 = -(l3 * cm + c * h * sm) * S
-    b1 = M[:, 0] + c * sm * q * S
-    b2 = M[:, 2] - c * s1 * t1 - c * q * cm * S
+    b1 = mx + c * sm * q * S
+    b2 = mz - c * s1 * t1 - c * q * cm * S
     det = a11 * a22 - a12 * a21
-    det = np.where(np.abs(det) < 1e-12, 1e-12, det)
+    if abs(det) < 1e-12:
+        det = 1e-12
     D = (b1 * a22 - a12 * b2) / det
     delta = (a11 * b2 - a21 * b1) / det
-    D = np.clip(D, -S, S)
-    delta = np.clip(delta, -geo.max_delta_rad, geo.max_delta_rad)
-    t = np.stack([t1, 0.5 * (S + D), 0.5 * (S - D)], axis=1)
-    tmax = geo.k_f * geo.omega_max_rad_s**2
-    out = np.empty((T.shape[0], 5))
-    out[:, 0:3] = np.sqrt(np.clip(t / tmax, 0.0, 1.0))
-    out[:, 3] = np.clip(mu + delta, geo.mu_min, geo.mu_max)
-    out[:, 4] = np.clip(mu - delta, geo.mu_min, geo.mu_max)
-    return out
+    D = _clip(D, -S, S)
+    delta = _clip(delta, -geo[10], geo[10])
+    tmax = geo[7]
+    out[0] = math.sqrt(_clip(t1 / tmax, 0.0, 1.0))
+    out[1] = math.sqrt(_clip(0.5 * (S + D) / tmax, 0.0, 1.0))
+    out[2] = math.sqrt(_clip(0.5 * (S - D) / tmax, 0.0, 1.0))
+    out[3] = _clip(mu + delta, geo[8], geo[9])
+    out[4] = _clip(mu - delta, geo[8], geo[9])

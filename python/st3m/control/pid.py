@@ -41,11 +41,12 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
+import numba as nb
 import numpy as np
 
 from st3m.control.land import LAND_HEIGHT_M
 from st3m.control.land import landed as land_detector
-from st3m.control.mixer import MixerGeometry, mix
+from st3m.control.mixer import MixerGeometry, geo_array, mix, mix_row
 from st3m.errors import St3mError
 from st3m.paths import check_output_path
 from st3m.planning.balancepath import PlannerSettings
@@ -238,6 +239,13 @@ class DualLoopPID:
         self._k = {
             f.name: np.array([getattr(g, f.name) for g in gl], dtype=np.float64) for f in fields(PIDGains)
         }
+        # the same gains as one (sets, fields) array for the compiled step; the geometry likewise
+        self._gain_matrix = np.array(
+            [[getattr(g, f.name) for f in fields(PIDGains)] for g in gl], dtype=np.float64
+        )
+        self._geo = geo_array(self.geo)
+        self._cmd_lo = np.array([0.0, 0.0, 0.0, self.geo.mu_min, self.geo.mu_min])
+        self._cmd_hi = np.array([1.0, 1.0, 1.0, self.geo.mu_max, self.geo.mu_max])
         self.n: int | None = None
 
     def gain(self, name: str, n: int) -> np.ndarray:
@@ -254,63 +262,22 @@ class DualLoopPID:
         self.v_target = np.zeros((n, 3))
 
     def command(self, state: FlightState, targets: np.ndarray) -> np.ndarray:
-        pos = np.asarray(state.pos)
+        pos = np.ascontiguousarray(state.pos, dtype=np.float64)
         n = pos.shape[0]
         if self.n != n:
             self.reset(n)
-        dt = self.dt
-        k = lambda name: self.gain(name, n)  # noqa: E731
         R = rotmat(state.quat)
-        v = np.einsum("nij,nj->ni", R, state.vel_body)
-        w = np.asarray(state.omega)
-        tgt = np.asarray(targets, dtype=np.float64)
-        # target velocity (feed-forward), first-order filtered difference, 50 ms
-        if self.prev_target is not None:
-            raw = (tgt - self.prev_target) / dt
-            raw = np.clip(raw, -30.0, 30.0)
-            self.v_target += (dt / (0.05 + dt)) * (raw - self.v_target)
+        vb = np.ascontiguousarray(state.vel_body, dtype=np.float64)
+        w = np.ascontiguousarray(state.omega, dtype=np.float64)
+        tgt = np.ascontiguousarray(np.broadcast_to(np.asarray(targets, dtype=np.float64), (n, 3)))
+        has_prev = self.prev_target is not None
+        prev = self.prev_target if has_prev else tgt
+        cmd = np.empty((n, 5))
+        v = np.empty((n, 3))
+        _pid_step(pos, R, vb, w, tgt, prev, has_prev, self._gain_matrix, self.i_pos, self.i_att,
+                  self.v_target, self.dt, self.m, self.J, self.geo.gamma_max, self._geo,
+                  self.trim_correction, v, cmd)  # fmt: skip
         self.prev_target = tgt.copy()
-
-        # ---- outer loop: three position PIDs -> acceleration demand (NED)
-        e = tgt - pos
-        kp = np.stack([k("pos_xy_kp"), k("pos_xy_kp"), k("pos_z_kp")], 1)
-        ki = np.stack([k("pos_xy_ki"), k("pos_xy_ki"), k("pos_z_ki")], 1)
-        kd = np.stack([k("pos_xy_kd"), k("pos_xy_kd"), k("pos_z_kd")], 1)
-        ilim = 2.0 / np.maximum(ki, 1e-6)  # the integral term is at most 2 m/s^2
-        self.i_pos = np.clip(self.i_pos + e * dt, -ilim, ilim)
-        a = kp * e + ki * self.i_pos + kd * (k("vel_ff")[:, None] * self.v_target - v)
-        axy = np.hypot(a[:, 0], a[:, 1])
-        s = np.minimum(1.0, k("acc_xy_max_m_s2") / np.maximum(axy, 1e-9))
-        a[:, 0:2] *= s[:, None]
-        a[:, 2] = np.clip(a[:, 2], -0.8 * G, 0.6 * G)
-        f = a - np.array([0.0, 0.0, G])  # specific force the rotors must give, NED
-
-        # ---- references: transition schedule (yaw held north: heading frame = NED)
-        f_fwd, f_right, f_down = f[:, 0], f[:, 1], f[:, 2]
-        alpha_f = np.arctan2(f_fwd, -f_down)
-        beta = _smoothstep3((v[:, 0] - k("v_trans_lo_m_s")) / (k("v_trans_hi_m_s") - k("v_trans_lo_m_s")))
-        tmax = np.radians(k("tilt_max_deg"))
-        theta_d = np.clip(beta * np.radians(k("cruise_pitch_deg")) - (1.0 - beta) * alpha_f, -tmax, tmax)
-        gamma_d = np.clip(alpha_f + theta_d, -self.geo.gamma_max, self.geo.gamma_max)
-        phi_d = np.clip(np.arctan2(f_right, np.hypot(f_fwd, f_down)), -tmax, tmax)
-        # thrust: project the demand on the rotor force direction at the actual attitude
-        sg, cg = np.sin(gamma_d), np.cos(gamma_d)
-        d_body = np.stack([sg, np.zeros(n), -cg], 1)
-        d_ned = np.einsum("nij,nj->ni", R, d_body)
-        thrust = self.m * np.clip(np.sum(f * d_ned, axis=1), 0.15 * G, 3.0 * G)
-
-        # ---- inner loop: three attitude PIDs (geometric error), rate damping
-        Rd = _rot_rp(phi_d, theta_d)
-        E = np.einsum("nji,njk->nik", Rd, R) - np.einsum("nji,njk->nik", R, Rd)
-        e_att = 0.5 * np.stack([E[:, 2, 1], E[:, 0, 2], E[:, 1, 0]], 1)
-        kpa = np.stack([k("att_rp_kp"), k("att_rp_kp"), k("att_yaw_kp")], 1)
-        kia = np.stack([k("att_rp_ki"), k("att_rp_ki"), k("att_yaw_ki")], 1)
-        kda = np.stack([k("att_rp_kd"), k("att_rp_kd"), k("att_yaw_kd")], 1)
-        self.i_att = np.clip(self.i_att + e_att * dt, -0.3, 0.3)
-        alpha = -kpa * e_att - kia * self.i_att - kda * w
-        Jw = self.J * w
-        moments = self.J * alpha + np.cross(w, Jw)
-        cmd = mix(thrust, gamma_d, moments, self.geo) + self.trim_correction
         # landed (PX4's land detector, simplified): idle the motors, clear the integrators
         landed = land_detector(
             tgt, pos, v, self.v_target, self.vehicle.geometry.gear_height_m, self.land_height_m
@@ -320,9 +287,102 @@ class DualLoopPID:
             cmd[landed, 3:5] = self.trim_command[3:5]
             self.i_pos[landed] = 0.0
             self.i_att[landed] = 0.0
-        lo = np.array([0.0, 0.0, 0.0, self.geo.mu_min, self.geo.mu_min])
-        hi = np.array([1.0, 1.0, 1.0, self.geo.mu_max, self.geo.mu_max])
-        return np.clip(cmd, lo, hi)
+        return np.minimum(np.maximum(cmd, self._cmd_lo), self._cmd_hi)  # = np.clip
+
+
+# the columns of DualLoopPID._gain_matrix: PIDGains' fields in order
+_G = {f.name: i for i, f in enumerate(fields(PIDGains))}
+_XY_KP, _XY_KI, _XY_KD = _G["pos_xy_kp"], _G["pos_xy_ki"], _G["pos_xy_kd"]
+_Z_KP, _Z_KI, _Z_KD, _VFF = _G["pos_z_kp"], _G["pos_z_ki"], _G["pos_z_kd"], _G["vel_ff"]
+_RP_KP, _RP_KI, _RP_KD = _G["att_rp_kp"], _G["att_rp_ki"], _G["att_rp_kd"]
+_Y_KP, _Y_KI, _Y_KD = _G["att_yaw_kp"], _G["att_yaw_ki"], _G["att_yaw_kd"]
+_TILT, _ACC, _VLO, _VHI, _CRUISE = (_G["tilt_max_deg"], _G["acc_xy_max_m_s2"], _G["v_trans_lo_m_s"],
+                                    _G["v_trans_hi_m_s"], _G["cruise_pitch_deg"])  # fmt: skip
+_DEG = math.pi / 180.0  # np.radians' factor
+
+
+@nb.njit(cache=True)
+def _clip(x, lo, hi):
+    return lo if x < lo else (hi if x > hi else x)  # np.clip of one float (NaN stays NaN)
+
+
+@nb.njit(cache=True)
+def _pid_step(pos, R, vb, w, tgt, prev, has_prev, gains, i_pos, i_att, v_target, dt, m, J, gamma_max, geo,
+              trim_correction, v_out, cmd):  # fmt: skip
+    """One control period of the class docstring's two loops and the mixer, per vehicle (compiled).
+
+    Updates ``i_pos``, ``i_att`` and ``v_target`` in place; writes the vehicles' NED velocities to
+    ``v_out`` and the commands (before the land detector and the final clip) to ``cmd``.
+    """
+    kp, ki, kd = np.empty(3), np.empty(3), np.empty(3)
+    f = np.empty(3)
+    Rd = np.empty((3, 3))
+    e_att = np.empty(3)
+    for i in range(pos.shape[0]):
+        g = gains[0] if gains.shape[0] == 1 else gains[i]
+        for j in range(3):
+            v_out[i, j] = R[i, j, 0] * vb[i, 0] + R[i, j, 1] * vb[i, 1] + R[i, j, 2] * vb[i, 2]
+        # target velocity (feed-forward), first-order filtered difference, 50 ms
+        if has_prev:
+            for j in range(3):
+                raw = _clip((tgt[i, j] - prev[i, j]) / dt, -30.0, 30.0)
+                v_target[i, j] += (dt / (0.05 + dt)) * (raw - v_target[i, j])
+        # ---- outer loop: three position PIDs -> acceleration demand (NED)
+        kp[0], kp[1], kp[2] = g[_XY_KP], g[_XY_KP], g[_Z_KP]
+        ki[0], ki[1], ki[2] = g[_XY_KI], g[_XY_KI], g[_Z_KI]
+        kd[0], kd[1], kd[2] = g[_XY_KD], g[_XY_KD], g[_Z_KD]
+        a = np.empty(3)
+        for j in range(3):
+            e = tgt[i, j] - pos[i, j]
+            ilim = 2.0 / max(ki[j], 1e-6)  # the integral term is at most 2 m/s^2
+            i_pos[i, j] = _clip(i_pos[i, j] + e * dt, -ilim, ilim)
+            a[j] = kp[j] * e + ki[j] * i_pos[i, j] + kd[j] * (g[_VFF] * v_target[i, j] - v_out[i, j])
+        axy = math.hypot(a[0], a[1])
+        s = g[_ACC] / (1e-9 if axy < 1e-9 else axy)  # np.minimum / np.maximum: NaN stays NaN
+        s = 1.0 if s > 1.0 else s
+        a[0] *= s
+        a[1] *= s
+        a[2] = _clip(a[2], -0.8 * G, 0.6 * G)
+        f[0], f[1], f[2] = a[0], a[1], a[2] - G  # specific force the rotors must give, NED
+        # ---- references: transition schedule (yaw held north: heading frame = NED)
+        alpha_f = math.atan2(f[0], -f[2])
+        u = _clip((v_out[i, 0] - g[_VLO]) / (g[_VHI] - g[_VLO]), 0.0, 1.0)
+        beta = u * u * (3.0 - 2.0 * u)
+        tmax = g[_TILT] * _DEG
+        theta_d = _clip(beta * (g[_CRUISE] * _DEG) - (1.0 - beta) * alpha_f, -tmax, tmax)
+        gamma_d = _clip(alpha_f + theta_d, -gamma_max, gamma_max)
+        phi_d = _clip(math.atan2(f[1], math.hypot(f[0], f[2])), -tmax, tmax)
+        # thrust: project the demand on the rotor force direction at the actual attitude
+        sg, cg = math.sin(gamma_d), math.cos(gamma_d)
+        proj = 0.0
+        for j in range(3):
+            d_ned = R[i, j, 0] * sg + R[i, j, 1] * 0.0 + R[i, j, 2] * -cg
+            proj += f[j] * d_ned
+        thrust = m * _clip(proj, 0.15 * G, 3.0 * G)
+        # ---- inner loop: three attitude PIDs (geometric error), rate damping
+        cr, sr, cp, sp = math.cos(phi_d), math.sin(phi_d), math.cos(theta_d), math.sin(theta_d)
+        Rd[0, 0], Rd[0, 1], Rd[0, 2] = cp, sp * sr, sp * cr
+        Rd[1, 0], Rd[1, 1], Rd[1, 2] = 0.0, cr, -sr
+        Rd[2, 0], Rd[2, 1], Rd[2, 2] = -sp, cp * sr, cp * cr
+        # E = Rd^T R - R^T Rd; e_att = 0.5 (E21, E02, E10)
+        for j, (r, c) in enumerate(((2, 1), (0, 2), (1, 0))):
+            x = Rd[0, r] * R[i, 0, c] + Rd[1, r] * R[i, 1, c] + Rd[2, r] * R[i, 2, c]
+            y = R[i, 0, r] * Rd[0, c] + R[i, 1, r] * Rd[1, c] + R[i, 2, r] * Rd[2, c]
+            e_att[j] = 0.5 * (x - y)
+        kpa = (g[_RP_KP], g[_RP_KP], g[_Y_KP])
+        kia = (g[_RP_KI], g[_RP_KI], g[_Y_KI])
+        kda = (g[_RP_KD], g[_RP_KD], g[_Y_KD])
+        alpha = np.empty(3)
+        for j in range(3):
+            i_att[i, j] = _clip(i_att[i, j] + e_att[j] * dt, -0.3, 0.3)
+            alpha[j] = -kpa[j] * e_att[j] - kia[j] * i_att[i, j] - kda[j] * w[i, j]
+        jw0, jw1, jw2 = J[0] * w[i, 0], J[1] * w[i, 1], J[2] * w[i, 2]
+        mx = J[0] * alpha[0] + (w[i, 1] * jw2 - w[i, 2] * jw1)
+        my = J[1] * alpha[1] + (w[i, 2] * jw0 - w[i, 0] * jw2)
+        mz = J[2] * alpha[2] + (w[i, 0] * jw1 - w[i, 1] * jw0)
+        mix_row(thrust, gamma_d, mx, my, mz, geo, cmd[i])
+        for j in range(5):
+            cmd[i, j] += trim_correction[j]
 
 
 def _rot_rp(roll: np.ndarray, pitch: np.ndarray) -> np.ndarray:
