@@ -116,3 +116,8 @@ def _yaw(psi, R, dp, R2, dp2):
         dp2[i, 0] = c * dp[i, 0] + s * dp[i, 1]
         dp2[i, 1] = -s * dp[i, 0] + c * dp[i, 1]
         dp2[i, 2] = dp[i, 2]
+
+
+# Compile (or load from numba's cache) now, at import, not in the first control tick of a flight.
+_follow(np.zeros((1, 3)), np.zeros(1), 0.0, 0.0, np.zeros(1))
+yaw_frame(np.zeros(1), np.zeros((1, 3, 3)), np.zeros((1, 3)))

@@ -45,3 +45,7 @@ def _landed(t, p, v, tv, gear, out):
         out[i] = (
             (-t[i, 2] <= gear) and (-p[i, 2] <= gear) and (speed < _SLOW_M_S) and (tv[i, 2] >= -_CLIMB_M_S)
         )
+
+
+# Compile (or load from numba's cache) now, at import, not in the first control tick of a flight.
+landed(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), 0.0)

@@ -269,7 +269,8 @@ class DualLoopPID:
         R = rotmat(state.quat)
         vb = np.ascontiguousarray(state.vel_body, dtype=np.float64)
         w = np.ascontiguousarray(state.omega, dtype=np.float64)
-        tgt = np.ascontiguousarray(np.broadcast_to(np.asarray(targets, dtype=np.float64), (n, 3)))
+        # a fresh writable copy: the previous target of the next call, and one kernel specialisation
+        tgt = np.array(np.broadcast_to(np.asarray(targets, dtype=np.float64), (n, 3)), order="C")
         has_prev = self.prev_target is not None
         prev = self.prev_target if has_prev else tgt
         cmd = np.empty((n, 5))
@@ -277,7 +278,7 @@ class DualLoopPID:
         _pid_step(pos, R, vb, w, tgt, prev, has_prev, self._gain_matrix, self.i_pos, self.i_att,
                   self.v_target, self.dt, self.m, self.J, self.geo.gamma_max, self._geo,
                   self.trim_correction, v, cmd)  # fmt: skip
-        self.prev_target = tgt.copy()
+        self.prev_target = tgt
         # landed (PX4's land detector, simplified): idle the motors, clear the integrators
         landed = land_detector(
             tgt, pos, v, self.v_target, self.vehicle.geometry.gear_height_m, self.land_height_m
@@ -400,3 +401,17 @@ def _rot_rp(roll: np.ndarray, pitch: np.ndarray) -> np.ndarray:
     R[:, 2, 1] = cp * sr
     R[:, 2, 2] = cp * cr
     return R
+
+
+# Compile (or load from numba's cache) now, at import, not in the first control tick of a flight.
+def _warm() -> None:
+    z3, z = np.zeros((1, 3)), np.zeros((1, 3))
+    gains = np.array([[getattr(PIDGains(), f.name) for f in fields(PIDGains)]])
+    geo = np.array([0.1, 0.1, 0.1, 0.01, 1.0, 1.0, -1.0, 10.0, -1.0, 1.0, 0.5])
+    R = np.zeros((1, 3, 3))
+    R[0] = np.eye(3)
+    _pid_step(z3, R, z3.copy(), z3.copy(), z3.copy(), z, False, gains, z.copy(), z.copy(), z.copy(), 0.01,
+              1.0, np.ones(3), 1.0, geo, np.zeros(5), np.empty((1, 3)), np.empty((1, 5)))  # fmt: skip
+
+
+_warm()

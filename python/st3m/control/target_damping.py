@@ -79,3 +79,7 @@ def _damp(t, v, tv, gain_h, gain_v, s_max, out):
             err = tv[i, j] - v[i, j]
             x = (gain_v if j == 2 else gain_h) * err if math.isfinite(err) else 0.0
             out[i, j] = t[i, j] + min(max(x, -s_max), s_max)
+
+
+# Compile (or load from numba's cache) now, at import, not in the first control tick of a flight.
+_damp(*(np.zeros((1, 3)) for _ in range(3)), 0.0, 0.0, 0.0, np.zeros((1, 3)))

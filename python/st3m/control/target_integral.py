@@ -109,3 +109,7 @@ def _integrate(t, p, tv, bias, gain_dt, still, e_max, b_max, out):
             b = bias[i, j] + gain_dt * x
             bias[i, j] = min(max(b, -b_max), b_max)
             out[i, j] = t[i, j] + bias[i, j]
+
+
+# Compile (or load from numba's cache) now, at import, not in the first control tick of a flight.
+_integrate(*(np.zeros((1, 3)) for _ in range(4)), 0.0, 0.0, 0.0, 0.0, np.zeros((1, 3)))

@@ -276,3 +276,13 @@ def _build2(R, vb, w, pos, ref, vr, ar, psi, integ, prev, out):
             out[i, 24 + j] = 0.5 * e[4, j]
         for j in range(5):
             out[i, 27 + j] = prev[i, j]
+
+
+# Compile (or load from numba's cache) now, at import, not in the first control tick of a flight.
+_R0 = np.eye(3)[None]
+build_observation(_R0, np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 5)))
+track_update(TrackMemory(1), np.zeros((1, 3)), np.zeros((1, 3)), 0.01)
+build_observation_track(
+    _R0, np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), TrackMemory(1), np.zeros((1, 5))
+)
+del _R0

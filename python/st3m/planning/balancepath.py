@@ -374,3 +374,7 @@ def config_for(
     if lead is not None:
         cfg = replace(cfg, lead_s=float(lead))
     return cfg
+
+
+# Compile (or load from numba's cache) now, at import, not in the first control tick of a flight.
+_advance(np.zeros(1), np.array([0.0, 1.0]), np.zeros((2, 3)), np.zeros((1, 3)), 1.0, 1.0, 0.01, 1.0)

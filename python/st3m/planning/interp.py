@@ -80,3 +80,8 @@ def _interp3(x, xp, fp, out):
                     if math.isnan(r) and fp[j, a] == fp[j + 1, a]:
                         r = fp[j, a]
                 out[i, a] = r
+
+
+# Compile (or load from numba's cache) now, at import, not in the first control tick of a flight.
+interp3(np.zeros(1), np.array([0.0, 1.0]), np.zeros((2, 3)))
+interp3(0.0, np.array([0.0, 1.0]), np.zeros((2, 3)))

@@ -81,3 +81,7 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def quat_normalize(q: np.ndarray) -> np.ndarray:
     q = np.asarray(q, dtype=np.float64)
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+# Compile (or load from numba's cache) now, at import, not in the first control tick of a flight.
+rotmat(np.array([[1.0, 0.0, 0.0, 0.0]]))
