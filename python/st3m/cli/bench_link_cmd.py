@@ -180,14 +180,15 @@ def link(
             f"   (goal p99 <= {GOAL_JITTER_P99_US:.0f} us)")  # fmt: skip
     for k, v in res["compute_us"].items():
         goal = f"   (goal <= {GOAL_COMPUTE_US:.0f} us)" if k == "total" else ""
-        c.print(f"compute {k:10s} p50 {v['p50']:8.1f} us   p99 {v['p99']:8.1f} us   max {v['max']:8.1f} us"
-                f"   min {v['min']:8.1f} us{goal}")  # fmt: skip
+        c.print(
+            f"compute {k:10s} p50 {v['p50']:8.1f} us   p99 {v['p99']:8.1f} us   max {v['max']:8.1f} us{goal}"
+        )
     # CPU time of the ground station's thread over the same ticks: what the tick costs, whatever else
     # the machine runs (wall time on a shared machine adds the time others held the core)
+    c.print("cpu time of the same ticks (control = estimate + policy + encode):")
     for k, v in res["cpu_us"].items():
-        what = "policy" if k == "policy" else "est+pol+enc"
-        c.print(f"cpu     {what:10s} p50 {v['p50']:8.1f} us   p99 {v['p99']:8.1f} us   max {v['max']:8.1f} us"
-                f"   min {v['min']:8.1f} us")  # fmt: skip
+        c.print(f"cpu     {k:10s} p50 {v['p50']:6.1f} us  p99 {v['p99']:6.1f} us  min {v['min']:6.1f} us"
+                f"  max {v['max']:6.1f} us")  # fmt: skip
     la = res["load_avg"]
     if la is not None:
         c.print(f"load average {la[0]:.2f} {la[1]:.2f} {la[2]:.2f} (1, 5, 15 min) at the end")
