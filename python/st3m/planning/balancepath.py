@@ -273,6 +273,12 @@ class BalancePlanner:
         self.gate = targets.config.gate
         self.clock: np.ndarray | None = None
         self._t_last: float | None = None
+        # the schedule as the compiled lookups take it (checked once here, not every tick)
+        self._tau = np.ascontiguousarray(targets.tau, dtype=np.float64)
+        self._pos = np.ascontiguousarray(targets.pos, dtype=np.float64)
+        if self._tau.ndim != 1 or self._tau.size == 0 or self._pos.shape != (self._tau.size, 3):
+            raise St3mError(f"hover targets need K >= 1 times and (K, 3) positions, got {self._tau.shape} "
+                            f"and {self._pos.shape}")  # fmt: skip
 
     @classmethod
     def plan(cls, traj: Trajectory, config: BalanceConfig | None = None) -> BalancePlanner:
@@ -301,8 +307,9 @@ class BalancePlanner:
             # clock = min(clock + rate dt, duration) (compiled: numpy's arithmetic, one call)
             p = np.ascontiguousarray(p)
             den = max(self.K - self.gate * self.K, 1e-9)
-            self.clock = _advance(self.clock, self.L.tau, self.L.pos, p, self.K, den, dt, self.L.duration)
-        tgt = self.at(self.clock)
+            self.clock = _advance(self.clock, self._tau, self._pos, p, self.K, den, dt, self.L.duration)
+        tgt = np.empty((n, 3))
+        _interp3(self.clock, self._tau, self._pos, tgt)  # = self.at(self.clock)
         fin = self.clock >= self.L.duration
         if single:
             return tgt[0], fin[0]
