@@ -197,11 +197,6 @@ def gains_toml(gains: PIDGains, provenance: dict[str, Any], latency: dict[str, A
     return "\n".join(lines) + "\n"
 
 
-def _smoothstep3(u: np.ndarray) -> np.ndarray:
-    u = np.clip(u, 0.0, 1.0)
-    return u * u * (3.0 - 2.0 * u)
-
-
 class DualLoopPID:
     """``command(state, targets) -> (N, 5)`` commands (throttle 0..1 x3, tilt rad x2).
 
@@ -384,23 +379,6 @@ def _pid_step(pos, R, vb, w, tgt, prev, has_prev, gains, i_pos, i_att, v_target,
         mix_row(thrust, gamma_d, mx, my, mz, geo, cmd[i])
         for j in range(5):
             cmd[i, j] += trim_correction[j]
-
-
-def _rot_rp(roll: np.ndarray, pitch: np.ndarray) -> np.ndarray:
-    """(N,) roll, pitch (yaw 0) -> (N, 3, 3) body->NED rotations (ZYX Euler)."""
-    cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
-    n = roll.shape[0]
-    R = np.empty((n, 3, 3))
-    R[:, 0, 0] = cp
-    R[:, 0, 1] = sp * sr
-    R[:, 0, 2] = sp * cr
-    R[:, 1, 0] = 0.0
-    R[:, 1, 1] = cr
-    R[:, 1, 2] = -sr
-    R[:, 2, 0] = -sp
-    R[:, 2, 1] = cp * sr
-    R[:, 2, 2] = cp * cr
-    return R
 
 
 # Compile (or load from numba's cache) now, at import, not in the first control tick of a flight.
