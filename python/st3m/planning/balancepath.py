@@ -59,9 +59,11 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Protocol
 
+import numba as nb
 import numpy as np
 
 from st3m.errors import St3mError
+from st3m.planning.interp import _interp3, interp3
 from st3m.planning.trajectories import Trajectory
 from st3m.sim.params import G
 
@@ -271,6 +273,12 @@ class BalancePlanner:
         self.gate = targets.config.gate
         self.clock: np.ndarray | None = None
         self._t_last: float | None = None
+        # the schedule as the compiled lookups take it (checked once here, not every tick)
+        self._tau = np.ascontiguousarray(targets.tau, dtype=np.float64)
+        self._pos = np.ascontiguousarray(targets.pos, dtype=np.float64)
+        if self._tau.ndim != 1 or self._tau.size == 0 or self._pos.shape != (self._tau.size, 3):
+            raise St3mError(f"hover targets need K >= 1 times and (K, 3) positions, got {self._tau.shape} "
+                            f"and {self._pos.shape}")  # fmt: skip
 
     @classmethod
     def plan(cls, traj: Trajectory, config: BalanceConfig | None = None) -> BalancePlanner:
@@ -282,8 +290,7 @@ class BalancePlanner:
 
     def at(self, tau: np.ndarray) -> np.ndarray:
         """(...,) schedule times -> (..., 3) targets, linear between consecutive L_j."""
-        tau = np.asarray(tau, dtype=np.float64)
-        return np.stack([np.interp(tau, self.L.tau, self.L.pos[:, i]) for i in range(3)], axis=-1)
+        return interp3(tau, self.L.tau, self.L.pos)  # = np.interp per axis, in one compiled call
 
     def target(self, t: float, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         pos = np.asarray(position, dtype=np.float64)
@@ -296,15 +303,36 @@ class BalancePlanner:
         dt = max(0.0, float(t) - float(self._t_last))
         self._t_last = float(t)
         if dt > 0:
-            d = np.linalg.norm(self.at(self.clock) - p, axis=1)
-            lo = self.gate * self.K
-            rate = np.clip((self.K - d) / max(self.K - lo, 1e-9), 0.0, 1.0)
-            self.clock = np.minimum(self.clock + rate * dt, self.L.duration)
-        tgt = self.at(self.clock)
+            # per vehicle: d = |L(clock) - p|, rate = clip((K - d) / (K - gate K), 0, 1),
+            # clock = min(clock + rate dt, duration) (compiled: numpy's arithmetic, one call)
+            p = np.ascontiguousarray(p)
+            den = max(self.K - self.gate * self.K, 1e-9)
+            self.clock = _advance(self.clock, self._tau, self._pos, p, self.K, den, dt, self.L.duration)
+        tgt = np.empty((n, 3))
+        _interp3(self.clock, self._tau, self._pos, tgt)  # = self.at(self.clock)
         fin = self.clock >= self.L.duration
         if single:
             return tgt[0], fin[0]
         return tgt, fin
+
+
+@nb.njit(cache=True)
+def _advance(clock, tau, pos, p, K, den, dt, duration):
+    """The schedule clocks after ``dt`` s (see :meth:`BalancePlanner.target`); NaN stays NaN."""
+    at = np.empty((clock.shape[0], 3))
+    _interp3(clock, tau, pos, at)
+    out = np.empty_like(clock)
+    for i in range(clock.shape[0]):
+        e0, e1, e2 = at[i, 0] - p[i, 0], at[i, 1] - p[i, 1], at[i, 2] - p[i, 2]
+        d = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)  # as np.linalg.norm
+        rate = (K - d) / den
+        if rate < 0.0:
+            rate = 0.0
+        elif rate > 1.0:
+            rate = 1.0
+        c = clock[i] + rate * dt
+        out[i] = duration if c > duration else c
+    return out
 
 
 @dataclass(frozen=True)
@@ -353,3 +381,7 @@ def config_for(
     if lead is not None:
         cfg = replace(cfg, lead_s=float(lead))
     return cfg
+
+
+# Compile (or load from numba's cache) now, at import, not in the first control tick of a flight.
+_advance(np.zeros(1), np.array([0.0, 1.0]), np.zeros((2, 3)), np.zeros((1, 3)), 1.0, 1.0, 0.01, 1.0)
