@@ -40,6 +40,7 @@ __all__ = [
     "OBS_LOW",
     "OBS_HIGH",
     "build_observation",
+    "write_observation",
     "softclip",
     "V_CLIP",
     "W_CLIP",
@@ -90,18 +91,34 @@ def build_observation(
     return out
 
 
+@nb.njit(inline="always", cache=True, error_model="numpy")
+def write_observation(out, i, R, v, w, dp, prev, k):
+    """Row ``i`` of ``out`` (N, 20): the layout of the module docstring for one vehicle. ``R``: the
+    rotation matrix as a row-major 9-tuple, ``v``, ``w``, ``dp``: 3-tuples (m/s, rad/s, m), ``prev``:
+    (M, 5) previous actions, whose row ``k`` is this vehicle's. The one copy of the layout: the batched
+    :func:`build_observation` and the task's compiled step call it."""
+    out[i, 0] = R[0]
+    out[i, 1] = R[3]
+    out[i, 2] = R[6]
+    out[i, 3] = R[2]
+    out[i, 4] = R[5]
+    out[i, 5] = R[8]
+    for j in range(3):
+        out[i, 6 + j] = 0.25 * V_CLIP * FM.tanh(v[j] / V_CLIP)
+        out[i, 9 + j] = W_CLIP * FM.tanh(w[j] / W_CLIP)
+        out[i, 12 + j] = 0.25 * DP_CLIP * FM.tanh(dp[j] / DP_CLIP)
+    for j in range(5):
+        out[i, 15 + j] = prev[k, j]
+
+
 @nb.njit(cache=True, error_model="numpy")  # NaN in, NaN out (as numpy), never an exception
 def _build(R, v, w, dp, prev, out):
     """The layout of the module docstring, row by row (compiled: one pass, no temporaries)."""
     for i in range(R.shape[0]):
-        for j in range(3):
-            out[i, j] = R[i, j, 0]
-            out[i, 3 + j] = R[i, j, 2]
-            out[i, 6 + j] = 0.25 * V_CLIP * FM.tanh(v[i, j] / V_CLIP)
-            out[i, 9 + j] = W_CLIP * FM.tanh(w[i, j] / W_CLIP)
-            out[i, 12 + j] = 0.25 * DP_CLIP * FM.tanh(dp[i, j] / DP_CLIP)
-        for j in range(5):
-            out[i, 15 + j] = prev[i, j]
+        Ri = (R[i, 0, 0], R[i, 0, 1], R[i, 0, 2], R[i, 1, 0], R[i, 1, 1], R[i, 1, 2],
+              R[i, 2, 0], R[i, 2, 1], R[i, 2, 2])  # fmt: skip
+        write_observation(out, i, Ri, (v[i, 0], v[i, 1], v[i, 2]), (w[i, 0], w[i, 1], w[i, 2]),
+                          (dp[i, 0], dp[i, 1], dp[i, 2]), prev, i)  # fmt: skip
 
 
 # ---------------------------------------------------------------------------------------------------

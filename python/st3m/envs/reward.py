@@ -34,7 +34,15 @@ import numpy as np
 
 from st3m.sim import fastmath as FM
 
-__all__ = ["hover_reward", "W_V", "W_OMEGA", "REACH_RADIUS", "CRASH_PENALTY", "MAX_STEP_REWARD"]
+__all__ = [
+    "hover_reward",
+    "step_reward",
+    "W_V",
+    "W_OMEGA",
+    "REACH_RADIUS",
+    "CRASH_PENALTY",
+    "MAX_STEP_REWARD",
+]
 
 W_V = 0.2
 W_OMEGA = 0.1
@@ -47,22 +55,28 @@ PRECISION_RADIUS = 0.2  # m
 MAX_STEP_REWARD = 2.0 + APPROACH_WEIGHT + PRECISION_WEIGHT
 
 
+@nb.njit(inline="always", cache=True, error_model="numpy")
+def step_reward(up, vx, vy, vz, wx, wy, wz, dx, dy, dz):
+    """The step reward of one vehicle (the module docstring's formula): ``up`` = cos(tilt), body
+    velocity (m/s), body rates (rad/s) and Delta P (m, NED) as scalars. The one copy of the formula:
+    :func:`hover_reward` and the task's compiled step call it."""
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    r_v = FM.tanh(vx / 5.0) ** 2 + FM.tanh(vy / 5.0) ** 2 + FM.tanh(vz / 5.0) ** 2
+    r_w = FM.tanh(wx / 2.0) ** 2 + FM.tanh(wy / 2.0) ** 2 + FM.tanh(wz / 2.0) ** 2
+    r = math.exp(-d / REACH_RADIUS) + APPROACH_WEIGHT * (1.0 - min(d, APPROACH_RANGE) / APPROACH_RANGE)
+    r += PRECISION_WEIGHT * math.exp(-d / PRECISION_RADIUS)
+    r += up - W_OMEGA * r_w / 3.0
+    if d <= REACH_RADIUS:
+        r -= W_V * r_v / 3.0
+    return r
+
+
 @nb.njit(cache=True, error_model="numpy")  # NaN in, NaN out (as numpy), never an exception
 def hover_reward(up: np.ndarray, v_body: np.ndarray, omega: np.ndarray, delta_p: np.ndarray) -> np.ndarray:
     """(N,), (N, 3), (N, 3), (N, 3) -> (N,) step rewards (compiled; the module docstring's formula)."""
     n = up.shape[0]
     out = np.empty(n)
     for i in range(n):
-        d = math.sqrt(delta_p[i, 0] ** 2 + delta_p[i, 1] ** 2 + delta_p[i, 2] ** 2)
-        r_v = 0.0
-        r_w = 0.0
-        for j in range(3):
-            r_v += FM.tanh(v_body[i, j] / 5.0) ** 2
-            r_w += FM.tanh(omega[i, j] / 2.0) ** 2
-        r = math.exp(-d / REACH_RADIUS) + APPROACH_WEIGHT * (1.0 - min(d, APPROACH_RANGE) / APPROACH_RANGE)
-        r += PRECISION_WEIGHT * math.exp(-d / PRECISION_RADIUS)
-        r += up[i] - W_OMEGA * r_w / 3.0
-        if d <= REACH_RADIUS:
-            r -= W_V * r_v / 3.0
-        out[i] = r
+        out[i] = step_reward(up[i], v_body[i, 0], v_body[i, 1], v_body[i, 2], omega[i, 0], omega[i, 1],
+                             omega[i, 2], delta_p[i, 0], delta_p[i, 1], delta_p[i, 2])  # fmt: skip
     return out

@@ -28,14 +28,14 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from st3m.envs.observation import OBS_DIM, build_observation
-from st3m.envs.reward import CRASH_PENALTY, REACH_RADIUS, hover_reward
+from st3m.envs.observation import OBS_DIM, write_observation
+from st3m.envs.reward import CRASH_PENALTY, REACH_RADIUS, step_reward
 from st3m.errors import St3mError
 from st3m.sim import dynamics as D
 from st3m.sim.actions import ActionMap
-from st3m.sim.frames import quat_from_euler, rotmat
+from st3m.sim.frames import quat_from_euler, rotmat, rotmat9
 from st3m.sim.params import VehicleParams
-from st3m.sim.plant import Plant
+from st3m.sim.plant import Plant, estimate_row
 from st3m.sim.ptable import SimOptions
 from st3m.sim.randomization import Randomization
 from st3m.sim.trim import hover_trim
@@ -73,37 +73,102 @@ class TaskConfig:
     randomize: bool = False
 
 
-@nb.njit(cache=True)
-def _score(x, target, R, steps, cycle, max_steps, crash_alt, max_dist, heading_w, cycle_steps,
-           dist, rew, crashed, truncated, done_cycle):  # fmt: skip
-    """Reward, termination and the HRM cycle bookkeeping for all N vehicles (in place)."""
-    n = x.shape[0]
-    dp = target - x[:, 0:3]
-    up = np.empty(n)
+@nb.njit(cache=True, error_model="numpy")
+def _map_actions(raw, scale, offset, a, cmd):
+    """Clip the (N, 5) actions ``raw`` to [-1, 1] into ``a`` and map them to commands ``cmd`` (the
+    action map's ``offset + scale a``); returns the first vehicle with a non-finite action (nothing
+    written then), or -1."""
+    n = raw.shape[0]
     for i in range(n):
-        up[i] = R[i, 2, 2]
-    r = hover_reward(up, x[:, 3:6], x[:, 10:13], dp)
+        for j in range(5):
+            if not math.isfinite(raw[i, j]):
+                return i
     for i in range(n):
-        d = math.sqrt(dp[i, 0] ** 2 + dp[i, 1] ** 2 + dp[i, 2] ** 2)
+        for j in range(5):
+            x = min(max(raw[i, j], -1.0), 1.0)
+            a[i, j] = x
+            cmd[i, j] = offset[j] + scale[j] * x
+    return -1
+
+
+@nb.njit(inline="always", cache=True, error_model="numpy")
+def _observe_row(obs, i, k, X, target, prev, noisy, vel_bias, rate_bias, z, sig):
+    """Observation of vehicle ``i`` into ``obs[i]``: from the truth, or (``noisy``) from the plant's
+    estimate with the draws ``z[:, k]``."""
+    if noisy:
+        pos, v, q, w = estimate_row(X, i, vel_bias, rate_bias, z, k, sig)
+        R = rotmat9(q[0], q[1], q[2], q[3])
+    else:
+        pos = (X[i, 0], X[i, 1], X[i, 2])
+        v = (X[i, 3], X[i, 4], X[i, 5])
+        w = (X[i, 10], X[i, 11], X[i, 12])
+        R = rotmat9(X[i, 6], X[i, 7], X[i, 8], X[i, 9])
+    dp = (target[i, 0] - pos[0], target[i, 1] - pos[1], target[i, 2] - pos[2])
+    write_observation(obs, i, R, v, w, dp, prev, i)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _observe_rows(obs, idx, X, target, prev, noisy, vel_bias, rate_bias, z, sig):
+    for k in range(idx.shape[0]):
+        _observe_row(obs, idx[k], k, X, target, prev, noisy, vel_bias, rate_bias, z, sig)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _after_physics(X, target, steps, cycle, cycles_done, limit, fixed, cruising, flying, target_speed,
+                   cruise_speed, move, k_walk, p, prev, noisy, vel_bias, rate_bias, z, sig, obs,
+                   dist, rew, crashed, truncated):  # fmt: skip
+    """Everything of :meth:`HoverTask.step` after the physics, per vehicle in one pass: the reward
+    (:func:`st3m.envs.reward.step_reward` plus the heading term and the crash penalty), termination,
+    the HRM cycle, the moving targets (cruise, and the random walk with the draws ``move``, one row
+    per walking vehicle in order) and the observation. ``p``: (dt s, crash altitude m, max distance
+    m, heading weight, cycle steps, cruise start s, cruise acceleration m/s^2, min and max target
+    altitude m)."""
+    dt, crash_alt, max_dist, heading_w, cycle_steps = p[0], p[1], p[2], p[3], p[4]
+    cruise_start, cruise_accel, min_alt, max_alt = p[5], p[6], p[7], p[8]
+    n = X.shape[0]
+    any_cruise = False
+    for i in range(n):
+        any_cruise = any_cruise or cruising[i]
+    m = 0
+    for i in range(n):
+        R = rotmat9(X[i, 6], X[i, 7], X[i, 8], X[i, 9])
+        dx, dy, dz = target[i, 0] - X[i, 0], target[i, 1] - X[i, 1], target[i, 2] - X[i, 2]
+        up = R[8]
+        r = step_reward(up, X[i, 3], X[i, 4], X[i, 5], X[i, 10], X[i, 11], X[i, 12], dx, dy, dz)
+        d = math.sqrt(dx**2 + dy**2 + dz**2)
         dist[i] = d
-        hx, hy = R[i, 0, 0], R[i, 1, 0]
+        hx, hy = R[0], R[3]
         hn = math.sqrt(hx * hx + hy * hy)
         heading_err = 1.0 - hx / hn if hn > 1e-9 else 2.0
         if d <= REACH_RADIUS:
-            r[i] -= heading_w * heading_err
+            r -= heading_w * heading_err
         bad = False
-        for j in range(x.shape[1]):
-            if not math.isfinite(x[i, j]):
+        for j in range(X.shape[1]):
+            if not math.isfinite(X[i, j]):
                 bad = True
-        c = bad or (-x[i, 2] < crash_alt) or (up[i] < 0.0) or (d > max_dist)
+        c = bad or (-X[i, 2] < crash_alt) or (up < 0.0) or (d > max_dist)
         crashed[i] = c
-        rew[i] = r[i] + CRASH_PENALTY if c else r[i]
-        truncated[i] = (steps[i] >= max_steps[i]) and not c
+        rew[i] = r + CRASH_PENALTY if c else r
+        truncated[i] = (steps[i] >= limit[i]) and not c
         cycle[i] += 1
-        dc = cycle[i] >= cycle_steps
-        done_cycle[i] = dc
-        if dc:
+        done_cycle = cycle[i] >= cycle_steps
+        if done_cycle:
             cycle[i] = 0
+        # moving hover points: accelerate to their speed, then hold it
+        if any_cruise:
+            if cruising[i] and (flying[i] or steps[i] * dt > cruise_start):
+                target_speed[i] = min(target_speed[i] + cruise_accel * dt, cruise_speed[i])
+            else:
+                target_speed[i] = 0.0
+            target[i, 0] += target_speed[i] * dt
+        if k_walk and done_cycle and not fixed[i] and not cruising[i]:
+            for j in range(3):
+                target[i, j] += move[m, j]
+            target[i, 2] = min(max(target[i, 2], -max_alt), -min_alt)
+            m += 1
+        if done_cycle:
+            cycles_done[i] += 1
+        _observe_row(obs, i, i, X, target, prev, noisy, vel_bias, rate_bias, z, sig)
 
 
 class HoverTask:
@@ -144,6 +209,23 @@ class HoverTask:
         self.target_speed = np.zeros(n)
         self.obs = np.zeros((n, OBS_DIM), dtype=np.float32)
         self._all = np.arange(n)
+        self._cmd = np.zeros((n, 5))  # this step's commands
+        self._no_move = np.zeros((0, 3))
+        self._no_noise = np.zeros((4, 0, 3))
+        c = self.cfg
+        self._params = np.array(
+            [
+                c.dt,
+                c.crash_altitude_m,
+                c.max_distance_m,
+                c.heading_weight,
+                c.cycle_steps,
+                c.cruise_start_s,
+                c.cruise_accel_m_s2,
+                c.min_target_alt_m,
+                c.max_target_alt_m,
+            ]
+        )
 
     # The plant's arrays, for callers that inspect the vehicles.
     @property
@@ -215,7 +297,7 @@ class HoverTask:
                 if fly.size:  # already moving north at the cruise speed (body-frame velocity)
                     Rf = rotmat(self.plant.state[fly, 6:10])
                     self.plant.state[fly, 3:6] += self.cruise_speed[fly, None] * Rf[:, 0, :]
-            self._observe(idx=None if m == self.n else idx)  # the others keep the step's observation
+            self._observe(idx)  # the others keep the step's observation
         return self.obs
 
     # ------------------------------------------------------------------ step
@@ -226,66 +308,46 @@ class HoverTask:
         final observation is in the returned ``obs``. A non-finite action (a
         diverged policy) raises :class:`St3mError` before anything changes.
         """
-        a = np.asarray(action, dtype=np.float64).reshape(self.n, 5)
-        if not np.isfinite(a).all():
-            bad = np.flatnonzero(~np.isfinite(a).all(axis=1))
+        raw = np.ascontiguousarray(np.asarray(action, dtype=np.float64).reshape(self.n, 5))
+        a = np.empty((self.n, 5))
+        if _map_actions(raw, self.amap.scale, self.amap.offset, a, self._cmd) >= 0:
+            bad = np.flatnonzero(~np.isfinite(raw).all(axis=1))
             raise St3mError(
-                f"non-finite action for vehicle(s) {bad[:8].tolist()} (first: {a[bad[0]].tolist()}); "
+                f"non-finite action for vehicle(s) {bad[:8].tolist()} (first: {raw[bad[0]].tolist()}); "
                 "actions must be finite numbers in [-1, 1]: the policy has diverged (NaN weights or "
                 "observations), so restart training from a sound checkpoint or lower the learning rate"
             )
-        a = np.minimum(np.maximum(a, -1.0), 1.0)
-        self.plant.step(self.amap.to_command(a))
+        p, c, n = self.plant, self.cfg, self.n
+        p.step(self._cmd)
         self.prev_action = a
         self.steps += 1
-
-        x = self.state
-        R = rotmat(x[:, 6:10])
-        c = self.cfg
-        n = self.n
+        # the random draws, in the order the steps below take them: the walking targets' moves
+        # (vehicles completing a cycle now), then the estimate's noise
+        walk = self.k > 0
+        move = self._no_move
+        if walk:
+            j = np.flatnonzero((self.cycle >= c.cycle_steps - 1) & ~self.fixed_target & ~self.cruising)
+            walk = len(j) > 0
+            if walk:
+                move = self.rng.uniform(-self.k, self.k, (len(j), 3))
+        z = self.rng.standard_normal((4, n, 3)) if self.randomize else self._no_noise
         dist = np.empty(n)
         rew = np.empty(n)
         crashed = np.empty(n, dtype=np.bool_)
         truncated = np.empty(n, dtype=np.bool_)
-        done_cycle = np.empty(n, dtype=np.bool_)
-        _score(x, self.target, R, self.steps, self.cycle, self.limit, c.crash_altitude_m,
-               c.max_distance_m, c.heading_weight, c.cycle_steps, dist, rew, crashed, truncated,
-               done_cycle)  # fmt: skip
-        if self.cruising.any():  # moving hover points: accelerate to their speed, then hold it
-            go = self.cruising & (self.flying | (self.steps * self.cfg.dt > self.cfg.cruise_start_s))
-            dv = self.cfg.cruise_accel_m_s2 * self.cfg.dt
-            self.target_speed = np.where(go, np.minimum(self.target_speed + dv, self.cruise_speed), 0.0)
-            self.target[:, 0] += self.target_speed * self.cfg.dt
-        walk = done_cycle & ~self.fixed_target & ~self.cruising
-        if self.k > 0 and walk.any():
-            j = np.flatnonzero(walk)
-            move = self.rng.uniform(-self.k, self.k, (len(j), 3))
-            t = self.target[j] + move
-            t[:, 2] = np.clip(t[:, 2], -self.cfg.max_target_alt_m, -self.cfg.min_target_alt_m)
-            self.target[j] = t
-        self.cycles_done += done_cycle
-
-        self._observe(R)
+        _after_physics(p.state, self.target, self.steps, self.cycle, self.cycles_done, self.limit,
+                       self.fixed_target, self.cruising, self.flying, self.target_speed, self.cruise_speed,
+                       move, walk, self._params, a, self.randomize, p.vel_bias, p.rate_bias, z,
+                       p.noise_levels, self.obs, dist, rew, crashed, truncated)  # fmt: skip
         info = {"distance": dist, "crashed": crashed, "cycles": self.cycles_done.copy()}
         return self.obs, rew.astype(np.float32), crashed, truncated, info
 
     # ------------------------------------------------------------------ observe
-    def _observe(self, R: np.ndarray | None = None, idx: np.ndarray | None = None) -> None:
+    def _observe(self, idx: np.ndarray | None = None) -> None:
         """Observations of vehicles ``idx`` (all when None) from the plant's estimate (truth, or noisy
-        when randomising); ``R``: the true attitudes' matrices of all, when already computed."""
-        tgt, prev = self.target, self.prev_action
-        if idx is not None:
-            tgt, prev = tgt[idx], prev[idx]
-        if self.randomize:
-            est = self.plant.estimate(idx)
-            R = rotmat(est.quat)
-            v, w, dp = est.vel_body, est.omega, tgt - est.pos
-        else:
-            x = self.plant.state if idx is None else self.plant.state[idx]
-            if R is None or idx is not None:
-                R = rotmat(x[:, 6:10])
-            v, w, dp = x[:, 3:6], x[:, 10:13], tgt - x[:, 0:3]
-        if idx is None:
-            build_observation(R, v, w, dp, prev, out=self.obs)
-        else:
-            self.obs[idx] = build_observation(R, v, w, dp, prev)
+        when randomising)."""
+        idx = self._all if idx is None else np.asarray(idx, dtype=np.int64)
+        p = self.plant
+        z = self.rng.standard_normal((4, len(idx), 3)) if self.randomize else self._no_noise
+        _observe_rows(self.obs, idx, p.state, self.target, self.prev_action, self.randomize, p.vel_bias,
+                      p.rate_bias, z, p.noise_levels)  # fmt: skip

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-__all__ = ["quat_from_euler", "euler_from_quat", "rotmat", "quat_mul", "quat_normalize"]
+__all__ = ["quat_from_euler", "euler_from_quat", "rotmat", "rotmat9", "quat_mul", "quat_normalize"]
 
 
 def quat_from_euler(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
@@ -39,19 +39,23 @@ def euler_from_quat(q: np.ndarray) -> np.ndarray:
     return np.stack([roll, pitch, yaw], axis=-1)
 
 
+@nb.njit(inline="always", cache=True)
+def rotmat9(w, x, y, z):
+    """R of the unit quaternion (w, x, y, z) as a row-major 9-tuple (compiled code's :func:`rotmat`)."""
+    return (
+        1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+    )  # fmt: skip
+
+
 @nb.njit(cache=True)
 def _rotmat_rows(q: np.ndarray, r: np.ndarray) -> None:
     for i in range(q.shape[0]):
-        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
-        r[i, 0, 0] = 1 - 2 * (y * y + z * z)
-        r[i, 0, 1] = 2 * (x * y - w * z)
-        r[i, 0, 2] = 2 * (x * z + w * y)
-        r[i, 1, 0] = 2 * (x * y + w * z)
-        r[i, 1, 1] = 1 - 2 * (x * x + z * z)
-        r[i, 1, 2] = 2 * (y * z - w * x)
-        r[i, 2, 0] = 2 * (x * z - w * y)
-        r[i, 2, 1] = 2 * (y * z + w * x)
-        r[i, 2, 2] = 1 - 2 * (x * x + y * y)
+        m = rotmat9(q[i, 0], q[i, 1], q[i, 2], q[i, 3])
+        for j in range(3):
+            for k in range(3):
+                r[i, j, k] = m[3 * j + k]
 
 
 def rotmat(q: np.ndarray) -> np.ndarray:

@@ -17,17 +17,18 @@ non-finite command never reaches the physics (it is replaced by zero).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from st3m.sim import dynamics as D
-from st3m.sim.frames import quat_mul, quat_normalize
 from st3m.sim.params import VehicleParams
 from st3m.sim.ptable import SimOptions, build_ptable
 from st3m.sim.randomization import Randomization, apply_physics_randomization
 
-__all__ = ["Plant", "FlightState"]
+__all__ = ["Plant", "FlightState", "push_command", "advance_gust", "estimate_row"]
 
 
 @dataclass(frozen=True)
@@ -43,6 +44,87 @@ class FlightState:
     def from_state(cls, x: np.ndarray) -> FlightState:
         """From simulator states (N, 18) (see :mod:`st3m.sim.dynamics`)."""
         return cls(x[:, 0:3], x[:, 3:6], x[:, 6:10], x[:, 10:13])
+
+
+# The plant's per-vehicle rules, compiled. :class:`Plant` runs them over all vehicles; the training
+# task's compiled step (:mod:`st3m.envs.task`) calls the same functions, so both see one world.
+
+
+@nb.njit(inline="always", cache=True, error_model="numpy")
+def push_command(cmd_buf, latency, command, applied, i):
+    """Push ``command[i]`` into vehicle ``i``'s latency ring ``cmd_buf[i]`` (newest first) and write
+    the command it now applies (``latency[i]`` steps old; a non-finite element is 0) into
+    ``applied[i]``."""
+    for k in range(cmd_buf.shape[1] - 1, 0, -1):
+        for j in range(5):
+            cmd_buf[i, k, j] = cmd_buf[i, k - 1, j]
+    for j in range(5):
+        cmd_buf[i, 0, j] = command[i, j]
+    lat = latency[i]
+    for j in range(5):
+        c = cmd_buf[i, lat, j]
+        applied[i, j] = c if math.isfinite(c) else 0.0
+
+
+@nb.njit(inline="always", cache=True, error_model="numpy")
+def advance_gust(wind, wind_mean, z, a_g, sigma, root, i):
+    """One Ornstein-Uhlenbeck step of vehicle ``i``'s wind: ``a_g`` = exp(-dt / tau), ``z[i]`` three
+    standard normal draws, ``sigma`` the gust's standard deviation (m/s), ``root`` = sqrt(1 - a_g^2)."""
+    for j in range(3):
+        wind[i, j] = wind_mean[i, j] + a_g * (wind[i, j] - wind_mean[i, j]) + z[i, j] * sigma * root
+
+
+@nb.njit(inline="always", cache=True, error_model="numpy")
+def estimate_row(X, i, vel_bias, rate_bias, z, k, sig):
+    """The noisy state estimate of vehicle ``i`` (row ``X[i]``): position, body velocity, attitude
+    quaternion and body rates as tuples. ``z[:, k]``: four (att, pos, vel, rate) triples of standard
+    normal draws; ``sig``: (attitude rad, position m, velocity m/s, rate rad/s) noise levels;
+    ``vel_bias[i]``, ``rate_bias[i]``: its turn-on biases. The attitude error is a small rotation
+    (1, 0.5 n) normalised, applied on the body side."""
+    d1 = 0.5 * z[0, k, 0] * sig[0]
+    d2 = 0.5 * z[0, k, 1] * sig[0]
+    d3 = 0.5 * z[0, k, 2] * sig[0]
+    nq = math.sqrt(1.0 + d1 * d1 + d2 * d2 + d3 * d3)
+    bw, bx, by, bz = 1.0 / nq, d1 / nq, d2 / nq, d3 / nq
+    aw, ax, ay, az = X[i, 6], X[i, 7], X[i, 8], X[i, 9]
+    quat = (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+    pos = (X[i, 0] + z[1, k, 0] * sig[1], X[i, 1] + z[1, k, 1] * sig[1], X[i, 2] + z[1, k, 2] * sig[1])
+    vel = (
+        X[i, 3] + vel_bias[i, 0] + z[2, k, 0] * sig[2],
+        X[i, 4] + vel_bias[i, 1] + z[2, k, 1] * sig[2],
+        X[i, 5] + vel_bias[i, 2] + z[2, k, 2] * sig[2],
+    )
+    omega = (
+        X[i, 10] + rate_bias[i, 0] + z[3, k, 0] * sig[3],
+        X[i, 11] + rate_bias[i, 1] + z[3, k, 1] * sig[3],
+        X[i, 12] + rate_bias[i, 2] + z[3, k, 2] * sig[3],
+    )
+    return pos, vel, quat, omega
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _advance(cmd_buf, latency, command, applied, gust, wind, wind_mean, z, a_g, sigma, root):
+    for i in range(command.shape[0]):
+        push_command(cmd_buf, latency, command, applied, i)
+        if gust:
+            advance_gust(wind, wind_mean, z, a_g, sigma, root, i)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _estimate(X, idx, vel_bias, rate_bias, z, sig, pos, vel, quat, omega):
+    for k in range(idx.shape[0]):
+        p, v, q, w = estimate_row(X, idx[k], vel_bias, rate_bias, z, k, sig)
+        for j in range(3):
+            pos[k, j] = p[j]
+            vel[k, j] = v[j]
+            omega[k, j] = w[j]
+        for j in range(4):
+            quat[k, j] = q[j]
 
 
 class Plant:
@@ -77,6 +159,8 @@ class Plant:
         self.rate_bias = np.zeros((n, 3))
         self.vel_bias = np.zeros((n, 3))
         self._all = np.arange(n)
+        self._applied = np.zeros((n, 5))  # the commands the physics applies this step
+        self._no_draw = np.zeros((n, 3))
 
     def redraw(self, idx: np.ndarray | None = None) -> None:
         """New randomisation draws for vehicles ``idx`` (all when None); nominal when not randomising."""
@@ -106,30 +190,41 @@ class Plant:
 
     def step(self, command: np.ndarray) -> None:
         """Advance all vehicles one control step under (N, 5) ``command`` (delayed by each latency)."""
-        self.cmd_buf[:, 1:] = self.cmd_buf[:, :-1]
-        self.cmd_buf[:, 0] = command
-        applied = self.cmd_buf[self._all, self.latency]
-        if not np.isfinite(applied).all():
-            applied = np.where(np.isfinite(applied), applied, 0.0)
+        c = np.asarray(command, dtype=np.float64)
+        if c.shape != (self.n, 5):
+            c = np.broadcast_to(c, (self.n, 5))
+        c = np.ascontiguousarray(c)
         if self.randomize:
             r = self.rnd
             a_g = np.exp(-self.dt / r.gust_tau_s)
-            noise = self.rng.normal(size=(self.n, 3)) * r.gust_sigma_m_s * np.sqrt(1 - a_g * a_g)
-            self.wind = self.wind_mean + a_g * (self.wind - self.wind_mean) + noise
-        D.step_inplace(self.state, applied, self.ptable, self.dt, self.n_sub, self.wind, self.sf)
+            z = self.rng.standard_normal((self.n, 3))
+            _advance(self.cmd_buf, self.latency, c, self._applied, True, self.wind, self.wind_mean, z,
+                     float(a_g), r.gust_sigma_m_s, float(np.sqrt(1 - a_g * a_g)))  # fmt: skip
+        else:
+            _advance(self.cmd_buf, self.latency, c, self._applied, False, self.wind, self.wind_mean,
+                     self._no_draw, 0.0, 0.0, 0.0)  # fmt: skip
+        D.step_inplace(self.state, self._applied, self.ptable, self.dt, self.n_sub, self.wind, self.sf)
+
+    @property
+    def noise_levels(self) -> tuple[float, float, float, float]:
+        """(attitude rad, position m, velocity m/s, rate rad/s): the estimate's noise, 1 sigma."""
+        r = self.rnd
+        return (
+            float(r.attitude_noise_rad),
+            float(r.position_noise_m),
+            float(r.velocity_noise_m_s),
+            float(r.rate_noise_rad_s),
+        )
 
     def estimate(self, idx: np.ndarray | None = None) -> FlightState:
         """The state estimate a controller sees, of vehicles ``idx`` (all when None): the truth, or
         with noise and biases when randomising."""
-        x = self.state if idx is None else self.state[idx]
         if not self.randomize:
+            x = self.state if idx is None else self.state[idx]
             return FlightState.from_state(x.copy())
-        r, rng, n = self.rnd, self.rng, x.shape[0]
-        vb, rb = (self.vel_bias, self.rate_bias) if idx is None else (self.vel_bias[idx], self.rate_bias[idx])
-        dq = np.concatenate([np.ones((n, 1)), 0.5 * rng.normal(size=(n, 3)) * r.attitude_noise_rad], 1)
-        return FlightState(
-            pos=x[:, 0:3] + rng.normal(size=(n, 3)) * r.position_noise_m,
-            vel_body=x[:, 3:6] + vb + rng.normal(size=(n, 3)) * r.velocity_noise_m_s,
-            quat=quat_mul(x[:, 6:10], quat_normalize(dq)),
-            omega=x[:, 10:13] + rb + rng.normal(size=(n, 3)) * r.rate_noise_rad_s,
-        )
+        idx = self._all if idx is None else np.asarray(idx, dtype=np.int64)
+        m = len(idx)
+        z = self.rng.standard_normal((4, m, 3))  # attitude, position, velocity, rate
+        pos, vel, omega, quat = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4))
+        _estimate(self.state, idx, self.vel_bias, self.rate_bias, z, self.noise_levels, pos, vel, quat, omega)
+        return FlightState(pos=pos, vel_body=vel, quat=quat, omega=omega)
