@@ -26,6 +26,7 @@ def test_bench_sim_times_the_randomised_task(spy):
 
     made = spy(task_mod, "HoverTask")
     res = bench_sim(n=4, min_time=1e-3)
-    assert res["batched_task_steps_per_s"] > 0
+    assert res["batched_task_steps_per_s"] > 0 and res["batched_track_task_steps_per_s"] > 0
+    assert res["physics_paper_vs_reference"] > 0 and res["single_env_steps_per_s"] > 0
     batched = [t for t in made if t.n == 4]
     assert len(batched) == 1 and batched[0].randomize  # as in training (before: randomisation off)

@@ -35,6 +35,8 @@ def sim(json: JsonOpt = False, n: int = typer.Option(4096, help="Batch size.")) 
     c.print(f"plain reference kernel, paper model : {res['physics_paper_reference_steps_per_s']:>12,.0f} "
             f"env-steps/s (ours at {res['physics_paper_vs_reference']:.2f}x)")  # fmt: skip
     c.print(f"batched HRM task (obs+reward), N={n}: {res['batched_task_steps_per_s']:>12,.0f} env-steps/s")
+    track = res["batched_track_task_steps_per_s"]
+    c.print(f"batched track task, N={n}         : {track:>12,.0f} env-steps/s")
     c.print(f"single gymnasium env              : {res['single_env_steps_per_s']:>12,.0f} steps/s")
 
 

@@ -31,9 +31,8 @@ import numpy as np
 from st3m.envs.observation import OBS_DIM, write_observation
 from st3m.envs.reward import CRASH_PENALTY, REACH_RADIUS, step_reward
 from st3m.errors import St3mError
-from st3m.sim import dynamics as D
 from st3m.sim.actions import ActionMap
-from st3m.sim.frames import quat_from_euler, rotmat, rotmat9
+from st3m.sim.frames import quat_from_euler1, rotmat9
 from st3m.sim.params import VehicleParams
 from st3m.sim.plant import Plant, estimate_row
 from st3m.sim.ptable import SimOptions
@@ -171,6 +170,70 @@ def _after_physics(X, target, steps, cycle, cycles_done, limit, fixed, cruising,
         _observe_row(obs, i, i, X, target, prev, noisy, vel_bias, rate_bias, z, sig)
 
 
+@nb.njit(cache=True, error_model="numpy")
+def _start_rows(idx, off, u, u2, p, cruise_enabled, trim, trim_action, X, sf, cmd_buf, target, prev, steps,
+                cycle, cycles_done, fixed, cruising, cruise_speed, target_speed, limit, flying):  # fmt: skip
+    """The start of an episode for vehicles ``idx`` (the plant's draws are :meth:`Plant.redraw`'s).
+
+    The vehicle starts within ``start_pos_m`` of a target ``start_altitude_m`` up (a uniform point
+    in the ball: a normal direction ``off[k]``, radius ``start_pos_m u^(1/3)``), tilted by up to
+    ``start_tilt_rad`` (sqrt-uniform angle about a uniform axis) with a small yaw (+-0.2 rad), moving
+    and turning uniformly within ``start_speed_m_s`` and ``start_rate_rad_s`` per axis over sqrt(3),
+    actuators at the trim. ``u``: 10 uniform draws per vehicle (blocks of len(idx): radius, tilt, axis,
+    yaw; then speed and rate, 3 per vehicle each), ``u2``: the episode's kind (fixed target, cruising,
+    cruise speed and, when ``cruise_flying_fraction`` > 0, a flying start). ``p``: (start altitude,
+    start pos, start tilt, start speed, start rate, hover fraction, cruise fraction, cruise speed low
+    and high, flying fraction, max steps, cruise max steps); ``trim``: (omega x3, mu x2, command x5).
+    """
+    m = idx.shape[0]
+    alt, r_pos, tilt_max, v_max, w_max, hover_f, cruise_f, c_lo, c_hi, fly_f, max_steps, cruise_steps = (
+        p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11])  # fmt: skip
+    root3 = math.sqrt(3.0)
+    for k in range(m):
+        i = idx[k]
+        target[i, 0] = 0.0
+        target[i, 1] = 0.0
+        target[i, 2] = -alt
+        o0, o1, o2 = off[k, 0], off[k, 1], off[k, 2]
+        s = (r_pos * u[k] ** (1 / 3)) / math.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
+        X[i, 0] = target[i, 0] + o0 * s
+        X[i, 1] = target[i, 1] + o1 * s
+        X[i, 2] = target[i, 2] + o2 * s
+        tilt = tilt_max * math.sqrt(u[m + k])
+        ax = -math.pi + 2 * math.pi * u[2 * m + k]
+        yaw = -0.2 + 0.4 * u[3 * m + k]
+        q = quat_from_euler1(tilt * math.cos(ax), tilt * math.sin(ax), yaw)
+        for j in range(4):
+            X[i, 6 + j] = q[j]
+        for j in range(3):
+            X[i, 3 + j] = (-1.0 + 2.0 * u[4 * m + 3 * k + j]) * v_max / root3
+            X[i, 10 + j] = (-1.0 + 2.0 * u[7 * m + 3 * k + j]) * w_max / root3
+            X[i, 13 + j] = trim[j]
+            sf[i, j] = 0.0
+        X[i, 16] = trim[3]
+        X[i, 17] = trim[4]
+        for L in range(cmd_buf.shape[1]):
+            for j in range(5):
+                cmd_buf[i, L, j] = trim[5 + j]
+        for j in range(5):
+            prev[i, j] = trim_action[j]
+        steps[i] = 0
+        cycle[i] = 0
+        cycles_done[i] = 0
+        fixed[i] = u2[k] < hover_f
+        cruising[i] = cruise_enabled and (u2[m + k] < cruise_f) and not fixed[i]
+        cruise_speed[i] = c_lo + (c_hi - c_lo) * u2[2 * m + k]
+        target_speed[i] = 0.0
+        limit[i] = cruise_steps if cruising[i] else max_steps
+        if fly_f > 0:
+            flying[i] = cruising[i] and (u2[3 * m + k] < fly_f)
+            if flying[i]:  # already moving north at the cruise speed (body-frame velocity)
+                target_speed[i] = cruise_speed[i]
+                R = rotmat9(X[i, 6], X[i, 7], X[i, 8], X[i, 9])
+                for j in range(3):
+                    X[i, 3 + j] += cruise_speed[i] * R[j]
+
+
 class HoverTask:
     """N vehicles doing HRM. All public arrays have a leading axis N."""
 
@@ -213,6 +276,25 @@ class HoverTask:
         self._no_move = np.zeros((0, 3))
         self._no_noise = np.zeros((4, 0, 3))
         c = self.cfg
+        cruise_steps = c.max_steps if c.cruise_max_steps is None else c.cruise_max_steps
+        self._start = np.array(
+            [
+                c.start_altitude_m,
+                c.start_pos_m,
+                c.start_tilt_rad,
+                c.start_speed_m_s,
+                c.start_rate_rad_s,
+                c.hover_fraction,
+                c.cruise_fraction,
+                *c.cruise_speed_m_s,
+                c.cruise_flying_fraction,
+                c.max_steps,
+                cruise_steps,
+            ],
+            dtype=np.float64,
+        )
+        t = self.trim
+        self._trim = np.array([*t.omega, *t.mu, *np.asarray(t.command, dtype=np.float64)])
         self._params = np.array(
             [
                 c.dt,
@@ -255,49 +337,34 @@ class HoverTask:
     # ------------------------------------------------------------------ reset
     def reset(self, idx: np.ndarray | None = None) -> np.ndarray:
         """Reset vehicles ``idx`` (all when None); returns the observations of all."""
-        idx = self._all if idx is None else np.asarray(idx)
+        idx = self._all if idx is None else np.asarray(idx, dtype=np.int64)
         m = len(idx)
         if m:
             rng, cfg = self.rng, self.cfg
-            self.target[idx] = [0.0, 0.0, -cfg.start_altitude_m]
-            off = rng.normal(size=(m, 3))
-            off *= (cfg.start_pos_m * rng.uniform(0, 1, (m, 1)) ** (1 / 3)) / np.linalg.norm(
-                off, axis=1, keepdims=True
-            )
-            x = D.hover_state(m)
-            x[:, 0:3] = self.target[idx] + off
-            # random tilt axis and angle up to start_tilt, small yaw
-            tilt = cfg.start_tilt_rad * np.sqrt(rng.uniform(0, 1, m))
-            ax = rng.uniform(-np.pi, np.pi, m)
-            q_tilt = quat_from_euler(tilt * np.cos(ax), tilt * np.sin(ax), rng.uniform(-0.2, 0.2, m))
-            x[:, 6:10] = q_tilt
-            x[:, 3:6] = rng.uniform(-1, 1, (m, 3)) * cfg.start_speed_m_s / np.sqrt(3)
-            x[:, 10:13] = rng.uniform(-1, 1, (m, 3)) * cfg.start_rate_rad_s / np.sqrt(3)
-            x[:, 13:16] = np.array(self.trim.omega)
-            x[:, 16:18] = np.array(self.trim.mu)
-            self.plant.state[idx] = x
-            self.plant.sf[idx] = 0.0
-            self.plant.hold_command(idx, self.trim.command)
+            # the draws in the order of the start's recipe (see _start_rows); consecutive uniform draws
+            # are one call (uniform(a, b) is a + (b - a) u of the same stream)
+            off = rng.standard_normal((m, 3))
+            u = rng.random(10 * m)
             self.plant.redraw(idx)
-            self.prev_action[idx] = self.trim_action
-            self.steps[idx] = 0
-            self.cycle[idx] = 0
-            self.cycles_done[idx] = 0
-            self.fixed_target[idx] = rng.uniform(0, 1, m) < cfg.hover_fraction
-            self.cruising[idx] = self.cruise_enabled & (rng.uniform(0, 1, m) < cfg.cruise_fraction)
-            self.cruising[idx] &= ~self.fixed_target[idx]
-            self.cruise_speed[idx] = rng.uniform(*cfg.cruise_speed_m_s, m)
-            self.target_speed[idx] = 0.0
-            cruise_steps = cfg.max_steps if cfg.cruise_max_steps is None else cfg.cruise_max_steps
-            self.limit[idx] = np.where(self.cruising[idx], cruise_steps, cfg.max_steps)
-            if cfg.cruise_flying_fraction > 0:  # (no draw otherwise: default runs keep their random stream)
-                self.flying[idx] = self.cruising[idx] & (rng.uniform(0, 1, m) < cfg.cruise_flying_fraction)
-                self.target_speed[idx] = np.where(self.flying[idx], self.cruise_speed[idx], 0.0)
-                fly = idx[self.flying[idx]]
-                if fly.size:  # already moving north at the cruise speed (body-frame velocity)
-                    Rf = rotmat(self.plant.state[fly, 6:10])
-                    self.plant.state[fly, 3:6] += self.cruise_speed[fly, None] * Rf[:, 0, :]
-            self._observe(idx)  # the others keep the step's observation
+            u2 = rng.random((4 if cfg.cruise_flying_fraction > 0 else 3) * m)
+            z = rng.standard_normal((4, m, 3)) if self.randomize else self._no_noise
+            p = self.plant
+            _start_rows(idx, off, u, u2, self._start, self.cruise_enabled, self._trim, self.trim_action,
+                        p.state, p.sf, p.cmd_buf, self.target, self.prev_action, self.steps, self.cycle,
+                        self.cycles_done, self.fixed_target, self.cruising, self.cruise_speed,
+                        self.target_speed, self.limit, self.flying)  # fmt: skip
+            _observe_rows(
+                self.obs,
+                idx,
+                p.state,
+                self.target,
+                self.prev_action,
+                self.randomize,
+                p.vel_bias,
+                p.rate_bias,
+                z,
+                p.noise_levels,
+            )  # fmt: skip (the others keep the step's observation)
         return self.obs
 
     # ------------------------------------------------------------------ step

@@ -15,7 +15,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from st3m.envs.observation import OBS_DIM, OBS_HIGH, OBS_LOW
+from st3m.envs.observation import OBS_HIGH, OBS_LOW
 from st3m.envs.task import HoverTask, TaskConfig
 from st3m.sim.params import VehicleParams
 from st3m.sim.ptable import SimOptions
@@ -40,17 +40,31 @@ class HoverVecEnv(VecEnv):  # type: ignore[misc]
     ) -> None:
         if VecEnv is object:
             raise ImportError("HoverVecEnv needs stable-baselines3: pip install 'st3m[train]'")
-        self.task = HoverTask(vehicle, num_envs, config, options, seed=seed)
-        obs_space = gym.spaces.Box(OBS_LOW, OBS_HIGH, (OBS_DIM,), np.float32)
+        self._setup(HoverTask(vehicle, num_envs, config, options, seed=seed), OBS_LOW, OBS_HIGH, reward_scale)
+
+    def _setup(self, task: Any, low: np.ndarray, high: np.ndarray, reward_scale: float) -> None:
+        """The VecEnv over ``task`` (N = ``task.n`` vehicles) with observations within [low, high]."""
+        self.task = task
+        num_envs = task.n
+        obs_space = gym.spaces.Box(low, high, low.shape, np.float32)
         act_space = gym.spaces.Box(-1.0, 1.0, (5,), np.float32)
         self.render_mode = None
-        super().__init__(num_envs, obs_space, act_space)
+        VecEnv.__init__(self, num_envs, obs_space, act_space)
         self._actions = np.zeros((num_envs, 5))
         self._ret = np.zeros(num_envs)
         self._len = np.zeros(num_envs, dtype=np.int64)
         self._dist_sum = np.zeros(num_envs)
-        self._k_start = np.zeros(num_envs)  # k at each episode's first step
+        self._k_start = np.zeros(num_envs)  # the curriculum value at each episode's first step
         self.reward_scale = float(reward_scale)
+
+    # What the episode records name the curriculum value, and what they add (the track task's kind).
+    _start_key = "k_start"
+
+    def _curriculum(self) -> float:
+        return self.task.k
+
+    def _episode_extra(self, i: int) -> dict[str, Any]:
+        return {}
 
     # --- curriculum hook
     @property
@@ -83,7 +97,7 @@ class HoverVecEnv(VecEnv):  # type: ignore[misc]
         self._actions = actions
 
     def step_wait(self):
-        self._k_start[self._len == 0] = self.task.k  # episodes taking their first step
+        self._k_start[self._len == 0] = self._curriculum()  # episodes taking their first step
         obs, rew, term, trunc, info = self.task.step(self._actions)
         self._ret += rew
         self._len += 1
@@ -99,8 +113,8 @@ class HoverVecEnv(VecEnv):  # type: ignore[misc]
                     "episode": {"r": float(self._ret[i]), "l": int(self._len[i]), "t": 0.0},
                     "mean_distance": float(self._dist_sum[i] / self._len[i]),
                     "crashed": bool(term[i]),
-                    "cycles": int(info["cycles"][i]),
-                    "k_start": float(self._k_start[i]),
+                    self._start_key: float(self._k_start[i]),
+                    **self._episode_extra(i),
                 }
             self._ret[idx] = 0
             self._len[idx] = 0

@@ -30,8 +30,9 @@ def _rate(fn, n_items: int, min_time: float) -> float:
 
 
 def training_step(task: Any, action: np.ndarray) -> np.ndarray:
-    """One step of :class:`~st3m.envs.task.HoverTask` as the training env takes it: step all vehicles,
-    then reset the finished ones (crashed or timed out) in place; returns their indices."""
+    """One step of :class:`~st3m.envs.task.HoverTask` (or the track task) as the training env takes
+    it: step all vehicles, then reset the finished ones (crashed or timed out) in place; returns
+    their indices."""
     _, _, crashed, truncated, _ = task.step(action)
     done = np.flatnonzero(crashed | truncated)
     task.reset(done)
@@ -43,9 +44,11 @@ def bench_sim(vehicle: VehicleParams | None = None, n: int = 4096, min_time: flo
     core: the bare physics (full and paper model; the paper model also in the plain reference kernel
     of :mod:`st3m.sim.refkernel`, and the ratio of the two), the batched HRM task as training runs
     it (randomisation on, finished vehicles reset: :func:`training_step`, without SB3's VecEnv
-    bookkeeping) and the single gymnasium env (its defaults: randomisation off)."""
+    bookkeeping), the tracking task the same way, and the single gymnasium env (its defaults:
+    randomisation off)."""
     from st3m.envs.hover import HoverEnv
     from st3m.envs.task import HoverTask, TaskConfig
+    from st3m.envs.track_task import TrackTask
 
     if n < 1:
         raise St3mError(f"the batch size must be >= 1 vehicle (st3m bench sim --n), got {n}")
@@ -84,6 +87,14 @@ def bench_sim(vehicle: VehicleParams | None = None, n: int = 4096, min_time: flo
         training_step(task, act)
 
     out["batched_task_steps_per_s"] = _rate(vec_step, n, min_time)
+    # the tracking task (its own reference per vehicle, observation v2; randomised by default), the same way
+    track = TrackTask(v, n, seed=0)
+    track.reset()
+
+    def track_step():
+        training_step(track, act)
+
+    out["batched_track_task_steps_per_s"] = _rate(track_step, n, min_time)
     env = HoverEnv(v)
     env.reset(seed=0)
     a = np.zeros(5, dtype=np.float32)

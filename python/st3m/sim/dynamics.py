@@ -424,6 +424,42 @@ def _step_batch(X, CMD, P, WIND, dt, n_sub, SF):
         step_row(X, CMD, P, WIND, SF, i, dt, n_sub)
 
 
+# The two models the project runs most, compiled with their switches as constants (the compiler drops
+# the branches and the code of the effects they leave out): :func:`step_inplace` takes them when every
+# row of the table has their switches, and :func:`_step_batch` (the switches read per row) otherwise.
+# The same step_one, so the same answers.
+_FULL = (True, True, True, True, True, True, False)  # SimOptions()
+_PAPER = (False, False, False, False, False, False, True)  # SimOptions.paper()
+
+
+@nb.njit(**_JIT)
+def _step_batch_full(X, CMD, P, WIND, dt, n_sub, SF):
+    for i in range(X.shape[0]):
+        step_one(X, CMD, P, WIND, SF, i, dt, n_sub, _FULL)
+
+
+@nb.njit(**_JIT)
+def _step_batch_paper(X, CMD, P, WIND, dt, n_sub, SF):
+    for i in range(X.shape[0]):
+        step_one(X, CMD, P, WIND, SF, i, dt, n_sub, _PAPER)
+
+
+@nb.njit(cache=True)
+def _model(P):
+    """1 when every row of the table has :data:`_FULL`'s switches, 2 :data:`_PAPER`'s, else 0."""
+    full = paper = True
+    for i in range(P.shape[0]):
+        f = _flags(P, i)
+        full = full and f == _FULL
+        paper = paper and f == _PAPER
+        if not (full or paper):
+            return 0
+    return 1 if full else (2 if paper else 0)
+
+
+_BATCH = (_step_batch, _step_batch_full, _step_batch_paper)
+
+
 @nb.njit(**_JIT)
 def _deriv_batch(X, P, WIND, DX, FM):
     for i in range(X.shape[0]):
@@ -470,8 +506,8 @@ def step_inplace(
         raise ValueError("n_sub must be >= 1")
     if specific_force is None:
         specific_force = np.empty((state.shape[0], 3))
-    _step_batch(state, np.ascontiguousarray(command, dtype=np.float64), ptable, wind,
-                float(dt), int(n_sub), specific_force)  # fmt: skip
+    _BATCH[_model(ptable)](state, np.ascontiguousarray(command, dtype=np.float64), ptable, wind,
+                           float(dt), int(n_sub), specific_force)  # fmt: skip
     return specific_force
 
 

@@ -7,26 +7,52 @@ in radians. All functions are batched over a leading axis.
 
 from __future__ import annotations
 
+import math
+
 import numba as nb
 import numpy as np
 
-__all__ = ["quat_from_euler", "euler_from_quat", "rotmat", "rotmat9", "quat_mul", "quat_normalize"]
+__all__ = [
+    "quat_from_euler",
+    "quat_from_euler1",
+    "euler_from_quat",
+    "rotmat",
+    "rotmat9",
+    "quat_mul",
+    "quat_normalize",
+]
+
+
+@nb.njit(inline="always", cache=True)
+def quat_from_euler1(roll, pitch, yaw):
+    """(w, x, y, z) of the aerospace ZYX angles (rad), body -> NED (:func:`quat_from_euler`, compiled)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    )
+
+
+@nb.njit(cache=True)
+def _quat_from_euler_rows(roll, pitch, yaw, out):
+    for i in range(roll.shape[0]):
+        q = quat_from_euler1(roll[i], pitch[i], yaw[i])
+        for j in range(4):
+            out[i, j] = q[j]
 
 
 def quat_from_euler(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
     """(…,) angles in rad -> (…, 4) quaternion (w, x, y, z), body -> NED."""
-    cr, sr = np.cos(np.asarray(roll) / 2), np.sin(np.asarray(roll) / 2)
-    cp, sp = np.cos(np.asarray(pitch) / 2), np.sin(np.asarray(pitch) / 2)
-    cy, sy = np.cos(np.asarray(yaw) / 2), np.sin(np.asarray(yaw) / 2)
-    return np.stack(
-        [
-            cr * cp * cy + sr * sp * sy,
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-        ],
-        axis=-1,
-    )
+    r, p, y = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64) for a in (roll, pitch, yaw)))
+    shape = r.shape
+    f = np.ascontiguousarray
+    out = np.empty((r.size, 4))
+    _quat_from_euler_rows(f(r.ravel()), f(p.ravel()), f(y.ravel()), out)
+    return out.reshape(shape + (4,))
 
 
 def euler_from_quat(q: np.ndarray) -> np.ndarray:

@@ -26,7 +26,7 @@ import numpy as np
 from st3m.sim import dynamics as D
 from st3m.sim.params import VehicleParams
 from st3m.sim.ptable import SimOptions, build_ptable
-from st3m.sim.randomization import Randomization, apply_physics_randomization
+from st3m.sim.randomization import PHYSICS_COLUMNS, PHYSICS_FRACTIONS, Randomization
 
 __all__ = ["Plant", "FlightState", "push_command", "advance_gust", "estimate_row"]
 
@@ -127,6 +127,34 @@ def _estimate(X, idx, vel_bias, rate_bias, z, sig, pos, vel, quat, omega):
             quat[k, j] = q[j]
 
 
+@nb.njit(cache=True, error_model="numpy")
+def _redraw_rows(idx, u, lat, u2, z, fractions, levels, ptable, base, latency, wind_mean, wind, rate_bias,
+                 vel_bias):  # fmt: skip
+    """New randomisation draws for vehicles ``idx``: each parameter of :data:`PHYSICS_COLUMNS` times
+    1 + U(-f, f) (``u``: one block of len(idx) uniform draws per parameter, in that order), the latency
+    ``lat`` (steps), a steady wind uniform in the disc of radius ``levels[0]`` (``u2``: angle block,
+    then radius block), the gust's start ``levels[1] z[0]`` on top, the rate and velocity biases
+    ``levels[2] z[1]``, ``levels[3] z[2]``."""
+    m = idx.shape[0]
+    for k in range(m):
+        i = idx[k]
+        for c in range(ptable.shape[1]):
+            ptable[i, c] = base[i, c]
+        for b in range(len(PHYSICS_COLUMNS)):
+            f = fractions[b]
+            ptable[i, PHYSICS_COLUMNS[b]] *= 1.0 + (-f + (f - -f) * u[b * m + k])
+        latency[i] = lat[k]
+        ang = -np.pi + (np.pi - -np.pi) * u2[k]
+        spd = levels[0] * math.sqrt(u2[m + k])
+        wind_mean[i, 0] = spd * math.cos(ang)
+        wind_mean[i, 1] = spd * math.sin(ang)
+        wind_mean[i, 2] = 0.0
+        for j in range(3):
+            wind[i, j] = wind_mean[i, j] + z[0, k, j] * levels[1]
+            rate_bias[i, j] = z[1, k, j] * levels[2]
+            vel_bias[i, j] = z[2, k, j] * levels[3]
+
+
 class Plant:
     def __init__(
         self,
@@ -174,14 +202,17 @@ class Plant:
                 a[idx] = 0
             return
         r, rng = self.rnd, self.rng
-        apply_physics_randomization(self.ptable, self.base_ptable, idx, r, rng)
-        self.latency[idx] = rng.integers(0, r.max_latency_steps + 1, m)
-        ang = rng.uniform(-np.pi, np.pi, m)
-        spd = r.wind_max_m_s * np.sqrt(rng.uniform(0, 1, m))
-        self.wind_mean[idx] = np.stack([spd * np.cos(ang), spd * np.sin(ang), np.zeros(m)], 1)
-        self.wind[idx] = self.wind_mean[idx] + rng.normal(size=(m, 3)) * r.gust_sigma_m_s
-        self.rate_bias[idx] = rng.normal(size=(m, 3)) * r.rate_bias_rad_s
-        self.vel_bias[idx] = rng.normal(size=(m, 3)) * r.velocity_bias_m_s
+        # the draws of the recipe in _redraw_rows, in its order (consecutive uniform draws are one call:
+        # uniform(a, b) is a + (b - a) u of the same stream)
+        u = rng.random(len(PHYSICS_FRACTIONS) * m)
+        lat = rng.integers(0, r.max_latency_steps + 1, m)
+        u2 = rng.random(2 * m)
+        z = rng.standard_normal((3, m, 3))
+        fr = np.array([getattr(r, name) for name in PHYSICS_FRACTIONS], dtype=np.float64)
+        levels = np.array([r.wind_max_m_s, r.gust_sigma_m_s, r.rate_bias_rad_s, r.velocity_bias_m_s])
+        _redraw_rows(np.asarray(idx, dtype=np.int64), u, lat, u2, z, fr, levels, self.ptable,
+                     self.base_ptable, self.latency, self.wind_mean, self.wind, self.rate_bias,
+                     self.vel_bias)  # fmt: skip
 
     def hold_command(self, idx: np.ndarray, command: np.ndarray) -> None:
         """Fill the latency ring of vehicles ``idx`` with ``command``, (5,) or (len(idx), 5)."""

@@ -10,11 +10,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from st3m.sim import ptable as T
 
-__all__ = ["Randomization", "apply_physics_randomization"]
+__all__ = ["Randomization", "PHYSICS_COLUMNS", "PHYSICS_FRACTIONS"]
 
 
 @dataclass(frozen=True)
@@ -37,21 +35,9 @@ class Randomization:
     velocity_bias_m_s: float = 0.05
 
 
-def apply_physics_randomization(
-    ptable: np.ndarray, base: np.ndarray, idx: np.ndarray, rnd: Randomization, rng: np.random.Generator
-) -> None:
-    """Redraw the physical parameters of rows ``idx`` of ``ptable`` around ``base`` (in place)."""
-    n = len(idx)
-    if n == 0:
-        return
-
-    def u(frac: float, size: int = n) -> np.ndarray:
-        return 1.0 + rng.uniform(-frac, frac, size)
-
-    ptable[idx] = base[idx]
-    ptable[idx, T.C_MASS] *= u(rnd.mass_frac)
-    for c in (T.C_IXX, T.C_IYY, T.C_IZZ):
-        ptable[idx, c] *= u(rnd.inertia_frac)
-    ptable[idx, T.C_K_F] *= u(rnd.k_f_frac)
-    ptable[idx, T.C_K_M] *= u(rnd.k_m_frac)
-    ptable[idx, T.C_TAU_MOTOR] *= u(rnd.motor_tau_frac)
+# The physical parameters each episode redraws, as 1 + U(-f, f) times the nominal, in the order the
+# draws are taken (:meth:`st3m.sim.plant.Plant.redraw`): the table column, and the Randomization field
+# holding its f.
+PHYSICS_COLUMNS = (T.C_MASS, T.C_IXX, T.C_IYY, T.C_IZZ, T.C_K_F, T.C_K_M, T.C_TAU_MOTOR)
+PHYSICS_FRACTIONS = ("mass_frac", "inertia_frac", "inertia_frac", "inertia_frac", "k_f_frac", "k_m_frac",
+                     "motor_tau_frac")  # fmt: skip
