@@ -72,6 +72,11 @@ class TaskConfig:
     randomize: bool = False
 
 
+# The compiled task step inlines the one copy of each rule from its own module (the observation's
+# write_observation, the reward's step_reward, the plant's estimate_row, frames' rotmat9). numba's cache
+# checks only this file's time stamp: after editing one of those, touch this file (or clear __pycache__).
+
+
 @nb.njit(cache=True, error_model="numpy")
 def _map_actions(raw, scale, offset, a, cmd):
     """Clip the (N, 5) actions ``raw`` to [-1, 1] into ``a`` and map them to commands ``cmd`` (the
