@@ -365,26 +365,33 @@ def step_one(X, CMD, PT, WIND, SF, i, dt, n_sub, F):
     if servo:
         m1 = min(max(m1, mu_lo), mu_hi)
         m2 = min(max(m2, mu_lo), mu_hi)
-    act = (0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0)
+    # instantaneous actuators (no motor lag, no servo): at the command in every substep
+    instant = not lag and not servo
+    if instant:
+        w1, w2, w3, mu1, mu2 = t1, t2, t3, m1, m2
+        act = _act(w1, w2, w3, mu1, mu2)
+    else:
+        act = (0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0)
     mu1_c, mu2_c = np.nan, np.nan  # the tilts act's sin and cos are of
     for _s in range(n_sub):
         # actuators: advance once per substep, hold during RK4
-        if lag:
-            w1 += (t1 - w1) * alpha_m
-            w2 += (t2 - w2) * alpha_m
-            w3 += (t3 - w3) * alpha_m
-        else:
-            w1, w2, w3 = t1, t2, t3
-        if servo:
-            mu1 += min(max(m1 - mu1, -dmu), dmu)
-            mu2 += min(max(m2 - mu2, -dmu), dmu)
-        else:
-            mu1, mu2 = m1, m2
-        if mu1 == mu1_c and mu2 == mu2_c:  # tilts held (at their command): the same sin, cos
-            act = (w1, w2, w3, act[3], act[4], act[5], act[6])
-        else:
-            act = _act(w1, w2, w3, mu1, mu2)
-            mu1_c, mu2_c = mu1, mu2
+        if not instant:
+            if lag:
+                w1 += (t1 - w1) * alpha_m
+                w2 += (t2 - w2) * alpha_m
+                w3 += (t3 - w3) * alpha_m
+            else:
+                w1, w2, w3 = t1, t2, t3
+            if servo:
+                mu1 += min(max(m1 - mu1, -dmu), dmu)
+                mu2 += min(max(m2 - mu2, -dmu), dmu)
+            else:
+                mu1, mu2 = m1, m2
+            if mu1 == mu1_c and mu2 == mu2_c:  # tilts held (at their command): the same sin, cos
+                act = (w1, w2, w3, act[3], act[4], act[5], act[6])
+            else:
+                act = _act(w1, w2, w3, mu1, mu2)
+                mu1_c, mu2_c = mu1, mu2
         k1, _ = _deriv(x, act, P, wd, F)
         k2, _ = _deriv(_axpy(x, 0.5 * h, k1), act, P, wd, F)
         k3, _ = _deriv(_axpy(x, 0.5 * h, k2), act, P, wd, F)
