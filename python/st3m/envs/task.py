@@ -28,14 +28,13 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from st3m.envs.observation import OBS_DIM, build_observation
-from st3m.envs.reward import CRASH_PENALTY, REACH_RADIUS, hover_reward
+from st3m.envs.observation import OBS_DIM, write_observation
+from st3m.envs.reward import CRASH_PENALTY, REACH_RADIUS, step_reward
 from st3m.errors import St3mError
-from st3m.sim import dynamics as D
 from st3m.sim.actions import ActionMap
-from st3m.sim.frames import quat_from_euler, rotmat
+from st3m.sim.frames import quat_from_euler1, rotmat9
 from st3m.sim.params import VehicleParams
-from st3m.sim.plant import Plant
+from st3m.sim.plant import Plant, estimate_row
 from st3m.sim.ptable import SimOptions
 from st3m.sim.randomization import Randomization
 from st3m.sim.trim import hover_trim
@@ -73,37 +72,171 @@ class TaskConfig:
     randomize: bool = False
 
 
-@nb.njit(cache=True)
-def _score(x, target, R, steps, cycle, max_steps, crash_alt, max_dist, heading_w, cycle_steps,
-           dist, rew, crashed, truncated, done_cycle):  # fmt: skip
-    """Reward, termination and the HRM cycle bookkeeping for all N vehicles (in place)."""
-    n = x.shape[0]
-    dp = target - x[:, 0:3]
-    up = np.empty(n)
+# The compiled task step inlines the one copy of each rule from its own module (the observation's
+# write_observation, the reward's step_reward, the plant's estimate_row, frames' rotmat9). numba's cache
+# checks only this file's time stamp: after editing one of those, touch this file (or clear __pycache__).
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _map_actions(raw, scale, offset, a, cmd):
+    """Clip the (N, 5) actions ``raw`` to [-1, 1] into ``a`` and map them to commands ``cmd`` (the
+    action map's ``offset + scale a``); returns the first vehicle with a non-finite action (nothing
+    written then), or -1."""
+    n = raw.shape[0]
     for i in range(n):
-        up[i] = R[i, 2, 2]
-    r = hover_reward(up, x[:, 3:6], x[:, 10:13], dp)
+        for j in range(5):
+            if not math.isfinite(raw[i, j]):
+                return i
     for i in range(n):
-        d = math.sqrt(dp[i, 0] ** 2 + dp[i, 1] ** 2 + dp[i, 2] ** 2)
+        for j in range(5):
+            x = min(max(raw[i, j], -1.0), 1.0)
+            a[i, j] = x
+            cmd[i, j] = offset[j] + scale[j] * x
+    return -1
+
+
+@nb.njit(inline="always", cache=True, error_model="numpy")
+def _observe_row(obs, i, k, X, target, prev, noisy, vel_bias, rate_bias, z, sig):
+    """Observation of vehicle ``i`` into ``obs[i]``: from the truth, or (``noisy``) from the plant's
+    estimate with the draws ``z[:, k]``."""
+    if noisy:
+        pos, v, q, w = estimate_row(X, i, vel_bias, rate_bias, z, k, sig)
+        R = rotmat9(q[0], q[1], q[2], q[3])
+    else:
+        pos = (X[i, 0], X[i, 1], X[i, 2])
+        v = (X[i, 3], X[i, 4], X[i, 5])
+        w = (X[i, 10], X[i, 11], X[i, 12])
+        R = rotmat9(X[i, 6], X[i, 7], X[i, 8], X[i, 9])
+    dp = (target[i, 0] - pos[0], target[i, 1] - pos[1], target[i, 2] - pos[2])
+    write_observation(obs, i, R, v, w, dp, prev, i)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _observe_rows(obs, idx, X, target, prev, noisy, vel_bias, rate_bias, z, sig):
+    for k in range(idx.shape[0]):
+        _observe_row(obs, idx[k], k, X, target, prev, noisy, vel_bias, rate_bias, z, sig)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _after_physics(X, target, steps, cycle, cycles_done, limit, fixed, cruising, flying, target_speed,
+                   cruise_speed, move, k_walk, p, prev, noisy, vel_bias, rate_bias, z, sig, obs,
+                   dist, rew, crashed, truncated):  # fmt: skip
+    """Everything of :meth:`HoverTask.step` after the physics, per vehicle in one pass: the reward
+    (:func:`st3m.envs.reward.step_reward` plus the heading term and the crash penalty), termination,
+    the HRM cycle, the moving targets (cruise, and the random walk with the draws ``move``, one row
+    per walking vehicle in order) and the observation. ``p``: (dt s, crash altitude m, max distance
+    m, heading weight, cycle steps, cruise start s, cruise acceleration m/s^2, min and max target
+    altitude m)."""
+    dt, crash_alt, max_dist, heading_w, cycle_steps = p[0], p[1], p[2], p[3], p[4]
+    cruise_start, cruise_accel, min_alt, max_alt = p[5], p[6], p[7], p[8]
+    n = X.shape[0]
+    any_cruise = False
+    for i in range(n):
+        any_cruise = any_cruise or cruising[i]
+    m = 0
+    for i in range(n):
+        R = rotmat9(X[i, 6], X[i, 7], X[i, 8], X[i, 9])
+        dx, dy, dz = target[i, 0] - X[i, 0], target[i, 1] - X[i, 1], target[i, 2] - X[i, 2]
+        up = R[8]
+        r = step_reward(up, X[i, 3], X[i, 4], X[i, 5], X[i, 10], X[i, 11], X[i, 12], dx, dy, dz)
+        d = math.sqrt(dx**2 + dy**2 + dz**2)
         dist[i] = d
-        hx, hy = R[i, 0, 0], R[i, 1, 0]
+        hx, hy = R[0], R[3]
         hn = math.sqrt(hx * hx + hy * hy)
         heading_err = 1.0 - hx / hn if hn > 1e-9 else 2.0
         if d <= REACH_RADIUS:
-            r[i] -= heading_w * heading_err
+            r -= heading_w * heading_err
         bad = False
-        for j in range(x.shape[1]):
-            if not math.isfinite(x[i, j]):
+        for j in range(X.shape[1]):
+            if not math.isfinite(X[i, j]):
                 bad = True
-        c = bad or (-x[i, 2] < crash_alt) or (up[i] < 0.0) or (d > max_dist)
+        c = bad or (-X[i, 2] < crash_alt) or (up < 0.0) or (d > max_dist)
         crashed[i] = c
-        rew[i] = r[i] + CRASH_PENALTY if c else r[i]
-        truncated[i] = (steps[i] >= max_steps[i]) and not c
+        rew[i] = r + CRASH_PENALTY if c else r
+        truncated[i] = (steps[i] >= limit[i]) and not c
         cycle[i] += 1
-        dc = cycle[i] >= cycle_steps
-        done_cycle[i] = dc
-        if dc:
+        done_cycle = cycle[i] >= cycle_steps
+        if done_cycle:
             cycle[i] = 0
+        # moving hover points: accelerate to their speed, then hold it
+        if any_cruise:
+            if cruising[i] and (flying[i] or steps[i] * dt > cruise_start):
+                target_speed[i] = min(target_speed[i] + cruise_accel * dt, cruise_speed[i])
+            else:
+                target_speed[i] = 0.0
+            target[i, 0] += target_speed[i] * dt
+        if k_walk and done_cycle and not fixed[i] and not cruising[i]:
+            for j in range(3):
+                target[i, j] += move[m, j]
+            target[i, 2] = min(max(target[i, 2], -max_alt), -min_alt)
+            m += 1
+        if done_cycle:
+            cycles_done[i] += 1
+        _observe_row(obs, i, i, X, target, prev, noisy, vel_bias, rate_bias, z, sig)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _start_rows(idx, off, u, u2, p, cruise_enabled, trim, trim_action, X, sf, cmd_buf, target, prev, steps,
+                cycle, cycles_done, fixed, cruising, cruise_speed, target_speed, limit, flying):  # fmt: skip
+    """The start of an episode for vehicles ``idx`` (the plant's draws are :meth:`Plant.redraw`'s).
+
+    The vehicle starts within ``start_pos_m`` of a target ``start_altitude_m`` up (a uniform point
+    in the ball: a normal direction ``off[k]``, radius ``start_pos_m u^(1/3)``), tilted by up to
+    ``start_tilt_rad`` (sqrt-uniform angle about a uniform axis) with a small yaw (+-0.2 rad), moving
+    and turning uniformly within ``start_speed_m_s`` and ``start_rate_rad_s`` per axis over sqrt(3),
+    actuators at the trim. ``u``: 10 uniform draws per vehicle (blocks of len(idx): radius, tilt, axis,
+    yaw; then speed and rate, 3 per vehicle each), ``u2``: the episode's kind (fixed target, cruising,
+    cruise speed and, when ``cruise_flying_fraction`` > 0, a flying start). ``p``: (start altitude,
+    start pos, start tilt, start speed, start rate, hover fraction, cruise fraction, cruise speed low
+    and high, flying fraction, max steps, cruise max steps); ``trim``: (omega x3, mu x2, command x5).
+    """
+    m = idx.shape[0]
+    alt, r_pos, tilt_max, v_max, w_max, hover_f, cruise_f, c_lo, c_hi, fly_f, max_steps, cruise_steps = (
+        p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11])  # fmt: skip
+    root3 = math.sqrt(3.0)
+    for k in range(m):
+        i = idx[k]
+        target[i, 0] = 0.0
+        target[i, 1] = 0.0
+        target[i, 2] = -alt
+        o0, o1, o2 = off[k, 0], off[k, 1], off[k, 2]
+        s = (r_pos * u[k] ** (1 / 3)) / math.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
+        X[i, 0] = target[i, 0] + o0 * s
+        X[i, 1] = target[i, 1] + o1 * s
+        X[i, 2] = target[i, 2] + o2 * s
+        tilt = tilt_max * math.sqrt(u[m + k])
+        ax = -math.pi + 2 * math.pi * u[2 * m + k]
+        yaw = -0.2 + 0.4 * u[3 * m + k]
+        q = quat_from_euler1(tilt * math.cos(ax), tilt * math.sin(ax), yaw)
+        for j in range(4):
+            X[i, 6 + j] = q[j]
+        for j in range(3):
+            X[i, 3 + j] = (-1.0 + 2.0 * u[4 * m + 3 * k + j]) * v_max / root3
+            X[i, 10 + j] = (-1.0 + 2.0 * u[7 * m + 3 * k + j]) * w_max / root3
+            X[i, 13 + j] = trim[j]
+            sf[i, j] = 0.0
+        X[i, 16] = trim[3]
+        X[i, 17] = trim[4]
+        for L in range(cmd_buf.shape[1]):
+            for j in range(5):
+                cmd_buf[i, L, j] = trim[5 + j]
+        for j in range(5):
+            prev[i, j] = trim_action[j]
+        steps[i] = 0
+        cycle[i] = 0
+        cycles_done[i] = 0
+        fixed[i] = u2[k] < hover_f
+        cruising[i] = cruise_enabled and (u2[m + k] < cruise_f) and not fixed[i]
+        cruise_speed[i] = c_lo + (c_hi - c_lo) * u2[2 * m + k]
+        target_speed[i] = 0.0
+        limit[i] = cruise_steps if cruising[i] else max_steps
+        if fly_f > 0:
+            flying[i] = cruising[i] and (u2[3 * m + k] < fly_f)
+            if flying[i]:  # already moving north at the cruise speed (body-frame velocity)
+                target_speed[i] = cruise_speed[i]
+                R = rotmat9(X[i, 6], X[i, 7], X[i, 8], X[i, 9])
+                for j in range(3):
+                    X[i, 3 + j] += cruise_speed[i] * R[j]
 
 
 class HoverTask:
@@ -144,6 +277,42 @@ class HoverTask:
         self.target_speed = np.zeros(n)
         self.obs = np.zeros((n, OBS_DIM), dtype=np.float32)
         self._all = np.arange(n)
+        self._cmd = np.zeros((n, 5))  # this step's commands
+        self._no_move = np.zeros((0, 3))
+        self._no_noise = np.zeros((4, 0, 3))
+        c = self.cfg
+        cruise_steps = c.max_steps if c.cruise_max_steps is None else c.cruise_max_steps
+        self._start = np.array(
+            [
+                c.start_altitude_m,
+                c.start_pos_m,
+                c.start_tilt_rad,
+                c.start_speed_m_s,
+                c.start_rate_rad_s,
+                c.hover_fraction,
+                c.cruise_fraction,
+                *c.cruise_speed_m_s,
+                c.cruise_flying_fraction,
+                c.max_steps,
+                cruise_steps,
+            ],
+            dtype=np.float64,
+        )
+        t = self.trim
+        self._trim = np.array([*t.omega, *t.mu, *np.asarray(t.command, dtype=np.float64)])
+        self._params = np.array(
+            [
+                c.dt,
+                c.crash_altitude_m,
+                c.max_distance_m,
+                c.heading_weight,
+                c.cycle_steps,
+                c.cruise_start_s,
+                c.cruise_accel_m_s2,
+                c.min_target_alt_m,
+                c.max_target_alt_m,
+            ]
+        )
 
     # The plant's arrays, for callers that inspect the vehicles.
     @property
@@ -173,49 +342,34 @@ class HoverTask:
     # ------------------------------------------------------------------ reset
     def reset(self, idx: np.ndarray | None = None) -> np.ndarray:
         """Reset vehicles ``idx`` (all when None); returns the observations of all."""
-        idx = self._all if idx is None else np.asarray(idx)
+        idx = self._all if idx is None else np.asarray(idx, dtype=np.int64)
         m = len(idx)
         if m:
             rng, cfg = self.rng, self.cfg
-            self.target[idx] = [0.0, 0.0, -cfg.start_altitude_m]
-            off = rng.normal(size=(m, 3))
-            off *= (cfg.start_pos_m * rng.uniform(0, 1, (m, 1)) ** (1 / 3)) / np.linalg.norm(
-                off, axis=1, keepdims=True
-            )
-            x = D.hover_state(m)
-            x[:, 0:3] = self.target[idx] + off
-            # random tilt axis and angle up to start_tilt, small yaw
-            tilt = cfg.start_tilt_rad * np.sqrt(rng.uniform(0, 1, m))
-            ax = rng.uniform(-np.pi, np.pi, m)
-            q_tilt = quat_from_euler(tilt * np.cos(ax), tilt * np.sin(ax), rng.uniform(-0.2, 0.2, m))
-            x[:, 6:10] = q_tilt
-            x[:, 3:6] = rng.uniform(-1, 1, (m, 3)) * cfg.start_speed_m_s / np.sqrt(3)
-            x[:, 10:13] = rng.uniform(-1, 1, (m, 3)) * cfg.start_rate_rad_s / np.sqrt(3)
-            x[:, 13:16] = np.array(self.trim.omega)
-            x[:, 16:18] = np.array(self.trim.mu)
-            self.plant.state[idx] = x
-            self.plant.sf[idx] = 0.0
-            self.plant.hold_command(idx, self.trim.command)
+            # the draws in the order of the start's recipe (see _start_rows); consecutive uniform draws
+            # are one call (uniform(a, b) is a + (b - a) u of the same stream)
+            off = rng.standard_normal((m, 3))
+            u = rng.random(10 * m)
             self.plant.redraw(idx)
-            self.prev_action[idx] = self.trim_action
-            self.steps[idx] = 0
-            self.cycle[idx] = 0
-            self.cycles_done[idx] = 0
-            self.fixed_target[idx] = rng.uniform(0, 1, m) < cfg.hover_fraction
-            self.cruising[idx] = self.cruise_enabled & (rng.uniform(0, 1, m) < cfg.cruise_fraction)
-            self.cruising[idx] &= ~self.fixed_target[idx]
-            self.cruise_speed[idx] = rng.uniform(*cfg.cruise_speed_m_s, m)
-            self.target_speed[idx] = 0.0
-            cruise_steps = cfg.max_steps if cfg.cruise_max_steps is None else cfg.cruise_max_steps
-            self.limit[idx] = np.where(self.cruising[idx], cruise_steps, cfg.max_steps)
-            if cfg.cruise_flying_fraction > 0:  # (no draw otherwise: default runs keep their random stream)
-                self.flying[idx] = self.cruising[idx] & (rng.uniform(0, 1, m) < cfg.cruise_flying_fraction)
-                self.target_speed[idx] = np.where(self.flying[idx], self.cruise_speed[idx], 0.0)
-                fly = idx[self.flying[idx]]
-                if fly.size:  # already moving north at the cruise speed (body-frame velocity)
-                    Rf = rotmat(self.plant.state[fly, 6:10])
-                    self.plant.state[fly, 3:6] += self.cruise_speed[fly, None] * Rf[:, 0, :]
-            self._observe(idx=None if m == self.n else idx)  # the others keep the step's observation
+            u2 = rng.random((4 if cfg.cruise_flying_fraction > 0 else 3) * m)
+            z = rng.standard_normal((4, m, 3)) if self.randomize else self._no_noise
+            p = self.plant
+            _start_rows(idx, off, u, u2, self._start, self.cruise_enabled, self._trim, self.trim_action,
+                        p.state, p.sf, p.cmd_buf, self.target, self.prev_action, self.steps, self.cycle,
+                        self.cycles_done, self.fixed_target, self.cruising, self.cruise_speed,
+                        self.target_speed, self.limit, self.flying)  # fmt: skip
+            _observe_rows(
+                self.obs,
+                idx,
+                p.state,
+                self.target,
+                self.prev_action,
+                self.randomize,
+                p.vel_bias,
+                p.rate_bias,
+                z,
+                p.noise_levels,
+            )  # fmt: skip (the others keep the step's observation)
         return self.obs
 
     # ------------------------------------------------------------------ step
@@ -226,66 +380,46 @@ class HoverTask:
         final observation is in the returned ``obs``. A non-finite action (a
         diverged policy) raises :class:`St3mError` before anything changes.
         """
-        a = np.asarray(action, dtype=np.float64).reshape(self.n, 5)
-        if not np.isfinite(a).all():
-            bad = np.flatnonzero(~np.isfinite(a).all(axis=1))
+        raw = np.ascontiguousarray(np.asarray(action, dtype=np.float64).reshape(self.n, 5))
+        a = np.empty((self.n, 5))
+        if _map_actions(raw, self.amap.scale, self.amap.offset, a, self._cmd) >= 0:
+            bad = np.flatnonzero(~np.isfinite(raw).all(axis=1))
             raise St3mError(
-                f"non-finite action for vehicle(s) {bad[:8].tolist()} (first: {a[bad[0]].tolist()}); "
+                f"non-finite action for vehicle(s) {bad[:8].tolist()} (first: {raw[bad[0]].tolist()}); "
                 "actions must be finite numbers in [-1, 1]: the policy has diverged (NaN weights or "
                 "observations), so restart training from a sound checkpoint or lower the learning rate"
             )
-        a = np.minimum(np.maximum(a, -1.0), 1.0)
-        self.plant.step(self.amap.to_command(a))
+        p, c, n = self.plant, self.cfg, self.n
+        p.step(self._cmd)
         self.prev_action = a
         self.steps += 1
-
-        x = self.state
-        R = rotmat(x[:, 6:10])
-        c = self.cfg
-        n = self.n
+        # the random draws, in the order the steps below take them: the walking targets' moves
+        # (vehicles completing a cycle now), then the estimate's noise
+        walk = self.k > 0
+        move = self._no_move
+        if walk:
+            j = np.flatnonzero((self.cycle >= c.cycle_steps - 1) & ~self.fixed_target & ~self.cruising)
+            walk = len(j) > 0
+            if walk:
+                move = self.rng.uniform(-self.k, self.k, (len(j), 3))
+        z = self.rng.standard_normal((4, n, 3)) if self.randomize else self._no_noise
         dist = np.empty(n)
         rew = np.empty(n)
         crashed = np.empty(n, dtype=np.bool_)
         truncated = np.empty(n, dtype=np.bool_)
-        done_cycle = np.empty(n, dtype=np.bool_)
-        _score(x, self.target, R, self.steps, self.cycle, self.limit, c.crash_altitude_m,
-               c.max_distance_m, c.heading_weight, c.cycle_steps, dist, rew, crashed, truncated,
-               done_cycle)  # fmt: skip
-        if self.cruising.any():  # moving hover points: accelerate to their speed, then hold it
-            go = self.cruising & (self.flying | (self.steps * self.cfg.dt > self.cfg.cruise_start_s))
-            dv = self.cfg.cruise_accel_m_s2 * self.cfg.dt
-            self.target_speed = np.where(go, np.minimum(self.target_speed + dv, self.cruise_speed), 0.0)
-            self.target[:, 0] += self.target_speed * self.cfg.dt
-        walk = done_cycle & ~self.fixed_target & ~self.cruising
-        if self.k > 0 and walk.any():
-            j = np.flatnonzero(walk)
-            move = self.rng.uniform(-self.k, self.k, (len(j), 3))
-            t = self.target[j] + move
-            t[:, 2] = np.clip(t[:, 2], -self.cfg.max_target_alt_m, -self.cfg.min_target_alt_m)
-            self.target[j] = t
-        self.cycles_done += done_cycle
-
-        self._observe(R)
+        _after_physics(p.state, self.target, self.steps, self.cycle, self.cycles_done, self.limit,
+                       self.fixed_target, self.cruising, self.flying, self.target_speed, self.cruise_speed,
+                       move, walk, self._params, a, self.randomize, p.vel_bias, p.rate_bias, z,
+                       p.noise_levels, self.obs, dist, rew, crashed, truncated)  # fmt: skip
         info = {"distance": dist, "crashed": crashed, "cycles": self.cycles_done.copy()}
         return self.obs, rew.astype(np.float32), crashed, truncated, info
 
     # ------------------------------------------------------------------ observe
-    def _observe(self, R: np.ndarray | None = None, idx: np.ndarray | None = None) -> None:
+    def _observe(self, idx: np.ndarray | None = None) -> None:
         """Observations of vehicles ``idx`` (all when None) from the plant's estimate (truth, or noisy
-        when randomising); ``R``: the true attitudes' matrices of all, when already computed."""
-        tgt, prev = self.target, self.prev_action
-        if idx is not None:
-            tgt, prev = tgt[idx], prev[idx]
-        if self.randomize:
-            est = self.plant.estimate(idx)
-            R = rotmat(est.quat)
-            v, w, dp = est.vel_body, est.omega, tgt - est.pos
-        else:
-            x = self.plant.state if idx is None else self.plant.state[idx]
-            if R is None or idx is not None:
-                R = rotmat(x[:, 6:10])
-            v, w, dp = x[:, 3:6], x[:, 10:13], tgt - x[:, 0:3]
-        if idx is None:
-            build_observation(R, v, w, dp, prev, out=self.obs)
-        else:
-            self.obs[idx] = build_observation(R, v, w, dp, prev)
+        when randomising)."""
+        idx = self._all if idx is None else np.asarray(idx, dtype=np.int64)
+        p = self.plant
+        z = self.rng.standard_normal((4, len(idx), 3)) if self.randomize else self._no_noise
+        _observe_rows(self.obs, idx, p.state, self.target, self.prev_action, self.randomize, p.vel_bias,
+                      p.rate_bias, z, p.noise_levels)  # fmt: skip

@@ -365,26 +365,33 @@ def step_one(X, CMD, PT, WIND, SF, i, dt, n_sub, F):
     if servo:
         m1 = min(max(m1, mu_lo), mu_hi)
         m2 = min(max(m2, mu_lo), mu_hi)
-    act = (0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0)
+    # instantaneous actuators (no motor lag, no servo): at the command in every substep
+    instant = not lag and not servo
+    if instant:
+        w1, w2, w3, mu1, mu2 = t1, t2, t3, m1, m2
+        act = _act(w1, w2, w3, mu1, mu2)
+    else:
+        act = (0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0)
     mu1_c, mu2_c = np.nan, np.nan  # the tilts act's sin and cos are of
     for _s in range(n_sub):
         # actuators: advance once per substep, hold during RK4
-        if lag:
-            w1 += (t1 - w1) * alpha_m
-            w2 += (t2 - w2) * alpha_m
-            w3 += (t3 - w3) * alpha_m
-        else:
-            w1, w2, w3 = t1, t2, t3
-        if servo:
-            mu1 += min(max(m1 - mu1, -dmu), dmu)
-            mu2 += min(max(m2 - mu2, -dmu), dmu)
-        else:
-            mu1, mu2 = m1, m2
-        if mu1 == mu1_c and mu2 == mu2_c:  # tilts held (at their command): the same sin, cos
-            act = (w1, w2, w3, act[3], act[4], act[5], act[6])
-        else:
-            act = _act(w1, w2, w3, mu1, mu2)
-            mu1_c, mu2_c = mu1, mu2
+        if not instant:
+            if lag:
+                w1 += (t1 - w1) * alpha_m
+                w2 += (t2 - w2) * alpha_m
+                w3 += (t3 - w3) * alpha_m
+            else:
+                w1, w2, w3 = t1, t2, t3
+            if servo:
+                mu1 += min(max(m1 - mu1, -dmu), dmu)
+                mu2 += min(max(m2 - mu2, -dmu), dmu)
+            else:
+                mu1, mu2 = m1, m2
+            if mu1 == mu1_c and mu2 == mu2_c:  # tilts held (at their command): the same sin, cos
+                act = (w1, w2, w3, act[3], act[4], act[5], act[6])
+            else:
+                act = _act(w1, w2, w3, mu1, mu2)
+                mu1_c, mu2_c = mu1, mu2
         k1, _ = _deriv(x, act, P, wd, F)
         k2, _ = _deriv(_axpy(x, 0.5 * h, k1), act, P, wd, F)
         k3, _ = _deriv(_axpy(x, 0.5 * h, k2), act, P, wd, F)
@@ -422,6 +429,42 @@ def step_row(X, CMD, PT, WIND, SF, i, dt, n_sub):
 def _step_batch(X, CMD, P, WIND, dt, n_sub, SF):
     for i in range(X.shape[0]):
         step_row(X, CMD, P, WIND, SF, i, dt, n_sub)
+
+
+# The two models the project runs most, compiled with their switches as constants (the compiler drops
+# the branches and the code of the effects they leave out): :func:`step_inplace` takes them when every
+# row of the table has their switches, and :func:`_step_batch` (the switches read per row) otherwise.
+# The same step_one, so the same answers.
+_FULL = (True, True, True, True, True, True, False)  # SimOptions()
+_PAPER = (False, False, False, False, False, False, True)  # SimOptions.paper()
+
+
+@nb.njit(**_JIT)
+def _step_batch_full(X, CMD, P, WIND, dt, n_sub, SF):
+    for i in range(X.shape[0]):
+        step_one(X, CMD, P, WIND, SF, i, dt, n_sub, _FULL)
+
+
+@nb.njit(**_JIT)
+def _step_batch_paper(X, CMD, P, WIND, dt, n_sub, SF):
+    for i in range(X.shape[0]):
+        step_one(X, CMD, P, WIND, SF, i, dt, n_sub, _PAPER)
+
+
+@nb.njit(cache=True)
+def _model(P):
+    """1 when every row of the table has :data:`_FULL`'s switches, 2 :data:`_PAPER`'s, else 0."""
+    full = paper = True
+    for i in range(P.shape[0]):
+        f = _flags(P, i)
+        full = full and f == _FULL
+        paper = paper and f == _PAPER
+        if not (full or paper):
+            return 0
+    return 1 if full else (2 if paper else 0)
+
+
+_BATCH = (_step_batch, _step_batch_full, _step_batch_paper)
 
 
 @nb.njit(**_JIT)
@@ -470,8 +513,8 @@ def step_inplace(
         raise ValueError("n_sub must be >= 1")
     if specific_force is None:
         specific_force = np.empty((state.shape[0], 3))
-    _step_batch(state, np.ascontiguousarray(command, dtype=np.float64), ptable, wind,
-                float(dt), int(n_sub), specific_force)  # fmt: skip
+    _BATCH[_model(ptable)](state, np.ascontiguousarray(command, dtype=np.float64), ptable, wind,
+                           float(dt), int(n_sub), specific_force)  # fmt: skip
     return specific_force
 
 
