@@ -141,13 +141,13 @@ def test_onboard_observation_matches_the_controllers_wrappers(lib):
 
 
 def _handled(lib, ob) -> float:
-    d = (_f * 10)()
+    d = (_f * 20)()  # st3m_nav_get_diag writes 20 floats
     lib.st3m_nav_get_diag(ob, d)
     return d[2] + d[4] + d[6] + d[7]  # position samples fused, gated out, late, queue full
 
 
 def test_each_sample_is_handed_to_the_filter_once_and_bad_ones_never(lib):
-    lib.st3m_nav_get_diag.argtypes = [ctypes.c_void_p, _f * 10]
+    lib.st3m_nav_get_diag.argtypes = [ctypes.c_void_p, _f * 20]
     lib.st3m_nav_get_diag.restype = None
     counts = []
     for repeats, bad_ones in ((0, False), (1, False), (5, True)):

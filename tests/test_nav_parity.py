@@ -36,6 +36,20 @@ def _recorded_run(seconds=12.0, seed=3):
             events.append((k, 0, truth.pos[km] + rng.normal(size=3) * 0.1, [0.1, 0.1, 0.15], tm, now_us))
             events.append((k, 1, truth.vel[km] + rng.normal(size=3) * 0.05, [0.1] * 3, tm, now_us))
     events.append((5000, 0, truth.pos[4900] + [30.0, 0.0, 0.0], [0.1, 0.1, 0.15], 4901_000, 5001_000))
+    # height sensors: the resting height for the first second (the first, before any position,
+    # is refused), a baro (25 Hz, 3 m offset, one 5 m outlier) and the range finder (every 33 ms,
+    # 2 cm) wherever it reads, all fresh
+    for k in range(len(truth.t)):
+        now_us = (k + 1) * 1000
+        if k < 1000 and k % 100 == 99:
+            events.append((k, 4, 0.0, 0.02, now_us, now_us))
+        if k % 40 == 39:
+            z = -truth.pos[k, 2] + 3.0 + rng.normal() * 0.15 + (5.0 if k == 6039 else 0.0)
+            events.append((k, 2, z, 0.15, now_us, now_us))
+        c = float(1 - 2 * (truth.q[k, 1] ** 2 + truth.q[k, 2] ** 2))
+        r = (-truth.pos[k, 2] + 0.05) / c
+        if k % 33 == 32 and r < 4.0:
+            events.append((k, 3, r + rng.normal() * 0.02, 0.02, now_us, now_us))
     return truth, accel, gyro, events
 
 
@@ -47,7 +61,8 @@ def _fly(nav, accel, gyro, events, record_every=500):
     for k in range(len(accel)):
         nav.predict(accel[k], gyro[k], 0.001)
         for _, kind, z, s, tm, now in by_k.get(k, []):
-            (nav.fuse_pos if kind == 0 else nav.fuse_vel)(z, s, tm, now)
+            fuse = (nav.fuse_pos, nav.fuse_vel, nav.fuse_baro, nav.fuse_range, nav.fuse_height)[kind]
+            fuse(z, s, tm, now)
         if k % record_every == record_every - 1:
             states.append((nav.state(), nav.output()))
     return states
@@ -71,12 +86,23 @@ def test_c_and_reference_agree_on_recorded_run():
         np.testing.assert_allclose(xc[3:6], xr[3:6], atol=TOL_VEL_M_S)
         np.testing.assert_allclose(xc[6:10], xr[6:10], atol=TOL_QUAT)
         np.testing.assert_allclose(xc[10:16], xr[10:16], atol=TOL_BIAS)
+        np.testing.assert_allclose(xc[16], xr[16], atol=TOL_POS_M)
         np.testing.assert_allclose(oc[0], orr[0], atol=TOL_POS_M)
     d = c_nav.diag()
     assert d["rej_pos"] == r_nav.counts["rej_pos"] >= 1  # the 30 m outlier
     assert d["fused_pos"] == r_nav.counts["fused_pos"]
     assert d["fused_vel"] == r_nav.counts["fused_vel"]
-    assert d["late"] == 0 and d["resets"] == 0
+    assert d["late"] == 0 and d["resets"] == 0 and d["full"] == 0
+    for name in ("fused_baro", "rej_baro", "fused_rng", "rej_rng", "rng_resets", "fused_hgt", "rej_hgt"):
+        assert d[name] == r_nav.counts[name], name
+    assert (
+        d["rej_baro"] >= 1
+        and d["fused_baro"] > 250
+        and d["fused_rng"] > 20
+        and d["fused_hgt"] == 9
+        and d["rej_hgt"] == 1
+    )
+    assert d["baro_valid"] == 1 and abs(c_nav.state()[16] - 3.0) < 0.3
     np.testing.assert_allclose(c_nav.covariance(), r_nav.P, atol=1e-5, rtol=1e-3)
     # and the filter is right, not only consistent with itself
     p, _, _ = c_nav.output()

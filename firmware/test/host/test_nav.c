@@ -194,7 +194,7 @@ static void test_outlier_gating_and_late(void)
     run_t r = base_run();
     rng_t g = {3u};
     uint32_t t = 0, rej;
-    float z[3] = {20.0f, 0.0f, 0.0f}, s3[3] = {0.3f, 0.3f, 0.3f}, x0[16], x1[16];
+    float z[3] = {20.0f, 0.0f, 0.0f}, s3[3] = {0.3f, 0.3f, 0.3f}, x0[17], x1[17];
     int k;
     st3m_nav_default_config(&c);
     st3m_nav_init(&nav, &c);
@@ -245,7 +245,7 @@ static void test_non_finite(void)
     rng_t g = {5u};
     uint32_t t = 0;
     float nanv = (float)NAN, a[3] = {0.0f, 0.0f, -ST3M_GRAVITY}, w[3] = {0.0f, 0.0f, 0.0f};
-    float bad[3] = {0.0f, 0.0f, 0.0f}, s3[3] = {0.3f, 0.3f, 0.3f}, x[16];
+    float bad[3] = {0.0f, 0.0f, 0.0f}, s3[3] = {0.3f, 0.3f, 0.3f}, x[17];
     int k;
     st3m_nav_default_config(&c);
     st3m_nav_init(&nav, &c);
@@ -285,6 +285,148 @@ static void test_non_finite(void)
     FW_CHECK(nav.acc.dt <= ST3M_NAV_DT_MAX_S + 1e-6f);
 }
 
+/* Hover at 10 m (truth p_d = -10, still), the height known (2 cm) for the
+ * first 5 s as on the ground before take-off. The GPS height has a
+ * Gauss-Markov error (sigma 0.8 m, 5 s correlation, 10 Hz, the gps preset);
+ * the baro (25 Hz, 0.15 m noise) has a 3 m offset. Returns the RMS height error of the
+ * output over the last `score_s` of `seconds`. */
+static float fly_height(bool baro, float seconds, float score_s, uint32_t seed, st3m_nav_t *nav)
+{
+    st3m_nav_config_t c;
+    rng_t g = {seed};
+    uint32_t t = 0, n = (uint32_t)(seconds * 1e6f) / IMU_US, i;
+    float e_gps[3] = {0.0f, 0.0f, 0.0f}, phi = expf(-0.1f / 5.0f), sum = 0.0f;
+    float sig[3] = {0.5f, 0.5f, 0.8f};
+    int k, cnt = 0;
+    st3m_nav_default_config(&c);
+    st3m_nav_init(nav, &c);
+    for (k = 0; k < 3; ++k) {
+        e_gps[k] = sig[k] * rng_n(&g);
+    }
+    for (i = 0; i < n; ++i) {
+        float a[3], w[3];
+        t += IMU_US;
+        for (k = 0; k < 3; ++k) {
+            a[k] = 0.05f * rng_n(&g);
+            w[k] = 0.0005f * rng_n(&g);
+        }
+        a[2] += -ST3M_GRAVITY;
+        FW_CHECK(st3m_nav_predict(nav, a, w, 1e-3f));
+        if (t % 100000u == 0u) { /* GPS, 100 ms old */
+            float z[3], vz[3], sv[3] = {0.1f, 0.1f, 0.1f};
+            for (k = 0; k < 3; ++k) {
+                e_gps[k] = phi * e_gps[k] + sqrtf(1.0f - phi * phi) * sig[k] * rng_n(&g);
+                z[k] = e_gps[k];
+                vz[k] = 0.1f * rng_n(&g);
+            }
+            z[2] += -10.0f;
+            st3m_nav_fuse_pos(nav, z, sig, t - 100000u, t);
+            st3m_nav_fuse_vel(nav, vz, sv, t - 100000u, t);
+        }
+        if (t <= 5000000u && t % 100000u == 0u) { /* resting at a known height for 5 s */
+            FW_CHECK(st3m_nav_fuse_height(nav, -10.0f, 0.02f, t, t));
+        }
+        if (baro && t % 40000u == 0u) {
+            FW_CHECK(st3m_nav_fuse_baro(nav, 10.0f + 3.0f + 0.15f * rng_n(&g), 0.15f, t, t));
+        }
+        if ((float)t * 1e-6f > seconds - score_s && t % 10000u == 0u) {
+            st3m_nav_output_t o;
+            st3m_nav_output(nav, &o);
+            sum += (o.p[2] + 10.0f) * (o.p[2] + 10.0f);
+            cnt++;
+        }
+    }
+    return sqrtf(sum / (float)cnt);
+}
+
+/* With a baro the height error drops well below the GPS's 0.8 m, averaged over seeds. */
+static void test_baro_height(void)
+{
+    st3m_nav_t nav;
+    float e_gps = 0.0f, e_baro = 0.0f;
+    uint32_t s;
+    for (s = 1u; s <= 4u; ++s) {
+        e_gps += 0.25f * fly_height(false, 200.0f, 150.0f, s, &nav);
+        FW_CHECK(nav.n_fused_baro == 0u && !nav.baro_valid);
+        e_baro += 0.25f * fly_height(true, 200.0f, 150.0f, s, &nav);
+        FW_CHECK(nav.baro_valid && nav.n_fused_baro > 4900u && nav.n_rej_baro < 10u);
+        FW_CHECK_NEAR(nav.bb, 3.0f, 0.2f); /* the offset is learned */
+        FW_CHECK(nav.n_full == 0u && nav.n_late == 0u && nav.n_resets == 0u);
+    }
+    printf("  height RMS over 150 s, 4 seeds: GPS only %.3f m, GPS + baro %.3f m\n", (double)e_gps,
+           (double)e_baro);
+    FW_CHECK(e_gps > 0.3f);
+    FW_CHECK(e_baro < 0.5f * e_gps);
+}
+
+/* At 2 m above the ground with the GPS height 0.8 m off (constant), the range
+ * finder (30 Hz, 2 cm) brings the height to within centimetres: the first
+ * samples fail the gate, the height is reset to the range, then it is fused. */
+static void test_range_height(void)
+{
+    st3m_nav_t nav;
+    st3m_nav_config_t c;
+    rng_t g = {7u};
+    uint32_t t = 0, i;
+    st3m_nav_output_t o;
+    float sig[3] = {0.5f, 0.5f, 0.8f};
+    int k;
+    st3m_nav_default_config(&c);
+    st3m_nav_init(&nav, &c);
+    for (i = 0; i < 20000u; ++i) {
+        float a[3] = {0.0f, 0.0f, -ST3M_GRAVITY}, w[3] = {0.0f, 0.0f, 0.0f};
+        t += IMU_US;
+        for (k = 0; k < 3; ++k) {
+            a[k] += 0.05f * rng_n(&g);
+        }
+        st3m_nav_predict(&nav, a, w, 1e-3f);
+        if (t % 100000u == 0u) {
+            float z[3] = {0.0f, 0.0f, -2.0f + 0.8f}, v[3] = {0.0f, 0.0f, 0.0f}, sv[3] = {0.1f, 0.1f, 0.1f};
+            st3m_nav_fuse_pos(&nav, z, sig, t - 100000u, t);
+            st3m_nav_fuse_vel(&nav, v, sv, t - 100000u, t);
+        }
+        if (t > 10000000u && t % 33000u == 0u) { /* the range finder from t = 10 s */
+            FW_CHECK(st3m_nav_fuse_range(&nav, 2.0f + c.rng_offset_m + 0.02f * rng_n(&g), 0.02f, t, t));
+        }
+        if (t == 10000000u) {
+            st3m_nav_output(&nav, &o);
+            FW_CHECK(fabsf(o.p[2] - (-1.2f)) < 0.3f); /* on the GPS height before */
+        }
+    }
+    st3m_nav_output(&nav, &o);
+    FW_CHECK_NEAR(o.p[2], -2.0f, 0.05f);
+    FW_CHECK(nav.n_rng_resets >= 1u && nav.n_fused_rng > 250u);
+    /* a range older than the horizon is refused; a non-finite or sigma <= 0 one too */
+    FW_CHECK(!st3m_nav_fuse_range(&nav, 2.0f, 0.02f, t - 400000u, t));
+    FW_CHECK(!st3m_nav_fuse_range(&nav, NAN, 0.02f, t, t));
+    FW_CHECK(!st3m_nav_fuse_baro(&nav, 1.0f, 0.0f, t, t));
+}
+
+/* Tilted 40 deg (the accelerometer aligns the filter so), every range sample is refused. */
+static void test_range_tilt(void)
+{
+    st3m_nav_t nav;
+    st3m_nav_config_t c;
+    uint32_t t = 0, i, fused;
+    float th = 40.0f * 0.0174532925f;
+    st3m_nav_default_config(&c);
+    st3m_nav_init(&nav, &c);
+    for (i = 0; i < 3000u; ++i) {
+        float a[3] = {0.0f, ST3M_GRAVITY * sinf(th), -ST3M_GRAVITY * cosf(th)}, w[3] = {0.0f, 0.0f, 0.0f};
+        t += IMU_US;
+        st3m_nav_predict(&nav, a, w, 1e-3f);
+        if (t % 100000u == 0u) {
+            float z[3] = {0.0f, 0.0f, -2.0f}, s3[3] = {0.3f, 0.3f, 0.3f};
+            st3m_nav_fuse_pos(&nav, z, s3, t, t);
+        }
+        if (t > 1000000u && t % 33000u == 0u) {
+            st3m_nav_fuse_range(&nav, 2.0f / cosf(th), 0.02f, t, t);
+        }
+    }
+    fused = nav.n_fused_rng;
+    FW_CHECK(fused == 0u && nav.n_rej_rng > 50u && nav.n_rng_resets == 0u);
+}
+
 int main(void)
 {
     test_static_convergence();
@@ -292,6 +434,9 @@ int main(void)
     test_bias_estimation();
     test_outlier_gating_and_late();
     test_non_finite();
+    test_baro_height();
+    test_range_height();
+    test_range_tilt();
     printf("  st3m_nav_t is %u bytes\n", (unsigned)st3m_nav_sizeof());
     return fw_test_finish("test_nav");
 }

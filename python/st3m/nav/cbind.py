@@ -1,7 +1,7 @@
 """``st3m_nav`` from the host build of the firmware core, through ctypes.
 
 The filter struct is held as opaque bytes of ``st3m_nav_sizeof()``; only the
-configuration (13 floats, ``st3m_nav_config_t``) is mirrored here, and the
+configuration (16 floats, ``st3m_nav_config_t``) is mirrored here, and the
 state and diagnostics come out through ``st3m_nav_get_state`` / ``_get_diag``,
 so this module does not depend on the struct's layout. Clock arguments are
 u32 microseconds (wrapped modulo 2**32, as ``micros()``).
@@ -21,6 +21,17 @@ __all__ = ["CNav", "NavOutput", "c_default_config"]
 
 _F3 = ctypes.c_float * 3
 _DIAG_NAMES = ("fused_pos", "fused_vel", "rej_pos", "rej_vel", "late", "full", "bad_input", "resets")
+_DIAG2_NAMES = (
+    "fused_baro",
+    "fused_rng",
+    "rej_baro",
+    "rej_rng",
+    "rng_resets",
+    "baro_valid",
+    "fused_hgt",
+    "rej_hgt",
+)
+_N = 16
 
 
 class _Config(ctypes.Structure):
@@ -49,10 +60,14 @@ def _lib() -> ctypes.CDLL:
             fn = getattr(lib, name)
             fn.argtypes = [ctypes.c_void_p, _F3, _F3, ctypes.c_uint32, ctypes.c_uint32]
             fn.restype = ctypes.c_bool
+        for name in ("st3m_nav_fuse_baro", "st3m_nav_fuse_range", "st3m_nav_fuse_height"):
+            fn = getattr(lib, name)
+            fn.argtypes = [ctypes.c_void_p, ctypes.c_float, ctypes.c_float, ctypes.c_uint32, ctypes.c_uint32]
+            fn.restype = ctypes.c_bool
         lib.st3m_nav_output.argtypes = [ctypes.c_void_p, ctypes.POINTER(NavOutput)]
-        lib.st3m_nav_get_state.argtypes = [ctypes.c_void_p, ctypes.c_float * 16]
-        lib.st3m_nav_get_cov.argtypes = [ctypes.c_void_p, ctypes.c_float * 225]
-        lib.st3m_nav_get_diag.argtypes = [ctypes.c_void_p, ctypes.c_float * 10]
+        lib.st3m_nav_get_state.argtypes = [ctypes.c_void_p, ctypes.c_float * 17]
+        lib.st3m_nav_get_cov.argtypes = [ctypes.c_void_p, ctypes.c_float * (_N * _N)]
+        lib.st3m_nav_get_diag.argtypes = [ctypes.c_void_p, ctypes.c_float * 20]
         _bound = lib
     return _bound
 
@@ -92,9 +107,24 @@ class CNav:
             )
         )
 
+    def _fuse1(self, fn, z: float, sigma: float, t_meas_us: int, now_us: int) -> bool:
+        return bool(fn(self._buf, float(z), float(sigma), int(t_meas_us) % 2**32, int(now_us) % 2**32))
+
+    def fuse_baro(self, alt_m: float, sigma_m: float, t_meas_us: int, now_us: int) -> bool:
+        """A barometer sample: altitude up above its reference, m, 1-sigma m."""
+        return self._fuse1(self._lib.st3m_nav_fuse_baro, alt_m, sigma_m, t_meas_us, now_us)
+
+    def fuse_range(self, range_m: float, sigma_m: float, t_meas_us: int, now_us: int) -> bool:
+        """A downward range finder sample: slant range to the ground, m, 1-sigma m."""
+        return self._fuse1(self._lib.st3m_nav_fuse_range, range_m, sigma_m, t_meas_us, now_us)
+
+    def fuse_height(self, pos_d_m: float, sigma_m: float, t_meas_us: int, now_us: int) -> bool:
+        """A direct height sample, NED down m (resting on the ground at take-off: 0), 1-sigma m."""
+        return self._fuse1(self._lib.st3m_nav_fuse_height, pos_d_m, sigma_m, t_meas_us, now_us)
+
     def state(self) -> np.ndarray:
-        """The delayed state as 16 numbers: p, v, q, ba, bg."""
-        x = (ctypes.c_float * 16)()
+        """The delayed state as 17 numbers: p, v, q, ba, bg, bb (the baro offset, m)."""
+        x = (ctypes.c_float * 17)()
         self._lib.st3m_nav_get_state(self._buf, x)
         return np.array(x, dtype=float)
 
@@ -106,14 +136,20 @@ class CNav:
 
     def diag(self) -> dict:
         """nis_pos, nis_vel and the counters (fused_pos, rej_pos, late, resets, ...)."""
-        d = (ctypes.c_float * 10)()
+        d = (ctypes.c_float * 20)()
         self._lib.st3m_nav_get_diag(self._buf, d)
-        out = {"nis_pos": float(d[0]), "nis_vel": float(d[1])}
+        out = {
+            "nis_pos": float(d[0]),
+            "nis_vel": float(d[1]),
+            "nis_baro": float(d[10]),
+            "nis_rng": float(d[11]),
+        }
         out.update({n: int(d[2 + i]) for i, n in enumerate(_DIAG_NAMES)})
+        out.update({n: int(d[12 + i]) for i, n in enumerate(_DIAG2_NAMES)})
         return out
 
     def covariance(self) -> np.ndarray:
-        """P (15 x 15) of the delayed state: dp, dv, dtheta, dba, dbg."""
-        P = (ctypes.c_float * 225)()
+        """P (16 x 16) of the delayed state: dp, dv, dtheta, dba, dbg, dbb."""
+        P = (ctypes.c_float * (_N * _N))()
         self._lib.st3m_nav_get_cov(self._buf, P)
-        return np.array(P, dtype=float).reshape(15, 15)
+        return np.array(P, dtype=float).reshape(_N, _N)

@@ -4,8 +4,10 @@ The same error-state Kalman filter, step for step, written for reading and
 for the parity test against the C build (``tests/test_nav_parity.py``): the
 IMU is integrated into 10 ms slots, the filter lives ``HORIZON_US`` behind
 the newest IMU sample, and position/velocity samples are fused when the
-delayed state reaches their true time. See the C header for the design and
-its reasons; this module keeps the C names (``p, v, q, ba, bg, P``).
+delayed state reaches their true time, and so are the height samples
+(barometer with its offset state ``bb``, downward range finder, direct
+height). See the C header for the design and its reasons; this module keeps
+the C names (``p, v, q, ba, bg, bb, P``).
 
 Frames: body FRD, world NED, ``q = (w, x, y, z)`` body -> NED. The clock is
 an unbounded Python int of microseconds (the C clock is u32 and wraps).
@@ -19,18 +21,22 @@ import numpy as np
 
 from st3m.errors import St3mError
 
-__all__ = ["NavConfig", "NavReference", "GRAVITY", "SLOT_US", "HORIZON_US", "GATE_NIS"]
+__all__ = ["NavConfig", "NavReference", "GRAVITY", "SLOT_US", "HORIZON_US", "GATE_NIS", "GATE_NIS1"]
 
 GRAVITY = 9.80665
 SLOT_US = 10_000
 HORIZON_US = 200_000
 BUF_SLOTS = 32
-MEAS_QUEUE = 8
+MEAS_QUEUE = 24
 GATE_NIS = 16.27
+GATE_NIS1 = 10.83
+RNG_COS_MIN = 0.866
+RNG_RESET_N = 5
+BARO_REINIT_N = 10
 VAR_MIN = 1e-12
 DT_MAX_S = 0.05
-N = 15
-IP, IV, IT, IBA, IBG = 0, 3, 6, 9, 12
+N = 16
+IP, IV, IT, IBA, IBG, IBB = 0, 3, 6, 9, 12, 15
 
 
 @dataclass(frozen=True)
@@ -40,7 +46,10 @@ class NavConfig:
     acc_noise m/s^2/sqrt(Hz), gyro_noise rad/s/sqrt(Hz), acc_bias_rw m/s^3/sqrt(Hz),
     gyro_bias_rw rad/s^2/sqrt(Hz); sigma_vel0 m/s, sigma_tilt0 and sigma_yaw0 rad,
     sigma_acc_bias0 m/s^2, sigma_gyro_bias0 rad/s; the bias clamps in the same
-    units; yaw0_rad the initial yaw; gate_nis the 3-DOF chi-square bound.
+    units; yaw0_rad the initial yaw; gate_nis the 3-DOF chi-square bound;
+    baro_bias_rw the baro offset's random walk, m/sqrt(s); rng_offset_m the
+    slant range read level on the ground, m; pos_v_scale_baro the factor on
+    the position samples' vertical sigma once the baro's offset is set.
     """
 
     acc_noise: float = 0.004 * GRAVITY * 0.1 * 10.0
@@ -56,6 +65,9 @@ class NavConfig:
     gyro_bias_max: float = 0.35
     yaw0_rad: float = 0.0
     gate_nis: float = GATE_NIS
+    baro_bias_rw: float = 0.01
+    rng_offset_m: float = 0.05
+    pos_v_scale_baro: float = 10.0
 
     def __post_init__(self):
         for name in (
@@ -155,10 +167,13 @@ class NavReference:
         self.cfg = cfg or NavConfig()
         self.t_us = 0
         self.counts = dict(
-            fused_pos=0, fused_vel=0, rej_pos=0, rej_vel=0, late=0, full=0, bad_input=0, resets=0
-        )
+            fused_pos=0, fused_vel=0, rej_pos=0, rej_vel=0, late=0, full=0, bad_input=0, resets=0,
+            fused_baro=0, fused_rng=0, rej_baro=0, rej_rng=0, rng_resets=0, fused_hgt=0, rej_hgt=0,
+        )  # fmt: skip
         self.nis_pos = 0.0
         self.nis_vel = 0.0
+        self.nis_baro = 0.0
+        self.nis_rng = 0.0
         self._reset()
 
     def _reset(self):
@@ -168,6 +183,7 @@ class NavReference:
         self.q = np.array([1.0, 0.0, 0.0, 0.0])
         self.ba = np.zeros(3)
         self.bg = np.zeros(3)
+        self.bb = 0.0
         d = np.concatenate(
             [
                 [1e4] * 3,
@@ -176,11 +192,15 @@ class NavReference:
                 [c.sigma_yaw0**2],
                 [c.sigma_acc_bias0**2] * 3,
                 [c.sigma_gyro_bias0**2] * 3,
+                [1e4],
             ]
         )
         self.P = np.diag(d)
         self.aligned = False
         self.pos_valid = False
+        self.baro_valid = False
+        self.rej_run_baro = 0
+        self.rej_run_rng = 0
         self._acc = _Slot(np.zeros(3), np.zeros(3), 0.0)
         self._acc_q = np.array([1.0, 0.0, 0.0, 0.0])
         self._acc_us = 0
@@ -192,14 +212,15 @@ class NavReference:
     def _cov_fix(self):
         c = self.cfg
         self.P = 0.5 * (self.P + self.P.T)
-        vmax = np.repeat([1e6, 1e4, 1.0, c.sigma_acc_bias0**2, c.sigma_gyro_bias0**2], 3)
+        vmax = np.append(np.repeat([1e6, 1e4, 1.0, c.sigma_acc_bias0**2, c.sigma_gyro_bias0**2], 3), 1e4)
         idx = np.arange(N)
         self.P[idx, idx] = np.clip(np.diag(self.P), VAR_MIN, vmax)
         self.ba = np.clip(self.ba, -c.acc_bias_max, c.acc_bias_max)
         self.bg = np.clip(self.bg, -c.gyro_bias_max, c.gyro_bias_max)
 
     def _finite(self):
-        return all(np.all(np.isfinite(x)) for x in (self.p, self.v, self.q, self.ba, self.bg, self.P))
+        xs = (self.p, self.v, self.q, self.ba, self.bg, self.P, self.bb)
+        return all(np.all(np.isfinite(x)) for x in xs)
 
     @staticmethod
     def _nominal(p, v, q, ba, bg, s: _Slot):
@@ -231,11 +252,8 @@ class NavReference:
         F[IT : IT + 3, IT : IT + 3] = np.eye(3) - _skew(dac)
         F[IT : IT + 3, IBG : IBG + 3] = -T * np.eye(3)
         c = self.cfg
-        Q = np.diag(
-            np.repeat(
-                [0.0, c.acc_noise**2 * T, c.gyro_noise**2 * T, c.acc_bias_rw**2 * T, c.gyro_bias_rw**2 * T], 3
-            )
-        )
+        q5 = [0.0, c.acc_noise**2 * T, c.gyro_noise**2 * T, c.acc_bias_rw**2 * T, c.gyro_bias_rw**2 * T]
+        Q = np.diag(np.append(np.repeat(q5, 3), c.baro_bias_rw**2 * T))
         self.P = F @ self.P @ F.T + Q
         self.p, self.v, self.q = self._nominal(self.p, self.v, self.q, self.ba, self.bg, s)
         self.t_del_us += int(T * 1e6 + 0.5)
@@ -258,6 +276,9 @@ class NavReference:
 
     def _update(self, kind, z, var, t_us):
         dtm = (self.t_del_us - t_us) * 1e-6
+        if kind >= 2:
+            self._update_height(kind, float(z[0]), float(var[0]), dtm)
+            return
         H = np.zeros((3, N))
         if kind == 0:
             if not self.pos_valid:
@@ -269,6 +290,9 @@ class NavReference:
                 self.counts["fused_pos"] += 1
                 self.nis_pos = 0.0
                 return
+            if self.baro_valid and self.cfg.pos_v_scale_baro > 1.0:
+                var = var.copy()
+                var[2] *= self.cfg.pos_v_scale_baro**2
             y = z - (self.p - self.v * dtm)
             H[:, IP : IP + 3] = np.eye(3)
             H[:, IV : IV + 3] = -dtm * np.eye(3)
@@ -289,13 +313,99 @@ class NavReference:
         K = self.P @ H.T @ Si
         dx = K @ y
         self.P = self.P - K @ (H @ self.P)
+        self._inject(dx)
+        self._cov_fix()
+        self.counts[f"fused_{name}"] += 1
+
+    def _inject(self, dx):
         self.p = self.p + dx[IP : IP + 3]
         self.v = self.v + dx[IV : IV + 3]
         self.ba = self.ba + dx[IBA : IBA + 3]
         self.bg = self.bg + dx[IBG : IBG + 3]
+        self.bb = self.bb + dx[IBB]
         self.q = _qnorm(_qmul(self.q, _qexp(dx[IT : IT + 3])))
+
+    def _update1(self, h, y, r):
+        """Scalar update, gated at GATE_NIS1: (accepted, nis)."""
+        PHt = self.P @ h
+        S = r + float(h @ PHt)
+        if not (S > 0) or not np.isfinite(S):
+            return False, 0.0
+        nis = y * y / S
+        if not nis <= GATE_NIS1:
+            return False, nis
+        K = PHt / S
+        self.P = self.P - np.outer(K, PHt)
+        self._inject(K * y)
         self._cov_fix()
-        self.counts[f"fused_{name}"] += 1
+        return True, nis
+
+    def _update_height(self, kind, z, r, dtm):
+        pd = self.p[2] - self.v[2] * dtm
+        h = np.zeros(N)
+        if not self.pos_valid:  # no height to work from yet
+            self.counts[{2: "rej_baro", 3: "rej_rng", 4: "rej_hgt"}[kind]] += 1
+            return
+        if kind == 4:  # z = p_d(t_meas)
+            h[IP + 2], h[IV + 2] = 1.0, -dtm
+            ok, _ = self._update1(h, z - pd, r)
+            self.counts["fused_hgt" if ok else "rej_hgt"] += 1
+            return
+        if kind == 2:
+            if not self.baro_valid:  # bb = z + p_d(t_meas), its covariance from p_d's
+                row = self.P[:, IP + 2] - dtm * self.P[:, IV + 2]
+                row[IBB] = 0.0
+                g = np.zeros(N)
+                g[IP + 2], g[IV + 2] = 1.0, -dtm
+                pbb = r + float(g @ row)
+                self.P[IBB, :] = row
+                self.P[:, IBB] = row
+                self.P[IBB, IBB] = pbb
+                self.bb = z + pd
+                self.baro_valid = True
+                self.rej_run_baro = 0
+                self.nis_baro = 0.0
+                self.counts["fused_baro"] += 1
+                self._cov_fix()
+                return
+            h[IP + 2], h[IV + 2], h[IBB] = -1.0, dtm, 1.0
+            ok, nis = self._update1(h, z - (-pd + self.bb), r)
+            if ok:
+                self.counts["fused_baro"] += 1
+                self.rej_run_baro = 0
+            else:
+                self.counts["rej_baro"] += 1
+                self.rej_run_baro += 1
+                if self.rej_run_baro >= BARO_REINIT_N:
+                    self.baro_valid = False
+                    self.rej_run_baro = 0
+            self.nis_baro = nis
+            return
+        c = float(_qrot(self.q)[2, 2])
+        if not c >= RNG_COS_MIN:
+            self.counts["rej_rng"] += 1
+            return
+        h[IP + 2], h[IV + 2] = -1.0 / c, dtm / c
+        ok, nis = self._update1(h, z - (-pd + self.cfg.rng_offset_m) / c, r)
+        if ok:
+            self.counts["fused_rng"] += 1
+            self.rej_run_rng = 0
+        else:
+            self.counts["rej_rng"] += 1
+            self.rej_run_rng += 1
+            if self.rej_run_rng >= RNG_RESET_N:  # the height to the range
+                pd_new = self.cfg.rng_offset_m - z * c + self.v[2] * dtm
+                shift = pd_new - self.p[2]
+                self.P[IP + 2, :] = 0.0
+                self.P[:, IP + 2] = 0.0
+                self.P[IP + 2, IP + 2] = r * c * c
+                self.p[2] = pd_new
+                if self.baro_valid:
+                    self.bb += shift
+                self.counts["rng_resets"] += 1
+                self.rej_run_rng = 0
+                self._cov_fix()
+        self.nis_rng = nis
 
     # -- the public calls -------------------------------------------------------------
     def predict(self, accel_frd, gyro_frd, dt: float) -> bool:
@@ -325,8 +435,8 @@ class NavReference:
         return True
 
     def _queue_meas(self, kind, z, sigma, t_meas_us, now_us) -> bool:
-        z = np.asarray(z, dtype=float)
-        sigma = np.asarray(sigma, dtype=float)
+        z = np.atleast_1d(np.asarray(z, dtype=float))
+        sigma = np.atleast_1d(np.asarray(sigma, dtype=float))
         if not (np.all(np.isfinite(z)) and np.all(np.isfinite(sigma)) and np.all(sigma > 0)):
             self.counts["bad_input"] += 1
             return False
@@ -353,9 +463,21 @@ class NavReference:
         """A velocity sample (NED m/s, per-axis 1-sigma m/s) measured at t_meas_us."""
         return self._queue_meas(1, vel_ned, sigma, t_meas_us, now_us)
 
+    def fuse_baro(self, alt_m: float, sigma_m: float, t_meas_us: int, now_us: int) -> bool:
+        """A barometer sample: altitude up above its reference, m, 1-sigma m."""
+        return self._queue_meas(2, [alt_m], [sigma_m], t_meas_us, now_us)
+
+    def fuse_range(self, range_m: float, sigma_m: float, t_meas_us: int, now_us: int) -> bool:
+        """A downward range finder sample: slant range to the ground, m, 1-sigma m."""
+        return self._queue_meas(3, [range_m], [sigma_m], t_meas_us, now_us)
+
+    def fuse_height(self, pos_d_m: float, sigma_m: float, t_meas_us: int, now_us: int) -> bool:
+        """A direct height sample, NED down m (resting on the ground at take-off: 0), 1-sigma m."""
+        return self._queue_meas(4, [pos_d_m], [sigma_m], t_meas_us, now_us)
+
     def state(self) -> np.ndarray:
-        """The delayed state as 16 numbers: p, v, q, ba, bg."""
-        return np.concatenate([self.p, self.v, self.q, self.ba, self.bg])
+        """The delayed state as 17 numbers: p, v, q, ba, bg, bb."""
+        return np.concatenate([self.p, self.v, self.q, self.ba, self.bg, [self.bb]])
 
     def output(self):
         """(p, v, q) at the newest IMU sample: the delayed state replayed through the buffer."""

@@ -11,6 +11,7 @@
 #define IT_ 6
 #define IBA_ 9
 #define IBG_ 12
+#define IBB_ 15
 
 static void st3m_nav_qmul_(const float a[4], const float b[4], float out[4]);
 static void st3m_nav_qexp_(const float th[3], float q[4]);
@@ -26,6 +27,9 @@ static void st3m_nav_nominal_(float p[3], float v[3], float q[4], const float ba
 static void st3m_nav_delayed_step_(st3m_nav_t *nav, const st3m_nav_slot_t *s);
 static void st3m_nav_fuse_due_(st3m_nav_t *nav);
 static void st3m_nav_update_(st3m_nav_t *nav, const st3m_nav_meas_t *m);
+static void st3m_nav_inject_(st3m_nav_t *nav, const float dx[ST3M_NAV_N]);
+static bool st3m_nav_update1_(st3m_nav_t *nav, const float h[ST3M_NAV_N], float y, float r, float *nis);
+static void st3m_nav_update_height_(st3m_nav_t *nav, const st3m_nav_meas_t *m);
 static bool st3m_nav_queue_(st3m_nav_t *nav, uint8_t kind, const float z[3], const float sigma[3],
                             uint32_t t_meas_us, uint32_t now_us);
 
@@ -110,6 +114,9 @@ void st3m_nav_default_config(st3m_nav_config_t *cfg)
     cfg->gyro_bias_max = ST3M_AHRS_BIAS_MAX_RAD_S;
     cfg->yaw0_rad = 0.0f;
     cfg->gate_nis = ST3M_NAV_GATE_NIS;
+    cfg->baro_bias_rw = 0.01f; /* st3m.sim.altsensors' BMP388 drift */
+    cfg->rng_offset_m = 0.05f; /* st3m.sim.altsensors' VL53L1X mount */
+    cfg->pos_v_scale_baro = 10.0f;
 }
 
 /* filter state back to its start (clock and counters kept) */
@@ -121,6 +128,7 @@ static void st3m_nav_reset_(st3m_nav_t *nav)
     memset(nav->v, 0, sizeof nav->v);
     memset(nav->ba, 0, sizeof nav->ba);
     memset(nav->bg, 0, sizeof nav->bg);
+    nav->bb = 0.0f;
     nav->q[0] = 1.0f;
     nav->q[1] = nav->q[2] = nav->q[3] = 0.0f;
     memset(nav->P, 0, sizeof nav->P);
@@ -132,8 +140,12 @@ static void st3m_nav_reset_(st3m_nav_t *nav)
         nav->P[(IBA_ + i) * N_ + IBA_ + i] = c->sigma_acc_bias0 * c->sigma_acc_bias0;
         nav->P[(IBG_ + i) * N_ + IBG_ + i] = c->sigma_gyro_bias0 * c->sigma_gyro_bias0;
     }
+    nav->P[IBB_ * N_ + IBB_] = 1e4f; /* unknown until the first baro sample */
     nav->aligned = false;
     nav->pos_valid = false;
+    nav->baro_valid = false;
+    nav->rej_run_baro = 0;
+    nav->rej_run_rng = 0;
     memset(&nav->acc, 0, sizeof nav->acc);
     nav->acc_q[0] = 1.0f;
     nav->acc_q[1] = nav->acc_q[2] = nav->acc_q[3] = 0.0f;
@@ -157,13 +169,14 @@ void st3m_nav_init(st3m_nav_t *nav, const st3m_nav_config_t *cfg)
 /* symmetrise P and clamp its diagonal to [VAR_MIN, block maximum] */
 static void st3m_nav_cov_fix_(st3m_nav_t *nav)
 {
-    float vmax[5];
+    float vmax[6];
     int i, j;
     vmax[0] = 1e6f;
     vmax[1] = 1e4f;
     vmax[2] = 1.0f;
     vmax[3] = nav->cfg.sigma_acc_bias0 * nav->cfg.sigma_acc_bias0;
     vmax[4] = nav->cfg.sigma_gyro_bias0 * nav->cfg.sigma_gyro_bias0;
+    vmax[5] = 1e4f;
     for (i = 0; i < N_; ++i) {
         for (j = i + 1; j < N_; ++j) {
             float m = 0.5f * (nav->P[i * N_ + j] + nav->P[j * N_ + i]);
@@ -186,6 +199,9 @@ static bool st3m_nav_finite_(const st3m_nav_t *nav)
             !isfinite(nav->bg[i])) {
             return false;
         }
+    }
+    if (!isfinite(nav->bb)) {
+        return false;
     }
     for (i = 0; i < 4; ++i) {
         if (!isfinite(nav->q[i])) {
@@ -292,6 +308,7 @@ static void st3m_nav_delayed_step_(st3m_nav_t *nav, const st3m_nav_slot_t *s)
         nav->P[(IBA_ + i) * N_ + IBA_ + i] += nav->cfg.acc_bias_rw * nav->cfg.acc_bias_rw * T;
         nav->P[(IBG_ + i) * N_ + IBG_ + i] += nav->cfg.gyro_bias_rw * nav->cfg.gyro_bias_rw * T;
     }
+    nav->P[IBB_ * N_ + IBB_] += nav->cfg.baro_bias_rw * nav->cfg.baro_bias_rw * T;
     st3m_nav_nominal_(nav->p, nav->v, nav->q, nav->ba, nav->bg, s);
     nav->t_del_us += (uint32_t)(T * 1e6f + 0.5f);
     st3m_nav_cov_fix_(nav);
@@ -332,7 +349,12 @@ static void st3m_nav_update_(st3m_nav_t *nav, const st3m_nav_meas_t *m)
 {
     float dtm = (float)(int32_t)(nav->t_del_us - m->t_us) * 1e-6f;
     float y[3], H[3 * N_], PHt[N_ * 3], S[9], Si[9], K[N_ * 3], dx[N_], HP[3 * N_], det, nis;
+    float var_z = m->var[2];
     int i, j, k, r;
+    if (m->kind >= 2) {
+        st3m_nav_update_height_(nav, m);
+        return;
+    }
     memset(H, 0, sizeof H);
     if (m->kind == 0) {
         if (!nav->pos_valid) { /* the first position sample sets the position */
@@ -348,6 +370,9 @@ static void st3m_nav_update_(st3m_nav_t *nav, const st3m_nav_meas_t *m)
             nav->n_fused_pos++;
             nav->nis_pos = 0.0f;
             return;
+        }
+        if (nav->baro_valid && nav->cfg.pos_v_scale_baro > 1.0f) {
+            var_z *= nav->cfg.pos_v_scale_baro * nav->cfg.pos_v_scale_baro;
         }
         for (i = 0; i < 3; ++i) { /* h = p(t_meas) = p - v dtm */
             y[i] = m->z[i] - (nav->p[i] - nav->v[i] * dtm);
@@ -377,7 +402,7 @@ static void st3m_nav_update_(st3m_nav_t *nav, const st3m_nav_meas_t *m)
             for (k = 0; k < N_; ++k) {
                 acc += H[r * N_ + k] * PHt[k * 3 + j];
             }
-            S[r * 3 + j] = acc + (r == j ? m->var[r] : 0.0f);
+            S[r * 3 + j] = acc + (r == j ? (r == 2 ? var_z : m->var[r]) : 0.0f);
         }
     }
     Si[0] = S[4] * S[8] - S[5] * S[7];
@@ -429,24 +454,172 @@ static void st3m_nav_update_(st3m_nav_t *nav, const st3m_nav_meas_t *m)
                                   K[i * 3 + 2] * HP[2 * N_ + j];
         }
     }
-    /* inject the error state into the nominal state */
-    {
-        float dq[4];
-        for (i = 0; i < 3; ++i) {
-            nav->p[i] += dx[IP_ + i];
-            nav->v[i] += dx[IV_ + i];
-            nav->ba[i] += dx[IBA_ + i];
-            nav->bg[i] += dx[IBG_ + i];
-        }
-        st3m_nav_qexp_(&dx[IT_], dq);
-        st3m_nav_qmul_(nav->q, dq, nav->q);
-        st3m_quat_normalise(nav->q);
-    }
+    st3m_nav_inject_(nav, dx);
     st3m_nav_cov_fix_(nav);
     if (m->kind == 0) {
         nav->n_fused_pos++;
     } else {
         nav->n_fused_vel++;
+    }
+}
+
+/* the error state into the nominal state */
+static void st3m_nav_inject_(st3m_nav_t *nav, const float dx[ST3M_NAV_N])
+{
+    float dq[4];
+    int i;
+    for (i = 0; i < 3; ++i) {
+        nav->p[i] += dx[IP_ + i];
+        nav->v[i] += dx[IV_ + i];
+        nav->ba[i] += dx[IBA_ + i];
+        nav->bg[i] += dx[IBG_ + i];
+    }
+    nav->bb += dx[IBB_];
+    st3m_nav_qexp_(&dx[IT_], dq);
+    st3m_nav_qmul_(nav->q, dq, nav->q);
+    st3m_quat_normalise(nav->q);
+}
+
+/* one scalar update y = z - h(x), H row h, variance r, gated at ST3M_NAV_GATE_NIS1;
+ * false (nothing changed) when gated out or S is not positive */
+static bool st3m_nav_update1_(st3m_nav_t *nav, const float h[ST3M_NAV_N], float y, float r, float *nis)
+{
+    float PHt[N_], K[N_], dx[N_], S = r;
+    int i, j, k;
+    for (i = 0; i < N_; ++i) {
+        float acc = 0.0f;
+        for (k = 0; k < N_; ++k) {
+            acc += nav->P[i * N_ + k] * h[k];
+        }
+        PHt[i] = acc;
+    }
+    for (k = 0; k < N_; ++k) {
+        S += h[k] * PHt[k];
+    }
+    if (!(S > 0.0f) || !isfinite(S)) {
+        return false;
+    }
+    *nis = y * y / S;
+    if (!(*nis <= ST3M_NAV_GATE_NIS1)) {
+        return false;
+    }
+    for (i = 0; i < N_; ++i) {
+        K[i] = PHt[i] / S;
+        dx[i] = K[i] * y;
+    }
+    for (i = 0; i < N_; ++i) {
+        for (j = 0; j < N_; ++j) {
+            nav->P[i * N_ + j] -= K[i] * PHt[j];
+        }
+    }
+    st3m_nav_inject_(nav, dx);
+    st3m_nav_cov_fix_(nav);
+    return true;
+}
+
+/* a baro (kind 2) or range (kind 3) sample at the delayed state */
+static void st3m_nav_update_height_(st3m_nav_t *nav, const st3m_nav_meas_t *m)
+{
+    float dtm = (float)(int32_t)(nav->t_del_us - m->t_us) * 1e-6f;
+    float h[N_], pd = nav->p[2] - nav->v[2] * dtm; /* p_d at the measurement time */
+    float nis = 0.0f;
+    int i;
+    memset(h, 0, sizeof h);
+    if (!nav->pos_valid) { /* no height to work from yet (P_dd 1e4: no float32 update from there) */
+        if (m->kind == 2) {
+            nav->n_rej_baro++;
+        } else if (m->kind == 3) {
+            nav->n_rej_rng++;
+        } else {
+            nav->n_rej_hgt++;
+        }
+        return;
+    }
+    if (m->kind == 4) {
+        h[IP_ + 2] = 1.0f; /* z = p_d(t_meas) */
+        h[IV_ + 2] = -dtm;
+        if (st3m_nav_update1_(nav, h, m->z[0] - pd, m->var[0], &nis)) {
+            nav->n_fused_hgt++;
+        } else {
+            nav->n_rej_hgt++;
+        }
+        return;
+    }
+    if (m->kind == 2) {
+        if (!nav->baro_valid) { /* bb = z + p_d(t_meas): its covariance from p_d's */
+            float g[N_], Pbb = m->var[0];
+            memset(g, 0, sizeof g);
+            g[IP_ + 2] = 1.0f;
+            g[IV_ + 2] = -dtm;
+            for (i = 0; i < N_; ++i) {
+                float acc = nav->P[i * N_ + IP_ + 2] - dtm * nav->P[i * N_ + IV_ + 2];
+                h[i] = i == IBB_ ? 0.0f : acc; /* row of cov(bb, x) */
+            }
+            for (i = 0; i < N_; ++i) {
+                Pbb += g[i] * h[i];
+            }
+            for (i = 0; i < N_; ++i) {
+                nav->P[IBB_ * N_ + i] = h[i];
+                nav->P[i * N_ + IBB_] = h[i];
+            }
+            nav->P[IBB_ * N_ + IBB_] = Pbb;
+            nav->bb = m->z[0] + pd;
+            nav->baro_valid = true;
+            nav->rej_run_baro = 0;
+            nav->nis_baro = 0.0f;
+            nav->n_fused_baro++;
+            st3m_nav_cov_fix_(nav);
+            return;
+        }
+        h[IP_ + 2] = -1.0f; /* z = -p_d(t_meas) + bb */
+        h[IV_ + 2] = dtm;
+        h[IBB_] = 1.0f;
+        if (st3m_nav_update1_(nav, h, m->z[0] - (-pd + nav->bb), m->var[0], &nis)) {
+            nav->n_fused_baro++;
+            nav->rej_run_baro = 0;
+        } else {
+            nav->n_rej_baro++;
+            if (++nav->rej_run_baro >= ST3M_NAV_BARO_REINIT_N) {
+                nav->baro_valid = false; /* the next sample sets the offset again */
+                nav->rej_run_baro = 0;
+            }
+        }
+        nav->nis_baro = nis;
+        return;
+    }
+    {
+        float R[9], c;
+        st3m_nav_qrot_(nav->q, R);
+        c = R[8];
+        if (!(c >= ST3M_NAV_RNG_COS_MIN)) {
+            nav->n_rej_rng++;
+            return;
+        }
+        h[IP_ + 2] = -1.0f / c; /* z = (-p_d(t_meas) + offset) / c */
+        h[IV_ + 2] = dtm / c;
+        if (st3m_nav_update1_(nav, h, m->z[0] - (-pd + nav->cfg.rng_offset_m) / c, m->var[0], &nis)) {
+            nav->n_fused_rng++;
+            nav->rej_run_rng = 0;
+        } else {
+            nav->n_rej_rng++;
+            if (++nav->rej_run_rng >= ST3M_NAV_RNG_RESET_N) { /* the height to the range */
+                float pd_new = nav->cfg.rng_offset_m - m->z[0] * c + nav->v[2] * dtm;
+                float shift = pd_new - nav->p[2];
+                for (i = 0; i < N_; ++i) {
+                    nav->P[(IP_ + 2) * N_ + i] = 0.0f;
+                    nav->P[i * N_ + IP_ + 2] = 0.0f;
+                }
+                nav->P[(IP_ + 2) * N_ + IP_ + 2] = m->var[0] * c * c;
+                nav->p[2] = pd_new;
+                if (nav->baro_valid) {
+                    nav->bb += shift; /* the baro keeps agreeing with the height */
+                }
+                nav->n_rng_resets++;
+                nav->rej_run_rng = 0;
+                st3m_nav_cov_fix_(nav);
+            }
+        }
+        nav->nis_rng = nis;
     }
 }
 
@@ -520,8 +693,8 @@ static bool st3m_nav_queue_(st3m_nav_t *nav, uint8_t kind, const float z[3], con
     st3m_nav_meas_t *m;
     int32_t age = (int32_t)(now_us - t_meas_us);
     uint32_t t;
-    int i;
-    for (i = 0; i < 3; ++i) {
+    int i, n = kind >= 2 ? 1 : 3;
+    for (i = 0; i < n; ++i) {
         if (!isfinite(z[i]) || !isfinite(sigma[i]) || !(sigma[i] > 0.0f)) {
             nav->n_bad_input++;
             return false;
@@ -543,8 +716,8 @@ static bool st3m_nav_queue_(st3m_nav_t *nav, uint8_t kind, const float z[3], con
     m->kind = kind;
     m->t_us = t;
     for (i = 0; i < 3; ++i) {
-        m->z[i] = z[i];
-        m->var[i] = sigma[i] * sigma[i];
+        m->z[i] = i < n ? z[i] : 0.0f;
+        m->var[i] = i < n ? sigma[i] * sigma[i] : 0.0f;
     }
     st3m_nav_fuse_due_(nav);
     if (!st3m_nav_finite_(nav)) {
@@ -564,6 +737,25 @@ bool st3m_nav_fuse_vel(st3m_nav_t *nav, const float vel_ned[3], const float sigm
                        uint32_t t_meas_us, uint32_t now_us)
 {
     return st3m_nav_queue_(nav, 1, vel_ned, sigma, t_meas_us, now_us);
+}
+
+bool st3m_nav_fuse_baro(st3m_nav_t *nav, float alt_m, float sigma_m, uint32_t t_meas_us, uint32_t now_us)
+{
+    float z[3] = {alt_m, 0.0f, 0.0f}, s[3] = {sigma_m, 1.0f, 1.0f};
+    return st3m_nav_queue_(nav, 2, z, s, t_meas_us, now_us);
+}
+
+bool st3m_nav_fuse_height(st3m_nav_t *nav, float pos_d_m, float sigma_m, uint32_t t_meas_us, uint32_t now_us)
+{
+    float z[3] = {pos_d_m, 0.0f, 0.0f}, s[3] = {sigma_m, 1.0f, 1.0f};
+    return st3m_nav_queue_(nav, 4, z, s, t_meas_us, now_us);
+}
+
+bool st3m_nav_fuse_range(st3m_nav_t *nav, float range_m, float sigma_m, uint32_t t_meas_us,
+                         uint32_t now_us)
+{
+    float z[3] = {range_m, 0.0f, 0.0f}, s[3] = {sigma_m, 1.0f, 1.0f};
+    return st3m_nav_queue_(nav, 3, z, s, t_meas_us, now_us);
 }
 
 void st3m_nav_output(const st3m_nav_t *nav, st3m_nav_output_t *out)
@@ -586,16 +778,17 @@ void st3m_nav_output(const st3m_nav_t *nav, st3m_nav_output_t *out)
     }
 }
 
-void st3m_nav_get_state(const st3m_nav_t *nav, float x[16])
+void st3m_nav_get_state(const st3m_nav_t *nav, float x[17])
 {
     memcpy(&x[0], nav->p, sizeof nav->p);
     memcpy(&x[3], nav->v, sizeof nav->v);
     memcpy(&x[6], nav->q, sizeof nav->q);
     memcpy(&x[10], nav->ba, sizeof nav->ba);
     memcpy(&x[13], nav->bg, sizeof nav->bg);
+    x[16] = nav->bb;
 }
 
-void st3m_nav_get_diag(const st3m_nav_t *nav, float d[10])
+void st3m_nav_get_diag(const st3m_nav_t *nav, float d[20])
 {
     d[0] = nav->nis_pos;
     d[1] = nav->nis_vel;
@@ -607,6 +800,16 @@ void st3m_nav_get_diag(const st3m_nav_t *nav, float d[10])
     d[7] = (float)nav->n_full;
     d[8] = (float)nav->n_bad_input;
     d[9] = (float)nav->n_resets;
+    d[10] = nav->nis_baro;
+    d[11] = nav->nis_rng;
+    d[12] = (float)nav->n_fused_baro;
+    d[13] = (float)nav->n_fused_rng;
+    d[14] = (float)nav->n_rej_baro;
+    d[15] = (float)nav->n_rej_rng;
+    d[16] = (float)nav->n_rng_resets;
+    d[17] = nav->baro_valid ? 1.0f : 0.0f;
+    d[18] = (float)nav->n_fused_hgt;
+    d[19] = (float)nav->n_rej_hgt;
 }
 
 void st3m_nav_get_cov(const st3m_nav_t *nav, float P[ST3M_NAV_N * ST3M_NAV_N])

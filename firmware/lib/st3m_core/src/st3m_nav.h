@@ -4,8 +4,46 @@
  * error-state Kalman filter", sections 5 and 6; local angle error). Nominal
  * state: position and velocity NED (m, m/s), attitude q = (w, x, y, z)
  * body FRD -> NED (as st3m_ahrs), accelerometer bias (m/s^2) and gyro bias
- * (rad/s), both body frame. Error state (15): dp, dv, dtheta, dba, dbg, with
- * its covariance P (row-major 15 x 15) reported to the caller.
+ * (rad/s), both body frame, and the barometer's offset bb (m). Error state
+ * (16): dp, dv, dtheta, dba, dbg, dbb, with its covariance P (row-major
+ * 16 x 16) reported to the caller.
+ *
+ * Height sensors (both optional, fused when given, at their true time like
+ * the position samples):
+ *   - a barometer reads the altitude up above its own reference, h_baro =
+ *     -p_d + bb: its offset bb is a state (a random walk of cfg.baro_bias_rw),
+ *     so the baro carries the height between and through the position
+ *     samples while they (or the range finder) pin its offset down. PX4 EKF2
+ *     estimates a baro bias the same way when GNSS is its height reference;
+ *     ArduPilot EKF3 uses the baro as the height and no offset state. The
+ *     first baro sample sets bb (from the current height and its variance);
+ *     ST3M_NAV_BARO_REINIT_N rejections in a row drop it (a baro step, e.g.
+ *     a sensor reset) and the next sample sets it again.
+ *   - a downward range finder reads the slant range to flat ground at NED
+ *     down = 0 (the flight frame's ground level): r = (-p_d +
+ *     cfg.rng_offset_m) / c, c = R33 the body z axis' down component of the
+ *     delayed attitude; refused when c < ST3M_NAV_RNG_COS_MIN (the tilt
+ *     Jacobian is left out: below 30 deg and 4 m a 1 deg attitude error is
+ *     under 5 cm of range, the sensor's own noise). There is no terrain state
+ *     (EKF2 keeps one): the ground is taken flat at 0, which is what landing
+ *     where it took off needs. When the height has drifted from the ground
+ *     (GPS height, baro drift) the range samples fail the gate;
+ *     ST3M_NAV_RNG_RESET_N rejections in a row reset the height to the range
+ *     (and shift bb with it, so the baro agrees), as EKF2 resets its height
+ *     to a new height reference instead of fighting it.
+ *   - a direct height sample (st3m_nav_fuse_height): the vehicle resting on
+ *     the ground at the take-off point is at p_d = 0. Fused before take-off,
+ *     it ties the baro's offset to the ground, so the height is the one
+ *     above the take-off point, as ArduPilot's (it zeroes the baro at arming).
+ *   All three are 1-D updates gated at ST3M_NAV_GATE_NIS1 (chi-square, 1 DOF),
+ *   fused once a position sample has set the position (before, they are
+ *   counted as rejected: an update from P_dd = 1e4 loses float32 precision).
+ *   Once the baro's offset is set, the position samples' vertical sigma is
+ *   multiplied by cfg.pos_v_scale_baro (10): a GPS height error correlated
+ *   over tau = 5 s and fused at f = 10 Hz as if white carries 2 tau f = 100
+ *   times the information it has (variance), and the baro would follow it;
+ *   PX4 EKF2 and ArduPilot EKF3 with the baro as height source do not fuse
+ *   GPS height at all.
  *
  * Delayed fusion: a delayed-time horizon, as PX4 EKF2 does. The IMU is
  * integrated at its own rate (st3m_nav_predict, 1 kHz on the Teensy) into
@@ -60,7 +98,7 @@
 extern "C" {
 #endif
 
-#define ST3M_NAV_N 15 /* error-state size: dp, dv, dtheta, dba, dbg */
+#define ST3M_NAV_N 16 /* error-state size: dp, dv, dtheta, dba, dbg, dbb */
 
 #ifndef ST3M_NAV_SLOT_US
 #define ST3M_NAV_SLOT_US 10000u     /* IMU slot (covariance prediction period), us */
@@ -72,10 +110,22 @@ extern "C" {
 #define ST3M_NAV_BUF_SLOTS 32       /* ring of slots, >= HORIZON / SLOT + 2 */
 #endif
 #ifndef ST3M_NAV_MEAS_QUEUE
-#define ST3M_NAV_MEAS_QUEUE 8       /* queued position/velocity samples */
+#define ST3M_NAV_MEAS_QUEUE 24      /* queued samples: GPS pos + vel, 25 Hz baro, 30 Hz range over 200 ms */
 #endif
 #ifndef ST3M_NAV_GATE_NIS
 #define ST3M_NAV_GATE_NIS 16.27f    /* chi-square, 3 DOF, p = 0.001 */
+#endif
+#ifndef ST3M_NAV_GATE_NIS1
+#define ST3M_NAV_GATE_NIS1 10.83f   /* chi-square, 1 DOF, p = 0.001 (baro, range) */
+#endif
+#ifndef ST3M_NAV_RNG_COS_MIN
+#define ST3M_NAV_RNG_COS_MIN 0.866f /* range refused beyond 30 deg of tilt */
+#endif
+#ifndef ST3M_NAV_RNG_RESET_N
+#define ST3M_NAV_RNG_RESET_N 5      /* range rejections in a row that reset the height */
+#endif
+#ifndef ST3M_NAV_BARO_REINIT_N
+#define ST3M_NAV_BARO_REINIT_N 10   /* baro rejections in a row that drop its offset */
 #endif
 #ifndef ST3M_NAV_VAR_MIN
 #define ST3M_NAV_VAR_MIN 1e-12f     /* floor of every variance */
@@ -99,6 +149,9 @@ typedef struct {
     float gyro_bias_max;  /* clamp of the gyro bias estimate, rad/s */
     float yaw0_rad;       /* initial yaw */
     float gate_nis;       /* chi-square bound, 3 DOF (0: ST3M_NAV_GATE_NIS) */
+    float baro_bias_rw;   /* random walk of the baro offset, m/sqrt(s) */
+    float rng_offset_m;   /* slant range read level on the ground, m */
+    float pos_v_scale_baro; /* position samples' vertical sigma times this once the baro is set */
 } st3m_nav_config_t;
 
 typedef struct {
@@ -108,8 +161,8 @@ typedef struct {
 } st3m_nav_slot_t;
 
 typedef struct {
-    uint8_t kind;      /* 0 position, 1 velocity */
-    float z[3];        /* NED, m or m/s */
+    uint8_t kind;      /* 0 position, 1 velocity, 2 baro, 3 range, 4 height */
+    float z[3];        /* NED, m or m/s; baro altitude up / slant range in z[0], m */
     float var[3];      /* per-axis variance */
     uint32_t t_us;     /* true time of the sample, the filter's clock */
 } st3m_nav_meas_t;
@@ -126,11 +179,13 @@ typedef struct {
     float q[4];
     float ba[3];
     float bg[3];
+    float bb;            /* baro offset, m (valid once baro_valid) */
     float P[ST3M_NAV_N * ST3M_NAV_N];
     uint32_t t_us;       /* filter clock at the newest IMU sample */
     uint32_t t_del_us;   /* filter clock of the delayed state */
     bool aligned;        /* attitude initialised from the first slot */
     bool pos_valid;      /* a position sample has been fused */
+    bool baro_valid;     /* the baro offset has been set from a baro sample */
     /* IMU slot being accumulated */
     st3m_nav_slot_t acc;
     float acc_q[4];      /* rotation of the slot so far (slot start -> now) */
@@ -151,6 +206,12 @@ typedef struct {
     uint32_t n_full;     /* queue full, dropped */
     uint32_t n_bad_input;
     uint32_t n_resets;   /* non-finite state or P: filter reset */
+    float nis_baro, nis_rng;          /* NIS of the last baro / range sample (1 DOF) */
+    uint32_t n_fused_baro, n_fused_rng;
+    uint32_t n_rej_baro, n_rej_rng;   /* gated out (range: or tilted beyond ST3M_NAV_RNG_COS_MIN) */
+    uint32_t n_rng_resets;            /* height reset to the range finder */
+    uint32_t n_fused_hgt, n_rej_hgt;  /* direct height samples */
+    uint32_t rej_run_baro, rej_run_rng; /* rejections in a row */
 } st3m_nav_t;
 
 /* Defaults matching the MPU-6050 class IMU of st3m_vehicle_config.h. */
@@ -175,18 +236,32 @@ bool st3m_nav_fuse_pos(st3m_nav_t *nav, const float pos_ned[3], const float sigm
 bool st3m_nav_fuse_vel(st3m_nav_t *nav, const float vel_ned[3], const float sigma[3],
                        uint32_t t_meas_us, uint32_t now_us);
 
+/* A barometer sample: altitude up above the baro's reference, m, 1-sigma m. */
+bool st3m_nav_fuse_baro(st3m_nav_t *nav, float alt_m, float sigma_m, uint32_t t_meas_us, uint32_t now_us);
+
+/* A direct height sample, NED down m (e.g. resting on the ground at the
+ * take-off point: 0), 1-sigma m: the height reference. */
+bool st3m_nav_fuse_height(st3m_nav_t *nav, float pos_d_m, float sigma_m, uint32_t t_meas_us, uint32_t now_us);
+
+/* A downward range finder sample: slant range to the ground, m, 1-sigma m
+ * (only valid readings: the caller drops out-of-range ones). */
+bool st3m_nav_fuse_range(st3m_nav_t *nav, float range_m, float sigma_m, uint32_t t_meas_us,
+                         uint32_t now_us);
+
 /* The state at the newest IMU sample: the delayed state replayed through
  * the buffered slots. */
 void st3m_nav_output(const st3m_nav_t *nav, st3m_nav_output_t *out);
 
-/* The delayed state as 16 floats: p[3], v[3], q[4], ba[3], bg[3]. */
-void st3m_nav_get_state(const st3m_nav_t *nav, float x[16]);
+/* The delayed state as 17 floats: p[3], v[3], q[4], ba[3], bg[3], bb. */
+void st3m_nav_get_state(const st3m_nav_t *nav, float x[17]);
 
-/* Diagnostics as 10 floats: nis_pos, nis_vel, then the counters n_fused_pos,
- * n_fused_vel, n_rej_pos, n_rej_vel, n_late, n_full, n_bad_input, n_resets. */
-void st3m_nav_get_diag(const st3m_nav_t *nav, float d[10]);
+/* Diagnostics as 20 floats: nis_pos, nis_vel, then the counters n_fused_pos,
+ * n_fused_vel, n_rej_pos, n_rej_vel, n_late, n_full, n_bad_input, n_resets;
+ * then nis_baro, nis_rng, n_fused_baro, n_fused_rng, n_rej_baro, n_rej_rng,
+ * n_rng_resets, baro_valid (0 / 1), n_fused_hgt, n_rej_hgt. */
+void st3m_nav_get_diag(const st3m_nav_t *nav, float d[20]);
 
-/* The covariance P of the delayed state, row-major 15 x 15. */
+/* The covariance P of the delayed state, row-major 16 x 16. */
 void st3m_nav_get_cov(const st3m_nav_t *nav, float P[ST3M_NAV_N * ST3M_NAV_N]);
 
 /* sizeof(st3m_nav_t): host bindings allocate it as opaque bytes. */
