@@ -57,6 +57,7 @@ def test_sizes_match_the_spec():
         "TELEMETRY": 59,
         "STATUS": 39,
         "KEY_INFO": 16,
+        "ALT_SENSORS": 28,
         "PARAM_GET": 13,
         "PARAM_SET": 17,
         "PARAM_SAVE": 11,

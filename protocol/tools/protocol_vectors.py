@@ -65,6 +65,7 @@ from st3m.protocol.codec import (
 )
 from st3m.protocol.keys import key_id
 from st3m.protocol.messages import (
+    AltSensors,
     Arm,
     Command,
     KeyClear,
@@ -112,6 +113,7 @@ _CLASSES: dict[str, type] = {
     "KEY_SET": KeySet,
     "KEY_CLEAR": KeyClear,
     "KEY_INFO": KeyInfo,
+    "ALT_SENSORS": AltSensors,
     "PARAM_GET": ParamGet,
     "PARAM_SET": ParamSet,
     "PARAM_SAVE": ParamSave,
@@ -120,7 +122,7 @@ _CLASSES: dict[str, type] = {
     "SETUP_ACK": SetupAck,
 }
 _FLOAT_FIELDS = {"throttle", "tilt", "accel", "gyro", "quat", "pos", "vel", "ref_pos", "ref_vel", "ref_acc"}
-_SCALAR_FLOAT_FIELDS = {"value", "pos_sigma", "vel_sigma", "ref_yaw"}
+_SCALAR_FLOAT_FIELDS = {"value", "pos_sigma", "vel_sigma", "ref_yaw", "baro_alt_m", "range_m"}
 _BYTES_FIELDS = {"key", "key_id", "name"}
 TEST_KEY = bytes(range(32))
 """The auth vectors' key: bytes 0x00..0x1f."""
@@ -359,6 +361,18 @@ def _good_messages() -> list[tuple[str, int, Message, str]]:
         ("key_clear", 22, KeyClear(), "KEY_CLEAR: no payload, a 9-byte body"),
         ("key_info_set", 23, KeyInfo(bytes.fromhex(key_id(TEST_KEY)), 1), "KEY_INFO: the test key's id"),
         ("key_info_none", 24, KeyInfo(bytes(4), 0), "KEY_INFO: no key set"),
+        (
+            "alt_sensors_both",
+            25,
+            AltSensors(12_000_000, 12_004_000, 103.25, 1.53125, 0x0F),
+            "ALT_SENSORS: baro and range finder fitted, both readings good",
+        ),
+        (
+            "alt_sensors_no_range",
+            26,
+            AltSensors(0xFFFFFFFF, 0, -2.5, nan_neg, 0x03),
+            "ALT_SENSORS: a baro only; the range a negative NaN (not fitted)",
+        ),
         ("param_get_0", 30, ParamGet(0), "PARAM_GET of parameter 0"),
         ("param_get_ffff", 31, ParamGet(0xFFFF), "PARAM_GET of an index no vehicle has"),
         ("param_set_esc_max", 32, ParamSet(1, 1900.0), "PARAM_SET esc_max_us 1900"),
@@ -814,6 +828,7 @@ def encode_default(t: MessageType) -> bytes:
         MessageType.KEY_SET: KeySet(bytes(32)),
         MessageType.KEY_CLEAR: KeyClear(),
         MessageType.KEY_INFO: KeyInfo(bytes(4), 0),
+        MessageType.ALT_SENSORS: AltSensors(0, 0, 0.0, 0.0, 0),
         MessageType.PARAM_GET: ParamGet(0),
         MessageType.PARAM_SET: ParamSet(0, 0.0),
         MessageType.PARAM_SAVE: ParamSave(),

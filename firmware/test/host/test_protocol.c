@@ -90,6 +90,13 @@ static size_t msg_words(const st3m_msg_t *m, uint32_t *w)
         for (i = 0; i < 4u; i++) w[n++] = m->u.key_info.key_id[i];
         w[n++] = m->u.key_info.key_set;
         break;
+    case ST3M_MSG_ALT_SENSORS:
+        w[n++] = m->u.alt_sensors.baro_t_us;
+        w[n++] = m->u.alt_sensors.range_t_us;
+        w[n++] = f32_bits(m->u.alt_sensors.baro_alt_m);
+        w[n++] = f32_bits(m->u.alt_sensors.range_m);
+        w[n++] = m->u.alt_sensors.flags;
+        break;
     case ST3M_MSG_PARAM_GET:
         w[n++] = m->u.param_get.index;
         break;
@@ -169,6 +176,13 @@ static void msg_from_vector(const st3m_vec_good_t *g, st3m_msg_t *m)
     case ST3M_MSG_KEY_INFO:
         for (i = 0; i < 4u; i++) m->u.key_info.key_id[i] = (uint8_t)w[i];
         m->u.key_info.key_set = (uint8_t)w[4];
+        break;
+    case ST3M_MSG_ALT_SENSORS:
+        m->u.alt_sensors.baro_t_us = w[0];
+        m->u.alt_sensors.range_t_us = w[1];
+        m->u.alt_sensors.baro_alt_m = f32_of(w[2]);
+        m->u.alt_sensors.range_m = f32_of(w[3]);
+        m->u.alt_sensors.flags = (uint8_t)w[4];
         break;
     case ST3M_MSG_KEY_CLEAR:
     case ST3M_MSG_PARAM_SAVE:
@@ -361,6 +375,8 @@ static void test_sizes(void)
     PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_KEY_SET), ST3M_FRAME_SIZE_KEY_SET);
     PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_KEY_CLEAR), ST3M_FRAME_SIZE_KEY_CLEAR);
     PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_KEY_INFO), ST3M_FRAME_SIZE_KEY_INFO);
+    PT_CHECK_EQ("sizes", st3m_frame_size(ST3M_MSG_ALT_SENSORS), ST3M_FRAME_SIZE_ALT_SENSORS);
+    PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_ALT_SENSORS), 17u);
     PT_CHECK_EQ("sizes", st3m_frame_size(0x06u), 0u);
     PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_COMMAND), 20u);
     PT_CHECK_EQ("sizes", st3m_payload_size(ST3M_MSG_ARM), 1u);
@@ -659,11 +675,11 @@ static void test_oversize_boundary(void)
 /* Random messages of every type with random bits: encode, parse, same words. */
 static void test_random_roundtrip(void)
 {
-    static const uint8_t types[14] = {ST3M_MSG_COMMAND,     ST3M_MSG_ARM,         ST3M_MSG_TELEMETRY,
+    static const uint8_t types[15] = {ST3M_MSG_COMMAND,     ST3M_MSG_ARM,         ST3M_MSG_TELEMETRY,
                                       ST3M_MSG_STATUS,      ST3M_MSG_KEY_SET,     ST3M_MSG_KEY_CLEAR,
                                       ST3M_MSG_KEY_INFO,    ST3M_MSG_PARAM_GET,   ST3M_MSG_PARAM_SET,
                                       ST3M_MSG_PARAM_SAVE,  ST3M_MSG_OUTPUT_TEST, ST3M_MSG_PARAM_VALUE,
-                                      ST3M_MSG_SETUP_ACK,   ST3M_MSG_NAV_UPLINK};
+                                      ST3M_MSG_SETUP_ACK,   ST3M_MSG_NAV_UPLINK,  ST3M_MSG_ALT_SENSORS};
     uint32_t x = 0x12345678u;
     size_t it, i;
     st3m_parser_t p;
@@ -680,9 +696,9 @@ static void test_random_roundtrip(void)
         }
         memset(&m, 0, sizeof m);
         memcpy(&m.u, raw, sizeof raw);
-        m.type = types[it % 14u];
+        m.type = types[it % 15u];
         m.seq = (uint16_t)(x >> 8);
-        if ((it / 14u) % 2u == 1u) { /* every other round authenticated, with random trailer */
+        if ((it / 15u) % 2u == 1u) { /* every other round authenticated, with random trailer */
             m.flags = ST3M_FLAG_AUTH_TAG;
             memcpy(&m.auth, raw, sizeof m.auth);
         }

@@ -10,6 +10,16 @@ when it arrives, with its true measurement time and the preset's σ. Errors
 are those of the filter's current output against the truth, every 10 ms,
 from ``--skip`` seconds on; NIS is that of every position sample the filter
 tested, against the 95 % two-sided bounds of a mean of chi-square(3) values.
+
+Height (``height`` of each preset): the vertical error with the position
+source alone (``none``), with a barometer (``baro``) and with a barometer and
+a downward range finder (``baro_range``), the sensors modelled by
+:mod:`st3m.sim.altsensors` (BMP388 class at 25 Hz, VL53L1X class at 30 Hz,
+their own seeds). While a trajectory that starts on the ground rests there
+(its first second), every variant is told the height (0 m, 2 cm, at 10 Hz),
+as a ground station knows the vehicle sits at the take-off point before it
+arms. ``v_rms_m`` is the RMS vertical error from ``--skip`` on, ``v_land_rms_m``
+that of the last 5 s (the landing), ``v_max_m`` the largest.
 """
 
 from __future__ import annotations
@@ -47,11 +57,47 @@ def _yaw(q) -> float:
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
-def _fly_preset(truth, accel, gyro, quality, seed, skip_s):
+_HEIGHT_VARIANTS = {"none": (False, False), "baro": (True, False), "baro_range": (True, True)}
+
+
+def _height_events(truth, seed, baro: bool, rng_on: bool, on_ground: bool) -> dict[int, list]:
+    """IMU index -> [(kind, value, sigma)]: the height samples of a variant (module docstring)."""
+    from st3m.sim.altsensors import BaroModel, BaroParams, RangefinderModel, RangefinderParams
+
+    ev: dict[int, list] = {}
+    K = len(truth.t) - 1
+    if on_ground:
+        for k in range(99, min(1000, K), 100):
+            ev.setdefault(k, []).append(("height", 0.0, 0.02))
+    if baro:
+        bp = BaroParams()
+        bm = BaroModel(bp, 1, np.random.default_rng(seed + 2000))
+        step = int(round(1000 / bp.rate_hz))
+        for k in range(step - 1, K, step):
+            z = float(bm.read(truth.t[k + 1], truth.pos[k + 1 : k + 2, 2])[0])
+            ev.setdefault(k, []).append(("baro", z, bp.noise_m))
+    if rng_on:
+        rp = RangefinderParams()
+        rm = RangefinderModel(rp, 1, np.random.default_rng(seed + 3000))
+        step = int(round(1000 / rp.rate_hz))
+        for k in range(step - 1, K, step):
+            q = truth.q[k + 1]
+            c = 1 - 2 * (q[1] ** 2 + q[2] ** 2)
+            r, ok = rm.read(truth.pos[k + 1 : k + 2, 2], np.array([c]))
+            if ok[0]:
+                sig = rp.noise_m + rp.noise_frac * float(r[0])
+                ev.setdefault(k, []).append(("range", float(r[0]), sig))
+    return ev
+
+
+def _fly_preset(truth, accel, gyro, quality, seed, skip_s, heights=None):
     from st3m.nav.cbind import CNav
     from st3m.simdevice.source_quality import impair_source
 
     nav = CNav()
+    heights = heights or {}
+    fuse_h = {"height": nav.fuse_height, "baro": nav.fuse_baro, "range": nav.fuse_range}
+    evz: list[float] = []
     samples = impair_source(truth.t, truth.pos, truth.vel, quality, seed=seed + 1000)
     k_arr = [int(math.ceil(s.t_arrival_s * 1000.0 - 1e-6)) - 1 for s in samples]
     nis: list[float] = []
@@ -69,6 +115,8 @@ def _fly_preset(truth, accel, gyro, quality, seed, skip_s):
             nav.fuse_pos(s.pos_ned, sp, tm, now_us)
             nav.fuse_vel(s.vel_ned, (s.sigma_vel_m_s,) * 3, tm, now_us)
             j += 1
+        for kind, z, sig in heights.get(k, ()):
+            fuse_h[kind](z, sig, now_us, now_us)
         if k % 10 == 9:
             d = nav.diag()
             tested = d["fused_pos"] + d["rej_pos"]
@@ -80,6 +128,7 @@ def _fly_preset(truth, accel, gyro, quality, seed, skip_s):
                 p, v, q = nav.output()
                 qt = truth.q[k + 1]
                 ep.append(np.sum((p - truth.pos[k + 1]) ** 2))
+                evz.append(float(p[2] - truth.pos[k + 1, 2]))
                 ev.append(np.sum((v - truth.vel[k + 1]) ** 2))
                 dot = min(1.0, abs(float(np.dot(q, qt))))
                 ea.append(2.0 * math.acos(dot))
@@ -89,7 +138,15 @@ def _fly_preset(truth, accel, gyro, quality, seed, skip_s):
                 ey.append(abs((_yaw(q) - _yaw(qt) + math.pi) % (2 * math.pi) - math.pi))
     d = nav.diag()
     ea_deg = np.degrees(np.array(ea))
+    vz = np.array(evz)
+    n_land = min(len(vz), 500)
     return {
+        "v_rms_m": float(np.sqrt(np.mean(vz**2))),
+        "v_land_rms_m": float(np.sqrt(np.mean(vz[-n_land:] ** 2))),
+        "v_max_m": float(np.max(np.abs(vz))),
+        "fused_baro": d["fused_baro"],
+        "fused_rng": d["fused_rng"],
+        "rng_resets": d["rng_resets"],
         "pos_rms_m": float(np.sqrt(np.mean(ep))),
         "vel_rms_m_s": float(np.sqrt(np.mean(ev))),
         "att_rms_deg": float(np.sqrt(np.mean(ea_deg**2))),
@@ -122,7 +179,8 @@ def bench_nav(
         raise St3mError(f"--seeds must be >= 1, got {seeds}")
     qualities = [preset(p) for p in presets]
     veh = load_vehicle()
-    truth = kinematic_truth(load_trajectory(trajectory))
+    traj = load_trajectory(trajectory)
+    truth = kinematic_truth(traj)
     out = {
         "trajectory": trajectory,
         "imu_rate_hz": 1000,
@@ -133,10 +191,22 @@ def bench_nav(
     }
     for q in qualities:
         runs = []
+        height: dict[str, dict] = {}
         for seed in range(seeds):
             accel, gyro, _, _ = imu_samples(truth, veh.imu, np.random.default_rng(seed))
-            runs.append(_fly_preset(truth, accel, gyro, q, seed, skip_s))
+            for name, (baro, rng_on) in _HEIGHT_VARIANTS.items():
+                ev = _height_events(truth, seed, baro, rng_on, traj.start_on_ground)
+                r = _fly_preset(truth, accel, gyro, q, seed, skip_s, ev)
+                if name == "none":
+                    runs.append(r)
+                h = height.setdefault(name, {"v_rms_m": [], "v_land_rms_m": [], "v_max_m": []})
+                for key in h:
+                    h[key].append(r[key])
         agg = {k: float(np.mean([r[k] for r in runs])) for k in runs[0]}
+        agg["height"] = {
+            name: {k: float(np.max(v) if k == "v_max_m" else np.mean(v)) for k, v in h.items()}
+            for name, h in height.items()
+        }
         agg["att_max_deg"] = float(max(r["att_max_deg"] for r in runs))
         agg["tilt_max_deg"] = float(max(r["tilt_max_deg"] for r in runs))
         n = int(sum(r["nis_n"] for r in runs))
@@ -182,3 +252,8 @@ def nav(
                 f"{r['att_max_deg']:12.2f} {r['tilt_rms_deg']:6.2f}/{r['tilt_max_deg']:6.2f} "
                 f"{r['yaw_rms_deg']:8.2f} {r['nis_mean']:9.2f} [{lo:5.2f}, {hi:5.2f}] {flag:12s} "
                 f"{r['rejected_pos']:.0f}/{r['rejected_vel']:.0f}")  # fmt: skip
+    c.print("vertical error, m (RMS from the skip / RMS of the last 5 s / max): ")
+    for name, r in res["presets"].items():
+        cells = [f"{v}: {h['v_rms_m']:.3f}/{h['v_land_rms_m']:.3f}/{h['v_max_m']:.2f}"
+                 for v, h in r["height"].items()]  # fmt: skip
+        c.print(f"{name:8s} " + "   ".join(cells))

@@ -24,6 +24,7 @@ from st3m.protocol.codec import (
     f32_from_bits,
 )
 from st3m.protocol.messages import (
+    AltSensors,
     Arm,
     Command,
     KeyClear,
@@ -113,6 +114,16 @@ class _KeyInfo(Structure):
     _fields_ = [("key_id", c_uint8 * 4), ("key_set", c_uint8)]
 
 
+class _AltSensors(Structure):
+    _fields_ = [
+        ("baro_t_us", c_uint32),
+        ("range_t_us", c_uint32),
+        ("baro_alt_m", c_uint32),
+        ("range_m", c_uint32),
+        ("flags", c_uint8),
+    ]
+
+
 class _ParamGet(Structure):
     _fields_ = [("index", c_uint16)]
 
@@ -160,6 +171,7 @@ class _U(Union):
         ("status", _Status),
         ("key_set", _KeySet),
         ("key_info", _KeyInfo),
+        ("alt_sensors", _AltSensors),
         ("param_get", _ParamGet),
         ("param_set", _ParamSet),
         ("output_test", _OutputTest),
@@ -298,6 +310,11 @@ def _message(m: _Msg) -> Message:
         return KeyClear()
     if m.type == MessageType.KEY_INFO:
         return KeyInfo(bytes(u.key_info.key_id), u.key_info.key_set)
+    if m.type == MessageType.ALT_SENSORS:
+        a = u.alt_sensors
+        return AltSensors(
+            a.baro_t_us, a.range_t_us, f32_from_bits(a.baro_alt_m), f32_from_bits(a.range_m), a.flags
+        )
     if m.type == MessageType.PARAM_GET:
         return ParamGet(u.param_get.index)
     if m.type == MessageType.PARAM_SET:
@@ -424,6 +441,10 @@ def c_encode(msg: Message, seq: int, buf_size: int = 128, auth: Auth | None = No
     elif isinstance(msg, KeyInfo):
         m.u.key_info.key_id[:] = list(msg.key_id)
         m.u.key_info.key_set = msg.key_set
+    elif isinstance(msg, AltSensors):
+        a = m.u.alt_sensors
+        a.baro_t_us, a.range_t_us, a.flags = msg.baro_t_us, msg.range_t_us, msg.flags
+        a.baro_alt_m, a.range_m = f32_bits(msg.baro_alt_m), f32_bits(msg.range_m)
     elif isinstance(msg, ParamGet):
         m.u.param_get.index = msg.index
     elif isinstance(msg, ParamSet):

@@ -35,6 +35,7 @@ from typing import Any
 from st3m.errors import St3mError
 from st3m.protocol import cobs
 from st3m.protocol.messages import (
+    AltSensors,
     Arm,
     Command,
     KeyClear,
@@ -100,6 +101,7 @@ PAYLOAD_LEN: dict[int, int] = {
     MessageType.TELEMETRY: 48,
     MessageType.STATUS: 28,
     MessageType.KEY_INFO: 5,
+    MessageType.ALT_SENSORS: 17,
     MessageType.PARAM_GET: 2,
     MessageType.PARAM_SET: 6,
     MessageType.PARAM_SAVE: 0,
@@ -331,6 +333,14 @@ _LAYOUTS = (
         lambda f: KeyInfo(f[0], f[1]),
     ),
     _Layout(
+        MessageType.ALT_SENSORS,
+        struct.Struct("<2I2fB"),
+        struct.Struct("<2I2IB"),
+        slice(2, 4),
+        lambda m: (m.baro_t_us, m.range_t_us, m.baro_alt_m, m.range_m, m.flags),
+        lambda f: AltSensors(*f),
+    ),
+    _Layout(
         MessageType.PARAM_GET,
         struct.Struct("<H"),
         struct.Struct("<H"),
@@ -389,6 +399,7 @@ _BY_CLASS: dict[type, _Layout] = {
     KeySet: _BY_TYPE[MessageType.KEY_SET],
     KeyClear: _BY_TYPE[MessageType.KEY_CLEAR],
     KeyInfo: _BY_TYPE[MessageType.KEY_INFO],
+    AltSensors: _BY_TYPE[MessageType.ALT_SENSORS],
     ParamGet: _BY_TYPE[MessageType.PARAM_GET],
     ParamSet: _BY_TYPE[MessageType.PARAM_SET],
     ParamSave: _BY_TYPE[MessageType.PARAM_SAVE],

@@ -27,6 +27,11 @@ __all__ = [
     "KeySet",
     "KeyClear",
     "KeyInfo",
+    "AltSensors",
+    "ALT_FLAG_BARO_PRESENT",
+    "ALT_FLAG_BARO_VALID",
+    "ALT_FLAG_RANGE_PRESENT",
+    "ALT_FLAG_RANGE_VALID",
     "ParamGet",
     "ParamSet",
     "ParamSave",
@@ -64,6 +69,7 @@ class MessageType(IntEnum):
     TELEMETRY = 0x81
     STATUS = 0x82
     KEY_INFO = 0x83
+    ALT_SENSORS = 0x84
     PARAM_VALUE = 0x90
     SETUP_ACK = 0x91
 
@@ -254,6 +260,49 @@ class KeyInfo:
     key_set: int
 
 
+ALT_FLAG_BARO_PRESENT = 0x01
+""":attr:`AltSensors.flags`: a barometer answered at boot."""
+ALT_FLAG_BARO_VALID = 0x02
+""":attr:`AltSensors.flags`: ``baro_alt_m`` is a good reading."""
+ALT_FLAG_RANGE_PRESENT = 0x04
+""":attr:`AltSensors.flags`: a range finder answered at boot."""
+ALT_FLAG_RANGE_VALID = 0x08
+""":attr:`AltSensors.flags`: ``range_m`` is in range."""
+
+
+@dataclass(frozen=True, slots=True)
+class AltSensors:
+    """ALT_SENSORS (0x84), vehicle -> ground, 10 Hz when a height sensor is fitted; 17-byte payload.
+
+    The newest barometer and downward range-finder readings (``protocol/SPEC.md``, "ALT_SENSORS").
+
+    Attributes:
+        baro_t_us / range_t_us: u32, vehicle clock when each was read, us.
+        baro_alt_m: f32, altitude up above the baro's own reference, m.
+        range_m: f32, slant range along body +z to the ground, m.
+        flags: u8, ``ALT_FLAG_*`` (present at boot, valid reading), bits 4..7 zero.
+    """
+
+    TYPE: ClassVar[MessageType] = MessageType.ALT_SENSORS
+    baro_t_us: int
+    range_t_us: int
+    baro_alt_m: float
+    range_m: float
+    flags: int
+
+    @property
+    def baro_ok(self) -> bool:
+        """A baro is fitted and this reading is good."""
+        m = ALT_FLAG_BARO_PRESENT | ALT_FLAG_BARO_VALID
+        return self.flags & m == m
+
+    @property
+    def range_ok(self) -> bool:
+        """A range finder is fitted and this reading is in range."""
+        m = ALT_FLAG_RANGE_PRESENT | ALT_FLAG_RANGE_VALID
+        return self.flags & m == m
+
+
 @dataclass(frozen=True, slots=True)
 class NavUplink:
     """NAV_UPLINK (0x05), ground -> vehicle in on-board mode, at the position source's rate; 80-byte payload.
@@ -424,6 +473,7 @@ Message = (
     Command
     | Arm
     | NavUplink
+    | AltSensors
     | Telemetry
     | Status
     | KeySet

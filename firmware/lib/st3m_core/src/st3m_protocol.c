@@ -102,6 +102,7 @@ int st3m_type_known(uint8_t type)
     case ST3M_MSG_TELEMETRY:
     case ST3M_MSG_STATUS:
     case ST3M_MSG_KEY_INFO:
+    case ST3M_MSG_ALT_SENSORS:
     case ST3M_MSG_PARAM_GET:
     case ST3M_MSG_PARAM_SET:
     case ST3M_MSG_PARAM_SAVE:
@@ -131,6 +132,8 @@ size_t st3m_payload_size(uint8_t type)
         return ST3M_PAYLOAD_STATUS;
     case ST3M_MSG_KEY_INFO:
         return ST3M_PAYLOAD_KEY_INFO;
+    case ST3M_MSG_ALT_SENSORS:
+        return ST3M_PAYLOAD_ALT_SENSORS;
     case ST3M_MSG_PARAM_GET:
         return ST3M_PAYLOAD_PARAM_GET;
     case ST3M_MSG_PARAM_SET:
@@ -197,6 +200,15 @@ static size_t encode_signed_part(const st3m_msg_t *msg, uint8_t *body)
         b[4] = msg->u.key_info.key_set;
         b += ST3M_PAYLOAD_KEY_INFO;
         break;
+    case ST3M_MSG_ALT_SENSORS: {
+        const st3m_alt_sensors_t *a = &msg->u.alt_sensors;
+        b = put_u32(b, a->baro_t_us);
+        b = put_u32(b, a->range_t_us);
+        b = put_f32s(b, &a->baro_alt_m, 1u);
+        b = put_f32s(b, &a->range_m, 1u);
+        *b++ = a->flags;
+        break;
+    }
     case ST3M_MSG_PARAM_GET:
         b = put_u16(b, msg->u.param_get.index);
         break;
@@ -368,6 +380,15 @@ static void decode_payload(const uint8_t *pl, uint8_t type, st3m_msg_t *m)
         memcpy(m->u.key_info.key_id, pl, 4u);
         m->u.key_info.key_set = pl[4];
         break;
+    case ST3M_MSG_ALT_SENSORS: {
+        st3m_alt_sensors_t *a = &m->u.alt_sensors;
+        a->baro_t_us = get_u32(pl);
+        a->range_t_us = get_u32(pl + 4);
+        get_f32s(pl + 8, &a->baro_alt_m, 1u);
+        get_f32s(pl + 12, &a->range_m, 1u);
+        a->flags = pl[16];
+        break;
+    }
     case ST3M_MSG_PARAM_GET:
         m->u.param_get.index = get_u16(pl);
         break;

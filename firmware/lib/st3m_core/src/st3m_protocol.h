@@ -44,6 +44,7 @@ extern "C" {
 #define ST3M_PAYLOAD_TELEMETRY 48u
 #define ST3M_PAYLOAD_STATUS 28u
 #define ST3M_PAYLOAD_KEY_INFO 5u
+#define ST3M_PAYLOAD_ALT_SENSORS 17u
 /* Setup over USB (SPEC.md "Setup messages"): parameters and bench outputs. */
 #define ST3M_PAYLOAD_PARAM_GET 2u
 #define ST3M_PAYLOAD_PARAM_SET 6u
@@ -74,6 +75,7 @@ extern "C" {
 #define ST3M_FRAME_SIZE_TELEMETRY 59u
 #define ST3M_FRAME_SIZE_STATUS 39u
 #define ST3M_FRAME_SIZE_KEY_INFO 16u
+#define ST3M_FRAME_SIZE_ALT_SENSORS 28u
 #define ST3M_FRAME_SIZE_PARAM_GET 13u
 #define ST3M_FRAME_SIZE_PARAM_SET 17u
 #define ST3M_FRAME_SIZE_PARAM_SAVE 11u
@@ -118,6 +120,7 @@ enum {
     ST3M_MSG_TELEMETRY = 0x81,
     ST3M_MSG_STATUS = 0x82,
     ST3M_MSG_KEY_INFO = 0x83,
+    ST3M_MSG_ALT_SENSORS = 0x84,
     ST3M_MSG_PARAM_VALUE = 0x90,
     ST3M_MSG_SETUP_ACK = 0x91
 };
@@ -159,6 +162,19 @@ typedef struct {
     float ref_acc[3];   /* its acceleration, NED m/s^2 */
     float ref_yaw;      /* heading frame the policy sees, rad */
 } st3m_nav_uplink_t;
+
+/* ALT_SENSORS (SPEC.md): the newest barometer and range-finder readings. */
+#define ST3M_ALT_FLAG_BARO_PRESENT 0x01u  /* a barometer answered at boot */
+#define ST3M_ALT_FLAG_BARO_VALID 0x02u    /* baro_alt_m is a good reading */
+#define ST3M_ALT_FLAG_RANGE_PRESENT 0x04u /* a range finder answered at boot */
+#define ST3M_ALT_FLAG_RANGE_VALID 0x08u   /* range_m is in range (a ranging status of 0) */
+typedef struct {
+    uint32_t baro_t_us;  /* vehicle clock when the baro was read, us */
+    uint32_t range_t_us; /* vehicle clock when the range was read, us */
+    float baro_alt_m;    /* altitude up above the baro's reference, m */
+    float range_m;       /* slant range along body +z, m */
+    uint8_t flags;       /* ST3M_ALT_FLAG_* */
+} st3m_alt_sensors_t;
 
 typedef struct {
     uint32_t time_us;      /* vehicle clock, us */
@@ -237,6 +253,7 @@ typedef struct {
         st3m_status_t status;
         st3m_key_set_t key_set;
         st3m_key_info_t key_info;
+        st3m_alt_sensors_t alt_sensors;
         st3m_param_get_t param_get;
         st3m_param_set_t param_set;
         st3m_output_test_t output_test;
