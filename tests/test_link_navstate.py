@@ -255,3 +255,43 @@ def test_a_filter_that_gates_out_every_sample_goes_stale():
     # the last accepted sample was measured at 2.9 s: valid until 3.9 s, stale after
     assert valid[385] and not any(valid[395:])
     assert acc.since_fix_s == pytest.approx(6.0 - 0.01 - 2.9, abs=0.02)
+
+
+def _resting(nav: GroundNav, seconds: float, alt_flags: int | None):
+    """On the ground (truth z = 0), DISARMED; the GPS height 0.8 m off, the baro offset 5 m."""
+    from st3m.protocol import AltSensors
+
+    est = None
+    for k in range(int(seconds * 100)):
+        t_us = 1_000_000 + k * 10_000
+        tel = _tel(t_us)
+        ts = 1_000_000 + (k // 10) * 100_000  # 10 Hz
+        s = PositionSample(
+            k // 10, ts, True, np.array([0.0, 0.0, 0.8]), np.zeros(3), k // 10, 0.5, 0.8, 0.1, 0.0
+        )
+        nav.update(tel, s, 0.0)
+        if alt_flags is not None and k % 10 == 5:
+            nav.update_alt(AltSensors(t_us, t_us, 5.0, 0.05, alt_flags))
+        est = nav.estimate(tel)
+    return est
+
+
+def test_a_baro_ties_the_height_to_the_ground_the_vehicle_rests_on():
+    gps_only = _resting(GroundNav(), 20.0, None)
+    assert gps_only.state.pos[0, 2] == pytest.approx(0.8, abs=0.3)  # on the GPS's height
+    nav = GroundNav()
+    with_baro = _resting(nav, 20.0, 0x03)  # baro present and valid, no range finder
+    assert abs(with_baro.state.pos[0, 2]) < 0.05
+    d = nav.nav.diag()
+    assert d["baro_valid"] == 1 and d["fused_baro"] > 150 and d["fused_hgt"] > 150 and d["fused_rng"] == 0
+    assert d["full"] == 0 and d["late"] == 0
+    assert nav.nav.state()[16] == pytest.approx(5.0, abs=0.05)  # the baro's offset
+    assert nav.alt_fed == [nav.alt_fed[0], 0]
+    rng = GroundNav(rest_height_m=None)  # no resting height: the range finder alone pins it
+    with_range = _resting(rng, 20.0, 0x0C)
+    assert abs(with_range.state.pos[0, 2]) < 0.05 and rng.nav.diag()["fused_rng"] > 100
+
+
+def test_bad_height_sensor_sigmas_refused():
+    with pytest.raises(St3mError, match="baro sigma"):
+        GroundNav(baro_sigma_m=0.0)

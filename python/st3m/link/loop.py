@@ -61,7 +61,7 @@ from st3m.link.status import LoopStats, StatusLine
 from st3m.link.supervisor import Operator, Output, Phase, Supervisor, SupervisorConfig
 from st3m.planning.balancepath import BalanceConfig, config_for
 from st3m.planning.trajectories import Trajectory
-from st3m.protocol import Arm, Command, Decoder, ErrorKind, Status, Telemetry, encode
+from st3m.protocol import AltSensors, Arm, Command, Decoder, ErrorKind, Status, Telemetry, encode
 from st3m.protocol.messages import VehicleState
 from st3m.sim.params import VehicleParams
 
@@ -470,6 +470,8 @@ class GroundStation:
             self._apply(self.sup.on_status(ev.seq, msg))
         elif isinstance(msg, Telemetry):
             self._on_telemetry(ev.seq, msg, t_rx, decode_us)
+        elif isinstance(msg, AltSensors):
+            self.sup.on_alt_sensors(msg)
         # an uplink message type echoed back: ignore
 
     def _now_us(self) -> int:

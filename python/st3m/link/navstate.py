@@ -27,6 +27,16 @@ accepted (fused, not gated out) a position sample measured at most
 the IMU through a dropout that long). :meth:`GroundNav.accuracy` reports the
 filter's own 1-sigma errors (from its covariance) and the source's reported
 accuracy, for the pre-arm checks, the status line and the log.
+
+Height sensors (ALT_SENSORS, :meth:`GroundNav.update_alt`): each new baro
+reading (``baro_sigma_m``) and each valid range-finder reading (its sigma
+``range_sigma_m`` plus ``range_sigma_frac`` of the range) is fused at its
+vehicle-clock time. Once a baro is fused, the filter is also told, while the
+vehicle is DISARMED and still, that it rests at ``rest_height_m`` (NED down,
+0: the take-off point is the ground of the flight frame), 2 cm, at most at
+10 Hz: that ties the baro's offset to the ground, so the height flown is the
+one above the take-off point (as ArduPilot zeroes its baro at arming), not
+the GPS's.
 """
 
 from __future__ import annotations
@@ -39,7 +49,7 @@ import numpy as np
 from st3m.errors import St3mError
 from st3m.link.estimator import Estimate, u32_diff_us
 from st3m.link.position import PositionSample
-from st3m.protocol import Telemetry
+from st3m.protocol import AltSensors, Telemetry
 from st3m.sim.plant import FlightState
 
 __all__ = ["GroundNav", "NavAccuracy"]
@@ -99,7 +109,16 @@ class GroundNav:
     ``calib_s`` / ``calib_max_s``: the gyro rest calibration (module docstring), s.
     """
 
-    def __init__(self, coast_s: float = 5.0, calib_s: float = 2.0, calib_max_s: float = 10.0) -> None:
+    def __init__(
+        self,
+        coast_s: float = 5.0,
+        calib_s: float = 2.0,
+        calib_max_s: float = 10.0,
+        baro_sigma_m: float = 0.15,
+        range_sigma_m: float = 0.02,
+        range_sigma_frac: float = 0.005,
+        rest_height_m: float | None = 0.0,
+    ) -> None:
         if not (math.isfinite(coast_s) and coast_s > 0):
             raise St3mError(f"navigation coast time must be a finite number of seconds > 0, got {coast_s!r}")
         if not (
@@ -109,8 +128,20 @@ class GroundNav:
                 "gyro calibration needs 0 <= calib_s <= calib_max_s (finite, s), "
                 f"got {calib_s!r}, {calib_max_s!r}"
             )
+        for name, v in (("baro", baro_sigma_m), ("range", range_sigma_m)):
+            if not (math.isfinite(v) and v > 0):
+                raise St3mError(f"{name} sigma must be a finite number of metres > 0, got {v!r}")
         self.coast_s = coast_s
         self.calib_s, self.calib_max_s = calib_s, calib_max_s
+        self.baro_sigma_m, self.range_sigma_m, self.range_sigma_frac = (
+            baro_sigma_m,
+            range_sigma_m,
+            range_sigma_frac,
+        )
+        self.rest_height_m = rest_height_m
+        self._alt_t = [None, None]  # vehicle times of the last baro / range reading fused
+        self._rest_t_us: int | None = None
+        self.alt_fed = [0, 0]  # baro / range readings handed to the filter
         self.gyro_offset = np.zeros(3)  # rad/s, the rest calibration (taken off every gyro sample)
         self.calibrated = False
         self._still: list[tuple[float, float, float]] = []
@@ -154,6 +185,7 @@ class GroundNav:
             for _ in range(n):
                 self.nav.predict(tel.accel, w, dt / n)
             self._decided()
+            self._rest(tel)
         if sample is None:
             return
         key = (sample.seq, sample.t_us, sample.received)
@@ -175,6 +207,39 @@ class GroundNav:
         else:
             self._queued.append(t_meas)
         self._decided()
+
+    def update_alt(self, alt: AltSensors) -> None:
+        """One ALT_SENSORS frame: its new, valid readings fused at their vehicle-clock time."""
+        if self.nav is None or self._t_us is None:
+            return
+        now = self._t_us
+        if alt.baro_ok and math.isfinite(alt.baro_alt_m) and alt.baro_t_us != self._alt_t[0]:
+            self._alt_t[0] = alt.baro_t_us
+            self.alt_fed[0] += 1
+            self.nav.fuse_baro(alt.baro_alt_m, self.baro_sigma_m, alt.baro_t_us, now)
+        if (
+            alt.range_ok
+            and math.isfinite(alt.range_m)
+            and alt.range_m > 0
+            and alt.range_t_us != self._alt_t[1]
+        ):
+            self._alt_t[1] = alt.range_t_us
+            self.alt_fed[1] += 1
+            sig = self.range_sigma_m + self.range_sigma_frac * alt.range_m
+            self.nav.fuse_range(alt.range_m, sig, alt.range_t_us, now)
+
+    def _rest(self, tel: Telemetry) -> None:
+        """DISARMED, still, with a baro: the resting height (module docstring), at most 10 Hz."""
+        if self.rest_height_m is None or tel.state != 0 or not self.nav.diag()["baro_valid"]:
+            return
+        f = math.sqrt(sum(a * a for a in tel.accel))
+        w = np.asarray(tel.gyro, dtype=float) - self.gyro_offset
+        if float(np.max(np.abs(w))) >= 0.05 or abs(f - _G) >= 0.5:
+            return
+        if self._rest_t_us is not None and 0 <= u32_diff_us(tel.time_us, self._rest_t_us) < 100_000:
+            return
+        self._rest_t_us = tel.time_us
+        self.nav.fuse_height(self.rest_height_m, 0.02, tel.time_us, tel.time_us)
 
     def _decided(self) -> None:
         """Follow the filter's verdicts: the newest position it *accepted* (not gated out) is the fix."""

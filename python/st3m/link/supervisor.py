@@ -62,6 +62,7 @@ from st3m.planning.balancepath import BalanceConfig, BalancePlanner
 from st3m.planning.trajectories import Trajectory
 from st3m.protocol.codec import ErrorKind
 from st3m.protocol.messages import (
+    AltSensors,
     Arm,
     ArmRefusal,
     Command,
@@ -210,6 +211,11 @@ class Supervisor:
         self.vrefusal = tel.arm_refusal
         del self._out
         return out
+
+    def on_alt_sensors(self, alt: AltSensors) -> None:
+        """One ALT_SENSORS frame: the height sensors, for the navigation filter (none: ignored)."""
+        if self.nav is not None:
+            self.nav.update_alt(alt)
 
     def on_status(self, seq: int, st: Status) -> Output:
         out = Output()
