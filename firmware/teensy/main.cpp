@@ -23,6 +23,7 @@
 #include <Wire.h>
 #include <avr/eeprom.h>
 
+#include "altsensors.h"
 #include "board.h"
 #include "mpu6050.h"
 #include "st3m_fw.h"
@@ -286,6 +287,7 @@ void setup()
     Wire.begin();
     Wire.setClock(ST3M_I2C_HZ);
     st3m_imu_health_init(&g_imu, nullptr, micros());
+    altsensors_begin(&g_fw); // optional baro and range finder: absent ones are not fused
 
     // 3. The watchdog and the schedule.
     watchdog_begin();
@@ -315,6 +317,7 @@ void loop()
     key_store_and_answer();
 
     imu_tick(now);
+    altsensors_tick(&g_fw, now);
 
     st3m_fw_set_health(&g_fw, g_tick.overruns, battery_mv());
     st3m_fw_outputs_t out;

@@ -288,6 +288,7 @@ bool st3m_fw_init(st3m_fw_t *fw, const st3m_fw_config_t *cfg, uint32_t now_us)
     st3m_auth_init(&fw->auth, 1u);
     st3m_parser_init(&fw->usb_parser);
     st3m_onboard_init(&fw->onboard);
+    st3m_altsens_init(&fw->altsens);
 #if defined(ST3M_WITH_POLICY)
     fw->policy_fn = st3m_fw_policy_adapter_;
 #if defined(ST3M_POLICY_OBS_DIM) && ST3M_POLICY_OBS_DIM == ST3M_OBS_DIM
@@ -581,6 +582,21 @@ void st3m_fw_imu_sample(st3m_fw_t *fw, const float accel[3], const float gyro[3]
     fw->imu_us = now_us;
     fw->have_imu = true;
     st3m_onboard_imu(&fw->onboard, accel, gyro, now_us);
+}
+
+void st3m_fw_alt_present(st3m_fw_t *fw, bool baro, bool range)
+{
+    st3m_altsens_present(&fw->altsens, baro, range);
+}
+
+void st3m_fw_baro_sample(st3m_fw_t *fw, float alt_m, bool valid, uint32_t now_us)
+{
+    st3m_altsens_baro(&fw->altsens, &fw->onboard.nav, alt_m, valid, now_us);
+}
+
+void st3m_fw_range_sample(st3m_fw_t *fw, float range_m, bool valid, uint32_t now_us)
+{
+    st3m_altsens_range(&fw->altsens, &fw->onboard.nav, range_m, valid, now_us);
 }
 
 void st3m_fw_set_health(st3m_fw_t *fw, uint32_t loop_overruns, uint16_t battery_mv)
@@ -918,6 +934,15 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
     }
     if (st3m_fw_due_(now_us, &fw->last_status_us, fw->cfg.status_period_us)) {
         st3m_fw_send_status_(fw, now_us);
+    }
+    {
+        st3m_msg_t m;
+        memset(&m, 0, sizeof m);
+        if (st3m_altsens_due(&fw->altsens, now_us, &m.u.alt_sensors)) {
+            m.type = ST3M_MSG_ALT_SENSORS;
+            m.seq = fw->tx_seq++;
+            st3m_fw_queue_(fw, &m);
+        }
     }
     return (uint8_t)s;
 }

@@ -41,6 +41,7 @@
 #include "st3m_auth.h"
 #include "st3m_failsafe.h"
 #include "st3m_level.h"
+#include "st3m_altsens.h"
 #include "st3m_onboard.h"
 #include "st3m_outputs.h"
 #include "st3m_protocol.h"
@@ -262,6 +263,7 @@ typedef struct {
     uint8_t key_pending[ST3M_AUTH_KEY_SIZE]; /* the key to store (zeros when cleared) */
     st3m_onboard_t onboard;      /* on-board mode: navigation filter, reference, policy hold */
     struct st3m_setup *setup;    /* NULL: setup frames are ignored (st3m_setup_attach) */
+    st3m_altsens_t altsens;      /* optional baro and range finder (st3m_altsens.h) */
 } st3m_fw_t;
 
 /* Which sizeof st3m_fw_sizeof() reports (for the host binding's layout check). */
@@ -332,6 +334,12 @@ bool st3m_fw_key_info(const st3m_fw_t *fw, uint8_t key_id[4], uint32_t *session)
 /* One IMU sample, body FRD: specific force m/s^2, angular rate rad/s.
  * Non-finite samples are dropped (counted; IMU fault after imu_timeout_us). */
 void st3m_fw_imu_sample(st3m_fw_t *fw, const float accel[3], const float gyro[3], uint32_t now_us);
+
+/* Height sensors (st3m_altsens.h): which the glue found at boot, then each reading
+ * with the glue's verdict; fused on board and sent as ALT_SENSORS at 10 Hz. */
+void st3m_fw_alt_present(st3m_fw_t *fw, bool baro, bool range);
+void st3m_fw_baro_sample(st3m_fw_t *fw, float alt_m, bool valid, uint32_t now_us);
+void st3m_fw_range_sample(st3m_fw_t *fw, float range_m, bool valid, uint32_t now_us);
 
 /* Glue-side health for STATUS (loop overruns counted by the main loop). */
 void st3m_fw_set_health(st3m_fw_t *fw, uint32_t loop_overruns, uint16_t battery_mv);
