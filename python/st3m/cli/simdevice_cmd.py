@@ -76,6 +76,12 @@ def sim_device(
             "(seeded by --seed; docs/position-source.md, 'Source quality presets').",
         ),
     ] = "truth",
+    baro: Annotated[
+        bool, typer.Option("--baro", help="Fit a BMP388-class barometer (25 Hz; sent as ALT_SENSORS).")
+    ] = False,
+    rangefinder: Annotated[
+        bool, typer.Option("--rangefinder", help="Fit a VL53L1X-class downward range finder (30 Hz, 4 m).")
+    ] = False,
     latency_ms: Annotated[
         float, typer.Option("--latency-ms", help="One-way latency, ms of simulation time.")
     ] = 0.0,
@@ -221,7 +227,7 @@ def sim_device(
         link_key = read_key_file(key)
     cfg = DeviceConfig(speed=spd, lockstep=ls, impairments=imp, seed=seed, duration_s=duration,
                        imu_noise=not ideal_imu, randomize=randomize, key=link_key,
-                       session=session, eeprom=eeprom)  # fmt: skip
+                       session=session, eeprom=eeprom, baro=baro, rangefinder=rangefinder)  # fmt: skip
     ports = [PtyPort(pty_link)]
     if tcp is not None:
         ports.append(TcpPort(tcp))

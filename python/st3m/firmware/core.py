@@ -250,6 +250,9 @@ def _lib(policy: bool = False) -> ctypes.CDLL:
         "st3m_fw_key_info": ([vp, ctypes.c_char_p, ctypes.POINTER(u32)], ctypes.c_bool),
         "st3m_fw_imu_sample": ([vp, ctypes.POINTER(_f), ctypes.POINTER(_f), u32], None),
         "st3m_fw_set_health": ([vp, u32, ctypes.c_uint16], None),
+        "st3m_fw_alt_present": ([vp, ctypes.c_bool, ctypes.c_bool], None),
+        "st3m_fw_baro_sample": ([vp, _f, ctypes.c_bool, u32], None),
+        "st3m_fw_range_sample": ([vp, _f, ctypes.c_bool, u32], None),
         "st3m_fw_update": ([vp, u32, ctypes.POINTER(_FwOutputs)], ctypes.c_uint8),
         "st3m_fw_tx": ([vp, ctypes.c_char_p, ctypes.c_size_t], ctypes.c_size_t),
         "st3m_fw_tx_pending": ([vp], ctypes.c_size_t),
@@ -475,6 +478,18 @@ class FirmwareCore:
     @property
     def tx_pending(self) -> int:
         return int(self._lib.st3m_fw_tx_pending(self._dev))
+
+    def alt_present(self, baro: bool, rangefinder: bool) -> None:
+        """Which height sensors the glue found at boot (st3m_altsens.h); absent ones are never fused."""
+        self._lib.st3m_fw_alt_present(self._dev, bool(baro), bool(rangefinder))
+
+    def baro_sample(self, alt_m: float, valid: bool, now_us: int) -> None:
+        """A barometer reading: altitude up above its reference, m, with the glue's verdict."""
+        self._lib.st3m_fw_baro_sample(self._dev, float(alt_m), bool(valid), now_us & _U32)
+
+    def range_sample(self, range_m: float, valid: bool, now_us: int) -> None:
+        """A downward range-finder reading: slant range, m, with the glue's verdict (in range)."""
+        self._lib.st3m_fw_range_sample(self._dev, float(range_m), bool(valid), now_us & _U32)
 
     def set_health(self, loop_overruns: int, battery_mv: int) -> None:
         """Values the STATUS frame reports (the Teensy glue's loop overruns, battery)."""

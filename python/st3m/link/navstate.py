@@ -32,8 +32,9 @@ Height sensors (ALT_SENSORS, :meth:`GroundNav.update_alt`): each new baro
 reading (``baro_sigma_m``) and each valid range-finder reading (its sigma
 ``range_sigma_m`` plus ``range_sigma_frac`` of the range) is fused at its
 vehicle-clock time. Once a baro is fused, the filter is also told, while the
-vehicle is DISARMED and still, that it rests at ``rest_height_m`` (NED down,
-0: the take-off point is the ground of the flight frame), 2 cm, at most at
+vehicle is DISARMED and still, that it rests at ``rest_height_m`` (NED down of
+the navigated point on the ground at the take-off point, the ground of the
+flight frame being z = 0: the supervisor gives minus the gear height), 2 cm, at most at
 10 Hz: that ties the baro's offset to the ground, so the height flown is the
 one above the take-off point (as ArduPilot zeroes its baro at arming), not
 the GPS's.

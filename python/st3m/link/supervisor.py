@@ -123,7 +123,8 @@ class Supervisor:
         mu = float(np.mean(hover_trim(vehicle).mu))
         self.idle = Command((0.0, 0.0, 0.0), (mu, mu))
         self.perf_ns = perf_ns
-        self.nav = GroundNav() if config.attitude == "aided" else None  # the estimate: st3m_nav
+        # the estimate: st3m_nav; landed, the centre of gravity rests gear_height_m above the ground (z = 0)
+        self.nav = GroundNav(rest_height_m=-self.gear) if config.attitude == "aided" else None
         self.nav_text = ""  # the status line's accuracy part (aided)
         self.phase = Phase.WAIT
         self.reason = "finished"  # why the flight ends (when it ends normally)

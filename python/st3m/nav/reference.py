@@ -48,7 +48,7 @@ class NavConfig:
     sigma_acc_bias0 m/s^2, sigma_gyro_bias0 rad/s; the bias clamps in the same
     units; yaw0_rad the initial yaw; gate_nis the 3-DOF chi-square bound;
     baro_bias_rw the baro offset's random walk, m/sqrt(s); rng_offset_m the
-    slant range read level on the ground, m; pos_v_scale_baro the factor on
+    range finder's zero above the navigated point, m; pos_v_scale_baro the factor on
     the position samples' vertical sigma once the baro's offset is set.
     """
 

@@ -17,8 +17,9 @@ off by default (its size depends on the airframe and the sensor's port).
 **Range finder.** It points along body +z (down) and reads the slant range
 to flat ground at NED down = 0 (the flight frame's ground level): ``(h +
 mount_m) / cos(tilt)``, ``h = -pos_d`` the height of the vehicle's reference
-point, ``mount_m`` what it reads when level on the ground, ``cos(tilt)`` the
-body z axis' NED down component (R33). A reading is invalid (NaN, ``valid``
+point (its centre of gravity, which stands ``gear_height_m`` above the
+ground when landed), ``mount_m`` the height of the sensor's zero above that
+point, ``cos(tilt)`` the body z axis' NED down component (R33). A reading is invalid (NaN, ``valid``
 False) beyond ``range_max_m``, below ``range_min_m``, when the tilt exceeds
 ``tilt_max_rad`` (the 27 deg field of view no longer sees the ground below)
 or when the sensor points up.
@@ -91,7 +92,8 @@ class RangefinderParams:
         +-20 mm at 1.3 m; 0.02 m plus ``noise_frac`` of the range covers 4 m).
     noise_frac: range-proportional part of the noise (0.5 %).
     tilt_max_rad: largest tilt with a valid reading, rad (30 deg).
-    mount_m: slant range read when the vehicle sits level on the ground, m.
+    mount_m: height of the sensor's zero above the vehicle's reference point, m
+        (level on the ground it reads gear height + mount_m).
     """
 
     rate_hz: float = 30.0

@@ -79,6 +79,7 @@ from st3m.protocol.auth import tag_verifies
 from st3m.protocol.messages import MessageType, VehicleState
 from st3m.sim.params import VehicleParams
 from st3m.sim.trim import hover_trim
+from st3m.simdevice.altsensors import SimAltSensors
 from st3m.simdevice.impair import Channel, Impairments
 from st3m.simdevice.sidechannel import SideChannel
 from st3m.simdevice.transport import Port
@@ -118,6 +119,8 @@ class DeviceConfig:
     session: int | None = None  # boot session S (non-zero u32); None: drawn from the OS's random source
     eeprom: Path | None = None  # the stored parameter image (a file); None: in memory, lost at exit
     policy: bool = True  # the core built with the shipped policy: it can fly the on-board mode (NAV_UPLINK)
+    baro: bool = False  # a BMP388-class barometer fitted (st3m.simdevice.altsensors; ALT_SENSORS down)
+    rangefinder: bool = False  # a VL53L1X-class downward range finder fitted
 
     def __post_init__(self) -> None:
         if self.key is not None and len(self.key) != 32:
@@ -166,6 +169,8 @@ class SimDevice:
         self.world = SimWorld(vehicle, self.start, True, seed=config.seed, imu_noise=config.imu_noise,
                               randomize=config.randomize)  # fmt: skip
         self.world.t_us = self.world._t_prev = _PHASE_US
+        self.alt = SimAltSensors(config.baro, config.rangefinder, config.seed)
+        self.core.alt_present(config.baro, config.rangefinder)
         rng = np.random.default_rng(config.seed + 1)
         self.up = Channel(config.impairments, rng)
         self.down = Channel(config.impairments, rng)
@@ -285,6 +290,9 @@ class SimDevice:
             self.last_rx_us = t_us
         acc, gyr = self.world.imu_sample(t_us)
         core.imu(acc, gyr, t_us)
+        if any(self.alt.fitted):
+            x = self.world.state[0]
+            self.alt.step(t_us, float(x[2]), x[6:10], float(np.mean(self.outputs[:3])), core)
         out = core.update(t_us)
         self.outputs = (*out.throttle, *out.tilt)
         if out.state != self.state:

@@ -150,7 +150,7 @@ typedef struct {
     float yaw0_rad;       /* initial yaw */
     float gate_nis;       /* chi-square bound, 3 DOF (0: ST3M_NAV_GATE_NIS) */
     float baro_bias_rw;   /* random walk of the baro offset, m/sqrt(s) */
-    float rng_offset_m;   /* slant range read level on the ground, m */
+    float rng_offset_m;   /* the range finder's zero above the navigated point, m: r = (-p_d + this) / c */
     float pos_v_scale_baro; /* position samples' vertical sigma times this once the baro is set */
 } st3m_nav_config_t;
 
