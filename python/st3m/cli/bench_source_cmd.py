@@ -62,7 +62,9 @@ def truth_tracking(link_log: Path, truth_log: Path) -> tuple[float, float, int]:
     return float(np.mean(err)), float(np.max(err)), len(err)
 
 
-def _fly_one(controller: str, trajectory: str, source: str, seed: int, workdir: Path) -> dict[str, Any]:
+def _fly_one(
+    controller: str, trajectory: str, source: str, seed: int, workdir: Path, sensors: tuple[str, ...] = ()
+) -> dict[str, Any]:
     from st3m.control.factory import make_controller
     from st3m.link.land_bench import truth_touchdown
     from st3m.link.loop import LinkConfig
@@ -72,10 +74,10 @@ def _fly_one(controller: str, trajectory: str, source: str, seed: int, workdir: 
 
     veh = load_vehicle()
     traj = load_trajectory(trajectory)
-    tag = f"{controller}-{trajectory}-{source}-{seed}"
+    tag = "-".join([controller, trajectory, source, *(s.strip("-") for s in sensors), str(seed)])
     cfg = LinkConfig(port="", status=False, log=workdir / f"{tag}.jsonl")
     res, dev = fly_sim(make_controller(controller, veh), traj, veh, workdir, seed=seed,
-                       device_args=["--source", source], link=cfg, tag=tag)  # fmt: skip
+                       device_args=["--source", source, *sensors], link=cfg, tag=tag)  # fmt: skip
     truth_log = workdir / f"{tag}.truth.jsonl"
     mean, mx, n = truth_tracking(res.log, truth_log)
     truth = [_json.loads(line) for line in truth_log.open()]
@@ -117,8 +119,12 @@ def bench_source(
     sources: list[str],
     seeds: int,
     workdir: Path | None = None,
+    sensors: tuple[str, ...] = (),
 ) -> dict[str, Any]:
-    """Fly every (controller, trajectory, source, seed); per cell the mean figures and the goals."""
+    """Fly every (controller, trajectory, source, seed); per cell the mean figures and the goals.
+
+    ``sensors``: sim-device flags of the height sensors fitted on every flight but the
+    ideal baseline (``--baro``, ``--rangefinder``)."""
     from st3m.errors import St3mError
     from st3m.simdevice.source_quality import SOURCES, preset
 
@@ -136,12 +142,14 @@ def bench_source(
             for t in trajectories:
                 ideal = None
                 for s in sources:
-                    runs = [_fly_one(c, t, s, seed, wd) for seed in range(seeds)]
+                    fit = () if s == "truth" else sensors
+                    runs = [_fly_one(c, t, s, seed, wd, fit) for seed in range(seeds)]
                     tds = [r["touchdown_m_s"] for r in runs if r["touchdown_m_s"] is not None]
                     agg = {
                         "controller": c,
                         "trajectory": t,
                         "source": s,
+                        "sensors": list(fit),
                         "crashes": sum(r["crash"] for r in runs),
                         "touchdown_mean_m_s": float(np.mean(tds)) if tds else None,
                         "touchdown_max_m_s": float(np.max(tds)) if tds else None,
@@ -173,12 +181,19 @@ def source(
     ] = None,
     seeds: Annotated[int, typer.Option("--seeds", help="Seeds per cell (device IMU noise and source).")] = 5,
     keep: Annotated[Path | None, typer.Option("--keep", help="Keep the flight and truth logs here.")] = None,
+    baro: Annotated[
+        bool, typer.Option("--baro", help="Fit the sim-device's barometer (not on truth).")
+    ] = False,
+    rangefinder: Annotated[
+        bool, typer.Option("--rangefinder", help="Fit the sim-device's range finder (not on truth).")
+    ] = False,
 ) -> None:
     """Fly each controller and trajectory over the sim-device on each position source; truth-judged goals."""
     if keep is not None:
         keep.mkdir(parents=True, exist_ok=True)
+    fit = tuple(f for f, on in (("--baro", baro), ("--rangefinder", rangefinder)) if on)
     res = bench_source(controller or ["pid", "st3m"], trajectory or ["transition", "climb-turn"],
-                       source_names or ["truth", "gps", "rtk", "mocap"], seeds, keep)  # fmt: skip
+                       source_names or ["truth", "gps", "rtk", "mocap"], seeds, keep, fit)  # fmt: skip
     if json:
         print_json(res)
         return
