@@ -12,7 +12,8 @@ from st3m.nav.synth import imu_samples, kinematic_truth
 from st3m.planning.trajectories import builtin
 from st3m.sim.params import Imu
 
-# C (float32) vs reference (float64) on the recorded run below, 12 s with the
+# C (float32) vs reference (float64) on the recorded run below (its vertical sigma, 0.25 m, is
+# scaled once the baro is set), 12 s with the
 # take-off and the hover: the tolerances are float32 rounding accumulated
 # over 1200 slots (measured: 3e-6 m, 6e-6 in q); an algorithm difference shows as
 # metres and degrees (a flipped sign in one Jacobian block: 330 m).
@@ -33,7 +34,7 @@ def _recorded_run(seconds=12.0, seed=3):
         if now_us % 100_000 == 0 and now_us > 100_000:
             km = k - 100
             tm = (km + 1) * 1000
-            events.append((k, 0, truth.pos[km] + rng.normal(size=3) * 0.1, [0.1, 0.1, 0.15], tm, now_us))
+            events.append((k, 0, truth.pos[km] + rng.normal(size=3) * 0.1, [0.1, 0.1, 0.25], tm, now_us))
             events.append((k, 1, truth.vel[km] + rng.normal(size=3) * 0.05, [0.1] * 3, tm, now_us))
     events.append((5000, 0, truth.pos[4900] + [30.0, 0.0, 0.0], [0.1, 0.1, 0.15], 4901_000, 5001_000))
     # height sensors: the resting height for the first second (the first, before any position,

@@ -15,10 +15,11 @@ Height (``height`` of each preset): the vertical error with the position
 source alone (``none``), with a barometer (``baro``) and with a barometer and
 a downward range finder (``baro_range``), the sensors modelled by
 :mod:`st3m.sim.altsensors` (BMP388 class at 25 Hz, VL53L1X class at 30 Hz,
-their own seeds). While a trajectory that starts on the ground rests there
-(its first second), every variant is told the height (0 m, 2 cm, at 10 Hz),
-as a ground station knows the vehicle sits at the take-off point before it
-arms. ``v_rms_m`` is the RMS vertical error from ``--skip`` on, ``v_land_rms_m``
+their own seeds). ``none`` is the filter as the rest of this bench runs it.
+With a baro, while a trajectory that starts on the ground rests there (its
+first second), the filter is also told the height (0 m, 2 cm, at 10 Hz), as
+the ground station does (:class:`st3m.link.navstate.GroundNav`: the vehicle
+rests at the take-off point before it arms). ``v_rms_m`` is the RMS vertical error from ``--skip`` on, ``v_land_rms_m``
 that of the last 5 s (the landing), ``v_max_m`` the largest.
 """
 
@@ -66,7 +67,7 @@ def _height_events(truth, seed, baro: bool, rng_on: bool, on_ground: bool) -> di
 
     ev: dict[int, list] = {}
     K = len(truth.t) - 1
-    if on_ground:
+    if on_ground and baro:
         for k in range(99, min(1000, K), 100):
             ev.setdefault(k, []).append(("height", 0.0, 0.02))
     if baro:

@@ -33,6 +33,7 @@ GATE_NIS1 = 10.83
 RNG_COS_MIN = 0.866
 RNG_RESET_N = 5
 BARO_REINIT_N = 10
+POS_V_SCALE_MIN_M = 0.2
 VAR_MIN = 1e-12
 DT_MAX_S = 0.05
 N = 16
@@ -290,7 +291,7 @@ class NavReference:
                 self.counts["fused_pos"] += 1
                 self.nis_pos = 0.0
                 return
-            if self.baro_valid and self.cfg.pos_v_scale_baro > 1.0:
+            if self.baro_valid and self.cfg.pos_v_scale_baro > 1.0 and var[2] >= POS_V_SCALE_MIN_M**2:
                 var = var.copy()
                 var[2] *= self.cfg.pos_v_scale_baro**2
             y = z - (self.p - self.v * dtm)

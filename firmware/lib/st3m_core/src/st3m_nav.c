@@ -371,7 +371,8 @@ static void st3m_nav_update_(st3m_nav_t *nav, const st3m_nav_meas_t *m)
             nav->nis_pos = 0.0f;
             return;
         }
-        if (nav->baro_valid && nav->cfg.pos_v_scale_baro > 1.0f) {
+        if (nav->baro_valid && nav->cfg.pos_v_scale_baro > 1.0f &&
+            m->var[2] >= ST3M_NAV_POS_V_SCALE_MIN_M * ST3M_NAV_POS_V_SCALE_MIN_M) {
             var_z *= nav->cfg.pos_v_scale_baro * nav->cfg.pos_v_scale_baro;
         }
         for (i = 0; i < 3; ++i) { /* h = p(t_meas) = p - v dtm */

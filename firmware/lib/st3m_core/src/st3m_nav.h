@@ -43,7 +43,9 @@
  *   over tau = 5 s and fused at f = 10 Hz as if white carries 2 tau f = 100
  *   times the information it has (variance), and the baro would follow it;
  *   PX4 EKF2 and ArduPilot EKF3 with the baro as height source do not fuse
- *   GPS height at all.
+ *   GPS height at all. Sources that report a vertical sigma below
+ *   ST3M_NAV_POS_V_SCALE_MIN_M (RTK, motion capture) are not scaled: over a
+ *   flight they hold the height better than a drifting baro does.
  *
  * Delayed fusion: a delayed-time horizon, as PX4 EKF2 does. The IMU is
  * integrated at its own rate (st3m_nav_predict, 1 kHz on the Teensy) into
@@ -126,6 +128,9 @@ extern "C" {
 #endif
 #ifndef ST3M_NAV_BARO_REINIT_N
 #define ST3M_NAV_BARO_REINIT_N 10   /* baro rejections in a row that drop its offset */
+#endif
+#ifndef ST3M_NAV_POS_V_SCALE_MIN_M
+#define ST3M_NAV_POS_V_SCALE_MIN_M 0.2f /* vertical sigmas below this are not scaled (RTK, mocap) */
 #endif
 #ifndef ST3M_NAV_VAR_MIN
 #define ST3M_NAV_VAR_MIN 1e-12f     /* floor of every variance */
