@@ -287,6 +287,9 @@ def test_a_baro_ties_the_height_to_the_ground_the_vehicle_rests_on():
     assert d["full"] == 0 and d["late"] == 0
     assert nav.nav.state()[16] == pytest.approx(5.0, abs=0.05)  # the baro's offset
     assert nav.alt_fed == [nav.alt_fed[0], 0]
+    hs = nav.height_sensors()  # the readings of the 2 s gyro calibration are not fed (no filter yet)
+    assert hs["baro"] == "ok" and hs["range"] == "none" and hs["baro_fed"] == 180 and hs["range_fed"] == 0
+    assert GroundNav().height_sensors()["baro"] == "none"  # no ALT_SENSORS: absent
     rng = GroundNav(rest_height_m=None)  # no resting height: the range finder alone pins it
     with_range = _resting(rng, 20.0, 0x0C)
     assert abs(with_range.state.pos[0, 2]) < 0.05 and rng.nav.diag()["fused_rng"] > 100

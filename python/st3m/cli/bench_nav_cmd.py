@@ -19,8 +19,9 @@ their own seeds). ``none`` is the filter as the rest of this bench runs it.
 With a baro, while a trajectory that starts on the ground rests there (its
 first second), the filter is also told the height (0 m, 2 cm, at 10 Hz), as
 the ground station does (:class:`st3m.link.navstate.GroundNav`: the vehicle
-rests at the take-off point before it arms). ``v_rms_m`` is the RMS vertical error from ``--skip`` on, ``v_land_rms_m``
-that of the last 5 s (the landing), ``v_max_m`` the largest.
+rests at the take-off point before it arms). ``v_rms_m`` is the RMS
+vertical error from ``--skip`` on, ``v_land_rms_m`` that of the last 5 s (the
+landing), ``v_max_m`` the largest.
 """
 
 from __future__ import annotations

@@ -143,6 +143,7 @@ class GroundNav:
         self._alt_t = [None, None]  # vehicle times of the last baro / range reading fused
         self._rest_t_us: int | None = None
         self.alt_fed = [0, 0]  # baro / range readings handed to the filter
+        self._alt_flags: int | None = None  # flags of the newest ALT_SENSORS (None: none received)
         self.gyro_offset = np.zeros(3)  # rad/s, the rest calibration (taken off every gyro sample)
         self.calibrated = False
         self._still: list[tuple[float, float, float]] = []
@@ -211,6 +212,7 @@ class GroundNav:
 
     def update_alt(self, alt: AltSensors) -> None:
         """One ALT_SENSORS frame: its new, valid readings fused at their vehicle-clock time."""
+        self._alt_flags = alt.flags
         if self.nav is None or self._t_us is None:
             return
         now = self._t_us
@@ -228,6 +230,17 @@ class GroundNav:
             self.alt_fed[1] += 1
             sig = self.range_sigma_m + self.range_sigma_frac * alt.range_m
             self.nav.fuse_range(alt.range_m, sig, alt.range_t_us, now)
+
+    def height_sensors(self) -> dict[str, str | int]:
+        """Each height sensor as the vehicle reports it ('none': absent or no ALT_SENSORS; 'ok'; 'invalid')
+        and the readings handed to the filter, for the status line and the log."""
+        f = self._alt_flags or 0
+
+        def one(present: int, valid: int) -> str:
+            return "none" if not f & present else ("ok" if f & valid else "invalid")
+
+        return {"baro": one(0x01, 0x02), "range": one(0x04, 0x08),
+                "baro_fed": self.alt_fed[0], "range_fed": self.alt_fed[1]}  # fmt: skip
 
     def _rest(self, tel: Telemetry) -> None:
         """DISARMED, still, with a baro: the resting height (module docstring), at most 10 Hz."""

@@ -205,8 +205,9 @@ class Supervisor:
             if self.counters["telemetry"] % 100 == 1:  # the filter's and the source's accuracy, 1 Hz
                 acc = self.nav.accuracy(tel)
                 if acc is not None:
-                    self.nav_text = accuracy_text(acc)
-                    out.records.append(("nav", {"t_us": tel.time_us, **acc.as_dict()}))
+                    hs = self.nav.height_sensors()
+                    self.nav_text = accuracy_text(acc) + f" baro {hs['baro']} range {hs['range']}"
+                    out.records.append(("nav", {"t_us": tel.time_us, **acc.as_dict(), **hs}))
         self._out = out
         self._handlers[self.phase](seq, tel, sample, sample_age_s)
         self.vrefusal = tel.arm_refusal
