@@ -62,6 +62,7 @@ from st3m.planning.balancepath import BalanceConfig, BalancePlanner
 from st3m.planning.trajectories import Trajectory
 from st3m.protocol.codec import ErrorKind
 from st3m.protocol.messages import (
+    AltSensors,
     Arm,
     ArmRefusal,
     Command,
@@ -125,7 +126,8 @@ class Supervisor:
         self.idle = Command((0.0, 0.0, 0.0), (mu, mu))
         self.perf_ns = perf_ns
         self.cpu_ns = cpu_ns
-        self.nav = GroundNav() if config.attitude == "aided" else None  # the estimate: st3m_nav
+        # the estimate: st3m_nav; landed, the centre of gravity rests gear_height_m above the ground (z = 0)
+        self.nav = GroundNav(rest_height_m=-self.gear) if config.attitude == "aided" else None
         self.nav_text = ""  # the status line's accuracy part (aided)
         self.phase = Phase.WAIT
         self.reason = "finished"  # why the flight ends (when it ends normally)
@@ -207,13 +209,19 @@ class Supervisor:
             if self.counters["telemetry"] % 100 == 1:  # the filter's and the source's accuracy, 1 Hz
                 acc = self.nav.accuracy(tel)
                 if acc is not None:
-                    self.nav_text = accuracy_text(acc)
-                    out.records.append(("nav", {"t_us": tel.time_us, **acc.as_dict()}))
+                    hs = self.nav.height_sensors()
+                    self.nav_text = accuracy_text(acc) + f" baro {hs['baro']} range {hs['range']}"
+                    out.records.append(("nav", {"t_us": tel.time_us, **acc.as_dict(), **hs}))
         self._out = out
         self._handlers[self.phase](seq, tel, sample, sample_age_s)
         self.vrefusal = tel.arm_refusal
         del self._out
         return out
+
+    def on_alt_sensors(self, alt: AltSensors) -> None:
+        """One ALT_SENSORS frame: the height sensors, for the navigation filter (none: ignored)."""
+        if self.nav is not None:
+            self.nav.update_alt(alt)
 
     def on_status(self, seq: int, st: Status) -> Output:
         out = Output()
