@@ -155,6 +155,31 @@ def test_no_fresh_sample_sends_the_command(vehicle):
     assert r.sup.counters["uplink_fallback_commands"] == 1
 
 
+def test_in_flight_no_command_ever_leaves(vehicle):
+    """A COMMAND would switch the vehicle to ground mode: in flight a corrupted frame, and a frame
+    the ground has no estimate for, are answered with the last uplink again."""
+    from st3m.protocol.codec import ErrorKind
+
+    r = Rig(vehicle)
+    r.arm()
+    for _ in range(50):
+        r.tel(pos=r.sup.last_target.copy(), vel=np.zeros(3))
+    last = r.sup._last_uplink
+    out = r.sup.on_bad_frame(ErrorKind.CRC)
+    (f,) = out.frames
+    assert f.msg == last and f.why == "resend" and r.sup.counters["rx_crc_errors"] == 1
+    n_cmd = r.sup.counters["commands_sent"]
+    for _ in range(5):  # no sample, so no estimate on the ground: the last uplink again
+        out = r.tel(sample=False)
+        (f,) = out.frames
+        assert f.msg == last and f.why == "repeat"
+    assert r.sup.counters["uplinks_repeated"] == 5
+    assert r.sup.counters["commands_sent"] == n_cmd == 0
+    for _ in range(3):  # at most max_resends in a row
+        r.sup.on_bad_frame(ErrorKind.COBS)
+    assert r.sup.on_bad_frame(ErrorKind.CRC).frames == []
+
+
 def test_arm_and_disarm_frames_are_unchanged_and_landing_is_uplinked(vehicle):
     r = Rig(vehicle)
     for _ in range(21):

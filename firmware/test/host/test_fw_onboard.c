@@ -190,13 +190,44 @@ static void test_stale_estimate_is_link_loss(void)
     send_arm(1);
     run(500, 1);
     FW_CHECK_EQ_INT(out.state, ST3M_STATE_ARMED);
-    run(ST3M_FW_DEFAULT_LINK_TIMEOUT_US / MS - 5u, 0);
-    FW_CHECK_EQ_INT(out.state, ST3M_STATE_ARMED); /* within the timeout: still on board */
+    run(ST3M_FW_DEFAULT_ONBOARD_LINK_TIMEOUT_US / MS - 5u, 0);
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_ARMED); /* within the on-board timeout: still on board */
     run(10, 0);
     FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_HOLD);
     FW_CHECK_NEAR(out.throttle[0], ST3M_VC_HOVER_THROTTLE, 0.05); /* today's failsafe, not the policy */
     /* uplinks again for the recovery time: back to ARMED, on board */
     run(400, 1);
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_ARMED);
+    FW_CHECK(st3m_fw_onboard_active(&fw));
+}
+
+/* A lossy radio: uplinks with gaps of up to 400 ms keep the on-board mode ARMED (the estimate
+ * is propagated by the IMU), where the ground mode's 100 ms would have failed safe; and after a
+ * real loss, uplinks 150 ms apart recover it (the ground mode's 50 ms gap limit never would). */
+static void test_lossy_radio_on_board(void)
+{
+    static const uint32_t gaps_ms[] = {30u, 120u, 250u, 60u, 400u, 10u, 180u, 90u, 300u, 20u};
+    uint32_t i;
+    start(1);
+    run(300, 1);
+    send_arm(1);
+    run(300, 1);
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_ARMED);
+    for (i = 0; i < sizeof gaps_ms / sizeof gaps_ms[0]; ++i) {
+        run(gaps_ms[i], 0);
+        FW_CHECK_EQ_INT(out.state, ST3M_STATE_ARMED);
+        send_uplink(p0, vel, 0u, ref, 0.0f);
+        run(1, 0);
+    }
+    FW_CHECK(st3m_fw_onboard_active(&fw));
+    FW_CHECK(fw.onboard.nav.pos_valid);
+    run(ST3M_FW_DEFAULT_ONBOARD_LINK_TIMEOUT_US / MS + 10u, 0);
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_HOLD);
+    for (i = 0; i < 5u && out.state != ST3M_STATE_ARMED; ++i) {
+        run(150, 0);
+        send_uplink(p0, vel, 0u, ref, 0.0f);
+        run(1, 0);
+    }
     FW_CHECK_EQ_INT(out.state, ST3M_STATE_ARMED);
     FW_CHECK(st3m_fw_onboard_active(&fw));
 }
@@ -240,7 +271,7 @@ static void test_bad_uplinks_refused(void)
     FW_CHECK(memcmp(keep, fw.onboard.up.ref_pos, sizeof keep) == 0); /* the reference is not taken */
     FW_CHECK(fw.onboard.nav.n_bad_input == 0u);
     /* bad uplinks do not keep the link up */
-    for (i = 0; i < 150; ++i) {
+    for (i = 0; i < (int)(ST3M_FW_DEFAULT_ONBOARD_LINK_TIMEOUT_US / MS) + 50; ++i) {
         now += MS;
         imu_level();
         if (i % 10 == 0) send_msg(&m);
@@ -329,6 +360,7 @@ int main(void)
     test_unavailable_without_policy();
     test_propagation_with_old_samples();
     test_stale_estimate_is_link_loss();
+    test_lossy_radio_on_board();
     test_bad_uplinks_refused();
     test_command_returns_to_ground_mode();
     test_reference_and_heading();

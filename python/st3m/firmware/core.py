@@ -98,6 +98,8 @@ class FwConfig(ctypes.Structure):
         ("onboard_damp_h_s", _f),
         ("onboard_damp_v_s", _f),
         ("onboard_damp_max_m", _f),
+        ("onboard_link_timeout_us", _u32),
+        ("onboard_recovery_max_gap_us", _u32),
     ]
 
 

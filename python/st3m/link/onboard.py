@@ -10,8 +10,10 @@ and the position fixes (which the vehicle fuses at their true time).
 
 :class:`OnboardSupervisor` is the :class:`~st3m.link.supervisor.Supervisor`
 with one difference: every COMMAND it would send becomes a NAV_UPLINK built
-from the same TELEMETRY frame's fresh position sample (no fresh sample: the
-COMMAND is sent, which also returns the vehicle to ground mode). Everything
+from the same TELEMETRY frame's fresh position sample (no fresh sample: in
+flight, the last sample uplinked; before the flight, the COMMAND is sent,
+which also returns the vehicle to ground mode), and a corrupted frame is
+answered with the last uplink again, never with a COMMAND. Everything
 else is the supervisor's: the pre-arm checks, arming, the phases, landing on
 Ctrl-C (the landing trajectory becomes the uplinked reference), DISARM, the
 crash judgement. The ST3M controller still runs on the ground each tick: its
@@ -40,10 +42,11 @@ import numpy as np
 from st3m.control.interface import Controller
 from st3m.control.st3m_controller import ST3MController
 from st3m.errors import St3mError
-from st3m.link.estimator import u32_diff_us
-from st3m.link.phases import Phase
+from st3m.link.estimator import Estimate, estimate, u32_diff_us
+from st3m.link.phases import Output, Phase
 from st3m.link.position import PositionSample
 from st3m.link.supervisor import Supervisor
+from st3m.protocol.codec import ErrorKind
 from st3m.protocol.messages import TELEMETRY_FLAG_CMD_REJECTED, Command, Message, NavUplink, Telemetry
 
 __all__ = ["LINK_MODES", "OnboardConfig", "OnboardSupervisor", "check_mode", "default_mode"]
@@ -97,7 +100,9 @@ class OnboardSupervisor(Supervisor):
         self._sample: PositionSample | None = None
         self._prev: tuple[int, np.ndarray, np.ndarray] | None = None  # (t_us, raw target, its velocity)
         self._refused = 0
-        self.counters.update(uplinks_sent=0, uplink_fallback_commands=0)
+        self._last_uplink: NavUplink | None = None  # resent for a corrupted frame (on_bad_frame)
+        self._last_sample: PositionSample | None = None  # the newest sample uplinked
+        self.counters.update(uplinks_sent=0, uplink_fallback_commands=0, uplinks_repeated=0)
 
     def mode_name(self) -> str:
         """On board: the latency tables' ``onboard`` entry holds for it."""
@@ -126,21 +131,73 @@ class OnboardSupervisor(Supervisor):
                 "or rejects the values; use --mode ground"
             )
 
+    def on_bad_frame(self, kind: ErrorKind) -> Output:
+        """A corrupted frame: in flight the last NAV_UPLINK is sent again, never a COMMAND.
+
+        The ground supervisor repeats its last COMMAND here; on board that
+        COMMAND would switch the vehicle back to ground mode and fly a stale
+        output. A second copy of the last uplink is harmless (the vehicle fuses
+        a sample once per measurement time) and doubles that uplink's chance
+        through a lossy radio.
+        """
+        out = Output()
+        self.counters["rx_crc_errors" if kind is ErrorKind.CRC else "rx_framing_errors"] += 1
+        up = self._last_uplink
+        if self.phase in _COMMANDING and up is not None and self.resends < self.cfg.max_resends:
+            self.resends += 1
+            self.counters["resends"] += 1
+            out.frames.append(self.frame(up, "resend"))
+        return out
+
+    def _estimate(self, tel: Telemetry, sample: PositionSample | None, age_s: float) -> Estimate | None:
+        """The vehicle's own attitude (TELEMETRY) with the fresh position sample, None without one.
+
+        On board the ground's estimate flies nothing: it feeds the crash
+        judgement, the finish and landing decisions and the ground controller's
+        wrappers (the reference). Each TELEMETRY frame carries the attitude the
+        vehicle flies on, so the judgement is on fresh data; the ground's own
+        filter (``aided``) predicts across every lost TELEMETRY frame on a held
+        IMU sample and, through a lossy radio at cruise speed, can drift until
+        it gates out every position sample.
+        """
+        fresh = self._fresh(tel, sample, age_s)
+        return estimate(tel, fresh) if fresh is not None else None
+
+    def _control(self, seq: int, tel: Telemetry, sample, age_s: float):
+        """The supervisor's tick; in flight with no estimate on the ground (nothing sent), the last
+        uplink again: the vehicle flies on its own estimate, and silence would starve its link."""
+        n = len(self._out.frames)
+        r = super()._control(seq, tel, sample, age_s)
+        up = self._last_uplink
+        if r is None and self.phase in _COMMANDING and len(self._out.frames) == n and up is not None:
+            self.counters["uplinks_repeated"] += 1
+            self._out.frames.append(self.frame(up, "repeat"))
+        return r
+
     # ------------------------------------------------------------------ sending
     def _send(self, msg: Message, why: str | None = None) -> int:
         if isinstance(msg, Command):
             up = self._uplink()
             if up is not None:
                 self.counters["uplinks_sent"] += 1
+                self._last_uplink = up
                 return super()._send(up, None)
             self.counters["uplink_fallback_commands"] += 1
         return super()._send(msg, why)
 
     def _uplink(self) -> NavUplink | None:
-        """The NAV_UPLINK for this TELEMETRY frame, or None without a fresh sample."""
+        """The NAV_UPLINK for this TELEMETRY frame, or None without a sample.
+
+        In flight a frame without a fresh sample still gets an uplink, with the
+        last sample sent (the vehicle fuses a sample once, so it only refreshes
+        the reference): a COMMAND would switch the vehicle to ground mode.
+        """
         tel, s = self._tel, self._sample
+        if s is None and self.phase in _COMMANDING:
+            s = self._last_sample
         if tel is None or s is None:
             return None
+        self._last_sample = s
         if s.vehicle_clock and s.t_us is not None:
             t_meas = s.t_us
         else:  # no vehicle clock: its age on the ground, from this frame's time (the downlink delay unseen)

@@ -30,6 +30,7 @@ static void st3m_fw_set_refusal_(st3m_fw_t *fw, uint8_t why);
 static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, const float quat[4], void *obs_ctx, float throttle[3],
                             float tilt[2]);
 static bool st3m_fw_onboard_(st3m_fw_t *fw, uint32_t now_us, bool imu_ok, float throttle[3], float tilt[2]);
+static void st3m_fw_link_limits_(st3m_fw_t *fw);
 static void st3m_fw_send_telemetry_(st3m_fw_t *fw, uint32_t now_us);
 static void st3m_fw_send_status_(st3m_fw_t *fw, uint32_t now_us);
 static float st3m_fw_vz_throttle_(st3m_fw_t *fw, bool imu_ok, float v_set, float open_loop, uint32_t now_us);
@@ -98,6 +99,8 @@ void st3m_fw_default_config(st3m_fw_config_t *c)
     c->onboard_damp_h_s = 1.5f; /* st3m.control.target_damping.DEFAULT_DAMPING */
     c->onboard_damp_v_s = 1.5f;
     c->onboard_damp_max_m = 2.0f;
+    c->onboard_link_timeout_us = ST3M_FW_DEFAULT_ONBOARD_LINK_TIMEOUT_US;
+    c->onboard_recovery_max_gap_us = ST3M_FW_DEFAULT_ONBOARD_RECOVERY_MAX_GAP_US;
 }
 
 /* The config's fields in declaration order: names from the field identifiers, offsets and sizes
@@ -149,6 +152,8 @@ static const struct {
     ST3M_FW_FIELD_(onboard_damp_h_s),
     ST3M_FW_FIELD_(onboard_damp_v_s),
     ST3M_FW_FIELD_(onboard_damp_max_m),
+    ST3M_FW_FIELD_(onboard_link_timeout_us),
+    ST3M_FW_FIELD_(onboard_recovery_max_gap_us),
 };
 #undef ST3M_FW_FIELD_
 
@@ -211,6 +216,8 @@ int st3m_fw_config_check(const st3m_fw_config_t *c)
     if (!(st3m_fw_finite_(c->onboard_damp_h_s) && c->onboard_damp_h_s >= 0.0f && c->onboard_damp_h_s <= 10.0f)) return ST3M_FW_CONFIG_BAD(onboard_damp_h_s);
     if (!(st3m_fw_finite_(c->onboard_damp_v_s) && c->onboard_damp_v_s >= 0.0f && c->onboard_damp_v_s <= 10.0f)) return ST3M_FW_CONFIG_BAD(onboard_damp_v_s);
     if (!(st3m_fw_finite_(c->onboard_damp_max_m) && c->onboard_damp_max_m >= 0.0f && c->onboard_damp_max_m <= 20.0f)) return ST3M_FW_CONFIG_BAD(onboard_damp_max_m);
+    if (c->onboard_link_timeout_us == 0u || c->onboard_link_timeout_us > 5000000u) return ST3M_FW_CONFIG_BAD(onboard_link_timeout_us);
+    if (c->onboard_recovery_max_gap_us == 0u || c->onboard_recovery_max_gap_us > c->onboard_link_timeout_us) return ST3M_FW_CONFIG_BAD(onboard_recovery_max_gap_us);
     return 0;
 }
 
@@ -328,9 +335,18 @@ static void st3m_fw_set_refusal_(st3m_fw_t *fw, uint8_t why)
                           ((uint32_t)why << ST3M_TLM_ARM_REFUSAL_SHIFT & ST3M_TLM_ARM_REFUSAL_MASK));
 }
 
+/* The failsafe's link limits of the mode flown: ground (COMMANDs) or on board (NAV_UPLINKs). */
+static void st3m_fw_link_limits_(st3m_fw_t *fw)
+{
+    const bool ob = fw->onboard.active;
+    fw->fs.cfg.link_timeout_us = ob ? fw->cfg.onboard_link_timeout_us : fw->cfg.link_timeout_us;
+    fw->fs.cfg.recovery_max_gap_us = ob ? fw->cfg.onboard_recovery_max_gap_us : fw->cfg.recovery_max_gap_us;
+}
+
 static void st3m_fw_handle_(st3m_fw_t *fw, const st3m_msg_t *msg, uint32_t now_us)
 {
     int k;
+    st3m_fw_link_limits_(fw);
     if (msg->type == ST3M_MSG_COMMAND) {
         if (st3m_fw_command_valid(&fw->cfg, &msg->u.command)) {
             fw->cmd = msg->u.command;
@@ -338,6 +354,7 @@ static void st3m_fw_handle_(st3m_fw_t *fw, const st3m_msg_t *msg, uint32_t now_u
             fw->flags = (uint8_t)(fw->flags & ~ST3M_TLM_FLAG_CMD_REJECTED);
             fw->counters.commands_ok++;
             fw->onboard.active = false; /* COMMANDs fly: ground mode */
+            st3m_fw_link_limits_(fw);
             st3m_failsafe_on_valid_command(&fw->fs, now_us);
         } else {
             fw->flags = (uint8_t)(fw->flags | ST3M_TLM_FLAG_CMD_REJECTED);
@@ -356,6 +373,7 @@ static void st3m_fw_handle_(st3m_fw_t *fw, const st3m_msg_t *msg, uint32_t now_u
             if (!fw->onboard.active) {
                 fw->onboard.active = true;
                 fw->onboard.policy_ran = false;
+                st3m_fw_link_limits_(fw);
             }
             fw->last_cmd_seq = msg->seq; /* TELEMETRY acknowledges the uplink as it does a COMMAND */
             fw->flags = (uint8_t)(fw->flags & ~ST3M_TLM_FLAG_CMD_REJECTED);
@@ -824,6 +842,7 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
 #if defined(ST3M_FUZZ_BREAK_TOUCHDOWN) /* test-only: landed as soon as the probe begins */
     td = td == ST3M_TD_PROBING ? ST3M_TD_LANDED : td;
 #endif
+    st3m_fw_link_limits_(fw);
     s = st3m_failsafe_update(&fw->fs, now_us, td == ST3M_TD_LANDED);
     if (s == ST3M_STATE_FAILSAFE_HOLD && fw->prev_state != ST3M_STATE_FAILSAFE_HOLD) {
         fw->link_lost_us = now_us;

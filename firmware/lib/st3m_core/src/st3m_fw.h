@@ -64,6 +64,11 @@ enum { ST3M_FW_PORT_RADIO = 0, ST3M_FW_PORT_USB = 1, ST3M_FW_N_PORTS = 2 };
 #define ST3M_FW_DEFAULT_HOLD_US 1000000u
 #define ST3M_FW_DEFAULT_RECOVERY_US 200000u
 #define ST3M_FW_DEFAULT_RECOVERY_MAX_GAP_US 50000u
+/* On board the vehicle flies on its own IMU-propagated estimate: an uplink gap only delays the
+ * position fixes, so the estimate is stale (link loss) after 500 ms without one, and a recovery
+ * run tolerates the gaps of a lossy radio (SPEC.md section 9, "Staleness on board"). */
+#define ST3M_FW_DEFAULT_ONBOARD_LINK_TIMEOUT_US 500000u
+#define ST3M_FW_DEFAULT_ONBOARD_RECOVERY_MAX_GAP_US 200000u
 #define ST3M_FW_DEFAULT_IMU_TIMEOUT_US 20000u
 #define ST3M_FW_DEFAULT_TELEMETRY_PERIOD_US 10000u  /* 100 Hz */
 #define ST3M_FW_DEFAULT_STATUS_PERIOD_US 1000000u   /* 1 Hz */
@@ -160,6 +165,9 @@ typedef struct {
     float onboard_damp_h_s;         /* s, target shift per m/s of N/E velocity error (0 = off) */
     float onboard_damp_v_s;         /* s, the same for down */
     float onboard_damp_max_m;       /* m, the largest shift per axis */
+    /* on-board mode: link_timeout_us and recovery_max_gap_us while the uplinks fly (us) */
+    uint32_t onboard_link_timeout_us;      /* no valid NAV_UPLINK this long: the estimate is stale */
+    uint32_t onboard_recovery_max_gap_us;  /* the largest gap inside an on-board recovery run */
 } st3m_fw_config_t;
 
 /* What the policy's observation builder is given (the C mirror of the env's
