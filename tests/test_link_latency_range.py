@@ -98,6 +98,19 @@ def _cell(ok: bool, rtt: float, err: float) -> dict:
                                             "rtt_measured_ms": rtt}}}  # fmt: skip
 
 
+def test_recommended_mode_per_controller() -> None:
+    from st3m.link.latency_sweep import RECOMMENDED_MODES, resolve_mode
+
+    (m,) = parse_modes("recommended")
+    assert resolve_mode(m, "st3m").link_mode == "onboard"
+    assert resolve_mode(m, "pid").name == "ground+predictor" and resolve_mode(m, "pid").predict
+    assert resolve_mode(m, "track").name == "ground+predictor"
+    assert resolve_mode(parse_modes("ground")[0], "st3m").name == "ground"  # a named mode stays
+    assert set(RECOMMENDED_MODES) == {"st3m", "pid", "track"}
+    with pytest.raises(St3mError, match="recommended"):
+        parse_modes("best")
+
+
 def test_summary_largest_held_and_ratio() -> None:
     rows = [{"controller": "pid", "mode": "ground", "reference": _cell(True, 0, 0.2),
              "cells": [_cell(True, 40, 0.25), _cell(True, 80, 0.3), _cell(False, 100, 2.0)]}]  # fmt: skip

@@ -71,15 +71,16 @@ def _print_sweep(res: dict) -> None:
         f"{100 * r['corrupt']:g}% byte corruption, each direction"
     )
     for row, s in zip(res["rows"], res["summary"], strict=True):
-        head = f"{s['controller']:5s} {s['mode']:17s}"
+        head = f"{s['controller']:5s} {s['mode']:17s}" + (" (recommended)" if s.get("recommended") else "")
         mx = "none" if s["max_rtt_ms"] is None else f"{s['max_rtt_ms']:g} ms"
         fail = s["first_failure"]
         why = f"; fails at {fail['rtt_ms']:g} ms: {'; '.join(fail['why'])}" if fail else ""
         c.print(f"{head} largest round trip held: {mx}{why}")
+        ref = row["reference"]["trajectories"]
         for cell in row["cells"]:
             figs = "  ".join(
                 f"{t} mean {v['pos_err_mean_m']:.2f} max {v['pos_err_max_m']:.2f} m "
-                f"(rtt {v['rtt_measured_ms']:.0f})"
+                f"({v['pos_err_mean_m'] / ref[t]['pos_err_mean_m']:.2f}x, rtt {v['rtt_measured_ms']:.0f})"
                 for t, v in cell["trajectories"].items()
             )
             c.print(f"    rtt {cell['rtt_ms']:5g} ms {'ok    ' if cell['ok'] else 'FAILED'} {figs}")
@@ -127,7 +128,11 @@ def link(
     ] = False,
     controllers: Annotated[str, typer.Option("--controllers", help="Sweep: controllers.")] = "pid,st3m",
     modes: Annotated[
-        str, typer.Option("--modes", help="Sweep: modes (ground, ground+predictor, onboard: st3m only).")
+        str,
+        typer.Option(
+            "--modes",
+            help="Sweep: modes (ground, ground+predictor, onboard: st3m only; recommended: each one's own).",
+        ),
     ] = "ground,ground+predictor",
     rtts: Annotated[str, typer.Option("--rtt-ms", help="Sweep: round trips, ms.")] = "0,40,80,100,120",
     seeds: Annotated[int, typer.Option("--seeds", help="Sweep: seeds per flight.")] = 1,

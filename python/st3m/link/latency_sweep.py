@@ -29,7 +29,17 @@ from typing import Any
 
 from st3m.errors import St3mError
 
-__all__ = ["Radio", "Mode", "MODES", "parse_modes", "fly_one", "sweep", "summarise"]
+__all__ = [
+    "Radio",
+    "Mode",
+    "MODES",
+    "RECOMMENDED_MODES",
+    "parse_modes",
+    "resolve_mode",
+    "fly_one",
+    "sweep",
+    "summarise",
+]
 
 
 @dataclass(frozen=True)
@@ -82,17 +92,33 @@ MODES = {
 ONBOARD_CONTROLLERS = ("st3m",)
 """Controllers with an on-board version (:func:`st3m.link.onboard.check_mode`)."""
 
+RECOMMENDED_MODES = {"st3m": "onboard", "pid": "ground+predictor", "track": "ground+predictor"}
+"""Each controller's recommended mode through a radio: on board where it has an on-board version
+(its loop no longer runs through the link), else the ground mode with the delay predictor (the PID
+and the tracking policy have no C version yet: README, "Which mode")."""
+
+RECOMMENDED = "recommended"  # the --modes name resolved per controller through RECOMMENDED_MODES
+
 
 def parse_modes(text: str) -> list[Mode]:
-    """``"ground,ground+predictor"`` -> modes; an unknown one is refused with the known ones."""
+    """``"ground,ground+predictor"`` -> modes; an unknown one is refused with the known ones.
+
+    ``recommended`` stands for each controller's own (:func:`resolve_mode`).
+    """
+    known = [*MODES, RECOMMENDED]
     out = []
     for name in (s.strip() for s in text.split(",") if s.strip()):
-        if name not in MODES:
-            raise St3mError(f"unknown mode {name!r}: choose from {', '.join(MODES)}")
-        out.append(MODES[name])
+        if name not in known:
+            raise St3mError(f"unknown mode {name!r}: choose from {', '.join(known)}")
+        out.append(MODES[name] if name in MODES else Mode(RECOMMENDED))
     if not out:
-        raise St3mError(f"no mode given: choose from {', '.join(MODES)}")
+        raise St3mError(f"no mode given: choose from {', '.join(known)}")
     return out
+
+
+def resolve_mode(mode: Mode, controller: str) -> Mode:
+    """``recommended`` -> the controller's recommended mode (:data:`RECOMMENDED_MODES`); others as given."""
+    return MODES[RECOMMENDED_MODES[controller]] if mode.name == RECOMMENDED else mode
 
 
 def fly_one(controller: str, mode: str, trajectory: str, radio: Radio, seed: int) -> dict[str, Any]:
@@ -177,7 +203,7 @@ def sweep(
     first failing one -> rows of :func:`summarise`'s input."""
     rows = []
     for c in controllers:
-        for m in modes:
+        for m in (resolve_mode(m, c) for m in modes):
             if m.link_mode == "onboard" and c not in ONBOARD_CONTROLLERS:
                 if progress:
                     progress(f"{c} {m.name}: skipped (no on-board version)")
@@ -197,7 +223,8 @@ def sweep(
                     progress(f"{c} {m.name} rtt {r:g} ms: {verdict}")
                 if not cell["ok"]:
                     break
-            rows.append({"controller": c, "mode": m.name, "reference": ref, "cells": cells})
+            rows.append({"controller": c, "mode": m.name, "recommended": RECOMMENDED_MODES.get(c) == m.name,
+                         "reference": ref, "cells": cells})  # fmt: skip
     return rows
 
 
@@ -211,6 +238,7 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         res = {
             "controller": row["controller"],
             "mode": row["mode"],
+            "recommended": row.get("recommended", False),
             "max_rtt_ms": best["rtt_ms"] if best else None,
             "first_failure": next(
                 ({"rtt_ms": c["rtt_ms"], "why": c["failed"]} for c in row["cells"] if not c["ok"]), None
