@@ -255,3 +255,30 @@ def test_a_filter_that_gates_out_every_sample_goes_stale():
     # the last accepted sample was measured at 2.9 s: valid until 3.9 s, stale after
     assert valid[385] and not any(valid[395:])
     assert acc.since_fix_s == pytest.approx(6.0 - 0.01 - 2.9, abs=0.02)
+
+
+def test_samples_ahead_of_the_delayed_telemetry_wait_for_its_clock():
+    """North at 2 m/s^2 to 12 m/s, then cruise; TELEMETRY crosses a radio 80 ms late, the position
+    source does not: each 100 Hz sample is measured 80 ms after the newest frame. Fused as measured
+    now they would be up to 0.96 m ahead of the filter and gated out; waiting for the frame of
+    their time they fuse."""
+
+    def north(t: float) -> tuple[float, float, float]:  # position, velocity, acceleration
+        return (t * t, 2.0 * t, 2.0) if t < 6.0 else (36.0 + 12.0 * (t - 6.0), 12.0, 0.0)
+
+    nav = GroundNav(calib_s=0.0)
+    errs = []
+    for k in range(1000):
+        t_us = 1_000_000 + k * 10_000
+        t = k * 0.01
+        p, v, _ = north(t + 0.08)  # the newest sample, measured 80 ms after this frame
+        s = PositionSample(k, t_us + 80_000, True, np.array([p, 0.0, -1.0]), np.array([v, 0, 0]),
+                           float(k), 0.02, 0.02, 0.05)  # fmt: skip
+        tel = _tel(t_us, accel=(north(t)[2], 0.0, -G))
+        nav.update(tel, s, 0.0)
+        est = nav.estimate(tel)
+        if est is not None and t > 7.0:
+            errs.append(abs(est.state.pos[0, 0] - north(t)[0]))
+    acc = nav.accuracy(_tel(1_000_000 + 999 * 10_000))
+    assert len(errs) > 250 and max(errs) < 0.05, max(errs)
+    assert acc.rejected == 0 and acc.fused > 100

@@ -5,7 +5,11 @@ every TELEMETRY frame's IMU (accelerometer and gyro, 100 Hz, dt from the
 frames' vehicle clock) and fuses each new position sample's position and
 velocity at its true measurement time: its ``t_us`` when it carries the
 vehicle clock, else the TELEMETRY instant less the sample's wall age since
-it arrived and the age its source reported (``age_ms``). Each sample is
+it arrived and the age its source reported (``age_ms``). A sample measured
+after the newest TELEMETRY frame (the position source does not cross the
+radio, TELEMETRY does) waits until a frame reaches its time: the filter
+would take it as measured now, 50-150 ms early through a radio, which at
+cruise speed is a metre off and gets it gated out, sample after sample. Each sample is
 fused with the accuracy it reports (:meth:`PositionSample.sigmas`). The
 estimate it gives the controllers is the filter's current state (position,
 velocity, attitude) and the gyro less the filter's gyro bias: attitude aiding
@@ -47,6 +51,7 @@ __all__ = ["GroundNav", "NavAccuracy"]
 _G = 9.80665
 _GAP_MAX_S = 1.0  # a longer telemetry gap is predicted as this long (the estimate coasts at most coast_s)
 _STEP_S = 0.0105  # lost frames: the gap is predicted in steps of at most about one 10 ms slot
+_AHEAD_MAX = 64  # samples kept waiting for the filter's clock (0.64 s of a 100 Hz source)
 
 
 @dataclass(frozen=True, slots=True)
@@ -124,6 +129,7 @@ class GroundNav:
         self._n_fused = 0
         self._n_rej = 0
         self._sample: PositionSample | None = None
+        self._ahead: list[tuple[int, PositionSample]] = []  # (t_meas, sample) not fused yet, oldest first
         self.fed = 0  # position samples handed to the filter
         self.refused = 0  # ... refused by it (too old for its horizon, queue full)
 
@@ -154,18 +160,28 @@ class GroundNav:
             for _ in range(n):
                 self.nav.predict(tel.accel, w, dt / n)
             self._decided()
-        if sample is None:
+        if sample is not None:
+            key = (sample.seq, sample.t_us, sample.received)
+            if key != self._last_key:
+                self._last_key = key
+                self._sample = sample
+                if sample.vehicle_clock and sample.t_us is not None:
+                    t_meas = sample.t_us
+                else:
+                    age_us = (max(sample_age_s, 0.0) + sample.age_s) * 1e6
+                    t_meas = (tel.time_us - int(round(age_us))) & 0xFFFFFFFF
+                self._ahead.append((t_meas, sample))
+                del self._ahead[:-_AHEAD_MAX]
+        # a sample measured after this frame (the source is not delayed by the radio, TELEMETRY is)
+        # waits until the filter's clock reaches it: the filter would fuse it as measured now
+        due = [x for x in self._ahead if u32_diff_us(x[0], tel.time_us) <= 0]
+        if not due:
             return
-        key = (sample.seq, sample.t_us, sample.received)
-        if key == self._last_key:
-            return
-        self._last_key = key
-        self._sample = sample
-        if sample.vehicle_clock and sample.t_us is not None:
-            t_meas = sample.t_us
-        else:
-            age_us = (max(sample_age_s, 0.0) + sample.age_s) * 1e6
-            t_meas = (tel.time_us - int(round(age_us))) & 0xFFFFFFFF
+        self._ahead = [x for x in self._ahead if u32_diff_us(x[0], tel.time_us) > 0]
+        t_meas, sample = due[-1]  # the newest due one (the older ones are no news)
+        self._fuse(tel, sample, t_meas)
+
+    def _fuse(self, tel: Telemetry, sample: PositionSample, t_meas: int) -> None:
         sh, sv, svel = sample.sigmas()
         self.fed += 1
         ok = self.nav.fuse_pos(sample.pos, (sh, sh, sv), t_meas, tel.time_us)
