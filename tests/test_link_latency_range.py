@@ -189,3 +189,16 @@ def test_sweep_skips_controllers_without_an_onboard_version() -> None:
     said: list[str] = []
     rows = sweep(["pid"], parse_modes("onboard"), ["transition"], [100.0], [0], Radio(), progress=said.append)
     assert rows == [] and said == ["pid onboard: skipped (no on-board version)"]
+
+
+def test_flight_line_says_the_verdict_and_figures() -> None:
+    from st3m.link.latency_sweep import flight_line
+
+    f = {"controller": "st3m", "mode": "onboard", "trajectory": "transition", "seed": 3,
+         "radio": {"rtt_ms": 100.0}, "ok": True, "crash": "", "reason": "finished",
+         "pos_err_mean_m": 0.8312, "pos_err_max_m": 3.04, "link": {"rtt_ms": 130.0}}  # fmt: skip
+    assert flight_line(f) == (
+        "st3m onboard transition seed 3 rtt 100 ms: ok, mean 0.83 max 3.04 m (measured rtt 130 ms)"
+    )
+    bad = {**f, "ok": False, "crash": "inverted", "pos_err_mean_m": None, "link": None}
+    assert flight_line(bad) == "st3m onboard transition seed 3 rtt 100 ms: FAILED inverted"

@@ -158,11 +158,34 @@ def fly_one(controller: str, mode: str, trajectory: str, radio: Radio, seed: int
     }
 
 
-def _run(jobs: list[tuple], workers: int) -> list[dict[str, Any]]:
+def flight_line(f: dict[str, Any]) -> str:
+    """One flight's record as one line: what a slow sweep prints as each flight lands."""
+    link = f.get("link") or {}
+    mean, mx, rtt = f.get("pos_err_mean_m"), f.get("pos_err_max_m"), link.get("rtt_ms")
+    figs = "" if mean is None else f", mean {mean:.2f} max {mx:.2f} m"
+    return (
+        f"{f['controller']} {f['mode']} {f['trajectory']} seed {f['seed']} rtt {f['radio']['rtt_ms']:g} ms: "
+        f"{'ok' if f['ok'] else 'FAILED ' + (f['crash'] or f['reason'])}{figs}"
+        + ("" if rtt is None else f" (measured rtt {rtt:.0f} ms)")
+    )
+
+
+def _run(
+    jobs: list[tuple], workers: int, progress: Callable[[str], None] | None = None
+) -> list[dict[str, Any]]:
+    out = []
     if workers <= 1:
-        return [fly_one(*j) for j in jobs]
+        for j in jobs:
+            out.append(fly_one(*j))
+            if progress:
+                progress(flight_line(out[-1]))
+        return out
     with ProcessPoolExecutor(max_workers=workers) as ex:
-        return list(ex.map(fly_one, *zip(*jobs, strict=True)))
+        for f in ex.map(fly_one, *zip(*jobs, strict=True)):
+            out.append(f)
+            if progress:
+                progress(flight_line(f))
+    return out
 
 
 def _mean(xs: list[float | None]) -> float:
@@ -211,11 +234,13 @@ def sweep(
             ref_jobs = [
                 (c, m.name, t, Radio(0, 0, 0, radio.burst_len, 0), s) for t in trajectories for s in seeds
             ]
-            ref = _cell(_run(ref_jobs, workers))
+            ref = _cell(_run(ref_jobs, workers, progress))
             cells = []
             for r in sorted(rtts_ms):
                 rad = Radio(r, radio.jitter_ms, radio.burst_loss, radio.burst_len, radio.corrupt)
-                cell = _cell(_run([(c, m.name, t, rad, s) for t in trajectories for s in seeds], workers))
+                cell = _cell(
+                    _run([(c, m.name, t, rad, s) for t in trajectories for s in seeds], workers, progress)
+                )
                 cell["rtt_ms"] = r
                 cells.append(cell)
                 if progress:
