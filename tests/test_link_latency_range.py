@@ -202,3 +202,5 @@ def test_flight_line_says_the_verdict_and_figures() -> None:
     )
     bad = {**f, "ok": False, "crash": "inverted", "pos_err_mean_m": None, "link": None}
     assert flight_line(bad) == "st3m onboard transition seed 3 rtt 100 ms: FAILED inverted"
+    slow = {**bad, "lockstep_timeouts": 7}
+    assert flight_line(slow).endswith("FAILED inverted [7 lockstep time-outs: the machine lagged]")

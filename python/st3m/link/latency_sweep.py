@@ -163,10 +163,12 @@ def flight_line(f: dict[str, Any]) -> str:
     link = f.get("link") or {}
     mean, mx, rtt = f.get("pos_err_mean_m"), f.get("pos_err_max_m"), link.get("rtt_ms")
     figs = "" if mean is None else f", mean {mean:.2f} max {mx:.2f} m"
+    lag = f.get("lockstep_timeouts")
     return (
         f"{f['controller']} {f['mode']} {f['trajectory']} seed {f['seed']} rtt {f['radio']['rtt_ms']:g} ms: "
         f"{'ok' if f['ok'] else 'FAILED ' + (f['crash'] or f['reason'])}{figs}"
         + ("" if rtt is None else f" (measured rtt {rtt:.0f} ms)")
+        + (f" [{lag} lockstep time-outs: the machine lagged]" if lag else "")
     )
 
 
@@ -209,6 +211,8 @@ def _cell(flights: list[dict[str, Any]]) -> dict[str, Any]:
             f"{f['trajectory']} seed {f['seed']}: {f['crash'] or f['reason']}" for f in flights if not f["ok"]
         ],
         "trajectories": by_traj,
+        # each flight's record: its lockstep time-outs tell a loaded machine from a radio
+        "flights": flights,
     }
 
 
