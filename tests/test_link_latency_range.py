@@ -98,6 +98,19 @@ def _cell(ok: bool, rtt: float, err: float) -> dict:
                                             "rtt_measured_ms": rtt}}}  # fmt: skip
 
 
+def test_recommended_mode_per_controller() -> None:
+    from st3m.link.latency_sweep import RECOMMENDED_MODES, resolve_mode
+
+    (m,) = parse_modes("recommended")
+    assert resolve_mode(m, "st3m").link_mode == "onboard"
+    assert resolve_mode(m, "pid").name == "ground+predictor" and resolve_mode(m, "pid").predict
+    assert resolve_mode(m, "track").name == "ground+predictor"
+    assert resolve_mode(parse_modes("ground")[0], "st3m").name == "ground"  # a named mode stays
+    assert set(RECOMMENDED_MODES) == {"st3m", "pid", "track"}
+    with pytest.raises(St3mError, match="recommended"):
+        parse_modes("best")
+
+
 def test_summary_largest_held_and_ratio() -> None:
     rows = [{"controller": "pid", "mode": "ground", "reference": _cell(True, 0, 0.2),
              "cells": [_cell(True, 40, 0.25), _cell(True, 80, 0.3), _cell(False, 100, 2.0)]}]  # fmt: skip
@@ -176,3 +189,18 @@ def test_sweep_skips_controllers_without_an_onboard_version() -> None:
     said: list[str] = []
     rows = sweep(["pid"], parse_modes("onboard"), ["transition"], [100.0], [0], Radio(), progress=said.append)
     assert rows == [] and said == ["pid onboard: skipped (no on-board version)"]
+
+
+def test_flight_line_says_the_verdict_and_figures() -> None:
+    from st3m.link.latency_sweep import flight_line
+
+    f = {"controller": "st3m", "mode": "onboard", "trajectory": "transition", "seed": 3,
+         "radio": {"rtt_ms": 100.0}, "ok": True, "crash": "", "reason": "finished",
+         "pos_err_mean_m": 0.8312, "pos_err_max_m": 3.04, "link": {"rtt_ms": 130.0}}  # fmt: skip
+    assert flight_line(f) == (
+        "st3m onboard transition seed 3 rtt 100 ms: ok, mean 0.83 max 3.04 m (measured rtt 130 ms)"
+    )
+    bad = {**f, "ok": False, "crash": "inverted", "pos_err_mean_m": None, "link": None}
+    assert flight_line(bad) == "st3m onboard transition seed 3 rtt 100 ms: FAILED inverted"
+    slow = {**bad, "lockstep_timeouts": 7}
+    assert flight_line(slow).endswith("FAILED inverted [7 lockstep time-outs: the machine lagged]")
