@@ -152,26 +152,30 @@ def test_bad_limits_are_refused(kw):
 def test_landing_brakes_then_descends_slowly_to_the_ground():
     c = LandConfig()
     tr = landing_trajectory(np.array([10.0, 0.0, -9.0]), np.array([12.0, 0.0, 0.0]), c)
-    # stops 12^2 / (2 * 2) = 36 m ahead, then lands straight down there
-    assert tr.end.tolist() == pytest.approx([46.0, 0.0, 0.0])
+    # stops 12^2 / (2 * 2) = 36 m ahead, then lands straight down there, sinking on to 1.5 m below
+    assert tr.end.tolist() == pytest.approx([46.0, 0.0, c.floor_m])
     assert tr.start.tolist() == pytest.approx([10.0, 0.0, -9.0])
     t = np.arange(0.0, tr.duration, 0.01)
     v = tr.velocity(t)
     h = -tr.at(t)[:, 2]
-    assert (h >= -1e-12).all() and h.max() == pytest.approx(9.0)
+    assert (h >= -c.floor_m - 1e-12).all() and h.max() == pytest.approx(9.0)
+    below = h < -0.01
+    assert v[below, 2].max() <= c.sink_m_s + 1e-6  # below the estimated ground: 0.3 m/s
     assert v[:, 2].max() <= c.descent_m_s + 1e-6  # never faster down than the descent speed
     low = h < c.slow_height_m - 0.05
     assert v[low, 2].max() <= c.final_m_s + 1e-6  # the last 2 m at 0.4 m/s
     brake = t <= 6.0
     assert np.abs(np.diff(v[brake, 0]) / 0.01).max() <= c.decel_m_s2 + 0.05
-    # duration: 6 s braking, 1.5 s hold, 7 m at 1 m/s, 2 m at 0.4 m/s, 3 s on the ground
-    assert tr.duration == pytest.approx(6.0 + 1.5 + 7.0 + 5.0 + 3.0)
+    # duration: 6 s braking, 1.5 s hold, 7 m at 1 m/s, 2 m at 0.4 m/s, 1.5 m at 0.3 m/s, 3 s at the floor
+    assert tr.duration == pytest.approx(6.0 + 1.5 + 7.0 + 5.0 + 5.0 + 3.0)
 
 
 def test_landing_from_rest_on_the_ground_is_short_and_stays_down():
     tr = landing_trajectory(np.array([1.0, 2.0, -0.1]), np.zeros(3))
-    assert tr.end.tolist() == pytest.approx([1.0, 2.0, 0.0])
-    assert (tr.pos[:, 2] <= 0).all() and tr.duration < 6.0
+    assert tr.end.tolist() == pytest.approx([1.0, 2.0, 1.5])
+    assert (tr.pos[:, 2] <= 1.5 + 1e-12).all() and tr.duration < 11.0
+    flat = landing_trajectory(np.array([1.0, 2.0, -0.1]), np.zeros(3), LandConfig(floor_m=0.0))
+    assert flat.end.tolist() == pytest.approx([1.0, 2.0, 0.0]) and (flat.pos[:, 2] <= 0).all()
 
 
 def test_landing_refuses_non_finite_state_and_bad_config():
@@ -181,6 +185,10 @@ def test_landing_refuses_non_finite_state_and_bad_config():
         LandConfig(final_m_s=2.5)
     with pytest.raises(St3mError, match="decel_m_s2"):
         LandConfig(decel_m_s2=0.0)
+    with pytest.raises(St3mError, match="sink_m_s"):
+        LandConfig(sink_m_s=3.0)
+    with pytest.raises(St3mError, match="floor_m"):
+        LandConfig(floor_m=-1.0)
 
 
 def test_with_takeoff_climbs_from_the_ground_below_an_air_start():

@@ -1,8 +1,10 @@
 """The ground station's supervisor, stepped without a port: every phase transition and what it sends.
 
 The rig feeds made-up TELEMETRY frames (10 ms apart on the vehicle clock) and
-position samples; ``fly_perfectly`` puts the vehicle exactly on each target,
-so the flight's shape depends on the supervisor alone.
+position samples; ``fly_perfectly`` puts the vehicle exactly on each target
+(the ground stops it: an impact in the accelerometer when it meets it, and
+half a g while the land detector's probe cuts the thrust in the air), so the
+flight's shape depends on the supervisor alone.
 """
 
 from __future__ import annotations
@@ -106,6 +108,7 @@ class Rig:
         sample=True,
         quat=(1.0, 0, 0, 0),
         flags=0,
+        accel=(0.0, 0.0, -G),
     ):
         self.t_us += dt_us
         self.seq += 1
@@ -115,7 +118,7 @@ class Rig:
             self.pos = np.asarray(pos, float)
         if vel is not None:
             self.vel = np.asarray(vel, float)
-        tel = Telemetry(self.t_us, (0.0, 0.0, -G), (0.0, 0.0, 0.0), quat, 0, int(self.state), flags)
+        tel = Telemetry(self.t_us, tuple(accel), (0.0, 0.0, 0.0), quat, 0, int(self.state), flags)
         s = (
             PositionSample(self.seq, self.t_us, True, self.pos.copy(), self.vel.copy(), 0.0)
             if sample
@@ -134,16 +137,32 @@ class Rig:
         self.tel(A)
         assert self.sup.phase is Phase.FLY
 
-    def fly_perfectly(self, until, max_frames=5000, **kw):
-        """Put the vehicle on each target (velocity: the target's motion) until ``until()`` or max_frames."""
+    def fly_perfectly(self, until, max_frames=5000, ground_z=None, **kw):
+        """Put the vehicle on each target (velocity: the target's motion) until ``until()`` or max_frames.
+
+        The ground (true z ``ground_z``, default resting on the gear at 0) stops it: the frame it
+        meets the ground reads a 3 g impact; in the air while the supervisor probes, 0.5 g.
+        """
         prev = None
+        floor = -self.gear if ground_z is None else ground_z
+        on_ground = self.pos[2] >= floor - 1e-9
         for _ in range(max_frames):
             if until():
                 return
             tgt = self.sup.last_target if self.sup.last_target is not None else self.pos
-            vel = np.zeros(3) if prev is None else (tgt - prev) / 0.01
-            prev = tgt.copy()
-            self.tel(pos=tgt.copy(), vel=vel, **kw)
+            pos = tgt.copy()
+            pos[2] = min(pos[2], floor)
+            vel = np.zeros(3) if prev is None else (pos - prev) / 0.01
+            prev = pos.copy()
+            now_on = pos[2] >= floor - 1e-9
+            f = 1.0
+            if now_on and not on_ground:
+                f = 3.0
+            elif not now_on and self.sup.probing:
+                f = 0.5
+            on_ground = now_on
+            kw.setdefault("accel", (0.0, 0.0, -G))
+            self.tel(pos=pos, vel=vel, **{**kw, "accel": (0.0, 0.0, -f * G)})
         raise AssertionError(
             f"not reached in {max_frames} frames: phase {self.sup.phase}, events {self.events}"
         )
@@ -408,10 +427,61 @@ def test_a_ground_ending_trajectory_disarms_on_the_ground(vehicle):
     r = Rig(vehicle)
     r.arm()
     r.fly_perfectly(lambda: r.sup.phase is not Phase.FLY)
-    assert r.sup.phase is Phase.DISARM and "finished" in r.events
-    assert not _arms(r.frames[:-1], 0)
+    # the plan's descent met the ground: impact, stillness, the probe (throttles at half the trim)
+    assert r.sup.phase is Phase.DISARM and "landed_detected" in r.events
+    probes = [
+        f for f in r.frames if isinstance(f, Command) and f.throttle == pytest.approx(r.sup.touch.probe())
+    ]
+    assert len(probes) >= 25  # 0.3 s of probe at 100 Hz
+    assert not _arms(r.frames[:-1], 0) and -r.pos[2] == pytest.approx(r.gear)
     r.tel(D)
     assert r.done == "finished"
+
+
+@pytest.mark.parametrize("offset_m", [-1.0, 1.0])
+def test_a_landing_on_an_estimate_a_metre_off_disarms_on_the_true_ground(vehicle, offset_m):
+    """The estimate's ground 1 m above (-1) or below (+1) the true one, as a GPS may have it."""
+    r = _cruising(vehicle)
+    r.op(Operator.INTERRUPT)
+    ground = -r.gear + offset_m
+    r.fly_perfectly(lambda: r.sup.phase is not Phase.LAND, ground_z=ground, max_frames=8000)
+    assert r.sup.phase is Phase.DISARM and "landed_detected" in r.events
+    assert r.pos[2] == pytest.approx(ground)  # on the true ground, not where the estimate puts it
+    assert not _arms(r.frames[:-1], 0)
+    # the reference went on below the estimated ground when that was above the true one
+    if offset_m > 0:
+        assert max(t["target"][2] for t in r.sup.ticks if t["target"] is not None) > -r.gear
+    r.tel(D)
+    assert r.done == "interrupted" and r.sup.crash is None
+
+
+def test_a_gust_in_a_low_hover_is_probed_and_found_airborne(vehicle):
+    """An over-g at 3 m (under the hint height), then still: the probe's lost thrust says airborne."""
+    r = Rig(vehicle, traj=_traj(True), yes=False)
+    for _ in range(20):
+        r.tel(D)
+    r.op(Operator.CONFIRM_YES)
+    r.tel(D)
+    r.tel(A)
+    r.fly_perfectly(lambda: r.sup.phase is not Phase.FLY)
+    assert r.sup.phase is Phase.HOLD
+    for _ in range(3):
+        r.tel(pos=r.pos, vel=np.zeros(3), accel=(0.0, 0.0, -2.5 * G))  # the gust
+    t0 = r.sup.flight_t
+    r.fly_perfectly(lambda: r.sup.flight_t > t0 + 5.0)
+    info = r.sup.touch.info()
+    assert info["impacts"] >= 1 and info["probes"] >= 1 and info["probes_airborne"] == info["probes"]
+    assert r.sup.phase is Phase.HOLD and not _arms(r.frames, 0)
+    assert isinstance(r.frames[-1], Command) and r.frames[-1].throttle != pytest.approx(r.sup.touch.probe())
+
+
+def test_a_still_vehicle_on_the_gear_before_takeoff_is_never_landed(vehicle):
+    """Armed on the ground, before the reference climbs: no probe, no DISARM (the flight has not been up)."""
+    r = Rig(vehicle)
+    r.arm()
+    for _ in range(80):  # 0.8 s of the takeoff's first second on the ground, still
+        r.tel(pos=(0, 0, -r.gear), vel=np.zeros(3))
+    assert r.sup.phase is Phase.FLY and r.sup.touch.info()["probes"] == 0 and not _arms(r.frames, 0)
 
 
 def test_hard_ground_impact_is_a_crash_and_disarms(vehicle):

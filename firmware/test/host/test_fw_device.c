@@ -311,8 +311,8 @@ static void test_implausible_imu_sample_rejected(void)
     st3m_fw_imu_sample(&fw, g, w_big, now);
     st3m_fw_get_counters(&fw, &c);
     FW_CHECK_EQ_INT(c.imu_rejected, 2);
-    FW_CHECK(isfinite(fw.td.f_lpf));
-    FW_CHECK_NEAR(fw.td.f_lpf, ST3M_GRAVITY, 1e-3);
+    FW_CHECK(isfinite(fw.td.f_fast));
+    FW_CHECK_NEAR(fw.td.f_fast, ST3M_GRAVITY, 1e-3);
     /* at the range limits a sample is still taken */
     g[2] = -ST3M_FW_IMU_ACCEL_MAX_M_S2;
     st3m_fw_imu_sample(&fw, g, w, now);

@@ -5,10 +5,14 @@ on ``land`` typed in its status line, and (with ``--yes``) at the end of a
 trajectory that ends in the air: brake at ``decel_m_s2`` along the current
 velocity (the vehicle stops ``v^2 / (2 decel)`` ahead), hold there, descend
 vertically at ``descent_m_s`` down to ``slow_height_m`` above the ground,
-then at ``final_m_s`` to the ground, and stay there. The supervisor plays it
-through BalancePath like any trajectory, so the active controller (policy or
-PID) flies it, and disarms once the land detector (:mod:`st3m.control.land`)
-has seen the vehicle resting on its gear for ``settle_s``.
+then at ``final_m_s`` to the ground, then on at ``sink_m_s`` to ``floor_m``
+below the *estimated* ground, and stay there. The estimate's ground is not
+the true one (a GPS is a metre off in height): the reference goes on sinking
+gently until the vehicle rests on its gear, wherever that is. The supervisor
+plays it through BalancePath like any trajectory, so the active controller
+(policy or PID) flies it, and disarms when the land detector
+(:mod:`st3m.control.touchdown`: impact, stillness, throttle probe) says
+LANDED; altitude is only its hint.
 
 :func:`with_takeoff` puts a vertical climb in front of a trajectory that
 starts in the air: the vehicle arms on the ground below the start.
@@ -45,27 +49,33 @@ class LandConfig:
     descent_m_s: float = 1.0  # vertical speed down to slow_height_m
     slow_height_m: float = 2.0  # above the ground
     final_m_s: float = 0.4  # vertical speed for the last slow_height_m
+    sink_m_s: float = 0.3  # vertical speed below the estimated ground
+    floor_m: float = 1.5  # the reference sinks this far below the estimated ground, then stays
     ground_hold_s: float = 3.0  # the reference stays on the ground this long (then keeps its last point)
     settle_s: float = 0.5  # resting on the gear this long (vehicle time) before DISARM
     period_s: float = 0.05  # sample spacing of the reference
 
     def __post_init__(self) -> None:
-        for name in ("decel_m_s2", "descent_m_s", "slow_height_m", "final_m_s", "period_s"):
+        for name in ("decel_m_s2", "descent_m_s", "slow_height_m", "final_m_s", "sink_m_s", "period_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise St3mError(f"landing: {name} must be a finite number > 0, got {v!r}")
-        for name in ("brake_hold_s", "ground_hold_s", "settle_s"):
+        for name in ("brake_hold_s", "ground_hold_s", "settle_s", "floor_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise St3mError(f"landing: {name} must be a finite number >= 0, got {v!r}")
-        if self.final_m_s >= CRASH_IMPACT_M_S:
-            raise St3mError(f"landing: final_m_s {self.final_m_s} m/s is a crash (> {CRASH_IMPACT_M_S} m/s)")
+        for name in ("final_m_s", "sink_m_s"):
+            if getattr(self, name) >= CRASH_IMPACT_M_S:
+                raise St3mError(
+                    f"landing: {name} {getattr(self, name)} m/s is a crash (> {CRASH_IMPACT_M_S} m/s)"
+                )
 
 
 def landing_trajectory(pos: np.ndarray, vel: np.ndarray, config: LandConfig | None = None) -> Trajectory:
     """The landing reference from ``pos`` (3,) m NED moving at ``vel`` (3,) m/s NED (module docstring).
 
-    Heights are clamped to the ground (z <= 0). Its time 0 is the request.
+    The start is clamped to the ground (z <= 0); the end is ``floor_m`` below it. Its time 0 is the
+    request.
     """
     c = config or LandConfig()
     p0 = np.asarray(pos, dtype=np.float64).copy()
@@ -107,7 +117,9 @@ def landing_trajectory(pos: np.ndarray, vel: np.ndarray, config: LandConfig | No
         add((h0 - h_slow) / c.descent_m_s, lambda u: at_height(h0 + (h_slow - h0) * u))
     if h_slow > 0:
         add(h_slow / c.final_m_s, lambda u: at_height(h_slow * (1.0 - u)))
-    add(max(c.ground_hold_s, c.period_s), lambda u: at_height(0.0))
+    if c.floor_m > 0:
+        add(c.floor_m / c.sink_m_s, lambda u: at_height(-c.floor_m * u))
+    add(max(c.ground_hold_s, c.period_s), lambda u: at_height(-c.floor_m))
     return Trajectory("land", np.array(ts), np.array(ps))
 
 

@@ -128,7 +128,9 @@ class OnboardSupervisor(Supervisor):
 
     # ------------------------------------------------------------------ sending
     def _send(self, msg: Message, why: str | None = None) -> int:
-        if isinstance(msg, Command):
+        # the land detector's throttle probe goes as a COMMAND (ground mode for its 0.3 s): only
+        # the ground sets its throttles; the uplinks that follow return the vehicle to on-board mode
+        if isinstance(msg, Command) and not self.probing:
             up = self._uplink()
             if up is not None:
                 self.counters["uplinks_sent"] += 1

@@ -13,9 +13,9 @@ and the tests step it with made-up frames.
 Phases::
 
     WAIT --pre-arm checks pass for healthy_frames--> CONFIRM --yes--> ARM --ARMED--> FLY
-    FLY --finished on the ground--> DISARM --DISARMED--> DONE
+    FLY --the plan ends on the ground--> LAND (sinking on below the estimated ground)
     FLY --finished in the air--> HOLD (at the last point) --operator: land / --yes--> LAND
-    FLY | HOLD --Ctrl-C, land, a time-out--> LAND --resting on the gear for settle_s--> DISARM
+    FLY | HOLD --Ctrl-C, land, a time-out--> LAND --the land detector: LANDED--> DISARM
     LAND --Ctrl-C again--> WATCH (no commands: the firmware's failsafe lands) --DISARMED--> DONE
     any armed phase --operator: kill--> DISARM (motors stop, in the air too) --> WATCH (until at rest)
     FLY | HOLD | LAND --controller failed, inverted in the air--> WATCH
@@ -33,6 +33,13 @@ In every armed phase each position sample is judged as :mod:`st3m.flight.crash`
 judges a simulated one (ground impact faster than 2 m/s, inverted) and each
 ground contact's descent speed is kept (:class:`~st3m.link.landing.Touchdowns`),
 so the summary tells a crash whatever ended the flight.
+
+Landed is the land detector's word (:mod:`st3m.control.touchdown`, the C
+core's ``st3m_land`` on each TELEMETRY's IMU: an impact, stillness, then a
+throttle probe), never the estimate's altitude, which a GPS-class source has
+a metre off; the altitude is only its hint. While it probes, the COMMAND's
+throttles are the probe level. It runs in every commanding phase, so a
+vehicle that meets the ground before its reference does is disarmed too.
 """
 
 from __future__ import annotations
@@ -45,8 +52,7 @@ from typing import Any
 import numpy as np
 
 from st3m.control.interface import Controller
-from st3m.control.land import LAND_HEIGHT_M
-from st3m.control.land import landed as land_detector
+from st3m.control.touchdown import LandVerdict, Touchdown, own_landing
 from st3m.flight.crash import CRASH_REASONS, crash_codes
 from st3m.link.control_tick import ReferencePlayer, checked_command
 from st3m.link.estimator import estimate, u32_diff_us
@@ -121,6 +127,8 @@ class Supervisor:
         self.amap = ActionMap.from_vehicle(vehicle)
         mu = float(np.mean(hover_trim(vehicle).mu))
         self.idle = Command((0.0, 0.0, 0.0), (mu, mu))
+        self.touch = Touchdown(hover_trim(vehicle).command[0:3], self.gear)  # the land detector
+        self.probing = False  # this tick's COMMAND is the land detector's throttle probe
         self.perf_ns = perf_ns
         self.nav = GroundNav() if config.attitude == "aided" else None  # the estimate: st3m_nav
         self.nav_text = ""  # the status line's accuracy part (aided)
@@ -149,7 +157,6 @@ class Supervisor:
         self.arm_refusal0: int = ArmRefusal.NONE  # ... when arming began, then the last one reported
         self.disarm_frames = 0
         self.finished_at: float | None = None
-        self.landed_since: float | None = None
         self.watch_until_rest = False
         self.disarmed_at: float | None = None
         self.pos_err = math.nan
@@ -641,6 +648,7 @@ class Supervisor:
                 self._controller_failed(t, est)
                 return None
             msg = self.last_cmd or self.idle
+        msg = self._touchdown(t, tel, est, tgt, msg)
         cmd_seq = self._send(msg)
         self.last_cmd = msg
         self.last_target = tgt.copy()
@@ -650,6 +658,30 @@ class Supervisor:
             return None
         return t, est, bool(done)
 
+    def _touchdown(self, t: float, tel: Telemetry, est, tgt, msg: Command) -> Command:
+        """The land detector on this TELEMETRY's IMU -> the COMMAND to send (the probe's, while probing)."""
+        was = self.touch.verdict
+        v = self.touch.update(tel.time_us, tel.accel, tel.gyro, est.state.pos[0], np.asarray(tgt).reshape(3))
+        self.probing = v is LandVerdict.PROBING
+        if self.probing and was is not LandVerdict.PROBING:
+            self._out.records.append(
+                ("event", {"what": "land_probe", "msg": f"throttle probe at t = {t:.2f} s"})
+            )
+        if not self.probing:
+            return msg
+        return Command(self.touch.probe(), msg.tilt)
+
+    def _landed(self, t: float) -> bool:
+        """DISARM when the land detector says LANDED (the motors stop on the gear)."""
+        if self.touch.verdict is not LandVerdict.LANDED:
+            return False
+        self._to_disarm(
+            self._out,
+            f"landed at t = {t:.2f} s (impact, stillness, throttle probe): disarming",
+            "landed_detected",
+        )
+        return True
+
     def _on_fly(self, seq: int, tel: Telemetry, sample, age_s: float) -> None:
         if self._disarmed_in_flight(tel):
             return
@@ -657,6 +689,8 @@ class Supervisor:
         if r is None:
             return
         t, est, done = r
+        if self._landed(t):
+            return
         p, v = est.state.pos[0], est.vel_ned
         end = self.traj.end
         if done and self.finished_at is None:
@@ -672,6 +706,9 @@ class Supervisor:
                 f"flight time limit {self.cfg.max_flight_s:g} s reached: stopped "
                 "commanding (the vehicle's failsafe lands it)",
             )
+            return
+        if done and -float(end[2]) < _AIR_M:  # the plan's own descent is over: sink on until LANDED
+            self._start_landing(self._out, "the trajectory ends on the ground: ")
             return
         over = self.finished_at is not None and t >= self.finished_at + self.cfg.finish_hold_s
         timeout = t >= self.player.planner.L.duration + self.cfg.tail_s
@@ -708,7 +745,7 @@ class Supervisor:
         start = self.last_target - vel * lead if self.last_target is not None else pos
         land = landing_trajectory(start, vel, self.cfg.landing)
         self.player.follow(BalancePlanner.plan(land, self.balance), self.flight_t)
-        self.landed_since = None
+        own_landing(self.controller)  # the land detector decides landed, not the controller's altitude test
         self._to(Phase.LAND)
         stop = land.end
         out.events.append(
@@ -726,20 +763,7 @@ class Supervisor:
         r = self._control(seq, tel, sample, age_s)
         if r is None:
             return
-        t, est, _ = r
-        p = est.state.pos[None, 0]
-        on = bool(
-            land_detector(
-                self.last_target[None, :], p, est.vel_ned[None, :], np.zeros((1, 3)), self.gear, LAND_HEIGHT_M
-            )[0]
-        )
-        if not on:
-            self.landed_since = None
-            return
-        if self.landed_since is None:
-            self.landed_since = t
-        if t - self.landed_since >= self.cfg.landing.settle_s:
-            self._to_disarm(self._out, f"landed (resting on the gear at t = {t:.2f} s): disarming")
+        self._landed(r[0])
 
     def _to_disarm(self, out: Output, why: str, what: str = "disarming") -> None:
         self._to(Phase.DISARM)

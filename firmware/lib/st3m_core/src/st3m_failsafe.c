@@ -1,9 +1,5 @@
 #include "st3m_failsafe.h"
 
-#include <math.h>
-
-#include "st3m_ahrs.h"
-
 static void st3m_fs_enter_(st3m_failsafe_t *fs, st3m_state_t s, uint32_t now_us);
 static bool st3m_fs_recovered_(const st3m_failsafe_t *fs, uint32_t now_us);
 
@@ -109,81 +105,4 @@ st3m_state_t st3m_failsafe_update(st3m_failsafe_t *fs, uint32_t now_us, bool tou
         break;
     }
     return fs->state;
-}
-
-void st3m_touchdown_init(st3m_touchdown_t *td, const st3m_touchdown_config_t *cfg)
-{
-    td->cfg = *cfg;
-    td->f_lpf = ST3M_GRAVITY;
-    td->have_sample = false;
-    td->last_us = 0;
-    st3m_touchdown_rearm(td);
-}
-
-void st3m_touchdown_rearm(st3m_touchdown_t *td)
-{
-    td->impact_seen = false;
-    td->still = false;
-    td->still_since_us = 0;
-    td->probing = false;
-    td->probe_since_us = 0;
-}
-
-void st3m_touchdown_feed(st3m_touchdown_t *td, const float accel[3], const float gyro[3], uint32_t now_us)
-{
-    float fn = sqrtf(accel[0] * accel[0] + accel[1] * accel[1] + accel[2] * accel[2]);
-    float wn = sqrtf(gyro[0] * gyro[0] + gyro[1] * gyro[1] + gyro[2] * gyro[2]);
-    bool still;
-    if (!td->have_sample) {
-        td->f_lpf = fn;
-        td->have_sample = true;
-    } else {
-        float dt = (float)(uint32_t)(now_us - td->last_us) * 1e-6f;
-        float alpha;
-        if (dt > 0.1f) {
-            dt = 0.1f;
-        }
-        alpha = td->cfg.lpf_tau_s > 0.0f ? dt / (td->cfg.lpf_tau_s + dt) : 1.0f;
-        td->f_lpf += alpha * (fn - td->f_lpf);
-    }
-    td->last_us = now_us;
-    /* an impact is now: the sample too exceeds the threshold (the low-pass only rises above it on
-     * such samples), so one before the last re-arm that is still decaying in f_lpf does not count */
-    if (td->f_lpf - ST3M_GRAVITY > td->cfg.impact_m_s2 && fn - ST3M_GRAVITY > td->cfg.impact_m_s2 &&
-        td->cfg.impact_m_s2 > 0.0f) {
-        td->impact_seen = true;
-    }
-    still = fabsf(td->f_lpf - ST3M_GRAVITY) < td->cfg.accel_tol_m_s2 && wn < td->cfg.gyro_max_rad_s;
-    if (still && !td->still) {
-        td->still_since_us = now_us;
-    }
-    td->still = still;
-}
-
-uint8_t st3m_touchdown_step(st3m_touchdown_t *td, uint32_t now_us)
-{
-    bool impact_ok = td->cfg.impact_m_s2 <= 0.0f || td->impact_seen;
-    if (td->probing) {
-        if (td->f_lpf < ST3M_GRAVITY - td->cfg.accel_tol_m_s2) {
-            /* the throttle cut made the specific force fall: nothing holds the
-             * vehicle up but its rotors, it is in the air */
-            st3m_touchdown_rearm(td);
-            return ST3M_TD_AIRBORNE;
-        }
-        if (!td->still) {
-            /* a bounce or a tip-over: wait for stillness again, then probe anew */
-            td->probing = false;
-            return ST3M_TD_AIRBORNE;
-        }
-        if ((uint32_t)(now_us - td->probe_since_us) >= td->cfg.probe_us) {
-            return ST3M_TD_LANDED;
-        }
-        return ST3M_TD_PROBING;
-    }
-    if (impact_ok && td->still && (uint32_t)(now_us - td->still_since_us) >= td->cfg.still_us) {
-        td->probing = true;
-        td->probe_since_us = now_us;
-        return td->cfg.probe_us == 0u ? ST3M_TD_LANDED : ST3M_TD_PROBING;
-    }
-    return ST3M_TD_AIRBORNE;
 }

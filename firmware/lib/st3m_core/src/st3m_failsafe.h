@@ -34,42 +34,8 @@ typedef struct {
     uint32_t recovery_max_gap_us;  /* a larger gap between valid commands restarts that span */
 } st3m_failsafe_config_t;
 
-/* Touchdown detector, armed when the descent begins (st3m_touchdown_rearm):
- * an impact (low-passed |f| above g by impact_m_s2), then the airframe still
- * (low-passed |f| within accel_tol of g and |gyro| below gyro_max) for
- * still_us, then a spool-down probe. Stillness alone cannot tell a vehicle
- * resting on its gear from one in a steady descent (both read |f| = g), so
- * the caller cuts the throttle while st3m_touchdown_step() says PROBING: in
- * the air |f| then falls below g - accel_tol (AIRBORNE: the detector re-arms
- * and the descent goes on); on the ground the gear keeps it at g, and after
- * probe_us the verdict is LANDED. */
-typedef struct {
-    float impact_m_s2;    /* 0 disables the impact requirement */
-    float accel_tol_m_s2;
-    float gyro_max_rad_s;
-    uint32_t still_us;
-    float lpf_tau_s;      /* time constant of the |f| low-pass */
-    uint32_t probe_us;    /* length of the spool-down probe */
-} st3m_touchdown_config_t;
-
-/* Verdicts of st3m_touchdown_step(). */
-enum {
-    ST3M_TD_AIRBORNE = 0, /* descend as usual */
-    ST3M_TD_PROBING = 1,  /* cut the throttle to the probe level */
-    ST3M_TD_LANDED = 2    /* on the ground: disarm */
-};
-
-typedef struct {
-    st3m_touchdown_config_t cfg;
-    float f_lpf;          /* low-passed |specific force|, m/s^2 */
-    bool have_sample;
-    uint32_t last_us;
-    bool impact_seen;
-    bool still;
-    uint32_t still_since_us;
-    bool probing;
-    uint32_t probe_since_us;
-} st3m_touchdown_t;
+/* The touchdown verdict st3m_failsafe_update() takes comes from the one land detector,
+ * st3m_land.h (impact, stillness, throttle probe). */
 
 typedef struct {
     st3m_failsafe_config_t cfg;
@@ -102,16 +68,6 @@ bool st3m_failsafe_on_arm(st3m_failsafe_t *fs, bool arm, bool may_arm, uint32_t 
 /* Advance timers at now_us. `touchdown` is the detector's verdict. Returns
  * the state after the update. */
 st3m_state_t st3m_failsafe_update(st3m_failsafe_t *fs, uint32_t now_us, bool touchdown);
-
-void st3m_touchdown_init(st3m_touchdown_t *td, const st3m_touchdown_config_t *cfg);
-/* Forget the impact, the stillness and any probe (called when the descent
- * begins, and by the detector itself when a probe finds the vehicle airborne). */
-void st3m_touchdown_rearm(st3m_touchdown_t *td);
-/* Feed one IMU sample (finite values only). */
-void st3m_touchdown_feed(st3m_touchdown_t *td, const float accel[3], const float gyro[3], uint32_t now_us);
-/* Advance the detector at now_us (once per loop tick during the descent);
- * returns ST3M_TD_AIRBORNE, ST3M_TD_PROBING or ST3M_TD_LANDED. */
-uint8_t st3m_touchdown_step(st3m_touchdown_t *td, uint32_t now_us);
 
 #ifdef __cplusplus
 }

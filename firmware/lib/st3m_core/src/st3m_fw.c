@@ -217,7 +217,7 @@ int st3m_fw_config_check(const st3m_fw_config_t *c)
 bool st3m_fw_init(st3m_fw_t *fw, const st3m_fw_config_t *cfg, uint32_t now_us)
 {
     st3m_failsafe_config_t fsc;
-    st3m_touchdown_config_t tdc;
+    st3m_land_config_t tdc;
     bool ok = true;
     int k;
 
@@ -237,13 +237,15 @@ bool st3m_fw_init(st3m_fw_t *fw, const st3m_fw_config_t *cfg, uint32_t now_us)
     fsc.recovery_max_gap_us = fw->cfg.recovery_max_gap_us;
     st3m_failsafe_init(&fw->fs, &fsc, now_us);
 
+    st3m_land_default_config(&tdc); /* the one land detector; the window's defaults, the rest configured */
     tdc.impact_m_s2 = fw->cfg.td_impact_m_s2;
     tdc.accel_tol_m_s2 = fw->cfg.td_accel_tol_m_s2;
     tdc.gyro_max_rad_s = fw->cfg.td_gyro_max_rad_s;
     tdc.still_us = fw->cfg.td_still_us;
     tdc.lpf_tau_s = fw->cfg.td_lpf_tau_s;
     tdc.probe_us = ST3M_FW_TD_PROBE_US;
-    st3m_touchdown_init(&fw->td, &tdc);
+    tdc.still_noimpact_us = 0u; /* the failsafe descends at 1 m/s: its touchdown always registers */
+    (void)st3m_land_init(&fw->td, &tdc);
 
     st3m_ahrs_init(&fw->ahrs, fw->cfg.ahrs_kp, fw->cfg.ahrs_ki);
     {
@@ -568,7 +570,7 @@ void st3m_fw_imu_sample(st3m_fw_t *fw, const float accel[3], const float gyro[3]
     }
     dt = fw->have_imu ? (float)(uint32_t)(now_us - fw->imu_us) * 1e-6f : 0.0f;
     (void)st3m_ahrs_update(&fw->ahrs, accel, gyro, dt);
-    st3m_touchdown_feed(&fw->td, accel, gyro, now_us);
+    (void)st3m_land_feed(&fw->td, accel, gyro, now_us);
     if (!fw->have_imu) {
         st3m_vz_invalidate(&fw->vz); /* first sample, or after an IMU fault: the integral is lost */
     }
@@ -806,7 +808,7 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
     float tilt[2];
     float roll, pitch, yaw;
     bool imu_ok = st3m_fw_imu_ok_(fw, now_us);
-    uint8_t td = ST3M_TD_AIRBORNE;
+    uint8_t td = ST3M_LAND_AIRBORNE;
     st3m_state_t s;
     int k;
 
@@ -816,22 +818,22 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
     fw->flags = (uint8_t)(imu_ok ? (fw->flags & ~ST3M_TLM_FLAG_IMU_FAULT) : (fw->flags | ST3M_TLM_FLAG_IMU_FAULT));
     if (fw->fs.state == ST3M_STATE_FAILSAFE_DESCEND) {
         if (imu_ok) {
-            td = st3m_touchdown_step(&fw->td, now_us);
+            td = st3m_land_step(&fw->td, now_us, true); /* no altitude on board: no hint */
         } else {
-            st3m_touchdown_rearm(&fw->td); /* no evidence without the IMU: start over when it is back */
+            st3m_land_rearm(&fw->td); /* no evidence without the IMU: start over when it is back */
         }
     }
 #if defined(ST3M_FUZZ_BREAK_TOUCHDOWN) /* test-only: landed as soon as the probe begins */
-    td = td == ST3M_TD_PROBING ? ST3M_TD_LANDED : td;
+    td = td == ST3M_LAND_PROBING ? ST3M_LAND_LANDED : td;
 #endif
-    s = st3m_failsafe_update(&fw->fs, now_us, td == ST3M_TD_LANDED);
+    s = st3m_failsafe_update(&fw->fs, now_us, td == ST3M_LAND_LANDED);
     if (s == ST3M_STATE_FAILSAFE_HOLD && fw->prev_state != ST3M_STATE_FAILSAFE_HOLD) {
         fw->link_lost_us = now_us;
         st3m_vzc_reset(&fw->vzc);
     }
     if (s == ST3M_STATE_FAILSAFE_DESCEND && fw->prev_state != ST3M_STATE_FAILSAFE_DESCEND) {
-        st3m_touchdown_rearm(&fw->td); /* only what happens during the descent counts */
-        td = ST3M_TD_AIRBORNE;
+        st3m_land_rearm(&fw->td); /* only what happens during the descent counts */
+        td = ST3M_LAND_AIRBORNE;
     }
     fw->prev_state = s;
     if (s == ST3M_STATE_FAILSAFE_HOLD || s == ST3M_STATE_FAILSAFE_DESCEND) {
@@ -873,7 +875,7 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
         break;
     case ST3M_STATE_FAILSAFE_DESCEND:
         st3m_level_mix(&fw->gains,
-                       td == ST3M_TD_PROBING
+                       td == ST3M_LAND_PROBING
                            ? fw->cfg.descent_throttle * ST3M_FW_TD_PROBE_THROTTLE_FRAC
                            : st3m_fw_vz_throttle_(fw, imu_ok, fw->cfg.descent_rate_m_s, fw->cfg.descent_throttle,
                                                   now_us),

@@ -40,6 +40,7 @@
 #include "st3m_ahrs.h"
 #include "st3m_auth.h"
 #include "st3m_failsafe.h"
+#include "st3m_land.h"
 #include "st3m_level.h"
 #include "st3m_onboard.h"
 #include "st3m_outputs.h"
@@ -224,7 +225,7 @@ typedef struct {
     st3m_fw_config_t cfg;
     st3m_parser_t parser;
     st3m_failsafe_t fs;
-    st3m_touchdown_t td;
+    st3m_land_t td; /* the land detector of the failsafe descent (st3m_land.h) */
     st3m_ahrs_t ahrs;
     st3m_esc_cal_t esc;
     st3m_servo_cal_t servo[2];
