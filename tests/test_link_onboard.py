@@ -74,7 +74,11 @@ class Rig:
             self.pos = np.asarray(pos, float)
         if vel is not None:
             self.vel = np.asarray(vel, float)
-        tel = Telemetry(self.t_us, (0.0, 0.0, -G), (0.0, 0.0, 0.0), (1.0, 0, 0, 0), 0, int(self.state), flags)
+        # in the air the land detector's probe (thrust cut) reads half a g; on the gear, g
+        f = 0.5 if self.sup.probing and -self.pos[2] > self.gear + 0.01 else 1.0
+        tel = Telemetry(
+            self.t_us, (0.0, 0.0, -f * G), (0.0, 0.0, 0.0), (1.0, 0, 0, 0), 0, int(self.state), flags
+        )
         # the sample was measured 30 ms before this frame (vehicle clock)
         s = PositionSample(self.seq, self.t_us - 30_000, True, self.pos.copy(), self.vel.copy(), 0.0)
         out = self.sup.on_telemetry(self.seq, tel, s if sample else None, 0.01)
@@ -166,15 +170,23 @@ def test_arm_and_disarm_frames_are_unchanged_and_landing_is_uplinked(vehicle):
     r.sup.on_operator(Operator.INTERRUPT)
     assert r.sup.phase is Phase.LAND
     downs = []
-    for _ in range(1500):
-        out = r.tel(pos=r.sup.last_target.copy(), vel=np.zeros(3))
+    probes = 0
+    for _ in range(2500):
+        pos = r.sup.last_target.copy()
+        pos[2] = min(pos[2], -r.gear)  # the ground holds it (a still IMU: no impact, the gentle case)
+        out = r.tel(pos=pos, vel=np.zeros(3))
         ups = [f.msg for f in out.frames if isinstance(f.msg, NavUplink)]
+        cmds = [f.msg for f in out.frames if isinstance(f.msg, Command)]
         if r.sup.phase is not Phase.LAND:
             break
-        assert len(ups) == 1
+        if r.sup.probing:  # the land detector's throttle probe goes as a COMMAND
+            assert not ups and len(cmds) == 1 and cmds[0].throttle == pytest.approx(r.sup.touch.probe())
+            probes += 1
+            continue
+        assert len(ups) == 1 and not cmds
         downs.append(ups[0].ref_pos[2])
     assert downs[-1] > downs[0] + 2.0  # the landing reference goes down (NED)
-    assert r.sup.phase in (Phase.DISARM, Phase.DONE)
+    assert probes >= 29 and r.sup.phase in (Phase.DISARM, Phase.DONE)
     out = r.tel()
     assert any(isinstance(f.msg, Arm) and f.msg.arm == 0 for f in out.frames) or r.sup.phase is Phase.DONE
 
