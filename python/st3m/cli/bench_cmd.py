@@ -10,6 +10,7 @@ from __future__ import annotations
 import typer
 
 from st3m.cli.bench_failsafe_cmd import failsafe
+from st3m.cli.bench_land_cmd import land
 from st3m.cli.bench_link_cmd import link
 from st3m.cli.bench_nav_cmd import nav
 from st3m.cli.bench_onboard_cmd import onboard
@@ -89,6 +90,6 @@ def register(app: typer.Typer) -> None:
     bench = typer.Typer(help="Benchmarks that print speed figures.", no_args_is_help=True)
     for name, command in (("sim", sim), ("train", train), ("protocol", protocol), ("policy", policy),
                           ("link", link), ("failsafe", failsafe), ("nav", nav),
-                          ("onboard", onboard), ("source", source)):  # fmt: skip
+                          ("onboard", onboard), ("source", source), ("land", land)):  # fmt: skip
         bench.command(name)(command)
     app.add_typer(bench, name="bench")

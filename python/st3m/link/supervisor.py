@@ -665,7 +665,10 @@ class Supervisor:
         self.probing = v is LandVerdict.PROBING
         if self.probing and was is not LandVerdict.PROBING:
             self._out.records.append(
-                ("event", {"what": "land_probe", "msg": f"throttle probe at t = {t:.2f} s"})
+                (
+                    "event",
+                    {"what": "land_probe", "t_us": tel.time_us, "msg": f"throttle probe at t = {t:.2f} s"},
+                )
             )
         if not self.probing:
             return msg
@@ -675,6 +678,8 @@ class Supervisor:
         """DISARM when the land detector says LANDED (the motors stop on the gear)."""
         if self.touch.verdict is not LandVerdict.LANDED:
             return False
+        rec = {"what": "land_detected", "t_us": self.touch.landed_t_us, **self.touch.info()}
+        self._out.records.append(("event", rec))
         self._to_disarm(
             self._out,
             f"landed at t = {t:.2f} s (impact, stillness, throttle probe): disarming",
