@@ -13,7 +13,11 @@ the others start in hover at the first reference point.
 Each tick: the planner gives the hover targets from the (estimated)
 positions, the controller the commands, the latency ring delays them, the
 physics advances. :class:`~st3m.flight.log.FlightLog` records everything the metrics need; the world is
-:class:`st3m.flight.world.World`.
+:class:`st3m.flight.world.World`. With ``landing`` each flight ends as the
+ground station's do (:mod:`st3m.eval.landing`: past the plan's end the
+landing reference, sinking on below the estimated ground until the land
+detector says LANDED, then the motors stop); ``FlightLog.landed_step`` says
+when.
 """
 
 from __future__ import annotations
@@ -49,6 +53,7 @@ def fly(
     common_draw: bool = False,
     progress: Callable[[int, int], None] | None = None,
     randomization: Randomization | None = None,
+    landing: bool = False,
 ) -> FlightLog:
     """Fly ``controller`` through ``trajectory`` with ``n`` vehicles (seeds); returns the log.
 
@@ -65,7 +70,16 @@ def fly(
         balance = config_for(controller)
     planner = BalancePlanner.plan(trajectory, balance)
     controller.reset(n)
+    land = None
+    if landing:  # the ground station's landing after the plan
+        from st3m.control.touchdown import own_landing
+        from st3m.eval.landing import EvalLanding
+
+        land = EvalLanding(trajectory.end, world.trim.command, vehicle.geometry.gear_height_m, n, DT)
+        own_landing(controller)
     steps = int(np.ceil((planner.L.duration + tail_s) / DT))
+    if land is not None:
+        steps += int(np.ceil(land.ref.duration / DT))
     T = steps
     log = FlightLog(
         controller=controller.name,
@@ -91,7 +105,11 @@ def fly(
         for k in range(T):
             est = world.estimate()
             tgt, done = planner.target(k * DT, est.pos)
+            if land is not None:
+                tgt = land.target(k * DT, tgt, done)
             cmd = controller.command(est, tgt)
+            if land is not None:  # the accelerometer and gyro of the last physics step
+                cmd = land.command(k, cmd, world.sf, world.state[:, 10:13], est.pos, tgt)
             world.step(cmd)
             x = world.state
             crashed, reason = crash_check(x, gear_h)
@@ -114,4 +132,6 @@ def fly(
             log.planner_done[k] = done
             if progress is not None and (k % 100 == 99 or k == T - 1):
                 progress(k + 1, T)
+    if land is not None:
+        log.landed_step = land.landed_step
     return log

@@ -34,3 +34,4 @@ class FlightLog:
     crash_reason: list[str] = field(default_factory=list)
     ref_duration: float = 0.0  # s, the reference's duration (the metrics window)
     ref_end: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    landed_step: np.ndarray | None = None  # (N,) step the land detector disarmed each at, -1 never; None: off
