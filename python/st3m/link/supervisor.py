@@ -662,6 +662,8 @@ class Supervisor:
         """The land detector on this TELEMETRY's IMU -> the COMMAND to send (the probe's, while probing)."""
         was = self.touch.verdict
         v = self.touch.update(tel.time_us, tel.accel, tel.gyro, est.state.pos[0], np.asarray(tgt).reshape(3))
+        if self.touch.flown:  # up and away: from now on the detector decides landed, not the altitude
+            own_landing(self.controller)
         self.probing = v is LandVerdict.PROBING
         if self.probing and was is not LandVerdict.PROBING:
             self._out.records.append(
@@ -750,7 +752,6 @@ class Supervisor:
         start = self.last_target - vel * lead if self.last_target is not None else pos
         land = landing_trajectory(start, vel, self.cfg.landing)
         self.player.follow(BalancePlanner.plan(land, self.balance), self.flight_t)
-        own_landing(self.controller)  # the land detector decides landed, not the controller's altitude test
         self._to(Phase.LAND)
         stop = land.end
         out.events.append(
