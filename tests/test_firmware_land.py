@@ -155,3 +155,13 @@ def test_own_landing_turns_the_controllers_altitude_test_off(vehicle):
     own_landing(pid)
     z = np.array([[0.0, 0.0, -GEAR]])
     assert not landed(z, z, np.zeros((1, 3)), np.zeros((1, 3)), GEAR, pid.land_height_m)[0]
+
+
+def test_a_steady_final_descent_is_not_probed_until_the_target_sinks_below_the_ground():
+    """No impact (a soft touchdown): no probe on the way down, one once the target is below the ground."""
+    td = Touchdown(HOVER, GEAR)
+    down = [(4.0 - 0.004 * k, 4.0 - 0.004 * k) for k in range(1000)]  # 4 m at 0.4 m/s
+    heights = [(10.0, 10.0)] * 20 + down + [(0.0, -0.003 * k) for k in range(400)]
+    v = _fly(td, heights, lambda k, p: 0.5 if p and k < 1020 else 1.0)
+    first = v.index(LandVerdict.PROBING)
+    assert first >= 1020 and LandVerdict.LANDED in v and td.info()["probes_airborne"] == 0

@@ -13,7 +13,9 @@ knows and the detector must not:
   is below ``hint_height_m`` and not climbing, and either the estimate is
   below ``hint_height_m`` too or the target has sunk below the estimated
   ground. Whenever the hint is false the detector is re-armed, so an impact
-  high up (a gust) is forgotten;
+  high up (a gust) is forgotten. A probe without an impact (a touchdown too
+  soft to register) waits until the target has sunk below the estimated
+  ground, so a steady final descent is not probed on the way down;
 * the **probe**: while the verdict is PROBING each rotor's throttle is
   ``probe_frac`` of its hover trim (so the airframe stays balanced). In the air the vehicle then
   accelerates down at about ``(1 - probe_frac) g``, which the detector sees
@@ -102,9 +104,11 @@ class Touchdown:
         if not self.det.feed(accel, gyro, t_us):
             self.bad_samples += 1
         hint = self.hint(t_us, est_pos, target)
-        if not hint and not self.det.info()["probing"]:
+        info = self.det.info()
+        if not hint and not info["probing"]:
             self.det.rearm()
-        v = self.det.step(t_us, hint)
+        below = -float(target[2]) - self.gear < 0.0  # the target has sunk below the estimated ground
+        v = self.det.step(t_us, hint and (info["impact_seen"] or info["probing"] or below))
         if v is LandVerdict.PROBING and self.first_probe_t_us is None:
             self.first_probe_t_us = int(t_us)
         if v is LandVerdict.LANDED:
