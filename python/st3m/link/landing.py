@@ -52,7 +52,6 @@ class LandConfig:
     sink_m_s: float = 0.3  # vertical speed below the estimated ground
     floor_m: float = 1.5  # the reference sinks this far below the estimated ground, then stays
     ground_hold_s: float = 3.0  # the reference stays on the ground this long (then keeps its last point)
-    settle_s: float = 0.5  # resting on the gear this long (vehicle time) before DISARM
     period_s: float = 0.05  # sample spacing of the reference
 
     def __post_init__(self) -> None:
@@ -60,7 +59,7 @@ class LandConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise St3mError(f"landing: {name} must be a finite number > 0, got {v!r}")
-        for name in ("brake_hold_s", "ground_hold_s", "settle_s", "floor_m"):
+        for name in ("brake_hold_s", "ground_hold_s", "floor_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise St3mError(f"landing: {name} must be a finite number >= 0, got {v!r}")
