@@ -159,7 +159,7 @@ def test_landing_brakes_then_descends_slowly_to_the_ground():
     v = tr.velocity(t)
     h = -tr.at(t)[:, 2]
     assert (h >= -c.floor_m - 1e-12).all() and h.max() == pytest.approx(9.0)
-    below = h < -0.01
+    below = h < -0.05  # clear of the kink at the ground, where the velocity blends 0.4 and 0.3
     assert v[below, 2].max() <= c.sink_m_s + 1e-6  # below the estimated ground: 0.3 m/s
     assert v[:, 2].max() <= c.descent_m_s + 1e-6  # never faster down than the descent speed
     low = h < c.slow_height_m - 0.05
