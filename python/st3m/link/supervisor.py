@@ -680,7 +680,9 @@ class Supervisor:
         """DISARM when the land detector says LANDED (the motors stop on the gear)."""
         if self.touch.verdict is not LandVerdict.LANDED:
             return False
-        rec = {"what": "land_detected", "t_us": self.touch.landed_t_us, **self.touch.info()}
+        info = self.touch.info()
+        rec = {"what": "land_detected", "msg": f"land detector: LANDED ({info['probes']} probes)",
+               "t_us": self.touch.landed_t_us, **info}  # fmt: skip
         self._out.records.append(("event", rec))
         self._to_disarm(
             self._out,
