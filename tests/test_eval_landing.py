@@ -23,8 +23,8 @@ def test_the_target_follows_the_landing_reference_after_the_plan():
     tg = np.array([[2.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
     out = land.target(10.0, tg, np.array([True, False]))
     assert out[1].tolist() == tg[1].tolist()  # not done: the plan's target
-    later = land.target(10.0 + 1.5 + 2.0, tg, np.array([True, False]))
-    # after the 1.5 s hold, 2 s at 0.3 m/s below the estimated ground
+    later = land.target(10.0 + 2.0, tg, np.array([True, False]))
+    # a ground-ending plan: no hover at the ground, 2 s at 0.3 m/s below the estimated ground
     assert later[0].tolist() == pytest.approx([2.0, 0.0, 0.6], abs=0.02)
     assert land.target(100.0, tg, np.array([True, True]))[0, 2] == pytest.approx(1.5)  # the floor
 

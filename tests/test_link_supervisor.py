@@ -427,7 +427,10 @@ def test_a_ground_ending_trajectory_disarms_on_the_ground(vehicle):
     r = Rig(vehicle)
     r.arm()
     r.fly_perfectly(lambda: r.sup.phase is not Phase.FLY)
-    # the plan's descent met the ground: impact, stillness, the probe (throttles at half the trim)
+    # the plan's descent met the ground (an impact 5 cm short of its end): sink on from there
+    assert r.sup.phase is Phase.LAND and "landing" in r.events
+    r.fly_perfectly(lambda: r.sup.phase is not Phase.LAND)
+    # impact, stillness, the probe (throttles at half the trim)
     assert r.sup.phase is Phase.DISARM and "landed_detected" in r.events
     probes = [
         f for f in r.frames if isinstance(f, Command) and f.throttle == pytest.approx(r.sup.touch.probe())
@@ -593,3 +596,16 @@ def test_checked_command_refuses_what_is_not_a_command(vehicle):
     assert checked_command(np.where(np.arange(5) == 0, hi[0] + 0.01, mid), amap) is None
     edge = checked_command(np.where(np.arange(5) == 0, hi[0] + 5e-7, mid), amap)
     assert edge is not None and edge.throttle[0] == float(hi[0])  # clipped into the range
+
+
+def test_a_plan_meeting_the_ground_a_metre_early_sinks_on_from_there(vehicle):
+    """The estimate a metre high: the plan's descent meets the true ground 1 m above its end."""
+    r = Rig(vehicle)
+    r.arm()
+    ground = -r.gear - 1.0
+    r.fly_perfectly(lambda: r.sup.phase is not Phase.FLY, ground_z=ground)
+    assert r.sup.phase is Phase.LAND and r.sup.flight_t < r.sup.traj.duration  # before the plan's end
+    r.fly_perfectly(lambda: r.sup.phase is not Phase.LAND, ground_z=ground)
+    assert r.sup.phase is Phase.DISARM and r.pos[2] == pytest.approx(ground)
+    targets = [t["target"][2] for t in r.sup.ticks if t["phase"] == "land"]
+    assert targets == sorted(targets)  # the target only went down from there (NED)

@@ -116,6 +116,13 @@ class Touchdown:
         self.verdict = v
         return v
 
+    def met_ground(self, target: np.ndarray | None, below_m: float = 1.0) -> bool:
+        """An impact (hint true) with the target within ``below_m`` of the estimated ground: a descent
+        that met the ground before its reference did (the estimate is high) should sink on from here."""
+        if target is None or self.verdict is LandVerdict.LANDED:
+            return False
+        return bool(self.det.info()["impact_seen"]) and -float(target[2]) - self.gear < below_m
+
     def probe(self) -> tuple[float, ...]:
         """The throttles to command while PROBING (each rotor at ``probe_frac`` of its hover trim)."""
         return self.probe_throttle

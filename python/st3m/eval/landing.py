@@ -15,6 +15,8 @@ flight. The altitude (the estimate's) is only the detector's hint.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from st3m.control.touchdown import LandVerdict, Touchdown, TouchdownConfig
@@ -47,7 +49,12 @@ class EvalLanding:
         touchdown: TouchdownConfig | None = None,
     ) -> None:
         self.cfg = config or LandConfig()
-        self.ref = landing_trajectory(np.asarray(end, dtype=np.float64), np.zeros(3), self.cfg)
+        self.end = np.asarray(end, dtype=np.float64).reshape(3)
+        self.ground_end = -float(self.end[2]) < 0.5
+        # a ground-ending plan sinks on at once (no hover at the ground), as the ground station's
+        self._cfg = replace(self.cfg, brake_hold_s=0.0) if self.ground_end else self.cfg
+        self.ref = landing_trajectory(self.end, np.zeros(3), self._cfg)
+        self._refs: list = [None] * n  # each vehicle's landing reference, from where it began
         self.trim = np.asarray(trim_command, dtype=np.float64).reshape(5)
         self.dt = float(dt)
         self.touch = [Touchdown(self.trim[0:3], gear_height_m, touchdown) for _ in range(n)]
@@ -63,11 +70,14 @@ class EvalLanding:
     def target(self, t: float, targets: np.ndarray, done: np.ndarray) -> np.ndarray:
         """(N, 3) targets at ``t`` (s): past the plan's end, the landing reference's."""
         d = np.asarray(done, dtype=bool).reshape(-1)
-        self.t_done[d & np.isnan(self.t_done)] = t
         out = np.array(targets, dtype=np.float64, copy=True)
-        sinking = ~np.isnan(self.t_done)
-        if sinking.any():
-            out[sinking] = self.ref.at(t - self.t_done[sinking])
+        for i in np.flatnonzero(np.isnan(self.t_done)):
+            early = self.ground_end and self.touch[i].met_ground(out[i])  # met the ground before the plan
+            if d[i] or early:
+                self.t_done[i] = t
+                self._refs[i] = self.ref if d[i] else landing_trajectory(out[i], np.zeros(3), self._cfg)
+        for i in np.flatnonzero(~np.isnan(self.t_done)):
+            out[i] = self._refs[i].at(t - self.t_done[i])
         return out
 
     def command(

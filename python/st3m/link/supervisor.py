@@ -47,6 +47,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -716,8 +717,9 @@ class Supervisor:
                 "commanding (the vehicle's failsafe lands it)",
             )
             return
-        if done and -float(end[2]) < _AIR_M:  # the plan's own descent is over: sink on until LANDED
-            self._start_landing(self._out, "the trajectory ends on the ground: ")
+        if -float(end[2]) < _AIR_M and (done or self.touch.met_ground(self.last_target)):
+            # the plan's own descent is over, or met the ground early: sink on (no hover) until LANDED
+            self._start_landing(self._out, "the trajectory ends on the ground: ", hold=False)
             return
         over = self.finished_at is not None and t >= self.finished_at + self.cfg.finish_hold_s
         timeout = t >= self.player.planner.L.duration + self.cfg.tail_s
@@ -745,14 +747,18 @@ class Supervisor:
             return
         self._control(seq, tel, sample, age_s)
 
-    def _start_landing(self, out: Output, why: str) -> None:
-        """Switch to the landing reference from where the vehicle (and its target) is now."""
+    def _start_landing(self, out: Output, why: str, hold: bool = True) -> None:
+        """Switch to the landing reference from where the vehicle (and its target) is now.
+
+        ``hold=False`` skips the hover at the stop point (the vehicle is at the ground already).
+        """
         pos = self.last_pos if self.last_pos is not None else self.traj.at(self.flight_t)
         vel = self.last_vel if self.last_vel is not None else np.zeros(3)
         # start at the current target (less the lead), so the target the controller sees does not jump
         lead = float(self.balance.lead_s)
         start = self.last_target - vel * lead if self.last_target is not None else pos
-        land = landing_trajectory(start, vel, self.cfg.landing)
+        cfg = self.cfg.landing if hold else replace(self.cfg.landing, brake_hold_s=0.0)
+        land = landing_trajectory(start, vel, cfg)
         self.player.follow(BalancePlanner.plan(land, self.balance), self.flight_t)
         self._to(Phase.LAND)
         stop = land.end
