@@ -42,6 +42,7 @@ def test_python_defaults_are_the_c_defaults():
         {"bucket_us": 0},
         {"probe_us": -5},
         {"still_us": 1.5},
+        {"probe_on_impact": 2},
     ],
 )
 def test_bad_detector_config_is_refused(kw):
@@ -60,9 +61,19 @@ def test_a_landing_is_landed_after_the_probe():
         verdicts.append(d.step(t, True))
     first_probe = verdicts.index(LandVerdict.PROBING)
     landed = verdicts.index(LandVerdict.LANDED)
-    # impact ends at k = 103; window 100 ms + still 250 ms -> probe about 0.35 s later; LANDED 0.3 s on
-    assert 103 + 25 <= first_probe <= 103 + 40
-    assert landed - first_probe == 30
+    # the probe begins at the impact (k = 100); LANDED once the window (100 ms) has been still for
+    # 250 ms after the impact's end (k = 103), the probe 300 ms old
+    assert first_probe == 100
+    assert 103 + 35 <= landed <= 103 + 40
+    # the failsafe's order (probe_on_impact 0): stillness first, then the probe, LANDED 0.3 s on
+    d = LandDetector(LandDetectorConfig(probe_on_impact=0))
+    t, verdicts = 1_000_000, []
+    for k in range(200):
+        t += 10_000
+        d.feed(_f(3.0 if 100 <= k < 103 else 1.0), (0.0, 0.0, 0.0), t)
+        verdicts.append(d.step(t, True))
+    first_probe = verdicts.index(LandVerdict.PROBING)
+    assert 103 + 25 <= first_probe <= 103 + 40 and verdicts.index(LandVerdict.LANDED) - first_probe == 30
     assert d.info()["impacts"] == 1 and d.info()["probes"] == 1
     mean, std, gyro = d.window()
     assert mean == pytest.approx(0.0, abs=1e-4) and std < 1e-3 and gyro == 0.0

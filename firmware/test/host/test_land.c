@@ -39,14 +39,18 @@ static int until(uint8_t want, int max, float g_units, bool hint)
     return -1;
 }
 
-static void reset(uint32_t tick)
+/* the failsafe's mode (probe_on_impact 0: impact, stillness, then the probe) unless `on_impact` */
+static void reset_mode(uint32_t tick, bool on_impact)
 {
     st3m_land_config_t c;
     st3m_land_default_config(&c);
+    c.probe_on_impact = on_impact ? 1u : 0u;
     tick_us = tick;
     now = 5000000u;
     FW_CHECK(st3m_land_init(&ld, &c));
 }
+
+static void reset(uint32_t tick) { reset_mode(tick, false); }
 
 static void test_defaults_and_bad_config(void)
 {
@@ -56,6 +60,10 @@ static void test_defaults_and_bad_config(void)
     FW_CHECK_NEAR(c.impact_m_s2, 4.0, 0.0);
     FW_CHECK_EQ_INT(c.bucket_us * ST3M_LAND_BUCKETS, 100000);
     FW_CHECK_EQ_INT(c.probe_us, 300000);
+    FW_CHECK_EQ_INT(c.probe_on_impact, 1);
+    c.probe_on_impact = 2u;
+    FW_CHECK(!st3m_land_config_valid(&c));
+    st3m_land_default_config(&c);
     c.accel_tol_m_s2 = 0.0f;
     FW_CHECK(!st3m_land_config_valid(&c));
     FW_CHECK(!st3m_land_init(&ld, &c)); /* refused: the defaults instead */
@@ -211,6 +219,55 @@ static void test_gaps_and_bad_input(void)
     FW_CHECK_EQ_INT(st3m_land_sizeof(), sizeof(st3m_land_t));
 }
 
+static void test_probe_on_impact_landing(void)
+{
+    /* the controlled landing's mode: the probe begins at the impact, LANDED once the window is still
+     * for still_us (100 ms + 250 ms after the impact) and probe_us (300 ms) have passed */
+    uint32_t t_imp;
+    int k;
+    reset_mode(10000u, true);
+    FW_CHECK_EQ_INT(run(100, 1.0f, 0.0f, true), ST3M_LAND_AIRBORNE);
+    FW_CHECK_EQ_INT(run(1, 3.0f, 0.0f, true), ST3M_LAND_PROBING); /* at once */
+    t_imp = now;
+    run(2, 3.0f, 0.0f, true);
+    k = until(ST3M_LAND_LANDED, 200, 1.0f, true);
+    FW_CHECK(k > 0);
+    FW_CHECK((now - t_imp) >= 350000u && (now - t_imp) <= 420000u);
+}
+
+static void test_probe_on_impact_gust_and_rocking(void)
+{
+    uint32_t info[4];
+    int i, landed = 0;
+    /* a gust in the air: the probe at the impact; the lost thrust says airborne within 60 ms (the
+     * fast low-pass falls from the gust's 2.5 g) */
+    reset_mode(10000u, true);
+    run(100, 1.0f, 0.0f, true);
+    FW_CHECK_EQ_INT(run(3, 2.5f, 0.0f, true), ST3M_LAND_PROBING);
+    i = until(ST3M_LAND_AIRBORNE, 10, 0.5f, true);
+    FW_CHECK(i >= 1 && i <= 6);
+    FW_CHECK(!ld.impact_seen);
+    for (i = 0; i < 1000; ++i) { /* hovering on: no-impact probes (hint true) all find air */
+        landed |= run(1, ld.probing ? 0.5f : 1.0f, 0.0f, true) == ST3M_LAND_LANDED;
+    }
+    FW_CHECK(!landed);
+    st3m_land_info(&ld, info);
+    FW_CHECK_EQ_INT(info[2], info[1]);
+    /* on the gear but rocking (1 rad/s) under the probe: it gives up after probe_max_us (1.5 s) */
+    reset_mode(10000u, true);
+    run(100, 1.0f, 0.0f, true);
+    FW_CHECK_EQ_INT(run(1, 3.0f, 0.0f, true), ST3M_LAND_PROBING);
+    for (i = 0; i < 149; ++i) {
+        FW_CHECK_EQ_INT(run(1, 1.0f, 1.0f, true), ST3M_LAND_PROBING);
+    }
+    FW_CHECK_EQ_INT(run(1, 1.0f, 1.0f, true), ST3M_LAND_AIRBORNE);
+    FW_CHECK(!ld.impact_seen && !ld.probing);
+    /* the hint false: no probe at an impact */
+    reset_mode(10000u, true);
+    run(100, 1.0f, 0.0f, false);
+    FW_CHECK_EQ_INT(run(3, 3.0f, 0.0f, false), ST3M_LAND_AIRBORNE);
+}
+
 int main(void)
 {
     test_defaults_and_bad_config();
@@ -222,5 +279,7 @@ int main(void)
     test_gentle_touchdown_without_an_impact();
     test_bounce_during_the_probe_restarts();
     test_gaps_and_bad_input();
+    test_probe_on_impact_landing();
+    test_probe_on_impact_gust_and_rocking();
     return fw_test_finish("test_land");
 }

@@ -54,6 +54,8 @@ class LandDetectorConfig:
     still_us: int = 250000  # the window still this long (after an impact) before a probe
     still_noimpact_us: int = 1500000  # still this long (hint true) probes without an impact; 0: never
     probe_us: int = 300000  # the probe's length
+    probe_on_impact: int = 1  # 1: the probe begins at the impact (hint true); 0: after still_us
+    probe_max_us: int = 1500000  # a probe begun at the impact gives up after this without stillness
 
     def __post_init__(self) -> None:
         for name in _FLOATS:
@@ -65,12 +67,14 @@ class LandDetectorConfig:
                 raise St3mError(f"land detector: {name} must be > 0, got {getattr(self, name)!r}")
         if self.lpf_tau_s > 10:
             raise St3mError(f"land detector: lpf_tau_s must be <= 10 s, got {self.lpf_tau_s!r}")
-        for name in ("bucket_us", "still_us", "still_noimpact_us", "probe_us"):
+        for name in ("bucket_us", "still_us", "still_noimpact_us", "probe_us", "probe_max_us"):
             v = getattr(self, name)
             if not (isinstance(v, int) and 0 <= v < 2**32):
                 raise St3mError(
                     f"land detector: {name} must be an integer number of us in [0, 2**32), got {v!r}"
                 )
+        if self.probe_on_impact not in (0, 1):
+            raise St3mError(f"land detector: probe_on_impact must be 0 or 1, got {self.probe_on_impact!r}")
         if self.bucket_us == 0:
             raise St3mError("land detector: bucket_us must be > 0 (the window's bucket length)")
 

@@ -245,6 +245,7 @@ bool st3m_fw_init(st3m_fw_t *fw, const st3m_fw_config_t *cfg, uint32_t now_us)
     tdc.lpf_tau_s = fw->cfg.td_lpf_tau_s;
     tdc.probe_us = ST3M_FW_TD_PROBE_US;
     tdc.still_noimpact_us = 0u; /* the failsafe descends at 1 m/s: its touchdown always registers */
+    tdc.probe_on_impact = 0u;   /* and probes after the stillness (it commands level thrust itself) */
     (void)st3m_land_init(&fw->td, &tdc);
 
     st3m_ahrs_init(&fw->ahrs, fw->cfg.ahrs_kp, fw->cfg.ahrs_ki);

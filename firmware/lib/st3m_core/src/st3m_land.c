@@ -20,6 +20,8 @@ void st3m_land_default_config(st3m_land_config_t *cfg)
     cfg->still_us = 250000u;
     cfg->still_noimpact_us = 1500000u;
     cfg->probe_us = 300000u;
+    cfg->probe_on_impact = 1u;     /* the controlled landing: lower the thrust at the touchdown */
+    cfg->probe_max_us = 1500000u;
 }
 
 bool st3m_land_config_valid(const st3m_land_config_t *c)
@@ -27,7 +29,7 @@ bool st3m_land_config_valid(const st3m_land_config_t *c)
     return isfinite(c->impact_m_s2) && c->impact_m_s2 >= 0.0f && isfinite(c->accel_tol_m_s2) &&
            c->accel_tol_m_s2 > 0.0f && isfinite(c->accel_std_m_s2) && c->accel_std_m_s2 > 0.0f &&
            isfinite(c->gyro_max_rad_s) && c->gyro_max_rad_s > 0.0f && isfinite(c->lpf_tau_s) &&
-           c->lpf_tau_s >= 0.0f && c->lpf_tau_s <= 10.0f && c->bucket_us > 0u;
+           c->lpf_tau_s >= 0.0f && c->lpf_tau_s <= 10.0f && c->bucket_us > 0u && c->probe_on_impact <= 1u;
 }
 
 bool st3m_land_init(st3m_land_t *ld, const st3m_land_config_t *cfg)
@@ -50,6 +52,7 @@ void st3m_land_rearm(st3m_land_t *ld)
     ld->still = false;
     ld->still_since_us = 0u;
     ld->probing = false;
+    ld->settling = false;
     ld->probe_since_us = 0u;
 }
 
@@ -159,6 +162,21 @@ uint8_t st3m_land_step(st3m_land_t *ld, uint32_t now_us, bool hint)
             st3m_land_rearm(ld);
             return ST3M_LAND_AIRBORNE;
         }
+        if (ld->settling) {
+            /* begun at the impact: on the gear under the low thrust, wait for stillness */
+            const uint32_t in_probe = (uint32_t)(now_us - ld->probe_since_us);
+            if (ld->still && (uint32_t)(now_us - ld->still_since_us) >= ld->cfg.still_us &&
+                in_probe >= ld->cfg.probe_us) {
+                return ST3M_LAND_LANDED;
+            }
+            if (in_probe >= ld->cfg.probe_max_us) {
+                ld->probing = false; /* never still: give up, forget the impact (stillness may probe later) */
+                ld->settling = false;
+                ld->impact_seen = false;
+                return ST3M_LAND_AIRBORNE;
+            }
+            return ST3M_LAND_PROBING;
+        }
         if (!ld->still) {
             /* a bounce or a tip-over: wait for stillness again, then probe anew */
             ld->probing = false;
@@ -167,6 +185,13 @@ uint8_t st3m_land_step(st3m_land_t *ld, uint32_t now_us, bool hint)
         if ((uint32_t)(now_us - ld->probe_since_us) >= ld->cfg.probe_us) {
             return ST3M_LAND_LANDED;
         }
+        return ST3M_LAND_PROBING;
+    }
+    if (hint && ld->cfg.probe_on_impact != 0u && ld->impact_seen) {
+        ld->probing = true;
+        ld->settling = true;
+        ld->probe_since_us = now_us;
+        ld->probes++;
         return ST3M_LAND_PROBING;
     }
     if (!ld->still || !hint) {

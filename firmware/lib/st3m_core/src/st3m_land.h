@@ -17,6 +17,13 @@
  *      re-arms and the descent goes on); on the ground the gear keeps it at
  *      g, and after probe_us the verdict is LANDED.
  *
+ * With probe_on_impact the probe begins at the impact itself (the hint
+ * true), and stillness is judged under the lowered thrust: the controller's
+ * own command on the gear (a reference below the ground winds it up) may
+ * rock the airframe, the probe's balanced low thrust lets it settle. LANDED
+ * then needs probe_us of probe and still_us of stillness; a probe that finds
+ * no stillness within probe_max_us gives up (AIRBORNE, the impact forgotten).
+ *
  * A gust or a hard manoeuvre may give an impact, and a hover after it is
  * still; the probe is what finds it airborne. With still_noimpact_us > 0 a
  * stillness that long starts a probe without an impact too (a touchdown too
@@ -49,6 +56,8 @@ typedef struct {
     uint32_t still_us;       /* the window still this long before a probe */
     uint32_t still_noimpact_us; /* still this long (hint true) starts a probe without an impact; 0: never */
     uint32_t probe_us;       /* the probe's length */
+    uint32_t probe_on_impact; /* 1: the probe begins at the impact (hint true); 0: after still_us */
+    uint32_t probe_max_us;   /* a probe begun at the impact gives up after this without stillness */
 } st3m_land_config_t;
 
 /* Verdicts of st3m_land_step() (the same numbers as the failsafe's ST3M_TD_*). */
@@ -79,6 +88,7 @@ typedef struct {
     uint32_t still_since_us;
     bool impact_seen;     /* since the last re-arm */
     bool probing;
+    bool settling;        /* the probe began at the impact: stillness is judged under it */
     uint32_t probe_since_us;
     uint32_t impacts;     /* counters (since init): impacts seen, probes begun, probes that found air */
     uint32_t probes;
