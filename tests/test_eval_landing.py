@@ -46,7 +46,8 @@ def test_each_flight_ends_disarmed_on_the_gear(vehicle, controller, end_in_air):
             + np.flatnonzero(h[np.flatnonzero(h[:, i] > 0.3)[-1] :, i] <= 0.05)[0]
         )
         assert log.vel[kc, i, 2] < 1.5  # the touchdown
-        assert 0.3 < (k - kc) * 0.01 < 3.0  # contact to disarm: the window, stillness and the probe
+        kd = int(np.argmax(log.planner_done[:, i]))  # the plan's end: the landing phase begins
+        assert kc <= k and 0.3 <= (k - max(kc, kd)) * 0.01 < 3.0  # the probe (0.3 s) after both
     assert h[: log.landed_step.min()].max() > 2.5  # it flew
 
 

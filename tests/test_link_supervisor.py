@@ -427,7 +427,7 @@ def test_a_ground_ending_trajectory_disarms_on_the_ground(vehicle):
     r = Rig(vehicle)
     r.arm()
     r.fly_perfectly(lambda: r.sup.phase is not Phase.FLY)
-    # the plan's descent met the ground (an impact 5 cm short of its end): sink on from there
+    # the plan ran to its end (it met the ground, the impact is kept): sink on from there
     assert r.sup.phase is Phase.LAND and "landing" in r.events
     r.fly_perfectly(lambda: r.sup.phase is not Phase.LAND)
     # impact, stillness, the probe (throttles at half the trim)
@@ -458,24 +458,20 @@ def test_a_landing_on_an_estimate_a_metre_off_disarms_on_the_true_ground(vehicle
     assert r.done == "interrupted" and r.sup.crash is None
 
 
-def test_a_gust_in_a_low_hover_is_probed_and_found_airborne(vehicle):
-    """An over-g at 3 m (under the hint height), then still: the probe's lost thrust says airborne."""
-    r = Rig(vehicle, traj=_traj(True), yes=False)
-    for _ in range(20):
-        r.tel(D)
-    r.op(Operator.CONFIRM_YES)
-    r.tel(D)
-    r.tel(A)
-    r.fly_perfectly(lambda: r.sup.phase is not Phase.FLY)
-    assert r.sup.phase is Phase.HOLD
+def test_a_gust_low_in_the_landing_is_probed_and_found_airborne(vehicle):
+    """An over-g at 3 m in the landing's descent: the probe's lost thrust says airborne; it lands later."""
+    r = _cruising(vehicle)
+    r.op(Operator.INTERRUPT)
+    r.fly_perfectly(lambda: -r.pos[2] < 3.0)
     for _ in range(3):
         r.tel(pos=r.pos, vel=np.zeros(3), accel=(0.0, 0.0, -2.5 * G))  # the gust
-    t0 = r.sup.flight_t
-    r.fly_perfectly(lambda: r.sup.flight_t > t0 + 5.0)
+    r.fly_perfectly(lambda: r.sup.touch.info()["probes"] >= 1 and not r.sup.probing, max_frames=50)
     info = r.sup.touch.info()
-    assert info["impacts"] >= 1 and info["probes"] >= 1 and info["probes_airborne"] == info["probes"]
-    assert r.sup.phase is Phase.HOLD and not _arms(r.frames, 0)
+    assert info["impacts"] >= 1 and info["probes_airborne"] == info["probes"] == 1
+    assert r.sup.phase is Phase.LAND and -r.pos[2] > 2.5 and not _arms(r.frames, 0)
     assert isinstance(r.frames[-1], Command) and r.frames[-1].throttle != pytest.approx(r.sup.touch.probe())
+    r.fly_perfectly(lambda: r.sup.phase is not Phase.LAND)
+    assert r.sup.phase is Phase.DISARM and -r.pos[2] == pytest.approx(r.gear)
 
 
 def test_a_still_vehicle_on_the_gear_before_takeoff_is_never_landed(vehicle):
@@ -598,14 +594,14 @@ def test_checked_command_refuses_what_is_not_a_command(vehicle):
     assert edge is not None and edge.throttle[0] == float(hi[0])  # clipped into the range
 
 
-def test_a_plan_meeting_the_ground_a_metre_early_sinks_on_from_there(vehicle):
-    """The estimate a metre high: the plan's descent meets the true ground 1 m above its end."""
+def test_a_plan_meeting_the_ground_a_metre_early_runs_on_then_lands_at_once(vehicle):
+    """The estimate a metre low: the plan's descent meets the true ground 1 m above its end."""
     r = Rig(vehicle)
     r.arm()
     ground = -r.gear - 1.0
     r.fly_perfectly(lambda: r.sup.phase is not Phase.FLY, ground_z=ground)
-    assert r.sup.phase is Phase.LAND and r.sup.flight_t < r.sup.traj.duration  # before the plan's end
+    assert r.sup.phase is Phase.LAND and r.sup.touch.info()["probes"] == 0  # no probe while the plan flies
+    t_land = r.sup.flight_t
     r.fly_perfectly(lambda: r.sup.phase is not Phase.LAND, ground_z=ground)
     assert r.sup.phase is Phase.DISARM and r.pos[2] == pytest.approx(ground)
-    targets = [t["target"][2] for t in r.sup.ticks if t["phase"] == "land"]
-    assert targets == sorted(targets)  # the target only went down from there (NED)
+    assert r.sup.flight_t - t_land < 0.5  # the impact was kept: the probe began at once

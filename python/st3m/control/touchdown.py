@@ -12,8 +12,8 @@ knows and the detector must not:
   the flight has been up (the target above ``flown_m``), while the target
   is below ``hint_height_m`` and not climbing, and either the estimate is
   below ``hint_height_m`` too or the target has sunk below the estimated
-  ground. Whenever the hint is false the detector is re-armed, so an impact
-  high up (a gust) is forgotten. A probe without an impact (a touchdown too
+  ground. Whenever the vehicle is not low (the climb test aside) the
+  detector is re-armed, so an impact high up (a gust) is forgotten. A probe without an impact (a touchdown too
   soft to register) waits until the target has sunk below the estimated
   ground, so a steady final descent is not probed on the way down;
 * the **probe**: while the verdict is PROBING each rotor's throttle is
@@ -75,6 +75,7 @@ class Touchdown:
         self.probe_throttle = tuple(float(x) for x in self.cfg.probe_frac * hover)
         self.det = LandDetector(self.cfg.detector)
         self.flown = False
+        self.near = False  # low, after the flight has been up: impacts are kept
         self._prev: tuple[int, float] | None = None  # (t_us, target height)
         self.verdict = LandVerdict.AIRBORNE
         self.landed_t_us: int | None = None
@@ -93,35 +94,36 @@ class Touchdown:
             rising = dt > 0 and (h_tgt - self._prev[1]) / dt > self.cfg.climb_m_s
         self._prev = (int(t_us), h_tgt)
         if not (math.isfinite(h_est) and math.isfinite(h_tgt)):
+            self.near = False
             return False
         low = h_est < self.cfg.hint_height_m or h_tgt < 0.0
-        return self.flown and not rising and h_tgt < self.cfg.hint_height_m and low
+        self.near = self.flown and h_tgt < self.cfg.hint_height_m and low  # impacts count from here
+        return self.near and not rising
 
-    def update(self, t_us: int, accel, gyro, est_pos: np.ndarray, target: np.ndarray) -> LandVerdict:
-        """Feed one IMU sample (body axes) and judge at ``t_us``; LANDED stays LANDED."""
+    def update(
+        self, t_us: int, accel, gyro, est_pos: np.ndarray, target: np.ndarray, landing: bool = True
+    ) -> LandVerdict:
+        """Feed one IMU sample (body axes) and judge at ``t_us``; LANDED stays LANDED.
+
+        ``landing=False`` (the plan still flying): the impact is kept (with the hint) but no probe
+        begins, so a plan that meets the ground runs to its end and its landing then probes at once.
+        """
         if self.verdict is LandVerdict.LANDED:
             return self.verdict
         if not self.det.feed(accel, gyro, t_us):
             self.bad_samples += 1
         hint = self.hint(t_us, est_pos, target)
         info = self.det.info()
-        if not hint and not info["probing"]:
+        if not self.near and not info["probing"]:
             self.det.rearm()
         below = -float(target[2]) - self.gear < 0.0  # the target has sunk below the estimated ground
-        v = self.det.step(t_us, hint and (info["impact_seen"] or info["probing"] or below))
+        v = self.det.step(t_us, landing and hint and (info["impact_seen"] or info["probing"] or below))
         if v is LandVerdict.PROBING and self.first_probe_t_us is None:
             self.first_probe_t_us = int(t_us)
         if v is LandVerdict.LANDED:
             self.landed_t_us = int(t_us)
         self.verdict = v
         return v
-
-    def met_ground(self, target: np.ndarray | None, below_m: float = 1.0) -> bool:
-        """An impact (hint true) with the target within ``below_m`` of the estimated ground: a descent
-        that met the ground before its reference did (the estimate is high) should sink on from here."""
-        if target is None or self.verdict is LandVerdict.LANDED:
-            return False
-        return bool(self.det.info()["impact_seen"]) and -float(target[2]) - self.gear < below_m
 
     def probe(self) -> tuple[float, ...]:
         """The throttles to command while PROBING (each rotor at ``probe_frac`` of its hover trim)."""

@@ -54,7 +54,6 @@ class EvalLanding:
         # a ground-ending plan sinks on at once (no hover at the ground), as the ground station's
         self._cfg = replace(self.cfg, brake_hold_s=0.0) if self.ground_end else self.cfg
         self.ref = landing_trajectory(self.end, np.zeros(3), self._cfg)
-        self._refs: list = [None] * n  # each vehicle's landing reference, from where it began
         self.trim = np.asarray(trim_command, dtype=np.float64).reshape(5)
         self.dt = float(dt)
         self.touch = [Touchdown(self.trim[0:3], gear_height_m, touchdown) for _ in range(n)]
@@ -71,13 +70,10 @@ class EvalLanding:
         """(N, 3) targets at ``t`` (s): past the plan's end, the landing reference's."""
         d = np.asarray(done, dtype=bool).reshape(-1)
         out = np.array(targets, dtype=np.float64, copy=True)
-        for i in np.flatnonzero(np.isnan(self.t_done)):
-            early = self.ground_end and self.touch[i].met_ground(out[i])  # met the ground before the plan
-            if d[i] or early:
-                self.t_done[i] = t
-                self._refs[i] = self.ref if d[i] else landing_trajectory(out[i], np.zeros(3), self._cfg)
-        for i in np.flatnonzero(~np.isnan(self.t_done)):
-            out[i] = self._refs[i].at(t - self.t_done[i])
+        self.t_done[d & np.isnan(self.t_done)] = t
+        sinking = ~np.isnan(self.t_done)
+        if sinking.any():
+            out[sinking] = self.ref.at(t - self.t_done[sinking])
         return out
 
     def command(
@@ -97,7 +93,7 @@ class EvalLanding:
                 out[i, 0:3] = 0.0
                 out[i, 3:5] = self.trim[3:5]
                 continue
-            v = td.update(t_us, accel[i], gyro[i], est_pos[i], targets[i])
+            v = td.update(t_us, accel[i], gyro[i], est_pos[i], targets[i], not np.isnan(self.t_done[i]))
             if v is LandVerdict.PROBING:
                 out[i, 0:3] = td.probe()
                 self.probe_steps[i] += 1

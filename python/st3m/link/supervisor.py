@@ -38,8 +38,10 @@ Landed is the land detector's word (:mod:`st3m.control.touchdown`, the C
 core's ``st3m_land`` on each TELEMETRY's IMU: an impact, stillness, then a
 throttle probe), never the estimate's altitude, which a GPS-class source has
 a metre off; the altitude is only its hint. While it probes, the COMMAND's
-throttles are the probe level. It runs in every commanding phase, so a
-vehicle that meets the ground before its reference does is disarmed too.
+throttles are the probe level. It is fed in every commanding phase and
+probes only in LAND, so a plan that meets the ground early (the estimate
+high) still runs to its end, and its landing probes at once on the impact it
+kept.
 """
 
 from __future__ import annotations
@@ -662,7 +664,14 @@ class Supervisor:
     def _touchdown(self, t: float, tel: Telemetry, est, tgt, msg: Command) -> Command:
         """The land detector on this TELEMETRY's IMU -> the COMMAND to send (the probe's, while probing)."""
         was = self.touch.verdict
-        v = self.touch.update(tel.time_us, tel.accel, tel.gyro, est.state.pos[0], np.asarray(tgt).reshape(3))
+        v = self.touch.update(
+            tel.time_us,
+            tel.accel,
+            tel.gyro,
+            est.state.pos[0],
+            np.asarray(tgt).reshape(3),
+            self.phase is Phase.LAND,
+        )
         if self.touch.flown:  # up and away: from now on the detector decides landed, not the altitude
             own_landing(self.controller)
         self.probing = v is LandVerdict.PROBING
@@ -699,8 +708,6 @@ class Supervisor:
         if r is None:
             return
         t, est, done = r
-        if self._landed(t):
-            return
         p, v = est.state.pos[0], est.vel_ned
         end = self.traj.end
         if done and self.finished_at is None:
@@ -717,8 +724,9 @@ class Supervisor:
                 "commanding (the vehicle's failsafe lands it)",
             )
             return
-        if -float(end[2]) < _AIR_M and (done or self.touch.met_ground(self.last_target)):
-            # the plan's own descent is over, or met the ground early: sink on (no hover) until LANDED
+        if (
+            done and -float(end[2]) < _AIR_M
+        ):  # the plan's own descent is over: sink on (no hover) until LANDED
             self._start_landing(self._out, "the trajectory ends on the ground: ", hold=False)
             return
         over = self.finished_at is not None and t >= self.finished_at + self.cfg.finish_hold_s
