@@ -262,6 +262,13 @@ static void test_probe_on_impact_gust_and_rocking(void)
     }
     FW_CHECK_EQ_INT(run(1, 1.0f, 1.0f, true), ST3M_LAND_AIRBORNE);
     FW_CHECK(!ld.impact_seen && !ld.probing);
+    /* tipped onto two legs (static) with no impact: the no-impact probe after 1.5 s; the airframe
+     * drops back onto three legs under it (a rate for 50 ms), settles, and is LANDED */
+    reset_mode(10000u, true);
+    FW_CHECK_EQ_INT(until(ST3M_LAND_PROBING, 400, 1.0f, true) > 0, 1);
+    FW_CHECK_EQ_INT(run(5, 1.0f, 2.0f, true), ST3M_LAND_PROBING);
+    i = until(ST3M_LAND_LANDED, 100, 1.0f, true);
+    FW_CHECK(i >= 30 && i <= 40); /* the window clears (100 ms), then still_us (250 ms) */
     /* the hint false: no probe at an impact */
     reset_mode(10000u, true);
     run(100, 1.0f, 0.0f, false);

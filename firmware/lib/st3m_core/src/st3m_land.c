@@ -201,6 +201,7 @@ uint8_t st3m_land_step(st3m_land_t *ld, uint32_t now_us, bool hint)
     if ((impact_ok && still_for >= ld->cfg.still_us) ||
         (ld->cfg.still_noimpact_us > 0u && still_for >= ld->cfg.still_noimpact_us)) {
         ld->probing = true;
+        ld->settling = ld->cfg.probe_on_impact != 0u; /* in that mode every probe judges stillness under it */
         ld->probe_since_us = now_us;
         ld->probes++;
         return ld->cfg.probe_us == 0u ? ST3M_LAND_LANDED : ST3M_LAND_PROBING;

@@ -23,6 +23,9 @@
  * rock the airframe, the probe's balanced low thrust lets it settle. LANDED
  * then needs probe_us of probe and still_us of stillness; a probe that finds
  * no stillness within probe_max_us gives up (AIRBORNE, the impact forgotten).
+ * In that mode a probe begun by stillness alone (still_noimpact_us) is judged
+ * the same way: a vehicle tipped onto two legs by its controller settles
+ * back onto three under the probe, and that is not a reason to give up.
  *
  * A gust or a hard manoeuvre may give an impact, and a hover after it is
  * still; the probe is what finds it airborne. With still_noimpact_us > 0 a
