@@ -13,9 +13,9 @@ and the tests step it with made-up frames.
 Phases::
 
     WAIT --pre-arm checks pass for healthy_frames--> CONFIRM --yes--> ARM --ARMED--> FLY
-    FLY --finished on the ground--> DISARM --DISARMED--> DONE
+    FLY --the plan ends on the ground--> LAND (sinking on below the estimated ground)
     FLY --finished in the air--> HOLD (at the last point) --operator: land / --yes--> LAND
-    FLY | HOLD --Ctrl-C, land, a time-out--> LAND --resting on the gear for settle_s--> DISARM
+    FLY | HOLD --Ctrl-C, land, a time-out--> LAND --the land detector: LANDED--> DISARM
     LAND --Ctrl-C again--> WATCH (no commands: the firmware's failsafe lands) --DISARMED--> DONE
     any armed phase --operator: kill--> DISARM (motors stop, in the air too) --> WATCH (until at rest)
     FLY | HOLD | LAND --controller failed, inverted in the air--> WATCH
@@ -33,6 +33,15 @@ In every armed phase each position sample is judged as :mod:`st3m.flight.crash`
 judges a simulated one (ground impact faster than 2 m/s, inverted) and each
 ground contact's descent speed is kept (:class:`~st3m.link.landing.Touchdowns`),
 so the summary tells a crash whatever ended the flight.
+
+Landed is the land detector's word (:mod:`st3m.control.touchdown`, the C
+core's ``st3m_land`` on each TELEMETRY's IMU: an impact, stillness, then a
+throttle probe), never the estimate's altitude, which a GPS-class source has
+a metre off; the altitude is only its hint. While it probes, the COMMAND's
+throttles are the probe level. It is fed in every commanding phase and
+probes only in LAND, so a plan that meets the ground early (the estimate
+high) still runs to its end, and its landing probes at once on the impact it
+kept.
 """
 
 from __future__ import annotations
@@ -40,13 +49,13 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from st3m.control.interface import Controller
-from st3m.control.land import LAND_HEIGHT_M
-from st3m.control.land import landed as land_detector
+from st3m.control.touchdown import LandVerdict, Touchdown, own_landing
 from st3m.flight.crash import CRASH_REASONS, crash_codes
 from st3m.link.control_tick import ReferencePlayer, checked_command
 from st3m.link.estimator import estimate, u32_diff_us
@@ -124,6 +133,8 @@ class Supervisor:
         self.amap = ActionMap.from_vehicle(vehicle)
         mu = float(np.mean(hover_trim(vehicle).mu))
         self.idle = Command((0.0, 0.0, 0.0), (mu, mu))
+        self.touch = Touchdown(hover_trim(vehicle).command[0:3], self.gear)  # the land detector
+        self.probing = False  # this tick's COMMAND is the land detector's throttle probe
         self.perf_ns = perf_ns
         self.cpu_ns = cpu_ns
         # the estimate: st3m_nav; landed, the centre of gravity rests gear_height_m above the ground (z = 0)
@@ -154,7 +165,6 @@ class Supervisor:
         self.arm_refusal0: int = ArmRefusal.NONE  # ... when arming began, then the last one reported
         self.disarm_frames = 0
         self.finished_at: float | None = None
-        self.landed_since: float | None = None
         self.watch_until_rest = False
         self.disarmed_at: float | None = None
         self.pos_err = math.nan
@@ -653,6 +663,7 @@ class Supervisor:
                 self._controller_failed(t, est)
                 return None
             msg = self.last_cmd or self.idle
+        msg = self._touchdown(t, tel, est, tgt, msg)
         cmd_seq = self._send(msg)
         self.last_cmd = msg
         self.last_target = tgt.copy()
@@ -662,6 +673,46 @@ class Supervisor:
         if self._observe(t, seq, tel, est, tgt, done, cmd_seq, msg):
             return None
         return t, est, bool(done)
+
+    def _touchdown(self, t: float, tel: Telemetry, est, tgt, msg: Command) -> Command:
+        """The land detector on this TELEMETRY's IMU -> the COMMAND to send (the probe's, while probing)."""
+        was = self.touch.verdict
+        v = self.touch.update(
+            tel.time_us,
+            tel.accel,
+            tel.gyro,
+            est.state.pos[0],
+            np.asarray(tgt).reshape(3),
+            self.phase is Phase.LAND,
+        )
+        if self.touch.flown:  # up and away: from now on the detector decides landed, not the altitude
+            own_landing(self.controller)
+        self.probing = v is LandVerdict.PROBING
+        if self.probing and was is not LandVerdict.PROBING:
+            self._out.records.append(
+                (
+                    "event",
+                    {"what": "land_probe", "t_us": tel.time_us, "msg": f"throttle probe at t = {t:.2f} s"},
+                )
+            )
+        if not self.probing:
+            return msg
+        return Command(self.touch.probe(), msg.tilt)
+
+    def _landed(self, t: float) -> bool:
+        """DISARM when the land detector says LANDED (the motors stop on the gear)."""
+        if self.touch.verdict is not LandVerdict.LANDED:
+            return False
+        info = self.touch.info()
+        rec = {"what": "land_detected", "msg": f"land detector: LANDED ({info['probes']} probes)",
+               "t_us": self.touch.landed_t_us, **info}  # fmt: skip
+        self._out.records.append(("event", rec))
+        self._to_disarm(
+            self._out,
+            f"landed at t = {t:.2f} s (impact, stillness, throttle probe): disarming",
+            "landed_detected",
+        )
+        return True
 
     def _on_fly(self, seq: int, tel: Telemetry, sample, age_s: float) -> None:
         if self._disarmed_in_flight(tel):
@@ -685,6 +736,11 @@ class Supervisor:
                 f"flight time limit {self.cfg.max_flight_s:g} s reached: stopped "
                 "commanding (the vehicle's failsafe lands it)",
             )
+            return
+        if (
+            done and -float(end[2]) < _AIR_M
+        ):  # the plan's own descent is over: sink on (no hover) until LANDED
+            self._start_landing(self._out, "the trajectory ends on the ground: ", hold=False)
             return
         over = self.finished_at is not None and t >= self.finished_at + self.cfg.finish_hold_s
         timeout = t >= self.player.planner.L.duration + self.cfg.tail_s
@@ -712,16 +768,19 @@ class Supervisor:
             return
         self._control(seq, tel, sample, age_s)
 
-    def _start_landing(self, out: Output, why: str) -> None:
-        """Switch to the landing reference from where the vehicle (and its target) is now."""
+    def _start_landing(self, out: Output, why: str, hold: bool = True) -> None:
+        """Switch to the landing reference from where the vehicle (and its target) is now.
+
+        ``hold=False`` skips the hover at the stop point (the vehicle is at the ground already).
+        """
         pos = self.last_pos if self.last_pos is not None else self.traj.at(self.flight_t)
         vel = self.last_vel if self.last_vel is not None else np.zeros(3)
         # start at the current target (less the lead), so the target the controller sees does not jump
         lead = float(self.balance.lead_s)
         start = self.last_target - vel * lead if self.last_target is not None else pos
-        land = landing_trajectory(start, vel, self.cfg.landing)
+        cfg = self.cfg.landing if hold else replace(self.cfg.landing, brake_hold_s=0.0)
+        land = landing_trajectory(start, vel, cfg)
         self.player.follow(BalancePlanner.plan(land, self.balance), self.flight_t)
-        self.landed_since = None
         self._to(Phase.LAND)
         stop = land.end
         out.events.append(
@@ -739,20 +798,7 @@ class Supervisor:
         r = self._control(seq, tel, sample, age_s)
         if r is None:
             return
-        t, est, _ = r
-        p = est.state.pos[None, 0]
-        on = bool(
-            land_detector(
-                self.last_target[None, :], p, est.vel_ned[None, :], np.zeros((1, 3)), self.gear, LAND_HEIGHT_M
-            )[0]
-        )
-        if not on:
-            self.landed_since = None
-            return
-        if self.landed_since is None:
-            self.landed_since = t
-        if t - self.landed_since >= self.cfg.landing.settle_s:
-            self._to_disarm(self._out, f"landed (resting on the gear at t = {t:.2f} s): disarming")
+        self._landed(r[0])
 
     def _to_disarm(self, out: Output, why: str, what: str = "disarming") -> None:
         self._to(Phase.DISARM)
