@@ -63,7 +63,7 @@ typedef struct {
     uint32_t probe_max_us;   /* a probe begun at the impact gives up after this without stillness */
 } st3m_land_config_t;
 
-/* Verdicts of st3m_land_step() (the same numbers as the failsafe's ST3M_TD_*). */
+/* Verdicts of st3m_land_step(). */
 enum {
     ST3M_LAND_AIRBORNE = 0, /* fly as usual */
     ST3M_LAND_PROBING = 1,  /* lower the thrust to the probe level */
