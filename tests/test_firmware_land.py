@@ -138,6 +138,60 @@ def test_a_gust_in_a_low_hover_is_probed_airborne_never_landed():
     assert LandVerdict.LANDED not in v and info["probes"] >= 1 and info["probes_airborne"] == info["probes"]
 
 
+def _fly_delayed(td: Touchdown, heights, g_of, acted_after: int, t0=1_000_000):
+    """As :func:`_fly`, but the probe acts (and is acknowledged) only ``acted_after`` ticks after it
+    begins: a radio's round trip. ``g_of(k, acting)``."""
+    out, t, begun = [], t0, None
+    for k, (h_est, h_tgt) in enumerate(heights):
+        t += 10_000
+        if td.verdict is LandVerdict.PROBING and begun is None:
+            begun = k
+        elif td.verdict is not LandVerdict.PROBING:
+            begun = None
+        acting = begun is not None and k - begun >= acted_after
+        v = td.update(t, _f(g_of(k, acting)), (0, 0, 0), np.array([0, 0, -h_est - GEAR]),
+                      np.array([0, 0, -h_tgt - GEAR]), probe_acked=acting)  # fmt: skip
+        out.append(v)
+    return out
+
+
+@pytest.mark.parametrize("delay_ticks", [25, 60, 200])
+def test_a_probe_the_link_delays_or_loses_is_never_landed_in_the_air(delay_ticks):
+    """A gust at 3 m starts a probe; the vehicle hovers (1 g, as still as the gear) until the probe's
+    COMMAND arrives 250-600 ms later (or never, within the probe's 1.5 s): LANDED must not come from
+    the hover. Without the acknowledgement the detector alone says LANDED 0.3 s after the gust."""
+    heights = [(10.0, 10.0)] * 20 + [(3.0, 3.0)] * 600
+    g = lambda k, acting: 0.5 if acting else (2.5 if 40 <= k < 43 else 1.0)  # noqa: E731
+    v = _fly_delayed(Touchdown(HOVER, GEAR), heights, g, delay_ticks)
+    assert LandVerdict.PROBING in v and LandVerdict.LANDED not in v
+    unacked = _fly(Touchdown(HOVER, GEAR), heights, lambda k, p: 2.5 if 40 <= k < 43 else 1.0)
+    assert LandVerdict.LANDED in unacked  # the hazard the acknowledgement closes
+
+
+def test_on_the_gear_a_delayed_probe_is_landed_once_it_has_acted():
+    heights = [(10.0, 10.0)] * 50 + [(0.0, -0.5)] * 300
+    td = Touchdown(HOVER, GEAR)
+    v = _fly_delayed(td, heights, lambda k, acting: 3.0 if k == 60 else 1.0, acted_after=30)
+    first = v.index(LandVerdict.PROBING)
+    landed = v.index(LandVerdict.LANDED)
+    assert landed - first >= 30 + 30  # the round trip, then confirm_s (0.3 s) of the probe acting
+
+
+def test_rearm_forgets_an_impact_from_the_flight():
+    td = Touchdown(HOVER, GEAR)
+    _fly(td, [(10.0, 10.0)] * 20 + [(3.0, 3.0)] * 10, lambda k, p: 2.5 if k == 25 else 1.0)
+    assert td.info()["impact_seen"]
+    td.rearm()
+    assert not td.info()["impact_seen"] and td.verdict is LandVerdict.AIRBORNE
+
+
+def test_the_probe_never_adds_thrust():
+    td = Touchdown(HOVER, GEAR)
+    assert td.probe((0.1, 0.9, 0.3)) == pytest.approx((0.1, 0.225, 0.2))
+    with pytest.raises(ValueError):
+        td.probe((0.1, 0.2))
+
+
 def test_a_climbing_target_is_never_probed():
     td = Touchdown(HOVER, GEAR)
     heights = [(10.0, 10.0)] * 20 + [(1.0 + 0.01 * k, 1.0 + 0.01 * k) for k in range(300)]

@@ -76,8 +76,9 @@ class Rig:
             self.vel = np.asarray(vel, float)
         # in the air the land detector's probe (thrust cut) reads half a g; on the gear, g
         f = 0.5 if self.sup.probing and -self.pos[2] > self.gear + 0.01 else 1.0
+        last = (self.sup.seq - 1) & 0xFFFF  # the newest frame sent is acknowledged (no latency)
         tel = Telemetry(
-            self.t_us, (0.0, 0.0, -f * G), (0.0, 0.0, 0.0), (1.0, 0, 0, 0), 0, int(self.state), flags
+            self.t_us, (0.0, 0.0, -f * G), (0.0, 0.0, 0.0), (1.0, 0, 0, 0), last, int(self.state), flags
         )
         # the sample was measured 30 ms before this frame (vehicle clock)
         s = PositionSample(self.seq, self.t_us - 30_000, True, self.pos.copy(), self.vel.copy(), 0.0)
@@ -182,6 +183,25 @@ def test_in_flight_no_command_ever_leaves(vehicle):
     for _ in range(3):  # at most max_resends in a row
         r.sup.on_bad_frame(ErrorKind.COBS)
     assert r.sup.on_bad_frame(ErrorKind.CRC).frames == []
+
+
+def test_while_probing_the_probe_command_goes_again_never_an_uplink(vehicle):
+    """An uplink would put the vehicle back on its own thrust in mid-probe, and its hover would
+    look like the gear to the land detector: while probing, corrupted frames and frames without an
+    estimate are answered with the probe's COMMAND."""
+    from st3m.protocol.codec import ErrorKind
+    from st3m.protocol.messages import Command
+
+    r = Rig(vehicle)
+    r.arm()
+    for _ in range(20):
+        r.tel(pos=r.sup.last_target.copy(), vel=np.zeros(3))
+    probe = Command(r.sup.touch.probe(), (0.0, 0.0))
+    r.sup.probing, r.sup.last_cmd = True, probe
+    (f,) = r.sup.on_bad_frame(ErrorKind.CRC).frames
+    assert f.msg == probe and f.why == "resend"
+    (f,) = r.tel(sample=False).frames
+    assert f.msg == probe and f.why == "repeat"
 
 
 def test_arm_and_disarm_frames_are_unchanged_and_landing_is_uplinked(vehicle):

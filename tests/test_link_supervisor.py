@@ -109,7 +109,9 @@ class Rig:
         quat=(1.0, 0, 0, 0),
         flags=0,
         accel=(0.0, 0.0, -G),
+        ack=None,
     ):
+        """One TELEMETRY frame; it acknowledges ``ack`` (default: the newest frame sent, no latency)."""
         self.t_us += dt_us
         self.seq += 1
         if state is not None:
@@ -118,7 +120,8 @@ class Rig:
             self.pos = np.asarray(pos, float)
         if vel is not None:
             self.vel = np.asarray(vel, float)
-        tel = Telemetry(self.t_us, tuple(accel), (0.0, 0.0, 0.0), quat, 0, int(self.state), flags)
+        last = (self.sup.seq - 1) & 0xFFFF if ack is None else ack
+        tel = Telemetry(self.t_us, tuple(accel), (0.0, 0.0, 0.0), quat, last, int(self.state), flags)
         s = (
             PositionSample(self.seq, self.t_us, True, self.pos.copy(), self.vel.copy(), 0.0)
             if sample

@@ -17,9 +17,19 @@ knows and the detector must not:
   soft to register) waits until the target has sunk below the estimated
   ground, so a steady final descent is not probed on the way down;
 * the **probe**: while the verdict is PROBING each rotor's throttle is
-  ``probe_frac`` of its hover trim (so the airframe stays balanced). In the air the vehicle then
-  accelerates down at about ``(1 - probe_frac) g``, which the detector sees
-  within tens of milliseconds, and the controller's command returns.
+  ``probe_frac`` of its hover trim, or the controller's own throttle where
+  that is lower (so the probe never adds thrust and the airframe stays
+  balanced). In the air the vehicle then accelerates down at about
+  ``(1 - probe_frac) g``, which the detector sees within tens of milliseconds
+  *of the probe acting*, and the controller's command returns;
+* the **link**: the ground station's probe acts only when a COMMAND carrying
+  it reaches the vehicle, a round trip after it begins (hundreds of
+  milliseconds through a radio), and can be lost in a burst. Until then the
+  IMU reads a hover, which looks as still as the gear. So LANDED is accepted
+  only after the vehicle has acknowledged the probe and flown it for
+  ``confirm_s`` without a fall (``probe_acked``: its TELEMETRY acknowledges a
+  probe COMMAND and it is ARMED, not in a failsafe). Until then the verdict
+  stays PROBING, and the detector keeps watching for the fall.
 
 LANDED is final for the caller: idle the motors and disarm.
 """
@@ -45,10 +55,13 @@ class TouchdownConfig:
     flown_m: float = 1.0  # the target must have been this high (above the gear) before any probe
     climb_m_s: float = 0.05  # a target rising faster than this is taking off: no probe
     probe_frac: float = 0.5  # probe throttle, fraction of the hover throttle
+    confirm_s: float = (
+        0.3  # the probe acknowledged and flown this long before LANDED (a fall shows in < 0.1 s)
+    )
     detector: LandDetectorConfig = field(default_factory=LandDetectorConfig)
 
     def __post_init__(self) -> None:
-        for name in ("hint_height_m", "flown_m", "climb_m_s"):
+        for name in ("hint_height_m", "flown_m", "climb_m_s", "confirm_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise St3mError(f"touchdown: {name} must be a finite number > 0, got {v!r}")
@@ -80,7 +93,15 @@ class Touchdown:
         self.verdict = LandVerdict.AIRBORNE
         self.landed_t_us: int | None = None
         self.first_probe_t_us: int | None = None
+        self.acted_t_us: int | None = None  # when the vehicle first acknowledged flying this probe
         self.bad_samples = 0
+
+    def rearm(self) -> None:
+        """Forget any impact, stillness and probe (a landing that begins in the air starts afresh)."""
+        self.det.rearm()
+        self.acted_t_us = None
+        if self.verdict is not LandVerdict.LANDED:
+            self.verdict = LandVerdict.AIRBORNE
 
     def hint(self, t_us: int, est_pos: np.ndarray, target: np.ndarray) -> bool:
         """The weak altitude evidence at ``t_us`` (module docstring); also tracks ``flown``."""
@@ -101,12 +122,22 @@ class Touchdown:
         return self.near and not rising
 
     def update(
-        self, t_us: int, accel, gyro, est_pos: np.ndarray, target: np.ndarray, landing: bool = True
+        self,
+        t_us: int,
+        accel,
+        gyro,
+        est_pos: np.ndarray,
+        target: np.ndarray,
+        landing: bool = True,
+        probe_acked: bool = True,
     ) -> LandVerdict:
         """Feed one IMU sample (body axes) and judge at ``t_us``; LANDED stays LANDED.
 
         ``landing=False`` (the plan still flying): the impact is kept (with the hint) but no probe
         begins, so a plan that meets the ground runs to its end and its landing then probes at once.
+        ``probe_acked``: this sample was taken while the vehicle flew the probe (module docstring);
+        True where the probe acts at once (the evaluation). While it is False the probe's
+        confirmation time starts again.
         """
         if self.verdict is LandVerdict.LANDED:
             return self.verdict
@@ -118,16 +149,27 @@ class Touchdown:
             self.det.rearm()
         below = -float(target[2]) - self.gear < 0.0  # the target has sunk below the estimated ground
         v = self.det.step(t_us, landing and hint and (info["impact_seen"] or info["probing"] or below))
+        if v is LandVerdict.AIRBORNE or not probe_acked:
+            self.acted_t_us = None
+        elif self.acted_t_us is None:
+            self.acted_t_us = int(t_us)
         if v is LandVerdict.PROBING and self.first_probe_t_us is None:
             self.first_probe_t_us = int(t_us)
         if v is LandVerdict.LANDED:
-            self.landed_t_us = int(t_us)
+            acted = self.acted_t_us
+            if acted is None or (int(t_us) - acted) % 2**32 < self.cfg.confirm_s * 1e6:
+                v = LandVerdict.PROBING  # the probe has not acted long enough: a hover looks as still
+            else:
+                self.landed_t_us = int(t_us)
         self.verdict = v
         return v
 
-    def probe(self) -> tuple[float, ...]:
-        """The throttles to command while PROBING (each rotor at ``probe_frac`` of its hover trim)."""
-        return self.probe_throttle
+    def probe(self, throttle=None) -> tuple[float, ...]:
+        """The throttles to command while PROBING: each rotor at ``probe_frac`` of its hover trim, or at
+        the controller's ``throttle`` (one per rotor) where that is lower: the probe never adds thrust."""
+        if throttle is None:
+            return self.probe_throttle
+        return tuple(min(p, float(c)) for p, c in zip(self.probe_throttle, throttle, strict=True))
 
     def info(self) -> dict[str, int | bool]:
         """The detector's counters (:meth:`st3m.firmware.land.LandDetector.info`)."""

@@ -138,11 +138,13 @@ class OnboardSupervisor(Supervisor):
         COMMAND would switch the vehicle back to ground mode and fly a stale
         output. A second copy of the last uplink is harmless (the vehicle fuses
         a sample once per measurement time) and doubles that uplink's chance
-        through a lossy radio.
+        through a lossy radio. While the land detector probes, the probe's
+        COMMAND goes again instead: an uplink would put the vehicle back on its
+        own thrust in mid-probe, and the hover it flies would look like the gear.
         """
         out = Output()
         self.counters["rx_crc_errors" if kind is ErrorKind.CRC else "rx_framing_errors"] += 1
-        up = self._last_uplink
+        up = self._probe_or_uplink()
         if self.phase in _COMMANDING and up is not None and self.resends < self.cfg.max_resends:
             self.resends += 1
             self.counters["resends"] += 1
@@ -168,11 +170,17 @@ class OnboardSupervisor(Supervisor):
         uplink again: the vehicle flies on its own estimate, and silence would starve its link."""
         n = len(self._out.frames)
         r = super()._control(seq, tel, sample, age_s)
-        up = self._last_uplink
+        up = self._probe_or_uplink()
         if r is None and self.phase in _COMMANDING and len(self._out.frames) == n and up is not None:
             self.counters["uplinks_repeated"] += 1
             self._out.frames.append(self.frame(up, "repeat"))
         return r
+
+    def _probe_or_uplink(self) -> Message | None:
+        """What to send again: the land detector's probe COMMAND while it probes, else the last uplink."""
+        if self.probing and self.last_cmd is not None:
+            return self.last_cmd
+        return self._last_uplink
 
     # ------------------------------------------------------------------ sending
     def _send(self, msg: Message, why: str | None = None) -> int:

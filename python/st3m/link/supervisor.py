@@ -66,7 +66,7 @@ from st3m.link.position import PositionSample
 from st3m.link.prearm import Refusal, link_reasons, prearm_reasons
 from st3m.link.prearm_nav import accuracy_text, nav_reasons
 from st3m.link.predictor import SmithPredictor
-from st3m.link.rtt import RttMeter
+from st3m.link.rtt import RttMeter, seq_diff16
 from st3m.planning.balancepath import BalanceConfig, BalancePlanner
 from st3m.planning.trajectories import Trajectory
 from st3m.protocol.codec import ErrorKind
@@ -135,6 +135,7 @@ class Supervisor:
         self.idle = Command((0.0, 0.0, 0.0), (mu, mu))
         self.touch = Touchdown(hover_trim(vehicle).command[0:3], self.gear)  # the land detector
         self.probing = False  # this tick's COMMAND is the land detector's throttle probe
+        self._probe_seq0: int | None = None  # the seq of this probe's first COMMAND
         self.perf_ns = perf_ns
         self.cpu_ns = cpu_ns
         # the estimate: st3m_nav; landed, the centre of gravity rests gear_height_m above the ground (z = 0)
@@ -665,6 +666,10 @@ class Supervisor:
             msg = self.last_cmd or self.idle
         msg = self._touchdown(t, tel, est, tgt, msg)
         cmd_seq = self._send(msg)
+        if not self.probing:
+            self._probe_seq0 = None
+        elif self._probe_seq0 is None:
+            self._probe_seq0 = cmd_seq
         self.last_cmd = msg
         self.last_target = tgt.copy()
         t_d, c_d = self.perf_ns(), self.cpu_ns()
@@ -677,6 +682,12 @@ class Supervisor:
     def _touchdown(self, t: float, tel: Telemetry, est, tgt, msg: Command) -> Command:
         """The land detector on this TELEMETRY's IMU -> the COMMAND to send (the probe's, while probing)."""
         was = self.touch.verdict
+        # the probe acts once the vehicle has its COMMAND and flies it (not a failsafe): a round trip late
+        acked = (
+            self._probe_seq0 is not None
+            and seq_diff16(tel.last_cmd_seq, self._probe_seq0) >= 0
+            and tel.state == VehicleState.ARMED
+        )
         v = self.touch.update(
             tel.time_us,
             tel.accel,
@@ -684,6 +695,7 @@ class Supervisor:
             est.state.pos[0],
             np.asarray(tgt).reshape(3),
             self.phase is Phase.LAND,
+            probe_acked=acked,
         )
         if self.touch.flown:  # up and away: from now on the detector decides landed, not the altitude
             own_landing(self.controller)
@@ -697,7 +709,7 @@ class Supervisor:
             )
         if not self.probing:
             return msg
-        return Command(self.touch.probe(), msg.tilt)
+        return Command(self.touch.probe(msg.throttle), msg.tilt)
 
     def _landed(self, t: float) -> bool:
         """DISARM when the land detector says LANDED (the motors stop on the gear)."""
@@ -738,7 +750,7 @@ class Supervisor:
             )
             return
         if (
-            done and -float(end[2]) < _AIR_M
+            done and -float(end[2]) - self.gear < _AIR_M
         ):  # the plan's own descent is over: sink on (no hover) until LANDED
             self._start_landing(self._out, "the trajectory ends on the ground: ", hold=False)
             return
@@ -749,9 +761,13 @@ class Supervisor:
         if timeout and self.finished_at is None:
             self.reason = "timeout"
             self._event("timeout", f"the vehicle did not finish within {self.cfg.tail_s:g} s after the plan")
-        if resting(p, v, self.gear):
-            self._to_disarm(self._out, "on the ground at the end: disarming")
-        elif -float(end[2]) < _AIR_M or timeout:
+        if resting(p, v, self.gear) and not self.touch.flown:
+            self._to_disarm(self._out, "on the ground at the end, never having flown: disarming")
+        elif resting(
+            p, v, self.gear
+        ):  # by the estimate only: the land detector decides (a GPS is a metre off)
+            self._start_landing(self._out, "on the ground at the end by the estimate: ", hold=False)
+        elif -float(end[2]) - self.gear < _AIR_M or timeout:
             self._start_landing(self._out, "not on the ground at the end: ")
         elif self.cfg.land_at_end if self.cfg.land_at_end is not None else self.cfg.yes:
             self._start_landing(self._out, "the trajectory ends in the air: ")
@@ -779,6 +795,8 @@ class Supervisor:
         lead = float(self.balance.lead_s)
         start = self.last_target - vel * lead if self.last_target is not None else pos
         cfg = self.cfg.landing if hold else replace(self.cfg.landing, brake_hold_s=0.0)
+        if hold:  # begun in the air: an impact from the flight (a pull-up, the take-off) is no touchdown
+            self.touch.rearm()
         land = landing_trajectory(start, vel, cfg)
         self.player.follow(BalancePlanner.plan(land, self.balance), self.flight_t)
         self._to(Phase.LAND)
