@@ -41,6 +41,8 @@ def test_python_defaults_are_the_c_defaults():
         {"lpf_tau_s": 11.0},
         {"bucket_us": 0},
         {"probe_us": -5},
+        {"probe_us": 0},
+        {"probe_us": 150_000, "lpf_tau_s": 0.05},
         {"still_us": 1.5},
         {"probe_on_impact": 2},
     ],

@@ -172,7 +172,7 @@ void range_tick(st3m_fw_t *fw, uint32_t now_us)
     if ((g_tof.readReg(VL53L1X::GPIO__TIO_HV_STATUS) & 0x01) != 0) {
         return; // no new result yet (interrupt active low)
     }
-    const uint16_t mm = g_tof.read();
+    const uint16_t mm = g_tof.read(false); // data-ready was checked above: never block the 1 kHz loop
     const bool valid = !g_tof.timeoutOccurred() && g_tof.ranging_data.range_status == VL53L1X::RangeValid;
     st3m_fw_range_sample(fw, static_cast<float>(mm) * 0.001f, valid, now_us);
 }

@@ -480,7 +480,7 @@ def _streams(good: dict[str, bytes]) -> list[tuple[str, str, list[bytes]]]:
     )
 
     # unknown type, wrong version, flags
-    for t in (0x00, 0x05, 0x80, 0x84, 0xFF):
+    for t in (0x00, 0x06, 0x14, 0x80, 0x85, 0x92, 0xFF):  # the first free id after each range, and the ends
         one(
             f"type_unknown_{t:02x}",
             f"type 0x{t:02x}, 20-byte payload, CRC correct",

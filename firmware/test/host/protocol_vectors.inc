@@ -800,153 +800,169 @@ static const uint8_t st3m_vec_stream_41_data[] = {
 static const st3m_vec_event_t st3m_vec_stream_41_events[] = {
     {30u, ST3M_PARSE_ERR_TYPE, -1},
 };
-/* type_unknown_05: type 0x05, 20-byte payload, CRC correct */
+/* type_unknown_06: type 0x06, 20-byte payload, CRC correct */
 static const uint8_t st3m_vec_stream_42_data[] = {
-    0x03, 0x01, 0x05, 0x02, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
+    0x03, 0x01, 0x06, 0x02, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
-    0x01, 0x05, 0x39, 0x01, 0x4f, 0xb3, 0x00};
+    0x01, 0x05, 0x11, 0xa8, 0x51, 0xeb, 0x00};
 static const st3m_vec_event_t st3m_vec_stream_42_events[] = {
-    {30u, ST3M_PARSE_ERR_LENGTH, -1},
+    {30u, ST3M_PARSE_ERR_TYPE, -1},
 };
-/* type_unknown_80: type 0x80, 20-byte payload, CRC correct */
+/* type_unknown_14: type 0x14, 20-byte payload, CRC correct */
 static const uint8_t st3m_vec_stream_43_data[] = {
-    0x03, 0x01, 0x80, 0x02, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
+    0x03, 0x01, 0x14, 0x02, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
-    0x01, 0x05, 0x2b, 0x0f, 0xd5, 0x16, 0x00};
+    0x01, 0x05, 0x23, 0x1b, 0x01, 0x4d, 0x00};
 static const st3m_vec_event_t st3m_vec_stream_43_events[] = {
     {30u, ST3M_PARSE_ERR_TYPE, -1},
 };
-/* type_unknown_84: type 0x84, 20-byte payload, CRC correct */
+/* type_unknown_80: type 0x80, 20-byte payload, CRC correct */
 static const uint8_t st3m_vec_stream_44_data[] = {
-    0x03, 0x01, 0x84, 0x02, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
+    0x03, 0x01, 0x80, 0x02, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
-    0x01, 0x05, 0x74, 0x91, 0xd3, 0x7f, 0x00};
+    0x01, 0x05, 0x2b, 0x0f, 0xd5, 0x16, 0x00};
 static const st3m_vec_event_t st3m_vec_stream_44_events[] = {
-    {30u, ST3M_PARSE_ERR_LENGTH, -1},
+    {30u, ST3M_PARSE_ERR_TYPE, -1},
 };
-/* type_unknown_ff: type 0xff, 20-byte payload, CRC correct */
+/* type_unknown_85: type 0x85, 20-byte payload, CRC correct */
 static const uint8_t st3m_vec_stream_45_data[] = {
-    0x03, 0x01, 0xff, 0x02, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
+    0x03, 0x01, 0x85, 0x02, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
-    0x01, 0x05, 0x10, 0x7f, 0xa1, 0x52, 0x00};
+    0x01, 0x05, 0x53, 0xf4, 0xf6, 0xfe, 0x00};
 static const st3m_vec_event_t st3m_vec_stream_45_events[] = {
     {30u, ST3M_PARSE_ERR_TYPE, -1},
 };
-/* version_0: version 0, otherwise a good COMMAND */
+/* type_unknown_92: type 0x92, 20-byte payload, CRC correct */
 static const uint8_t st3m_vec_stream_46_data[] = {
+    0x03, 0x01, 0x92, 0x02, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
+    0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
+    0x01, 0x05, 0x19, 0xbc, 0x85, 0xb0, 0x00};
+static const st3m_vec_event_t st3m_vec_stream_46_events[] = {
+    {30u, ST3M_PARSE_ERR_TYPE, -1},
+};
+/* type_unknown_ff: type 0xff, 20-byte payload, CRC correct */
+static const uint8_t st3m_vec_stream_47_data[] = {
+    0x03, 0x01, 0xff, 0x02, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
+    0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
+    0x01, 0x05, 0x10, 0x7f, 0xa1, 0x52, 0x00};
+static const st3m_vec_event_t st3m_vec_stream_47_events[] = {
+    {30u, ST3M_PARSE_ERR_TYPE, -1},
+};
+/* version_0: version 0, otherwise a good COMMAND */
+static const uint8_t st3m_vec_stream_48_data[] = {
     0x01, 0x02, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x05, 0x77, 0xfe, 0xfe, 0xfd, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_46_events[] = {
-    {30u, ST3M_PARSE_ERR_VERSION, -1},
-};
-/* version_2: version 2, otherwise a good COMMAND */
-static const uint8_t st3m_vec_stream_47_data[] = {
-    0x03, 0x02, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
-    0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
-    0x01, 0x05, 0x2a, 0xd8, 0x98, 0x6d, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_47_events[] = {
-    {30u, ST3M_PARSE_ERR_VERSION, -1},
-};
-/* version_255: version 255, otherwise a good COMMAND */
-static const uint8_t st3m_vec_stream_48_data[] = {
-    0x03, 0xff, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
-    0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
-    0x01, 0x05, 0x90, 0x52, 0x9b, 0xe1, 0x00};
 static const st3m_vec_event_t st3m_vec_stream_48_events[] = {
     {30u, ST3M_PARSE_ERR_VERSION, -1},
 };
-/* flags_02: flags 0x02 set, otherwise a good COMMAND (with a 16-byte trailer when bit 0 is set) */
+/* version_2: version 2, otherwise a good COMMAND */
 static const uint8_t st3m_vec_stream_49_data[] = {
+    0x03, 0x02, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
+    0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
+    0x01, 0x05, 0x2a, 0xd8, 0x98, 0x6d, 0x00};
+static const st3m_vec_event_t st3m_vec_stream_49_events[] = {
+    {30u, ST3M_PARSE_ERR_VERSION, -1},
+};
+/* version_255: version 255, otherwise a good COMMAND */
+static const uint8_t st3m_vec_stream_50_data[] = {
+    0x03, 0xff, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
+    0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
+    0x01, 0x05, 0x90, 0x52, 0x9b, 0xe1, 0x00};
+static const st3m_vec_event_t st3m_vec_stream_50_events[] = {
+    {30u, ST3M_PARSE_ERR_VERSION, -1},
+};
+/* flags_02: flags 0x02 set, otherwise a good COMMAND (with a 16-byte trailer when bit 0 is set) */
+static const uint8_t st3m_vec_stream_51_data[] = {
     0x05, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x05, 0x90, 0xbd, 0xe3, 0xb5, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_49_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_51_events[] = {
     {30u, ST3M_PARSE_ERR_FLAGS, -1},
 };
 /* flags_03: flags 0x03 set, otherwise a good COMMAND (with a 16-byte trailer when bit 0 is set) */
-static const uint8_t st3m_vec_stream_50_data[] = {
+static const uint8_t st3m_vec_stream_52_data[] = {
     0x05, 0x01, 0x01, 0x03, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x05, 0xcb, 0x8e, 0x35, 0xaf, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_50_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_52_events[] = {
     {46u, ST3M_PARSE_ERR_FLAGS, -1},
 };
 /* flags_80: flags 0x80 set, otherwise a good COMMAND (with a 16-byte trailer when bit 0 is set) */
-static const uint8_t st3m_vec_stream_51_data[] = {
+static const uint8_t st3m_vec_stream_53_data[] = {
     0x05, 0x01, 0x01, 0x80, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x05, 0x19, 0x5c, 0xe1, 0x53, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_51_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_53_events[] = {
     {30u, ST3M_PARSE_ERR_FLAGS, -1},
 };
 /* flags_auth_without_trailer: AUTH flag on a v1-sized COMMAND (no session, counter, tag): length */
-static const uint8_t st3m_vec_stream_52_data[] = {
+static const uint8_t st3m_vec_stream_54_data[] = {
     0x05, 0x01, 0x01, 0x01, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x05, 0xad, 0x84, 0x06, 0xc3, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_52_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_54_events[] = {
     {30u, ST3M_PARSE_ERR_LENGTH, -1},
 };
 /* flags_auth_tag_only: AUTH flag with only an 8-byte tag after the payload: length */
-static const uint8_t st3m_vec_stream_53_data[] = {
+static const uint8_t st3m_vec_stream_55_data[] = {
     0x05, 0x01, 0x01, 0x01, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x0d, 0xa0, 0xa1, 0xa2, 0xa3, 0xa4, 0xa5, 0xa6, 0xa7, 0xcb, 0xc4,
     0x48, 0xd5, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_53_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_55_events[] = {
     {38u, ST3M_PARSE_ERR_LENGTH, -1},
 };
 /* cobs_code_past_end: code 0x05 with only 2 bytes after it */
-static const uint8_t st3m_vec_stream_54_data[] = {
+static const uint8_t st3m_vec_stream_56_data[] = {
     0x05, 0x11, 0x22, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_54_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_56_events[] = {
     {3u, ST3M_PARSE_ERR_COBS, -1},
 };
 /* cobs_last_code_past_end: a good frame whose last code byte overruns by one */
-static const uint8_t st3m_vec_stream_55_data[] = {
+static const uint8_t st3m_vec_stream_57_data[] = {
     0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x06, 0x79, 0x6e, 0x75, 0x58, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_55_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_57_events[] = {
     {30u, ST3M_PARSE_ERR_COBS, -1},
 };
 /* cobs_code_ff_in_short_run: code 0xFF needs 254 data bytes */
-static const uint8_t st3m_vec_stream_56_data[] = {
+static const uint8_t st3m_vec_stream_58_data[] = {
     0xff, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x07, 0x08, 0x09, 0x0a, 0x0b,
     0x0c, 0x0d, 0x0e, 0x0f, 0x10, 0x11, 0x12, 0x13, 0x14, 0x15, 0x16, 0x17,
     0x18, 0x19, 0x1a, 0x1b, 0x1c, 0x1d, 0x1e, 0x1f, 0x20, 0x21, 0x22, 0x23,
     0x24, 0x25, 0x26, 0x27, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_56_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_58_events[] = {
     {40u, ST3M_PARSE_ERR_COBS, -1},
 };
 /* delimiter_inside_frame: a 0x00 injected mid-frame splits it into two bad runs */
-static const uint8_t st3m_vec_stream_57_data[] = {
+static const uint8_t st3m_vec_stream_59_data[] = {
     0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x00, 0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x05, 0x79, 0x6e, 0x75, 0x58, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_57_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_59_events[] = {
     {12u, ST3M_PARSE_ERR_COBS, -1},
     {31u, ST3M_PARSE_ERR_CRC, -1},
 };
 /* truncated_end_of_stream: a frame cut off, no delimiter: nothing to report yet */
-static const uint8_t st3m_vec_stream_58_data[] = {
+static const uint8_t st3m_vec_stream_60_data[] = {
     0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01};
 /* truncated_then_delimiter: last 5 bytes lost, then the delimiter, then a good frame */
-static const uint8_t st3m_vec_stream_59_data[] = {
+static const uint8_t st3m_vec_stream_61_data[] = {
     0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x00, 0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f,
     0xcd, 0xcc, 0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x05, 0x79, 0x6e, 0x75, 0x58, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_59_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_61_events[] = {
     {25u, ST3M_PARSE_ERR_CRC, -1},
     {56u, ST3M_PARSE_MESSAGE, 0},
 };
 /* truncated_merges_with_next: a frame lost its tail and delimiter: it merges with the next frame, the one after is good */
-static const uint8_t st3m_vec_stream_60_data[] = {
+static const uint8_t st3m_vec_stream_62_data[] = {
     0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c,
     0x3f, 0xcd, 0xcc, 0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01,
@@ -956,12 +972,12 @@ static const uint8_t st3m_vec_stream_60_data[] = {
     0x6f, 0x12, 0x03, 0xbb, 0x6f, 0x12, 0x03, 0x3a, 0x05, 0xf6, 0x7f, 0x3f,
     0x01, 0x01, 0x01, 0x05, 0x56, 0xf8, 0x8e, 0x3c, 0x01, 0x01, 0x01, 0x04,
     0xd1, 0x04, 0x01, 0x05, 0xbd, 0xab, 0xd4, 0xc0, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_60_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_62_events[] = {
     {45u, ST3M_PARSE_ERR_CRC, -1},
     {104u, ST3M_PARSE_MESSAGE, 16},
 };
 /* max_run_106_not_oversize: 106 bytes 0x01: as long as a frame may be, judged (not oversize) */
-static const uint8_t st3m_vec_stream_61_data[] = {
+static const uint8_t st3m_vec_stream_63_data[] = {
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
@@ -974,12 +990,12 @@ static const uint8_t st3m_vec_stream_61_data[] = {
     0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc, 0x0c,
     0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x05, 0x79, 0x6e, 0x75, 0x58, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_61_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_63_events[] = {
     {106u, ST3M_PARSE_ERR_CRC, -1},
     {137u, ST3M_PARSE_MESSAGE, 0},
 };
 /* oversize_107: 107 non-zero bytes: oversize, then a good frame */
-static const uint8_t st3m_vec_stream_62_data[] = {
+static const uint8_t st3m_vec_stream_64_data[] = {
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
@@ -992,12 +1008,12 @@ static const uint8_t st3m_vec_stream_62_data[] = {
     0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc,
     0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x05, 0x79, 0x6e, 0x75, 0x58, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_62_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_64_events[] = {
     {106u, ST3M_PARSE_ERR_OVERSIZE, -1},
     {138u, ST3M_PARSE_MESSAGE, 0},
 };
 /* oversize_1000: 1000 non-zero bytes count once */
-static const uint8_t st3m_vec_stream_63_data[] = {
+static const uint8_t st3m_vec_stream_65_data[] = {
     0xe6, 0x61, 0x4f, 0x68, 0x5c, 0x87, 0x1f, 0x69, 0xa0, 0x98, 0xb9, 0x87,
     0xf1, 0x35, 0x96, 0xcb, 0x52, 0x8d, 0x3c, 0x7b, 0x39, 0x60, 0x44, 0xd3,
     0x06, 0xb9, 0x16, 0x7c, 0x8d, 0xd3, 0xfd, 0x10, 0x3f, 0x04, 0x62, 0x51,
@@ -1084,12 +1100,12 @@ static const uint8_t st3m_vec_stream_63_data[] = {
     0xc3, 0x18, 0x06, 0x52, 0x00, 0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd,
     0xcc, 0x0c, 0x3f, 0xcd, 0xcc, 0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x05, 0x79, 0x6e, 0x75, 0x58, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_63_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_65_events[] = {
     {106u, ST3M_PARSE_ERR_OVERSIZE, -1},
     {1031u, ST3M_PARSE_MESSAGE, 0},
 };
 /* oversize_across_chunks: a long run spread over chunks */
-static const uint8_t st3m_vec_stream_64_data[] = {
+static const uint8_t st3m_vec_stream_66_data[] = {
     0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33,
     0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33,
     0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33, 0x33,
@@ -1100,12 +1116,12 @@ static const uint8_t st3m_vec_stream_64_data[] = {
     0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd, 0xcc, 0x0c, 0x3f, 0x9a,
     0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x05, 0x79,
     0x6e, 0x75, 0x58, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_64_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_66_events[] = {
     {80u, ST3M_PARSE_ERR_COBS, -1},
     {111u, ST3M_PARSE_MESSAGE, 0},
 };
 /* oversize_no_delimiter: a long run with no end yet counts at once */
-static const uint8_t st3m_vec_stream_65_data[] = {
+static const uint8_t st3m_vec_stream_67_data[] = {
     0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55,
     0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55,
     0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55,
@@ -1115,17 +1131,17 @@ static const uint8_t st3m_vec_stream_65_data[] = {
     0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55,
     0x55, 0x55, 0x55, 0x55, 0x55, 0x55};
 /* garbage_mid_frame_start: receiver starts mid-frame: a tail, then a good frame */
-static const uint8_t st3m_vec_stream_66_data[] = {
+static const uint8_t st3m_vec_stream_68_data[] = {
     0x01, 0x01, 0x01, 0x04, 0xd1, 0x04, 0x01, 0x05, 0xbd, 0xab, 0xd4, 0xc0,
     0x00, 0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd,
     0xcc, 0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x05, 0x79, 0x6e, 0x75, 0x58, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_66_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_68_events[] = {
     {12u, ST3M_PARSE_ERR_CRC, -1},
     {43u, ST3M_PARSE_MESSAGE, 0},
 };
 /* garbage_random_with_zeros: 48 random bytes (zeros among them), then a 0x00 and a good frame */
-static const uint8_t st3m_vec_stream_67_data[] = {
+static const uint8_t st3m_vec_stream_69_data[] = {
     0x85, 0xbc, 0xcd, 0xb6, 0x47, 0x00, 0x00, 0xbc, 0x22, 0xa0, 0xaa, 0xb1,
     0xdb, 0x78, 0xb7, 0x65, 0x8b, 0x89, 0x97, 0x00, 0x7c, 0xdb, 0x54, 0xef,
     0x30, 0x2f, 0x2b, 0x14, 0x02, 0x34, 0xac, 0x31, 0x9a, 0x00, 0xe3, 0x84,
@@ -1133,7 +1149,7 @@ static const uint8_t st3m_vec_stream_67_data[] = {
     0x00, 0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c, 0x3f, 0xcd,
     0xcc, 0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x05, 0x79, 0x6e, 0x75, 0x58, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_67_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_69_events[] = {
     {5u, ST3M_PARSE_ERR_COBS, -1},
     {19u, ST3M_PARSE_ERR_COBS, -1},
     {33u, ST3M_PARSE_ERR_COBS, -1},
@@ -1141,12 +1157,12 @@ static const st3m_vec_event_t st3m_vec_stream_67_events[] = {
     {79u, ST3M_PARSE_MESSAGE, 0},
 };
 /* garbage_ascii: a text banner before the first frame */
-static const uint8_t st3m_vec_stream_68_data[] = {
+static const uint8_t st3m_vec_stream_70_data[] = {
     0x73, 0x74, 0x33, 0x6d, 0x20, 0x62, 0x6f, 0x6f, 0x74, 0x20, 0x76, 0x31,
     0x0d, 0x0a, 0x00, 0x03, 0x01, 0x01, 0x02, 0x01, 0x0d, 0xcd, 0xcc, 0x0c,
     0x3f, 0xcd, 0xcc, 0x0c, 0x3f, 0x9a, 0x99, 0x19, 0x3f, 0x01, 0x01, 0x01,
     0x01, 0x01, 0x01, 0x01, 0x05, 0x79, 0x6e, 0x75, 0x58, 0x00};
-static const st3m_vec_event_t st3m_vec_stream_68_events[] = {
+static const st3m_vec_event_t st3m_vec_stream_70_events[] = {
     {14u, ST3M_PARSE_ERR_COBS, -1},
     {45u, ST3M_PARSE_MESSAGE, 0},
 };
@@ -1194,35 +1210,37 @@ static const st3m_vec_stream_t st3m_vec_streams[] = {
     {"length_runt_8_bytes", st3m_vec_stream_39_data, sizeof st3m_vec_stream_39_data, st3m_vec_stream_39_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
     {"length_header_and_crc_only", st3m_vec_stream_40_data, sizeof st3m_vec_stream_40_data, st3m_vec_stream_40_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
     {"type_unknown_00", st3m_vec_stream_41_data, sizeof st3m_vec_stream_41_data, st3m_vec_stream_41_events, 1u, {0u, 0u, 0u, 1u, 0u, 0u, 0u, 0u}},
-    {"type_unknown_05", st3m_vec_stream_42_data, sizeof st3m_vec_stream_42_data, st3m_vec_stream_42_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
-    {"type_unknown_80", st3m_vec_stream_43_data, sizeof st3m_vec_stream_43_data, st3m_vec_stream_43_events, 1u, {0u, 0u, 0u, 1u, 0u, 0u, 0u, 0u}},
-    {"type_unknown_84", st3m_vec_stream_44_data, sizeof st3m_vec_stream_44_data, st3m_vec_stream_44_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
-    {"type_unknown_ff", st3m_vec_stream_45_data, sizeof st3m_vec_stream_45_data, st3m_vec_stream_45_events, 1u, {0u, 0u, 0u, 1u, 0u, 0u, 0u, 0u}},
-    {"version_0", st3m_vec_stream_46_data, sizeof st3m_vec_stream_46_data, st3m_vec_stream_46_events, 1u, {0u, 0u, 0u, 0u, 1u, 0u, 0u, 0u}},
-    {"version_2", st3m_vec_stream_47_data, sizeof st3m_vec_stream_47_data, st3m_vec_stream_47_events, 1u, {0u, 0u, 0u, 0u, 1u, 0u, 0u, 0u}},
-    {"version_255", st3m_vec_stream_48_data, sizeof st3m_vec_stream_48_data, st3m_vec_stream_48_events, 1u, {0u, 0u, 0u, 0u, 1u, 0u, 0u, 0u}},
-    {"flags_02", st3m_vec_stream_49_data, sizeof st3m_vec_stream_49_data, st3m_vec_stream_49_events, 1u, {0u, 0u, 0u, 0u, 0u, 1u, 0u, 0u}},
-    {"flags_03", st3m_vec_stream_50_data, sizeof st3m_vec_stream_50_data, st3m_vec_stream_50_events, 1u, {0u, 0u, 0u, 0u, 0u, 1u, 0u, 0u}},
-    {"flags_80", st3m_vec_stream_51_data, sizeof st3m_vec_stream_51_data, st3m_vec_stream_51_events, 1u, {0u, 0u, 0u, 0u, 0u, 1u, 0u, 0u}},
-    {"flags_auth_without_trailer", st3m_vec_stream_52_data, sizeof st3m_vec_stream_52_data, st3m_vec_stream_52_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
-    {"flags_auth_tag_only", st3m_vec_stream_53_data, sizeof st3m_vec_stream_53_data, st3m_vec_stream_53_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
-    {"cobs_code_past_end", st3m_vec_stream_54_data, sizeof st3m_vec_stream_54_data, st3m_vec_stream_54_events, 1u, {0u, 0u, 0u, 0u, 0u, 0u, 1u, 0u}},
-    {"cobs_last_code_past_end", st3m_vec_stream_55_data, sizeof st3m_vec_stream_55_data, st3m_vec_stream_55_events, 1u, {0u, 0u, 0u, 0u, 0u, 0u, 1u, 0u}},
-    {"cobs_code_ff_in_short_run", st3m_vec_stream_56_data, sizeof st3m_vec_stream_56_data, st3m_vec_stream_56_events, 1u, {0u, 0u, 0u, 0u, 0u, 0u, 1u, 0u}},
-    {"delimiter_inside_frame", st3m_vec_stream_57_data, sizeof st3m_vec_stream_57_data, st3m_vec_stream_57_events, 2u, {0u, 1u, 0u, 0u, 0u, 0u, 1u, 0u}},
-    {"truncated_end_of_stream", st3m_vec_stream_58_data, sizeof st3m_vec_stream_58_data, NULL, 0u, {0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u}},
-    {"truncated_then_delimiter", st3m_vec_stream_59_data, sizeof st3m_vec_stream_59_data, st3m_vec_stream_59_events, 2u, {1u, 1u, 0u, 0u, 0u, 0u, 0u, 0u}},
-    {"truncated_merges_with_next", st3m_vec_stream_60_data, sizeof st3m_vec_stream_60_data, st3m_vec_stream_60_events, 2u, {1u, 1u, 0u, 0u, 0u, 0u, 0u, 0u}},
-    {"max_run_106_not_oversize", st3m_vec_stream_61_data, sizeof st3m_vec_stream_61_data, st3m_vec_stream_61_events, 2u, {1u, 1u, 0u, 0u, 0u, 0u, 0u, 0u}},
-    {"oversize_107", st3m_vec_stream_62_data, sizeof st3m_vec_stream_62_data, st3m_vec_stream_62_events, 2u, {1u, 0u, 0u, 0u, 0u, 0u, 0u, 1u}},
-    {"oversize_1000", st3m_vec_stream_63_data, sizeof st3m_vec_stream_63_data, st3m_vec_stream_63_events, 2u, {1u, 0u, 0u, 0u, 0u, 0u, 0u, 1u}},
-    {"oversize_across_chunks", st3m_vec_stream_64_data, sizeof st3m_vec_stream_64_data, st3m_vec_stream_64_events, 2u, {1u, 0u, 0u, 0u, 0u, 0u, 1u, 0u}},
-    {"oversize_no_delimiter", st3m_vec_stream_65_data, sizeof st3m_vec_stream_65_data, NULL, 0u, {0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u}},
-    {"garbage_mid_frame_start", st3m_vec_stream_66_data, sizeof st3m_vec_stream_66_data, st3m_vec_stream_66_events, 2u, {1u, 1u, 0u, 0u, 0u, 0u, 0u, 0u}},
-    {"garbage_random_with_zeros", st3m_vec_stream_67_data, sizeof st3m_vec_stream_67_data, st3m_vec_stream_67_events, 5u, {1u, 0u, 0u, 0u, 0u, 0u, 4u, 0u}},
-    {"garbage_ascii", st3m_vec_stream_68_data, sizeof st3m_vec_stream_68_data, st3m_vec_stream_68_events, 2u, {1u, 0u, 0u, 0u, 0u, 0u, 1u, 0u}},
+    {"type_unknown_06", st3m_vec_stream_42_data, sizeof st3m_vec_stream_42_data, st3m_vec_stream_42_events, 1u, {0u, 0u, 0u, 1u, 0u, 0u, 0u, 0u}},
+    {"type_unknown_14", st3m_vec_stream_43_data, sizeof st3m_vec_stream_43_data, st3m_vec_stream_43_events, 1u, {0u, 0u, 0u, 1u, 0u, 0u, 0u, 0u}},
+    {"type_unknown_80", st3m_vec_stream_44_data, sizeof st3m_vec_stream_44_data, st3m_vec_stream_44_events, 1u, {0u, 0u, 0u, 1u, 0u, 0u, 0u, 0u}},
+    {"type_unknown_85", st3m_vec_stream_45_data, sizeof st3m_vec_stream_45_data, st3m_vec_stream_45_events, 1u, {0u, 0u, 0u, 1u, 0u, 0u, 0u, 0u}},
+    {"type_unknown_92", st3m_vec_stream_46_data, sizeof st3m_vec_stream_46_data, st3m_vec_stream_46_events, 1u, {0u, 0u, 0u, 1u, 0u, 0u, 0u, 0u}},
+    {"type_unknown_ff", st3m_vec_stream_47_data, sizeof st3m_vec_stream_47_data, st3m_vec_stream_47_events, 1u, {0u, 0u, 0u, 1u, 0u, 0u, 0u, 0u}},
+    {"version_0", st3m_vec_stream_48_data, sizeof st3m_vec_stream_48_data, st3m_vec_stream_48_events, 1u, {0u, 0u, 0u, 0u, 1u, 0u, 0u, 0u}},
+    {"version_2", st3m_vec_stream_49_data, sizeof st3m_vec_stream_49_data, st3m_vec_stream_49_events, 1u, {0u, 0u, 0u, 0u, 1u, 0u, 0u, 0u}},
+    {"version_255", st3m_vec_stream_50_data, sizeof st3m_vec_stream_50_data, st3m_vec_stream_50_events, 1u, {0u, 0u, 0u, 0u, 1u, 0u, 0u, 0u}},
+    {"flags_02", st3m_vec_stream_51_data, sizeof st3m_vec_stream_51_data, st3m_vec_stream_51_events, 1u, {0u, 0u, 0u, 0u, 0u, 1u, 0u, 0u}},
+    {"flags_03", st3m_vec_stream_52_data, sizeof st3m_vec_stream_52_data, st3m_vec_stream_52_events, 1u, {0u, 0u, 0u, 0u, 0u, 1u, 0u, 0u}},
+    {"flags_80", st3m_vec_stream_53_data, sizeof st3m_vec_stream_53_data, st3m_vec_stream_53_events, 1u, {0u, 0u, 0u, 0u, 0u, 1u, 0u, 0u}},
+    {"flags_auth_without_trailer", st3m_vec_stream_54_data, sizeof st3m_vec_stream_54_data, st3m_vec_stream_54_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"flags_auth_tag_only", st3m_vec_stream_55_data, sizeof st3m_vec_stream_55_data, st3m_vec_stream_55_events, 1u, {0u, 0u, 1u, 0u, 0u, 0u, 0u, 0u}},
+    {"cobs_code_past_end", st3m_vec_stream_56_data, sizeof st3m_vec_stream_56_data, st3m_vec_stream_56_events, 1u, {0u, 0u, 0u, 0u, 0u, 0u, 1u, 0u}},
+    {"cobs_last_code_past_end", st3m_vec_stream_57_data, sizeof st3m_vec_stream_57_data, st3m_vec_stream_57_events, 1u, {0u, 0u, 0u, 0u, 0u, 0u, 1u, 0u}},
+    {"cobs_code_ff_in_short_run", st3m_vec_stream_58_data, sizeof st3m_vec_stream_58_data, st3m_vec_stream_58_events, 1u, {0u, 0u, 0u, 0u, 0u, 0u, 1u, 0u}},
+    {"delimiter_inside_frame", st3m_vec_stream_59_data, sizeof st3m_vec_stream_59_data, st3m_vec_stream_59_events, 2u, {0u, 1u, 0u, 0u, 0u, 0u, 1u, 0u}},
+    {"truncated_end_of_stream", st3m_vec_stream_60_data, sizeof st3m_vec_stream_60_data, NULL, 0u, {0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u}},
+    {"truncated_then_delimiter", st3m_vec_stream_61_data, sizeof st3m_vec_stream_61_data, st3m_vec_stream_61_events, 2u, {1u, 1u, 0u, 0u, 0u, 0u, 0u, 0u}},
+    {"truncated_merges_with_next", st3m_vec_stream_62_data, sizeof st3m_vec_stream_62_data, st3m_vec_stream_62_events, 2u, {1u, 1u, 0u, 0u, 0u, 0u, 0u, 0u}},
+    {"max_run_106_not_oversize", st3m_vec_stream_63_data, sizeof st3m_vec_stream_63_data, st3m_vec_stream_63_events, 2u, {1u, 1u, 0u, 0u, 0u, 0u, 0u, 0u}},
+    {"oversize_107", st3m_vec_stream_64_data, sizeof st3m_vec_stream_64_data, st3m_vec_stream_64_events, 2u, {1u, 0u, 0u, 0u, 0u, 0u, 0u, 1u}},
+    {"oversize_1000", st3m_vec_stream_65_data, sizeof st3m_vec_stream_65_data, st3m_vec_stream_65_events, 2u, {1u, 0u, 0u, 0u, 0u, 0u, 0u, 1u}},
+    {"oversize_across_chunks", st3m_vec_stream_66_data, sizeof st3m_vec_stream_66_data, st3m_vec_stream_66_events, 2u, {1u, 0u, 0u, 0u, 0u, 0u, 1u, 0u}},
+    {"oversize_no_delimiter", st3m_vec_stream_67_data, sizeof st3m_vec_stream_67_data, NULL, 0u, {0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u}},
+    {"garbage_mid_frame_start", st3m_vec_stream_68_data, sizeof st3m_vec_stream_68_data, st3m_vec_stream_68_events, 2u, {1u, 1u, 0u, 0u, 0u, 0u, 0u, 0u}},
+    {"garbage_random_with_zeros", st3m_vec_stream_69_data, sizeof st3m_vec_stream_69_data, st3m_vec_stream_69_events, 5u, {1u, 0u, 0u, 0u, 0u, 0u, 4u, 0u}},
+    {"garbage_ascii", st3m_vec_stream_70_data, sizeof st3m_vec_stream_70_data, st3m_vec_stream_70_events, 2u, {1u, 0u, 0u, 0u, 0u, 0u, 1u, 0u}},
 };
-#define ST3M_VEC_N_STREAMS 69u
+#define ST3M_VEC_N_STREAMS 71u
 
 /* ---- auth: test key, session, authenticated good frames, device-rule streams ---- */
 static const uint8_t st3m_vec_auth_key[32] = {

@@ -39,15 +39,16 @@ static void send_msg(const st3m_msg_t *m)
     st3m_fw_rx(&fw, frame, n, now);
 }
 
-/* An uplink: the vehicle at p with velocity v measured age_us ago, the reference ref (still), yaw psi. */
-static void send_uplink(const float p[3], const float v[3], uint32_t age_us, const float ref[3], float psi)
+/* An uplink: the vehicle at p with velocity v measured at t_meas, the reference ref (still), yaw psi. */
+static void send_uplink_meas(const float p[3], const float v[3], uint32_t t_meas, const float ref[3],
+                             float psi)
 {
     st3m_msg_t m;
     int k;
     memset(&m, 0, sizeof m);
     m.type = ST3M_MSG_NAV_UPLINK;
     m.seq = seq++;
-    m.u.nav_uplink.t_meas_us = now - age_us;
+    m.u.nav_uplink.t_meas_us = t_meas;
     m.u.nav_uplink.t_ref_us = now;
     for (k = 0; k < 3; ++k) {
         m.u.nav_uplink.pos[k] = p[k];
@@ -58,6 +59,12 @@ static void send_uplink(const float p[3], const float v[3], uint32_t age_us, con
     m.u.nav_uplink.vel_sigma = 0.05f;
     m.u.nav_uplink.ref_yaw = psi;
     send_msg(&m);
+}
+
+/* An uplink measured age_us ago. */
+static void send_uplink(const float p[3], const float v[3], uint32_t age_us, const float ref[3], float psi)
+{
+    send_uplink_meas(p, v, now - age_us, ref, psi);
 }
 
 static void send_arm(uint8_t a)
@@ -199,6 +206,29 @@ static void test_stale_estimate_is_link_loss(void)
     run(400, 1);
     FW_CHECK_EQ_INT(out.state, ST3M_STATE_ARMED);
     FW_CHECK(st3m_fw_onboard_active(&fw));
+}
+
+/* The ground repeats its last sample when it has no fresh one (a position source that stopped):
+ * those repeats keep the radio busy but must not keep the link alive, or the vehicle would fly on
+ * IMU dead reckoning for ever. */
+static void test_repeated_sample_is_link_loss(void)
+{
+    uint32_t i, t_meas;
+    start(1);
+    run(300, 1);
+    send_arm(1);
+    run(500, 1);
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_ARMED);
+    t_meas = now;
+    for (i = 0; i < ST3M_FW_DEFAULT_ONBOARD_LINK_TIMEOUT_US / MS + 20u; ++i) {
+        now += MS;
+        imu_level();
+        if (i % 10u == 0u) send_uplink_meas(p0, vel, t_meas, ref, 0.0f);
+        st3m_fw_update(&fw, now, &out);
+        if (i + 10u < ST3M_FW_DEFAULT_ONBOARD_LINK_TIMEOUT_US / MS) FW_CHECK_EQ_INT(out.state, ST3M_STATE_ARMED);
+    }
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_FAILSAFE_HOLD);
+    FW_CHECK(fw.onboard.uplinks_ok > 50u); /* every repeat was accepted, none refreshed the link */
 }
 
 /* A lossy radio: uplinks with gaps of up to 400 ms keep the on-board mode ARMED (the estimate
@@ -360,6 +390,7 @@ int main(void)
     test_unavailable_without_policy();
     test_propagation_with_old_samples();
     test_stale_estimate_is_link_loss();
+    test_repeated_sample_is_link_loss();
     test_lossy_radio_on_board();
     test_bad_uplinks_refused();
     test_command_returns_to_ground_mode();

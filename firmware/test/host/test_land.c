@@ -74,7 +74,48 @@ static void test_defaults_and_bad_config(void)
     st3m_land_default_config(&c);
     c.impact_m_s2 = NAN;
     FW_CHECK(!st3m_land_config_valid(&c));
+    st3m_land_default_config(&c);
+    c.probe_us = 0u; /* LANDED on stillness alone: refused */
+    FW_CHECK(!st3m_land_config_valid(&c));
+    c.probe_us = ST3M_LAND_PROBE_MIN_US;
+    FW_CHECK(st3m_land_config_valid(&c));
+    c.lpf_tau_s = 0.05f; /* a 100 ms probe is two time constants of a 50 ms low-pass: too short */
+    FW_CHECK(!st3m_land_config_valid(&c));
     FW_CHECK(!st3m_land_init(&ld, NULL));
+}
+
+/* A corrupt sample far beyond any IMU's range is refused: it would make the low-pass infinite, then
+ * NaN for ever, and no impact or fall would show again. */
+static void test_absurd_sample_is_refused(void)
+{
+    const float huge[3] = {0.0f, 0.0f, -2e19f}, ok[3] = {0.0f, 0.0f, 0.0f}, spin[3] = {500.0f, 0.0f, 0.0f};
+    const float g1[3] = {0.0f, 0.0f, -ST3M_GRAVITY};
+    reset(10000u);
+    run(50, 1.0f, 0.0f, true);
+    FW_CHECK(!st3m_land_feed(&ld, huge, ok, now + 1u));
+    FW_CHECK(!st3m_land_feed(&ld, g1, spin, now + 2u));
+    FW_CHECK(isfinite(ld.f_fast));
+    run(3, 3.0f, 0.0f, true);
+    FW_CHECK(ld.impact_seen); /* impacts still register */
+    FW_CHECK(until(ST3M_LAND_LANDED, 200, 1.0f, true) > 0);
+}
+
+/* Without a recent sample nothing is still: a stepped clock alone never lands, and a probe is
+ * abandoned (the caller's IMU stopped). */
+static void test_no_recent_sample_is_never_landed(void)
+{
+    int i;
+    uint8_t v = ST3M_LAND_AIRBORNE;
+    reset_mode(10000u, true);
+    run(100, 1.0f, 0.0f, true);
+    run(3, 3.0f, 0.0f, true);
+    FW_CHECK_EQ_INT(run(1, 1.0f, 0.0f, true), ST3M_LAND_PROBING);
+    for (i = 0; i < 100 && v != ST3M_LAND_LANDED; ++i) { /* 1 s of steps, no samples */
+        now += 10000u;
+        v = st3m_land_step(&ld, now, true);
+    }
+    FW_CHECK_EQ_INT(v, ST3M_LAND_AIRBORNE);
+    FW_CHECK(!ld.probing && !ld.still);
 }
 
 static void test_landing_impact_still_probe(uint32_t tick)
@@ -286,6 +327,8 @@ int main(void)
     test_gentle_touchdown_without_an_impact();
     test_bounce_during_the_probe_restarts();
     test_gaps_and_bad_input();
+    test_absurd_sample_is_refused();
+    test_no_recent_sample_is_never_landed();
     test_probe_on_impact_landing();
     test_probe_on_impact_gust_and_rocking();
     return fw_test_finish("test_land");

@@ -26,7 +26,7 @@ public:
     bool setDistanceMode(DistanceMode mode);
     bool setMeasurementTimingBudget(uint32_t budget_us);
     void startContinuous(uint32_t period_ms);
-    uint16_t read();
+    uint16_t read(bool blocking = true);
     void setTimeout(uint16_t timeout);
     bool timeoutOccurred();
 };

@@ -77,6 +77,11 @@ class LandDetectorConfig:
             raise St3mError(f"land detector: probe_on_impact must be 0 or 1, got {self.probe_on_impact!r}")
         if self.bucket_us == 0:
             raise St3mError("land detector: bucket_us must be > 0 (the window's bucket length)")
+        if self.probe_us < 100_000 or self.probe_us * 1e-6 < 5 * self.lpf_tau_s:
+            raise St3mError(
+                f"land detector: probe_us must be >= 100000 us and >= 5 x lpf_tau_s, got {self.probe_us!r} "
+                "(a shorter probe cannot show a fall through the low-pass)"
+            )
 
 
 class _Config(ctypes.Structure):

@@ -381,7 +381,11 @@ static void st3m_fw_handle_(st3m_fw_t *fw, const st3m_msg_t *msg, uint32_t now_u
             }
             fw->last_cmd_seq = msg->seq; /* TELEMETRY acknowledges the uplink as it does a COMMAND */
             fw->flags = (uint8_t)(fw->flags & ~ST3M_TLM_FLAG_CMD_REJECTED);
-            st3m_failsafe_on_valid_command(&fw->fs, now_us);
+            if (fw->onboard.up_new) {
+                /* only a new position sample keeps the link alive: a repeat of the last one
+                 * (the ground has no fresh sample) must not hide a stale estimate (SPEC section 10) */
+                st3m_failsafe_on_valid_command(&fw->fs, now_us);
+            }
         } else {
             if (!st3m_fw_onboard_available(fw)) {
                 fw->onboard.uplinks_rejected++;
@@ -853,7 +857,7 @@ uint8_t st3m_fw_update(st3m_fw_t *fw, uint32_t now_us, st3m_fw_outputs_t *out)
     fw->flags = (uint8_t)(imu_ok ? (fw->flags & ~ST3M_TLM_FLAG_IMU_FAULT) : (fw->flags | ST3M_TLM_FLAG_IMU_FAULT));
     if (fw->fs.state == ST3M_STATE_FAILSAFE_DESCEND) {
         if (imu_ok) {
-            td = st3m_land_step(&fw->td, now_us, true); /* no altitude on board: no hint */
+            td = st3m_land_step(&fw->td, now_us, true); /* no altitude evidence on board: hint true, the probe decides */
         } else {
             st3m_land_rearm(&fw->td); /* no evidence without the IMU: start over when it is back */
         }

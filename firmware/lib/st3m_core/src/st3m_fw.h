@@ -68,7 +68,7 @@ enum { ST3M_FW_PORT_RADIO = 0, ST3M_FW_PORT_USB = 1, ST3M_FW_N_PORTS = 2 };
 #define ST3M_FW_DEFAULT_RECOVERY_MAX_GAP_US 50000u
 /* On board the vehicle flies on its own IMU-propagated estimate: an uplink gap only delays the
  * position fixes, so the estimate is stale (link loss) after 500 ms without one, and a recovery
- * run tolerates the gaps of a lossy radio (SPEC.md section 9, "Staleness on board"). */
+ * run tolerates the gaps of a lossy radio (SPEC.md section 10, "Staleness is link loss"). */
 #define ST3M_FW_DEFAULT_ONBOARD_LINK_TIMEOUT_US 500000u
 #define ST3M_FW_DEFAULT_ONBOARD_RECOVERY_MAX_GAP_US 200000u
 #define ST3M_FW_DEFAULT_IMU_TIMEOUT_US 20000u

@@ -29,7 +29,9 @@ bool st3m_land_config_valid(const st3m_land_config_t *c)
     return isfinite(c->impact_m_s2) && c->impact_m_s2 >= 0.0f && isfinite(c->accel_tol_m_s2) &&
            c->accel_tol_m_s2 > 0.0f && isfinite(c->accel_std_m_s2) && c->accel_std_m_s2 > 0.0f &&
            isfinite(c->gyro_max_rad_s) && c->gyro_max_rad_s > 0.0f && isfinite(c->lpf_tau_s) &&
-           c->lpf_tau_s >= 0.0f && c->lpf_tau_s <= 10.0f && c->bucket_us > 0u && c->probe_on_impact <= 1u;
+           c->lpf_tau_s >= 0.0f && c->lpf_tau_s <= 10.0f && c->bucket_us > 0u && c->probe_on_impact <= 1u &&
+           /* a probe must last long enough for a fall to show through the low-pass */
+           c->probe_us >= ST3M_LAND_PROBE_MIN_US && (float)c->probe_us * 1e-6f >= 5.0f * c->lpf_tau_s;
 }
 
 bool st3m_land_init(st3m_land_t *ld, const st3m_land_config_t *cfg)
@@ -102,6 +104,9 @@ bool st3m_land_feed(st3m_land_t *ld, const float accel[3], const float gyro[3], 
     }
     fn = sqrtf(accel[0] * accel[0] + accel[1] * accel[1] + accel[2] * accel[2]);
     w2 = gyro[0] * gyro[0] + gyro[1] * gyro[1] + gyro[2] * gyro[2];
+    if (!(fn <= ST3M_LAND_ACCEL_MAX_M_S2) || !(w2 <= ST3M_LAND_GYRO_MAX_RAD_S * ST3M_LAND_GYRO_MAX_RAD_S)) {
+        return false; /* beyond any IMU's range: a corrupt sample, which would poison the low-pass */
+    }
     if (!ld->have_sample) {
         ld->f_fast = fn;
         ld->cur_start_us = now_us;
@@ -155,6 +160,15 @@ uint8_t st3m_land_step(st3m_land_t *ld, uint32_t now_us, bool hint)
 {
     const bool impact_ok = ld->cfg.impact_m_s2 <= 0.0f || ld->impact_seen;
     uint32_t still_for;
+    if (!ld->have_sample || (uint32_t)(now_us - ld->last_us) > 2u * ld->cfg.bucket_us) {
+        /* no recent IMU sample: nothing is known to be still, and a probe cannot be judged */
+        if (ld->probing) {
+            ld->probing = false;
+            ld->settling = false;
+        }
+        ld->still = false;
+        return ST3M_LAND_AIRBORNE;
+    }
     if (ld->probing) {
         if (ld->f_fast < ST3M_GRAVITY - ld->cfg.accel_tol_m_s2) {
             /* the lowered thrust made the specific force fall: only the rotors hold it up, it flies */

@@ -63,6 +63,13 @@ typedef struct {
     uint32_t probe_max_us;   /* a probe begun at the impact gives up after this without stillness */
 } st3m_land_config_t;
 
+/* Bounds: a sample beyond them is refused by st3m_land_feed() (no IMU reads it; a corrupt one would
+ * poison the low-pass), and a probe shorter than ST3M_LAND_PROBE_MIN_US (or 5 low-pass time
+ * constants) is refused by st3m_land_config_valid(): a fall could not show in it. */
+#define ST3M_LAND_ACCEL_MAX_M_S2 1000.0f
+#define ST3M_LAND_GYRO_MAX_RAD_S 100.0f
+#define ST3M_LAND_PROBE_MIN_US 100000u
+
 /* Verdicts of st3m_land_step(). */
 enum {
     ST3M_LAND_AIRBORNE = 0, /* fly as usual */

@@ -69,6 +69,7 @@ bool st3m_onboard_uplink(st3m_onboard_t *ob, const st3m_nav_uplink_t *u)
         ob->last_meas_us = u->t_meas_us;
         ob->have_meas = true;
     }
+    ob->up_new = !(ob->have_up && u->t_meas_us == ob->up.t_meas_us);
     ob->up = *u;
     ob->have_up = true;
     ob->uplinks_ok++;

@@ -53,6 +53,7 @@ typedef struct {
     st3m_nav_t nav;
     st3m_nav_uplink_t up;     /* the last accepted uplink */
     bool have_up;
+    bool up_new;              /* the last accepted uplink carried a new t_meas_us (not a repeat) */
     bool active;              /* on-board mode selected (the last valid steering frame was an uplink) */
     bool have_imu;
     uint32_t imu_us;          /* the newest IMU sample fed to the filter */
