@@ -100,6 +100,26 @@ static void test_absurd_sample_is_refused(void)
     FW_CHECK(until(ST3M_LAND_LANDED, 200, 1.0f, true) > 0);
 }
 
+/* Through a lossy link the ground gets about half of the TELEMETRY frames: a window thinned below
+ * one sample per bucket keeps its verdict, so a vehicle resting on the gear is still found still
+ * and landed (before, the stillness flickered and a landing without an impact never probed). */
+static void test_lossy_samples_stay_still(void)
+{
+    uint32_t lcg = 12345u;
+    int i, landed = -1;
+    reset_mode(10000u, true);
+    for (i = 0; i < 600 && landed < 0; ++i) {
+        const float f[3] = {0.0f, 0.0f, -ST3M_GRAVITY}, w[3] = {0.0f, 0.0f, 0.0f};
+        now += 10000u;
+        lcg = lcg * 1664525u + 1013904223u;
+        if ((lcg >> 24) < 115u) continue; /* 45 % of the frames lost */
+        FW_CHECK(st3m_land_feed(&ld, f, w, now));
+        if (st3m_land_step(&ld, now, true) == ST3M_LAND_LANDED) landed = i;
+    }
+    FW_CHECK(landed > 0);
+    FW_CHECK(landed < 300); /* the no-impact path: 1.5 s of stillness, then the probe */
+}
+
 /* Without a recent sample nothing is still: a stepped clock alone never lands, and a probe is
  * abandoned (the caller's IMU stopped). */
 static void test_no_recent_sample_is_never_landed(void)
@@ -329,6 +349,7 @@ int main(void)
     test_gaps_and_bad_input();
     test_absurd_sample_is_refused();
     test_no_recent_sample_is_never_landed();
+    test_lossy_samples_stay_still();
     test_probe_on_impact_landing();
     test_probe_on_impact_gust_and_rocking();
     return fw_test_finish("test_land");

@@ -99,6 +99,7 @@ bool st3m_land_feed(st3m_land_t *ld, const float accel[3], const float gyro[3], 
 {
     float fn, x, w2, mean, std, grms;
     bool still;
+    uint32_t gap_us;
     if (!st3m_land_finite3_(accel) || !st3m_land_finite3_(gyro)) {
         return false;
     }
@@ -107,6 +108,7 @@ bool st3m_land_feed(st3m_land_t *ld, const float accel[3], const float gyro[3], 
     if (!(fn <= ST3M_LAND_ACCEL_MAX_M_S2) || !(w2 <= ST3M_LAND_GYRO_MAX_RAD_S * ST3M_LAND_GYRO_MAX_RAD_S)) {
         return false; /* beyond any IMU's range: a corrupt sample, which would poison the low-pass */
     }
+    gap_us = ld->have_sample ? (uint32_t)(now_us - ld->last_us) : UINT32_MAX;
     if (!ld->have_sample) {
         ld->f_fast = fn;
         ld->cur_start_us = now_us;
@@ -147,8 +149,16 @@ bool st3m_land_feed(st3m_land_t *ld, const float accel[3], const float gyro[3], 
         }
         ld->impact_seen = true;
     }
-    still = st3m_land_stats_(ld, &mean, &std, &grms) && fabsf(mean) < ld->cfg.accel_tol_m_s2 &&
-            std < ld->cfg.accel_std_m_s2 && grms < ld->cfg.gyro_max_rad_s;
+    if (st3m_land_stats_(ld, &mean, &std, &grms)) {
+        still = fabsf(mean) < ld->cfg.accel_tol_m_s2 && std < ld->cfg.accel_std_m_s2 &&
+                grms < ld->cfg.gyro_max_rad_s;
+    } else {
+        /* a window thinned by lost samples (a lossy link drops about half of the ground's
+         * TELEMETRY) keeps the last verdict while samples keep coming; after a gap as long as the
+         * window, or before the window first fills, nothing is still */
+        still = ld->still && ld->ring_count == ST3M_LAND_BUCKETS &&
+                gap_us < ST3M_LAND_BUCKETS * ld->cfg.bucket_us;
+    }
     if (still && !ld->still) {
         ld->still_since_us = now_us;
     }
