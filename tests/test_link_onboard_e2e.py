@@ -15,6 +15,7 @@ import pytest
 from st3m.cli.bench_onboard_cmd import bench_onboard
 from st3m.control.factory import make_controller
 from st3m.errors import St3mError
+from st3m.link.log import read_log
 from st3m.link.loop import LinkConfig
 from st3m.link.session import fly_sim
 from st3m.planning.trajectories import load_trajectory
@@ -37,11 +38,21 @@ def test_onboard_transition_at_300_ms_round_trip(tmp_path):
                        device_args=["--latency-ms", "150"])  # fmt: skip
     assert res.reason == "finished", res.events
     assert not res.crash and not res.metrics["crashed"]
-    assert res.counters["commands_sent"] == 0 and res.counters["uplinks_sent"] > 3000
+    assert res.counters["uplinks_sent"] > 3000
+    # the only COMMANDs on board are the land detector's throttle probe, one per TELEMETRY frame from
+    # the probe's start to LANDED (it acts a round trip late and must then hold 0.3 s)
+    evs = [r for r in read_log(res.log) if r["k"] == "event"]
+    (probe,) = [r for r in evs if r["what"] == "land_probe"]
+    (landed,) = [r for r in evs if r["what"] == "land_detected"]
+    n_probe = round((landed["t_us"] - probe["t_us"]) / 10_000) + 2
+    assert 0 < res.counters["commands_sent"] <= n_probe, (res.counters["commands_sent"], n_probe)
+    assert n_probe >= 30 + 30  # the 300 ms round trip, then the 0.3 s the probe must act
     assert res.metrics["pos_err_mean_m"] < 2.0
     recs = [json.loads(line) for line in (tmp_path / "onboard.truth.jsonl").open()]
     states = [r["state"] for r in recs if r.get("k") == "event" and r.get("what") == "state"]
     assert states == ["ARMED", "DISARMED"], states  # never in the failsafe: the uplinks kept it on board
     assert (
-        dev is not None and dev["firmware"]["commands_ok"] == 0 and dev["firmware"]["rejected_commands"] == 0
+        dev is not None
+        and dev["firmware"]["commands_ok"] <= res.counters["commands_sent"]
+        and dev["firmware"]["rejected_commands"] == 0
     )
