@@ -1,5 +1,6 @@
 // altsensors.cpp: BMP388 / BMP280 barometer and VL53L1X range finder on Wire (see altsensors.h).
 #include "altsensors.h"
+#include "i2c.h"
 
 #include <Arduino.h>
 #include <VL53L1X.h>
@@ -25,27 +26,6 @@ VL53L1X g_tof;
 uint32_t g_range_due = 0;
 bool g_turn_range = false; // alternate when both are due
 
-bool write_reg(uint8_t addr, uint8_t reg, uint8_t value)
-{
-    Wire.beginTransmission(addr);
-    Wire.write(reg);
-    Wire.write(value);
-    return Wire.endTransmission() == 0;
-}
-
-bool read_regs(uint8_t addr, uint8_t reg, uint8_t *buf, uint8_t n)
-{
-    Wire.beginTransmission(addr);
-    Wire.write(reg);
-    if (Wire.endTransmission(false) != 0 || Wire.requestFrom(addr, n) != n) {
-        return false;
-    }
-    for (uint8_t i = 0; i < n; ++i) {
-        buf[i] = static_cast<uint8_t>(Wire.read());
-    }
-    return true;
-}
-
 uint16_t u16le(const uint8_t *p) { return static_cast<uint16_t>(p[0] | (p[1] << 8)); }
 int16_t s16le(const uint8_t *p) { return static_cast<int16_t>(u16le(p)); }
 
@@ -53,7 +33,7 @@ int16_t s16le(const uint8_t *p) { return static_cast<int16_t>(u16le(p)); }
 bool bmp388_setup(uint8_t addr)
 {
     uint8_t b[21];
-    if (!read_regs(addr, 0x31, b, sizeof b)) {
+    if (!i2c_read_regs(addr, 0x31, b, sizeof b)) {
         return false;
     }
     g_t[0] = u16le(&b[0]) * 256.0;                                  // T1 / 2^-8
@@ -70,16 +50,16 @@ bool bmp388_setup(uint8_t addr)
     g_c[8] = s16le(&b[17]) / 281474976710656.0;                     // P9
     g_c[9] = static_cast<int8_t>(b[19]) / 281474976710656.0;        // P10
     g_c[10] = static_cast<int8_t>(b[20]) / 36893488147419103232.0;  // P11 / 2^65
-    return write_reg(addr, 0x1C, 0x03)     // OSR: pressure x8, temperature x1
-           && write_reg(addr, 0x1D, 0x03)  // ODR 25 Hz
-           && write_reg(addr, 0x1F, 0x04)  // IIR coefficient 3
-           && write_reg(addr, 0x1B, 0x33); // pressure and temperature on, normal mode
+    return i2c_write_reg(addr, 0x1C, 0x03)     // OSR: pressure x8, temperature x1
+           && i2c_write_reg(addr, 0x1D, 0x03)  // ODR 25 Hz
+           && i2c_write_reg(addr, 0x1F, 0x04)  // IIR coefficient 3
+           && i2c_write_reg(addr, 0x1B, 0x33); // pressure and temperature on, normal mode
 }
 
 bool bmp388_read(double *pa)
 {
     uint8_t b[6];
-    if (!read_regs(g_baro_addr, 0x04, b, sizeof b)) { // pressure then temperature, 24 bit LE
+    if (!i2c_read_regs(g_baro_addr, 0x04, b, sizeof b)) { // pressure then temperature, 24 bit LE
         return false;
     }
     const double up = static_cast<double>(b[0] | (b[1] << 8) | (static_cast<uint32_t>(b[2]) << 16));
@@ -97,7 +77,7 @@ bool bmp388_read(double *pa)
 bool bmp280_setup(uint8_t addr)
 {
     uint8_t b[24];
-    if (!read_regs(addr, 0x88, b, sizeof b)) {
+    if (!i2c_read_regs(addr, 0x88, b, sizeof b)) {
         return false;
     }
     g_t[0] = u16le(&b[0]);
@@ -107,14 +87,14 @@ bool bmp280_setup(uint8_t addr)
     for (int i = 1; i < 9; ++i) {
         g_c[i] = s16le(&b[6 + 2 * i]);
     }
-    return write_reg(addr, 0xF5, 0x08)     // standby 0.5 ms, IIR filter 4
-           && write_reg(addr, 0xF4, 0x33); // temperature x1, pressure x8, normal mode
+    return i2c_write_reg(addr, 0xF5, 0x08)     // standby 0.5 ms, IIR filter 4
+           && i2c_write_reg(addr, 0xF4, 0x33); // temperature x1, pressure x8, normal mode
 }
 
 bool bmp280_read(double *pa)
 {
     uint8_t b[6];
-    if (!read_regs(g_baro_addr, 0xF7, b, sizeof b)) { // pressure then temperature, 20 bit BE
+    if (!i2c_read_regs(g_baro_addr, 0xF7, b, sizeof b)) { // pressure then temperature, 20 bit BE
         return false;
     }
     const double adc_p = static_cast<double>((static_cast<uint32_t>(b[0]) << 12) | (b[1] << 4) | (b[2] >> 4));
@@ -141,12 +121,12 @@ void baro_probe()
     const uint8_t addrs[2] = {0x76, 0x77};
     for (uint8_t addr : addrs) {
         uint8_t id = 0;
-        if (read_regs(addr, 0x00, &id, 1) && (id == 0x50 || id == 0x60) && bmp388_setup(addr)) {
+        if (i2c_read_regs(addr, 0x00, &id, 1) && (id == 0x50 || id == 0x60) && bmp388_setup(addr)) {
             g_baro = Baro::bmp388; // BMP388 (0x50) or BMP390 (0x60): chip id at 0x00
             g_baro_addr = addr;
             return;
         }
-        if (read_regs(addr, 0xD0, &id, 1) && id == 0x58 && bmp280_setup(addr)) {
+        if (i2c_read_regs(addr, 0xD0, &id, 1) && id == 0x58 && bmp280_setup(addr)) {
             g_baro = Baro::bmp280;
             g_baro_addr = addr;
             return;

@@ -5,6 +5,7 @@
 #include <Wire.h>
 
 #include "board.h"
+#include "i2c.h"
 
 namespace {
 
@@ -14,41 +15,17 @@ constexpr float kGyroLsbPerDps = 32.8f;   // FS_SEL = 2: +-1000 deg/s
 constexpr float kDegToRad = 0.017453292519943295f;
 constexpr uint8_t kBurst = 15;            // INT_STATUS, accel xyz, temperature, gyro xyz
 
-bool write_reg(uint8_t addr, uint8_t reg, uint8_t value)
-{
-    Wire.beginTransmission(addr);
-    Wire.write(reg);
-    Wire.write(value);
-    return Wire.endTransmission() == 0;
-}
-
-bool read_regs(uint8_t addr, uint8_t reg, uint8_t *buf, uint8_t n)
-{
-    Wire.beginTransmission(addr);
-    Wire.write(reg);
-    if (Wire.endTransmission(false) != 0) {
-        return false;
-    }
-    if (Wire.requestFrom(addr, n) != n) {
-        return false;
-    }
-    for (uint8_t i = 0; i < n; ++i) {
-        buf[i] = static_cast<uint8_t>(Wire.read());
-    }
-    return true;
-}
-
 int16_t be16(const uint8_t *p) { return static_cast<int16_t>((p[0] << 8) | p[1]); }
 
 bool configure(uint8_t addr, st3m_imu_chip_t chip)
 {
-    bool ok = write_reg(addr, ST3M_MPU_REG_CONFIG, 0x03)          // DLPF 44 Hz (6500: 41 Hz) -> 1 kHz internal rate
-              && write_reg(addr, ST3M_MPU_REG_SMPLRT_DIV, 0x00)   // 1 kHz / (1 + 0)
-              && write_reg(addr, ST3M_MPU_REG_GYRO_CONFIG, 0x10)  // +-1000 deg/s (6500: FCHOICE_B = 0)
-              && write_reg(addr, ST3M_MPU_REG_ACCEL_CONFIG, 0x10) // +-8 g
-              && write_reg(addr, ST3M_MPU_REG_INT_ENABLE, 0x01);  // DATA_RDY in INT_STATUS
+    bool ok = i2c_write_reg(addr, ST3M_MPU_REG_CONFIG, 0x03)          // DLPF 44 Hz (6500: 41 Hz) -> 1 kHz internal rate
+              && i2c_write_reg(addr, ST3M_MPU_REG_SMPLRT_DIV, 0x00)   // 1 kHz / (1 + 0)
+              && i2c_write_reg(addr, ST3M_MPU_REG_GYRO_CONFIG, 0x10)  // +-1000 deg/s (6500: FCHOICE_B = 0)
+              && i2c_write_reg(addr, ST3M_MPU_REG_ACCEL_CONFIG, 0x10) // +-8 g
+              && i2c_write_reg(addr, ST3M_MPU_REG_INT_ENABLE, 0x01);  // DATA_RDY in INT_STATUS
     if (ok && chip == ST3M_IMU_CHIP_MPU6500) {
-        ok = write_reg(addr, ST3M_MPU_REG_ACCEL_CONFIG2, 0x03);   // accelerometer DLPF 44.8 Hz, 1 kHz
+        ok = i2c_write_reg(addr, ST3M_MPU_REG_ACCEL_CONFIG2, 0x03);   // accelerometer DLPF 44.8 Hz, 1 kHz
     }
     return ok;
 }
@@ -56,7 +33,7 @@ bool configure(uint8_t addr, st3m_imu_chip_t chip)
 bool read_sample(uint8_t addr, st3m_imu_io_t *io)
 {
     uint8_t b[kBurst];
-    if (!read_regs(addr, ST3M_MPU_REG_INT_STATUS, b, kBurst)) {
+    if (!i2c_read_regs(addr, ST3M_MPU_REG_INT_STATUS, b, kBurst)) {
         return false;
     }
     // b[0] INT_STATUS, then accel xyz, temperature, gyro xyz, in the chip's axes
@@ -84,13 +61,13 @@ void mpu6050_do(uint8_t addr, st3m_imu_op_t op, st3m_imu_chip_t chip, st3m_imu_i
         // restart the LPI2C peripheral too (begin() resets it and sets 100 kHz)
         Wire.begin();
         Wire.setClock(ST3M_I2C_HZ);
-        io->ok = write_reg(addr, ST3M_MPU_REG_PWR_MGMT_1, ST3M_MPU_PWR_RESET);
+        io->ok = i2c_write_reg(addr, ST3M_MPU_REG_PWR_MGMT_1, ST3M_MPU_PWR_RESET);
         break;
     case ST3M_IMU_OP_WAKE:
-        io->ok = write_reg(addr, ST3M_MPU_REG_PWR_MGMT_1, ST3M_MPU_PWR_RUN);
+        io->ok = i2c_write_reg(addr, ST3M_MPU_REG_PWR_MGMT_1, ST3M_MPU_PWR_RUN);
         break;
     case ST3M_IMU_OP_IDENTIFY:
-        io->ok = read_regs(addr, ST3M_MPU_REG_WHO_AM_I, &io->value, 1);
+        io->ok = i2c_read_regs(addr, ST3M_MPU_REG_WHO_AM_I, &io->value, 1);
         break;
     case ST3M_IMU_OP_CONFIGURE:
         io->ok = configure(addr, chip);
@@ -99,8 +76,8 @@ void mpu6050_do(uint8_t addr, st3m_imu_op_t op, st3m_imu_chip_t chip, st3m_imu_i
         io->ok = read_sample(addr, io);
         break;
     case ST3M_IMU_OP_CHECK:
-        io->ok = read_regs(addr, ST3M_MPU_REG_PWR_MGMT_1, &io->value, 1) &&
-                 read_regs(addr, ST3M_MPU_REG_INT_ENABLE, &io->value2, 1);
+        io->ok = i2c_read_regs(addr, ST3M_MPU_REG_PWR_MGMT_1, &io->value, 1) &&
+                 i2c_read_regs(addr, ST3M_MPU_REG_INT_ENABLE, &io->value2, 1);
         break;
     case ST3M_IMU_OP_NONE:
     default:
