@@ -146,6 +146,9 @@ static void test_config_check(void)
     st3m_fw_default_config(&c);
     c.onboard_recovery_max_gap_us = c.onboard_link_timeout_us + 1u;
     FW_CHECK_EQ_INT(st3m_fw_config_check(&c), ST3M_FW_CONFIG_BAD(onboard_recovery_max_gap_us));
+    st3m_fw_default_config(&c);
+    c.onboard_controller = ST3M_FW_ONBOARD_PID + 1u;
+    FW_CHECK_EQ_INT(st3m_fw_config_check(&c), ST3M_FW_CONFIG_BAD(onboard_controller));
     {   /* the field table names every field in order, each after the last */
         const char *name = NULL;
         size_t i = 0, off = 0, size = 0, end = 0;
@@ -154,7 +157,7 @@ static void test_config_check(void)
             end = off + size;
             ++i;
         }
-        FW_CHECK_EQ_INT((int)i, 43);
+        FW_CHECK_EQ_INT((int)i, 44);
         FW_CHECK(end == sizeof(st3m_fw_config_t));
         FW_CHECK(st3m_fw_config_field(25, &name, &off, &size));
         FW_CHECK(strcmp(name, "td_still_us") == 0 && off == offsetof(st3m_fw_config_t, td_still_us));

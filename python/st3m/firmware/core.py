@@ -38,6 +38,7 @@ __all__ = [
     "Counters",
     "FirmwareCore",
     "default_config",
+    "ONBOARD_CONTROLLERS",
     "config_from_vehicle",
 ]
 
@@ -47,6 +48,9 @@ PORT_USB = 1
 """The USB serial port: the only one that takes KEY_SET / KEY_CLEAR."""
 ESC_PWM400 = 0
 ESC_ONESHOT125 = 1
+ONBOARD_CONTROLLERS = {"st3m": 0, "track": 1, "pid": 2}
+"""FwConfig.onboard_controller's values: which controller flies the mission in on-board mode
+(st3m_fw.h ST3M_FW_ONBOARD_*). The firmware refuses a value whose controller the build lacks."""
 
 _U32 = 0xFFFFFFFF
 _f = ctypes.c_float
@@ -100,6 +104,7 @@ class FwConfig(ctypes.Structure):
         ("onboard_damp_max_m", _f),
         ("onboard_link_timeout_us", _u32),
         ("onboard_recovery_max_gap_us", _u32),
+        ("onboard_controller", _u32),
     ]
 
 

@@ -101,6 +101,7 @@ void st3m_fw_default_config(st3m_fw_config_t *c)
     c->onboard_damp_max_m = 2.0f;
     c->onboard_link_timeout_us = ST3M_FW_DEFAULT_ONBOARD_LINK_TIMEOUT_US;
     c->onboard_recovery_max_gap_us = ST3M_FW_DEFAULT_ONBOARD_RECOVERY_MAX_GAP_US;
+    c->onboard_controller = ST3M_FW_ONBOARD_ST3M;
 }
 
 /* The config's fields in declaration order: names from the field identifiers, offsets and sizes
@@ -154,6 +155,7 @@ static const struct {
     ST3M_FW_FIELD_(onboard_damp_max_m),
     ST3M_FW_FIELD_(onboard_link_timeout_us),
     ST3M_FW_FIELD_(onboard_recovery_max_gap_us),
+    ST3M_FW_FIELD_(onboard_controller),
 };
 #undef ST3M_FW_FIELD_
 
@@ -218,6 +220,8 @@ int st3m_fw_config_check(const st3m_fw_config_t *c)
     if (!(st3m_fw_finite_(c->onboard_damp_max_m) && c->onboard_damp_max_m >= 0.0f && c->onboard_damp_max_m <= 20.0f)) return ST3M_FW_CONFIG_BAD(onboard_damp_max_m);
     if (c->onboard_link_timeout_us == 0u || c->onboard_link_timeout_us > 5000000u) return ST3M_FW_CONFIG_BAD(onboard_link_timeout_us);
     if (c->onboard_recovery_max_gap_us == 0u || c->onboard_recovery_max_gap_us > c->onboard_link_timeout_us) return ST3M_FW_CONFIG_BAD(onboard_recovery_max_gap_us);
+    /* only the controllers this build carries (the track policy and the PID come with their ports) */
+    if (c->onboard_controller != ST3M_FW_ONBOARD_ST3M) return ST3M_FW_CONFIG_BAD(onboard_controller);
     return 0;
 }
 

@@ -71,6 +71,11 @@ enum { ST3M_FW_PORT_RADIO = 0, ST3M_FW_PORT_USB = 1, ST3M_FW_N_PORTS = 2 };
  * run tolerates the gaps of a lossy radio (SPEC.md section 10, "Staleness is link loss"). */
 #define ST3M_FW_DEFAULT_ONBOARD_LINK_TIMEOUT_US 500000u
 #define ST3M_FW_DEFAULT_ONBOARD_RECOVERY_MAX_GAP_US 200000u
+/* cfg.onboard_controller: which controller flies the mission in on-board mode. A value whose
+ * controller this build does not carry is refused by st3m_fw_config_check. */
+#define ST3M_FW_ONBOARD_ST3M 0u  /* the ST3M policy (st3m_policy.h) with its damping */
+#define ST3M_FW_ONBOARD_TRACK 1u /* the track policy (observation v2) */
+#define ST3M_FW_ONBOARD_PID 2u   /* the dual-loop PID */
 #define ST3M_FW_DEFAULT_IMU_TIMEOUT_US 20000u
 #define ST3M_FW_DEFAULT_TELEMETRY_PERIOD_US 10000u  /* 100 Hz */
 #define ST3M_FW_DEFAULT_STATUS_PERIOD_US 1000000u   /* 1 Hz */
@@ -170,6 +175,7 @@ typedef struct {
     /* on-board mode: link_timeout_us and recovery_max_gap_us while the uplinks fly (us) */
     uint32_t onboard_link_timeout_us;      /* no valid NAV_UPLINK this long: the estimate is stale */
     uint32_t onboard_recovery_max_gap_us;  /* the largest gap inside an on-board recovery run */
+    uint32_t onboard_controller;           /* which controller flies on board: ST3M_FW_ONBOARD_* */
 } st3m_fw_config_t;
 
 /* What the policy's observation builder is given (the C mirror of the env's
