@@ -100,8 +100,9 @@ def test_mode_choice_and_refusals(vehicle):
     pid = make_controller("pid", vehicle)
     assert default_mode(st3m) == "onboard" and default_mode(pid) == "ground"
     assert check_mode("ground", pid) == "ground" and check_mode("onboard", st3m) == "onboard"
+    assert check_mode("onboard", pid) == "onboard"  # the PID's C port (st3m_pid) flies on board
     with pytest.raises(St3mError, match="no on-board version.*--mode ground"):
-        check_mode("onboard", pid)
+        check_mode("onboard", make_controller("track", vehicle))
     with pytest.raises(St3mError, match="--mode must be one of onboard, ground"):
         check_mode("air", st3m)
     with pytest.raises(St3mError, match="pos_sigma_m"):

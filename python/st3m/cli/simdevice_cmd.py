@@ -152,6 +152,15 @@ def sim_device(
         int | None,
         typer.Option("--session", help="Boot session S (non-zero u32), for tests; default: a random one."),
     ] = None,
+    onboard_controller: Annotated[
+        str | None,
+        typer.Option(
+            "--onboard-controller",
+            help="What flies in on-board mode (the vehicle's onboard_controller parameter): "
+            "st3m, track or pid (default: the stored parameter, st3m). `st3m link --mode onboard "
+            "--controller X` needs the same X.",
+        ),
+    ] = None,
 ) -> None:
     """Run the firmware core (the Teensy's C code, host build) behind a serial port, its world the simulator.
 
@@ -175,6 +184,12 @@ def sim_device(
     )
 
     spd = parse_speed(speed)
+    from st3m.firmware.core import ONBOARD_CONTROLLERS
+
+    if onboard_controller is not None and onboard_controller not in ONBOARD_CONTROLLERS:
+        raise St3mError(
+            f"--onboard-controller is one of {', '.join(ONBOARD_CONTROLLERS)}, got {onboard_controller!r}"
+        )
     _check_time("--latency-ms", latency_ms, allow_zero=True)
     _check_time("--jitter-ms", jitter_ms, allow_zero=True)
     if cut_at is not None:
@@ -227,7 +242,8 @@ def sim_device(
         link_key = read_key_file(key)
     cfg = DeviceConfig(speed=spd, lockstep=ls, impairments=imp, seed=seed, duration_s=duration,
                        imu_noise=not ideal_imu, randomize=randomize, key=link_key,
-                       session=session, eeprom=eeprom, baro=baro, rangefinder=rangefinder)  # fmt: skip
+                       session=session, eeprom=eeprom, baro=baro, rangefinder=rangefinder,
+                       onboard_controller=onboard_controller)  # fmt: skip
     ports = [PtyPort(pty_link)]
     if tcp is not None:
         ports.append(TcpPort(tcp))

@@ -268,6 +268,7 @@ def _lib(policy: bool = False) -> ctypes.CDLL:
         "st3m_fw_get_vz": ([vp, ctypes.POINTER(_f)], ctypes.c_bool),
         "st3m_fw_onboard_available": ([vp], ctypes.c_bool),
         "st3m_fw_onboard_active": ([vp], ctypes.c_bool),
+        "st3m_fw_set_pid_config": ([vp, ctypes.c_void_p], ctypes.c_bool),
     }
     for name, (args, res) in sigs.items():
         fn = getattr(lib, name)
@@ -515,8 +516,17 @@ class FirmwareCore:
         return float(v.value), bool(ok)
 
     def onboard_available(self) -> bool:
-        """Whether this core can fly the on-board mode (a policy and the st3m-obs-v1 builder are set)."""
+        """Whether this core can fly the on-board mode with its ``onboard_controller`` (ST3M: a policy
+        and the st3m-obs-v1 builder are set; PID: always)."""
         return bool(self._lib.st3m_fw_onboard_available(self._dev))
+
+    def set_pid_config(self, config: ctypes.Structure) -> None:
+        """The on-board PID's gains and vehicle constants (a :class:`st3m.firmware.pid.PIDConfig`, e.g.
+        from :func:`st3m.firmware.pid.config_struct`); the default is the generated st3m_pid_config.h."""
+        if not self._lib.st3m_fw_set_pid_config(self._dev, ctypes.addressof(config)):
+            raise St3mError(
+                "st3m_fw_set_pid_config refused the PID config; check the gains and vehicle files"
+            )
 
     def onboard_active(self) -> bool:
         """Whether the on-board mode is selected (the last valid COMMAND / NAV_UPLINK was an uplink)."""

@@ -89,13 +89,14 @@ MODES = {
 }
 
 
-ONBOARD_CONTROLLERS = ("st3m",)
-"""Controllers with an on-board version (:func:`st3m.link.onboard.check_mode`)."""
+ONBOARD_CONTROLLERS = ("st3m", "pid")
+"""Controllers with an on-board version (:func:`st3m.link.onboard.check_mode`); the sweep's sim-device
+flies the one named (``--onboard-controller``, :func:`st3m.link.session.onboard_controller_args`)."""
 
-RECOMMENDED_MODES = {"st3m": "onboard", "pid": "ground+predictor", "track": "ground+predictor"}
+RECOMMENDED_MODES = {"st3m": "onboard", "pid": "onboard", "track": "ground+predictor"}
 """Each controller's recommended mode through a radio: on board where it has an on-board version
-(its loop no longer runs through the link), else the ground mode with the delay predictor (the PID
-and the tracking policy have no C version yet: README, "Which mode")."""
+(its loop no longer runs through the link), else the ground mode with the delay predictor (the
+tracking policy has no C version yet: README, "Which mode")."""
 
 RECOMMENDED = "recommended"  # the --modes name resolved per controller through RECOMMENDED_MODES
 

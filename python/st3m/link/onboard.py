@@ -28,8 +28,18 @@ and give the reference:
 * ``ref_yaw``: the heading frame (:mod:`st3m.control.heading`).
 
 The COMMAND the ground controller computes is discarded (the tick records
-still show it). Only the ST3M controller has an on-board version: the PID's
-is not built (``firmware/README.md``, "On-board mode").
+still show it). The dual-loop PID has an on-board version too (``st3m_pid``,
+the C port of :class:`~st3m.control.pid.DualLoopPID`): it flies the same
+reference (its raw target, ``ref_yaw`` 0: it holds yaw north, no bias).
+
+What flies on board is the vehicle's ``onboard_controller`` parameter
+(``st3m sim-device --onboard-controller``, or the firmware's
+``ST3M_FW_DEFAULT_ONBOARD_CONTROLLER`` build flag), not the ground's
+``--controller``: no wire field says which controller the vehicle carries
+(``protocol/SPEC.md`` section 10 is unchanged), so the ground station cannot
+see a mismatch and the two must be set alike (``firmware/README.md``,
+"On-board mode"). A vehicle that cannot fly its parameter's controller on
+board refuses every uplink, and that the ground station does see and reports.
 """
 
 from __future__ import annotations
@@ -40,6 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from st3m.control.interface import Controller
+from st3m.control.pid import DualLoopPID
 from st3m.control.st3m_controller import ST3MController
 from st3m.errors import St3mError
 from st3m.link.estimator import Estimate, estimate, u32_diff_us
@@ -49,9 +60,11 @@ from st3m.link.supervisor import Supervisor
 from st3m.protocol.codec import ErrorKind
 from st3m.protocol.messages import TELEMETRY_FLAG_CMD_REJECTED, Command, Message, NavUplink, Telemetry
 
-__all__ = ["LINK_MODES", "OnboardConfig", "OnboardSupervisor", "check_mode", "default_mode"]
+__all__ = ["LINK_MODES", "ONBOARD_TYPES", "OnboardConfig", "OnboardSupervisor", "check_mode", "default_mode"]
 
 LINK_MODES = ("onboard", "ground")
+ONBOARD_TYPES: tuple[type, ...] = (ST3MController, DualLoopPID)
+"""The controllers with an on-board version in the firmware core (the ST3M policy, the PID)."""
 _COMMANDING = (Phase.FLY, Phase.HOLD, Phase.LAND)
 _REFUSED_FRAMES = 10  # pre-flight frames with every uplink refused: the vehicle cannot fly on board
 _ACC_MAX = 20.0  # m/s^2, the preview's acceleration is clipped to this (a BalancePath target never nears it)
@@ -72,7 +85,12 @@ class OnboardConfig:
 
 
 def default_mode(controller: Controller) -> str:
-    """``onboard`` for a controller with an on-board version (ST3M), else ``ground``."""
+    """``--mode auto``: ``onboard`` for ST3M (a vehicle's default ``onboard_controller``), else ``ground``.
+
+    The PID flies on board only with ``--mode onboard`` given: the vehicle's parameter decides what
+    flies there and the default vehicle carries ST3M, so ``auto`` never puts the PID's name on a
+    flight the ST3M policy would fly.
+    """
     return "onboard" if isinstance(controller, ST3MController) else "ground"
 
 
@@ -80,10 +98,10 @@ def check_mode(mode: str, controller: Controller) -> str:
     """The mode, refused with a one-line fix when unknown or when the controller cannot fly it."""
     if mode not in LINK_MODES:
         raise St3mError(f"--mode must be one of {', '.join(LINK_MODES)}, got {mode!r}")
-    if mode == "onboard" and not isinstance(controller, ST3MController):
+    if mode == "onboard" and not isinstance(controller, ONBOARD_TYPES):
         name = getattr(controller, "name", type(controller).__name__)
         raise St3mError(
-            f"the {name} controller has no on-board version (only the exported ST3M policy runs on "
+            f"the {name} controller has no on-board version (the ST3M policy and the PID run on "
             "the vehicle; firmware/README.md, 'On-board mode'): use --mode ground"
         )
     return mode
@@ -127,8 +145,9 @@ class OnboardSupervisor(Supervisor):
             out.done = "error"
             out.error = (
                 "the vehicle refuses NAV_UPLINK frames: its firmware cannot fly the on-board mode "
-                "(build it with ST3M_WITH_POLICY and the exported policy, firmware/README.md) "
-                "or rejects the values; use --mode ground"
+                "with its onboard_controller (ST3M needs a build with ST3M_WITH_POLICY; set it to pid "
+                "for the PID: firmware/README.md, 'On-board mode') or rejects the values; "
+                "use --mode ground"
             )
 
     def on_bad_frame(self, kind: ErrorKind) -> Output:

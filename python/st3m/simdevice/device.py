@@ -72,7 +72,8 @@ from typing import Any, TextIO
 import numpy as np
 
 from st3m.errors import St3mError
-from st3m.firmware.core import PORT_USB, FirmwareCore, config_from_vehicle
+from st3m.firmware.core import ONBOARD_CONTROLLERS, PORT_USB, FirmwareCore, config_from_vehicle
+from st3m.firmware.pid import config_struct as pid_config_struct
 from st3m.firmware.setup import CoreSetup, Eeprom, load_params
 from st3m.protocol import Decoder, Telemetry, frame_len
 from st3m.protocol.auth import tag_verifies
@@ -121,6 +122,9 @@ class DeviceConfig:
     policy: bool = True  # the core built with the shipped policy: it can fly the on-board mode (NAV_UPLINK)
     baro: bool = False  # a BMP388-class barometer fitted (st3m.simdevice.altsensors; ALT_SENSORS down)
     rangefinder: bool = False  # a VL53L1X-class downward range finder fitted
+    # what flies in on-board mode (cfg.onboard_controller, st3m.firmware.core.ONBOARD_CONTROLLERS);
+    # None: the stored parameter (default st3m)
+    onboard_controller: str | None = None
 
     def __post_init__(self) -> None:
         if self.key is not None and len(self.key) != 32:
@@ -131,6 +135,9 @@ class DeviceConfig:
             raise St3mError(f"--speed must be > 0 (or 'max'), got {self.speed}")
         if self.lockstep_timeout_s <= 0:
             raise St3mError("the lockstep timeout must be > 0 s")
+        oc = self.onboard_controller
+        if oc is not None and oc not in ONBOARD_CONTROLLERS:
+            raise St3mError(f"--onboard-controller is one of {', '.join(ONBOARD_CONTROLLERS)}, got {oc!r}")
 
 
 class SimDevice:
@@ -157,7 +164,11 @@ class SimDevice:
         self.eeprom = Eeprom(config.eeprom)
         self.params_loaded = load_params(self.eeprom.read(), fw_cfg)
         fw_cfg = self.params_loaded.config
+        if config.onboard_controller is not None:
+            fw_cfg.onboard_controller = ONBOARD_CONTROLLERS[config.onboard_controller]
         self.core = FirmwareCore(fw_cfg, 0, policy=config.policy)
+        if fw_cfg.onboard_controller == ONBOARD_CONTROLLERS["pid"]:
+            self.core.set_pid_config(pid_config_struct(vehicle))  # the nominal vehicle, as a Teensy build
         self.setup = CoreSetup(self.core, self.params_loaded, self.eeprom)
         self.usb = usb
         self._usb_rx = bytearray()

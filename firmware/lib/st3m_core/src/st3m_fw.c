@@ -4,6 +4,7 @@
 #include <string.h>
 
 #include "st3m_keystore.h"
+#include "st3m_onboard_pid.h"
 #include "st3m_setup.h"
 #include "st3m_obs.h"
 #include "st3m_vehicle_config.h"
@@ -30,6 +31,8 @@ static void st3m_fw_set_refusal_(st3m_fw_t *fw, uint8_t why);
 static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, const float quat[4], void *obs_ctx, float throttle[3],
                             float tilt[2]);
 static bool st3m_fw_onboard_(st3m_fw_t *fw, uint32_t now_us, bool imu_ok, float throttle[3], float tilt[2]);
+static bool st3m_fw_onboard_st3m_(st3m_fw_t *fw, uint32_t now_us, float throttle[3], float tilt[2]);
+static bool st3m_fw_onboard_pid_(st3m_fw_t *fw, uint32_t now_us, float throttle[3], float tilt[2]);
 static void st3m_fw_link_limits_(st3m_fw_t *fw);
 static void st3m_fw_send_telemetry_(st3m_fw_t *fw, uint32_t now_us);
 static void st3m_fw_send_status_(st3m_fw_t *fw, uint32_t now_us);
@@ -101,7 +104,7 @@ void st3m_fw_default_config(st3m_fw_config_t *c)
     c->onboard_damp_max_m = 2.0f;
     c->onboard_link_timeout_us = ST3M_FW_DEFAULT_ONBOARD_LINK_TIMEOUT_US;
     c->onboard_recovery_max_gap_us = ST3M_FW_DEFAULT_ONBOARD_RECOVERY_MAX_GAP_US;
-    c->onboard_controller = ST3M_FW_ONBOARD_ST3M;
+    c->onboard_controller = ST3M_FW_DEFAULT_ONBOARD_CONTROLLER;
 }
 
 /* The config's fields in declaration order: names from the field identifiers, offsets and sizes
@@ -220,8 +223,8 @@ int st3m_fw_config_check(const st3m_fw_config_t *c)
     if (!(st3m_fw_finite_(c->onboard_damp_max_m) && c->onboard_damp_max_m >= 0.0f && c->onboard_damp_max_m <= 20.0f)) return ST3M_FW_CONFIG_BAD(onboard_damp_max_m);
     if (c->onboard_link_timeout_us == 0u || c->onboard_link_timeout_us > 5000000u) return ST3M_FW_CONFIG_BAD(onboard_link_timeout_us);
     if (c->onboard_recovery_max_gap_us == 0u || c->onboard_recovery_max_gap_us > c->onboard_link_timeout_us) return ST3M_FW_CONFIG_BAD(onboard_recovery_max_gap_us);
-    /* only the controllers this build carries (the track policy and the PID come with their ports) */
-    if (c->onboard_controller != ST3M_FW_ONBOARD_ST3M) return ST3M_FW_CONFIG_BAD(onboard_controller);
+    /* only the controllers this build carries (the track policy comes with its port) */
+    if (c->onboard_controller != ST3M_FW_ONBOARD_ST3M && c->onboard_controller != ST3M_FW_ONBOARD_PID) return ST3M_FW_CONFIG_BAD(onboard_controller);
     return 0;
 }
 
@@ -303,6 +306,8 @@ bool st3m_fw_init(st3m_fw_t *fw, const st3m_fw_config_t *cfg, uint32_t now_us)
     st3m_parser_init(&fw->usb_parser);
     st3m_onboard_init(&fw->onboard);
     st3m_altsens_init(&fw->altsens);
+    st3m_pid_default_config(&fw->pid_cfg);
+    st3m_pid_reset(&fw->pid);
 #if defined(ST3M_WITH_POLICY)
     fw->policy_fn = st3m_fw_policy_adapter_;
 #if defined(ST3M_POLICY_OBS_DIM) && ST3M_POLICY_OBS_DIM == ST3M_OBS_DIM
@@ -791,7 +796,66 @@ static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, const float quat[4],
 
 bool st3m_fw_onboard_available(const st3m_fw_t *fw)
 {
-    return fw->policy_fn != NULL && fw->obs_fn == st3m_obs_fw_fn;
+    switch (fw->cfg.onboard_controller) {
+    case ST3M_FW_ONBOARD_PID:
+        return true;
+    default:
+        return fw->policy_fn != NULL && fw->obs_fn == st3m_obs_fw_fn;
+    }
+}
+
+bool st3m_fw_set_pid_config(st3m_fw_t *fw, const st3m_pid_config_t *cfg)
+{
+    if (!st3m_pid_config_valid(cfg)) {
+        return false;
+    }
+    fw->pid_cfg = *cfg;
+    return true;
+}
+
+/* The ST3M policy on the filter's state with its target damping (st3m_onboard_observe). */
+static bool st3m_fw_onboard_st3m_(st3m_fw_t *fw, uint32_t now_us, float throttle[3], float tilt[2])
+{
+    st3m_obs_onboard_t oc;
+    st3m_onboard_damping_t d;
+    float q[4];
+    d.gain_h_s = fw->cfg.onboard_damp_h_s;
+    d.gain_v_s = fw->cfg.onboard_damp_v_s;
+    d.shift_max_m = fw->cfg.onboard_damp_max_m;
+    st3m_onboard_observe(&fw->onboard, now_us, &d, q, oc.v_body, oc.delta_p_ned);
+    return st3m_fw_policy_(fw, now_us, q, &oc, throttle, tilt);
+}
+
+/* The dual-loop PID on the filter's state (st3m_onboard_pid.h), fresh when the mode is entered;
+ * its output checked as a COMMAND is (counted in policy_rejected when refused). */
+static bool st3m_fw_onboard_pid_(st3m_fw_t *fw, uint32_t now_us, float throttle[3], float tilt[2])
+{
+    st3m_command_t c;
+    float out[5];
+    bool landed;
+    int k;
+    if (!fw->onboard.policy_ran) {
+        st3m_pid_reset(&fw->pid);
+    }
+    if (!st3m_onboard_pid_step(&fw->pid, &fw->pid_cfg, &fw->onboard, fw->gyro, now_us, out, &landed)) {
+        fw->counters.policy_rejected++;
+        return false;
+    }
+    for (k = 0; k < 3; ++k) {
+        c.throttle[k] = out[k];
+    }
+    c.tilt[0] = out[3];
+    c.tilt[1] = out[4];
+    if (!st3m_fw_command_valid(&fw->cfg, &c)) {
+        fw->counters.policy_rejected++;
+        return false;
+    }
+    for (k = 0; k < 3; ++k) {
+        throttle[k] = c.throttle[k];
+    }
+    tilt[0] = c.tilt[0];
+    tilt[1] = c.tilt[1];
+    return true;
 }
 
 bool st3m_fw_onboard_active(const st3m_fw_t *fw) { return fw->onboard.active; }
@@ -813,15 +877,17 @@ static bool st3m_fw_onboard_(st3m_fw_t *fw, uint32_t now_us, bool imu_ok, float 
         return true;
     }
     if (st3m_onboard_policy_due(ob, now_us)) {
-        st3m_obs_onboard_t oc;
-        st3m_onboard_damping_t d;
-        float q[4];
         float out[5];
-        d.gain_h_s = fw->cfg.onboard_damp_h_s;
-        d.gain_v_s = fw->cfg.onboard_damp_v_s;
-        d.shift_max_m = fw->cfg.onboard_damp_max_m;
-        st3m_onboard_observe(ob, now_us, &d, q, oc.v_body, oc.delta_p_ned);
-        if (st3m_fw_policy_(fw, now_us, q, &oc, throttle, tilt)) {
+        bool ran;
+        switch (fw->cfg.onboard_controller) {
+        case ST3M_FW_ONBOARD_PID:
+            ran = st3m_fw_onboard_pid_(fw, now_us, throttle, tilt);
+            break;
+        default:
+            ran = st3m_fw_onboard_st3m_(fw, now_us, throttle, tilt);
+            break;
+        }
+        if (ran) {
             for (k = 0; k < 3; ++k) {
                 out[k] = throttle[k];
             }

@@ -16,7 +16,9 @@
  *
  * On-board mode: NAV_UPLINK frames instead of COMMANDs select it; the policy
  * flies ARMED at 100 Hz on the navigation filter's state (st3m_onboard.h,
- * SPEC.md section 10). An uplink refreshes the link timer as a COMMAND does,
+ * SPEC.md section 10); cfg.onboard_controller chooses what flies: the ST3M
+ * policy (needs ST3M_WITH_POLICY) or the dual-loop PID (st3m_onboard_pid.h,
+ * always built). An uplink refreshes the link timer as a COMMAND does,
  * so a stale estimate is link loss: the same failsafe.
  *
  * Compile-time options (define before building the core):
@@ -29,6 +31,9 @@
  *                          `st3m export --c`); it must
  *                          define ST3M_POLICY_OBS_DIM.
  *     ST3M_FW_TX_BUFFER    bytes of the transmit queue (default 1024).
+ *     ST3M_FW_DEFAULT_ONBOARD_CONTROLLER  cfg.onboard_controller's default
+ *                          (ST3M_FW_ONBOARD_ST3M; 2u: the PID flies on board,
+ *                          e.g. build_flags = -DST3M_FW_DEFAULT_ONBOARD_CONTROLLER=2u).
  */
 #ifndef ST3M_FW_H
 #define ST3M_FW_H
@@ -45,6 +50,7 @@
 #include "st3m_altsens.h"
 #include "st3m_onboard.h"
 #include "st3m_outputs.h"
+#include "st3m_pid.h"
 #include "st3m_protocol.h"
 #include "st3m_vz.h"
 
@@ -75,7 +81,10 @@ enum { ST3M_FW_PORT_RADIO = 0, ST3M_FW_PORT_USB = 1, ST3M_FW_N_PORTS = 2 };
  * controller this build does not carry is refused by st3m_fw_config_check. */
 #define ST3M_FW_ONBOARD_ST3M 0u  /* the ST3M policy (st3m_policy.h) with its damping */
 #define ST3M_FW_ONBOARD_TRACK 1u /* the track policy (observation v2) */
-#define ST3M_FW_ONBOARD_PID 2u   /* the dual-loop PID */
+#define ST3M_FW_ONBOARD_PID 2u   /* the dual-loop PID (st3m_pid.h, always built) */
+#ifndef ST3M_FW_DEFAULT_ONBOARD_CONTROLLER
+#define ST3M_FW_DEFAULT_ONBOARD_CONTROLLER ST3M_FW_ONBOARD_ST3M
+#endif
 #define ST3M_FW_DEFAULT_IMU_TIMEOUT_US 20000u
 #define ST3M_FW_DEFAULT_TELEMETRY_PERIOD_US 10000u  /* 100 Hz */
 #define ST3M_FW_DEFAULT_STATUS_PERIOD_US 1000000u   /* 1 Hz */
@@ -279,6 +288,8 @@ typedef struct {
     st3m_onboard_t onboard;      /* on-board mode: navigation filter, reference, policy hold */
     struct st3m_setup *setup;    /* NULL: setup frames are ignored (st3m_setup_attach) */
     st3m_altsens_t altsens;      /* optional baro and range finder (st3m_altsens.h) */
+    st3m_pid_t pid;              /* on-board PID (onboard_controller PID): its integrators */
+    st3m_pid_config_t pid_cfg;   /* its gains and vehicle constants (st3m_pid_config.h, or the host's) */
 } st3m_fw_t;
 
 /* Which sizeof st3m_fw_sizeof() reports (for the host binding's layout check). */
@@ -380,11 +391,17 @@ bool st3m_fw_get_vz(const st3m_fw_t *fw, float *v_m_s);
  * one. Used only when cfg.policy_fallback is set and both are present. */
 void st3m_fw_set_policy(st3m_fw_t *fw, st3m_obs_fn obs, st3m_policy_fn policy, void *obs_ctx);
 
-/* On-board mode (SPEC.md section 10): whether this build can fly it (a policy hook
- * and the st3m-obs-v1 observation builder st3m_obs_fw_fn are set), and whether
- * it is selected (the last valid COMMAND / NAV_UPLINK was an uplink). */
+/* On-board mode (SPEC.md section 10): whether this build can fly it with
+ * cfg.onboard_controller (ST3M: a policy hook and the st3m-obs-v1 observation
+ * builder st3m_obs_fw_fn are set; PID: always), and whether it is selected (the
+ * last valid COMMAND / NAV_UPLINK was an uplink). */
 bool st3m_fw_onboard_available(const st3m_fw_t *fw);
 bool st3m_fw_onboard_active(const st3m_fw_t *fw);
+
+/* The on-board PID's config (default: st3m_pid_config.h, the shipped gains and vehicle):
+ * the host sets the one it derives from a vehicle and gains file at run time. False (nothing
+ * changed) when st3m_pid_config_valid refuses it. */
+bool st3m_fw_set_pid_config(st3m_fw_t *fw, const st3m_pid_config_t *cfg);
 
 /* Command validation used for COMMAND frames and policy outputs: every value
  * finite, throttles in 0..1, tilts in [tilt_min_rad, tilt_max_rad]. */
