@@ -65,6 +65,9 @@ def test_prearm_refuses_with_the_fix() -> None:
     assert "\n" not in r.reason
     (r,) = link_reasons(150.0, 12.0, 50, RANGE, "ground+predictor", "pid")
     assert "shorten the link" in r.reason
+    on_board = LatencyRange((0.0, 30.0), (("ground", 30.0), ("onboard", 300.0)), "bench")
+    (r,) = link_reasons(150.0, 12.0, 50, on_board, "ground", "pid")
+    assert "--mode onboard (holds 300 ms" in r.reason and "onboard_controller must be pid" in r.reason
 
 
 def test_prearm_waits_for_samples_and_can_be_off() -> None:
@@ -103,7 +106,7 @@ def test_recommended_mode_per_controller() -> None:
 
     (m,) = parse_modes("recommended")
     assert resolve_mode(m, "st3m").link_mode == "onboard"
-    assert resolve_mode(m, "pid").name == "ground+predictor" and resolve_mode(m, "pid").predict
+    assert resolve_mode(m, "pid").link_mode == "onboard"  # the PID's C port (st3m_pid) flies on board
     assert resolve_mode(m, "track").name == "ground+predictor"
     assert resolve_mode(parse_modes("ground")[0], "st3m").name == "ground"  # a named mode stays
     assert set(RECOMMENDED_MODES) == {"st3m", "pid", "track"}
@@ -187,8 +190,10 @@ def test_sweep_skips_controllers_without_an_onboard_version() -> None:
     from st3m.link.latency_sweep import sweep
 
     said: list[str] = []
-    rows = sweep(["pid"], parse_modes("onboard"), ["transition"], [100.0], [0], Radio(), progress=said.append)
-    assert rows == [] and said == ["pid onboard: skipped (no on-board version)"]
+    rows = sweep(
+        ["track"], parse_modes("onboard"), ["transition"], [100.0], [0], Radio(), progress=said.append
+    )
+    assert rows == [] and said == ["track onboard: skipped (no on-board version)"]
 
 
 def test_flight_line_says_the_verdict_and_figures() -> None:

@@ -272,6 +272,11 @@ def link_reasons(
         fix = f"fly mode {best[0]} (holds {best[1]:g} ms)"
         if best[0] == "ground+predictor":
             fix = f"fly with the delay predictor, --predict (holds {best[1]:g} ms)"
+        elif best[0] == "onboard":
+            fix = (
+                f"fly on board, --mode onboard (holds {best[1]:g} ms; the vehicle's onboard_controller "
+                f"must be {controller})"
+            )
     else:
         fix = "shorten the link (a closer radio, a higher air rate) or fly a controller that holds it"
     what = "nothing measured" if held is None else f"{held:g} ms"
