@@ -65,3 +65,36 @@ def test_pid_on_board_at_300_ms_round_trip(tmp_path):
     assert max(max(r["applied"][:3]) for r in armed) > 0.4
     assert dev is not None and dev["firmware"]["rejected_commands"] == 0
     assert math.isfinite(res.metrics["pos_err_max_m"])
+
+
+def test_onboard_controller_option_and_config(capsys):
+    from st3m.cli.main import main
+    from st3m.errors import St3mError
+    from st3m.firmware.core import ONBOARD_CONTROLLERS, FirmwareCore, default_config
+    from st3m.simdevice import DeviceConfig
+
+    assert main(["sim-device", "--onboard-controller", "nope", "--duration", "1"]) == 2
+    assert "--onboard-controller is one of st3m, track, pid" in capsys.readouterr().err
+    with pytest.raises(St3mError, match="--onboard-controller"):
+        DeviceConfig(onboard_controller="PID")
+    cfg = default_config()
+    assert FirmwareCore(cfg).onboard_available() is False  # ST3M without the policy build
+    cfg.onboard_controller = ONBOARD_CONTROLLERS["pid"]
+    assert FirmwareCore(cfg).onboard_available() is True  # the PID is always built
+    cfg.onboard_controller = ONBOARD_CONTROLLERS["track"]
+    with pytest.raises(St3mError, match="onboard_controller"):
+        FirmwareCore(cfg)
+
+
+def test_core_takes_a_pid_config_and_refuses_a_bad_one(vehicle):
+    from st3m.errors import St3mError
+    from st3m.firmware.core import FirmwareCore
+    from st3m.firmware.pid import PIDConfig, config_struct
+
+    core = FirmwareCore()
+    good = config_struct(vehicle)
+    core.set_pid_config(good)
+    bad = PIDConfig.from_buffer_copy(good)
+    bad.mass_kg = 0.0
+    with pytest.raises(St3mError, match="st3m_fw_set_pid_config refused"):
+        core.set_pid_config(bad)
