@@ -93,10 +93,11 @@ def link(
         str,
         typer.Option(
             "--mode",
-            help="onboard: the exported policy flies on the vehicle at 100 Hz, the ground station "
-            "uplinks position and reference (NAV_UPLINK; the vehicle's firmware must carry the policy); "
+            help="onboard: the controller flies on the vehicle at 100 Hz, the ground station "
+            "uplinks position and reference (NAV_UPLINK; st3m needs the firmware's policy build, pid "
+            "a vehicle whose onboard_controller is pid: the vehicle's parameter decides what flies); "
             "ground: the ground station computes every COMMAND. auto (default): onboard for st3m, "
-            "ground for pid (it has no on-board version).",
+            "ground for pid and track.",
         ),
     ] = "auto",
     key: Annotated[
