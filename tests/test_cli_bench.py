@@ -14,7 +14,8 @@ def _bench_commands(app: typer.Typer) -> list[str]:
 
 
 def test_register_adds_every_bench_subcommand_to_each_app():
-    names = ["failsafe", "land", "link", "nav", "onboard", "policy", "protocol", "sim", "source", "train"]
+    names = ["failsafe", "land", "link", "nav", "onboard", "policy", "protocol", "sim", "source", "train",
+             "train-profile"]  # fmt: skip
     for _ in range(2):  # a fresh app each time gets the whole group: no state shared through imports
         app = typer.Typer()
         app.command("noop")(lambda: None)
@@ -25,5 +26,6 @@ def test_register_adds_every_bench_subcommand_to_each_app():
 def test_the_st3m_app_has_the_bench_group():
     from st3m.cli.main import app
 
-    want = ["failsafe", "land", "link", "nav", "onboard", "policy", "protocol", "sim", "source", "train"]
+    want = ["failsafe", "land", "link", "nav", "onboard", "policy", "protocol", "sim", "source", "train",
+            "train-profile"]  # fmt: skip
     assert _bench_commands(app) == want

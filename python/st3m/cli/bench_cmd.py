@@ -19,7 +19,7 @@ from st3m.cli.bench_protocol_cmd import protocol
 from st3m.cli.bench_source_cmd import source
 from st3m.cli.common import JsonOpt, console, print_json
 
-__all__ = ["register", "sim", "train"]
+__all__ = ["register", "sim", "train", "train_profile"]
 
 
 def sim(json: JsonOpt = False, n: int = typer.Option(4096, help="Batch size.")) -> None:
@@ -69,6 +69,39 @@ def train(
         c.print(f"default / first wave: {r['speedup']:.2f}x the steps/s")
 
 
+def train_profile(
+    json: JsonOpt = False,
+    timesteps: int = typer.Option(300_000, help="Hover training steps to time (after a short warm-up)."),
+    seed: int = typer.Option(0),
+    baseline: bool = typer.Option(True, help="Also split the first wave's settings, right after."),
+) -> None:
+    """Where PPO's time goes: the batched task, SB3's rollout overhead and the update (wall and CPU s)."""
+    from st3m.train.bench import FIRST_WAVE
+    from st3m.train.profile import profile_train
+
+    profile_train(timesteps=2048, seed=seed, n_envs=8, n_steps=256)  # compiles the task's kernels
+    runs = {"default": profile_train(timesteps=timesteps, seed=seed)}
+    if baseline:
+        runs["first_wave"] = profile_train(timesteps=timesteps, seed=seed, **FIRST_WAVE)
+    if json:
+        print_json(runs)
+        return
+    c = console()
+    for name, r in runs.items():
+        cfg = r["config"]
+        c.print(f"[bold]{name}[/bold]: {cfg['n_envs']} envs x {cfg['n_steps']} steps, "
+                f"batch {cfg['batch_size']}, {cfg['n_epochs']} epochs, "
+                f"{cfg['torch_threads']} torch thread(s); load average "
+                f"{r['load_avg_start']:.1f}-{r['load_avg_end']:.1f}")  # fmt: skip
+        c.print(f"  {r['timesteps']:,} steps: {r['steps_per_s']:,.0f} steps/s wall, "
+                f"{r['cpu_steps_per_s']:,.0f} per CPU second")  # fmt: skip
+        for kind in ("wall", "cpu"):
+            s = r[kind]
+            c.print(f"  {kind:4s}: task {s['task_s']:6.2f} s ({s['task_fraction']:4.0%})  rollout overhead "
+                    f"{s['rollout_overhead_s']:6.2f} s ({s['rollout_overhead_fraction']:4.0%})  update "
+                    f"{s['update_s']:6.2f} s ({s['update_fraction']:4.0%})")  # fmt: skip
+
+
 def _print_run(c, name: str, r: dict) -> None:
     c.print(f"[bold]{name}[/bold]")
     for ch in r["checks"]:
@@ -90,7 +123,8 @@ def _print_run(c, name: str, r: dict) -> None:
 def register(app: typer.Typer) -> None:
     """Add ``st3m bench`` and its subcommands to ``app``."""
     bench = typer.Typer(help="Benchmarks that print speed figures.", no_args_is_help=True)
-    for name, command in (("sim", sim), ("train", train), ("protocol", protocol), ("policy", policy),
+    for name, command in (("sim", sim), ("train", train), ("train-profile", train_profile),
+                          ("protocol", protocol), ("policy", policy),
                           ("link", link), ("failsafe", failsafe), ("nav", nav),
                           ("onboard", onboard), ("source", source), ("land", land)):  # fmt: skip
         bench.command(name)(command)
