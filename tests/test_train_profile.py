@@ -7,6 +7,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 
+@pytest.mark.slow  # trains
 def test_profile_splits_all_of_the_iterations_time():
     from stable_baselines3 import PPO
 

@@ -49,21 +49,28 @@ def train(
     reward_scale: float = typer.Option(
         None, help="PPO's reward scale (default: st3m train's); 1.0 measures training on the raw reward."
     ),
-    baseline: bool = typer.Option(True, help="Also time the first wave's settings, right after."),
+    baseline: bool = typer.Option(True, help="Also time the first wave's settings, after the others."),
+    presets: bool = typer.Option(True, help="Also time each `st3m train --preset` (st3m.train.presets)."),
 ) -> None:
     """Hover training until the policy first passes the hover acceptance: wall time, steps, steps/s."""
     from st3m.errors import St3mError
     from st3m.train.bench import bench_train
+    from st3m.train.presets import PRESETS
 
     if timesteps < 1 or check_every < 1:
         raise St3mError("--timesteps and --check-every must be >= 1")
     extra = {} if reward_scale is None else {"reward_scale": reward_scale}
-    r = bench_train(timesteps=timesteps, seed=seed, check_every=check_every, baseline=baseline, **extra)
+    r = bench_train(timesteps=timesteps, seed=seed, check_every=check_every, baseline=baseline,
+                    presets=tuple(PRESETS) if presets else (), **extra)  # fmt: skip
     if json:
         print_json(r)
         return
     c = console()
     _print_run(c, "default", r)
+    for name, p in r.get("presets", {}).items():
+        _print_run(c, f"preset {name}", p)
+        if baseline:
+            c.print(f"preset {name} / first wave: {p['speedup']:.2f}x the steps/s")
     if baseline:
         _print_run(c, "first wave", r["baseline"])
         c.print(f"default / first wave: {r['speedup']:.2f}x the steps/s")
@@ -103,10 +110,14 @@ def train_profile(
 
 
 def _print_run(c, name: str, r: dict) -> None:
-    c.print(f"[bold]{name}[/bold]")
+    cfg = r["config"]
+    c.print(f"[bold]{name}[/bold]: {cfg['n_envs']} envs x {cfg['n_steps']} steps, batch {cfg['batch_size']}, "
+            f"{cfg['n_epochs']} epochs, lr {cfg['learning_rate']:g} -> {cfg['learning_rate_final']:g}; "
+            f"load average {r['load_avg_start']:.1f}-{r['load_avg_end']:.1f}")  # fmt: skip
     for ch in r["checks"]:
-        c.print(f"  {ch['timesteps']:>10,} steps  {ch['train_wall_s']:6.1f} s  acceptance "
-                f"{ch['successes']:3d}/100  crashed {ch['crashed']}")  # fmt: skip
+        c.print(f"  {ch['timesteps']:>10,} steps  {ch['train_wall_s']:6.1f} s "
+                f"({ch['train_cpu_s']:6.1f} CPU s)  acceptance {ch['successes']:3d}/100  "
+                f"crashed {ch['crashed']}")  # fmt: skip
     c.print(
         f"hover training ({name}): {r['timesteps']:,} steps in {r['wall_s']:.1f} s = "
         f"{r['steps_per_s']:,.0f} steps/s "
@@ -117,7 +128,7 @@ def _print_run(c, name: str, r: dict) -> None:
         c.print("hover acceptance: not passed within the budget")
     else:
         c.print(f"hover acceptance first passed at {r['passed_at_timesteps']:,} steps, "
-                f"{r['passed_at_wall_s']:.1f} s of training")  # fmt: skip
+                f"{r['passed_at_wall_s']:.1f} s of training ({r['passed_at_cpu_s']:.1f} CPU s)")  # fmt: skip
 
 
 def register(app: typer.Typer) -> None:

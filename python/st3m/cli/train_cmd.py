@@ -77,6 +77,13 @@ def train_command(
             "--cruise-max-steps", help="Steps of a cruise episode at k = K (default 2000, 10 ms each)."
         ),
     ] = None,
+    preset: Annotated[
+        str | None,
+        typer.Option(
+            "--preset",
+            help="Named PPO settings (st3m.train.presets: fast); the options given here win over it.",
+        ),
+    ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
     task: Annotated[
         str,
@@ -95,6 +102,8 @@ def train_command(
     check_output_dir(out, "run folder", create=False)  # nothing is created when it is refused
     if task not in ("hover", "track"):
         raise St3mError(f"--task is hover or track, got {task!r}")
+    if preset is not None and (task != "hover" or resume is not None):
+        raise St3mError("--preset is for a new --task hover run (a resumed run keeps its PPO settings)")
     if task == "track":
         _train_track(vehicle, direct, timesteps, seed, out, n_envs, no_randomize, quiet,
                      resume=resume, reward_scale=reward_scale)  # fmt: skip
@@ -107,12 +116,21 @@ def train_command(
     kept = resumed_defaults(resume, given) if resume is not None and resume.is_file() else {}
     if kept:
         console().print("resuming with the run's " + ", ".join(f"{k}={v}" for k, v in kept.items()))
+    from st3m.train.presets import preset_overrides
+
+    chosen = {} if preset is None else preset_overrides(preset)  # the options given win over a preset
+    if n_envs is not None:
+        given["n_envs"] = n_envs
     cfg = quick_config(
-        **{"vehicle": str(DEFAULT_VEHICLE), **kept, **{k: v for k, v in given.items() if v is not None}},
+        **{
+            "vehicle": str(DEFAULT_VEHICLE),
+            **chosen,
+            **kept,
+            **{k: v for k, v in given.items() if v is not None},
+        },
         direct=direct,
         timesteps=12_000_000 if timesteps is None else timesteps,
         seed=seed,
-        **({} if n_envs is None else {"n_envs": n_envs}),
         randomize=not no_randomize,
     )
     try:
