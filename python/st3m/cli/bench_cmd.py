@@ -80,14 +80,18 @@ def train_profile(
     json: JsonOpt = False,
     timesteps: int = typer.Option(300_000, help="Hover training steps to time (after a short warm-up)."),
     seed: int = typer.Option(0),
-    baseline: bool = typer.Option(True, help="Also split the first wave's settings, right after."),
+    baseline: bool = typer.Option(True, help="Also split the first wave's settings, after the others."),
+    presets: bool = typer.Option(True, help="Also split each `st3m train --preset` (st3m.train.presets)."),
 ) -> None:
     """Where PPO's time goes: the batched task, SB3's rollout overhead and the update (wall and CPU s)."""
     from st3m.train.bench import FIRST_WAVE
+    from st3m.train.presets import PRESETS
     from st3m.train.profile import profile_train
 
     profile_train(timesteps=2048, seed=seed, n_envs=8, n_steps=256)  # compiles the task's kernels
     runs = {"default": profile_train(timesteps=timesteps, seed=seed)}
+    for name in PRESETS if presets else ():
+        runs[f"preset {name}"] = profile_train(timesteps=timesteps, seed=seed, **PRESETS[name])
     if baseline:
         runs["first_wave"] = profile_train(timesteps=timesteps, seed=seed, **FIRST_WAVE)
     if json:
