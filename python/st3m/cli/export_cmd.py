@@ -151,8 +151,9 @@ def readiness_warnings(src: Path, vehicle: Path | None, sb3, acceptance: bool, r
     veh = load_vehicle(vpath)
     from st3m.control.track import TrackController
     from st3m.envs.observation import OBS2_DIM
+    from st3m.export.weights import actor_obs_dim
 
-    cls = TrackController if int(sb3.policy.observation_space.shape[0]) == OBS2_DIM else ST3MController
+    cls = TrackController if actor_obs_dim(sb3.policy) == OBS2_DIM else ST3MController
     if "onnx" in res:
         ctrl = cls.from_onnx(veh, res["onnx"]["path"])
     else:

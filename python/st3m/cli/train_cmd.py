@@ -78,6 +78,15 @@ def train_command(
         ),
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    asymmetric_critic: Annotated[
+        bool | None,
+        typer.Option(
+            "--asymmetric-critic/--symmetric-critic",
+            help="--task track: the value function also sees privileged inputs (true state, wind, "
+            "latency, airframe; st3m.envs.track_privileged), the exported actor observation v2 only "
+            "(default: TrackTrainConfig's).",
+        ),
+    ] = None,
     task: Annotated[
         str,
         typer.Option(
@@ -95,9 +104,12 @@ def train_command(
     check_output_dir(out, "run folder", create=False)  # nothing is created when it is refused
     if task not in ("hover", "track"):
         raise St3mError(f"--task is hover or track, got {task!r}")
+    if task == "hover" and asymmetric_critic is not None:
+        raise St3mError("--asymmetric-critic is for --task track (the hover recipe has no privileged inputs)")
     if task == "track":
         _train_track(vehicle, direct, timesteps, seed, out, n_envs, no_randomize, quiet,
-                     resume=resume, reward_scale=reward_scale)  # fmt: skip
+                     resume=resume, reward_scale=reward_scale,
+                     asymmetric_critic=asymmetric_critic)  # fmt: skip
         return
 
     given = {"reward_scale": reward_scale, "cruise_max_steps": cruise_max_steps, "k_max": k_max,
@@ -127,7 +139,7 @@ def train_command(
 
 
 def _train_track(vehicle, direct, timesteps, seed, out, n_envs, no_randomize, quiet, *, resume,
-                 reward_scale) -> None:  # fmt: skip
+                 reward_scale, asymmetric_critic=None) -> None:  # fmt: skip
     from st3m.train.track import track_config, train_track
 
     if resume is not None:
@@ -139,6 +151,8 @@ def _train_track(vehicle, direct, timesteps, seed, out, n_envs, no_randomize, qu
         kw["n_envs"] = n_envs
     if reward_scale is not None:
         kw["reward_scale"] = reward_scale
+    if asymmetric_critic is not None:
+        kw["asymmetric_critic"] = asymmetric_critic
     if vehicle is not None:
         kw["vehicle"] = str(vehicle)
     final = train_track(track_config(**kw), out, show_progress=not quiet)

@@ -10,7 +10,8 @@ controller does at run time. Reward: :func:`st3m.envs.track_reward.track_reward`
 Curriculum: ``level`` in [0, 1] scales the envelope (:func:`st3m.envs.track_ref.envelope_at`);
 ``--direct`` trains at level 1 from the start. Episodes last ``max_steps`` (12 s); terminated on a
 crash (the evaluation's: non-finite, inverted, ground impact faster than 2 m/s) or further than
-``max_distance_m`` from the reference.
+``max_distance_m`` from the reference. With ``privileged`` each observation carries, after the 32 of
+v2, what only an asymmetric critic sees (:mod:`st3m.envs.track_privileged`).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import numba as nb
 import numpy as np
 
 from st3m.envs.observation import OBS2_DIM, TrackMemory, build_observation_track, track_update
+from st3m.envs.track_privileged import PRIV_DIM, privileged_features
 from st3m.envs.track_ref import FLY, HOVER, LANDING, TAKEOFF, draw_reference, envelope_at
 from st3m.envs.track_reward import CRASH_PENALTY, track_reward
 from st3m.errors import St3mError
@@ -50,6 +52,7 @@ class TrackConfig:
     start_rate_rad_s: float = 0.3
     max_distance_m: float = 20.0
     randomize: bool = True
+    privileged: bool = False  # append the critic's inputs (st3m.envs.track_privileged) to each observation
 
 
 @nb.njit(cache=True)
@@ -91,6 +94,8 @@ class TrackTask:
         self.prev_action = np.zeros((n, 5))
         self.steps = np.zeros(n, dtype=np.int64)
         self.obs = np.zeros((n, OBS2_DIM), dtype=np.float32)
+        self.obs_dim = OBS2_DIM + (PRIV_DIM if c.privileged else 0)
+        self._full = np.zeros((n, self.obs_dim), dtype=np.float32)
         self._all = np.arange(n)
 
     @property
@@ -110,10 +115,11 @@ class TrackTask:
         return self.refs[self._all, np.minimum(self.steps, self.cfg.max_steps)]
 
     def reset(self, idx: np.ndarray | None = None) -> np.ndarray:
-        """Reset vehicles ``idx`` (all when None) with new references; returns all observations."""
+        """Reset vehicles ``idx`` (all when None) with new references; returns all observations
+        ((N, 32) observation v2, or with ``privileged`` (N, 32 + PRIV_DIM), the critic's part after)."""
         idx = self._all if idx is None else np.asarray(idx)
         if len(idx) == 0:
-            return self.obs
+            return self._output()
         rng, c = self.rng, self.cfg
         env = envelope_at(self.level)
         p = np.asarray(c.kind_p, dtype=np.float64)
@@ -151,7 +157,7 @@ class TrackTask:
         self.steps[idx] = 0
         self.mem.reset(idx, self.refs[idx, 0], psi, v0)
         self._observe(idx)
-        return self.obs
+        return self._output()
 
     def step(self, action: np.ndarray):
         """Apply (N, 5) actions in [-1, 1]; returns obs, reward, terminated, truncated, info."""
@@ -183,7 +189,15 @@ class TrackTask:
         truncated = (self.steps >= self.cfg.max_steps) & ~crashed
         self._observe(None, est)
         info = {"distance": dist, "crashed": crashed}
-        return self.obs, rew.astype(np.float32), crashed, truncated, info
+        return self._output(), rew.astype(np.float32), crashed, truncated, info
+
+    def _output(self) -> np.ndarray:
+        """The observations handed out: v2, with the privileged part appended when configured."""
+        if not self.cfg.privileged:
+            return self.obs
+        self._full[:, :OBS2_DIM] = self.obs
+        self._full[:, OBS2_DIM:] = privileged_features(self)
+        return self._full
 
     def _observe(self, idx: np.ndarray | None, est=None) -> None:
         if est is None:

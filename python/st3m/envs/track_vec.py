@@ -2,14 +2,19 @@
 
 As :class:`st3m.envs.vec.HoverVecEnv`: finished vehicles are reset in place, their last observation is
 ``infos[i]["terminal_observation"]``, ``infos[i]["episode"]`` carries return and length, and
-``infos[i]["level_start"]`` the curriculum level the episode started at.
+``infos[i]["level_start"]`` the curriculum level the episode started at. With the config's
+``privileged`` the observation space is observation v2 plus the critic's part
+(:mod:`st3m.envs.track_privileged`), bounded by ``+-PRIV_BOUND``.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from st3m.envs.observation import OBS2_HIGH, OBS2_LOW
+from st3m.envs.track_privileged import PRIV_BOUND, PRIV_DIM
 from st3m.envs.track_task import TrackConfig, TrackTask
 from st3m.envs.vec import HoverVecEnv
 from st3m.sim.params import VehicleParams
@@ -29,9 +34,12 @@ class TrackVecEnv(HoverVecEnv):  # the VecEnv plumbing (get_attr, seeds...) is H
                  reward_scale: float = 1.0) -> None:  # fmt: skip
         if VecEnv is object:
             raise ImportError("TrackVecEnv needs stable-baselines3: pip install 'st3m[train]'")
-        self._setup(
-            TrackTask(vehicle, num_envs, config, options, seed=seed), OBS2_LOW, OBS2_HIGH, reward_scale
-        )
+        task = TrackTask(vehicle, num_envs, config, options, seed=seed)
+        lo, hi = OBS2_LOW, OBS2_HIGH
+        if task.cfg.privileged:
+            extra = np.full(PRIV_DIM, PRIV_BOUND, dtype=np.float32)
+            lo, hi = np.concatenate([lo, -extra]), np.concatenate([hi, extra])
+        self._setup(task, lo, hi, reward_scale)
 
     @property
     def level(self) -> float:

@@ -18,7 +18,10 @@ in [-1, 1]. The deterministic command is::
     h_0 = obs;  h_k = tanh(W_k h_{k-1} + b_k);  a = W_out h_L + b_out
     command = offset + scale * clip(a, -1, 1)          (ActionMap, per vehicle)
 
-Anything else is refused with :class:`~st3m.errors.St3mError` rather than
+An asymmetric actor-critic (:class:`st3m.train.asym.AsymmetricActorCriticPolicy`, whose critic
+also reads privileged inputs appended to the observation) is exported too: only its actor, whose
+first layer reads the first ``actor_obs_dim`` entries, so the exported input is that width and
+layout. Anything else is refused with :class:`~st3m.errors.St3mError` rather than
 exported wrong.
 """
 
@@ -44,6 +47,7 @@ __all__ = [
     "load_policy",
     "load_sb3_model",
     "reference_command",
+    "actor_obs_dim",
     "METADATA_KEYS",
 ]
 
@@ -212,6 +216,12 @@ def _resolve(
 LAYOUTS = {OBS_DIM: OBS_LAYOUT, OBS2_DIM: OBS2_LAYOUT}
 
 
+def actor_obs_dim(policy: Any) -> int:
+    """The observation width the exported actor reads: the policy's whole observation, or for an
+    asymmetric actor-critic its ``actor_obs_dim`` leading entries."""
+    return int(getattr(policy, "actor_obs_dim", policy.observation_space.shape[0]))
+
+
 def _check_supported(model: Any) -> None:
     import torch
     from gymnasium import spaces
@@ -238,7 +248,8 @@ def _check_supported(model: Any) -> None:
     if (
         not isinstance(obs_space, spaces.Box)
         or len(obs_space.shape) != 1
-        or obs_space.shape[0] not in LAYOUTS
+        or actor_obs_dim(pol) not in LAYOUTS
+        or actor_obs_dim(pol) > obs_space.shape[0]
     ):
         raise St3mError(
             f"policy observation space is {obs_space}, expected Box of shape ({OBS_DIM},) (st3m obs "
@@ -258,6 +269,12 @@ def _check_supported(model: Any) -> None:
             )
     if len(layers) % 2:
         raise St3mError("unsupported policy network: the hidden MLP does not end with an activation")
+    first = layers[0].in_features if layers else pol.action_net.in_features
+    if first != actor_obs_dim(pol):
+        raise St3mError(
+            f"unsupported policy network: its actor reads {first} inputs but the policy declares "
+            f"{actor_obs_dim(pol)} (a features extractor other than the identity?)"
+        )
     if not isinstance(pol.action_net, torch.nn.Linear) or pol.action_net.out_features != ACT_DIM:
         raise St3mError(f"unsupported action head {pol.action_net}: expected Linear(..., {ACT_DIM})")
 
@@ -277,7 +294,7 @@ def load_policy(
     pol = model.policy
     linears = [m for m in pol.mlp_extractor.policy_net if hasattr(m, "weight")] + [pol.action_net]
     ws, bs = [], []
-    dim = int(pol.observation_space.shape[0])
+    dim = actor_obs_dim(pol)
     prev = dim
     for k, lin in enumerate(linears):
         w = lin.weight.detach().cpu().numpy().astype(np.float32)

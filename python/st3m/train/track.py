@@ -5,6 +5,11 @@ over the last ``window`` episodes started at the current level, the mean trackin
 ``advance_distance_m`` and the crash rate below ``advance_crash_rate`` (the paper's k, generalised to
 speed, acceleration and turn rate). ``direct`` trains at level 1 from the start.
 
+``asymmetric_critic`` gives the value function privileged inputs (the true state, wind, latency,
+the randomised airframe, sensor biases, the reference's next second: :mod:`st3m.envs.
+track_privileged`) through :class:`st3m.train.asym.AsymmetricActorCriticPolicy`; the actor, the one
+network exported, still reads observation v2 alone, so the export and the layout do not change.
+
 The run folder holds ``config.json`` (the :class:`TrackTrainConfig`, vehicle hash, the curriculum
 history, wall and CPU seconds), ``vehicle.toml``, ``progress.csv``, ``checkpoints/latest.zip``
 (every ``checkpoint_every`` steps) and ``final_model.zip``;
@@ -21,6 +26,7 @@ import time
 import uuid
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -61,6 +67,7 @@ class TrackTrainConfig:
     hidden: tuple[int, ...] = (64, 64)
     critic_hidden: tuple[int, ...] = (128, 128)
     checkpoint_every: int = 500_000  # steps between checkpoints/latest.zip saves (0: none)
+    asymmetric_critic: bool = False  # the critic also sees st3m.envs.track_privileged (the actor: v2 only)
 
 
 def train_track(cfg: TrackTrainConfig, out: str | Path, show_progress: bool = True) -> Path:
@@ -84,16 +91,23 @@ def train_track(cfg: TrackTrainConfig, out: str | Path, show_progress: bool = Tr
     torch.set_num_threads(cfg.torch_threads)
     level = 1.0 if cfg.direct else 0.0
     env = TrackVecEnv(vehicle, cfg.n_envs, TrackConfig(max_steps=cfg.max_steps, level=level,
-                                                       randomize=cfg.randomize),
+                                                       randomize=cfg.randomize,
+                                                       privileged=cfg.asymmetric_critic),
                       seed=cfg.seed, reward_scale=cfg.reward_scale)  # fmt: skip
     env.seed(cfg.seed)
     kw = policy_kwargs("sigmoid")
     kw["net_arch"] = {"pi": list(cfg.hidden), "vf": list(cfg.critic_hidden)}
+    policy: Any = "MlpPolicy"
+    if cfg.asymmetric_critic:
+        from st3m.envs.observation import OBS2_DIM
+        from st3m.train.asym import AsymmetricActorCriticPolicy
+
+        policy, kw["actor_dim"] = AsymmetricActorCriticPolicy, OBS2_DIM
 
     def lr(progress_remaining: float) -> float:
         return cfg.learning_rate_final + (cfg.learning_rate - cfg.learning_rate_final) * progress_remaining
 
-    model = PPO("MlpPolicy", env, n_steps=cfg.n_steps, n_epochs=cfg.n_epochs,
+    model = PPO(policy, env, n_steps=cfg.n_steps, n_epochs=cfg.n_epochs,
                 batch_size=min(cfg.batch_size, cfg.n_steps * cfg.n_envs), learning_rate=lr, gamma=cfg.gamma,
                 gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range, policy_kwargs=kw, seed=cfg.seed,
                 device="cpu", verbose=0)  # fmt: skip
