@@ -3,7 +3,9 @@
 :func:`draw_reference` gives ``(T + 1, 3)`` NED positions (10 ms apart) of one of four kinds:
 
 * ``HOVER`` - HRM's random walk (the paper's task as a special case): a hover point that jumps by
-  ``Rand(-k, k)`` per axis every 4 s (``k`` grows with the curriculum);
+  ``Rand(-k, k)`` per axis every 4 s (``k`` grows with the curriculum); with probability
+  ``hold_p`` instead one point held the whole episode (what the hover acceptance asks: reach it and
+  stay, where a steady offset from the airframe, wind or a sensor bias must be integrated away);
 * ``FLY`` - segments of 2-5 s, each with a new speed (0 .. ``v_max``) reached at a random
   acceleration (1 .. ``a_max``, jerk-limited), a yaw rate (turns and, from one segment to the next,
   S-bends) capped by the lateral acceleration ``a_lat_max`` and a climb or descent rate
@@ -70,17 +72,21 @@ def envelope_at(level: float, full: Envelope = FULL_ENVELOPE) -> Envelope:
 
 
 def draw_reference(rng: np.random.Generator, kind: int, env: Envelope, steps: int, dt: float,
-                   gear_height_m: float) -> tuple[np.ndarray, float, np.ndarray]:  # fmt: skip
+                   gear_height_m: float, hold_p: float = 0.0
+                   ) -> tuple[np.ndarray, float, np.ndarray]:  # fmt: skip
     """One reference: ``(pos (steps + 1, 3) m NED, heading psi0 rad, v0 (3,) m/s NED)``.
 
-    ``v0`` is the reference's velocity at the start (non-zero for a flying start)."""
+    ``v0`` is the reference's velocity at the start (non-zero for a flying start). ``hold_p``: the
+    share of ``HOVER`` references that hold one point (0 draws nothing more, so the stream of draws
+    is that of the recipes without holds)."""
     psi0 = rng.uniform(-math.pi, math.pi)
     u = rng.uniform(0.0, 1.0, (_MAX_SEG, 8))
     alt = rng.uniform(6.0, 25.0)
     start = np.array([rng.uniform(-5, 5), rng.uniform(-5, 5), -alt])
     pos = np.empty((steps + 1, 3))
     if kind == HOVER:
-        _hover(pos, start, u, env.hover_k_m, int(round(4.0 / dt)))
+        hold = hold_p > 0.0 and rng.uniform() < hold_p
+        _hover(pos, start, u, 0.0 if hold else env.hover_k_m, int(round(4.0 / dt)))
         return pos, psi0, np.zeros(3)
     if kind == TAKEOFF:
         start[2] = -gear_height_m

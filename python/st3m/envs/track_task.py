@@ -48,6 +48,7 @@ class TrackConfig:
     max_steps: int = 1200  # 12 s episodes
     level: float = 0.0  # curriculum level in [0, 1]
     kind_p: tuple[float, float, float, float] = (0.15, 0.6, 0.1, 0.15)  # hover, fly, takeoff, landing
+    hold_p: float = 0.0  # share of the hover references that hold one point all episode (track_ref)
     start_tilt_rad: float = math.radians(10.0)
     start_rate_rad_s: float = 0.3
     max_distance_m: float = 20.0
@@ -129,7 +130,9 @@ class TrackTask:
         v0 = np.zeros((len(idx), 3))
         ground = np.zeros(len(idx), dtype=bool)
         for m, i in enumerate(idx):
-            pos, psi[m], v0[m] = draw_reference(rng, int(kinds[m]), env, c.max_steps, c.dt, self.gear_h)
+            pos, psi[m], v0[m] = draw_reference(
+                rng, int(kinds[m]), env, c.max_steps, c.dt, self.gear_h, c.hold_p
+            )
             self.refs[i] = pos
             ground[m] = kinds[m] == TAKEOFF
         self.kind[idx] = kinds

@@ -67,6 +67,8 @@ class TrackTrainConfig:
     hidden: tuple[int, ...] = (64, 64)
     critic_hidden: tuple[int, ...] = (128, 128)
     checkpoint_every: int = 500_000  # steps between checkpoints/latest.zip saves (0: none)
+    kind_p: tuple[float, float, float, float] = (0.15, 0.6, 0.1, 0.15)  # hover, fly, takeoff, landing
+    hold_p: float = 0.0  # share of hover references held at one point all episode (envs.track_ref)
     asymmetric_critic: bool = False  # the critic also sees st3m.envs.track_privileged (the actor: v2 only)
 
 
@@ -92,7 +94,8 @@ def train_track(cfg: TrackTrainConfig, out: str | Path, show_progress: bool = Tr
     level = 1.0 if cfg.direct else 0.0
     env = TrackVecEnv(vehicle, cfg.n_envs, TrackConfig(max_steps=cfg.max_steps, level=level,
                                                        randomize=cfg.randomize,
-                                                       privileged=cfg.asymmetric_critic),
+                                                       privileged=cfg.asymmetric_critic,
+                                                       kind_p=tuple(cfg.kind_p), hold_p=cfg.hold_p),
                       seed=cfg.seed, reward_scale=cfg.reward_scale)  # fmt: skip
     env.seed(cfg.seed)
     kw = policy_kwargs("sigmoid")
