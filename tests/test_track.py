@@ -125,6 +125,22 @@ def test_reward_terms_known_answers():
     assert tilted == pytest.approx(best - 0.5 * W_UP)
 
 
+def test_hover_holds_keep_one_point_and_no_holds_keep_the_draws():
+    env = FULL_ENVELOPE
+    walk = draw_reference(np.random.default_rng(5), HOVER, env, 1200, 0.01, 0.3)[0]
+    same = draw_reference(np.random.default_rng(5), HOVER, env, 1200, 0.01, 0.3, 0.0)[0]
+    held = draw_reference(np.random.default_rng(5), HOVER, env, 1200, 0.01, 0.3, 1.0)[0]
+    np.testing.assert_array_equal(walk, same)  # hold_p 0 draws nothing more: the shipped recipe's stream
+    assert np.ptp(walk, axis=0).max() > 1.0 and np.ptp(held, axis=0).max() == 0.0
+    assert 3.0 <= -held[0, 2] <= 40.0
+    rng = np.random.default_rng(1)
+    n = sum(
+        np.ptp(draw_reference(rng, HOVER, env, 1200, 0.01, 0.3, 0.5)[0], axis=0).max() == 0
+        for _ in range(200)
+    )
+    assert 70 <= n <= 130  # about half
+
+
 @pytest.mark.parametrize("kind", [HOVER, FLY, TAKEOFF, LANDING])
 def test_references_are_feasible(kind):
     rng = np.random.default_rng(kind)
