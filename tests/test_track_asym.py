@@ -172,3 +172,16 @@ def test_cli_refuses_the_asymmetric_critic_for_the_hover_task(tmp_path, capsys):
     assert main(["train", "--task", "hover", "--asymmetric-critic", "--out", str(tmp_path / "r")]) == 2
     assert "for --task track" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
+
+
+def test_track_recipe_is_direct_and_curriculum_restores_the_envelope_growth(tmp_path):
+    from st3m.cli.main import main
+    from st3m.train.track import TrackTrainConfig
+
+    assert TrackTrainConfig().direct is True and TrackTrainConfig().asymmetric_critic is False
+    base = ["train", "--task", "track", "--timesteps", "512", "--n-envs", "8", "--quiet"]
+    for flags, direct, level in (([], True, 1.0), (["--curriculum"], False, 0.0), (["--direct"], True, 1.0)):
+        out = tmp_path / f"r{len(flags)}{direct}"
+        assert main([*base, "--out", str(out), *flags]) == 0
+        meta = json.loads((out / "config.json").read_text())
+        assert meta["config"]["direct"] is direct and meta["level"] == level

@@ -22,8 +22,13 @@ def train_command(
         ),
     ] = None,
     direct: Annotated[
-        bool, typer.Option("--direct", help="Train at k = K from the start (no curriculum).")
-    ] = False,
+        bool | None,
+        typer.Option(
+            "--direct/--curriculum",
+            help="--direct trains at the full range from the start (hover: k = K; track: envelope level "
+            "1), --curriculum grows it (default: the task's recipe: hover the curriculum, track direct).",
+        ),
+    ] = None,
     timesteps: Annotated[
         int | None,
         typer.Option(
@@ -121,7 +126,7 @@ def train_command(
         console().print("resuming with the run's " + ", ".join(f"{k}={v}" for k, v in kept.items()))
     cfg = quick_config(
         **{"vehicle": str(DEFAULT_VEHICLE), **kept, **{k: v for k, v in given.items() if v is not None}},
-        direct=direct,
+        direct=bool(direct),
         timesteps=12_000_000 if timesteps is None else timesteps,
         seed=seed,
         **({} if n_envs is None else {"n_envs": n_envs}),
@@ -144,7 +149,9 @@ def _train_track(vehicle, direct, timesteps, seed, out, n_envs, no_randomize, qu
 
     if resume is not None:
         raise St3mError("--resume is for --task hover; a track run trains from scratch")
-    kw = {"direct": direct, "seed": seed, "randomize": not no_randomize}
+    kw = {"seed": seed, "randomize": not no_randomize}
+    if direct is not None:
+        kw["direct"] = direct
     if timesteps is not None:
         kw["timesteps"] = timesteps
     if n_envs is not None:

@@ -3,7 +3,9 @@
 The curriculum level (0 .. 1, :func:`st3m.envs.track_ref.envelope_at`) rises by ``level_step`` when,
 over the last ``window`` episodes started at the current level, the mean tracking distance is below
 ``advance_distance_m`` and the crash rate below ``advance_crash_rate`` (the paper's k, generalised to
-speed, acceleration and turn rate). ``direct`` trains at level 1 from the start.
+speed, acceleration and turn rate). ``direct`` (the recipe's default: on the tuning set it tracked
+and held hovers better than the curriculum, ``docs/tuning/track_recipe_trials.toml``) trains at
+level 1 from the start; ``direct=False`` (``st3m train --task track --curriculum``) grows it.
 
 ``asymmetric_critic`` gives the value function privileged inputs (the true state, wind, latency,
 the randomised airframe, sensor biases, the reference's next second: :mod:`st3m.envs.
@@ -44,7 +46,7 @@ TASK_NAME = "track"
 class TrackTrainConfig:
     vehicle: str = str(DEFAULT_VEHICLE)
     task: str = TASK_NAME
-    direct: bool = False
+    direct: bool = True  # level 1 from the start; False: the envelope curriculum
     timesteps: int = 5_000_000
     seed: int = 0
     n_envs: int = 128
