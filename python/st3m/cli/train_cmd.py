@@ -22,8 +22,13 @@ def train_command(
         ),
     ] = None,
     direct: Annotated[
-        bool, typer.Option("--direct", help="Train at k = K from the start (no curriculum).")
-    ] = False,
+        bool | None,
+        typer.Option(
+            "--direct/--curriculum",
+            help="--direct trains at the full range from the start (hover: k = K; track: envelope level "
+            "1), --curriculum grows it (default: the task's recipe: hover the curriculum, track direct).",
+        ),
+    ] = None,
     timesteps: Annotated[
         int | None,
         typer.Option(
@@ -85,6 +90,15 @@ def train_command(
         ),
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    asymmetric_critic: Annotated[
+        bool | None,
+        typer.Option(
+            "--asymmetric-critic/--symmetric-critic",
+            help="--task track: the value function also sees privileged inputs (true state, wind, "
+            "latency, airframe; st3m.envs.track_privileged), the exported actor observation v2 only "
+            "(default: TrackTrainConfig's).",
+        ),
+    ] = None,
     task: Annotated[
         str,
         typer.Option(
@@ -104,9 +118,12 @@ def train_command(
         raise St3mError(f"--task is hover or track, got {task!r}")
     if preset is not None and (task != "hover" or resume is not None):
         raise St3mError("--preset is for a new --task hover run (a resumed run keeps its PPO settings)")
+    if task == "hover" and asymmetric_critic is not None:
+        raise St3mError("--asymmetric-critic is for --task track (the hover recipe has no privileged inputs)")
     if task == "track":
         _train_track(vehicle, direct, timesteps, seed, out, n_envs, no_randomize, quiet,
-                     resume=resume, reward_scale=reward_scale)  # fmt: skip
+                     resume=resume, reward_scale=reward_scale,
+                     asymmetric_critic=asymmetric_critic)  # fmt: skip
         return
 
     given = {"reward_scale": reward_scale, "cruise_max_steps": cruise_max_steps, "k_max": k_max,
@@ -128,7 +145,7 @@ def train_command(
             **kept,
             **{k: v for k, v in given.items() if v is not None},
         },
-        direct=direct,
+        direct=bool(direct),
         timesteps=12_000_000 if timesteps is None else timesteps,
         seed=seed,
         randomize=not no_randomize,
@@ -145,18 +162,22 @@ def train_command(
 
 
 def _train_track(vehicle, direct, timesteps, seed, out, n_envs, no_randomize, quiet, *, resume,
-                 reward_scale) -> None:  # fmt: skip
+                 reward_scale, asymmetric_critic=None) -> None:  # fmt: skip
     from st3m.train.track import track_config, train_track
 
     if resume is not None:
         raise St3mError("--resume is for --task hover; a track run trains from scratch")
-    kw = {"direct": direct, "seed": seed, "randomize": not no_randomize}
+    kw = {"seed": seed, "randomize": not no_randomize}
+    if direct is not None:
+        kw["direct"] = direct
     if timesteps is not None:
         kw["timesteps"] = timesteps
     if n_envs is not None:
         kw["n_envs"] = n_envs
     if reward_scale is not None:
         kw["reward_scale"] = reward_scale
+    if asymmetric_critic is not None:
+        kw["asymmetric_critic"] = asymmetric_critic
     if vehicle is not None:
         kw["vehicle"] = str(vehicle)
     final = train_track(track_config(**kw), out, show_progress=not quiet)
