@@ -4,11 +4,12 @@
 #
 #   make check        host library + host tests (+ASan/UBSan) + Cortex-M7 cross-compile + glue
 #   make host-lib     build/host/libst3m_core.so (loaded by Python: st3m.firmware.hostlib)
-#   make host-lib-policy  build/host/libst3m_core_policy.so: the same with ST3M_WITH_POLICY and
-#                     the shipped policy (../python/st3m/data/st3m_policy.h), for the sim-device's
-#                     on-board mode
+#   make host-lib-policy  build/host/libst3m_core_policy.so: the same with ST3M_WITH_POLICY,
+#                     ST3M_WITH_TRACK_POLICY and the shipped policies (../python/st3m/data/
+#                     st3m_policy.h, track_policy.h), for the sim-device's on-board mode
 #   make tests        build and run every test/host/test_*.c
-#   make cross        arm-none-eabi-gcc objects for the Teensy 4.0 (Cortex-M7), with size
+#   make cross        arm-none-eabi-gcc objects for the Teensy 4.0 (Cortex-M7), with size, and
+#                     the same with both shipped policies linked in (build/arm-policy)
 #   make glue         compile teensy/*.cpp against test/teensy_api (declarations of the
 #                     Teensy core and Wire) with the Teensy 4.0 flags, in each build
 #                     variant, for the M7 and the host; compile only, no link
@@ -60,11 +61,13 @@ $(B)/host/libst3m_core.so: $(CORE_SRC) $(CORE_HDR) flags.mk
 	$(CC) $(HOST_CFLAGS) -shared -o $@.tmp.$$$$ $(CORE_SRC) -lm && mv -f $@.tmp.$$$$ $@
 
 POLICY_HDR := ../python/st3m/data/st3m_policy.h
+TRACK_POLICY_HDR := ../python/st3m/data/track_policy.h
+POLICY_DEFS := -DST3M_WITH_POLICY -DST3M_WITH_TRACK_POLICY -I$(dir $(POLICY_HDR))
 host-lib-policy: $(B)/host/libst3m_core_policy.so
 
-$(B)/host/libst3m_core_policy.so: $(CORE_SRC) $(CORE_HDR) flags.mk $(POLICY_HDR)
+$(B)/host/libst3m_core_policy.so: $(CORE_SRC) $(CORE_HDR) flags.mk $(POLICY_HDR) $(TRACK_POLICY_HDR)
 	@mkdir -p $(dir $@)
-	$(CC) $(HOST_CFLAGS) -DST3M_WITH_POLICY -I$(dir $(POLICY_HDR)) -shared -o $@.tmp.$$$$ $(CORE_SRC) -lm && \
+	$(CC) $(HOST_CFLAGS) $(POLICY_DEFS) -shared -o $@.tmp.$$$$ $(CORE_SRC) -lm && \
 	  mv -f $@.tmp.$$$$ $@
 
 tests: $(CORE_SRC) $(CORE_HDR) $(TEST_SRC)
@@ -84,6 +87,16 @@ cross: $(CORE_SRC) $(CORE_HDR)
 	done
 	@echo "Cortex-M7 (arm-none-eabi-gcc -O2) object sizes of the core:"
 	@$(ARM_SIZE) -t $(B)/arm/*.o
+	@mkdir -p $(B)/arm-policy
+	@set -e; for s in $(CORE_SRC); do \
+	  $(ARM_CC) $(ARM_CFLAGS) $(POLICY_DEFS) -c -o $(B)/arm-policy/$$(basename $$s .c).o $$s; \
+	done
+	@echo "The same with both shipped policies ($(POLICY_DEFS)), the objects that change:"
+	@$(ARM_SIZE) -t $(B)/arm-policy/st3m_fw.o $(B)/arm-policy/st3m_onboard_track.o
+	@echo "sizeof(st3m_fw_t) on the Cortex-M7 (RAM of one device):"
+	@printf '#include "st3m_fw.h"\nchar st3m_fw_sizeof_probe[sizeof(st3m_fw_t)];\n' | \
+	  $(ARM_CC) $(ARM_CFLAGS) -x c -c -o $(B)/arm-policy/sizeof_probe.o - && \
+	  $(ARM_SIZE) -A $(B)/arm-policy/sizeof_probe.o | awk '/bss|COMMON/ && $$2 > 0 {print "  " $$2 " bytes"}'
 
 # The glue with PlatformIO's teensy40 flags (platform-teensy builder/frameworks/arduino.py
 # and boards/teensy40.json: -O2, gnu++14, hard-float M7, F_CPU, USB_SERIAL, ...) plus
@@ -104,7 +117,7 @@ GLUE_VARIANTS := default usb battery policy
 GLUE_FLAGS_default :=
 GLUE_FLAGS_usb     := -DST3M_LINK_USB
 GLUE_FLAGS_battery := -DST3M_BATTERY_PIN=PIN_A9
-GLUE_FLAGS_policy  := -DST3M_WITH_POLICY -I../python/st3m/data
+GLUE_FLAGS_policy  := -DST3M_WITH_POLICY -DST3M_WITH_TRACK_POLICY -I../python/st3m/data
 
 glue: $(GLUE_SRC) $(GLUE_HDR) $(CORE_HDR)
 	@set -e; hostcxx=$$(command -v $(CXX) || true); \

@@ -152,6 +152,15 @@ def sim_device(
         int | None,
         typer.Option("--session", help="Boot session S (non-zero u32), for tests; default: a random one."),
     ] = None,
+    onboard_controller: Annotated[
+        str | None,
+        typer.Option(
+            "--onboard-controller",
+            help="Which controller flies in on-board mode: st3m|track|pid (st3m.firmware.core "
+            "ONBOARD_CONTROLLERS; the vehicle's parameter onboard_controller; default: the stored one, "
+            "st3m). Match the ground's --controller.",
+        ),
+    ] = None,
 ) -> None:
     """Run the firmware core (the Teensy's C code, host build) behind a serial port, its world the simulator.
 
@@ -227,7 +236,8 @@ def sim_device(
         link_key = read_key_file(key)
     cfg = DeviceConfig(speed=spd, lockstep=ls, impairments=imp, seed=seed, duration_s=duration,
                        imu_noise=not ideal_imu, randomize=randomize, key=link_key,
-                       session=session, eeprom=eeprom, baro=baro, rangefinder=rangefinder)  # fmt: skip
+                       session=session, eeprom=eeprom, baro=baro, rangefinder=rangefinder,
+                       onboard_controller=onboard_controller)  # fmt: skip
     ports = [PtyPort(pty_link)]
     if tcp is not None:
         ports.append(TcpPort(tcp))

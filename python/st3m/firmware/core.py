@@ -369,8 +369,9 @@ def _check_config_mirror(lib: ctypes.CDLL) -> None:
 _FIELD_AT_OFFSET: dict[int, str] = {}
 
 
-def _check_config(cfg: FwConfig) -> None:
-    bad = _lib().st3m_fw_config_check(ctypes.byref(cfg))
+def _check_config(cfg: FwConfig, policy: bool = False) -> None:
+    """Refuse a config the core built with (``policy``) or without the shipped policies refuses."""
+    bad = _lib(policy).st3m_fw_config_check(ctypes.byref(cfg))
     if bad:
         # the check answers ST3M_FW_CONFIG_BAD(field): the field's byte offset plus one
         name = _FIELD_AT_OFFSET.get(bad - 1)
@@ -379,6 +380,13 @@ def _check_config(cfg: FwConfig) -> None:
         value = getattr(cfg, name)
         if isinstance(value, ctypes.Array):
             value = list(value)
+        if name == "onboard_controller":
+            names = {v: k for k, v in ONBOARD_CONTROLLERS.items()}
+            raise St3mError(
+                f"firmware config onboard_controller = {names.get(value, value)!r}: this build of the "
+                "core does not carry that controller (the track policy needs the policy build, "
+                "ST3M_WITH_TRACK_POLICY); choose one it carries"
+            )
         raise St3mError(
             f"firmware config field {name} = {value!r} is invalid "
             f"(see st3m_fw_config_check in firmware/lib/st3m_core/src/st3m_fw.c for its range)"
@@ -407,7 +415,7 @@ class FirmwareCore:
         lib = _lib(policy)
         self._lib = lib
         cfg = default_config() if config is None else config
-        _check_config(cfg)
+        _check_config(cfg, policy)
         self._config = FwConfig.from_buffer_copy(cfg)
         # u64 words: 8-byte alignment for the C struct
         self._mem = (ctypes.c_uint64 * ((_DEVICE_SIZE + 7) // 8))()

@@ -89,7 +89,7 @@ MODES = {
 }
 
 
-ONBOARD_CONTROLLERS = ("st3m",)
+ONBOARD_CONTROLLERS = ("st3m", "track")
 """Controllers with an on-board version (:func:`st3m.link.onboard.check_mode`)."""
 
 RECOMMENDED_MODES = {"st3m": "onboard", "pid": "ground+predictor", "track": "ground+predictor"}

@@ -27,9 +27,19 @@ and give the reference:
   the on-board target damping compares with the vehicle's own velocity);
 * ``ref_yaw``: the heading frame (:mod:`st3m.control.heading`).
 
-The COMMAND the ground controller computes is discarded (the tick records
-still show it). Only the ST3M controller has an on-board version: the PID's
-is not built (``firmware/README.md``, "On-board mode").
+The track controller (:class:`~st3m.control.track.TrackController`) flies on
+board too (``firmware/lib/st3m_core/src/st3m_onboard_track.h``): its whole
+controller, the exported policy plus observation v2 with its memory, runs on
+the vehicle, so the ground only uplinks the reference it is given each tick
+(``ref_pos``: the BalancePath target, lead 0; ``ref_vel``, ``ref_acc``: that
+target's motion, differenced as above; ``ref_yaw``: 0, unused on board: the
+vehicle's builder turns its own yaw frame). Which controller flies on board is
+the vehicle's parameter ``onboard_controller`` (``st3m sim-device
+--onboard-controller``, ``st3m setup``); the wire format does not carry it, so
+the ground station cannot see a mismatch: set the vehicle's parameter to the
+``--controller`` flown. The COMMAND the ground controller computes is
+discarded (the tick records still show it). The PID has no on-board version
+(``firmware/README.md``, "On-board mode").
 """
 
 from __future__ import annotations
@@ -41,6 +51,7 @@ import numpy as np
 
 from st3m.control.interface import Controller
 from st3m.control.st3m_controller import ST3MController
+from st3m.control.track import TrackController
 from st3m.errors import St3mError
 from st3m.link.estimator import Estimate, estimate, u32_diff_us
 from st3m.link.phases import Output, Phase
@@ -55,6 +66,7 @@ LINK_MODES = ("onboard", "ground")
 _COMMANDING = (Phase.FLY, Phase.HOLD, Phase.LAND)
 _REFUSED_FRAMES = 10  # pre-flight frames with every uplink refused: the vehicle cannot fly on board
 _ACC_MAX = 20.0  # m/s^2, the preview's acceleration is clipped to this (a BalancePath target never nears it)
+_ONBOARD_TYPES = (ST3MController, TrackController)  # the controllers with an on-board version
 
 
 @dataclass(frozen=True)
@@ -72,19 +84,19 @@ class OnboardConfig:
 
 
 def default_mode(controller: Controller) -> str:
-    """``onboard`` for a controller with an on-board version (ST3M), else ``ground``."""
-    return "onboard" if isinstance(controller, ST3MController) else "ground"
+    """``onboard`` for a controller with an on-board version (ST3M, track), else ``ground``."""
+    return "onboard" if isinstance(controller, _ONBOARD_TYPES) else "ground"
 
 
 def check_mode(mode: str, controller: Controller) -> str:
     """The mode, refused with a one-line fix when unknown or when the controller cannot fly it."""
     if mode not in LINK_MODES:
         raise St3mError(f"--mode must be one of {', '.join(LINK_MODES)}, got {mode!r}")
-    if mode == "onboard" and not isinstance(controller, ST3MController):
+    if mode == "onboard" and not isinstance(controller, _ONBOARD_TYPES):
         name = getattr(controller, "name", type(controller).__name__)
         raise St3mError(
-            f"the {name} controller has no on-board version (only the exported ST3M policy runs on "
-            "the vehicle; firmware/README.md, 'On-board mode'): use --mode ground"
+            f"the {name} controller has no on-board version (only the exported ST3M and track "
+            "policies run on the vehicle; firmware/README.md, 'On-board mode'): use --mode ground"
         )
     return mode
 
@@ -229,7 +241,7 @@ class OnboardSupervisor(Supervisor):
     def _reference(self, tel: Telemetry, s: PositionSample):
         """(ref_pos, ref_vel, ref_acc, ref_yaw) at this frame's vehicle time."""
         ctl = self.controller
-        raw = getattr(ctl, "prev_target", None)
+        raw = _raw_target(ctl)
         if self.phase not in _COMMANDING or raw is None or self.last_target is None:
             self._prev = None
             return s.pos, np.zeros(3), np.zeros(3), 0.0  # on the ground, not flying: hold where it is
@@ -252,6 +264,13 @@ class OnboardSupervisor(Supervisor):
         if not (np.isfinite(ref).all() and np.isfinite(vel).all() and np.isfinite(acc).all()):
             return s.pos, np.zeros(3), np.zeros(3), 0.0
         return ref, vel, acc, yaw
+
+
+def _raw_target(ctl: Controller) -> np.ndarray | None:
+    """This tick's target as the controller was given it, or None before its first tick."""
+    if isinstance(ctl, TrackController):  # the memory's last reference position is this tick's target
+        return ctl.mem.ref if ctl.started and ctl.mem.ref.shape[0] == 1 else None
+    return getattr(ctl, "prev_target", None)
 
 
 def _f3(v) -> tuple[float, float, float]:

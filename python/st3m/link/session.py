@@ -21,7 +21,7 @@ from st3m.planning.trajectories import BUILTIN, ST3M_TUNING, Trajectory, builtin
 from st3m.sim.params import VehicleParams
 from st3m.simdevice.launch import SimDeviceProcess, free_udp_port
 
-__all__ = ["fly_sim", "device_summary"]
+__all__ = ["fly_sim", "device_summary", "onboard_device_args"]
 
 
 def device_summary(truth_log: Path) -> dict[str, Any] | None:
@@ -53,6 +53,20 @@ def _device_trajectory(trajectory: Trajectory, csv: Path) -> str:
     return str(csv)
 
 
+def onboard_device_args(controller: Controller, link: LinkConfig | None, device_args: list[str] | None) -> list[str]:
+    """The sim-device's ``--onboard-controller`` matching an on-board flight of ``controller``.
+
+    On board the vehicle's parameter decides which controller flies (the ground station cannot
+    see it), so a harness that starts both sides sets it to the one flown; none for ground mode,
+    or when the caller's ``device_args`` already choose."""
+    from st3m.firmware.core import ONBOARD_CONTROLLERS
+
+    name = getattr(controller, "name", None)
+    if link is None or link.mode != "onboard" or "--onboard-controller" in (device_args or []):
+        return []
+    return ["--onboard-controller", name] if name in ONBOARD_CONTROLLERS else []
+
+
 def fly_sim(
     controller: Controller,
     trajectory: Trajectory,
@@ -80,6 +94,7 @@ def fly_sim(
             "--truth-log", str(truth), *(device_args or [])]  # fmt: skip
     if vehicle.source and Path(vehicle.source).is_file():
         args += ["--vehicle", str(vehicle.source)]
+    args += onboard_device_args(controller, link, device_args)
     keydir = None
     try:
         if key is not None:

@@ -72,7 +72,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from st3m.errors import St3mError
-from st3m.firmware.core import PORT_USB, FirmwareCore, config_from_vehicle
+from st3m.firmware.core import ONBOARD_CONTROLLERS, PORT_USB, FirmwareCore, config_from_vehicle
 from st3m.firmware.setup import CoreSetup, Eeprom, load_params
 from st3m.protocol import Decoder, Telemetry, frame_len
 from st3m.protocol.auth import tag_verifies
@@ -121,6 +121,9 @@ class DeviceConfig:
     policy: bool = True  # the core built with the shipped policy: it can fly the on-board mode (NAV_UPLINK)
     baro: bool = False  # a BMP388-class barometer fitted (st3m.simdevice.altsensors; ALT_SENSORS down)
     rangefinder: bool = False  # a VL53L1X-class downward range finder fitted
+    # which controller flies on board (the parameter onboard_controller; st3m.firmware.core
+    # ONBOARD_CONTROLLERS); None: the stored parameter (st3m by default)
+    onboard_controller: str | None = None
 
     def __post_init__(self) -> None:
         if self.key is not None and len(self.key) != 32:
@@ -131,6 +134,9 @@ class DeviceConfig:
             raise St3mError(f"--speed must be > 0 (or 'max'), got {self.speed}")
         if self.lockstep_timeout_s <= 0:
             raise St3mError("the lockstep timeout must be > 0 s")
+        if self.onboard_controller is not None and self.onboard_controller not in ONBOARD_CONTROLLERS:
+            raise St3mError(f"--onboard-controller is one of {', '.join(ONBOARD_CONTROLLERS)}, "
+                            f"got {self.onboard_controller!r}")  # fmt: skip
 
 
 class SimDevice:
@@ -157,6 +163,8 @@ class SimDevice:
         self.eeprom = Eeprom(config.eeprom)
         self.params_loaded = load_params(self.eeprom.read(), fw_cfg)
         fw_cfg = self.params_loaded.config
+        if config.onboard_controller is not None:
+            fw_cfg.onboard_controller = ONBOARD_CONTROLLERS[config.onboard_controller]
         self.core = FirmwareCore(fw_cfg, 0, policy=config.policy)
         self.setup = CoreSetup(self.core, self.params_loaded, self.eeprom)
         self.usb = usb

@@ -29,6 +29,10 @@ static void st3m_fw_count_verdict_(st3m_fw_t *fw, st3m_auth_verdict_t v);
 static void st3m_fw_set_refusal_(st3m_fw_t *fw, uint8_t why);
 static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, const float quat[4], void *obs_ctx, float throttle[3],
                             float tilt[2]);
+static bool st3m_fw_run_policy_(st3m_fw_t *fw, uint32_t now_us, const float quat[4], st3m_obs_fn obs_fn,
+                                st3m_policy_fn policy_fn, void *obs_ctx, size_t dim, float throttle[3], float tilt[2]);
+static size_t st3m_fw_track_obs_(const st3m_fw_obs_input_t *in, float *obs, size_t cap, void *ctx);
+static bool st3m_fw_onboard_st3m_(st3m_fw_t *fw, uint32_t now_us, float throttle[3], float tilt[2]);
 static bool st3m_fw_onboard_(st3m_fw_t *fw, uint32_t now_us, bool imu_ok, float throttle[3], float tilt[2]);
 static void st3m_fw_link_limits_(st3m_fw_t *fw);
 static void st3m_fw_send_telemetry_(st3m_fw_t *fw, uint32_t now_us);
@@ -220,8 +224,15 @@ int st3m_fw_config_check(const st3m_fw_config_t *c)
     if (!(st3m_fw_finite_(c->onboard_damp_max_m) && c->onboard_damp_max_m >= 0.0f && c->onboard_damp_max_m <= 20.0f)) return ST3M_FW_CONFIG_BAD(onboard_damp_max_m);
     if (c->onboard_link_timeout_us == 0u || c->onboard_link_timeout_us > 5000000u) return ST3M_FW_CONFIG_BAD(onboard_link_timeout_us);
     if (c->onboard_recovery_max_gap_us == 0u || c->onboard_recovery_max_gap_us > c->onboard_link_timeout_us) return ST3M_FW_CONFIG_BAD(onboard_recovery_max_gap_us);
-    /* only the controllers this build carries (the track policy and the PID come with their ports) */
-    if (c->onboard_controller != ST3M_FW_ONBOARD_ST3M) return ST3M_FW_CONFIG_BAD(onboard_controller);
+    switch (c->onboard_controller) { /* only the controllers this build carries */
+    case ST3M_FW_ONBOARD_ST3M:
+        break;
+    case ST3M_FW_ONBOARD_TRACK: /* the track policy: ST3M_WITH_TRACK_POLICY */
+        if (!st3m_onboard_track_builtin()) return ST3M_FW_CONFIG_BAD(onboard_controller);
+        break;
+    default:
+        return ST3M_FW_CONFIG_BAD(onboard_controller);
+    }
     return 0;
 }
 
@@ -302,6 +313,7 @@ bool st3m_fw_init(st3m_fw_t *fw, const st3m_fw_config_t *cfg, uint32_t now_us)
     st3m_auth_init(&fw->auth, 1u);
     st3m_parser_init(&fw->usb_parser);
     st3m_onboard_init(&fw->onboard);
+    st3m_onboard_track_init(&fw->track);
     st3m_altsens_init(&fw->altsens);
 #if defined(ST3M_WITH_POLICY)
     fw->policy_fn = st3m_fw_policy_adapter_;
@@ -728,9 +740,21 @@ static float st3m_fw_vz_throttle_(st3m_fw_t *fw, bool imu_ok, float v_set, float
     return st3m_vzc_step(&fw->vzc, v_set, fw->vz.v_m_s, dt > 0.05f ? 0.05f : dt);
 }
 
-/* The policy once: the observation of quat (the attitude it sees) and obs_ctx, its output validated. */
+/* The ST3M policy once (the policy hooks): the observation of quat (the attitude it sees) and obs_ctx. */
 static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, const float quat[4], void *obs_ctx, float throttle[3],
                             float tilt[2])
+{
+#if defined(ST3M_POLICY_OBS_DIM)
+    const size_t dim = (size_t)(ST3M_POLICY_OBS_DIM);
+#else
+    const size_t dim = 0u;
+#endif
+    return st3m_fw_run_policy_(fw, now_us, quat, fw->obs_fn, fw->policy_fn, obs_ctx, dim, throttle, tilt);
+}
+
+/* A policy once: obs_fn's observation (of dim floats; 0: any) -> policy_fn, its output validated. */
+static bool st3m_fw_run_policy_(st3m_fw_t *fw, uint32_t now_us, const float quat[4], st3m_obs_fn obs_fn,
+                                st3m_policy_fn policy_fn, void *obs_ctx, size_t dim, float throttle[3], float tilt[2])
 {
     st3m_fw_obs_input_t in;
     float obs[ST3M_FW_MAX_OBS];
@@ -739,7 +763,7 @@ static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, const float quat[4],
     size_t n;
     int k;
 
-    if (fw->obs_fn == NULL || fw->policy_fn == NULL) {
+    if (obs_fn == NULL || policy_fn == NULL) {
         return false;
     }
     in.now_us = now_us;
@@ -758,12 +782,10 @@ static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, const float quat[4],
     in.hover_tilt_rad = fw->cfg.hover_tilt_rad;
     in.tilt_min_rad = fw->cfg.tilt_min_rad;
     in.tilt_max_rad = fw->cfg.tilt_max_rad;
-    n = fw->obs_fn(&in, obs, ST3M_FW_MAX_OBS, obs_ctx);
-#if defined(ST3M_POLICY_OBS_DIM)
-    if (n != (size_t)(ST3M_POLICY_OBS_DIM)) {
+    n = obs_fn(&in, obs, ST3M_FW_MAX_OBS, obs_ctx);
+    if (dim != 0u && n != dim) {
         n = 0u;
     }
-#endif
     if (n == 0u || n > ST3M_FW_MAX_OBS) {
         fw->counters.policy_rejected++;
         return false;
@@ -771,7 +793,7 @@ static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, const float quat[4],
     for (k = 0; k < 5; ++k) {
         act[k] = NAN;
     }
-    fw->policy_fn(obs, act);
+    policy_fn(obs, act);
     for (k = 0; k < 3; ++k) {
         c.throttle[k] = act[k];
     }
@@ -791,7 +813,36 @@ static bool st3m_fw_policy_(st3m_fw_t *fw, uint32_t now_us, const float quat[4],
 
 bool st3m_fw_onboard_available(const st3m_fw_t *fw)
 {
-    return fw->policy_fn != NULL && fw->obs_fn == st3m_obs_fw_fn;
+    switch (fw->cfg.onboard_controller) {
+    case ST3M_FW_ONBOARD_TRACK:
+        return fw->track.policy != NULL;
+    default:
+        return fw->policy_fn != NULL && fw->obs_fn == st3m_obs_fw_fn;
+    }
+}
+
+/* The track controller's st3m_obs_fn: observation v2 of the state st3m_onboard_track_prepare set. */
+static size_t st3m_fw_track_obs_(const st3m_fw_obs_input_t *in, float *obs, size_t cap, void *ctx)
+{
+    if (cap < (size_t)ST3M_OBS_TRACK_DIM) {
+        return 0u;
+    }
+    st3m_onboard_track_observe((const st3m_onboard_track_t *)ctx, in->quat, in->gyro, in->last_command,
+                               in->tilt_min_rad, in->tilt_max_rad, obs);
+    return (size_t)ST3M_OBS_TRACK_DIM;
+}
+
+/* The ST3M policy on board: the damped target in the heading frame (st3m_onboard_observe). */
+static bool st3m_fw_onboard_st3m_(st3m_fw_t *fw, uint32_t now_us, float throttle[3], float tilt[2])
+{
+    st3m_obs_onboard_t oc;
+    st3m_onboard_damping_t d;
+    float q[4];
+    d.gain_h_s = fw->cfg.onboard_damp_h_s;
+    d.gain_v_s = fw->cfg.onboard_damp_v_s;
+    d.shift_max_m = fw->cfg.onboard_damp_max_m;
+    st3m_onboard_observe(&fw->onboard, now_us, &d, q, oc.v_body, oc.delta_p_ned);
+    return st3m_fw_policy_(fw, now_us, q, &oc, throttle, tilt);
 }
 
 bool st3m_fw_onboard_active(const st3m_fw_t *fw) { return fw->onboard.active; }
@@ -813,15 +864,20 @@ static bool st3m_fw_onboard_(st3m_fw_t *fw, uint32_t now_us, bool imu_ok, float 
         return true;
     }
     if (st3m_onboard_policy_due(ob, now_us)) {
-        st3m_obs_onboard_t oc;
-        st3m_onboard_damping_t d;
         float q[4];
         float out[5];
-        d.gain_h_s = fw->cfg.onboard_damp_h_s;
-        d.gain_v_s = fw->cfg.onboard_damp_v_s;
-        d.shift_max_m = fw->cfg.onboard_damp_max_m;
-        st3m_onboard_observe(ob, now_us, &d, q, oc.v_body, oc.delta_p_ned);
-        if (st3m_fw_policy_(fw, now_us, q, &oc, throttle, tilt)) {
+        bool ran;
+        switch (fw->cfg.onboard_controller) { /* which controller flies (cfg.onboard_controller) */
+        case ST3M_FW_ONBOARD_TRACK:
+            st3m_onboard_track_prepare(&fw->track, ob, now_us, !ob->policy_ran, q);
+            ran = st3m_fw_run_policy_(fw, now_us, q, st3m_fw_track_obs_, fw->track.policy, &fw->track,
+                                      (size_t)ST3M_OBS_TRACK_DIM, throttle, tilt);
+            break;
+        default:
+            ran = st3m_fw_onboard_st3m_(fw, now_us, throttle, tilt);
+            break;
+        }
+        if (ran) {
             for (k = 0; k < 3; ++k) {
                 out[k] = throttle[k];
             }

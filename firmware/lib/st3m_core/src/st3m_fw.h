@@ -28,6 +28,10 @@
  *     ST3M_POLICY_HEADER   that header's name (default "st3m_policy.h", written by
  *                          `st3m export --c`); it must
  *                          define ST3M_POLICY_OBS_DIM.
+ *     ST3M_WITH_TRACK_POLICY  also link the exported track policy (track_policy.h,
+ *                          observation v2; st3m_onboard_track.h): cfg.onboard_controller
+ *                          may then be ST3M_FW_ONBOARD_TRACK. The link-loss fallback
+ *                          (policy_fallback) stays the ST3M policy's.
  *     ST3M_FW_TX_BUFFER    bytes of the transmit queue (default 1024).
  */
 #ifndef ST3M_FW_H
@@ -44,6 +48,7 @@
 #include "st3m_level.h"
 #include "st3m_altsens.h"
 #include "st3m_onboard.h"
+#include "st3m_onboard_track.h"
 #include "st3m_outputs.h"
 #include "st3m_protocol.h"
 #include "st3m_vz.h"
@@ -279,6 +284,7 @@ typedef struct {
     st3m_onboard_t onboard;      /* on-board mode: navigation filter, reference, policy hold */
     struct st3m_setup *setup;    /* NULL: setup frames are ignored (st3m_setup_attach) */
     st3m_altsens_t altsens;      /* optional baro and range finder (st3m_altsens.h) */
+    st3m_onboard_track_t track;  /* the track controller on board (st3m_onboard_track.h) */
 } st3m_fw_t;
 
 /* Which sizeof st3m_fw_sizeof() reports (for the host binding's layout check). */
@@ -380,8 +386,9 @@ bool st3m_fw_get_vz(const st3m_fw_t *fw, float *v_m_s);
  * one. Used only when cfg.policy_fallback is set and both are present. */
 void st3m_fw_set_policy(st3m_fw_t *fw, st3m_obs_fn obs, st3m_policy_fn policy, void *obs_ctx);
 
-/* On-board mode (SPEC.md section 10): whether this build can fly it (a policy hook
- * and the st3m-obs-v1 observation builder st3m_obs_fw_fn are set), and whether
+/* On-board mode (SPEC.md section 10): whether this build can fly it with cfg.onboard_controller
+ * (ST3M: a policy hook and the st3m-obs-v1 observation builder st3m_obs_fw_fn are set; TRACK:
+ * the track policy, fw->track.policy, is set), and whether
  * it is selected (the last valid COMMAND / NAV_UPLINK was an uplink). */
 bool st3m_fw_onboard_available(const st3m_fw_t *fw);
 bool st3m_fw_onboard_active(const st3m_fw_t *fw);
