@@ -14,6 +14,7 @@ import pytest
 
 from st3m.control.factory import make_controller
 from st3m.control.st3m_controller import ST3MController
+from st3m.control.track import TrackController
 from st3m.errors import St3mError
 from st3m.link.onboard import OnboardConfig, OnboardSupervisor, check_mode, default_mode
 from st3m.link.position import PositionSample
@@ -38,6 +39,11 @@ D, A = VehicleState.DISARMED, VehicleState.ARMED
 def _st3m(vehicle) -> ST3MController:
     trim = np.asarray(hover_trim(vehicle).command, dtype=np.float64)
     return ST3MController(vehicle, lambda obs: np.tile(trim, (np.asarray(obs).shape[0], 1)))
+
+
+def _track(vehicle) -> TrackController:
+    trim = np.asarray(hover_trim(vehicle).command, dtype=np.float64)
+    return TrackController(vehicle, lambda obs: np.tile(trim, (np.asarray(obs).shape[0], 1)))
 
 
 def _traj() -> Trajectory:
@@ -98,7 +104,9 @@ class Rig:
 def test_mode_choice_and_refusals(vehicle):
     st3m = _st3m(vehicle)
     pid = make_controller("pid", vehicle)
+    track = _track(vehicle)
     assert default_mode(st3m) == "onboard" and default_mode(pid) == "ground"
+    assert default_mode(track) == "onboard" and check_mode("onboard", track) == "onboard"
     assert check_mode("ground", pid) == "ground" and check_mode("onboard", st3m) == "onboard"
     with pytest.raises(St3mError, match="no on-board version.*--mode ground"):
         check_mode("onboard", pid)
@@ -244,3 +252,40 @@ def test_a_vehicle_refusing_uplinks_is_reported_before_arming(vehicle):
             break
     assert r.done == "error" and "refuses NAV_UPLINK" in r.error and "--mode ground" in r.error
     assert r.sup.phase is Phase.DONE
+
+
+def test_track_uplinks_its_target_and_its_motion(vehicle):
+    """The track controller on board: the reference is this tick's target (no integrator, no heading
+    frame: the vehicle's builder keeps both), its velocity and acceleration the target's motion."""
+    r = Rig(vehicle, controller=_track(vehicle))
+    r.tel(D)
+    r.arm()
+    assert r.sup.counters["commands_sent"] == 0
+    ups, tgts = [], []
+    for _ in range(500):
+        out = r.tel(pos=r.sup.last_target.copy(), vel=np.zeros(3))
+        (up,) = [f.msg for f in out.frames if isinstance(f.msg, NavUplink)]
+        assert not [f for f in out.frames if isinstance(f.msg, Command)]
+        tgt = r.ctrl.mem.ref[0]
+        np.testing.assert_allclose(up.ref_pos, tgt, atol=1e-5)  # f32 on the wire
+        assert up.ref_yaw == 0.0
+        ups.append(up)
+        tgts.append(tgt.copy())
+    tg = np.array(tgts)
+    v = np.array([u.ref_vel for u in ups])
+    a = np.array([u.ref_acc for u in ups])
+    np.testing.assert_allclose(v[1:], (tg[1:] - tg[:-1]) / 0.01, atol=1e-6)
+    np.testing.assert_allclose(a[2:], np.clip((v[2:] - v[1:-1]) / 0.01, -20, 20), atol=1e-3)
+    assert np.abs(v[:, 0]).max() > 0.5  # the hop moves north: it was previewed
+
+
+def test_harness_sets_the_vehicles_onboard_controller(vehicle):
+    """fly_sim starts the sim-device with the on-board controller of the flight (the vehicle decides)."""
+    from st3m.link.loop import LinkConfig
+    from st3m.link.session import onboard_device_args
+
+    on = LinkConfig(port="", mode="onboard")
+    assert onboard_device_args(_track(vehicle), on, None) == ["--onboard-controller", "track"]
+    assert onboard_device_args(_st3m(vehicle), on, []) == ["--onboard-controller", "st3m"]
+    assert onboard_device_args(_track(vehicle), LinkConfig(port=""), None) == []  # ground mode
+    assert onboard_device_args(_track(vehicle), on, ["--onboard-controller", "st3m"]) == []  # chosen

@@ -56,3 +56,25 @@ def test_onboard_transition_at_300_ms_round_trip(tmp_path):
         and dev["firmware"]["commands_ok"] <= res.counters["commands_sent"]
         and dev["firmware"]["rejected_commands"] == 0
     )
+
+
+@pytest.mark.slow
+def test_onboard_track_climb_turn_at_300_ms_round_trip(tmp_path):
+    """The track controller on board (the sim-device's onboard_controller set by fly_sim to track)."""
+    veh = load_vehicle()
+    ctrl = make_controller("track", veh)
+    cfg = LinkConfig(port="", status=False, mode="onboard")
+    res, dev = fly_sim(ctrl, load_trajectory("climb-turn"), veh, tmp_path, link=cfg, tag="track",
+                       device_args=["--latency-ms", "150"])  # fmt: skip
+    assert res.reason == "finished", res.events
+    assert not res.crash and not res.metrics["crashed"]
+    assert res.counters["uplinks_sent"] > 2000
+    evs = [r for r in read_log(res.log) if r["k"] == "event"]
+    (probe,) = [r for r in evs if r["what"] == "land_probe"]
+    (landed,) = [r for r in evs if r["what"] == "land_detected"]
+    assert 0 < res.counters["commands_sent"] <= round((landed["t_us"] - probe["t_us"]) / 10_000) + 2
+    assert res.metrics["pos_err_mean_m"] < 1.0
+    recs = [json.loads(line) for line in (tmp_path / "track.truth.jsonl").open()]
+    states = [r["state"] for r in recs if r.get("k") == "event" and r.get("what") == "state"]
+    assert states == ["ARMED", "DISARMED"], states
+    assert dev is not None and dev["firmware"]["rejected_commands"] == 0

@@ -94,9 +94,10 @@ def link(
         typer.Option(
             "--mode",
             help="onboard: the exported policy flies on the vehicle at 100 Hz, the ground station "
-            "uplinks position and reference (NAV_UPLINK; the vehicle's firmware must carry the policy); "
-            "ground: the ground station computes every COMMAND. auto (default): onboard for st3m, "
-            "ground for pid (it has no on-board version).",
+            "uplinks position and reference (NAV_UPLINK; the vehicle's firmware must carry the policy, "
+            "and its parameter onboard_controller, which the ground cannot see, must name --controller: "
+            "sim-device --onboard-controller); ground: the ground station computes every COMMAND. "
+            "auto (default): onboard for st3m and track, ground for pid (it has no on-board version).",
         ),
     ] = "auto",
     key: Annotated[

@@ -53,7 +53,9 @@ def _device_trajectory(trajectory: Trajectory, csv: Path) -> str:
     return str(csv)
 
 
-def onboard_device_args(controller: Controller, link: LinkConfig | None, device_args: list[str] | None) -> list[str]:
+def onboard_device_args(
+    controller: Controller, link: LinkConfig | None, device_args: list[str] | None
+) -> list[str]:
     """The sim-device's ``--onboard-controller`` matching an on-board flight of ``controller``.
 
     On board the vehicle's parameter decides which controller flies (the ground station cannot
