@@ -268,6 +268,7 @@ def test_track_uplinks_its_target_and_its_motion(vehicle):
         assert not [f for f in out.frames if isinstance(f.msg, Command)]
         tgt = r.ctrl.mem.ref[0]
         np.testing.assert_allclose(up.ref_pos, tgt, atol=1e-5)  # f32 on the wire
+        np.testing.assert_allclose(up.ref_acc, r.ctrl.mem.a[0], atol=1e-5)  # its memory's a_ref
         assert up.ref_yaw == 0.0
         ups.append(up)
         tgts.append(tgt.copy())
@@ -275,8 +276,10 @@ def test_track_uplinks_its_target_and_its_motion(vehicle):
     v = np.array([u.ref_vel for u in ups])
     a = np.array([u.ref_acc for u in ups])
     np.testing.assert_allclose(v[1:], (tg[1:] - tg[:-1]) / 0.01, atol=1e-6)
-    np.testing.assert_allclose(a[2:], np.clip((v[2:] - v[1:-1]) / 0.01, -20, 20), atol=1e-3)
     assert np.abs(v[:, 0]).max() > 0.5  # the hop moves north: it was previewed
+    # smooth: never the raw difference of differences' corner spikes
+    raw = np.abs(np.diff(v[1:, 0])) / 0.01
+    assert raw.max() > 3 * np.abs(a[:, 0]).max() > 0
 
 
 def test_harness_sets_the_vehicles_onboard_controller(vehicle):

@@ -31,9 +31,14 @@ The track controller (:class:`~st3m.control.track.TrackController`) flies on
 board too (``firmware/lib/st3m_core/src/st3m_onboard_track.h``): its whole
 controller, the exported policy plus observation v2 with its memory, runs on
 the vehicle, so the ground only uplinks the reference it is given each tick
-(``ref_pos``: the BalancePath target, lead 0; ``ref_vel``, ``ref_acc``: that
-target's motion, differenced as above; ``ref_yaw``: 0, unused on board: the
-vehicle's builder turns its own yaw frame). Which controller flies on board is
+(``ref_pos``: the BalancePath target, lead 0; ``ref_vel``: that target's
+motion, differenced as above; ``ref_acc``: the ground controller's own
+memory's low-passed acceleration, observation v2's ``a_ref``, not the raw
+difference of differences: BalancePath's targets are piecewise linear, so the
+raw one is a train of spikes at the corners that the vehicle's quadratic
+extrapolation turns into reference jumps, up to 0.84 m over 300 ms on the
+transition against 0.08 m with the filtered one; ``ref_yaw``: 0, unused on
+board: the vehicle's builder turns its own yaw frame). Which controller flies on board is
 the vehicle's parameter ``onboard_controller`` (``st3m sim-device
 --onboard-controller``, ``st3m setup``); the wire format does not carry it, so
 the ground station cannot see a mismatch: set the vehicle's parameter to the
@@ -254,6 +259,8 @@ class OnboardSupervisor(Supervisor):
                 vel = (raw - self._prev[1]) / dt
                 acc = np.clip((vel - self._prev[2]) / dt, -_ACC_MAX, _ACC_MAX)
         self._prev = (tel.time_us, raw, vel)
+        if isinstance(ctl, TrackController):  # its memory's a_ref: smooth, what its observation sees
+            acc = np.clip(ctl.mem.a[0], -_ACC_MAX, _ACC_MAX)
         bias = np.zeros(3)
         integ = getattr(ctl, "integrator", None)
         if integ is not None and integ.bias.shape[0] == 1:

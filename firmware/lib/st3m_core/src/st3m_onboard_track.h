@@ -10,12 +10,14 @@
  *     time, ref(now) = ref_pos + ref_vel dt + ref_acc dt^2 / 2
  *     (st3m_onboard_reference, dt = now - t_ref clamped to 0..500 ms). The
  *     ground's controller is given the exact reference each tick; on board the
- *     reference between uplinks is this quadratic, which differs from the exact
- *     one by the jerk term (|j| dt^3 / 6: 0.2 mm at 100 ms for BalancePath's
- *     jerk-limited transitions) and by whatever the ground's acceleration
- *     estimate (a difference of differences) misses. v_ref and a_ref are then
- *     the builder's own filtered differences of ref(now), as in training;
- *     ref_yaw is not used: the builder turns its own yaw frame;
+ *     reference between uplinks and over the round trip is this quadratic. For
+ *     the track controller the ground uplinks its memory's low-passed a_ref as
+ *     ref_acc (st3m.link.onboard), and the quadratic then stays within mean
+ *     0.2 / 1.1 cm, max 2.1 / 8.2 cm of the exact BalancePath reference at
+ *     100 / 300 ms on the transition (climb-turn: 0.5 / 2.5, max 2.6 / 12.7 cm);
+ *     the raw difference of differences would give max 9.8 / 84 cm. v_ref and
+ *     a_ref are then the builder's own filtered differences of ref(now), as in
+ *     training; ref_yaw is not used: the builder turns its own yaw frame;
  *   - the vehicle: position, velocity and attitude from st3m_nav, the rates
  *     from the gyro, the previous action from the command applied last tick;
  *   - the memory is reset when the mode is (re)entered ARMED: reference now,
