@@ -38,8 +38,10 @@ TRACK_NOTES = [
     "  economy), attitude rate, action rate and heading, bounded terms; a crash costs 20.",
     "- **Planner**: BalancePath puts the targets on the reference (lead 0, as for the PID): the",
     "  policy sees where the reference goes, so it needs no lead.",
-    "- **On board**: the firmware's link-loss fallback keeps the ST3M policy (observation v1); the",
-    "  track policy runs on the ground station only.",
+    "- **On board**: the track policy flies on the Teensy too (`st3m link --mode onboard`, the",
+    "  vehicle's parameter `onboard_controller` = track; `firmware/lib/st3m_core/src/st3m_onboard_track.h`:",
+    "  observation v2 with its memory built in C, bound to this builder by",
+    "  `tests/test_firmware_obs_track.py`); the link-loss fallback keeps the ST3M policy (observation v1).",
     "",
 ]
 
