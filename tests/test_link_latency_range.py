@@ -104,7 +104,7 @@ def test_recommended_mode_per_controller() -> None:
     (m,) = parse_modes("recommended")
     assert resolve_mode(m, "st3m").link_mode == "onboard"
     assert resolve_mode(m, "pid").name == "ground+predictor" and resolve_mode(m, "pid").predict
-    assert resolve_mode(m, "track").name == "ground+predictor"
+    assert resolve_mode(m, "track").link_mode == "onboard"  # it flies on board through the radio
     assert resolve_mode(parse_modes("ground")[0], "st3m").name == "ground"  # a named mode stays
     assert set(RECOMMENDED_MODES) == {"st3m", "pid", "track"}
     with pytest.raises(St3mError, match="recommended"):

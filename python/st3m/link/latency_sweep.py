@@ -92,10 +92,10 @@ MODES = {
 ONBOARD_CONTROLLERS = ("st3m", "track")
 """Controllers with an on-board version (:func:`st3m.link.onboard.check_mode`)."""
 
-RECOMMENDED_MODES = {"st3m": "onboard", "pid": "ground+predictor", "track": "ground+predictor"}
+RECOMMENDED_MODES = {"st3m": "onboard", "pid": "ground+predictor", "track": "onboard"}
 """Each controller's recommended mode through a radio: on board where it has an on-board version
-(its loop no longer runs through the link), else the ground mode with the delay predictor (the PID
-and the tracking policy have no C version yet: README, "Which mode")."""
+(its loop no longer runs through the link: the ST3M and the track policy), else the ground mode with
+the delay predictor (the PID has no C version yet: README, "Which mode")."""
 
 RECOMMENDED = "recommended"  # the --modes name resolved per controller through RECOMMENDED_MODES
 
