@@ -70,9 +70,13 @@ def test_onboard_track_climb_turn_at_300_ms_round_trip(tmp_path):
     assert not res.crash and not res.metrics["crashed"]
     assert res.counters["uplinks_sent"] > 2000
     evs = [r for r in read_log(res.log) if r["k"] == "event"]
-    (probe,) = [r for r in evs if r["what"] == "land_probe"]
+    probes = [r for r in evs if r["what"] == "land_probe"]  # it may probe more than once
     (landed,) = [r for r in evs if r["what"] == "land_detected"]
-    assert 0 < res.counters["commands_sent"] <= round((landed["t_us"] - probe["t_us"]) / 10_000) + 2
+    # the only COMMANDs: the land detector's probes, between the first and LANDED
+    assert (
+        probes
+        and 0 < res.counters["commands_sent"] <= round((landed["t_us"] - probes[0]["t_us"]) / 10_000) + 2
+    )
     assert res.metrics["pos_err_mean_m"] < 3.0  # the goal here is no crash; it tracks 2.1 m at 300 ms
     recs = [json.loads(line) for line in (tmp_path / "track.truth.jsonl").open()]
     states = [r["state"] for r in recs if r.get("k") == "event" and r.get("what") == "state"]
