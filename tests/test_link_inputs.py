@@ -207,6 +207,7 @@ def test_log_writer_reports_a_write_error_once(tmp_path):
         (["--side-channel", "udp://127.0.0.1:0"], "udp://HOST:PORT"),
         (["--source", "radar", "--side-channel", "udp://127.0.0.1:14999"], "--source is one of truth, gps"),
         (["--source", "gps"], "give --side-channel"),
+        (["--onboard-controller", "ppo"], "--onboard-controller is one of st3m, track, pid"),
     ],
 )
 def test_sim_device_refuses_bad_options(argv, says, capsys):
