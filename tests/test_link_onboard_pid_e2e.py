@@ -14,7 +14,7 @@ import pytest
 from st3m.control.factory import make_controller
 from st3m.link.loop import LinkConfig
 from st3m.link.prearm import PrearmLimits
-from st3m.link.session import fly_sim, onboard_controller_args
+from st3m.link.session import fly_sim, onboard_device_args
 from st3m.planning.trajectories import load_trajectory
 from st3m.sim.params import load_vehicle
 
@@ -39,9 +39,9 @@ def _hop_csv(path) -> str:
 def test_harness_sets_the_vehicles_onboard_controller(vehicle):
     pid = make_controller("pid", vehicle)
     on, ground = LinkConfig(port="", mode="onboard"), LinkConfig(port="", mode="ground")
-    assert onboard_controller_args(pid, on) == ["--onboard-controller", "pid"]
-    assert onboard_controller_args(pid, ground) == [] and onboard_controller_args(pid, None) == []
-    assert onboard_controller_args(pid, on, ["--onboard-controller", "st3m"]) == []  # the caller chose
+    assert onboard_device_args(pid, on) == ["--onboard-controller", "pid"]
+    assert onboard_device_args(pid, ground) == [] and onboard_device_args(pid, None) == []
+    assert onboard_device_args(pid, on, ["--onboard-controller", "st3m"]) == []  # the caller chose
 
 
 @pytest.mark.slow

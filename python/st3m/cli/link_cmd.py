@@ -94,10 +94,11 @@ def link(
         typer.Option(
             "--mode",
             help="onboard: the controller flies on the vehicle at 100 Hz, the ground station "
-            "uplinks position and reference (NAV_UPLINK; st3m needs the firmware's policy build, pid "
-            "a vehicle whose onboard_controller is pid: the vehicle's parameter decides what flies); "
-            "ground: the ground station computes every COMMAND. auto (default): onboard for st3m, "
-            "ground for pid and track.",
+            "uplinks position and reference (NAV_UPLINK; the vehicle's firmware must carry it, "
+            "and its parameter onboard_controller, which the ground cannot see, must name --controller: "
+            "sim-device --onboard-controller); ground: the ground station computes every COMMAND. "
+            "auto (default): onboard for st3m and track, ground for pid (a vehicle left at the default "
+            "onboard_controller would fly the ST3M policy).",
         ),
     ] = "auto",
     key: Annotated[

@@ -156,9 +156,9 @@ def sim_device(
         str | None,
         typer.Option(
             "--onboard-controller",
-            help="What flies in on-board mode (the vehicle's onboard_controller parameter): "
-            "st3m, track or pid (default: the stored parameter, st3m). `st3m link --mode onboard "
-            "--controller X` needs the same X.",
+            help="Which controller flies in on-board mode: st3m|track|pid (st3m.firmware.core "
+            "ONBOARD_CONTROLLERS; the vehicle's parameter onboard_controller; default: the stored one, "
+            "st3m). `st3m link --mode onboard --controller X` needs the same X.",
         ),
     ] = None,
 ) -> None:

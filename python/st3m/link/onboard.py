@@ -32,6 +32,19 @@ still show it). The dual-loop PID has an on-board version too (``st3m_pid``,
 the C port of :class:`~st3m.control.pid.DualLoopPID`): it flies the same
 reference (its raw target, ``ref_yaw`` 0: it holds yaw north, no bias).
 
+The track controller (:class:`~st3m.control.track.TrackController`) flies on
+board too (``firmware/lib/st3m_core/src/st3m_onboard_track.h``): its whole
+controller, the exported policy plus observation v2 with its memory, runs on
+the vehicle, so the ground only uplinks the reference it is given each tick
+(``ref_pos``: the BalancePath target, lead 0; ``ref_vel``: that target's
+motion, differenced as above; ``ref_acc``: the ground controller's own
+memory's low-passed acceleration, observation v2's ``a_ref``, not the raw
+difference of differences: BalancePath's targets are piecewise linear, so the
+raw one is a train of spikes at the corners that the vehicle's quadratic
+extrapolation turns into reference jumps, up to 0.84 m over 300 ms on the
+transition against 0.08 m with the filtered one; ``ref_yaw``: 0, unused on
+board: the vehicle's builder turns its own yaw frame).
+
 What flies on board is the vehicle's ``onboard_controller`` parameter
 (``st3m sim-device --onboard-controller``, or the firmware's
 ``ST3M_FW_DEFAULT_ONBOARD_CONTROLLER`` build flag), not the ground's
@@ -52,6 +65,7 @@ import numpy as np
 from st3m.control.interface import Controller
 from st3m.control.pid import DualLoopPID
 from st3m.control.st3m_controller import ST3MController
+from st3m.control.track import TrackController
 from st3m.errors import St3mError
 from st3m.link.estimator import Estimate, estimate, u32_diff_us
 from st3m.link.phases import Output, Phase
@@ -63,8 +77,8 @@ from st3m.protocol.messages import TELEMETRY_FLAG_CMD_REJECTED, Command, Message
 __all__ = ["LINK_MODES", "ONBOARD_TYPES", "OnboardConfig", "OnboardSupervisor", "check_mode", "default_mode"]
 
 LINK_MODES = ("onboard", "ground")
-ONBOARD_TYPES: tuple[type, ...] = (ST3MController, DualLoopPID)
-"""The controllers with an on-board version in the firmware core (the ST3M policy, the PID)."""
+ONBOARD_TYPES: tuple[type, ...] = (ST3MController, DualLoopPID, TrackController)
+"""The controllers with an on-board version in the firmware core (the ST3M and track policies, the PID)."""
 _COMMANDING = (Phase.FLY, Phase.HOLD, Phase.LAND)
 _REFUSED_FRAMES = 10  # pre-flight frames with every uplink refused: the vehicle cannot fly on board
 _ACC_MAX = 20.0  # m/s^2, the preview's acceleration is clipped to this (a BalancePath target never nears it)
@@ -85,13 +99,13 @@ class OnboardConfig:
 
 
 def default_mode(controller: Controller) -> str:
-    """``--mode auto``: ``onboard`` for ST3M (a vehicle's default ``onboard_controller``), else ``ground``.
+    """``--mode auto``: ``onboard`` for ST3M and track, else ``ground``.
 
     The PID flies on board only with ``--mode onboard`` given: the vehicle's parameter decides what
     flies there and the default vehicle carries ST3M, so ``auto`` never puts the PID's name on a
     flight the ST3M policy would fly.
     """
-    return "onboard" if isinstance(controller, ST3MController) else "ground"
+    return "onboard" if isinstance(controller, (ST3MController, TrackController)) else "ground"
 
 
 def check_mode(mode: str, controller: Controller) -> str:
@@ -101,8 +115,8 @@ def check_mode(mode: str, controller: Controller) -> str:
     if mode == "onboard" and not isinstance(controller, ONBOARD_TYPES):
         name = getattr(controller, "name", type(controller).__name__)
         raise St3mError(
-            f"the {name} controller has no on-board version (the ST3M policy and the PID run on "
-            "the vehicle; firmware/README.md, 'On-board mode'): use --mode ground"
+            f"the {name} controller has no on-board version (the ST3M and track policies and the PID "
+            "run on the vehicle; firmware/README.md, 'On-board mode'): use --mode ground"
         )
     return mode
 
@@ -248,7 +262,7 @@ class OnboardSupervisor(Supervisor):
     def _reference(self, tel: Telemetry, s: PositionSample):
         """(ref_pos, ref_vel, ref_acc, ref_yaw) at this frame's vehicle time."""
         ctl = self.controller
-        raw = getattr(ctl, "prev_target", None)
+        raw = _raw_target(ctl)
         if self.phase not in _COMMANDING or raw is None or self.last_target is None:
             self._prev = None
             return s.pos, np.zeros(3), np.zeros(3), 0.0  # on the ground, not flying: hold where it is
@@ -261,6 +275,8 @@ class OnboardSupervisor(Supervisor):
                 vel = (raw - self._prev[1]) / dt
                 acc = np.clip((vel - self._prev[2]) / dt, -_ACC_MAX, _ACC_MAX)
         self._prev = (tel.time_us, raw, vel)
+        if isinstance(ctl, TrackController):  # its memory's a_ref: smooth, what its observation sees
+            acc = np.clip(ctl.mem.a[0], -_ACC_MAX, _ACC_MAX)
         bias = np.zeros(3)
         integ = getattr(ctl, "integrator", None)
         if integ is not None and integ.bias.shape[0] == 1:
@@ -271,6 +287,13 @@ class OnboardSupervisor(Supervisor):
         if not (np.isfinite(ref).all() and np.isfinite(vel).all() and np.isfinite(acc).all()):
             return s.pos, np.zeros(3), np.zeros(3), 0.0
         return ref, vel, acc, yaw
+
+
+def _raw_target(ctl: Controller) -> np.ndarray | None:
+    """This tick's target as the controller was given it, or None before its first tick."""
+    if isinstance(ctl, TrackController):  # the memory's last reference position is this tick's target
+        return ctl.mem.ref if ctl.started and ctl.mem.ref.shape[0] == 1 else None
+    return getattr(ctl, "prev_target", None)
 
 
 def _f3(v) -> tuple[float, float, float]:

@@ -122,8 +122,8 @@ class DeviceConfig:
     policy: bool = True  # the core built with the shipped policy: it can fly the on-board mode (NAV_UPLINK)
     baro: bool = False  # a BMP388-class barometer fitted (st3m.simdevice.altsensors; ALT_SENSORS down)
     rangefinder: bool = False  # a VL53L1X-class downward range finder fitted
-    # what flies in on-board mode (cfg.onboard_controller, st3m.firmware.core.ONBOARD_CONTROLLERS);
-    # None: the stored parameter (default st3m)
+    # which controller flies on board (the parameter onboard_controller; st3m.firmware.core
+    # ONBOARD_CONTROLLERS); None: the stored parameter (st3m by default)
     onboard_controller: str | None = None
 
     def __post_init__(self) -> None:
