@@ -257,7 +257,7 @@ def test_a_filter_that_gates_out_every_sample_goes_stale():
     assert acc.since_fix_s == pytest.approx(6.0 - 0.01 - 2.9, abs=0.02)
 
 
-def _resting(nav: GroundNav, seconds: float, alt_flags: int | None):
+def _resting(nav: GroundNav, seconds: float, alt_flags: int | None, corr_time_s: float | None = None):
     """On the ground (truth z = 0), DISARMED; the GPS height 0.8 m off, the baro offset 5 m."""
     from st3m.protocol import AltSensors
 
@@ -267,8 +267,9 @@ def _resting(nav: GroundNav, seconds: float, alt_flags: int | None):
         tel = _tel(t_us)
         ts = 1_000_000 + (k // 10) * 100_000  # 10 Hz
         s = PositionSample(
-            k // 10, ts, True, np.array([0.0, 0.0, 0.8]), np.zeros(3), k // 10, 0.5, 0.8, 0.1, 0.0
-        )
+            k // 10, ts, True, np.array([0.0, 0.0, 0.8]), np.zeros(3), k // 10, 0.5, 0.8, 0.1, 0.0,
+            corr_time_s,
+        )  # fmt: skip
         nav.update(tel, s, 0.0)
         if alt_flags is not None and k % 10 == 5:
             nav.update_alt(AltSensors(t_us, t_us, 5.0, 0.05, alt_flags))
@@ -293,6 +294,18 @@ def test_a_baro_ties_the_height_to_the_ground_the_vehicle_rests_on():
     rng = GroundNav(rest_height_m=None)  # no resting height: the range finder alone pins it
     with_range = _resting(rng, 20.0, 0x0C)
     assert abs(with_range.state.pos[0, 2]) < 0.05 and rng.nav.diag()["fused_rng"] > 100
+
+
+def test_a_reported_correlation_time_puts_the_gps_error_in_its_bias_state():
+    nav = GroundNav()
+    est = _resting(nav, 20.0, 0x03, corr_time_s=5.0)
+    assert abs(est.state.pos[0, 2]) < 0.05  # the height is the resting one
+    bp = nav.nav.state()[17:20]
+    assert bp[2] == pytest.approx(0.8, abs=0.1)  # ... and the GPS's 0.8 m is its bias, not the height
+    assert nav.nav.covariance()[2, 18] < 0.0
+    white = GroundNav()
+    _resting(white, 20.0, 0x03)  # no correlation time reported: fused as white, no bias state
+    assert np.all(white.nav.state()[17:20] == 0.0)
 
 
 def test_bad_height_sensor_sigmas_refused():

@@ -61,9 +61,9 @@ def _fly(nav, accel, gyro, events, record_every=500):
     states = []
     for k in range(len(accel)):
         nav.predict(accel[k], gyro[k], 0.001)
-        for _, kind, z, s, tm, now in by_k.get(k, []):
+        for _, kind, z, s, tm, now, *tau in by_k.get(k, []):
             fuse = (nav.fuse_pos, nav.fuse_vel, nav.fuse_baro, nav.fuse_range, nav.fuse_height)[kind]
-            fuse(z, s, tm, now)
+            fuse(z, s, tm, now, *tau)
         if k % record_every == record_every - 1:
             states.append((nav.state(), nav.output()))
     return states
@@ -108,6 +108,65 @@ def test_c_and_reference_agree_on_recorded_run():
     # and the filter is right, not only consistent with itself
     p, _, _ = c_nav.output()
     assert np.linalg.norm(p - truth.pos[-1]) < 0.3
+
+
+def _correlated_run(seconds=12.0, seed=5):
+    """A GPS-like source: Gauss-Markov error (0.5 / 0.8 m, tau 5 s) at 10 Hz, 100 ms old, fused
+    with its correlation time until 8 s, then as white (the bias state off) and at 10 s on again,
+    with a baro (25 Hz, 2 m offset)."""
+    truth = kinematic_truth(builtin("transition"), t_end=seconds)
+    imu = Imu(accel_noise_m_s2=0.05, gyro_noise_rad_s=0.005, accel_bias_m_s2=0.1, gyro_bias_rad_s=0.01)
+    rng = np.random.default_rng(seed)
+    accel, gyro, _, _ = imu_samples(truth, imu, rng)
+    sig = np.array([0.5, 0.5, 0.8])
+    phi = np.exp(-0.1 / 5.0)
+    e = rng.normal(size=3) * sig
+    events = []
+    for k in range(len(truth.t)):
+        now_us = (k + 1) * 1000
+        if now_us % 100_000 == 0 and now_us > 100_000:
+            km = k - 100
+            tm = (km + 1) * 1000
+            e = phi * e + np.sqrt(1 - phi * phi) * sig * rng.normal(size=3)
+            tau = 0.0 if 8000 <= k < 10000 else 5.0
+            events.append((k, 0, truth.pos[km] + e, list(sig), tm, now_us, tau))
+            events.append((k, 1, truth.vel[km] + rng.normal(size=3) * 0.1, [0.1] * 3, tm, now_us))
+        if k % 40 == 39:
+            events.append((k, 2, -truth.pos[k, 2] + 2.0 + rng.normal() * 0.15, 0.15, now_us, now_us))
+    return truth, accel, gyro, events
+
+
+def test_c_and_reference_agree_with_a_correlated_source():
+    truth, accel, gyro, events = _correlated_run()
+    cfg = c_default_config()
+    c_nav, r_nav = CNav(cfg), NavReference(cfg)
+    sc = _fly(c_nav, accel, gyro, events, record_every=250)
+    sr = _fly(r_nav, accel, gyro, events, record_every=250)
+    biased = 0
+    for (xc, oc), (xr, orr) in zip(sc, sr, strict=True):
+        np.testing.assert_allclose(xc[0:6], xr[0:6], atol=TOL_POS_M)
+        np.testing.assert_allclose(xc[6:10], xr[6:10], atol=TOL_QUAT)
+        np.testing.assert_allclose(xc[10:16], xr[10:16], atol=TOL_BIAS)
+        np.testing.assert_allclose(xc[16:20], xr[16:20], atol=TOL_POS_M)  # bb and the source's bias
+        np.testing.assert_allclose(oc[0], orr[0], atol=TOL_POS_M)
+        biased += bool(np.any(np.abs(xc[17:20]) > 0.05))
+    assert biased >= 10  # the bias state carries metres-level GPS error, not zero
+    assert np.all(c_nav.state()[17:20] != 0.0)  # on again after the white stretch
+    d = c_nav.diag()
+    for name in ("fused_pos", "rej_pos", "fused_vel", "fused_baro", "rej_baro"):
+        assert d[name] == r_nav.counts[name], name
+    np.testing.assert_allclose(c_nav.covariance(), r_nav.P, atol=1e-5, rtol=1e-3)
+    # the bias and the position are anticorrelated: together they are what the source measures
+    P = c_nav.covariance()
+    assert P[0, 16] < 0 and P[2, 18] < 0
+
+
+def test_correlation_time_refused_when_bad():
+    for nav in (CNav(), NavReference()):
+        for tau in (-1.0, np.nan, np.inf, 1e5):
+            assert not nav.fuse_pos([0, 0, 0], [1.0, 1.0, 1.0], 0, 0, tau)
+        bad = nav.diag()["bad_input"] if isinstance(nav, CNav) else nav.counts["bad_input"]
+        assert bad == 4
 
 
 def test_reference_refuses_bad_config_and_input():

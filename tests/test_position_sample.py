@@ -35,6 +35,7 @@ def test_accuracy_fields_are_read_and_default_when_absent():
     assert plain.sigma_h_m is None and plain.age_s == 0.0 and plain.sigmas() == DEFAULT_SIGMA
     partial = decode_sample(_enc(sigma_v_m=2.0), 0.0)
     assert partial.sigmas() == (DEFAULT_SIGMA[0], 2.0, DEFAULT_SIGMA[2])
+    assert plain.corr_time_s is None and decode_sample(_enc(corr_time_s=5), 0.0).corr_time_s == 5.0
 
 
 @pytest.mark.parametrize(
@@ -47,6 +48,9 @@ def test_accuracy_fields_are_read_and_default_when_absent():
         ({"sigma_h_m": True}, "sigma_h_m must be a finite number"),
         ({"age_ms": -5}, "age_ms must be >= 0"),
         ({"age_ms": 60_000}, "age_ms must be >= 0 and <= 10000"),
+        ({"corr_time_s": -1}, "corr_time_s must be >= 0"),
+        ({"corr_time_s": 1e6}, "corr_time_s must be >= 0 and <= 3600"),
+        ({"corr_time_s": "long"}, "corr_time_s must be a finite number"),
         ({"v": 2}, "format version v must be 1"),
         ({"pos_ned": None}, "pos_ned is missing"),
         ({"pos_ned": [1, 2]}, "pos_ned must be a list of 3 numbers"),
@@ -134,6 +138,7 @@ def test_side_channel_sends_impaired_samples_with_their_accuracy_and_time():
         # measured at 0, 0.1, 0.2 (0.3 arrives at 0.4 s, after the last tick at 0.39)
         assert [s.t_us for s in got] == [0, 100_000, 200_000]
         assert all(s.sigmas() == (0.5, 0.8, 0.1) and s.age_s == pytest.approx(0.1) for s in got)
+        assert all(s.corr_time_s == 5.0 for s in got)  # the preset's correlation time
         assert any(abs(s.pos[2] + 10.0) > 1e-3 for s in got)  # the error is there
         assert side.sent == 3
     finally:

@@ -2,6 +2,7 @@
  * hand (1 kHz IMU). Truth is a level vehicle (static or at constant
  * velocity); the IMU reads -g plus its biases plus seeded noise. */
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 
 #include "fw_test.h"
@@ -194,7 +195,7 @@ static void test_outlier_gating_and_late(void)
     run_t r = base_run();
     rng_t g = {3u};
     uint32_t t = 0, rej;
-    float z[3] = {20.0f, 0.0f, 0.0f}, s3[3] = {0.3f, 0.3f, 0.3f}, x0[17], x1[17];
+    float z[3] = {20.0f, 0.0f, 0.0f}, s3[3] = {0.3f, 0.3f, 0.3f}, x0[20], x1[20];
     int k;
     st3m_nav_default_config(&c);
     st3m_nav_init(&nav, &c);
@@ -245,7 +246,7 @@ static void test_non_finite(void)
     rng_t g = {5u};
     uint32_t t = 0;
     float nanv = (float)NAN, a[3] = {0.0f, 0.0f, -ST3M_GRAVITY}, w[3] = {0.0f, 0.0f, 0.0f};
-    float bad[3] = {0.0f, 0.0f, 0.0f}, s3[3] = {0.3f, 0.3f, 0.3f}, x[17];
+    float bad[3] = {0.0f, 0.0f, 0.0f}, s3[3] = {0.3f, 0.3f, 0.3f}, x[20];
     int k;
     st3m_nav_default_config(&c);
     st3m_nav_init(&nav, &c);
@@ -337,6 +338,108 @@ static float fly_height(bool baro, float seconds, float score_s, uint32_t seed, 
         }
     }
     return sqrtf(sum / (float)cnt);
+}
+
+/* A GPS-like source resting at 10 m: Gauss-Markov error 0.5 / 0.8 m, tau 5 s, 10 Hz, 100 ms old.
+ * Returns the mean NEES per horizontal axis (error^2 / the filter's variance) over the last
+ * score_s, and the RMS of (bias estimate - the source's true error) horizontally. */
+static float fly_gm(st3m_nav_t *nav, float tau_told, float seconds, float score_s, uint32_t seed,
+                    float *bias_err_rms)
+{
+    const float sig[3] = {0.5f, 0.5f, 0.8f}, phi = expf(-0.1f / 5.0f);
+    st3m_nav_config_t c;
+    rng_t g = {seed};
+    uint32_t t = 0, n = (uint32_t)(seconds * 1e6f) / IMU_US, i;
+    float e_gps[3], nees = 0.0f, berr = 0.0f;
+    int k, cnt = 0;
+    st3m_nav_default_config(&c);
+    c.acc_noise = 0.005f; /* the truth's IMU below */
+    c.gyro_noise = 0.0005f;
+    st3m_nav_init(nav, &c);
+    for (k = 0; k < 3; ++k) {
+        e_gps[k] = sig[k] * rng_n(&g);
+    }
+    for (i = 0; i < n; ++i) {
+        float a[3], w[3];
+        t += IMU_US;
+        for (k = 0; k < 3; ++k) {
+            a[k] = 0.05f * rng_n(&g);
+            w[k] = 0.0005f * rng_n(&g);
+        }
+        a[2] += -ST3M_GRAVITY;
+        FW_CHECK(st3m_nav_predict(nav, a, w, 1e-3f));
+        if (t % 100000u == 0u) {
+            float z[3], vz[3], sv[3] = {0.1f, 0.1f, 0.1f};
+            for (k = 0; k < 3; ++k) {
+                e_gps[k] = phi * e_gps[k] + sqrtf(1.0f - phi * phi) * sig[k] * rng_n(&g);
+                z[k] = e_gps[k];
+                vz[k] = 0.1f * rng_n(&g);
+            }
+            z[2] += -10.0f;
+            FW_CHECK(st3m_nav_fuse_pos_corr(nav, z, sig, tau_told, t - 100000u, t));
+            FW_CHECK(st3m_nav_fuse_vel(nav, vz, sv, t - 100000u, t));
+            if ((float)t * 1e-6f > seconds - score_s) {
+                float x[20];
+                st3m_nav_get_state(nav, x);
+                for (k = 0; k < 2; ++k) {
+                    nees += x[k] * x[k] / nav->P[k * ST3M_NAV_N + k];
+                    berr += (x[17 + k] - e_gps[k]) * (x[17 + k] - e_gps[k]);
+                }
+                cnt += 2;
+            }
+        }
+    }
+    *bias_err_rms = sqrtf(berr / (float)cnt);
+    return nees / (float)cnt;
+}
+
+/* Told the correlation time, the filter's horizontal variance covers its error (NEES near 1) and
+ * its bias state follows the source's error; fused as white (tau 0) it is over-confident. */
+static void test_correlated_source(void)
+{
+    st3m_nav_t nav;
+    float nees_gm = 0.0f, nees_w = 0.0f, b_gm = 0.0f, b_w = 0.0f, b;
+    uint32_t seed;
+    float x[20];
+    for (seed = 11u; seed < 14u; ++seed) {
+        nees_gm += fly_gm(&nav, 5.0f, 200.0f, 150.0f, seed, &b) / 3.0f;
+        b_gm += b / 3.0f;
+        FW_CHECK(nav.n_rej_pos <= 5u && nav.n_resets == 0); /* gate p = 0.001, 2000 samples */
+        nees_w += fly_gm(&nav, 0.0f, 200.0f, 150.0f, seed, &b) / 3.0f;
+        b_w += b / 3.0f;
+    }
+    printf("  correlated GPS at rest: NEES per axis %.2f with the bias state, %.2f as white; "
+           "bias error RMS %.3f m (white: %.3f)\n",
+           (double)nees_gm, (double)nees_w, (double)b_gm, (double)b_w);
+    FW_CHECK(nees_gm > 0.5f && nees_gm < 2.0f);
+    FW_CHECK(nees_w > 4.0f);
+    FW_CHECK(b_gm < 0.6f * b_w); /* white leaves it at 0: its error is the whole 0.5 m */
+    /* bad correlation times are refused and counted, the filter untouched */
+    {
+        const float z[3] = {0.0f, 0.0f, 0.0f}, s3[3] = {1.0f, 1.0f, 1.0f};
+        uint32_t bad = nav.n_bad_input;
+        FW_CHECK(!st3m_nav_fuse_pos_corr(&nav, z, s3, -1.0f, 0u, 0u));
+        FW_CHECK(!st3m_nav_fuse_pos_corr(&nav, z, s3, NAN, 0u, 0u));
+        FW_CHECK(!st3m_nav_fuse_pos_corr(&nav, z, s3, 2.0f * ST3M_NAV_GM_TAU_MAX_S, 0u, 0u));
+        FW_CHECK(nav.n_bad_input == bad + 3u);
+    }
+    /* a sample with tau 0 turns the bias state off: bias zero, its covariance row cleared */
+    (void)fly_gm(&nav, 5.0f, 20.0f, 1.0f, 21u, &b);
+    st3m_nav_get_state(&nav, x);
+    FW_CHECK(nav.gm_tau_s == 5.0f && fabsf(x[17]) + fabsf(x[18]) > 0.0f && nav.P[16] < 0.0f);
+    {
+        const float z[3] = {x[0] + x[17], x[1] + x[18], x[2] + x[19]}, s3[3] = {0.5f, 0.5f, 0.8f};
+        const float a[3] = {0.0f, 0.0f, -ST3M_GRAVITY}, w[3] = {0.0f, 0.0f, 0.0f};
+        uint32_t t = nav.t_us;
+        int i;
+        FW_CHECK(st3m_nav_fuse_pos(&nav, z, s3, t - 100000u, t));
+        for (i = 0; i < 150; ++i) {
+            FW_CHECK(st3m_nav_predict(&nav, a, w, 1e-3f));
+        }
+    }
+    st3m_nav_get_state(&nav, x);
+    FW_CHECK(x[17] == 0.0f && x[18] == 0.0f && x[19] == 0.0f && nav.gm_tau_s == 0.0f);
+    FW_CHECK(nav.P[0 * ST3M_NAV_N + 16] == 0.0f && nav.P[16 * ST3M_NAV_N + 16] <= 1e-12f);
 }
 
 /* With a baro the height error drops well below the GPS's 0.8 m, averaged over seeds. */
@@ -437,6 +540,7 @@ int main(void)
     test_baro_height();
     test_range_height();
     test_range_tilt();
+    test_correlated_source();
     printf("  st3m_nav_t is %u bytes\n", (unsigned)st3m_nav_sizeof());
     return fw_test_finish("test_nav");
 }

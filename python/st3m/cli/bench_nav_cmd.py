@@ -6,7 +6,13 @@ multirotor needs for it), read by the vehicle file's IMU at 1 kHz, and its
 position and velocity impaired by each preset
 (:mod:`st3m.simdevice.source_quality`). The C filter (``st3m_nav`` from the
 host library) predicts with every IMU sample and is given each source sample
-when it arrives, with its true measurement time and the preset's σ. Errors
+when it arrives, with its true measurement time, the preset's σ and its
+correlation time (the filter's Gauss-Markov bias state; ``--white`` fuses it
+as white instead, to show what that costs). Its IMU noise densities are the
+vehicle file's ``[imu]`` ones (``--imu-noise vehicle``, the truth this bench
+draws: a consistency test asks whether the filter is right when its models
+are) or the firmware's defaults (``--imu-noise default``, with the margin for
+vibration the ground station flies with). Errors
 are those of the filter's current output against the truth, every 10 ms,
 from ``--skip`` seconds on; NIS is that of every position sample the filter
 tested, against the 95 % two-sided bounds of a mean of chi-square(3) values.
@@ -92,11 +98,26 @@ def _height_events(truth, seed, baro: bool, rng_on: bool, on_ground: bool) -> di
     return ev
 
 
-def _fly_preset(truth, accel, gyro, quality, seed, skip_s, heights=None):
+def nav_config(imu, imu_noise: str = "vehicle"):
+    """The filter's configuration: the C defaults, with the IMU noise densities of ``imu``
+    (an :class:`st3m.sim.params.Imu`, per-sample sigmas at 100 Hz) when ``imu_noise`` is
+    ``"vehicle"``; ``"default"`` keeps the firmware's (with its margin)."""
+    from st3m.errors import St3mError
+    from st3m.nav.cbind import c_default_config
+
+    cfg = c_default_config()
+    if imu_noise == "default":
+        return cfg
+    if imu_noise != "vehicle":
+        raise St3mError(f"--imu-noise must be 'vehicle' or 'default', got {imu_noise!r}")
+    return cfg.with_(acc_noise=imu.accel_noise_m_s2 / 10.0, gyro_noise=imu.gyro_noise_rad_s / 10.0)
+
+
+def _fly_preset(truth, accel, gyro, quality, seed, skip_s, heights=None, corr: bool = True, cfg=None):
     from st3m.nav.cbind import CNav
     from st3m.simdevice.source_quality import impair_source
 
-    nav = CNav()
+    nav = CNav(cfg)
     heights = heights or {}
     fuse_h = {"height": nav.fuse_height, "baro": nav.fuse_baro, "range": nav.fuse_range}
     evz: list[float] = []
@@ -114,7 +135,7 @@ def _fly_preset(truth, accel, gyro, quality, seed, skip_s, heights=None):
             s = samples[j]
             tm = int(round(s.t_meas_s * 1e6))
             sp = (s.sigma_h_m, s.sigma_h_m, s.sigma_v_m)
-            nav.fuse_pos(s.pos_ned, sp, tm, now_us)
+            nav.fuse_pos(s.pos_ned, sp, tm, now_us, s.corr_time_s if corr else 0.0)
             nav.fuse_vel(s.vel_ned, (s.sigma_vel_m_s,) * 3, tm, now_us)
             j += 1
         for kind, z, sig in heights.get(k, ()):
@@ -168,9 +189,18 @@ def _fly_preset(truth, accel, gyro, quality, seed, skip_s, heights=None):
 
 
 def bench_nav(
-    presets: list[str], seeds: int = 1, trajectory: str = "transition", skip_s: float = 2.0
+    presets: list[str],
+    seeds: int = 1,
+    trajectory: str = "transition",
+    skip_s: float = 2.0,
+    corr: bool = True,
+    imu_noise: str = "vehicle",
 ) -> dict:
-    """Per preset: RMS errors and NIS consistency, averaged over ``seeds`` seeds (see module docstring)."""
+    """Per preset: RMS errors and NIS consistency, averaged over ``seeds`` seeds (see module docstring).
+
+    ``corr``: fuse each sample with its source's correlation time (False: as white);
+    ``imu_noise``: the filter's IMU noise model, ``"vehicle"`` or ``"default"`` (:func:`nav_config`).
+    """
     from st3m.errors import St3mError
     from st3m.nav.synth import imu_samples, kinematic_truth
     from st3m.planning.trajectories import load_trajectory
@@ -183,7 +213,10 @@ def bench_nav(
     veh = load_vehicle()
     traj = load_trajectory(trajectory)
     truth = kinematic_truth(traj)
+    cfg = nav_config(veh.imu, imu_noise)
     out = {
+        "corr": corr,
+        "imu_noise": imu_noise,
         "trajectory": trajectory,
         "imu_rate_hz": 1000,
         "skip_s": skip_s,
@@ -198,7 +231,7 @@ def bench_nav(
             accel, gyro, _, _ = imu_samples(truth, veh.imu, np.random.default_rng(seed))
             for name, (baro, rng_on) in _HEIGHT_VARIANTS.items():
                 ev = _height_events(truth, seed, baro, rng_on, traj.start_on_ground)
-                r = _fly_preset(truth, accel, gyro, q, seed, skip_s, ev)
+                r = _fly_preset(truth, accel, gyro, q, seed, skip_s, ev, corr=corr, cfg=cfg)
                 if name == "none":
                     runs.append(r)
                 h = height.setdefault(name, {"v_rms_m": [], "v_land_rms_m": [], "v_max_m": []})
@@ -219,6 +252,7 @@ def bench_nav(
             nis_n=n,
             nis_bounds_95=[lo, hi],
             nis_consistent=bool(lo <= nis_all <= hi),
+            nis_verdict="pass" if lo <= nis_all <= hi else "fail",
             source={k: getattr(q, k) for k in q.__dataclass_fields__},
         )
         agg["per_seed"] = runs
@@ -235,21 +269,35 @@ def nav(
     trajectory: Annotated[
         str, typer.Option("--trajectory", help="Reference flown kinematically.")
     ] = "transition",
+    white: Annotated[
+        bool, typer.Option("--white", help="Fuse every source as white (no correlated-error state).")
+    ] = False,
+    imu_noise: Annotated[
+        str, typer.Option("--imu-noise", help="Filter IMU noise: vehicle ([imu], the truth) or default.")
+    ] = "vehicle",
 ) -> None:
     """The C navigation filter on each position-source preset: RMS errors and NIS consistency."""
-    res = bench_nav(preset_names or ["gps", "rtk", "mocap"], seeds=seeds, trajectory=trajectory)
+    res = bench_nav(
+        preset_names or ["gps", "rtk", "mocap"],
+        seeds=seeds,
+        trajectory=trajectory,
+        corr=not white,
+        imu_noise=imu_noise,
+    )
     if json:
         print_json(res)
         return
     c = console()
     c.print(f"st3m bench nav: {res['trajectory']} flown kinematically, IMU 1 kHz (vehicle [imu]), "
-            f"{res['seeds']} seed(s), errors from t = {res['skip_s']:.0f} s")  # fmt: skip
+            f"{res['seeds']} seed(s), errors from t = {res['skip_s']:.0f} s, "
+            f"{'correlated error modelled' if res['corr'] else 'fused as white'}, "
+            f"filter IMU noise {res['imu_noise']}")  # fmt: skip
     c.print(f"{'preset':8s} {'pos RMS m':>10s} {'vel RMS m/s':>12s} {'att RMS deg':>12s} "
             f"{'att max deg':>12s} {'tilt RMS/max':>13s} {'yaw RMS':>8s} "
             f"{'mean NIS':>9s} {'95% bounds':>14s}  rejected pos/vel")  # fmt: skip
     for name, r in res["presets"].items():
         lo, hi = r["nis_bounds_95"]
-        flag = "ok" if r["nis_consistent"] else "INCONSISTENT"
+        flag = "pass" if r["nis_consistent"] else "FAIL"
         c.print(f"{name:8s} {r['pos_rms_m']:10.3f} {r['vel_rms_m_s']:12.3f} {r['att_rms_deg']:12.2f} "
                 f"{r['att_max_deg']:12.2f} {r['tilt_rms_deg']:6.2f}/{r['tilt_max_deg']:6.2f} "
                 f"{r['yaw_rms_deg']:8.2f} {r['nis_mean']:9.2f} [{lo:5.2f}, {hi:5.2f}] {flag:12s} "

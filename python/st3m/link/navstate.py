@@ -10,7 +10,11 @@ after the newest TELEMETRY frame (the position source does not cross the
 radio, TELEMETRY does) waits until a frame reaches its time: the filter
 would take it as measured now, 50-150 ms early through a radio, which at
 cruise speed is a metre off and gets it gated out, sample after sample. Each sample is
-fused with the accuracy it reports (:meth:`PositionSample.sigmas`). The
+fused with the accuracy it reports (:meth:`PositionSample.sigmas`) and, when it
+reports one (``corr_time_s``), the correlation time of its position error: the
+filter then carries that error as a Gauss-Markov state (a GPS's error is
+correlated over seconds; fused as white it would make the filter
+over-confident). The
 estimate it gives the controllers is the filter's current state (position,
 velocity, attitude) and the gyro less the filter's gyro bias: attitude aiding
 uses the accelerometer against the filter's velocity model, never a
@@ -218,7 +222,7 @@ class GroundNav:
     def _fuse(self, tel: Telemetry, sample: PositionSample, t_meas: int) -> None:
         sh, sv, svel = sample.sigmas()
         self.fed += 1
-        ok = self.nav.fuse_pos(sample.pos, (sh, sh, sv), t_meas, tel.time_us)
+        ok = self.nav.fuse_pos(sample.pos, (sh, sh, sv), t_meas, tel.time_us, sample.corr_time_s or 0.0)
         self.nav.fuse_vel(sample.vel, (svel, svel, svel), t_meas, tel.time_us)
         if not ok:
             self.refused += 1

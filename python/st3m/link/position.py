@@ -5,9 +5,10 @@ datagrams (``docs/position-source.md``), one UTF-8 JSON object each::
 
     {"v": 1, "seq": 812, "t_us": 8120000, "clock": "vehicle",
      "pos_ned": [x, y, z], "vel_ned": [vx, vy, vz],
-     "sigma_h_m": 0.5, "sigma_v_m": 0.8, "sigma_vel_m_s": 0.1, "age_ms": 100}
+     "sigma_h_m": 0.5, "sigma_v_m": 0.8, "sigma_vel_m_s": 0.1, "age_ms": 100,
+     "corr_time_s": 5.0}
 
-The four accuracy fields are optional (a source that does not report its
+The five accuracy fields are optional (a source that does not report its
 accuracy is taken to be as good as :data:`DEFAULT_SIGMA`). ``st3m sim-device
 --side-channel`` sends them from the simulator's truth (impaired with
 ``--source``); a motion-capture or GPS bridge sends the same. Malformed
@@ -45,6 +46,7 @@ __all__ = [
 DEFAULT_SIGMA = (0.05, 0.05, 0.1)
 _SIGMA_MAX = 1000.0  # m or m/s: anything larger is a unit mistake
 _AGE_MAX_MS = 10_000.0
+_CORR_MAX_S = 3600.0  # the filter's bound (ST3M_NAV_GM_TAU_MAX_S)
 
 
 class SampleError(St3mError):
@@ -65,6 +67,7 @@ class PositionSample:
     sigma_v_m: float | None = None  # vertical position
     sigma_vel_m_s: float | None = None  # velocity, per axis
     age_s: float = 0.0  # the sample's age when it was sent (time of measurement to sending)
+    corr_time_s: float | None = None  # correlation time of the position error, s (0 or None: white)
 
     def sigmas(self) -> tuple[float, float, float]:
         """(horizontal m, vertical m, velocity m/s): the reported ones, :data:`DEFAULT_SIGMA` for the rest."""
@@ -129,6 +132,7 @@ def decode_sample(data: bytes, received: float) -> PositionSample:
     sv = _opt_number(d, "sigma_v_m", 0.0, _SIGMA_MAX, True)
     svel = _opt_number(d, "sigma_vel_m_s", 0.0, _SIGMA_MAX, True)
     age = _opt_number(d, "age_ms", 0.0, _AGE_MAX_MS, False)
+    corr = _opt_number(d, "corr_time_s", 0.0, _CORR_MAX_S, False)
     clock = d.get("clock") == "vehicle" and t is not None
     return PositionSample(
         seq,
@@ -141,6 +145,7 @@ def decode_sample(data: bytes, received: float) -> PositionSample:
         sv,
         svel,
         0.0 if age is None else age * 1e-3,
+        corr,
     )
 
 

@@ -31,7 +31,7 @@ _DIAG2_NAMES = (
     "fused_hgt",
     "rej_hgt",
 )
-_N = 16
+_N = 19
 
 
 class _Config(ctypes.Structure):
@@ -64,8 +64,12 @@ def _lib() -> ctypes.CDLL:
             fn = getattr(lib, name)
             fn.argtypes = [ctypes.c_void_p, ctypes.c_float, ctypes.c_float, ctypes.c_uint32, ctypes.c_uint32]
             fn.restype = ctypes.c_bool
+        lib.st3m_nav_fuse_pos_corr.argtypes = [
+            ctypes.c_void_p, _F3, _F3, ctypes.c_float, ctypes.c_uint32, ctypes.c_uint32
+        ]  # fmt: skip
+        lib.st3m_nav_fuse_pos_corr.restype = ctypes.c_bool
         lib.st3m_nav_output.argtypes = [ctypes.c_void_p, ctypes.POINTER(NavOutput)]
-        lib.st3m_nav_get_state.argtypes = [ctypes.c_void_p, ctypes.c_float * 17]
+        lib.st3m_nav_get_state.argtypes = [ctypes.c_void_p, ctypes.c_float * 20]
         lib.st3m_nav_get_cov.argtypes = [ctypes.c_void_p, ctypes.c_float * (_N * _N)]
         lib.st3m_nav_get_diag.argtypes = [ctypes.c_void_p, ctypes.c_float * 20]
         _bound = lib
@@ -93,12 +97,14 @@ class CNav:
     def predict(self, accel_frd, gyro_frd, dt: float) -> bool:
         return bool(self._lib.st3m_nav_predict(self._buf, _F3(*accel_frd), _F3(*gyro_frd), dt))
 
-    def fuse_pos(self, pos_ned, sigma, t_meas_us: int, now_us: int) -> bool:
+    def fuse_pos(self, pos_ned, sigma, t_meas_us: int, now_us: int, corr_time_s: float = 0.0) -> bool:
+        """A position sample; ``corr_time_s`` > 0: its error is correlated (the bias state), s."""
         return bool(
-            self._lib.st3m_nav_fuse_pos(
-                self._buf, _F3(*pos_ned), _F3(*sigma), int(t_meas_us) % 2**32, int(now_us) % 2**32
+            self._lib.st3m_nav_fuse_pos_corr(
+                self._buf, _F3(*pos_ned), _F3(*sigma), float(corr_time_s),
+                int(t_meas_us) % 2**32, int(now_us) % 2**32,
             )
-        )
+        )  # fmt: skip
 
     def fuse_vel(self, vel_ned, sigma, t_meas_us: int, now_us: int) -> bool:
         return bool(
@@ -123,8 +129,8 @@ class CNav:
         return self._fuse1(self._lib.st3m_nav_fuse_height, pos_d_m, sigma_m, t_meas_us, now_us)
 
     def state(self) -> np.ndarray:
-        """The delayed state as 17 numbers: p, v, q, ba, bg, bb (the baro offset, m)."""
-        x = (ctypes.c_float * 17)()
+        """The delayed state as 20 numbers: p, v, q, ba, bg, bb (the baro offset, m), bp (source bias, m)."""
+        x = (ctypes.c_float * 20)()
         self._lib.st3m_nav_get_state(self._buf, x)
         return np.array(x, dtype=float)
 
@@ -149,7 +155,7 @@ class CNav:
         return out
 
     def covariance(self) -> np.ndarray:
-        """P (16 x 16) of the delayed state: dp, dv, dtheta, dba, dbg, dbb."""
+        """P (19 x 19) of the delayed state: dp, dv, dtheta, dba, dbg, dbb, dbp."""
         P = (ctypes.c_float * (_N * _N))()
         self._lib.st3m_nav_get_cov(self._buf, P)
         return np.array(P, dtype=float).reshape(_N, _N)

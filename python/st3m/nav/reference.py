@@ -6,8 +6,10 @@ IMU is integrated into 10 ms slots, the filter lives ``HORIZON_US`` behind
 the newest IMU sample, and position/velocity samples are fused when the
 delayed state reaches their true time, and so are the height samples
 (barometer with its offset state ``bb``, downward range finder, direct
-height). See the C header for the design and its reasons; this module keeps
-the C names (``p, v, q, ba, bg, bb, P``).
+height); a position source whose error is correlated (``fuse_pos(...,
+corr_time_s=tau)``) has that error as a Gauss-Markov state ``bp``. See the C
+header for the design and its reasons; this module keeps the C names
+(``p, v, q, ba, bg, bb, bp, P``).
 
 Frames: body FRD, world NED, ``q = (w, x, y, z)`` body -> NED. The clock is
 an unbounded Python int of microseconds (the C clock is u32 and wraps).
@@ -34,10 +36,12 @@ RNG_COS_MIN = 0.866
 RNG_RESET_N = 5
 BARO_REINIT_N = 10
 POS_V_SCALE_MIN_M = 0.2
+GM_WHITE = 0.01  # correlated source: its white part, fraction of its sigma
+GM_TAU_MAX_S = 3600.0
 VAR_MIN = 1e-12
 DT_MAX_S = 0.05
-N = 16
-IP, IV, IT, IBA, IBG, IBB = 0, 3, 6, 9, 12, 15
+N = 19
+IP, IV, IT, IBA, IBG, IBB, IGP = 0, 3, 6, 9, 12, 15, 16
 
 
 @dataclass(frozen=True)
@@ -185,6 +189,9 @@ class NavReference:
         self.ba = np.zeros(3)
         self.bg = np.zeros(3)
         self.bb = 0.0
+        self.bp = np.zeros(3)
+        self.gm_tau_s = 0.0
+        self.gm_var = np.zeros(3)
         d = np.concatenate(
             [
                 [1e4] * 3,
@@ -194,6 +201,7 @@ class NavReference:
                 [c.sigma_acc_bias0**2] * 3,
                 [c.sigma_gyro_bias0**2] * 3,
                 [1e4],
+                [VAR_MIN] * 3,
             ]
         )
         self.P = np.diag(d)
@@ -213,14 +221,16 @@ class NavReference:
     def _cov_fix(self):
         c = self.cfg
         self.P = 0.5 * (self.P + self.P.T)
-        vmax = np.append(np.repeat([1e6, 1e4, 1.0, c.sigma_acc_bias0**2, c.sigma_gyro_bias0**2], 3), 1e4)
+        vmax = np.concatenate(
+            [np.repeat([1e6, 1e4, 1.0, c.sigma_acc_bias0**2, c.sigma_gyro_bias0**2], 3), [1e4], [1e4] * 3]
+        )
         idx = np.arange(N)
         self.P[idx, idx] = np.clip(np.diag(self.P), VAR_MIN, vmax)
         self.ba = np.clip(self.ba, -c.acc_bias_max, c.acc_bias_max)
         self.bg = np.clip(self.bg, -c.gyro_bias_max, c.gyro_bias_max)
 
     def _finite(self):
-        xs = (self.p, self.v, self.q, self.ba, self.bg, self.P, self.bb)
+        xs = (self.p, self.v, self.q, self.ba, self.bg, self.P, self.bb, self.bp)
         return all(np.all(np.isfinite(x)) for x in xs)
 
     @staticmethod
@@ -254,7 +264,13 @@ class NavReference:
         F[IT : IT + 3, IBG : IBG + 3] = -T * np.eye(3)
         c = self.cfg
         q5 = [0.0, c.acc_noise**2 * T, c.gyro_noise**2 * T, c.acc_bias_rw**2 * T, c.gyro_bias_rw**2 * T]
-        Q = np.diag(np.append(np.repeat(q5, 3), c.baro_bias_rw**2 * T))
+        q_gm = np.zeros(3)
+        if self.gm_tau_s > 0:  # first-order Gauss-Markov: decays by phi, driven to its variance
+            phi = float(np.exp(-T / self.gm_tau_s))
+            F[IGP : IGP + 3, IGP : IGP + 3] = phi * np.eye(3)
+            q_gm = self.gm_var * (1.0 - phi * phi)
+            self.bp = self.bp * phi
+        Q = np.diag(np.concatenate([np.repeat(q5, 3), [c.baro_bias_rw**2 * T], q_gm]))
         self.P = F @ self.P @ F.T + Q
         self.p, self.v, self.q = self._nominal(self.p, self.v, self.q, self.ba, self.bg, s)
         self.t_del_us += int(T * 1e6 + 0.5)
@@ -275,28 +291,53 @@ class NavReference:
             self._queue.pop()
             self._update(*m)
 
-    def _update(self, kind, z, var, t_us):
+    def _gm_source(self, var, tau) -> bool:
+        """The sample's error model: the bias state on (tau > 0) or off (tau = 0); True if on."""
+        on = tau > 0
+        if not on and not self.gm_tau_s > 0:
+            return False
+        var_b = var * (1.0 - GM_WHITE**2) if on else np.zeros(3)
+        if on != (self.gm_tau_s > 0):  # switched on or off: the bias starts afresh
+            self.P[IGP : IGP + 3, :] = 0.0
+            self.P[:, IGP : IGP + 3] = 0.0
+            self.P[IGP : IGP + 3, IGP : IGP + 3] = np.diag(var_b if on else np.full(3, VAR_MIN))
+            self.bp = np.zeros(3)
+        self.gm_tau_s = float(tau)
+        self.gm_var = var_b
+        return on
+
+    def _update(self, kind, z, var, t_us, tau=0.0):
         dtm = (self.t_del_us - t_us) * 1e-6
         if kind >= 2:
             self._update_height(kind, float(z[0]), float(var[0]), dtm)
             return
         H = np.zeros((3, N))
         if kind == 0:
+            gm = self._gm_source(var, tau)
             if not self.pos_valid:
-                self.p = z + self.v * dtm
+                self.p = z - self.bp + self.v * dtm
                 self.P[IP : IP + 3, :] = 0.0
                 self.P[:, IP : IP + 3] = 0.0
                 self.P[IP : IP + 3, IP : IP + 3] = np.diag(var)
+                if gm:  # p = z - b - white: anticorrelated with the bias
+                    cross = -np.diag(np.diag(self.P)[IGP : IGP + 3])
+                    self.P[IP : IP + 3, IGP : IGP + 3] = cross
+                    self.P[IGP : IGP + 3, IP : IP + 3] = cross
                 self.pos_valid = True
                 self.counts["fused_pos"] += 1
                 self.nis_pos = 0.0
+                self._cov_fix()
                 return
-            if self.baro_valid and self.cfg.pos_v_scale_baro > 1.0 and var[2] >= POS_V_SCALE_MIN_M**2:
+            if gm:  # the correlated part is the bias state's; the white rest is R
+                var = var * GM_WHITE**2
+            elif self.baro_valid and self.cfg.pos_v_scale_baro > 1.0 and var[2] >= POS_V_SCALE_MIN_M**2:
                 var = var.copy()
                 var[2] *= self.cfg.pos_v_scale_baro**2
-            y = z - (self.p - self.v * dtm)
+            y = z - (self.p - self.v * dtm + (self.bp if gm else 0.0))
             H[:, IP : IP + 3] = np.eye(3)
             H[:, IV : IV + 3] = -dtm * np.eye(3)
+            if gm:
+                H[:, IGP : IGP + 3] = np.eye(3)
         else:
             y = z - self.v
             H[:, IV : IV + 3] = np.eye(3)
@@ -324,6 +365,8 @@ class NavReference:
         self.ba = self.ba + dx[IBA : IBA + 3]
         self.bg = self.bg + dx[IBG : IBG + 3]
         self.bb = self.bb + dx[IBB]
+        if self.gm_tau_s > 0:
+            self.bp = self.bp + dx[IGP : IGP + 3]
         self.q = _qnorm(_qmul(self.q, _qexp(dx[IT : IT + 3])))
 
     def _update1(self, h, y, r):
@@ -435,10 +478,13 @@ class NavReference:
             self._delayed_step(self._ring.pop(0)[0])
         return True
 
-    def _queue_meas(self, kind, z, sigma, t_meas_us, now_us) -> bool:
+    def _queue_meas(self, kind, z, sigma, t_meas_us, now_us, tau=0.0) -> bool:
         z = np.atleast_1d(np.asarray(z, dtype=float))
         sigma = np.atleast_1d(np.asarray(sigma, dtype=float))
         if not (np.all(np.isfinite(z)) and np.all(np.isfinite(sigma)) and np.all(sigma > 0)):
+            self.counts["bad_input"] += 1
+            return False
+        if not (np.isfinite(tau) and 0.0 <= tau <= GM_TAU_MAX_S):
             self.counts["bad_input"] += 1
             return False
         age = max(int(now_us) - int(t_meas_us), 0)
@@ -449,16 +495,20 @@ class NavReference:
         if len(self._queue) == MEAS_QUEUE:
             self.counts["full"] += 1
             return False
-        self._queue.append((kind, z, sigma**2, t))
+        self._queue.append((kind, z, sigma**2, t, float(tau)))
         self._fuse_due()
         if not self._finite():
             self.counts["resets"] += 1
             self._reset()
         return True
 
-    def fuse_pos(self, pos_ned, sigma, t_meas_us: int, now_us: int) -> bool:
-        """A position sample (NED m, per-axis 1-sigma m) measured at t_meas_us (caller's clock)."""
-        return self._queue_meas(0, pos_ned, sigma, t_meas_us, now_us)
+    def fuse_pos(self, pos_ned, sigma, t_meas_us: int, now_us: int, corr_time_s: float = 0.0) -> bool:
+        """A position sample (NED m, per-axis 1-sigma m) measured at t_meas_us (caller's clock).
+
+        ``corr_time_s``: the correlation time of its error, s (first-order
+        Gauss-Markov, the bias state ``bp``; 0: white).
+        """
+        return self._queue_meas(0, pos_ned, sigma, t_meas_us, now_us, corr_time_s)
 
     def fuse_vel(self, vel_ned, sigma, t_meas_us: int, now_us: int) -> bool:
         """A velocity sample (NED m/s, per-axis 1-sigma m/s) measured at t_meas_us."""
@@ -477,8 +527,8 @@ class NavReference:
         return self._queue_meas(4, [pos_d_m], [sigma_m], t_meas_us, now_us)
 
     def state(self) -> np.ndarray:
-        """The delayed state as 17 numbers: p, v, q, ba, bg, bb."""
-        return np.concatenate([self.p, self.v, self.q, self.ba, self.bg, [self.bb]])
+        """The delayed state as 20 numbers: p, v, q, ba, bg, bb, bp."""
+        return np.concatenate([self.p, self.v, self.q, self.ba, self.bg, [self.bb], self.bp])
 
     def output(self):
         """(p, v, q) at the newest IMU sample: the delayed state replayed through the buffer."""

@@ -17,8 +17,9 @@ With a :class:`~st3m.simdevice.source_quality.SourceQuality`
 (``st3m sim-device --source gps|rtk|mocap``) the truth is impaired like that
 source (rate, delay, correlated error, dropouts; seeded): each sample is sent
 when it *arrives*, with ``t_us`` its measurement time, and carries the
-accuracy fields ``sigma_h_m``, ``sigma_v_m``, ``sigma_vel_m_s`` and its age
-``age_ms``. Without one (``--source truth``) the truth goes out at 100 Hz
+accuracy fields ``sigma_h_m``, ``sigma_v_m``, ``sigma_vel_m_s``, its age
+``age_ms`` and the correlation time of its position error ``corr_time_s``
+(the preset's). Without one (``--source truth``) the truth goes out at 100 Hz
 without accuracy fields.
 """
 
@@ -49,9 +50,15 @@ def parse_udp_url(spec: str) -> tuple[str, int]:
 
 
 def encode_sample(
-    seq: int, t_us: int, pos, vel, accuracy: tuple[float, float, float, float] | None = None
+    seq: int,
+    t_us: int,
+    pos,
+    vel,
+    accuracy: tuple[float, float, float, float] | None = None,
+    corr_time_s: float | None = None,
 ) -> bytes:
-    """One position sample v1 datagram; ``accuracy`` = (sigma_h m, sigma_v m, sigma_vel m/s, age ms)."""
+    """One position sample v1 datagram; ``accuracy`` = (sigma_h m, sigma_v m, sigma_vel m/s, age ms),
+    ``corr_time_s`` the correlation time of the position error, s (0: white; None: not sent)."""
     d = {
         "v": 1,
         "seq": seq,
@@ -63,6 +70,8 @@ def encode_sample(
     if accuracy is not None:
         for name, x in zip(("sigma_h_m", "sigma_v_m", "sigma_vel_m_s", "age_ms"), accuracy, strict=True):
             d[name] = round(float(x), 6)
+    if corr_time_s is not None:
+        d["corr_time_s"] = round(float(corr_time_s), 6)
     return json.dumps(d, separators=(",", ":")).encode()
 
 
@@ -93,7 +102,8 @@ class SideChannel:
         for s in self._imp.push(t, pos, vel):
             age_ms = (t - s.t_meas_s) * 1e3
             acc = (s.sigma_h_m, s.sigma_v_m, s.sigma_vel_m_s, age_ms)
-            self._send(encode_sample(self.seq, int(round(s.t_meas_s * 1e6)), s.pos_ned, s.vel_ned, acc))
+            t_meas_us = int(round(s.t_meas_s * 1e6))
+            self._send(encode_sample(self.seq, t_meas_us, s.pos_ned, s.vel_ned, acc, s.corr_time_s))
 
     def _send(self, data: bytes) -> None:
         self.seq += 1

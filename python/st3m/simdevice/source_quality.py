@@ -78,7 +78,8 @@ class SourceQuality:
 
 @dataclass(frozen=True, slots=True)
 class SourceSample:
-    """One delivered sample: times in s, NED m and m/s, and the reported 1-sigma accuracy."""
+    """One delivered sample: times in s, NED m and m/s, the reported 1-sigma accuracy, and the
+    correlation time of its position error, s (0: white), as the source reports it."""
 
     t_meas_s: float
     t_arrival_s: float
@@ -87,6 +88,7 @@ class SourceSample:
     sigma_h_m: float
     sigma_v_m: float
     sigma_vel_m_s: float
+    corr_time_s: float = 0.0
 
 
 PRESETS: dict[str, SourceQuality] = {
@@ -176,7 +178,7 @@ class SourceImpairer:
             return
         self.pending.append(
             SourceSample(float(tk), float(tk + q.delay_s), p_true + self.e, v_true + v_noise,
-                         q.sigma_h_m, q.sigma_v_m, q.sigma_vel_m_s)
+                         q.sigma_h_m, q.sigma_v_m, q.sigma_vel_m_s, q.corr_time_s)
         )  # fmt: skip
 
     def measure(self, t: float, pos, vel) -> None:

@@ -12,6 +12,7 @@
 #define IBA_ 9
 #define IBG_ 12
 #define IBB_ 15
+#define IGP_ 16 /* GPS position bias (Gauss-Markov), 3 */
 
 static void st3m_nav_qmul_(const float a[4], const float b[4], float out[4]);
 static void st3m_nav_qexp_(const float th[3], float q[4]);
@@ -27,11 +28,12 @@ static void st3m_nav_nominal_(float p[3], float v[3], float q[4], const float ba
 static void st3m_nav_delayed_step_(st3m_nav_t *nav, const st3m_nav_slot_t *s);
 static void st3m_nav_fuse_due_(st3m_nav_t *nav);
 static void st3m_nav_update_(st3m_nav_t *nav, const st3m_nav_meas_t *m);
+static bool st3m_nav_gm_source_(st3m_nav_t *nav, const st3m_nav_meas_t *m);
 static void st3m_nav_inject_(st3m_nav_t *nav, const float dx[ST3M_NAV_N]);
 static bool st3m_nav_update1_(st3m_nav_t *nav, const float h[ST3M_NAV_N], float y, float r, float *nis);
 static void st3m_nav_update_height_(st3m_nav_t *nav, const st3m_nav_meas_t *m);
 static bool st3m_nav_queue_(st3m_nav_t *nav, uint8_t kind, const float z[3], const float sigma[3],
-                            uint32_t t_meas_us, uint32_t now_us);
+                            float tau_s, uint32_t t_meas_us, uint32_t now_us);
 
 static void st3m_nav_qmul_(const float a[4], const float b[4], float out[4])
 {
@@ -129,6 +131,9 @@ static void st3m_nav_reset_(st3m_nav_t *nav)
     memset(nav->ba, 0, sizeof nav->ba);
     memset(nav->bg, 0, sizeof nav->bg);
     nav->bb = 0.0f;
+    memset(nav->bp, 0, sizeof nav->bp);
+    nav->gm_tau_s = 0.0f;
+    memset(nav->gm_var, 0, sizeof nav->gm_var);
     nav->q[0] = 1.0f;
     nav->q[1] = nav->q[2] = nav->q[3] = 0.0f;
     memset(nav->P, 0, sizeof nav->P);
@@ -141,6 +146,9 @@ static void st3m_nav_reset_(st3m_nav_t *nav)
         nav->P[(IBG_ + i) * N_ + IBG_ + i] = c->sigma_gyro_bias0 * c->sigma_gyro_bias0;
     }
     nav->P[IBB_ * N_ + IBB_] = 1e4f; /* unknown until the first baro sample */
+    for (i = 0; i < 3; ++i) {
+        nav->P[(IGP_ + i) * N_ + IGP_ + i] = ST3M_NAV_VAR_MIN; /* off until a correlated source */
+    }
     nav->aligned = false;
     nav->pos_valid = false;
     nav->baro_valid = false;
@@ -169,21 +177,23 @@ void st3m_nav_init(st3m_nav_t *nav, const st3m_nav_config_t *cfg)
 /* symmetrise P and clamp its diagonal to [VAR_MIN, block maximum] */
 static void st3m_nav_cov_fix_(st3m_nav_t *nav)
 {
-    float vmax[6];
+    float vmax[7];
     int i, j;
     vmax[0] = 1e6f;
     vmax[1] = 1e4f;
     vmax[2] = 1.0f;
     vmax[3] = nav->cfg.sigma_acc_bias0 * nav->cfg.sigma_acc_bias0;
     vmax[4] = nav->cfg.sigma_gyro_bias0 * nav->cfg.sigma_gyro_bias0;
-    vmax[5] = 1e4f;
+    vmax[5] = 1e4f; /* bb (index 15) */
+    vmax[6] = 1e4f; /* the GPS bias (16..18) */
     for (i = 0; i < N_; ++i) {
         for (j = i + 1; j < N_; ++j) {
             float m = 0.5f * (nav->P[i * N_ + j] + nav->P[j * N_ + i]);
             nav->P[i * N_ + j] = m;
             nav->P[j * N_ + i] = m;
         }
-        nav->P[i * N_ + i] = st3m_nav_clampf_(nav->P[i * N_ + i], ST3M_NAV_VAR_MIN, vmax[i / 3]);
+        nav->P[i * N_ + i] =
+            st3m_nav_clampf_(nav->P[i * N_ + i], ST3M_NAV_VAR_MIN, vmax[i < IGP_ ? i / 3 : 6]);
     }
     for (i = 0; i < 3; ++i) {
         nav->ba[i] = st3m_nav_clampf_(nav->ba[i], -nav->cfg.acc_bias_max, nav->cfg.acc_bias_max);
@@ -200,7 +210,7 @@ static bool st3m_nav_finite_(const st3m_nav_t *nav)
             return false;
         }
     }
-    if (!isfinite(nav->bb)) {
+    if (!isfinite(nav->bb) || !isfinite(nav->bp[0]) || !isfinite(nav->bp[1]) || !isfinite(nav->bp[2])) {
         return false;
     }
     for (i = 0; i < 4; ++i) {
@@ -283,6 +293,12 @@ static void st3m_nav_delayed_step_(st3m_nav_t *nav, const st3m_nav_slot_t *s)
     F[(IT_ + 1) * N_ + IT_ + 2] = dac[0];
     F[(IT_ + 2) * N_ + IT_ + 0] = dac[1];
     F[(IT_ + 2) * N_ + IT_ + 1] = -dac[0];
+    if (nav->gm_tau_s > 0.0f) {
+        const float phi = expf(-T / nav->gm_tau_s);
+        for (i = 0; i < 3; ++i) {
+            F[(IGP_ + i) * N_ + IGP_ + i] = phi;
+        }
+    }
     /* P = F P F' + Q */
     for (i = 0; i < N_; ++i) {
         for (j = 0; j < N_; ++j) {
@@ -309,6 +325,13 @@ static void st3m_nav_delayed_step_(st3m_nav_t *nav, const st3m_nav_slot_t *s)
         nav->P[(IBG_ + i) * N_ + IBG_ + i] += nav->cfg.gyro_bias_rw * nav->cfg.gyro_bias_rw * T;
     }
     nav->P[IBB_ * N_ + IBB_] += nav->cfg.baro_bias_rw * nav->cfg.baro_bias_rw * T;
+    if (nav->gm_tau_s > 0.0f) { /* first-order Gauss-Markov: decays by phi, driven to its variance */
+        const float phi = expf(-T / nav->gm_tau_s);
+        for (i = 0; i < 3; ++i) {
+            nav->P[(IGP_ + i) * N_ + IGP_ + i] += nav->gm_var[i] * (1.0f - phi * phi);
+            nav->bp[i] *= phi;
+        }
+    }
     st3m_nav_nominal_(nav->p, nav->v, nav->q, nav->ba, nav->bg, s);
     nav->t_del_us += (uint32_t)(T * 1e6f + 0.5f);
     st3m_nav_cov_fix_(nav);
@@ -344,12 +367,40 @@ static void st3m_nav_fuse_due_(st3m_nav_t *nav)
     }
 }
 
+/* a position sample's error model: with corr_time > 0 the bias state on (set to its stationary
+ * variance when it was off) and its parameters from the sample; with 0 the bias state off.
+ * True when the sample's error is correlated (fused with the bias state). */
+static bool st3m_nav_gm_source_(st3m_nav_t *nav, const st3m_nav_meas_t *m)
+{
+    int i, j;
+    const bool on = m->tau_s > 0.0f;
+    if (!on && !(nav->gm_tau_s > 0.0f)) {
+        return false;
+    }
+    if (on != (nav->gm_tau_s > 0.0f)) { /* switched on or off: the bias starts afresh */
+        for (i = 0; i < 3; ++i) {
+            for (j = 0; j < N_; ++j) {
+                nav->P[(IGP_ + i) * N_ + j] = 0.0f;
+                nav->P[j * N_ + IGP_ + i] = 0.0f;
+            }
+            nav->P[(IGP_ + i) * N_ + IGP_ + i] =
+                on ? m->var[i] * (1.0f - ST3M_NAV_GM_WHITE * ST3M_NAV_GM_WHITE) : ST3M_NAV_VAR_MIN;
+            nav->bp[i] = 0.0f;
+        }
+    }
+    nav->gm_tau_s = m->tau_s;
+    for (i = 0; i < 3; ++i) {
+        nav->gm_var[i] = on ? m->var[i] * (1.0f - ST3M_NAV_GM_WHITE * ST3M_NAV_GM_WHITE) : 0.0f;
+    }
+    return on;
+}
+
 /* one 3-D measurement update at the delayed state */
 static void st3m_nav_update_(st3m_nav_t *nav, const st3m_nav_meas_t *m)
 {
     float dtm = (float)(int32_t)(nav->t_del_us - m->t_us) * 1e-6f;
     float y[3], H[3 * N_], PHt[N_ * 3], S[9], Si[9], K[N_ * 3], dx[N_], HP[3 * N_], det, nis;
-    float var_z = m->var[2];
+    float var[3];
     int i, j, k, r;
     if (m->kind >= 2) {
         st3m_nav_update_height_(nav, m);
@@ -357,33 +408,50 @@ static void st3m_nav_update_(st3m_nav_t *nav, const st3m_nav_meas_t *m)
     }
     memset(H, 0, sizeof H);
     if (m->kind == 0) {
+        const bool gm = st3m_nav_gm_source_(nav, m);
         if (!nav->pos_valid) { /* the first position sample sets the position */
             for (i = 0; i < 3; ++i) {
-                nav->p[i] = m->z[i] + nav->v[i] * dtm;
+                nav->p[i] = m->z[i] - nav->bp[i] + nav->v[i] * dtm;
                 for (j = 0; j < N_; ++j) {
                     nav->P[(IP_ + i) * N_ + j] = 0.0f;
                     nav->P[j * N_ + IP_ + i] = 0.0f;
                 }
                 nav->P[(IP_ + i) * N_ + IP_ + i] = m->var[i];
+                if (gm) { /* p = z - b - white: anticorrelated with the bias */
+                    nav->P[(IP_ + i) * N_ + IGP_ + i] = -nav->P[(IGP_ + i) * N_ + IGP_ + i];
+                    nav->P[(IGP_ + i) * N_ + IP_ + i] = -nav->P[(IGP_ + i) * N_ + IGP_ + i];
+                }
             }
             nav->pos_valid = true;
             nav->n_fused_pos++;
             nav->nis_pos = 0.0f;
+            st3m_nav_cov_fix_(nav);
             return;
         }
-        if (nav->baro_valid && nav->cfg.pos_v_scale_baro > 1.0f &&
-            m->var[2] >= ST3M_NAV_POS_V_SCALE_MIN_M * ST3M_NAV_POS_V_SCALE_MIN_M) {
-            var_z *= nav->cfg.pos_v_scale_baro * nav->cfg.pos_v_scale_baro;
+        if (gm) { /* the correlated part is the bias state's; the white rest is R */
+            for (i = 0; i < 3; ++i) {
+                var[i] = m->var[i] * ST3M_NAV_GM_WHITE * ST3M_NAV_GM_WHITE;
+            }
+        } else {
+            for (i = 0; i < 3; ++i) {
+                var[i] = m->var[i];
+            }
+            if (nav->baro_valid && nav->cfg.pos_v_scale_baro > 1.0f &&
+                m->var[2] >= ST3M_NAV_POS_V_SCALE_MIN_M * ST3M_NAV_POS_V_SCALE_MIN_M) {
+                var[2] *= nav->cfg.pos_v_scale_baro * nav->cfg.pos_v_scale_baro;
+            }
         }
-        for (i = 0; i < 3; ++i) { /* h = p(t_meas) = p - v dtm */
-            y[i] = m->z[i] - (nav->p[i] - nav->v[i] * dtm);
+        for (i = 0; i < 3; ++i) { /* h = p(t_meas) + bp = p - v dtm + bp */
+            y[i] = m->z[i] - (nav->p[i] - nav->v[i] * dtm + (gm ? nav->bp[i] : 0.0f));
             H[i * N_ + IP_ + i] = 1.0f;
             H[i * N_ + IV_ + i] = -dtm;
+            H[i * N_ + IGP_ + i] = gm ? 1.0f : 0.0f;
         }
     } else {
         for (i = 0; i < 3; ++i) {
             y[i] = m->z[i] - nav->v[i];
             H[i * N_ + IV_ + i] = 1.0f;
+            var[i] = m->var[i];
         }
     }
     /* PHt = P H', HP = H P, S = H P H' + R */
@@ -403,7 +471,7 @@ static void st3m_nav_update_(st3m_nav_t *nav, const st3m_nav_meas_t *m)
             for (k = 0; k < N_; ++k) {
                 acc += H[r * N_ + k] * PHt[k * 3 + j];
             }
-            S[r * 3 + j] = acc + (r == j ? (r == 2 ? var_z : m->var[r]) : 0.0f);
+            S[r * 3 + j] = acc + (r == j ? var[r] : 0.0f);
         }
     }
     Si[0] = S[4] * S[8] - S[5] * S[7];
@@ -476,6 +544,11 @@ static void st3m_nav_inject_(st3m_nav_t *nav, const float dx[ST3M_NAV_N])
         nav->bg[i] += dx[IBG_ + i];
     }
     nav->bb += dx[IBB_];
+    if (nav->gm_tau_s > 0.0f) {
+        for (i = 0; i < 3; ++i) {
+            nav->bp[i] += dx[IGP_ + i];
+        }
+    }
     st3m_nav_qexp_(&dx[IT_], dq);
     st3m_nav_qmul_(nav->q, dq, nav->q);
     st3m_quat_normalise(nav->q);
@@ -689,7 +762,7 @@ bool st3m_nav_predict(st3m_nav_t *nav, const float accel_frd[3], const float gyr
 }
 
 static bool st3m_nav_queue_(st3m_nav_t *nav, uint8_t kind, const float z[3], const float sigma[3],
-                            uint32_t t_meas_us, uint32_t now_us)
+                            float tau_s, uint32_t t_meas_us, uint32_t now_us)
 {
     st3m_nav_meas_t *m;
     int32_t age = (int32_t)(now_us - t_meas_us);
@@ -700,6 +773,10 @@ static bool st3m_nav_queue_(st3m_nav_t *nav, uint8_t kind, const float z[3], con
             nav->n_bad_input++;
             return false;
         }
+    }
+    if (!isfinite(tau_s) || tau_s < 0.0f || tau_s > ST3M_NAV_GM_TAU_MAX_S) {
+        nav->n_bad_input++;
+        return false;
     }
     if (age < 0) {
         age = 0;
@@ -716,6 +793,7 @@ static bool st3m_nav_queue_(st3m_nav_t *nav, uint8_t kind, const float z[3], con
     m = &nav->queue[nav->queue_count++];
     m->kind = kind;
     m->t_us = t;
+    m->tau_s = tau_s;
     for (i = 0; i < 3; ++i) {
         m->z[i] = i < n ? z[i] : 0.0f;
         m->var[i] = i < n ? sigma[i] * sigma[i] : 0.0f;
@@ -731,32 +809,38 @@ static bool st3m_nav_queue_(st3m_nav_t *nav, uint8_t kind, const float z[3], con
 bool st3m_nav_fuse_pos(st3m_nav_t *nav, const float pos_ned[3], const float sigma[3],
                        uint32_t t_meas_us, uint32_t now_us)
 {
-    return st3m_nav_queue_(nav, 0, pos_ned, sigma, t_meas_us, now_us);
+    return st3m_nav_queue_(nav, 0, pos_ned, sigma, 0.0f, t_meas_us, now_us);
+}
+
+bool st3m_nav_fuse_pos_corr(st3m_nav_t *nav, const float pos_ned[3], const float sigma[3],
+                            float corr_time_s, uint32_t t_meas_us, uint32_t now_us)
+{
+    return st3m_nav_queue_(nav, 0, pos_ned, sigma, corr_time_s, t_meas_us, now_us);
 }
 
 bool st3m_nav_fuse_vel(st3m_nav_t *nav, const float vel_ned[3], const float sigma[3],
                        uint32_t t_meas_us, uint32_t now_us)
 {
-    return st3m_nav_queue_(nav, 1, vel_ned, sigma, t_meas_us, now_us);
+    return st3m_nav_queue_(nav, 1, vel_ned, sigma, 0.0f, t_meas_us, now_us);
 }
 
 bool st3m_nav_fuse_baro(st3m_nav_t *nav, float alt_m, float sigma_m, uint32_t t_meas_us, uint32_t now_us)
 {
     float z[3] = {alt_m, 0.0f, 0.0f}, s[3] = {sigma_m, 1.0f, 1.0f};
-    return st3m_nav_queue_(nav, 2, z, s, t_meas_us, now_us);
+    return st3m_nav_queue_(nav, 2, z, s, 0.0f, t_meas_us, now_us);
 }
 
 bool st3m_nav_fuse_height(st3m_nav_t *nav, float pos_d_m, float sigma_m, uint32_t t_meas_us, uint32_t now_us)
 {
     float z[3] = {pos_d_m, 0.0f, 0.0f}, s[3] = {sigma_m, 1.0f, 1.0f};
-    return st3m_nav_queue_(nav, 4, z, s, t_meas_us, now_us);
+    return st3m_nav_queue_(nav, 4, z, s, 0.0f, t_meas_us, now_us);
 }
 
 bool st3m_nav_fuse_range(st3m_nav_t *nav, float range_m, float sigma_m, uint32_t t_meas_us,
                          uint32_t now_us)
 {
     float z[3] = {range_m, 0.0f, 0.0f}, s[3] = {sigma_m, 1.0f, 1.0f};
-    return st3m_nav_queue_(nav, 3, z, s, t_meas_us, now_us);
+    return st3m_nav_queue_(nav, 3, z, s, 0.0f, t_meas_us, now_us);
 }
 
 void st3m_nav_output(const st3m_nav_t *nav, st3m_nav_output_t *out)
@@ -779,7 +863,7 @@ void st3m_nav_output(const st3m_nav_t *nav, st3m_nav_output_t *out)
     }
 }
 
-void st3m_nav_get_state(const st3m_nav_t *nav, float x[17])
+void st3m_nav_get_state(const st3m_nav_t *nav, float x[20])
 {
     memcpy(&x[0], nav->p, sizeof nav->p);
     memcpy(&x[3], nav->v, sizeof nav->v);
@@ -787,6 +871,7 @@ void st3m_nav_get_state(const st3m_nav_t *nav, float x[17])
     memcpy(&x[10], nav->ba, sizeof nav->ba);
     memcpy(&x[13], nav->bg, sizeof nav->bg);
     x[16] = nav->bb;
+    memcpy(&x[17], nav->bp, sizeof nav->bp);
 }
 
 void st3m_nav_get_diag(const st3m_nav_t *nav, float d[20])

@@ -4,9 +4,29 @@
  * error-state Kalman filter", sections 5 and 6; local angle error). Nominal
  * state: position and velocity NED (m, m/s), attitude q = (w, x, y, z)
  * body FRD -> NED (as st3m_ahrs), accelerometer bias (m/s^2) and gyro bias
- * (rad/s), both body frame, and the barometer's offset bb (m). Error state
- * (16): dp, dv, dtheta, dba, dbg, dbb, with its covariance P (row-major
- * 16 x 16) reported to the caller.
+ * (rad/s), both body frame, the barometer's offset bb (m) and the position
+ * source's correlated error bp (NED m). Error state (19): dp, dv, dtheta,
+ * dba, dbg, dbb, dbp, with its covariance P (row-major 19 x 19) reported to
+ * the caller.
+ *
+ * Correlated position error (st3m_nav_fuse_pos_corr): a GPS's error is
+ * correlated over seconds (ionosphere, multipath); fused as white at 10 Hz
+ * it would be taken as 2 tau f = 100 independent looks per 5 s, and the
+ * filter would believe it averages the error away (its NIS falls far below
+ * the chi-square mean). Such a source's error is a state, bp, a first-order
+ * Gauss-Markov process per axis with the correlation time tau and the
+ * stationary variance the source reports (sigma^2, less a white part of
+ * ST3M_NAV_GM_WHITE sigma kept as the measurement noise): bp decays by
+ * phi = exp(-T / tau) each slot and is driven by sigma^2 (1 - phi^2), and a
+ * position sample measures p + bp. This is the "augmented state" answer to
+ * coloured measurement noise (Gelb 1974, Applied Optimal Estimation,
+ * section 4.5; Brown and Hwang, Introduction to Random Signals and Applied
+ * Kalman Filtering, 4th ed., section 8.1); PX4 EKF2 instead inflates and
+ * gates its GPS noise. The filter keeps one bias: tau and sigma come from
+ * the newest fused sample; a sample with tau = 0 turns the bias state off
+ * (bp = 0, its covariance cleared) and one with tau > 0 turns it on at its
+ * stationary variance. The first position sample sets p = z - bp with
+ * cov(p, bp) = -var(bp).
  *
  * Height sensors (both optional, fused when given, at their true time like
  * the position samples):
@@ -38,7 +58,8 @@
  *   All three are 1-D updates gated at ST3M_NAV_GATE_NIS1 (chi-square, 1 DOF),
  *   fused once a position sample has set the position (before, they are
  *   counted as rejected: an update from P_dd = 1e4 loses float32 precision).
- *   Once the baro's offset is set, the position samples' vertical sigma is
+ *   Once the baro's offset is set, the vertical sigma of position samples
+ *   fused as white (st3m_nav_fuse_pos, or a correlation time of 0) is
  *   multiplied by cfg.pos_v_scale_baro (10): a GPS height error correlated
  *   over tau = 5 s and fused at f = 10 Hz as if white carries 2 tau f = 100
  *   times the information it has (variance), and the baro would follow it;
@@ -100,7 +121,7 @@
 extern "C" {
 #endif
 
-#define ST3M_NAV_N 16 /* error-state size: dp, dv, dtheta, dba, dbg, dbb */
+#define ST3M_NAV_N 19 /* error-state size: dp, dv, dtheta, dba, dbg, dbb, dbp */
 
 #ifndef ST3M_NAV_SLOT_US
 #define ST3M_NAV_SLOT_US 10000u     /* IMU slot (covariance prediction period), us */
@@ -131,6 +152,12 @@ extern "C" {
 #endif
 #ifndef ST3M_NAV_POS_V_SCALE_MIN_M
 #define ST3M_NAV_POS_V_SCALE_MIN_M 0.2f /* vertical sigmas below this are not scaled (RTK, mocap) */
+#endif
+#ifndef ST3M_NAV_GM_WHITE
+#define ST3M_NAV_GM_WHITE 0.01f     /* correlated source: white part, fraction of its sigma */
+#endif
+#ifndef ST3M_NAV_GM_TAU_MAX_S
+#define ST3M_NAV_GM_TAU_MAX_S 3600.0f /* a longer correlation time is refused */
 #endif
 #ifndef ST3M_NAV_VAR_MIN
 #define ST3M_NAV_VAR_MIN 1e-12f     /* floor of every variance */
@@ -169,6 +196,7 @@ typedef struct {
     uint8_t kind;      /* 0 position, 1 velocity, 2 baro, 3 range, 4 height */
     float z[3];        /* NED, m or m/s; baro altitude up / slant range in z[0], m */
     float var[3];      /* per-axis variance */
+    float tau_s;       /* position: correlation time of its error, s (0: white) */
     uint32_t t_us;     /* true time of the sample, the filter's clock */
 } st3m_nav_meas_t;
 
@@ -185,6 +213,9 @@ typedef struct {
     float ba[3];
     float bg[3];
     float bb;            /* baro offset, m (valid once baro_valid) */
+    float bp[3];         /* position source's correlated error, NED m (while gm_tau_s > 0) */
+    float gm_tau_s;      /* its correlation time, s, from the newest fused sample (0: off) */
+    float gm_var[3];     /* its stationary variance per axis, m^2 */
     float P[ST3M_NAV_N * ST3M_NAV_N];
     uint32_t t_us;       /* filter clock at the newest IMU sample */
     uint32_t t_del_us;   /* filter clock of the delayed state */
@@ -237,6 +268,13 @@ bool st3m_nav_predict(st3m_nav_t *nav, const float accel_frd[3], const float gyr
 bool st3m_nav_fuse_pos(st3m_nav_t *nav, const float pos_ned[3], const float sigma[3],
                        uint32_t t_meas_us, uint32_t now_us);
 
+/* A position sample whose error is correlated over corr_time_s (s, first-order
+ * Gauss-Markov; 0 is white, as st3m_nav_fuse_pos): sigma is the error's
+ * stationary 1-sigma, as the source reports it. Refused (counted as bad
+ * input) if corr_time_s is not finite, < 0 or > ST3M_NAV_GM_TAU_MAX_S. */
+bool st3m_nav_fuse_pos_corr(st3m_nav_t *nav, const float pos_ned[3], const float sigma[3],
+                            float corr_time_s, uint32_t t_meas_us, uint32_t now_us);
+
 /* The same for a velocity sample, NED m/s. */
 bool st3m_nav_fuse_vel(st3m_nav_t *nav, const float vel_ned[3], const float sigma[3],
                        uint32_t t_meas_us, uint32_t now_us);
@@ -257,8 +295,8 @@ bool st3m_nav_fuse_range(st3m_nav_t *nav, float range_m, float sigma_m, uint32_t
  * the buffered slots. */
 void st3m_nav_output(const st3m_nav_t *nav, st3m_nav_output_t *out);
 
-/* The delayed state as 17 floats: p[3], v[3], q[4], ba[3], bg[3], bb. */
-void st3m_nav_get_state(const st3m_nav_t *nav, float x[17]);
+/* The delayed state as 20 floats: p[3], v[3], q[4], ba[3], bg[3], bb, bp[3]. */
+void st3m_nav_get_state(const st3m_nav_t *nav, float x[20]);
 
 /* Diagnostics as 20 floats: nis_pos, nis_vel, then the counters n_fused_pos,
  * n_fused_vel, n_rej_pos, n_rej_vel, n_late, n_full, n_bad_input, n_resets;
@@ -266,7 +304,7 @@ void st3m_nav_get_state(const st3m_nav_t *nav, float x[17]);
  * n_rng_resets, baro_valid (0 / 1), n_fused_hgt, n_rej_hgt. */
 void st3m_nav_get_diag(const st3m_nav_t *nav, float d[20]);
 
-/* The covariance P of the delayed state, row-major 16 x 16. */
+/* The covariance P of the delayed state, row-major 19 x 19. */
 void st3m_nav_get_cov(const st3m_nav_t *nav, float P[ST3M_NAV_N * ST3M_NAV_N]);
 
 /* sizeof(st3m_nav_t): host bindings allocate it as opaque bytes. */
