@@ -64,6 +64,7 @@ class Rig:
         self.state = D
         self.done = None
         self.error = None
+        self.sigmas: tuple = (None, None, None)  # the source's reported (h, v, vel) accuracy
 
     def tel(self, state=None, sample=True, flags=0, pos=None, vel=None):
         self.t_us += 10_000
@@ -81,7 +82,8 @@ class Rig:
             self.t_us, (0.0, 0.0, -f * G), (0.0, 0.0, 0.0), (1.0, 0, 0, 0), last, int(self.state), flags
         )
         # the sample was measured 30 ms before this frame (vehicle clock)
-        s = PositionSample(self.seq, self.t_us - 30_000, True, self.pos.copy(), self.vel.copy(), 0.0)
+        s = PositionSample(self.seq, self.t_us - 30_000, True, self.pos.copy(), self.vel.copy(), 0.0,
+                           *self.sigmas)  # fmt: skip
         out = self.sup.on_telemetry(self.seq, tel, s if sample else None, 0.01)
         self.done = self.done or out.done
         self.error = self.error or out.error
@@ -106,6 +108,24 @@ def test_mode_choice_and_refusals(vehicle):
         check_mode("air", st3m)
     with pytest.raises(St3mError, match="pos_sigma_m"):
         OnboardConfig(pos_sigma_m=0.0)
+
+
+def test_the_uplink_carries_the_sources_reported_accuracy(vehicle):
+    from st3m.link.onboard import uplink_sigmas
+
+    r = Rig(vehicle)
+    r.sigmas = (0.5, 0.8, 0.1)  # a GPS: the larger of horizontal and vertical for every axis
+    m = r.tel(D).frames[0].msg
+    assert isinstance(m, NavUplink)
+    assert (m.pos_sigma, m.vel_sigma) == pytest.approx((0.8, 0.1))
+    r.sigmas = (0.3, 0.1, None)  # velocity not reported: the configured fallback
+    m = r.tel(D).frames[0].msg
+    assert (m.pos_sigma, m.vel_sigma) == pytest.approx((0.3, 0.05))
+    cfg = OnboardConfig(pos_sigma_m=0.2, vel_sigma_m_s=0.3)
+    bare = PositionSample(1, 0, True, np.zeros(3), np.zeros(3), 0.0)
+    assert uplink_sigmas(bare, cfg) == (0.2, 0.3)  # nothing reported: the fallback
+    only_v = PositionSample(1, 0, True, np.zeros(3), np.zeros(3), 0.0, None, 1.5, None)
+    assert uplink_sigmas(only_v, cfg) == (1.5, 0.3)
 
 
 def test_the_delay_predictor_is_refused_on_board(vehicle, tmp_path):

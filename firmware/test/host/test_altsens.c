@@ -1,11 +1,13 @@
 /* st3m_altsens and its st3m_fw entry points: presence, validity, the on-board
  * filter's fusion and ALT_SENSORS on the link at 10 Hz. */
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 
 #include "fw_test.h"
 #include "st3m_altsens.h"
 #include "st3m_fw.h"
+#include "st3m_vehicle_config.h"
 
 static void test_absent_sensors_are_never_fused_nor_sent(void)
 {
@@ -107,10 +109,63 @@ static void test_device_sends_alt_sensors(void)
     FW_CHECK(fw.onboard.nav.n_rej_baro + fw.onboard.nav.n_fused_baro > 15u);
 }
 
+/* DISARMED and still with a baro: the on-board filter is told the vehicle rests on its gear,
+ * so its height is the ground's, not the GPS's (0.8 m off here); without a baro it is not. */
+static float rest_height(bool baro, uint32_t *n_rest, uint32_t *n_hgt)
+{
+    static st3m_fw_t fw;
+    st3m_fw_config_t cfg;
+    st3m_fw_outputs_t out;
+    st3m_nav_output_t o;
+    static uint8_t buf[4096];
+    uint32_t t;
+    st3m_fw_default_config(&cfg);
+    FW_CHECK(st3m_fw_init(&fw, &cfg, 0u));
+    st3m_fw_alt_present(&fw, baro, false);
+    for (t = 1000u; t <= 20000000u; t += 1000u) {
+        float a[3] = {0.0f, 0.0f, -ST3M_GRAVITY}, w[3] = {0.0f, 0.0f, 0.0f};
+        st3m_fw_imu_sample(&fw, a, w, t);
+        if (t % 100000u == 0u) { /* a GPS uplink, 100 ms old, its height 0.8 m low */
+            st3m_nav_uplink_t u;
+            memset(&u, 0, sizeof u);
+            u.t_meas_us = t - 100000u;
+            u.t_ref_us = t;
+            u.pos[2] = -ST3M_VC_GEAR_HEIGHT_M + 0.8f;
+            u.pos_sigma = 0.8f;
+            u.vel_sigma = 0.1f;
+            FW_CHECK(st3m_onboard_uplink(&fw.onboard, &u));
+        }
+        if (baro && t % 40000u == 0u) {
+            st3m_fw_baro_sample(&fw, 3.0f, true, t);
+        }
+        st3m_fw_update(&fw, t, &out);
+        (void)st3m_fw_tx(&fw, buf, sizeof buf);
+    }
+    *n_rest = fw.onboard.n_rest;
+    *n_hgt = fw.onboard.nav.n_fused_hgt;
+    st3m_nav_output(&fw.onboard.nav, &o);
+    return o.p[2];
+}
+
+static void test_resting_height_on_board(void)
+{
+    uint32_t n_rest, n_hgt;
+    float pd = rest_height(true, &n_rest, &n_hgt);
+    printf("  on board, resting 20 s on a GPS 0.8 m off: height %.3f m with a baro (gear %.2f m)", (double)pd,
+           (double)-ST3M_VC_GEAR_HEIGHT_M);
+    FW_CHECK(fabsf(pd + ST3M_VC_GEAR_HEIGHT_M) < 0.05f);
+    FW_CHECK(n_rest >= 150u && n_rest <= 200u && n_hgt >= 150u); /* 10 Hz once baro and position are set */
+    pd = rest_height(false, &n_rest, &n_hgt);
+    printf(", %.3f m without\n", (double)pd);
+    FW_CHECK(n_rest == 0u && n_hgt == 0u);
+    FW_CHECK(fabsf(pd - (-ST3M_VC_GEAR_HEIGHT_M + 0.8f)) < 0.3f); /* on the GPS's height */
+}
+
 int main(void)
 {
     test_absent_sensors_are_never_fused_nor_sent();
     test_readings_flags_and_rate();
     test_device_sends_alt_sensors();
+    test_resting_height_on_board();
     return fw_test_finish("test_altsens");
 }

@@ -126,6 +126,7 @@ _FIELDS: tuple[tuple[str, str], ...] = (
     ("descent_rate_m_s", "failsafe descent sink rate, m/s (IMU vertical-speed loop)"),
     ("vz_kp", "vertical-speed loop, throttle per m/s"),
     ("vz_ki", "vertical-speed loop, throttle per m"),
+    ("gear_height_m", "CG above the ground resting on the gear, m (on-board resting height)"),
 )
 _INT_FIELDS = frozenset({"descend_max_us"})
 
@@ -187,6 +188,7 @@ def config_values(vehicle: VehicleParams, hover_throttle: float, hover_tilt: flo
         "descent_rate_m_s": FAILSAFE_DESCENT_RATE_M_S,
         "vz_kp": 2.0 * VZ_ZETA * VZ_WN_RAD_S / b_vz,
         "vz_ki": VZ_WN_RAD_S * VZ_WN_RAD_S / b_vz,
+        "gear_height_m": g.gear_height_m,
     }
 
 

@@ -49,7 +49,7 @@ from st3m.link.supervisor import Supervisor
 from st3m.protocol.codec import ErrorKind
 from st3m.protocol.messages import TELEMETRY_FLAG_CMD_REJECTED, Command, Message, NavUplink, Telemetry
 
-__all__ = ["LINK_MODES", "OnboardConfig", "OnboardSupervisor", "check_mode", "default_mode"]
+__all__ = ["LINK_MODES", "OnboardConfig", "OnboardSupervisor", "check_mode", "default_mode", "uplink_sigmas"]
 
 LINK_MODES = ("onboard", "ground")
 _COMMANDING = (Phase.FLY, Phase.HOLD, Phase.LAND)
@@ -59,7 +59,11 @@ _ACC_MAX = 20.0  # m/s^2, the preview's acceleration is clipped to this (a Balan
 
 @dataclass(frozen=True)
 class OnboardConfig:
-    """What the uplink says of the position source's accuracy (1-sigma per axis)."""
+    """What the uplink says of a position source's accuracy when the source reports none (1-sigma per axis).
+
+    A sample that reports its accuracy is uplinked with it (:func:`uplink_sigmas`);
+    these are for one that does not (the sim-device's side channel sending the truth).
+    """
 
     pos_sigma_m: float = 0.02  # the sim-device's side channel is the truth: mocap-like
     vel_sigma_m_s: float = 0.05
@@ -69,6 +73,23 @@ class OnboardConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and 0 < v <= 100):
                 raise St3mError(f"OnboardConfig.{name} must be in (0, 100], got {v!r}")
+
+
+def uplink_sigmas(s: PositionSample, fallback: OnboardConfig) -> tuple[float, float]:
+    """(pos_sigma m, vel_sigma m/s) for a NAV_UPLINK of sample ``s``: what the source reports.
+
+    NAV_UPLINK carries one position sigma for all three axes (SPEC.md section
+    10): the larger of the reported horizontal and vertical, so no axis is
+    fused as better than its source says (a GPS's 0.8 m vertical makes its
+    0.5 m horizontal count as 0.8 m: conservative). A field the source does not
+    report is taken from ``fallback``.
+    """
+    if s.sigma_h_m is None and s.sigma_v_m is None:
+        pos = fallback.pos_sigma_m
+    else:
+        pos = max(x for x in (s.sigma_h_m, s.sigma_v_m) if x is not None)
+    vel = fallback.vel_sigma_m_s if s.sigma_vel_m_s is None else s.sigma_vel_m_s
+    return float(pos), float(vel)
 
 
 def default_mode(controller: Controller) -> str:
@@ -213,13 +234,14 @@ class OnboardSupervisor(Supervisor):
         else:  # no vehicle clock: its age on the ground, from this frame's time (the downlink delay unseen)
             t_meas = (tel.time_us - int(round(self._sample_age_s * 1e6))) & 0xFFFFFFFF
         ref, vel, acc, yaw = self._reference(tel, s)
+        pos_sigma, vel_sigma = uplink_sigmas(s, self.onboard)
         return NavUplink(
             t_meas & 0xFFFFFFFF,
             tel.time_us & 0xFFFFFFFF,
             _f3(s.pos),
             _f3(s.vel),
-            self.onboard.pos_sigma_m,
-            self.onboard.vel_sigma_m_s,
+            pos_sigma,
+            vel_sigma,
             _f3(ref),
             _f3(vel),
             _f3(acc),

@@ -611,6 +611,9 @@ void st3m_fw_imu_sample(st3m_fw_t *fw, const float accel[3], const float gyro[3]
     fw->imu_us = now_us;
     fw->have_imu = true;
     st3m_onboard_imu(&fw->onboard, accel, gyro, now_us);
+    if (fw->fs.state == ST3M_STATE_DISARMED && fw->ahrs.still_s >= ST3M_AHRS_STILL_S) {
+        (void)st3m_onboard_rest(&fw->onboard, -ST3M_VC_GEAR_HEIGHT_M, now_us); /* on its gear */
+    }
 }
 
 void st3m_fw_alt_present(st3m_fw_t *fw, bool baro, bool range)

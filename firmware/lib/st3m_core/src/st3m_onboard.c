@@ -39,6 +39,21 @@ void st3m_onboard_imu(st3m_onboard_t *ob, const float accel[3], const float gyro
     ob->have_imu = true;
 }
 
+bool st3m_onboard_rest(st3m_onboard_t *ob, float rest_pd_m, uint32_t now_us)
+{
+    if (!ob->have_imu || !ob->nav.pos_valid || !ob->nav.baro_valid || !isfinite(rest_pd_m)) {
+        return false;
+    }
+    if (ob->have_rest && (uint32_t)(now_us - ob->rest_us) < ST3M_ONBOARD_REST_PERIOD_US) {
+        return false;
+    }
+    ob->rest_us = now_us;
+    ob->have_rest = true;
+    ob->n_rest++;
+    (void)st3m_nav_fuse_height(&ob->nav, rest_pd_m, ST3M_ONBOARD_REST_SIGMA_M, ob->imu_us, ob->imu_us);
+    return true;
+}
+
 bool st3m_onboard_uplink_valid(const st3m_nav_uplink_t *u)
 {
     return st3m_onboard_finite_(u->pos, 3, ST3M_ONBOARD_POS_MAX_M) &&

@@ -41,6 +41,8 @@ extern "C" {
 #define ST3M_ONBOARD_SIGMA_MAX 100.0f      /* sigmas above this (m, m/s) are refused as nonsense */
 #define ST3M_ONBOARD_POS_MAX_M 100000.0f   /* |position| and |reference| beyond this are refused */
 #define ST3M_ONBOARD_VEL_MAX_M_S 200.0f    /* |velocity|, |ref_vel|; |ref_acc| < 10x this in m/s^2 */
+#define ST3M_ONBOARD_REST_PERIOD_US 100000u /* the resting height at most at 10 Hz */
+#define ST3M_ONBOARD_REST_SIGMA_M 0.02f    /* ... with this 1-sigma, m (as the ground station's) */
 
 /* Target damping on board (st3m.control.target_damping.TargetDamping). */
 typedef struct {
@@ -64,6 +66,9 @@ typedef struct {
     float held[5];            /* its last output, held between control periods */
     uint32_t uplinks_ok;
     uint32_t uplinks_rejected;
+    uint32_t rest_us;         /* when the resting height was last handed to the filter */
+    bool have_rest;
+    uint32_t n_rest;          /* resting heights handed to the filter */
 } st3m_onboard_t;
 
 /* Forget everything (power-on): the filter re-aligns from the next IMU samples. */
@@ -71,6 +76,14 @@ void st3m_onboard_init(st3m_onboard_t *ob);
 
 /* One IMU sample (body FRD, m/s^2 and rad/s) at now_us: the filter's prediction. */
 void st3m_onboard_imu(st3m_onboard_t *ob, const float accel[3], const float gyro[3], uint32_t now_us);
+
+/* The vehicle rests on its gear (the caller: DISARMED and still), so its navigated point is at
+ * NED down rest_pd_m (minus the gear height: the flight frame's ground is z = 0). Once the
+ * filter has a position and a baro offset, this height is fused (st3m_nav_fuse_height, sigma
+ * ST3M_ONBOARD_REST_SIGMA_M) at most every ST3M_ONBOARD_REST_PERIOD_US: it ties the baro's
+ * offset to the ground, as the ground station's filter does (st3m.link.navstate.GroundNav),
+ * rather than to the GPS's height. Returns true when a height was handed to the filter. */
+bool st3m_onboard_rest(st3m_onboard_t *ob, float rest_pd_m, uint32_t now_us);
 
 /* Whether an uplink is usable: every float finite, sigmas in (0, ST3M_ONBOARD_SIGMA_MAX],
  * magnitudes within the ST3M_ONBOARD_*_MAX bounds. */

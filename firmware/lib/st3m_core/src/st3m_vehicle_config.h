@@ -30,5 +30,6 @@
 #define ST3M_VC_DESCENT_RATE_M_S         1.0f             /* failsafe descent sink rate, m/s (IMU vertical-speed loop) */
 #define ST3M_VC_VZ_KP                    0.0688488781f    /* vertical-speed loop, throttle per m/s */
 #define ST3M_VC_VZ_KI                    0.057374065f     /* vertical-speed loop, throttle per m */
+#define ST3M_VC_GEAR_HEIGHT_M            0.06f            /* CG above the ground resting on the gear, m (on-board resting height) */
 
 #endif /* ST3M_VEHICLE_CONFIG_H */
