@@ -204,6 +204,9 @@ def test_rest_calibration_removes_the_unobservable_yaw_rate_bias():
     cal = GroundNav()
     assert _hover_yaw_error(cal, 0.01, 12.0) < 0.1
     assert cal.calibrated and cal.gyro_offset[2] == pytest.approx(0.01)
+    # the filter starts with the calibration's gyro-bias sigma (noise-free samples: its floor)
+    assert cal.gyro_bias_sigma == pytest.approx(0.002)
+    assert cal.nav.covariance()[14, 14] <= 0.002**2 + 1e-12
     raw = GroundNav(calib_s=0.0, calib_max_s=0.0)  # the mutation: no calibration
     assert _hover_yaw_error(raw, 0.01, 12.0) > 5.0  # 0.01 rad/s for 12 s: 6.9 deg
 

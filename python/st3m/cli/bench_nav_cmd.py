@@ -12,7 +12,12 @@ as white instead, to show what that costs). Its IMU noise densities are the
 vehicle file's ``[imu]`` ones (``--imu-noise vehicle``, the truth this bench
 draws: a consistency test asks whether the filter is right when its models
 are) or the firmware's defaults (``--imu-noise default``, with the margin for
-vibration the ground station flies with). Errors
+vibration the ground station flies with). A trajectory that starts on the
+ground rests there first: the ground station's gyro rest calibration
+(:func:`st3m.nav.calib.rest_gyro_bias`) is emulated with the gyro samples of
+that rest (the truth still), as if taken before t = 0: their mean is taken
+off every gyro sample and the filter starts with the calibration's gyro-bias
+sigma (``--no-calib``: neither). Errors
 are those of the filter's current output against the truth, every 10 ms,
 from ``--skip`` seconds on; NIS is that of every position sample the filter
 tested, against the 95 % two-sided bounds of a mean of chi-square(3) values.
@@ -113,6 +118,21 @@ def nav_config(imu, imu_noise: str = "vehicle"):
     return cfg.with_(acc_noise=imu.accel_noise_m_s2 / 10.0, gyro_noise=imu.gyro_noise_rad_s / 10.0)
 
 
+def _rest_calibration(truth, gyro, cfg, on_ground: bool):
+    """(gyro less the rest calibration's bias, cfg with its sigma): the samples while the truth is
+    still at the start (at least 0.5 s of them), on a trajectory that starts on the ground."""
+    from st3m.nav.calib import rest_gyro_bias
+
+    if not on_ground:
+        return gyro, cfg
+    moving = np.linalg.norm(truth.vel, axis=1) > 1e-9
+    n = int(np.argmax(moving)) if moving.any() else len(truth.t)
+    if n < int(0.5 * truth.rate_hz):
+        return gyro, cfg
+    off, sig = rest_gyro_bias(gyro[:n])
+    return gyro - off, cfg.with_(sigma_gyro_bias0=min(cfg.sigma_gyro_bias0, sig))
+
+
 def _fly_preset(truth, accel, gyro, quality, seed, skip_s, heights=None, corr: bool = True, cfg=None):
     from st3m.nav.cbind import CNav
     from st3m.simdevice.source_quality import impair_source
@@ -195,11 +215,13 @@ def bench_nav(
     skip_s: float = 2.0,
     corr: bool = True,
     imu_noise: str = "vehicle",
+    calib: bool = True,
 ) -> dict:
     """Per preset: RMS errors and NIS consistency, averaged over ``seeds`` seeds (see module docstring).
 
     ``corr``: fuse each sample with its source's correlation time (False: as white);
-    ``imu_noise``: the filter's IMU noise model, ``"vehicle"`` or ``"default"`` (:func:`nav_config`).
+    ``imu_noise``: the filter's IMU noise model, ``"vehicle"`` or ``"default"`` (:func:`nav_config`);
+    ``calib``: the gyro rest calibration on a trajectory that starts on the ground (module docstring).
     """
     from st3m.errors import St3mError
     from st3m.nav.synth import imu_samples, kinematic_truth
@@ -217,6 +239,7 @@ def bench_nav(
     out = {
         "corr": corr,
         "imu_noise": imu_noise,
+        "calib": calib,
         "trajectory": trajectory,
         "imu_rate_hz": 1000,
         "skip_s": skip_s,
@@ -229,9 +252,12 @@ def bench_nav(
         height: dict[str, dict] = {}
         for seed in range(seeds):
             accel, gyro, _, _ = imu_samples(truth, veh.imu, np.random.default_rng(seed))
+            cfg_s = cfg
+            if calib:
+                gyro, cfg_s = _rest_calibration(truth, gyro, cfg, traj.start_on_ground)
             for name, (baro, rng_on) in _HEIGHT_VARIANTS.items():
                 ev = _height_events(truth, seed, baro, rng_on, traj.start_on_ground)
-                r = _fly_preset(truth, accel, gyro, q, seed, skip_s, ev, corr=corr, cfg=cfg)
+                r = _fly_preset(truth, accel, gyro, q, seed, skip_s, ev, corr=corr, cfg=cfg_s)
                 if name == "none":
                     runs.append(r)
                 h = height.setdefault(name, {"v_rms_m": [], "v_land_rms_m": [], "v_max_m": []})
@@ -275,6 +301,9 @@ def nav(
     imu_noise: Annotated[
         str, typer.Option("--imu-noise", help="Filter IMU noise: vehicle ([imu], the truth) or default.")
     ] = "vehicle",
+    no_calib: Annotated[
+        bool, typer.Option("--no-calib", help="No gyro rest calibration before the start.")
+    ] = False,
 ) -> None:
     """The C navigation filter on each position-source preset: RMS errors and NIS consistency."""
     res = bench_nav(
@@ -283,6 +312,7 @@ def nav(
         trajectory=trajectory,
         corr=not white,
         imu_noise=imu_noise,
+        calib=not no_calib,
     )
     if json:
         print_json(res)
@@ -291,7 +321,8 @@ def nav(
     c.print(f"st3m bench nav: {res['trajectory']} flown kinematically, IMU 1 kHz (vehicle [imu]), "
             f"{res['seeds']} seed(s), errors from t = {res['skip_s']:.0f} s, "
             f"{'correlated error modelled' if res['corr'] else 'fused as white'}, "
-            f"filter IMU noise {res['imu_noise']}")  # fmt: skip
+            f"filter IMU noise {res['imu_noise']}, "
+            f"{'gyro rest calibration' if res['calib'] else 'no calibration'}")  # fmt: skip
     c.print(f"{'preset':8s} {'pos RMS m':>10s} {'vel RMS m/s':>12s} {'att RMS deg':>12s} "
             f"{'att max deg':>12s} {'tilt RMS/max':>13s} {'yaw RMS':>8s} "
             f"{'mean NIS':>9s} {'95% bounds':>14s}  rejected pos/vel")  # fmt: skip

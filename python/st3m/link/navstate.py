@@ -23,9 +23,14 @@ differentiated velocity.
 Gyro rest calibration: the vehicle rests before it may arm, so the filter
 starts only after ``calib_s`` of still TELEMETRY (every frame's gyro below
 0.05 rad/s per axis and the specific force within 0.5 m/s^2 of g), and the
-mean gyro of that window is taken off every gyro sample. The yaw-rate bias is
-unobservable in a hover (nothing measures heading), so without this the yaw
-drifts at the bias (0.01 rad/s is 6 deg in 10 s) until the flight accelerates.
+mean gyro of that window is taken off every gyro sample
+(:func:`st3m.nav.calib.rest_gyro_bias`), and the filter starts with that
+calibration's uncertainty as its gyro-bias sigma (at least 0.002 rad/s) rather
+than the wide default (0.05 rad/s). The yaw-rate bias is unobservable in a
+hover (nothing measures heading), so without this the yaw drifts at the bias
+(0.01 rad/s is 6 deg in 10 s) until the flight accelerates, and with the wide
+sigma the filter's yaw wanders on weak velocity coupling (6-16 deg in the
+transition's 8 s of hover) before the acceleration makes it observable.
 A vehicle that is not still for ``calib_max_s`` starts uncalibrated;
 ``calib_s = 0`` starts at once without a calibration.
 
@@ -154,6 +159,7 @@ class GroundNav:
         self.alt_fed = [0, 0]  # baro / range readings handed to the filter
         self._alt_flags: int | None = None  # flags of the newest ALT_SENSORS (None: none received)
         self.gyro_offset = np.zeros(3)  # rad/s, the rest calibration (taken off every gyro sample)
+        self.gyro_bias_sigma: float | None = None  # rad/s, its uncertainty (None: not calibrated)
         self.calibrated = False
         self._still: list[tuple[float, float, float]] = []
         self._t_first: int | None = None
@@ -173,7 +179,10 @@ class GroundNav:
     def _start(self, tel: Telemetry) -> None:
         from st3m.nav.cbind import CNav, c_default_config
 
-        self.nav = CNav(c_default_config().with_(yaw0_rad=_yaw(tel.quat)))
+        cfg = c_default_config().with_(yaw0_rad=_yaw(tel.quat))
+        if self.gyro_bias_sigma is not None:
+            cfg = cfg.with_(sigma_gyro_bias0=min(cfg.sigma_gyro_bias0, self.gyro_bias_sigma))
+        self.nav = CNav(cfg)
 
     def update(self, tel: Telemetry, sample: PositionSample | None, sample_age_s: float) -> None:
         """One TELEMETRY frame and the newest position sample (its wall age since arrival, s)."""
@@ -299,8 +308,10 @@ class GroundNav:
             if not self._still:
                 self._still_t0 = tel.time_us
             self._still.append(tuple(tel.gyro))
-            if u32_diff_us(tel.time_us, self._still_t0) * 1e-6 >= self.calib_s:
-                self.gyro_offset = np.mean(np.array(self._still), axis=0)
+            if u32_diff_us(tel.time_us, self._still_t0) * 1e-6 >= self.calib_s and len(self._still) >= 2:
+                from st3m.nav.calib import rest_gyro_bias
+
+                self.gyro_offset, self.gyro_bias_sigma = rest_gyro_bias(self._still)
                 self.calibrated = True
                 return True
         else:
