@@ -176,3 +176,30 @@ def test_reference_refuses_bad_config_and_input():
     assert not r.predict([np.nan, 0, 0], [0, 0, 0], 0.001)
     assert not r.fuse_pos([0, 0, 0], [0.0, 1, 1], 0, 0)
     assert r.counts["bad_input"] == 2
+
+
+@pytest.mark.parametrize("make", [CNav, NavReference])
+def test_velocity_samples_are_fused_at_their_time_under_acceleration(make):
+    """At rest for 1 s, then 2 m/s^2 north, level; exact samples measured 5 ms after a slot boundary.
+
+    The filter fuses them at the slot's end, where the velocity is already
+    a * 5 ms = 0.01 m/s more: without the acceleration correction the
+    estimate lags the truth by that much (measured: 0.0105 m/s; with it 0.0014)."""
+    nav = make(c_default_config())
+    g = 9.80665
+    errs = []
+    for k in range(5000):
+        t_now = (k + 1) * 1e-3
+        a = 2.0 if k >= 1000 else 0.0
+        nav.predict([a, 0.0, -g], [0.0, 0.0, 0.0], 0.001)
+        now = (k + 1) * 1000
+        if now % 100_000 == 55_000:
+            tm = now - 50_000  # 5 ms past a slot boundary
+            t = max(tm * 1e-6 - 1.0, 0.0)
+            nav.fuse_pos([t * t, 0.0, 0.0], [0.01] * 3, tm, now)
+            nav.fuse_vel([2.0 * t, 0.0, 0.0], [0.005] * 3, tm, now)
+        if t_now > 3.0 and k % 10 == 9:
+            _, v, _ = nav.output()
+            errs.append(v[0] - 2.0 * (t_now - 1.0))
+    assert len(errs) > 150
+    assert abs(np.mean(errs)) < 0.004, np.mean(errs)

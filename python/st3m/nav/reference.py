@@ -185,6 +185,7 @@ class NavReference:
         c = self.cfg
         self.p = np.zeros(3)
         self.v = np.zeros(3)
+        self.a_del = np.zeros(3)
         self.q = np.array([1.0, 0.0, 0.0, 0.0])
         self.ba = np.zeros(3)
         self.bg = np.zeros(3)
@@ -272,6 +273,8 @@ class NavReference:
             self.bp = self.bp * phi
         Q = np.diag(np.concatenate([np.repeat(q5, 3), [c.baro_bias_rw**2 * T], q_gm]))
         self.P = F @ self.P @ F.T + Q
+        if T > 0:  # the slot's NED acceleration: a velocity sample is v(t_meas) = v - a dtm
+            self.a_del = R @ dvc / T + np.array([0.0, 0.0, GRAVITY])
         self.p, self.v, self.q = self._nominal(self.p, self.v, self.q, self.ba, self.bg, s)
         self.t_del_us += int(T * 1e6 + 0.5)
         self._cov_fix()
@@ -339,7 +342,7 @@ class NavReference:
             if gm:
                 H[:, IGP : IGP + 3] = np.eye(3)
         else:
-            y = z - self.v
+            y = z - (self.v - self.a_del * dtm)
             H[:, IV : IV + 3] = np.eye(3)
         S = H @ self.P @ H.T + np.diag(var)
         det = float(np.linalg.det(S))

@@ -128,6 +128,7 @@ static void st3m_nav_reset_(st3m_nav_t *nav)
     int i;
     memset(nav->p, 0, sizeof nav->p);
     memset(nav->v, 0, sizeof nav->v);
+    memset(nav->a_del, 0, sizeof nav->a_del);
     memset(nav->ba, 0, sizeof nav->ba);
     memset(nav->bg, 0, sizeof nav->bg);
     nav->bb = 0.0f;
@@ -332,6 +333,13 @@ static void st3m_nav_delayed_step_(st3m_nav_t *nav, const st3m_nav_slot_t *s)
             nav->bp[i] *= phi;
         }
     }
+    if (T > 0.0f) { /* the slot's NED acceleration: a velocity sample is v(t_meas) = v - a dtm */
+        float an[3];
+        st3m_nav_mat3v_(R, dvc, an);
+        for (i = 0; i < 3; ++i) {
+            nav->a_del[i] = an[i] / T + (i == 2 ? ST3M_GRAVITY : 0.0f);
+        }
+    }
     st3m_nav_nominal_(nav->p, nav->v, nav->q, nav->ba, nav->bg, s);
     nav->t_del_us += (uint32_t)(T * 1e6f + 0.5f);
     st3m_nav_cov_fix_(nav);
@@ -448,8 +456,8 @@ static void st3m_nav_update_(st3m_nav_t *nav, const st3m_nav_meas_t *m)
             H[i * N_ + IGP_ + i] = gm ? 1.0f : 0.0f;
         }
     } else {
-        for (i = 0; i < 3; ++i) {
-            y[i] = m->z[i] - nav->v[i];
+        for (i = 0; i < 3; ++i) { /* h = v(t_meas) = v - a dtm */
+            y[i] = m->z[i] - (nav->v[i] - nav->a_del[i] * dtm);
             H[i * N_ + IV_ + i] = 1.0f;
             var[i] = m->var[i];
         }

@@ -77,7 +77,9 @@
  * newest IMU sample: it pops the oldest slot, predicts with it, and fuses
  * every queued measurement whose true time it has reached, so a 100 ms-old
  * GPS fix is fused against the state of 100 ms ago, not the current one.
- * The residual (at most one slot) is removed with the state's own velocity.
+ * The residual (at most one slot) is removed with the state's own velocity
+ * (position samples) and with the last slot's acceleration (velocity samples:
+ * at 3.75 m/s^2 one slot is 0.04 m/s, twice a motion-capture velocity sigma).
  * The current state (st3m_nav_output) is the delayed nominal state replayed
  * through the buffered slots, nominal only (no covariance), 20 slots of a
  * quaternion product: cheap, exact to the filter, and no second filter.
@@ -216,6 +218,7 @@ typedef struct {
     float bp[3];         /* position source's correlated error, NED m (while gm_tau_s > 0) */
     float gm_tau_s;      /* its correlation time, s, from the newest fused sample (0: off) */
     float gm_var[3];     /* its stationary variance per axis, m^2 */
+    float a_del[3];      /* NED acceleration over the last delayed slot, m/s^2 */
     float P[ST3M_NAV_N * ST3M_NAV_N];
     uint32_t t_us;       /* filter clock at the newest IMU sample */
     uint32_t t_del_us;   /* filter clock of the delayed state */
