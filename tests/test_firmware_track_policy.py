@@ -76,7 +76,9 @@ def test_config_check_takes_track_only_where_it_is_carried():
     with pytest.raises(St3mError, match="onboard_controller = 'track'.*does not carry"):
         FirmwareCore(cfg, 0, policy=False)
     cfg.onboard_controller = ONBOARD_CONTROLLERS["pid"] + 1
-    with pytest.raises(St3mError, match="onboard_controller"):
+    with pytest.raises(
+        St3mError, match=r"onboard_controller = 3: it is one of 0 \(st3m\), 1 \(track\), 2 \(pid\)"
+    ):
         FirmwareCore(cfg, 0, policy=True)
 
 

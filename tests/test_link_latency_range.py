@@ -186,8 +186,11 @@ def test_supervisor_arms_on_a_fast_link() -> None:
     assert sup.phase is Phase.ARM
 
 
-def test_sweep_skips_controllers_without_an_onboard_version() -> None:
+def test_sweep_skips_controllers_without_an_onboard_version(monkeypatch) -> None:
+    import st3m.link.latency_sweep as ls
     from st3m.link.latency_sweep import sweep
+
+    monkeypatch.setattr(ls, "ONBOARD_CONTROLLERS", ("st3m", "pid"))  # as if track had no C version
 
     said: list[str] = []
     rows = sweep(

@@ -108,11 +108,16 @@ def test_mode_choice_and_refusals(vehicle):
     pid = make_controller("pid", vehicle)
     track = _track(vehicle)
     assert default_mode(st3m) == "onboard" and default_mode(pid) == "ground"
-    assert default_mode(track) == "onboard" and check_mode("onboard", track) == "onboard"
+    # auto flies on board only what a default vehicle carries (onboard_controller st3m)
+    assert default_mode(track) == "ground" and check_mode("onboard", track) == "onboard"
     assert check_mode("ground", pid) == "ground" and check_mode("onboard", st3m) == "onboard"
     assert check_mode("onboard", pid) == "onboard"  # the PID's C port (st3m_pid) flies on board
+
+    class Other:  # a controller the firmware has no on-board version of
+        name = "other"
+
     with pytest.raises(St3mError, match="no on-board version.*--mode ground"):
-        check_mode("onboard", make_controller("track", vehicle))
+        check_mode("onboard", Other())
     with pytest.raises(St3mError, match="--mode must be one of onboard, ground"):
         check_mode("air", st3m)
     with pytest.raises(St3mError, match="pos_sigma_m"):
@@ -135,6 +140,8 @@ def test_the_uplink_carries_the_sources_reported_accuracy(vehicle):
     assert uplink_sigmas(bare, cfg) == (0.2, 0.3)  # nothing reported: the fallback
     only_v = PositionSample(1, 0, True, np.zeros(3), np.zeros(3), 0.0, None, 1.5, None)
     assert uplink_sigmas(only_v, cfg) == (1.5, 0.3)
+    lost = PositionSample(1, 0, True, np.zeros(3), np.zeros(3), 0.0, 150.0, 400.0, 1e-46)
+    assert uplink_sigmas(lost, cfg) == (100.0, 1e-4)  # clamped to what the vehicle takes, (0, 100]
 
 
 def test_the_delay_predictor_is_refused_on_board(vehicle, tmp_path):

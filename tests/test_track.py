@@ -311,3 +311,17 @@ def test_suite_rows_render_ratios_and_verdicts():
     assert rows[2].startswith("| hover | pid | 1.000 (1.00x)") and rows[2].endswith("| 0/5 | - |")
     assert "0.500 (0.50x)" in rows[3] and rows[3].endswith("| met |")
     assert rows[4].endswith("| 1/5 | **missed** |")  # a crash misses whatever the ratios
+
+
+def test_track_config_refuses_bad_shares():
+    from st3m.envs.track_task import TrackConfig
+
+    with pytest.raises(St3mError, match="kind_p is 4 shares"):
+        TrackConfig(kind_p=(0.5, -0.1, 0.3, 0.3))
+    with pytest.raises(St3mError, match="kind_p is 4 shares"):
+        TrackConfig(kind_p=(math.nan, 0.5, 0.3, 0.2))
+    with pytest.raises(St3mError, match="kind_p is 4 shares"):
+        TrackConfig(kind_p=(0.0, 0.0, 0.0, 0.0))
+    with pytest.raises(St3mError, match="hold_p is a share"):
+        TrackConfig(hold_p=1.5)
+    assert TrackConfig(kind_p=(1.0, 0.0, 0.0, 0.0), hold_p=1.0).hold_p == 1.0

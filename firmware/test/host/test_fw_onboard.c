@@ -384,6 +384,43 @@ static void test_reference_and_heading(void)
     }
 }
 
+/* Uplinks that begin in the air (the vehicle under thrust in ground mode) before the filter has a
+ * position: the level hold flies, not the idle output of a vehicle on its gear. */
+static void test_uplinks_from_the_air_never_idle(void)
+{
+    st3m_msg_t m;
+    int i;
+    start(1);
+    run(300, 0); /* the IMU settles, no uplink */
+    memset(&m, 0, sizeof m);
+    m.type = ST3M_MSG_COMMAND;
+    m.u.command.tilt[0] = m.u.command.tilt[1] = ST3M_VC_HOVER_TILT_RAD;
+    m.seq = seq++;
+    send_msg(&m);
+    send_arm(1); /* armed at idle, then the ground's COMMANDs lift it */
+    st3m_fw_update(&fw, now, &out);
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_ARMED);
+    m.u.command.throttle[0] = m.u.command.throttle[1] = m.u.command.throttle[2] = 0.6f;
+    for (i = 0; i < 50; ++i) {
+        now += MS;
+        imu_level();
+        if (i % 10 == 0) {
+            m.seq = seq++;
+            send_msg(&m);
+        }
+        st3m_fw_update(&fw, now, &out);
+    }
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_ARMED);
+    FW_CHECK_NEAR(out.throttle[0], 0.6, 1e-6);
+    now += MS;
+    imu_level();
+    send_uplink(p0, zero3, 0u, ref, 0.0f);
+    st3m_fw_update(&fw, now, &out);
+    FW_CHECK(st3m_fw_onboard_active(&fw));
+    FW_CHECK_EQ_INT(out.state, ST3M_STATE_ARMED);
+    FW_CHECK(out.throttle[0] > 0.2f && out.throttle[1] > 0.2f && out.throttle[2] > 0.2f);
+}
+
 int main(void)
 {
     test_entry_and_rate();
@@ -395,5 +432,6 @@ int main(void)
     test_bad_uplinks_refused();
     test_command_returns_to_ground_mode();
     test_reference_and_heading();
+    test_uplinks_from_the_air_never_idle();
     return fw_test_finish("test_fw_onboard");
 }

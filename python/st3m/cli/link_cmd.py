@@ -97,7 +97,7 @@ def link(
             "uplinks position and reference (NAV_UPLINK; the vehicle's firmware must carry it, "
             "and its parameter onboard_controller, which the ground cannot see, must name --controller: "
             "sim-device --onboard-controller); ground: the ground station computes every COMMAND. "
-            "auto (default): onboard for st3m and track, ground for pid (a vehicle left at the default "
+            "auto (default): onboard for st3m, ground for pid and track (a vehicle left at the default "
             "onboard_controller would fly the ST3M policy).",
         ),
     ] = "auto",

@@ -55,6 +55,16 @@ class TrackConfig:
     randomize: bool = True
     privileged: bool = False  # append the critic's inputs (st3m.envs.track_privileged) to each observation
 
+    def __post_init__(self) -> None:
+        p = tuple(float(v) for v in self.kind_p)
+        if len(p) != 4 or not all(math.isfinite(v) and v >= 0 for v in p) or sum(p) <= 0:
+            raise St3mError(
+                "TrackConfig.kind_p is 4 shares >= 0 (hover, fly, takeoff, landing), some > 0; "
+                f"got {self.kind_p!r}"
+            )
+        if not (math.isfinite(self.hold_p) and 0.0 <= self.hold_p <= 1.0):
+            raise St3mError(f"TrackConfig.hold_p is a share in [0, 1], got {self.hold_p!r}")
+
 
 @nb.njit(cache=True)
 def _crash(x, R, ref, gear_h, max_dist, crashed, dist):

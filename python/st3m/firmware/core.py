@@ -381,6 +381,11 @@ def _check_config(cfg: FwConfig, policy: bool = False) -> None:
         value = getattr(cfg, name)
         if isinstance(value, ctypes.Array):
             value = list(value)
+        if name == "onboard_controller" and value not in ONBOARD_CONTROLLERS.values():
+            raise St3mError(
+                f"firmware config onboard_controller = {value!r}: it is one of "
+                + ", ".join(f"{v} ({k})" for k, v in ONBOARD_CONTROLLERS.items())
+            )
         if name == "onboard_controller":
             names = {v: k for k, v in ONBOARD_CONTROLLERS.items()}
             raise St3mError(

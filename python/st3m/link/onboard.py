@@ -117,24 +117,39 @@ def uplink_sigmas(s: PositionSample, fallback: OnboardConfig) -> tuple[float, fl
     10): the larger of the reported horizontal and vertical, so no axis is
     fused as better than its source says (a GPS's 0.8 m vertical makes its
     0.5 m horizontal count as 0.8 m: conservative). A field the source does not
-    report is taken from ``fallback``.
+    report is taken from ``fallback``. Both are clamped to what the vehicle takes,
+    [``SIGMA_MIN``, ``SIGMA_MAX``] (``st3m_onboard_uplink_valid`` refuses the whole
+    frame, reference included, outside (0, 100]): a source that reports 150 m
+    after losing its fix still gets the reference through, its position worth
+    almost nothing to the filter.
     """
     if s.sigma_h_m is None and s.sigma_v_m is None:
         pos = fallback.pos_sigma_m
     else:
         pos = max(x for x in (s.sigma_h_m, s.sigma_v_m) if x is not None)
     vel = fallback.vel_sigma_m_s if s.sigma_vel_m_s is None else s.sigma_vel_m_s
-    return float(pos), float(vel)
+    return _clamp_sigma(pos), _clamp_sigma(vel)
+
+
+SIGMA_MIN = 1e-4
+"""The smallest sigma uplinked, m or m/s (a tinier one would round to 0 in float32 and be refused)."""
+SIGMA_MAX = 100.0
+"""The largest sigma the vehicle accepts in a NAV_UPLINK, m or m/s (``st3m_onboard.h``)."""
+
+
+def _clamp_sigma(v: float) -> float:
+    return float(min(max(float(v), SIGMA_MIN), SIGMA_MAX))
 
 
 def default_mode(controller: Controller) -> str:
-    """``--mode auto``: ``onboard`` for ST3M and track, else ``ground``.
+    """``--mode auto``: ``onboard`` for ST3M, else ``ground``.
 
-    The PID flies on board only with ``--mode onboard`` given: the vehicle's parameter decides what
-    flies there and the default vehicle carries ST3M, so ``auto`` never puts the PID's name on a
-    flight the ST3M policy would fly.
+    The PID and the track controller fly on board only with ``--mode onboard`` given: the vehicle's
+    parameter decides what flies there and a default vehicle carries ST3M, so ``auto`` never puts
+    another controller's name (and its reference, its latency table) on a flight the ST3M policy
+    would fly.
     """
-    return "onboard" if isinstance(controller, (ST3MController, TrackController)) else "ground"
+    return "onboard" if isinstance(controller, ST3MController) else "ground"
 
 
 def check_mode(mode: str, controller: Controller) -> str:

@@ -64,7 +64,9 @@ def onboard_device_args(
     from st3m.firmware.core import ONBOARD_CONTROLLERS
 
     name = getattr(controller, "name", None)
-    if link is None or link.mode != "onboard" or "--onboard-controller" in (device_args or []):
+    flag = "--onboard-controller"
+    chosen = any(a == flag or a.startswith(flag + "=") for a in device_args or [])
+    if link is None or link.mode != "onboard" or chosen:
         return []
     return ["--onboard-controller", name] if name in ONBOARD_CONTROLLERS else []
 

@@ -7,13 +7,11 @@ scores no worse on the tuning set than the shipped recipe's seeds (docs/tuning/s
 
 ``fast``
     Half the epochs of the default (5, not 10) at twice the learning rate (1e-3 decaying to 1e-4), the
-    same rollouts (128 vehicles x 64 steps) and minibatches (2048). PPO's update is about 80 % of an
-    iteration's CPU time at the default (``st3m bench train-profile``); here an iteration costs about
-    1/1.5 of it (1.5-1.6x the steps per CPU second). Hover takes more steps: the hover acceptance first
-    passed at 1.20 M and 1.80 M steps (seeds 0, 1; the default: 1.11 M and 1.20 M), and at the higher
-    rate it swings between 15 and 94 passes of 100 before it holds, so the wall time to hover falls by
-    about 1.2-1.4x, not by the steps/s. It has not been trained through the whole curriculum and
-    scored on the tuning set, so it is not the default.
+    same rollouts (128 vehicles x 64 steps) and minibatches (2048): PPO's update is most of an
+    iteration's CPU time (``st3m bench train-profile``), so an iteration costs less, and hover takes
+    more steps at the higher rate. Its measured trade is in ``docs/tuning/train_presets.toml``. It has
+    not been trained through the whole curriculum and scored on the tuning set, so it is not the
+    default.
 """
 
 from __future__ import annotations

@@ -872,7 +872,7 @@ static bool st3m_fw_onboard_pid_(st3m_fw_t *fw, uint32_t now_us, float throttle[
     float out[5];
     bool landed;
     int k;
-    if (!fw->onboard.policy_ran) {
+    if (!fw->onboard.policy_ran || fw->onboard_restart) {
         st3m_pid_reset(&fw->pid);
     }
     if (!st3m_onboard_pid_step(&fw->pid, &fw->pid_cfg, &fw->onboard, fw->gyro, now_us, out, &landed)) {
@@ -907,7 +907,11 @@ static bool st3m_fw_onboard_(st3m_fw_t *fw, uint32_t now_us, bool imu_ok, float 
     st3m_onboard_t *ob = &fw->onboard;
     int k;
     if (!imu_ok || !st3m_onboard_ready(ob)) {
-        if (ob->policy_ran) {
+        /* the level hold (false) once it flew, or when the vehicle was under thrust in ground mode
+         * (uplinks began in the air): the idle output only on the ground before the first run */
+        if (ob->policy_ran || fw->last_applied[0] > 0.0f || fw->last_applied[1] > 0.0f ||
+            fw->last_applied[2] > 0.0f) {
+            fw->onboard_restart = ob->policy_ran;
             return false;
         }
         throttle[0] = throttle[1] = throttle[2] = 0.0f;
@@ -923,7 +927,7 @@ static bool st3m_fw_onboard_(st3m_fw_t *fw, uint32_t now_us, bool imu_ok, float 
             ran = st3m_fw_onboard_pid_(fw, now_us, throttle, tilt);
             break;
         case ST3M_FW_ONBOARD_TRACK:
-            st3m_onboard_track_prepare(&fw->track, ob, now_us, !ob->policy_ran, q);
+            st3m_onboard_track_prepare(&fw->track, ob, now_us, !ob->policy_ran || fw->onboard_restart, q);
             ran = st3m_fw_run_policy_(fw, now_us, q, st3m_fw_track_obs_, fw->track.policy, &fw->track,
                                       (size_t)ST3M_OBS_TRACK_DIM, throttle, tilt);
             break;
@@ -931,6 +935,7 @@ static bool st3m_fw_onboard_(st3m_fw_t *fw, uint32_t now_us, bool imu_ok, float 
             ran = st3m_fw_onboard_st3m_(fw, now_us, throttle, tilt);
             break;
         }
+        fw->onboard_restart = false;
         if (ran) {
             for (k = 0; k < 3; ++k) {
                 out[k] = throttle[k];

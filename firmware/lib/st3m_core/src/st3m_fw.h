@@ -17,8 +17,8 @@
  * On-board mode: NAV_UPLINK frames instead of COMMANDs select it; the policy
  * flies ARMED at 100 Hz on the navigation filter's state (st3m_onboard.h,
  * SPEC.md section 10); cfg.onboard_controller chooses what flies: the ST3M
- * policy (needs ST3M_WITH_POLICY) or the dual-loop PID (st3m_onboard_pid.h,
- * always built). An uplink refreshes the link timer as a COMMAND does,
+ * policy (needs ST3M_WITH_POLICY), the track policy (needs ST3M_WITH_TRACK_POLICY,
+ * st3m_onboard_track.h) or the dual-loop PID (st3m_onboard_pid.h, always built). An uplink refreshes the link timer as a COMMAND does,
  * so a stale estimate is link loss: the same failsafe.
  *
  * Compile-time options (define before building the core):
@@ -89,6 +89,14 @@ enum { ST3M_FW_PORT_RADIO = 0, ST3M_FW_PORT_USB = 1, ST3M_FW_N_PORTS = 2 };
 #define ST3M_FW_ONBOARD_PID 2u   /* the dual-loop PID (st3m_pid.h, always built) */
 #ifndef ST3M_FW_DEFAULT_ONBOARD_CONTROLLER
 #define ST3M_FW_DEFAULT_ONBOARD_CONTROLLER ST3M_FW_ONBOARD_ST3M
+#endif
+/* A default the build cannot fly would fail the config check at start, which drops the stored
+ * calibration (st3m_params_check) and refuses every PARAM_SET: refuse such a build instead. */
+#if (ST3M_FW_DEFAULT_ONBOARD_CONTROLLER) > 2
+#error "ST3M_FW_DEFAULT_ONBOARD_CONTROLLER is 0u (ST3M), 1u (track) or 2u (PID)"
+#endif
+#if (ST3M_FW_DEFAULT_ONBOARD_CONTROLLER) == 1 && !defined(ST3M_WITH_TRACK_POLICY)
+#error "ST3M_FW_DEFAULT_ONBOARD_CONTROLLER 1u (track) needs -DST3M_WITH_TRACK_POLICY and the track policy header"
 #endif
 #define ST3M_FW_DEFAULT_IMU_TIMEOUT_US 20000u
 #define ST3M_FW_DEFAULT_TELEMETRY_PERIOD_US 10000u  /* 100 Hz */
@@ -296,6 +304,9 @@ typedef struct {
     st3m_pid_t pid;              /* on-board PID (onboard_controller PID): its integrators */
     st3m_pid_config_t pid_cfg;   /* its gains and vehicle constants (st3m_pid_config.h, or the host's) */
     st3m_onboard_track_t track;  /* the track controller on board (st3m_onboard_track.h) */
+    bool onboard_restart;        /* the on-board controller's memory restarts at its next run: the
+                                  * filter or the IMU was lost while it flew (stale integrators,
+                                  * a reference difference over the whole gap) */
 } st3m_fw_t;
 
 /* Which sizeof st3m_fw_sizeof() reports (for the host binding's layout check). */
