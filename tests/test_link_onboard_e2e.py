@@ -17,6 +17,7 @@ from st3m.control.factory import make_controller
 from st3m.errors import St3mError
 from st3m.link.log import read_log
 from st3m.link.loop import LinkConfig
+from st3m.link.prearm import PrearmLimits
 from st3m.link.session import fly_sim
 from st3m.planning.trajectories import load_trajectory
 from st3m.sim.params import load_vehicle
@@ -63,7 +64,9 @@ def test_onboard_track_climb_turn_at_300_ms_round_trip(tmp_path):
     """The track controller on board (the sim-device's onboard_controller set by fly_sim to track)."""
     veh = load_vehicle()
     ctrl = make_controller("track", veh)
-    cfg = LinkConfig(port="", status=False, mode="onboard")
+    # 300 ms is beyond what its latency table claims on board (100 ms through the radio): the
+    # pre-arm latency check would refuse it, and this test flies it on purpose
+    cfg = LinkConfig(port="", status=False, mode="onboard", prearm=PrearmLimits(check_latency=False))
     res, dev = fly_sim(ctrl, load_trajectory("climb-turn"), veh, tmp_path, link=cfg, tag="track",
                        device_args=["--latency-ms", "150"])  # fmt: skip
     assert res.reason == "finished", res.events
